@@ -1,0 +1,271 @@
+#include "case.hpp"
+
+#include <fstream>
+#include <sstream>
+
+#include "case_reader.hpp"
+#include "config_io.hpp"
+
+namespace claydem {
+
+namespace {
+
+constexpr double kBig = 1e12;
+
+void read_platelet(const CaseReader& r, Case& c) {
+  r.section("platelet");
+  TemplateParams& p = c.platelet;
+  p.diameter = r.number("platelet.diameter", 1.0, 0.05, 20.0, "um", true);
+  p.thickness = r.number("platelet.thickness", 0.04, 0.001, 1.0, "um (= face sphere diameter)", true);
+  p.face_spacing = r.number("platelet.face_spacing", 0.032, 0.2 * p.thickness, 10 * p.thickness, "um");
+  p.edge_diameter = r.number("platelet.edge_diameter", 0.02, 0.1 * p.thickness, p.thickness, "um");
+  p.edge_spacing = r.number("platelet.edge_spacing", 0.02, 0.25 * p.edge_diameter, 10 * p.edge_diameter, "um");
+  p.edge_stagger = r.number("platelet.edge_stagger", 0.008, 0.0, 0.5 * p.thickness, "um");
+  p.jitter = r.number("platelet.jitter", 0.008, 0.0, 0.5 * p.face_spacing, "um (less than face_spacing/2)", false, true);
+  p.jitter_enabled = r.boolean("platelet.jitter_enabled", true);
+  p.seed = static_cast<std::uint64_t>(r.integer("platelet.seed", 20220101, 0, (1LL << 62)));
+  // Density in g/cm^3 = pg/um^3: a value in kg/m^3 (2600) is the usual slip, so name the unit.
+  p.density = r.number("platelet.density", 2.6, 0.1, 25.0,
+                       "g/cm^3 (= pg/um^3; 2.6 g/cm^3 is written 2.6, not 2600)", true);
+  c.template_file = r.string("platelet.template_file", std::string());
+  c.template_mass = r.number("platelet.template_mass", 0.0, 0.0, 1e6, "pg");
+  if (p.edge_diameter + p.thickness >= 0.5 * p.diameter)
+    r.fail("platelet.diameter", "= " + fmt_num(p.diameter) + " leaves no room for face spheres; must exceed 2*(edge_diameter + thickness)");
+}
+
+void read_law(const CaseReader& r, Case& c) {
+  r.section("law");
+  LawShape& s = c.law_shape;
+  s.alpha = static_cast<int>(r.integer("law.alpha", 6, 2, 24));
+  s.beta = static_cast<int>(r.integer("law.beta", 5, 1, 23));
+  if (s.beta >= s.alpha) r.fail("law.beta", "= " + std::to_string(s.beta) + " must be smaller than law.alpha = " + std::to_string(s.alpha));
+  s.k = r.number("law.k", 1000.0, 1.0, 1e6, "1/um", true);
+  s.r_logistic = r.number("law.r_logistic", 0.004, 0.0, 1.0, "um", true);
+  s.cutoff = r.number("law.cutoff", 0.010, 0.0, 0.2, "um (surface separation)", true);
+  s.r_min = r.number("law.r_min", 2e-4, 1e-7, 0.5 * s.cutoff, "um (separation clamp)");
+  for (int k = 0; k < kNumLawClasses; ++k) {
+    const std::string sec = std::string("law.") + kLawClassNames[k];
+    r.section(sec);
+    LawClassParams& p = c.law[k];
+    p.A = r.number(sec + ".A", std::nullopt, 0.0, 1e9, "nN", true);
+    p.B = r.number(sec + ".B", 0.0, 0.0, 1e9, "nN");
+    p.ell = r.number(sec + ".ell", std::nullopt, 1e-6, s.cutoff, "um (length scale, below the cutoff)", true);
+  }
+}
+
+void read_scene(const CaseReader& r, Case& c) {
+  r.section("scene");
+  SceneConfig& s = c.scene;
+  s.source = r.string("scene.source", std::string("random"), {"random", "stacks", "file", "explicit"});
+  s.platelets = static_cast<int>(r.integer("scene.platelets", 0, 0, 10000000));
+  s.solid_fraction = r.number("scene.solid_fraction", 0.0, 0.0, 0.7, "(volume fraction)");
+  s.min_separation = r.number("scene.min_separation", 0.004, 0.0, 1.0, "um");
+  s.stack_gap = r.number("scene.stack_gap", 0.002, 1e-4, 0.1, "um");
+  s.stack_height = static_cast<int>(r.integer("scene.stack_height", 0, 0, 100000));
+  s.poses_file = r.string("scene.poses_file", std::string());
+  if (s.source == "random" && s.platelets == 0 && s.solid_fraction == 0)
+    r.fail("scene.platelets", "give scene.platelets (> 0) or scene.solid_fraction (> 0) for a random scene");
+  if (s.source == "file" && s.poses_file.empty()) r.fail("scene.poses_file", "missing; source = \"file\" needs a poses CSV");
+  if (s.source == "stacks" && (s.platelets == 0 || s.stack_height == 0))
+    r.fail("scene.stack_height", "source = \"stacks\" needs scene.platelets and scene.stack_height > 0");
+  if (s.source == "explicit") {
+    r.accept("scene.platelet");
+    const toml::node* n = r.root().at_path("scene.platelet").node();
+    const toml::array* arr = n ? n->as_array() : nullptr;
+    if (!arr || arr->empty()) r.fail("scene.platelet", "source = \"explicit\" needs [[scene.platelet]] entries");
+    for (size_t i = 0; i < arr->size(); ++i) {
+      const toml::table* t = (*arr)[i].as_table();
+      const std::string where = r.file() + " [[scene.platelet]] #" + std::to_string(i + 1);
+      if (!t) throw CaseError(where + ": must be a table");
+      CaseReader er(*t, where);
+      auto p = er.numbers("pos", 3, 3, -kBig, kBig, "um");
+      Quat q{1, 0, 0, 0};
+      if (er.has("quat")) {
+        auto qv = er.numbers("quat", 4, 4, -1.0, 1.0, "");
+        q = normalized(Quat{qv[0], qv[1], qv[2], qv[3]});
+      }
+      Vec3 v{0, 0, 0}, w{0, 0, 0};
+      if (er.has("vel")) { auto vv = er.numbers("vel", 3, 3, -1e3, 1e3, "um/us"); v = {vv[0], vv[1], vv[2]}; }
+      if (er.has("omega")) { auto vv = er.numbers("omega", 3, 3, -1e6, 1e6, "rad/us"); w = {vv[0], vv[1], vv[2]}; }
+      er.reject_unknown();
+      s.explicit_pos.push_back({p[0], p[1], p[2]});
+      s.explicit_quat.push_back(q);
+      s.explicit_vel.push_back(v);
+      s.explicit_omega.push_back(w);
+    }
+  }
+  // Container.
+  r.section("scene.container");
+  ContainerConfig& k = s.container;
+  k.type = r.string("scene.container.type", std::string("none"), {"none", "cylinder", "box"});
+  k.diameter = r.number("scene.container.diameter", 10.0, 0.1, 1e4, "um", true);
+  k.height = r.number("scene.container.height", 20.0, 0.1, 1e4, "um", true);
+  k.width = r.number("scene.container.width", 10.0, 0.1, 1e4, "um", true);
+  k.top_platen = r.boolean("scene.container.top_platen", true);
+  // Periodic box.
+  r.section("scene.periodic");
+  if (r.has("scene.periodic")) {
+    s.periodic.enabled = true;
+    auto lo = r.numbers("scene.periodic.lo", 3, 3, -kBig, kBig, "um");
+    auto hi = r.numbers("scene.periodic.hi", 3, 3, -kBig, kBig, "um");
+    s.periodic.lo = {lo[0], lo[1], lo[2]};
+    s.periodic.hi = {hi[0], hi[1], hi[2]};
+    if (r.has("scene.periodic.axes")) {
+      r.accept("scene.periodic.axes");
+      const toml::array* a = r.root().at_path("scene.periodic.axes").as_array();
+      if (!a || a->size() != 3) r.fail("scene.periodic.axes", "must be an array of 3 booleans (x, y, z)");
+      for (int i = 0; i < 3; ++i) {
+        auto b = (*a)[i].value<bool>();
+        if (!b) r.fail("scene.periodic.axes", "must be an array of 3 booleans (x, y, z)");
+        s.periodic.axes[i] = *b;
+      }
+    }
+    for (int i = 0; i < 3; ++i) {
+      const double len = (&s.periodic.hi.x)[i] - (&s.periodic.lo.x)[i];
+      if (!(len > 0)) r.fail("scene.periodic.hi", "must exceed scene.periodic.lo on every axis");
+    }
+    if (k.type != "none") r.fail("scene.container.type", "a periodic scene takes no container (set type = \"none\")");
+  }
+}
+
+void read_stages(const CaseReader& r, Case& c) {
+  r.accept("stages");
+  const toml::node* n = r.root().get("stages");
+  if (!n) return;  // a case may declare no stages (calibration, analysis, benchmark)
+  const toml::array* arr = n->as_array();
+  if (!arr) r.fail("stages", "must be an array of tables ([[stages]])");
+  for (size_t i = 0; i < arr->size(); ++i) {
+    const toml::table* t = (*arr)[i].as_table();
+    const std::string where = r.file() + " [[stages]] #" + std::to_string(i + 1);
+    if (!t) throw CaseError(where + ": must be a table");
+    CaseReader sr(*t, where);
+    StageConfig st;
+    st.type = sr.string("type", std::nullopt, {"settle"});
+    st.name = sr.string("name", st.type + "_" + std::to_string(i + 1));
+    st.max_time = sr.number("max_time", std::nullopt, 0.0, 1e12, "us", true);
+    st.check_interval = sr.number("check_interval", 1.0, 0.0, 1e9, "us", true);
+    st.scale_factor = sr.number("scale_factor", 0.99, 0.0, 1.0, "(velocity multiplier)", true);
+    st.scale_interval = sr.number("scale_interval", 100.0, 0.0, 1e12, "us", true);
+    st.local_damping = sr.number("local_damping", 0.0, 0.0, 1.0, "", false, true);
+    st.viscous_damping = sr.number("viscous_damping", 0.0, 0.0, 1e6, "1/us");
+    st.gravity = sr.boolean("gravity", true);
+    st.ke_per_platelet = sr.number("ke_per_platelet", 1e-9, 0.0, 1e12, "fJ");
+    st.max_speed = sr.number("max_speed", 1e-4, 0.0, 1e6, "um/us");
+    st.window = static_cast<int>(sr.integer("window", 3, 1, 1000000));
+    sr.reject_unknown();
+    c.stages.push_back(st);
+  }
+}
+
+Case read_root(const toml::table& root, const std::string& file) {
+  CaseReader r(root, file);
+  Case c;
+  c.file = file;
+  r.section("run");
+  c.name = r.string("run.name", std::string("case"));
+  c.seed = static_cast<std::uint64_t>(r.integer("run.seed", 1, 0, (1LL << 62)));
+  read_platelet(r, c);
+  read_law(r, c);
+  read_scene(r, c);
+  r.section("physics");
+  // g in um/us^2: 10 m/s^2 = 1e-5 um/us^2. A value near 10 is m/s^2 by mistake.
+  c.gravity = r.number("physics.gravity", 1e-5, 0.0, 1e-2, "um/us^2 (10 m/s^2 is written 1e-5)");
+  r.section("speed");
+  c.speed.density_scale = r.number("speed.density_scale", 1.0, 1e-3, 1e9, "(mass multiplier)", true);
+  c.speed.gravity_factor = r.number("speed.gravity_factor", 1.0, 0.0, 1e9, "(gravity multiplier)");
+  r.section("time");
+  if (r.has("time.dt")) c.time.dt = r.number("time.dt", std::nullopt, 0.0, 10.0, "us", true);
+  c.time.factor = r.number("time.factor", 0.2, 0.0, 2.0, "(fraction of the critical step)", true);
+  c.time.contacts = r.number("time.contacts", 6.0, 1.0, 100.0, "(contacts per platelet)");
+  r.section("neighbours");
+  c.neighbours.skin = r.number("neighbours.skin", 0.005, 1e-5, 0.5, "um", true);
+  read_stages(r, c);
+  r.section("output");
+  c.output.series_interval = r.number("output.series_interval", 10.0, 0.0, 1e12, "us", true);
+  c.output.snapshot_interval = r.number("output.snapshot_interval", 0.0, 0.0, 1e12, "us");
+  c.output.progress_seconds = r.number("output.progress_seconds", 5.0, 0.0, 1e6, "s");
+  c.output.hdf5 = r.boolean("output.hdf5", true);
+  r.reject_unknown();
+  if (c.scene.source == "random" && c.scene.container.type == "none" && !c.scene.periodic.enabled)
+    r.fail("scene.container.type", "a random scene needs a container or a periodic box to fill");
+  std::ostringstream os;
+  os << root;
+  c.resolved_toml = os.str();
+  return c;
+}
+
+toml::table parse_with_overrides(const std::string& text, const std::string& name,
+                                 const std::vector<std::string>& overrides) {
+  toml::table root;
+  try {
+    root = toml::parse(text, name);
+  } catch (const toml::parse_error& e) {
+    std::ostringstream os;
+    os << name << ":" << e.source().begin.line << ":" << e.source().begin.column << ": " << e.description();
+    throw CaseError(os.str());
+  }
+  for (const auto& o : overrides) {
+    const auto eq = o.find('=');
+    if (eq == std::string::npos) throw CaseError("--set " + o + ": expected section.key=value");
+    const std::string path = o.substr(0, eq), value = o.substr(eq + 1);
+    toml::table parsed;
+    try {
+      parsed = toml::parse("v = " + value);
+    } catch (const toml::parse_error&) {
+      parsed = toml::parse("v = \"" + value + "\"");
+    }
+    toml::table* t = &root;
+    size_t start = 0;
+    for (size_t dot; (dot = path.find('.', start)) != std::string::npos; start = dot + 1) {
+      const std::string part = path.substr(start, dot - start);
+      if (!t->contains(part)) t->insert(part, toml::table{});
+      t = (*t)[part].as_table();
+      if (!t) throw CaseError("--set " + o + ": " + part + " is not a table");
+    }
+    t->insert_or_assign(path.substr(start), *parsed.get("v"));
+  }
+  return root;
+}
+
+}  // namespace
+
+Case read_case_string(const std::string& text, const std::string& name, const std::vector<std::string>& overrides) {
+  return read_root(parse_with_overrides(text, name, overrides), name);
+}
+Case read_case_string(const std::string& text, const std::string& name) { return read_case_string(text, name, {}); }
+
+Case read_case_file(const std::string& path, const std::vector<std::string>& overrides) {
+  std::ifstream in(path);
+  if (!in) throw CaseError(path + ": cannot open the case file");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  Case c = read_case_string(ss.str(), path, overrides);
+  return c;
+}
+Case read_case_file(const std::string& path) { return read_case_file(path, {}); }
+
+LawTable make_law_table(const Case& c) {
+  LawTable t;
+  t.shape = c.law_shape;
+  for (int k = 0; k < kNumLawClasses; ++k) t.cls[k] = make_coeffs(c.law[k], c.law_shape);
+  return t;
+}
+
+PlateletTemplate make_template(const Case& c) {
+  PlateletTemplate t;
+  if (!c.template_file.empty()) {
+    t = read_template_csv(c.template_file);
+    const double mass = c.template_mass > 0 ? c.template_mass
+                                            : c.platelet.density * hexagon_prism_volume(c.platelet.diameter, c.platelet.thickness);
+    finalize_external_template(t, mass);
+  } else {
+    t = make_hexagonal_platelet(c.platelet);
+  }
+  if (c.speed.density_scale != 1.0) {
+    t.mass *= c.speed.density_scale;
+    t.inertia = c.speed.density_scale * t.inertia;
+  }
+  return t;
+}
+
+}  // namespace claydem

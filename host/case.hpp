@@ -1,0 +1,117 @@
+// A case: everything a run needs, in the units of design section 1 (um, pg, us, nN, kPa, fJ).
+// Each scene declares its components; absent components are not built.
+#pragma once
+#include <array>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "claydem/force_law.hpp"
+#include "claydem/platelet_template.hpp"
+#include "claydem/system.hpp"
+
+namespace claydem {
+
+struct ContainerConfig {
+  std::string type = "none";  // "none", "cylinder", "box"
+  double diameter = 10.0;     // um (cylinder)
+  double height = 20.0;       // um (cylinder and box: bottom platen at z=0, top platen at z=height)
+  double width = 10.0;        // um (box: side walls at x,y = +/- width/2)
+  bool top_platen = true;
+};
+
+struct PeriodicConfig {
+  bool enabled = false;
+  std::array<bool, 3> axes{true, true, true};
+  Vec3 lo{0, 0, 0}, hi{0, 0, 0};
+};
+
+struct SceneConfig {
+  // "random": generate in the container (or periodic box); "stacks": columns of parallel platelets in a
+  // periodic box; "file": poses CSV; "explicit": platelets listed in the case.
+  std::string source = "random";
+  int platelets = 0;                 // target count (0: use solid_fraction)
+  double solid_fraction = 0;         // target (0: use platelets)
+  double min_separation = 0.004;     // um, generation: no sphere pair of different platelets closer
+  double stack_gap = 0.002;          // um, "stacks": FF separation
+  int stack_height = 0;              // "stacks": platelets per column
+  std::string poses_file;            // "file"
+  std::vector<Vec3> explicit_pos;    // "explicit"
+  std::vector<Quat> explicit_quat;
+  std::vector<Vec3> explicit_vel;
+  std::vector<Vec3> explicit_omega;  // world-frame angular velocity, rad/us
+  ContainerConfig container;
+  PeriodicConfig periodic;
+};
+
+struct TimeStepConfig {
+  std::optional<double> dt;      // us; absent: automatic
+  double factor = 0.2;           // safety factor of the automatic step
+  double contacts = 6;           // Z: contacts assumed to load one platelet at once
+};
+
+// Speed options (design section 4). Every one is written into the resolved case and every output.
+struct SpeedOptions {
+  double density_scale = 1.0;  // multiplies mass and inertia
+  double gravity_factor = 1.0; // multiplies g
+};
+
+struct StageConfig {
+  std::string name;
+  std::string type = "settle";          // "settle" (more types in host/stages)
+  double max_time = 0;                  // us, hard limit on the stage's simulated time
+  double check_interval = 1.0;          // us between criterion checks
+  // Settling: velocities scaled by `scale_factor` every `scale_interval` (paper: 0.99 every 100 us).
+  double scale_factor = 0.99;
+  double scale_interval = 100.0;
+  double local_damping = 0.0;
+  double viscous_damping = 0.0;
+  bool gravity = true;
+  // Settled when the kinetic energy per platelet and the largest platelet speed are both below these for
+  // `window` consecutive checks.
+  double ke_per_platelet = 1e-9;  // fJ
+  double max_speed = 1e-4;        // um/us
+  int window = 3;
+};
+
+struct OutputConfig {
+  double series_interval = 10.0;     // us of simulated time between series rows
+  double snapshot_interval = 0;      // us; 0: snapshots at stage ends only
+  double progress_seconds = 5.0;     // wall-clock seconds between progress lines
+  bool hdf5 = true;
+};
+
+struct Case {
+  std::string file;          // where it came from ("<embedded demo>" for the default)
+  std::string name = "case";
+  std::uint64_t seed = 1;
+  TemplateParams platelet;
+  std::string template_file;  // optional CSV template instead of the generator
+  double template_mass = 0;   // pg, mass for a CSV template (0: density * prism volume of [platelet])
+  LawShape law_shape;
+  std::array<LawClassParams, kNumLawClasses> law{};
+  SceneConfig scene;
+  double gravity = 1e-5;      // um/us^2 (10 m/s^2)
+  SpeedOptions speed;
+  TimeStepConfig time;
+  NeighbourParams neighbours;
+  std::vector<StageConfig> stages;
+  OutputConfig output;
+  std::string resolved_toml;  // the case as understood, with every default filled in
+};
+
+// Reads and validates a case file; throws CaseError naming file, key and range.
+Case read_case_file(const std::string& path);
+Case read_case_string(const std::string& text, const std::string& name_for_messages);
+// Applies "section.key=value" overrides (TOML syntax for the value) before validation.
+Case read_case_file(const std::string& path, const std::vector<std::string>& overrides);
+Case read_case_string(const std::string& text, const std::string& name_for_messages,
+                      const std::vector<std::string>& overrides);
+
+// The embedded demo case (also shipped as cases/demo/demo.toml).
+const char* demo_case_text();
+
+LawTable make_law_table(const Case& c);
+PlateletTemplate make_template(const Case& c);
+
+}  // namespace claydem

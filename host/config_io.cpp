@@ -1,0 +1,176 @@
+#include "config_io.hpp"
+
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <sstream>
+#include <stdexcept>
+#include <vector>
+
+namespace claydem {
+
+namespace {
+std::vector<std::string> split(const std::string& s, char sep) {
+  std::vector<std::string> out;
+  std::string cur;
+  std::istringstream is(s);
+  while (std::getline(is, cur, sep)) {
+    size_t a = cur.find_first_not_of(" \t\r"), b = cur.find_last_not_of(" \t\r");
+    out.push_back(a == std::string::npos ? "" : cur.substr(a, b - a + 1));
+  }
+  return out;
+}
+double to_double(const std::string& s, const std::string& where) {
+  try {
+    size_t used = 0;
+    double v = std::stod(s, &used);
+    if (used != s.size()) throw std::invalid_argument(s);
+    return v;
+  } catch (const std::exception&) {
+    throw std::runtime_error(where + ": '" + s + "' is not a number");
+  }
+}
+}  // namespace
+
+void write_file_atomic(const std::string& path, const std::string& content) {
+  const std::string tmp = path + ".tmp." + std::to_string(::getpid());
+  int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  if (fd < 0) throw std::runtime_error(path + ": cannot write (" + tmp + ")");
+  size_t done = 0;
+  while (done < content.size()) {
+    ssize_t w = ::write(fd, content.data() + done, content.size() - done);
+    if (w <= 0) { ::close(fd); ::unlink(tmp.c_str()); throw std::runtime_error(path + ": write failed"); }
+    done += static_cast<size_t>(w);
+  }
+  ::fsync(fd);
+  ::close(fd);
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
+    ::unlink(tmp.c_str());
+    throw std::runtime_error(path + ": rename failed");
+  }
+}
+
+PosesFile read_poses_csv(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw std::runtime_error(path + ": cannot open poses file");
+  PosesFile f;
+  std::string line;
+  int lineno = 0;
+  bool header_seen = false;
+  while (std::getline(in, line)) {
+    ++lineno;
+    const std::string where = path + ":" + std::to_string(lineno);
+    if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
+    if (line[0] == '#') {
+      const auto pos = line.find("box");
+      const auto colon = line.find(':');
+      if (pos != std::string::npos && colon != std::string::npos && pos < colon) {
+        auto v = split(line.substr(colon + 1), ' ');
+        std::vector<double> nums;
+        for (auto& s : v)
+          if (!s.empty()) nums.push_back(to_double(s, where));
+        if (nums.size() != 6) throw std::runtime_error(where + ": box line needs 6 numbers: xlo xhi ylo yhi zlo zhi");
+        Box b;
+        b.lo = {nums[0], nums[2], nums[4]};
+        b.hi = {nums[1], nums[3], nums[5]};
+        for (int a = 0; a < 3; ++a) {
+          b.periodic[a] = true;
+          if (!((&b.hi.x)[a] > (&b.lo.x)[a])) throw std::runtime_error(where + ": box hi must exceed lo");
+        }
+        f.box = b;
+      }
+      continue;
+    }
+    auto c = split(line, ',');
+    if (!header_seen && !c.empty() && c[0] == "id") {
+      header_seen = true;
+      if (c.size() != 8) throw std::runtime_error(where + ": header must be id,x,y,z,qw,qx,qy,qz");
+      continue;
+    }
+    if (c.size() != 8) throw std::runtime_error(where + ": expected 8 columns id,x,y,z,qw,qx,qy,qz, got " + std::to_string(c.size()));
+    double v[8];
+    for (int i = 0; i < 8; ++i) v[i] = to_double(c[i], where);
+    const double qn = std::sqrt(v[4] * v[4] + v[5] * v[5] + v[6] * v[6] + v[7] * v[7]);
+    if (std::fabs(qn - 1.0) > 1e-3) throw std::runtime_error(where + ": quaternion is not unit length (|q| = " + std::to_string(qn) + ")");
+    f.state.add({v[1], v[2], v[3]}, normalized(Quat{v[4], v[5], v[6], v[7]}));
+    f.state.id.back() = static_cast<int>(v[0]);
+  }
+  if (f.state.count() == 0) throw std::runtime_error(path + ": no platelets");
+  return f;
+}
+
+void write_poses_csv(const std::string& path, const PlateletState& s, const Box* box) {
+  std::ostringstream o;
+  o.precision(17);
+  o << "# claydem platelet poses; units um; quaternion maps body to world frame\n";
+  if (box && box->any_periodic())
+    o << "# box xlo xhi ylo yhi zlo zhi: " << box->lo.x << " " << box->hi.x << " " << box->lo.y << " " << box->hi.y
+      << " " << box->lo.z << " " << box->hi.z << "\n";
+  o << "id,x,y,z,qw,qx,qy,qz\n";
+  for (int i = 0; i < s.count(); ++i)
+    o << s.id[i] << "," << s.pos[i].x << "," << s.pos[i].y << "," << s.pos[i].z << "," << s.quat[i].w << ","
+      << s.quat[i].x << "," << s.quat[i].y << "," << s.quat[i].z << "\n";
+  write_file_atomic(path, o.str());
+}
+
+PlateletTemplate read_template_csv(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw std::runtime_error(path + ": cannot open template file");
+  PlateletTemplate t;
+  std::string line;
+  int lineno = 0;
+  while (std::getline(in, line)) {
+    ++lineno;
+    const std::string where = path + ":" + std::to_string(lineno);
+    if (line.find_first_not_of(" \t\r") == std::string::npos || line[0] == '#') continue;
+    auto c = split(line, ',');
+    if (c.size() == 5 && c[0] == "x") continue;
+    if (c.size() != 5) throw std::runtime_error(where + ": expected x,y,z,radius,kind");
+    const double r = to_double(c[3], where);
+    if (!(r > 0)) throw std::runtime_error(where + ": radius must be positive");
+    unsigned char k;
+    if (c[4] == "face") k = kFace;
+    else if (c[4] == "edge") k = kEdge;
+    else throw std::runtime_error(where + ": kind must be face or edge, got '" + c[4] + "'");
+    const Vec3 p{to_double(c[0], where), to_double(c[1], where), to_double(c[2], where)};
+    t.offset.push_back(p);
+    t.unjittered.push_back(p);
+    t.radius.push_back(r);
+    t.kind.push_back(k);
+    t.perimeter.push_back(0);
+  }
+  if (t.count() == 0) throw std::runtime_error(path + ": no spheres");
+  return t;
+}
+
+void write_template_csv(const std::string& path, const PlateletTemplate& t) {
+  std::ostringstream o;
+  o.precision(17);
+  o << "# claydem platelet template; body frame, origin at the centre of mass; units um\n";
+  o << "# mass_pg " << t.mass << " inertia_pg_um2 " << t.inertia.x << " " << t.inertia.y << " " << t.inertia.z << "\n";
+  o << "x,y,z,radius,kind\n";
+  for (int i = 0; i < t.count(); ++i)
+    o << t.offset[i].x << "," << t.offset[i].y << "," << t.offset[i].z << "," << t.radius[i] << ","
+      << (t.kind[i] == kFace ? "face" : "edge") << "\n";
+  write_file_atomic(path, o.str());
+}
+
+void write_template_vtk(const std::string& path, const PlateletTemplate& t) {
+  std::ostringstream o;
+  o.precision(10);
+  o << "# vtk DataFile Version 3.0\nclaydem platelet template (apply a Glyph filter, scale by radius)\nASCII\n";
+  o << "DATASET POLYDATA\nPOINTS " << t.count() << " double\n";
+  for (int i = 0; i < t.count(); ++i) o << t.offset[i].x << " " << t.offset[i].y << " " << t.offset[i].z << "\n";
+  o << "VERTICES " << t.count() << " " << 2 * t.count() << "\n";
+  for (int i = 0; i < t.count(); ++i) o << "1 " << i << "\n";
+  o << "POINT_DATA " << t.count() << "\nSCALARS radius double 1\nLOOKUP_TABLE default\n";
+  for (int i = 0; i < t.count(); ++i) o << t.radius[i] << "\n";
+  o << "SCALARS kind int 1\nLOOKUP_TABLE default\n";
+  for (int i = 0; i < t.count(); ++i) o << static_cast<int>(t.kind[i]) << "\n";
+  write_file_atomic(path, o.str());
+}
+
+}  // namespace claydem

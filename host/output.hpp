@@ -1,0 +1,47 @@
+// Run outputs: HDF5 snapshots of platelet states and the columnar time series (CSV flushed row by row,
+// and an HDF5 copy rewritten atomically at every flush).
+#pragma once
+#include <map>
+#include <string>
+#include <vector>
+
+#include "claydem/platelet_template.hpp"
+#include "claydem/system.hpp"
+
+namespace claydem {
+
+struct Snapshot {
+  PlateletState state;
+  std::vector<Wall> walls;
+  Box box;
+  long long step = 0;
+  double time = 0;  // us
+  std::string stage;
+  std::string case_name;
+};
+
+// Layout: /platelets/{id, pos, quat, vel, angmom, force, torque} (n, n x 3, n x 4 ...),
+// /walls/{type, point, normal, radius, speed} and attribute "names", /box/{lo, hi, periodic},
+// root attributes step, time, stage, case.
+void write_snapshot_h5(const std::string& path, const Snapshot& s);
+Snapshot read_snapshot_h5(const std::string& path);
+void write_template_h5(const std::string& path, const PlateletTemplate& t);
+
+class SeriesWriter {
+ public:
+  SeriesWriter() = default;
+  SeriesWriter(std::string csv_path, std::string h5_path, std::vector<std::string> columns, bool append = false);
+  void add_row(const std::vector<double>& values);
+  // Rewrites the HDF5 copy (atomic); the CSV is flushed on every row.
+  void flush_h5() const;
+  const std::vector<std::string>& columns() const { return columns_; }
+  size_t rows() const { return data_.empty() ? 0 : data_[0].size(); }
+  const std::vector<double>& column(const std::string& name) const;
+
+ private:
+  std::string csv_, h5_;
+  std::vector<std::string> columns_;
+  std::vector<std::vector<double>> data_;
+};
+
+}  // namespace claydem

@@ -1,0 +1,137 @@
+#include "claydem/platelet_template.hpp"
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <cmath>
+#include <random>
+#include <stdexcept>
+
+namespace claydem {
+
+double hexagon_prism_volume(double diameter, double thickness) {
+  const double R = 0.5 * diameter;
+  return 1.5 * std::sqrt(3.0) * R * R * thickness;
+}
+
+PlateletTemplate make_hexagonal_platelet(const TemplateParams& p) {
+  const double R = 0.5 * p.diameter;
+  const double rf = 0.5 * p.thickness;
+  const double re = 0.5 * p.edge_diameter;
+  if (p.face_spacing <= 0 || p.thickness <= 0 || p.edge_diameter <= 0 || p.edge_spacing <= 0)
+    throw std::invalid_argument("platelet: spacings and sizes must be positive");
+  // Face lattice: a hexagonal patch of n rings, corners aligned with the platelet's corners, leaving room
+  // for the edge spheres outside it.
+  const int n = static_cast<int>(std::floor((R - p.edge_diameter - rf) / p.face_spacing + 1e-9));
+  if (n < 1) throw std::invalid_argument("platelet: face_spacing too large for the diameter");
+  if (p.jitter < 0 || p.jitter >= 0.5 * p.face_spacing)
+    throw std::invalid_argument("platelet: jitter must be in [0, face_spacing/2) so no two spheres coincide");
+
+  PlateletTemplate t;
+  std::mt19937_64 rng(p.seed);
+  std::uniform_real_distribution<double> uni(0.0, 1.0);
+  const double s = p.face_spacing;
+  for (int q = -n; q <= n; ++q) {
+    for (int r = -n; r <= n; ++r) {
+      const int ring = std::max({std::abs(q), std::abs(r), std::abs(q + r)});
+      if (ring > n) continue;
+      Vec3 lattice{s * (q + 0.5 * r), s * (std::sqrt(3.0) / 2.0) * r, 0.0};
+      Vec3 pos = lattice;
+      const bool on_perimeter = ring == n;
+      if (!on_perimeter && p.jitter_enabled && p.jitter > 0) {
+        // Uniform in a disc of radius jitter, never exactly zero so every interior sphere moves.
+        const double rad = p.jitter * std::sqrt(0.01 + 0.99 * uni(rng));
+        const double ang = 2 * M_PI * uni(rng);
+        pos.x += rad * std::cos(ang);
+        pos.y += rad * std::sin(ang);
+      }
+      t.offset.push_back(pos);
+      t.unjittered.push_back(lattice);
+      t.radius.push_back(rf);
+      t.kind.push_back(kFace);
+      t.perimeter.push_back(on_perimeter ? 1 : 0);
+    }
+  }
+  // Edge spheres: on the hexagon whose circumradius leaves their surfaces at the nominal outline, evenly
+  // along each edge (never on a corner, so corners are not doubled), alternately above and below the
+  // mid-plane.
+  const double Re = R - re;
+  const double edge_len = Re;  // a regular hexagon's side equals its circumradius
+  const int per_edge = std::max(2, static_cast<int>(std::lround(edge_len / p.edge_spacing)));
+  int idx = 0;
+  for (int e = 0; e < 6; ++e) {
+    const double a0 = e * M_PI / 3.0, a1 = (e + 1) * M_PI / 3.0;
+    const Vec3 c0{Re * std::cos(a0), Re * std::sin(a0), 0}, c1{Re * std::cos(a1), Re * std::sin(a1), 0};
+    for (int i = 0; i < per_edge; ++i, ++idx) {
+      const double f = (i + 0.5) / per_edge;
+      Vec3 pos = c0 + f * (c1 - c0);
+      pos.z = (idx % 2 == 0 ? 1.0 : -1.0) * p.edge_stagger;
+      t.offset.push_back(pos);
+      t.unjittered.push_back(pos);
+      t.radius.push_back(re);
+      t.kind.push_back(kEdge);
+      t.perimeter.push_back(0);
+    }
+  }
+  // Mass and inertia of the solid prism of notional density (paper: 2.6 g/cm^3): the spheres' own volume
+  // is not the platelet's, and the prism is what the paper's mass refers to. Its principal axes are the
+  // body axes; the jitter moves the sphere centroid by < 1e-4 um, which we do not chase.
+  t.mass = p.density * hexagon_prism_volume(p.diameter, p.thickness);
+  t.inertia = {t.mass * (5.0 * R * R / 24.0 + p.thickness * p.thickness / 12.0),
+               t.mass * (5.0 * R * R / 24.0 + p.thickness * p.thickness / 12.0),
+               t.mass * (5.0 * R * R / 12.0)};
+  t.inertia_source = "prism";
+  t.thickness = p.thickness;
+  for (int i = 0; i < t.count(); ++i) {
+    t.bounding_radius = std::max(t.bounding_radius, norm(t.offset[i]) + t.radius[i]);
+    t.max_radius = std::max(t.max_radius, t.radius[i]);
+  }
+  return t;
+}
+
+void finalize_external_template(PlateletTemplate& t, double mass) {
+  if (t.count() == 0) throw std::invalid_argument("template has no spheres");
+  double vol = 0;
+  Vec3 c{0, 0, 0};
+  for (int i = 0; i < t.count(); ++i) {
+    const double v = 4.0 / 3.0 * M_PI * std::pow(t.radius[i], 3);
+    vol += v;
+    c += v * t.offset[i];
+  }
+  c = (1.0 / vol) * c;
+  Eigen::Matrix3d I = Eigen::Matrix3d::Zero();
+  for (int i = 0; i < t.count(); ++i) {
+    t.offset[i] -= c;
+    const double v = 4.0 / 3.0 * M_PI * std::pow(t.radius[i], 3);
+    const double mi = mass * v / vol;
+    Eigen::Vector3d r(t.offset[i].x, t.offset[i].y, t.offset[i].z);
+    I += mi * (r.squaredNorm() * Eigen::Matrix3d::Identity() - r * r.transpose());
+    I += Eigen::Matrix3d::Identity() * (0.4 * mi * t.radius[i] * t.radius[i]);
+  }
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(I);
+  Eigen::Matrix3d axes = es.eigenvectors();
+  if (axes.determinant() < 0) axes.col(0) *= -1;
+  double tmin = 1e300, tmax = -1e300, rface = 0;
+  for (int i = 0; i < t.count(); ++i) {
+    Eigen::Vector3d r(t.offset[i].x, t.offset[i].y, t.offset[i].z);
+    Eigen::Vector3d b = axes.transpose() * r;
+    t.offset[i] = {b.x(), b.y(), b.z()};
+    if (t.kind[i] == kFace) {
+      tmin = std::min(tmin, b.z() - t.radius[i]);
+      tmax = std::max(tmax, b.z() + t.radius[i]);
+      rface = std::max(rface, t.radius[i]);
+    }
+  }
+  t.unjittered = t.offset;
+  t.perimeter.assign(t.count(), 0);
+  t.mass = mass;
+  t.inertia = {es.eigenvalues()(0), es.eigenvalues()(1), es.eigenvalues()(2)};
+  t.inertia_source = "spheres";
+  t.thickness = tmax > tmin ? tmax - tmin : 2 * rface;
+  t.bounding_radius = t.max_radius = 0;
+  for (int i = 0; i < t.count(); ++i) {
+    t.bounding_radius = std::max(t.bounding_radius, norm(t.offset[i]) + t.radius[i]);
+    t.max_radius = std::max(t.max_radius, t.radius[i]);
+  }
+}
+
+}  // namespace claydem

@@ -1,0 +1,262 @@
+#include "scene.hpp"
+
+#include <cmath>
+#include <random>
+#include <sstream>
+#include <unordered_map>
+
+#include "config_io.hpp"
+
+namespace claydem {
+
+Quat random_quaternion(double u1, double u2, double u3) {
+  // Shoemake's method.
+  const double a = std::sqrt(1 - u1), b = std::sqrt(u1);
+  return {a * std::sin(2 * M_PI * u2), a * std::cos(2 * M_PI * u2), b * std::sin(2 * M_PI * u3),
+          b * std::cos(2 * M_PI * u3)};
+}
+
+std::vector<Wall> make_container_walls(const ContainerConfig& k) {
+  std::vector<Wall> w;
+  if (k.type == "none") return w;
+  Wall bottom;
+  bottom.name = "bottom";
+  bottom.point = {0, 0, 0};
+  bottom.normal = {0, 0, 1};
+  w.push_back(bottom);
+  if (k.top_platen) {
+    Wall top;
+    top.name = "top";
+    top.point = {0, 0, k.height};
+    top.normal = {0, 0, -1};
+    w.push_back(top);
+  }
+  if (k.type == "cylinder") {
+    Wall cyl;
+    cyl.name = "cylinder";
+    cyl.type = WallType::CylinderInside;
+    cyl.point = {0, 0, 0};
+    cyl.radius = 0.5 * k.diameter;
+    w.push_back(cyl);
+  } else if (k.type == "box") {
+    const double h = 0.5 * k.width;
+    const char* names[4] = {"xlo", "xhi", "ylo", "yhi"};
+    const Vec3 pts[4] = {{-h, 0, 0}, {h, 0, 0}, {0, -h, 0}, {0, h, 0}};
+    const Vec3 nrm[4] = {{1, 0, 0}, {-1, 0, 0}, {0, 1, 0}, {0, -1, 0}};
+    for (int i = 0; i < 4; ++i) {
+      Wall s;
+      s.name = names[i];
+      s.point = pts[i];
+      s.normal = nrm[i];
+      w.push_back(s);
+    }
+  }
+  return w;
+}
+
+double scene_volume(const SceneConfig& s) {
+  if (s.periodic.enabled) {
+    const Vec3 l = s.periodic.hi - s.periodic.lo;
+    return l.x * l.y * l.z;
+  }
+  const auto& k = s.container;
+  if (k.type == "cylinder") return M_PI * 0.25 * k.diameter * k.diameter * k.height;
+  if (k.type == "box") return k.width * k.width * k.height;
+  return 0;
+}
+
+bool platelets_may_overlap(const PlateletTemplate& t, Vec3 xa, Quat qa, Vec3 xb, Quat qb, double min_sep,
+                           const Box& box) {
+  Vec3 d = xb - xa;
+  const Vec3 L = box.length();
+  d = {min_image(d.x, box.periodic[0], L.x), min_image(d.y, box.periodic[1], L.y),
+       min_image(d.z, box.periodic[2], L.z)};
+  if (norm(d) >= 2 * t.bounding_radius + min_sep) return false;
+  // a's spheres lie in the slab |z| <= zext and the disc rho <= bounding_radius of a's body frame.
+  double zext = 0;
+  for (int i = 0; i < t.count(); ++i) zext = std::max(zext, std::fabs(t.offset[i].z) + t.radius[i]);
+  const Mat3 Ra = rotation_matrix(qa), Rb = rotation_matrix(qb);
+  for (int i = 0; i < t.count(); ++i) {
+    const Vec3 p = transpose_mul(Ra, d + Rb * t.offset[i]);
+    const double reach = t.radius[i] + min_sep;
+    if (std::fabs(p.z) < zext + reach && std::hypot(p.x, p.y) < t.bounding_radius + reach) return true;
+  }
+  return false;
+}
+
+namespace {
+
+struct Grid {
+  double cell;
+  std::unordered_map<long long, std::vector<int>> cells;
+  static long long key(int x, int y, int z) {
+    return (static_cast<long long>(x + (1 << 20)) << 42) | (static_cast<long long>(y + (1 << 20)) << 21) |
+           static_cast<long long>(z + (1 << 20));
+  }
+  void cell_of(Vec3 p, int c[3]) const {
+    c[0] = static_cast<int>(std::floor(p.x / cell));
+    c[1] = static_cast<int>(std::floor(p.y / cell));
+    c[2] = static_cast<int>(std::floor(p.z / cell));
+  }
+  void insert(Vec3 p, int i) {
+    int c[3];
+    cell_of(p, c);
+    cells[key(c[0], c[1], c[2])].push_back(i);
+  }
+};
+
+void generate_random(const Case& c, const PlateletTemplate& t, Scene& sc) {
+  const SceneConfig& s = c.scene;
+  const double vol = scene_volume(s);
+  const double vp = hexagon_prism_volume(c.platelet.diameter, c.platelet.thickness);
+  int n = s.platelets;
+  if (n == 0) n = static_cast<int>(std::lround(s.solid_fraction * vol / vp));
+  if (n <= 0) throw SceneError(c.file + ": scene.solid_fraction gives no platelets in this volume");
+  sc.requested = n;
+  std::mt19937_64 rng(c.seed);
+  std::uniform_real_distribution<double> uni(0.0, 1.0);
+  const double Rb = t.bounding_radius, margin = s.min_separation + c.law_shape.cutoff;
+  // Sampling region: centres keep every sphere off the walls.
+  const bool periodic = s.periodic.enabled;
+  auto sample = [&]() -> Vec3 {
+    if (periodic) {
+      const Vec3 lo = s.periodic.lo, hi = s.periodic.hi;
+      return {lo.x + (hi.x - lo.x) * uni(rng), lo.y + (hi.y - lo.y) * uni(rng), lo.z + (hi.z - lo.z) * uni(rng)};
+    }
+    const auto& k = s.container;
+    const double z = Rb + margin + (k.height - 2 * (Rb + margin)) * uni(rng);
+    if (k.type == "cylinder") {
+      const double R = 0.5 * k.diameter - Rb - margin;
+      const double r = R * std::sqrt(uni(rng)), a = 2 * M_PI * uni(rng);
+      return {r * std::cos(a), r * std::sin(a), z};
+    }
+    const double h = 0.5 * k.width - Rb - margin;
+    return {-h + 2 * h * uni(rng), -h + 2 * h * uni(rng), z};
+  };
+  if (!periodic) {
+    const auto& k = s.container;
+    const double room = k.type == "cylinder" ? 0.5 * k.diameter : 0.5 * k.width;
+    if (room <= Rb + margin || k.height <= 2 * (Rb + margin))
+      throw SceneError(c.file + ": scene.container is too small for one platelet (needs diameter/width > " +
+                       std::to_string(2 * (Rb + margin)) + " um and height > " + std::to_string(2 * (Rb + margin)) + " um)");
+  }
+  Grid grid{2 * Rb + s.min_separation, {}};
+  const long long max_attempts = 2000LL * n + 100000;
+  long long attempts = 0;
+  while (sc.state.count() < n && attempts < max_attempts) {
+    ++attempts;
+    const Vec3 x = sample();
+    const Quat q = random_quaternion(uni(rng), uni(rng), uni(rng));
+    int cc[3];
+    grid.cell_of(x, cc);
+    bool clash = false;
+    // Periodic boxes are small enough in practice that all neighbours are checked by brute force.
+    if (periodic) {
+      for (int j = 0; j < sc.state.count() && !clash; ++j)
+        clash = platelets_may_overlap(t, x, q, sc.state.pos[j], sc.state.quat[j], s.min_separation, sc.box);
+    } else {
+      for (int dx = -1; dx <= 1 && !clash; ++dx)
+        for (int dy = -1; dy <= 1 && !clash; ++dy)
+          for (int dz = -1; dz <= 1 && !clash; ++dz) {
+            auto it = grid.cells.find(Grid::key(cc[0] + dx, cc[1] + dy, cc[2] + dz));
+            if (it == grid.cells.end()) continue;
+            for (int j : it->second)
+              if (platelets_may_overlap(t, x, q, sc.state.pos[j], sc.state.quat[j], s.min_separation, sc.box)) {
+                clash = true;
+                break;
+              }
+          }
+    }
+    if (clash) continue;
+    grid.insert(x, sc.state.count());
+    sc.state.add(x, q);
+  }
+  if (sc.state.count() < n) {
+    std::ostringstream os;
+    os << c.file << ": scene: placed only " << sc.state.count() << " of " << n << " platelets (solid fraction "
+       << sc.state.count() * vp / vol << " of " << n * vp / vol << ") after " << attempts
+       << " attempts; lower scene.solid_fraction or scene.min_separation";
+    throw SceneError(os.str());
+  }
+}
+
+void generate_stacks(const Case& c, const PlateletTemplate& t, Scene& sc) {
+  // Columns of parallel platelets, FF separation stack_gap, each rotated randomly about the normal,
+  // on a square grid in a periodic box sized to the column count.
+  const SceneConfig& s = c.scene;
+  const int h = s.stack_height;
+  const int columns = (s.platelets + h - 1) / h;
+  const int nx = static_cast<int>(std::ceil(std::sqrt(static_cast<double>(columns))));
+  const int ny = (columns + nx - 1) / nx;
+  const double pitch_z = t.thickness + s.stack_gap;
+  double pitch = 2 * t.bounding_radius + c.law_shape.cutoff + 0.01;
+  if (s.solid_fraction > 0) {
+    const double vp = hexagon_prism_volume(c.platelet.diameter, c.platelet.thickness);
+    pitch = std::max(std::sqrt(vp / (s.solid_fraction * pitch_z)), 2 * t.bounding_radius * std::sqrt(3.0) / 2.0);
+  }
+  sc.box.lo = {0, 0, 0};
+  sc.box.hi = {nx * pitch, ny * pitch, h * pitch_z};
+  for (int a = 0; a < 3; ++a) sc.box.periodic[a] = true;
+  std::mt19937_64 rng(c.seed);
+  std::uniform_real_distribution<double> uni(0.0, 1.0);
+  int placed = 0;
+  for (int col = 0; col < columns; ++col) {
+    const double cx = (col % nx + 0.5) * pitch, cy = (col / nx + 0.5) * pitch;
+    for (int k = 0; k < h && placed < s.platelets; ++k, ++placed)
+      sc.state.add({cx, cy, (k + 0.5) * pitch_z}, quat_from_axis_angle({0, 0, 1}, 2 * M_PI * uni(rng)));
+  }
+  sc.requested = s.platelets;
+}
+
+}  // namespace
+
+Scene build_scene(const Case& c, const PlateletTemplate& t) {
+  Scene sc;
+  const SceneConfig& s = c.scene;
+  if (s.periodic.enabled) {
+    sc.box.lo = s.periodic.lo;
+    sc.box.hi = s.periodic.hi;
+    for (int a = 0; a < 3; ++a) sc.box.periodic[a] = s.periodic.axes[a];
+  }
+  sc.walls = make_container_walls(s.container);
+  if (s.source == "random") {
+    generate_random(c, t, sc);
+  } else if (s.source == "stacks") {
+    generate_stacks(c, t, sc);
+  } else if (s.source == "file") {
+    PosesFile f = read_poses_csv(s.poses_file);
+    sc.state = f.state;
+    if (f.box) sc.box = *f.box;
+    sc.requested = sc.state.count();
+  } else {
+    for (size_t i = 0; i < s.explicit_pos.size(); ++i) {
+      sc.state.add(s.explicit_pos[i], s.explicit_quat[i]);
+      sc.state.vel.back() = s.explicit_vel[i];
+      // World angular velocity to body angular momentum.
+      const Vec3 wb = transpose_mul(rotation_matrix(s.explicit_quat[i]), s.explicit_omega[i]);
+      sc.state.angmom.back() = {t.inertia.x * wb.x, t.inertia.y * wb.y, t.inertia.z * wb.z};
+    }
+    sc.requested = sc.state.count();
+  }
+  // Periodic boxes must hold the sphere-level reach three times so the minimum image is unique.
+  const double sphere_reach = 2 * t.max_radius + c.law_shape.cutoff + c.neighbours.skin;
+  for (int a = 0; a < 3; ++a)
+    if (sc.box.periodic[a] && (&sc.box.hi.x)[a] - (&sc.box.lo.x)[a] < 3 * sphere_reach)
+      throw SceneError(c.file + ": periodic box is shorter than 3 x the sphere reach (" + std::to_string(3 * sphere_reach) +
+                       " um) along axis " + std::string(1, "xyz"[a]));
+  double vol = scene_volume(s);
+  if (sc.box.any_periodic()) {
+    const Vec3 l = sc.box.length();
+    vol = l.x * l.y * l.z;
+  }
+  const double vp = hexagon_prism_volume(c.platelet.diameter, c.platelet.thickness);
+  sc.solid_fraction = vol > 0 ? sc.state.count() * vp / vol : 0;
+  std::ostringstream os;
+  os << sc.state.count() << " platelets (" << sc.state.count() * static_cast<long long>(t.count()) << " spheres)";
+  if (vol > 0) os << ", solid fraction " << sc.solid_fraction;
+  os << ", " << sc.walls.size() << " walls" << (sc.box.any_periodic() ? ", periodic box" : "");
+  sc.summary = os.str();
+  return sc;
+}
+
+}  // namespace claydem

@@ -1,0 +1,64 @@
+// Points binned into cubic cells, sorted by the Morton code of their cell so that neighbours in space are
+// neighbours in memory; neighbour cells are found by binary search in the sorted keys, so memory is O(N)
+// whatever the extent of the scene (a dilute 20 um column would need millions of empty dense-grid cells).
+#pragma once
+#include <cstdint>
+#include <vector>
+
+#include "claydem/system.hpp"
+
+namespace claydem::cpu {
+
+std::uint64_t morton3(std::uint32_t x, std::uint32_t y, std::uint32_t z);
+
+class CellIndex {
+ public:
+  // Bins `points`; `order` then lists point indices sorted by cell key.
+  void build(const std::vector<Vec3>& points, double cell_size, const Box& box);
+  // Calls f(j) for every point j in the 27 cells around p (each cell once, also when periodic axes have
+  // fewer than 3 cells). The caller filters by distance.
+  template <class F>
+  void for_each_near(Vec3 p, F&& f) const;
+
+  const std::vector<int>& order() const { return order_; }
+  const std::vector<std::uint64_t>& keys() const { return keys_; }
+
+ private:
+  void cell_of(Vec3 p, int c[3]) const;
+  double cell_[3] = {1, 1, 1};  // per axis: periodic axes stretch theirs to tile the period
+  Vec3 origin_{0, 0, 0};
+  int ncell_[3] = {1, 1, 1};
+  bool periodic_[3] = {false, false, false};
+  std::vector<int> order_;
+  std::vector<std::uint64_t> keys_;  // sorted
+};
+
+template <class F>
+void CellIndex::for_each_near(Vec3 p, F&& f) const {
+  int c[3];
+  cell_of(p, c);
+  int cand[3][3] = {{0, 0, 0}, {0, 0, 0}, {0, 0, 0}}, ncand[3] = {0, 0, 0};
+  for (int a = 0; a < 3; ++a) {
+    ncand[a] = 0;
+    for (int d = -1; d <= 1; ++d) {
+      int v = c[a] + d;
+      if (periodic_[a]) {
+        v = ((v % ncell_[a]) + ncell_[a]) % ncell_[a];
+      } else if (v < 0 || v >= ncell_[a]) {
+        continue;
+      }
+      bool dup = false;
+      for (int k = 0; k < ncand[a]; ++k) dup |= cand[a][k] == v;
+      if (!dup) cand[a][ncand[a]++] = v;
+    }
+  }
+  for (int i = 0; i < ncand[0]; ++i)
+    for (int j = 0; j < ncand[1]; ++j)
+      for (int k = 0; k < ncand[2]; ++k) {
+        const std::uint64_t key = morton3(cand[0][i], cand[1][j], cand[2][k]);
+        auto lo = std::lower_bound(keys_.begin(), keys_.end(), key);
+        for (auto it = lo; it != keys_.end() && *it == key; ++it) f(order_[it - keys_.begin()]);
+      }
+}
+
+}  // namespace claydem::cpu
