@@ -20,23 +20,23 @@ k = 1000.0
 r_logistic = 0.004
 cutoff = 0.010
 
-# Case A ("alkaline") strengths, provisional until cases/paper holds the calibrated values.
+# Provisional strengths (FF near F_A = -10 nN at r0 = 0.002 um, B = 0) until cases/paper holds calibrated values.
 [law.FF]
-A = 1.0
+A = 0.45
 B = 0.0
-ell = 0.003
+ell = 0.0024
 [law.EF]
-A = 1.0
-ell = 0.003
+A = 0.05
+ell = 0.0024
 [law.EE]
-A = 1.0
-ell = 0.003
+A = 0.05
+ell = 0.0024
 [law.FW]
-A = 1.0
-ell = 0.003
+A = 0.45
+ell = 0.0024
 [law.EW]
-A = 1.0
-ell = 0.003
+A = 0.05
+ell = 0.0024
 
 [scene]
 source = "random"
@@ -57,7 +57,7 @@ gravity_factor = 1e4
 [[stages]]
 type = "settle"
 name = "settle"
-max_time = 200.0
+max_time = 20.0
 check_interval = 1.0
 scale_factor = 0.99
 scale_interval = 1.0
