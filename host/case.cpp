@@ -1,5 +1,6 @@
 #include "case.hpp"
 
+#include <filesystem>
 #include <fstream>
 #include <sstream>
 
@@ -234,13 +235,58 @@ Case read_case_string(const std::string& text, const std::string& name, const st
 }
 Case read_case_string(const std::string& text, const std::string& name) { return read_case_string(text, name, {}); }
 
-Case read_case_file(const std::string& path, const std::vector<std::string>& overrides) {
+namespace {
+
+// Deep merge: keys of `over` win; tables merge recursively.
+void merge_into(toml::table& base, const toml::table& over) {
+  for (const auto& [k, v] : over) {
+    if (const toml::table* ot = v.as_table()) {
+      if (toml::table* bt = base[k].as_table()) {
+        merge_into(*bt, *ot);
+        continue;
+      }
+    }
+    base.insert_or_assign(k, v);
+  }
+}
+
+std::string slurp(const std::string& path, const std::string& what) {
   std::ifstream in(path);
-  if (!in) throw CaseError(path + ": cannot open the case file");
+  if (!in) throw CaseError(path + ": cannot open the " + what);
   std::stringstream ss;
   ss << in.rdbuf();
-  Case c = read_case_string(ss.str(), path, overrides);
-  return c;
+  return ss.str();
+}
+
+// `include = ["fragment.toml", ...]` at the top level: fragments (paths relative to the including file) are
+// merged first, in order, and the including file's own keys win. Fragments may include further fragments.
+toml::table load_with_includes(const std::string& path, int depth) {
+  if (depth > 8) throw CaseError(path + ": include: nested more than 8 deep (a cycle?)");
+  toml::table own = parse_with_overrides(slurp(path, depth ? "included case fragment" : "case file"), path, {});
+  toml::table merged;
+  if (const toml::node* inc = own.get("include")) {
+    const toml::array* arr = inc->as_array();
+    if (!arr) throw CaseError(path + ": include: must be an array of file names");
+    const std::filesystem::path dir = std::filesystem::path(path).parent_path();
+    for (const auto& e : *arr) {
+      auto name = e.value<std::string>();
+      if (!name) throw CaseError(path + ": include: entries must be strings (file names)");
+      merge_into(merged, load_with_includes((dir / *name).string(), depth + 1));
+    }
+    own.erase("include");
+  }
+  merge_into(merged, own);
+  return merged;
+}
+
+}  // namespace
+
+Case read_case_file(const std::string& path, const std::vector<std::string>& overrides) {
+  toml::table root = load_with_includes(path, 0);
+  std::ostringstream os;
+  os << root;
+  // Overrides apply to the merged case.
+  return read_root(parse_with_overrides(os.str(), path, overrides), path);
 }
 Case read_case_file(const std::string& path) { return read_case_file(path, {}); }
 
