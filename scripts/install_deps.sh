@@ -1,0 +1,13 @@
+#!/usr/bin/env bash
+# Installs what claydem builds and runs with on Debian 12 (bookworm). Idempotent; needs root (or sudo).
+set -euo pipefail
+pkgs=(cmake ninja-build g++ libeigen3-dev libhdf5-dev libtomlplusplus-dev libcli11-dev libfmt-dev
+      libgtest-dev libbenchmark-dev python3-numpy python3-matplotlib python3-h5py)
+missing=()
+for p in "${pkgs[@]}"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done
+if ((${#missing[@]})); then
+  SUDO=""; [[ $(id -u) -ne 0 ]] && SUDO="sudo"
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${missing[@]}"
+fi
+echo "claydem dependencies present: ${pkgs[*]}"
