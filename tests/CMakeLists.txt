@@ -1,7 +1,7 @@
 find_package(GTest REQUIRED)
 file(GLOB CLAYDEM_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
 add_executable(claydem_tests ${CLAYDEM_TEST_SOURCES})
-target_link_libraries(claydem_tests PRIVATE claydem_core GTest::gtest GTest::gtest_main)
+target_link_libraries(claydem_tests PRIVATE claydem_core GTest::gmock GTest::gtest GTest::gtest_main)
 target_compile_definitions(claydem_tests PRIVATE CLAYDEM_BINARY="$<TARGET_FILE:claydem>")
 add_dependencies(claydem_tests claydem)
 include(GoogleTest)
