@@ -18,6 +18,7 @@ void CpuBackend::initialize(const BackendSetup& setup, const PlateletState& stat
   walls_ = setup.walls;
   threads_ = setup.threads > 0 ? setup.threads : omp_get_max_threads();
   steps_ = rebuilds_ = 0;
+  times_ = PhaseTimes{};
   upload(state);
 }
 
@@ -185,8 +186,20 @@ void CpuBackend::update_sphere_positions() {
 }
 
 void CpuBackend::evaluate(bool want_energy, double* energy_out) {
-  if (needs_rebuild()) rebuild();
+  double t0 = omp_get_wtime();
+  const bool rb = needs_rebuild();
+  double t1 = omp_get_wtime();
+  times_.check += t1 - t0;
+  if (rb) {
+    rebuild();
+    t0 = t1;
+    t1 = omp_get_wtime();
+    times_.rebuild += t1 - t0;
+  }
   update_sphere_positions();
+  double t2 = omp_get_wtime();
+  times_.positions += t2 - t1;
+  double t_pairs_end = t2;
   const PlateletTemplate& t = setup_.tmpl;
   const int nP = static_cast<int>(pos_.size());
   const int nA = static_cast<int>(s_plate_.size());
@@ -254,6 +267,8 @@ void CpuBackend::evaluate(bool want_energy, double* energy_out) {
         P[6] += fs;
       }
     }
+#pragma omp master
+    t_pairs_end = omp_get_wtime();
 #pragma omp for schedule(static)
     for (int i = 0; i < nWI; ++i) {
       const int w = wall_items[i].first, p = wall_items[i].second;
@@ -279,6 +294,9 @@ void CpuBackend::evaluate(bool want_energy, double* energy_out) {
       }
     }
   }
+  const double t3 = omp_get_wtime();
+  times_.pairs += t_pairs_end - t2;
+  times_.walls += t3 - t_pairs_end;
   // Sum the per-thread accumulators in thread order: deterministic for a fixed thread count.
 #pragma omp parallel for num_threads(threads_) schedule(static)
   for (int p = 0; p < nP; ++p) {
@@ -302,6 +320,7 @@ void CpuBackend::evaluate(bool want_energy, double* energy_out) {
     wall_force_[w] = f;
     wall_normal_[w] = fn;
   }
+  times_.reduce += omp_get_wtime() - t3;
   interacting_ = inter;
   wall_pairs_ = wpairs;
   if (energy_out) *energy_out = energy;
@@ -326,6 +345,7 @@ void CpuBackend::advance(int n_steps, const Dynamics& dyn) {
   for (auto& f : wall_normal_sum_) f = 0;
   wall_force_samples_ = 0;
   for (int step = 0; step < n_steps; ++step) {
+    double t0 = omp_get_wtime();
 #pragma omp parallel for num_threads(threads_) schedule(static)
     for (int p = 0; p < nP; ++p) {
       kick(vel_[p], angmom_[p], quat_[p], force_[p], torque_[p], t.mass, t.inertia, dyn.gravity, dyn.damping, h);
@@ -333,10 +353,13 @@ void CpuBackend::advance(int n_steps, const Dynamics& dyn) {
     }
     for (auto& w : walls_)
       if (w.type == WallType::Plane && w.speed != 0.0) w.point += (w.speed * dyn.dt) * w.normal;
+    times_.integrate += omp_get_wtime() - t0;
     compute_forces();
+    t0 = omp_get_wtime();
 #pragma omp parallel for num_threads(threads_) schedule(static)
     for (int p = 0; p < nP; ++p)
       kick(vel_[p], angmom_[p], quat_[p], force_[p], torque_[p], t.mass, t.inertia, dyn.gravity, dyn.damping, h);
+    times_.integrate += omp_get_wtime() - t0;
     for (size_t w = 0; w < walls_.size(); ++w) {
       wall_force_sum_[w] += wall_force_[w];
       wall_normal_sum_[w] += wall_normal_[w];
@@ -345,6 +368,15 @@ void CpuBackend::advance(int n_steps, const Dynamics& dyn) {
     ++steps_;
   }
   last_gravity_ = dyn.gravity;
+}
+
+std::size_t CpuBackend::memory_bytes() const {
+  auto b = [](const auto& v) { return v.capacity() * sizeof(v[0]); };
+  std::size_t n = b(pos_) + b(vel_) + b(angmom_) + b(force_) + b(torque_) + b(quat_) + b(id_) + b(contact_sum_) +
+                  b(ref_pos_) + b(ref_quat_) + b(s_plate_) + b(s_tmpl_) + b(s_kind_) + b(s_rad_) + b(s_x_) + b(s_y_) +
+                  b(s_z_) + b(s_ox_) + b(s_oy_) + b(s_oz_) + b(nbr_start_) + b(nbr_) + b(plate_active_) + b(acc_);
+  for (const auto& w : wall_plates_) n += b(w);
+  return n;
 }
 
 void CpuBackend::scale_velocities(double factor) {

@@ -13,8 +13,24 @@
 
 namespace claydem::cpu {
 
+// Wall-clock seconds spent in each phase since initialize() (for bench/bench_cpu; omp_get_wtime per phase).
+struct PhaseTimes {
+  double check = 0;      // needs_rebuild()
+  double rebuild = 0;    // broad phase, sorting, neighbour lists
+  double positions = 0;  // sphere positions and lever arms from the platelet poses
+  double pairs = 0;      // sphere-sphere forces
+  double walls = 0;      // sphere-wall forces
+  double reduce = 0;     // per-thread accumulators to platelet forces
+  double integrate = 0;  // kicks and drifts
+};
+
 class CpuBackend final : public Backend {
  public:
+  const PhaseTimes& phase_times() const { return times_; }
+  void reset_phase_times() { times_ = PhaseTimes{}; }
+  // Bytes held by the backend's buffers (capacity, not size).
+  std::size_t memory_bytes() const;
+
   std::string name() const override { return "cpu"; }
   void initialize(const BackendSetup& setup, const PlateletState& state) override;
   void upload(const PlateletState& state) override;
@@ -67,6 +83,7 @@ class CpuBackend final : public Backend {
   long long steps_ = 0, rebuilds_ = 0, interacting_ = 0, wall_pairs_ = 0;
   bool forces_valid_ = false;
   Vec3 last_gravity_{0, 0, 0};
+  PhaseTimes times_;
 };
 
 }  // namespace claydem::cpu
