@@ -8,6 +8,7 @@
 // written as poses CSV + template CSV (--write-config DIR) and read back (--poses/--template), so other codes
 // can run the same work. See bench/README.md for how to read the table.
 #include <omp.h>
+#include <time.h>
 
 #include <algorithm>
 #include <chrono>
@@ -163,6 +164,12 @@ void give_velocities(Config& k, int drift_steps, std::uint64_t seed) {
   }
 }
 
+double cpu_seconds() {
+  timespec ts;
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
+
 double rss_mb() {
   std::ifstream in("/proc/self/status");
   std::string line;
@@ -207,7 +214,7 @@ struct Result {
   std::string config;
   int platelets = 0, threads = 0, steps = 0;
   long long spheres = 0;
-  double seconds = 0;
+  double seconds = 0, cpu = 0;
   StepReport report;
   cpu::PhaseTimes times;
   double memory_mb = 0, rss = 0;
@@ -222,9 +229,11 @@ Result run_once(const Config& k, int threads, int steps) {
   b.advance(5, dyn);  // warm-up: first forces, page faults
   const long long rb0 = b.report().rebuilds;
   b.reset_phase_times();
+  const double c0 = cpu_seconds();
   const auto t0 = std::chrono::steady_clock::now();
   b.advance(steps, dyn);
   const auto t1 = std::chrono::steady_clock::now();
+  const double c1 = cpu_seconds();
   Result r;
   r.config = k.name;
   r.platelets = k.scene.state.count();
@@ -232,6 +241,7 @@ Result run_once(const Config& k, int threads, int steps) {
   r.threads = threads;
   r.steps = steps;
   r.seconds = std::chrono::duration<double>(t1 - t0).count();
+  r.cpu = c1 - c0;
   r.times = b.phase_times();
   r.report = b.report();
   r.rebuilds = r.report.rebuilds - rb0;
@@ -332,21 +342,21 @@ int main(int argc, char** argv) {
         if (i == 0 || r.seconds < b.seconds) b = r;
       }
       best.push_back(b);
-      std::cerr << fmt::format("{} threads {}: {:.3f} s\n", k.name, th, b.seconds);
+      std::cerr << fmt::format("{} threads {}: {:.3f} s wall, {:.3f} s CPU (best run)\n", k.name, th, b.seconds, b.cpu);
     }
 
   std::cout << "| config | platelets | spheres | threads | steps/s | sphere-steps/s | list pairs/step | interacting "
                "pairs/step | list pair evals/s | interacting evals/s | neighbours/sphere (list, interacting) | "
-               "active platelets | rebuilds | rebuild share | backend MB | RSS MB |\n"
-               "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+               "active platelets | rebuilds | rebuild share | backend MB | RSS MB | CPU s / wall s |\n"
+               "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
   for (const auto& r : best) {
     const double sps = r.steps / r.seconds;
     const double lp = static_cast<double>(r.report.list_pairs), ip = static_cast<double>(r.report.interacting_pairs);
-    std::cout << fmt::format("| {} | {} | {} | {} | {:.0f} | {} | {} | {} | {} | {} | {:.2f}, {:.2f} | {} | {} | {:.1f}% | {:.1f} | {:.0f} |\n",
+    std::cout << fmt::format("| {} | {} | {} | {} | {:.0f} | {} | {} | {} | {} | {} | {:.2f}, {:.2f} | {} | {} | {:.1f}% | {:.1f} | {:.0f} | {:.2f} |\n",
                              r.config, r.platelets, r.spheres, r.threads, sps, sci(sps * r.spheres), sci(lp), sci(ip),
                              sci(lp * sps), sci(ip * sps), 2 * lp / r.spheres, 2 * ip / r.spheres,
                              r.report.active_platelets, r.rebuilds, 100 * r.times.rebuild / r.seconds, r.memory_mb,
-                             r.rss);
+                             r.rss, r.cpu / r.seconds);
   }
   std::cout << "\nTime per phase (share of the timed run):\n\n"
                "| config | threads | check | rebuild | positions | pairs | walls | reduce | integrate | other |\n"

@@ -2,6 +2,7 @@
 // neighbours in memory; neighbour cells are found by binary search in the sorted keys, so memory is O(N)
 // whatever the extent of the scene (a dilute 20 um column would need millions of empty dense-grid cells).
 #pragma once
+#include <algorithm>
 #include <cstdint>
 #include <vector>
 
@@ -19,6 +20,12 @@ class CellIndex {
   // fewer than 3 cells). The caller filters by distance.
   template <class F>
   void for_each_near(Vec3 p, F&& f) const;
+  // The same cells as ranges [first, last) of positions in the sorted order (each cell once, at most 27);
+  // returns how many were written. One call serves every point of a cell.
+  struct Range {
+    int first, last;
+  };
+  int ranges_near(Vec3 p, Range out[27]) const;
 
   const std::vector<int>& order() const { return order_; }
   const std::vector<std::uint64_t>& keys() const { return keys_; }
@@ -35,6 +42,13 @@ class CellIndex {
 
 template <class F>
 void CellIndex::for_each_near(Vec3 p, F&& f) const {
+  Range r[27];
+  const int n = ranges_near(p, r);
+  for (int i = 0; i < n; ++i)
+    for (int j = r[i].first; j < r[i].last; ++j) f(order_[j]);
+}
+
+inline int CellIndex::ranges_near(Vec3 p, Range out[27]) const {
   int c[3];
   cell_of(p, c);
   int cand[3][3] = {{0, 0, 0}, {0, 0, 0}, {0, 0, 0}}, ncand[3] = {0, 0, 0};
@@ -52,13 +66,17 @@ void CellIndex::for_each_near(Vec3 p, F&& f) const {
       if (!dup) cand[a][ncand[a]++] = v;
     }
   }
+  int n = 0;
   for (int i = 0; i < ncand[0]; ++i)
     for (int j = 0; j < ncand[1]; ++j)
       for (int k = 0; k < ncand[2]; ++k) {
         const std::uint64_t key = morton3(cand[0][i], cand[1][j], cand[2][k]);
         auto lo = std::lower_bound(keys_.begin(), keys_.end(), key);
-        for (auto it = lo; it != keys_.end() && *it == key; ++it) f(order_[it - keys_.begin()]);
+        auto hi = lo;
+        while (hi != keys_.end() && *hi == key) ++hi;
+        if (hi != lo) out[n++] = Range{static_cast<int>(lo - keys_.begin()), static_cast<int>(hi - keys_.begin())};
       }
+  return n;
 }
 
 }  // namespace claydem::cpu

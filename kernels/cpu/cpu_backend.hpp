@@ -1,11 +1,23 @@
-// OpenMP CPU backend. Data: platelet states (AoS of small structs, a few thousand), active spheres in
-// structure-of-arrays buffers sorted by the Morton code of their cell, a half Verlet list (CSR) between
-// spheres of different platelets, and per-wall lists of platelets near that wall.
+// OpenMP CPU backend.
 //
-// Thread mapping: pair forces are split over sorted spheres with a static schedule; each thread reduces
-// into its own per-platelet force/torque accumulator, and the accumulators are summed in thread order, so
-// results are bitwise reproducible for a fixed thread count (no atomics anywhere).
+// Data. Platelet states in small arrays (a few thousand). At each neighbour-list rebuild (neighbours.cpp):
+//  - a platelet broad phase: pairs whose bounding spheres come within reach (cell index over centres), then a
+//    slab test (each platelet is a thin disc: the other's extent along its normal must reach its slab);
+//  - candidate spheres: those of a candidate pair that lie inside the partner's slab and rim, within reach;
+//  - candidate spheres binned into cells sorted by Morton code (CellIndex), a half Verlet list (CSR, b > a)
+//    between spheres of different platelets, each row sorted by the platelet of b;
+//  - the listed spheres (those with at least one list entry) compacted, still in Morton order, into the
+//    structure-of-arrays buffers the force loop reads; spheres with nothing nearby cost nothing per step;
+//  - per wall, the (platelet, sphere) items within reach of the wall.
+// Per step (pair_forces.cpp): platelet rotation matrices, listed sphere positions and lever arms, the pair loop,
+// the wall loop, the reduction; integrate.cpp: kicks and drifts.
+//
+// Thread mapping: the pair loop splits list rows (sorted spheres a) over threads with a static schedule, the
+// wall loop splits wall items likewise; each thread reduces into its own per-platelet force/torque
+// accumulator, and the accumulators are summed in thread order, so results are bitwise reproducible for a
+// fixed thread count (no atomics anywhere).
 #pragma once
+#include <cstddef>
 #include <vector>
 
 #include "cell_index.hpp"
@@ -16,8 +28,8 @@ namespace claydem::cpu {
 // Wall-clock seconds spent in each phase since initialize() (for bench/bench_cpu; omp_get_wtime per phase).
 struct PhaseTimes {
   double check = 0;      // needs_rebuild()
-  double rebuild = 0;    // broad phase, sorting, neighbour lists
-  double positions = 0;  // sphere positions and lever arms from the platelet poses
+  double rebuild = 0;    // broad phase, sorting, neighbour and wall lists
+  double positions = 0;  // rotation matrices, sphere positions and lever arms
   double pairs = 0;      // sphere-sphere forces
   double walls = 0;      // sphere-wall forces
   double reduce = 0;     // per-thread accumulators to platelet forces
@@ -26,11 +38,6 @@ struct PhaseTimes {
 
 class CpuBackend final : public Backend {
  public:
-  const PhaseTimes& phase_times() const { return times_; }
-  void reset_phase_times() { times_ = PhaseTimes{}; }
-  // Bytes held by the backend's buffers (capacity, not size).
-  std::size_t memory_bytes() const;
-
   std::string name() const override { return "cpu"; }
   void initialize(const BackendSetup& setup, const PlateletState& state) override;
   void upload(const PlateletState& state) override;
@@ -43,40 +50,66 @@ class CpuBackend final : public Backend {
   StepReport report() override;
   double potential_energy() override;
 
+  const PhaseTimes& phase_times() const { return times_; }
+  void reset_phase_times() { times_ = PhaseTimes{}; }
+  // Bytes held by the backend's buffers (capacity, not size).
+  std::size_t memory_bytes() const;
+  // Spheres in the per-step buffers (those with a list entry) and platelet pairs passing the broad phase.
+  int listed_spheres() const { return static_cast<int>(s_plate_.size()); }
+  long long candidate_pairs() const { return candidate_pairs_; }
+
  private:
+  // neighbours.cpp
   bool needs_rebuild() const;
   void rebuild();
-  void update_sphere_positions();
+  void broad_phase(std::vector<std::pair<int, int>>& pairs) const;
+  void build_wall_lists();
+  // pair_forces.cpp
   void evaluate(bool want_energy, double* energy);
+  void update_sphere_positions();
+  template <bool Periodic, bool Energy>
+  void pair_loop(int tid, double* acc, long long& inter, double& energy) const;
+  template <bool Energy>
+  void wall_loop(int tid, double* acc, double* wall_acc, long long& pairs, double& energy) const;
 
   BackendSetup setup_;
   LawTable law_;
   std::vector<Wall> walls_;
   int threads_ = 1;
+  // Template constants for the slab tests: largest |z| and in-plane radius of the sphere centres.
+  double tmpl_zc_ = 0, tmpl_rhoc_ = 0;
 
   // Platelets.
   std::vector<Vec3> pos_, vel_, angmom_, force_, torque_;
   std::vector<Quat> quat_;
+  std::vector<Mat3> rot_;            // rotation matrices of the current poses
   std::vector<int> id_;
   std::vector<double> contact_sum_;  // sum |f| per platelet
   std::vector<Vec3> ref_pos_;        // poses at the last rebuild
   std::vector<Quat> ref_quat_;
-  std::vector<double> ref_wall_pos_;  // plane offsets at the last rebuild
+  std::vector<Wall> ref_walls_;      // walls at the last rebuild
 
-  // Active spheres, Morton-sorted (structure of arrays).
+  // Listed spheres, Morton-sorted (structure of arrays).
   std::vector<int> s_plate_, s_tmpl_;
   std::vector<unsigned char> s_kind_;
   std::vector<double> s_rad_;
   std::vector<double> s_x_, s_y_, s_z_;     // world positions
   std::vector<double> s_ox_, s_oy_, s_oz_;  // lever arms (world offset from the platelet centre)
-  // Half neighbour list: for sorted sphere a, entries nbr_[nbr_start_[a] .. nbr_start_[a+1]) are b > a.
+  // Half neighbour list: for sorted sphere a, entries nbr_[nbr_start_[a] .. nbr_start_[a+1]) are b > a, sorted
+  // by the platelet of b, then b.
   std::vector<long long> nbr_start_;
   std::vector<int> nbr_;
-  // Platelets within reach of each wall.
-  std::vector<std::vector<int>> wall_plates_;
-  std::vector<unsigned char> plate_active_;
+  std::vector<int> row_split_;  // thread th takes rows [row_split_[th], row_split_[th+1]): equal list entries
+  // Wall items: (wall, platelet, template sphere) within reach of the wall, sorted by wall then platelet.
+  struct WallItem {
+    int wall, plate, sphere;
+  };
+  std::vector<WallItem> wall_items_;
+  std::vector<unsigned char> plate_active_;  // platelets with sphere-level work (list or wall items)
+  long long candidate_pairs_ = 0;
 
-  std::vector<double> acc_;  // threads x platelets x 7
+  std::vector<double> acc_;       // threads x platelets x 7
+  std::vector<double> wall_acc_;  // threads x walls x 4
   std::vector<Vec3> wall_force_, wall_force_sum_;
   std::vector<double> wall_normal_, wall_normal_sum_;
   int wall_force_samples_ = 0;

@@ -1,0 +1,273 @@
+// Neighbour lists of the CPU backend: when to rebuild, the platelet broad phase, the sphere-level half Verlet
+// list and the wall lists. See cpu_backend.hpp for the data model.
+//
+// Reach. A list holds every sphere pair whose surface separation is below cutoff + skin at the rebuild; the
+// lists are rebuilt as soon as some sphere may have moved skin/2 (displacement_bound of its platelet) or a wall
+// may have moved skin/2, so no pair can come within the cutoff unseen. Every filter below is conservative
+// with respect to that reach.
+//
+// Thread mapping: candidate spheres are marked per platelet (one platelet per iteration, so each thread writes
+// only its own platelet's flags); the list rows are built over contiguous ranges of sorted spheres, one range
+// per thread, and concatenated in thread order, so the lists do not depend on the thread count.
+#include <omp.h>
+
+#include <algorithm>
+#include <cmath>
+
+#include "cpu_backend.hpp"
+
+namespace claydem::cpu {
+
+namespace {
+
+constexpr int kParallelPlatelets = 1024;
+
+// How far a wall has moved between two states of it (infinite if it changed shape or orientation).
+double wall_motion(const Wall& ref, const Wall& now) {
+  if (ref.type != now.type) return INFINITY;
+  if (now.type == WallType::Plane) {
+    if (ref.normal.x != now.normal.x || ref.normal.y != now.normal.y || ref.normal.z != now.normal.z) return INFINITY;
+    return std::fabs(dot(now.point, now.normal) - dot(ref.point, ref.normal));
+  }
+  return std::fabs(now.radius - ref.radius) + std::hypot(now.point.x - ref.point.x, now.point.y - ref.point.y);
+}
+
+struct MinImage {
+  Box box;
+  Vec3 L;
+  explicit MinImage(const Box& b) : box(b), L(b.length()) {}
+  Vec3 operator()(Vec3 d) const {
+    return {min_image(d.x, box.periodic[0], L.x), min_image(d.y, box.periodic[1], L.y),
+            min_image(d.z, box.periodic[2], L.z)};
+  }
+};
+
+}  // namespace
+
+bool CpuBackend::needs_rebuild() const {
+  const double half_skin = 0.5 * setup_.neighbours.skin;
+  for (size_t w = 0; w < walls_.size(); ++w)
+    if (wall_motion(ref_walls_[w], walls_[w]) > half_skin) return true;
+  const double R = setup_.tmpl.bounding_radius;
+  const int n = static_cast<int>(pos_.size());
+  bool over = false;
+#pragma omp parallel for num_threads(threads_) reduction(|| : over) schedule(static) if (n >= kParallelPlatelets)
+  for (int p = 0; p < n; ++p)
+    over = over || displacement_bound(ref_pos_[p], ref_quat_[p], pos_[p], quat_[p], R) > half_skin;
+  return over;
+}
+
+// Platelet pairs (p < q) that may hold a sphere pair within reach: bounding spheres within reach (cell index over
+// the centres), then the slab test both ways: the other platelet's extent along this one's normal must reach
+// this one's slab. With zc, rhoc the largest |z| and in-plane radius of the sphere centres (body frame) and
+// c = |n_p . n_q|, the centres of q's spheres lie within rhoc sqrt(1 - c^2) + zc c of q's centre along n_p.
+void CpuBackend::broad_phase(std::vector<std::pair<int, int>>& pairs) const {
+  const PlateletTemplate& t = setup_.tmpl;
+  const int nP = static_cast<int>(pos_.size());
+  const double skin = setup_.neighbours.skin, cut = law_.shape.cutoff;
+  const double plate_reach = 2 * t.bounding_radius + cut + skin;
+  const double slab_reach = tmpl_zc_ + 2 * t.max_radius + cut + skin;
+  const MinImage mi(setup_.box);
+  std::vector<Vec3> normal(nP);
+  for (int p = 0; p < nP; ++p) normal[p] = body_normal(quat_[p]);
+  CellIndex plates;
+  plates.build(pos_, plate_reach, setup_.box);
+  pairs.clear();
+  for (int p = 0; p < nP; ++p) {
+    plates.for_each_near(pos_[p], [&](int q) {
+      if (q <= p) return;
+      const Vec3 d = mi(pos_[q] - pos_[p]);
+      if (dot(d, d) >= plate_reach * plate_reach) return;
+      const double c = std::min(1.0, std::fabs(dot(normal[p], normal[q])));
+      const double ext = tmpl_rhoc_ * std::sqrt(std::max(0.0, 1.0 - c * c)) + tmpl_zc_ * c;
+      if (std::fabs(dot(d, normal[p])) >= ext + slab_reach) return;
+      if (std::fabs(dot(d, normal[q])) >= ext + slab_reach) return;
+      pairs.emplace_back(p, q);
+    });
+  }
+  std::sort(pairs.begin(), pairs.end());
+}
+
+void CpuBackend::rebuild() {
+  ++rebuilds_;
+  const PlateletTemplate& t = setup_.tmpl;
+  const int nP = static_cast<int>(pos_.size()), nt = t.count();
+  const double skin = setup_.neighbours.skin, cut = law_.shape.cutoff;
+  ref_pos_ = pos_;
+  ref_quat_ = quat_;
+  ref_walls_ = walls_;
+  for (int p = 0; p < nP; ++p) rot_[p] = rotation_matrix(quat_[p]);
+  const MinImage mi(setup_.box);
+
+  std::vector<std::pair<int, int>> pairs;
+  broad_phase(pairs);
+  candidate_pairs_ = static_cast<long long>(pairs.size());
+
+  // Partners of each platelet (CSR, both directions).
+  std::vector<int> part_start(nP + 1, 0), part(2 * pairs.size());
+  for (const auto& pq : pairs) ++part_start[pq.first + 1], ++part_start[pq.second + 1];
+  for (int p = 0; p < nP; ++p) part_start[p + 1] += part_start[p];
+  {
+    std::vector<int> fill(part_start.begin(), part_start.end() - 1);
+    for (const auto& pq : pairs) part[fill[pq.first]++] = pq.second, part[fill[pq.second]++] = pq.first;
+  }
+
+  // Candidate spheres: a sphere of p is kept if, in the body frame of some partner q, its centre lies within
+  // reach of q's slab |z| <= zc and rim rho <= rhoc (reach = its radius + the largest radius + cutoff + skin).
+  std::vector<unsigned char> cand(static_cast<size_t>(nP) * nt, 0);
+#pragma omp parallel for num_threads(threads_) schedule(dynamic, 4)
+  for (int p = 0; p < nP; ++p) {
+    unsigned char* flag = cand.data() + static_cast<size_t>(p) * nt;
+    for (int k = part_start[p]; k < part_start[p + 1]; ++k) {
+      const int q = part[k];
+      // u = R_q^T (d + R_p t_i), d = x_p - x_q (minimum image).
+      const Vec3 v = transpose_mul(rot_[q], mi(pos_[p] - pos_[q]));
+      Mat3 M;  // R_q^T R_p
+      for (int i = 0; i < 3; ++i)
+        for (int j = 0; j < 3; ++j)
+          M.m[3 * i + j] = rot_[q].m[i] * rot_[p].m[j] + rot_[q].m[3 + i] * rot_[p].m[3 + j] +
+                           rot_[q].m[6 + i] * rot_[p].m[6 + j];
+      for (int i = 0; i < nt; ++i) {
+        if (flag[i]) continue;
+        const Vec3 u = v + M * t.offset[i];
+        const double reach = t.radius[i] + t.max_radius + cut + skin;
+        if (std::fabs(u.z) < tmpl_zc_ + reach && u.x * u.x + u.y * u.y < (tmpl_rhoc_ + reach) * (tmpl_rhoc_ + reach))
+          flag[i] = 1;
+      }
+    }
+  }
+
+  // Candidate spheres in Morton order of their cell.
+  std::vector<Vec3> pts;
+  std::vector<int> plate, tmpl;
+  for (int p = 0; p < nP; ++p)
+    for (int i = 0; i < nt; ++i)
+      if (cand[static_cast<size_t>(p) * nt + i]) {
+        pts.push_back(pos_[p] + rot_[p] * t.offset[i]);
+        plate.push_back(p);
+        tmpl.push_back(i);
+      }
+  const int nC = static_cast<int>(pts.size());
+  CellIndex cells;
+  cells.build(pts, 2 * t.max_radius + cut + skin, setup_.box);
+  const auto& order = cells.order();
+  const auto& keys = cells.keys();
+  std::vector<Vec3> spts(nC);
+  std::vector<int> splate(nC), stmpl(nC);
+  for (int a = 0; a < nC; ++a) {
+    spts[a] = pts[order[a]];
+    splate[a] = plate[order[a]];
+    stmpl[a] = tmpl[order[a]];
+  }
+
+  // Half list over sorted candidates: b > a, other platelet, within reach; rows sorted by (platelet of b, b).
+  // Sorted by key, so a cell's points are contiguous and every b in a later cell has b > a.
+  std::vector<std::vector<int>> part_nbr(threads_);
+  std::vector<int> row_len(nC, 0);
+#pragma omp parallel num_threads(threads_)
+  {
+    const int tid = omp_get_thread_num(), nth = omp_get_num_threads();
+    int a = static_cast<int>(static_cast<long long>(nC) * tid / nth);
+    const int a1 = static_cast<int>(static_cast<long long>(nC) * (tid + 1) / nth);
+    std::vector<int>& out = part_nbr[tid];
+    std::vector<std::pair<int, int>> row;
+    CellIndex::Range rg[27];
+    while (a < a1) {
+      const int n = cells.ranges_near(spts[a], rg);
+      int cell_end = a + 1;
+      while (cell_end < nC && keys[cell_end] == keys[a]) ++cell_end;
+      for (; a < std::min(cell_end, a1); ++a) {
+        row.clear();
+        const double ra = t.radius[stmpl[a]];
+        for (int k = 0; k < n; ++k) {
+          if (rg[k].last <= a) continue;  // an earlier cell, or this one's points before a
+          for (int b = std::max(rg[k].first, a + 1); b < rg[k].last; ++b) {
+            if (splate[b] == splate[a]) continue;
+            const double lim = ra + t.radius[stmpl[b]] + cut + skin;
+            const Vec3 d = mi(spts[a] - spts[b]);
+            if (dot(d, d) < lim * lim) row.emplace_back(splate[b], b);
+          }
+        }
+        std::sort(row.begin(), row.end());
+        for (const auto& e : row) out.push_back(e.second);
+        row_len[a] = static_cast<int>(row.size());
+      }
+    }
+  }
+
+  // Compaction: keep the candidates that have a list entry (as a or as b), in the same (sorted) order.
+  std::vector<int> new_index(nC, -1);
+  {
+    std::vector<unsigned char> used(nC, 0);
+    for (int a = 0; a < nC; ++a) used[a] = row_len[a] > 0;
+    for (const auto& part_list : part_nbr)
+      for (int b : part_list) used[b] = 1;
+    int n = 0;
+    for (int a = 0; a < nC; ++a)
+      if (used[a]) new_index[a] = n++;
+    s_plate_.resize(n); s_tmpl_.resize(n); s_kind_.resize(n); s_rad_.resize(n);
+    s_x_.resize(n); s_y_.resize(n); s_z_.resize(n); s_ox_.resize(n); s_oy_.resize(n); s_oz_.resize(n);
+    nbr_start_.assign(n + 1, 0);
+    for (int a = 0; a < nC; ++a) {
+      const int i = new_index[a];
+      if (i < 0) continue;
+      s_plate_[i] = splate[a];
+      s_tmpl_[i] = stmpl[a];
+      s_kind_[i] = t.kind[stmpl[a]];
+      s_rad_[i] = t.radius[stmpl[a]];
+      nbr_start_[i + 1] = row_len[a];
+    }
+    for (int i = 0; i < n; ++i) nbr_start_[i + 1] += nbr_start_[i];
+    nbr_.resize(nbr_start_[n]);
+    long long off = 0;
+    for (const auto& part_list : part_nbr)
+      for (int b : part_list) nbr_[off++] = new_index[b];
+  }
+
+  // Rows split over threads by list entries, so each thread gets an equal share of the pair loop.
+  const int nS = static_cast<int>(s_plate_.size());
+  row_split_.assign(threads_ + 1, nS);
+  row_split_[0] = 0;
+  for (int th = 1; th < threads_; ++th) {
+    const long long target = static_cast<long long>(nbr_.size()) * th / threads_;
+    row_split_[th] = static_cast<int>(std::lower_bound(nbr_start_.begin(), nbr_start_.end(), target) - nbr_start_.begin());
+    row_split_[th] = std::min(std::max(row_split_[th], row_split_[th - 1]), nS);
+  }
+
+  build_wall_lists();
+  plate_active_.assign(nP, 0);
+  for (int i = 0; i < nS; ++i) plate_active_[s_plate_[i]] = 1;
+  for (const auto& w : wall_items_) plate_active_[w.plate] = 1;
+}
+
+// Wall items: spheres whose separation from the wall is below cutoff + skin. A platelet is tested sphere by
+// sphere only if its extent reaches that far: for a plane with normal N, the sphere centres lie within
+// rhoc sqrt(1 - c^2) + zc c of the platelet centre along N (c = |n . N|); for the cylinder, within the bounding
+// radius of the axis distance.
+void CpuBackend::build_wall_lists() {
+  const PlateletTemplate& t = setup_.tmpl;
+  const int nP = static_cast<int>(pos_.size()), nt = t.count();
+  const double reach = law_.shape.cutoff + setup_.neighbours.skin;
+  wall_items_.clear();
+  for (int w = 0; w < static_cast<int>(walls_.size()); ++w) {
+    const Wall& wl = walls_[w];
+    const int type = static_cast<int>(wl.type);
+    for (int p = 0; p < nP; ++p) {
+      Vec3 dir;
+      const double centre_sep = wall_separation(type, wl.point, wl.normal, wl.radius, pos_[p], 0.0, dir);
+      double ext = t.bounding_radius;
+      if (wl.type == WallType::Plane) {
+        const double c = std::min(1.0, std::fabs(dot(body_normal(quat_[p]), wl.normal)));
+        ext = tmpl_rhoc_ * std::sqrt(std::max(0.0, 1.0 - c * c)) + tmpl_zc_ * c + t.max_radius;
+      }
+      if (centre_sep - ext >= reach) continue;
+      for (int i = 0; i < nt; ++i) {
+        const double sep = wall_separation(type, wl.point, wl.normal, wl.radius, pos_[p] + rot_[p] * t.offset[i],
+                                           t.radius[i], dir);
+        if (sep < reach) wall_items_.push_back({w, p, i});
+      }
+    }
+  }
+}
+
+}  // namespace claydem::cpu
