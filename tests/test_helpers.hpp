@@ -165,6 +165,54 @@ inline PlateletState dense_configuration(const PlateletTemplate& t, const DenseO
   return s;
 }
 
+// Per platelet, the sum of the magnitudes of its sphere-pair (and sphere-wall) forces and of their torques about
+// its centre: the scale of the round-off in its net force and torque, whatever the cancellation between terms.
+struct LoadScale {
+  std::vector<double> force, torque;
+};
+inline LoadScale load_scale(const PlateletTemplate& t, const LawTable& law, const PlateletState& s, const Box& box,
+                            const std::vector<Wall>& walls) {
+  const int nP = s.count(), nt = t.count();
+  LoadScale out{std::vector<double>(nP, 0.0), std::vector<double>(nP, 0.0)};
+  std::vector<std::vector<Vec3>> lever(nP, std::vector<Vec3>(nt));
+  for (int p = 0; p < nP; ++p) {
+    const Mat3 R = rotation_matrix(s.quat[p]);
+    for (int i = 0; i < nt; ++i) lever[p][i] = R * t.offset[i];
+  }
+  const double cut = law.shape.cutoff;
+  for (int p = 0; p < nP; ++p)
+    for (int q = p + 1; q < nP; ++q) {
+      const Vec3 dc = min_img(s.pos[p] - s.pos[q], box);
+      if (norm(dc) > 2 * t.bounding_radius + cut) continue;
+      for (int i = 0; i < nt; ++i) {
+        const Vec3 ai = dc + lever[p][i];
+        if (norm(ai) - t.radius[i] > t.bounding_radius + cut) continue;
+        for (int j = 0; j < nt; ++j) {
+          const Vec3 d = ai - lever[q][j];
+          const double dist = norm(d), r = dist - t.radius[i] - t.radius[j];
+          if (r >= cut) continue;
+          const double f = std::fabs(law_force(law.cls[pair_class(t.kind[i], t.kind[j])], law.shape, r));
+          out.force[p] += f;
+          out.force[q] += f;
+          out.torque[p] += f * norm(lever[p][i]);
+          out.torque[q] += f * norm(lever[q][j]);
+        }
+      }
+    }
+  for (const auto& w : walls)
+    for (int p = 0; p < nP; ++p)
+      for (int i = 0; i < nt; ++i) {
+        Vec3 dir;
+        const double r = wall_separation(static_cast<int>(w.type), w.point, w.normal, w.radius, s.pos[p] + lever[p][i],
+                                         t.radius[i], dir);
+        if (r >= cut) continue;
+        const double f = std::fabs(law_force(law.cls[wall_class(t.kind[i])], law.shape, r));
+        out.force[p] += f;
+        out.torque[p] += f * norm(lever[p][i]);
+      }
+  return out;
+}
+
 inline BackendSetup make_setup(const PlateletTemplate& t, const LawTable& law, const Box& box,
                                const std::vector<Wall>& walls, int threads, double skin = 0.005) {
   BackendSetup b;

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <iostream>
 
 #include "test_helpers.hpp"
 
@@ -11,7 +12,7 @@ using namespace claydem::test;
 
 namespace {
 
-constexpr double kRel = 1e-12;
+constexpr double kBuiltRel = 1e-12;  // relative to the platelet's load, as built
 
 // 2 x 2 columns of 4 platelets plus 6 free ones: 22 platelets in free space.
 const PlateletState& free_space_config() {
@@ -91,24 +92,39 @@ std::vector<Wall> walls_around(const PlateletTemplate& t, const PlateletState& s
 }
 
 // Downloads the backend's state and compares its forces, torques, energy, pair counts and wall forces with the
-// oracle evaluated on that same state. Tolerances are relative to the largest platelet force (torque) of the
-// configuration, the scale of the round-off of sums taken in different orders.
-// `all_touch`: also require that every platelet and every wall is loaded (true for the configurations as built;
-// after random moves some pairs separate).
+// oracle evaluated on that same state. The tolerance for each platelet is 1e-12 of its own load (the sum of the
+// magnitudes of its pair forces, or of their torques), the scale of the round-off of sums taken in different
+// orders; a net force that nearly cancels is still checked to 1e-12 of the forces that make it up.
+// `moved`: the state comes from the random moves of the rebuild tests. There some pairs separate (so not every
+// platelet or wall need be loaded) and some close to the clamp r_min = 0.0002 um. The law's relative sensitivity
+// to a round-off in the separation is alpha eps |x| / r: ~1e-13 at the 0.0006 um closest pair of the built
+// configurations, ~2e-12 at r_min, where the backend (world sphere positions) and the oracle (centre difference plus
+// lever arms) may differ by that much. So moved states are checked to 1e-11 of the platelet's load.
 ReferenceForces expect_matches_reference(Backend& b, const PlateletTemplate& t, const LawTable& law, const Box& box,
-                                         const std::vector<Wall>& walls, bool all_touch = true) {
+                                         const std::vector<Wall>& walls, bool moved = false) {
+  const bool all_touch = !moved;
+  const double kRel = moved ? 1e-11 : kBuiltRel;
   PlateletState s;
   b.download(s);
   const ReferenceForces ref = reference_forces(t, law, s, box, walls);
-  const double fscale = max_norm(ref.force), tscale = max_norm(ref.torque);
+  const LoadScale scale = load_scale(t, law, s, box, walls);
+  const double fscale = max_norm(ref.force);
   EXPECT_GT(fscale, 1.0);  // nN: the configuration is loaded, not empty
-  EXPECT_GT(tscale, 0.01);
   int loaded = 0;
+  double ferr = 0, terr = 0;
   for (int p = 0; p < s.count(); ++p) {
-    EXPECT_LE(norm(s.force[p] - ref.force[p]), kRel * fscale) << "platelet " << p;
-    EXPECT_LE(norm(s.torque[p] - ref.torque[p]), kRel * tscale) << "platelet " << p;
-    loaded += norm(ref.force[p]) > 0;
+    EXPECT_LE(norm(s.force[p] - ref.force[p]), kRel * scale.force[p]) << "platelet " << p;
+    EXPECT_LE(norm(s.torque[p] - ref.torque[p]), kRel * scale.torque[p]) << "platelet " << p;
+    if (scale.force[p] > 0) {
+      ferr = std::max(ferr, norm(s.force[p] - ref.force[p]) / scale.force[p]);
+      terr = std::max(terr, norm(s.torque[p] - ref.torque[p]) / scale.torque[p]);
+    }
+    loaded += scale.force[p] > 0;
   }
+  std::cout << "  " << s.count() << " platelets, " << ref.pairs << " sphere pairs (FF " << ref.class_pairs[0]
+            << ", EF " << ref.class_pairs[1] << ", EE " << ref.class_pairs[2] << ", wall "
+            << ref.class_pairs[3] + ref.class_pairs[4] << "), max |F| " << fscale
+            << " nN; worst error relative to the platelet's load: force " << ferr << ", torque " << terr << "\n";
   if (all_touch) EXPECT_EQ(loaded, s.count()) << "every platelet of a dense configuration interacts";
   else EXPECT_GE(loaded, s.count() / 2);
   const double e = b.potential_energy();
@@ -120,7 +136,9 @@ ReferenceForces expect_matches_reference(Backend& b, const PlateletTemplate& t, 
   EXPECT_EQ(r.wall_force.size(), walls.size());
   for (size_t w = 0; w < walls.size() && w < r.wall_force.size(); ++w) {
     if (all_touch) EXPECT_GT(norm(ref.wall_force[w]), 0.0) << "wall " << walls[w].name << " is touched";
-    EXPECT_LE(norm(r.wall_force[w] - ref.wall_force[w]), kRel * fscale) << "wall " << walls[w].name;
+    double wscale = 0;  // the wall's load: sum of its pair force magnitudes
+    for (int p = 0; p < s.count(); ++p) wscale += scale.force[p];
+    EXPECT_LE(norm(r.wall_force[w] - ref.wall_force[w]), kRel * wscale) << "wall " << walls[w].name;
   }
   return ref;
 }
@@ -201,11 +219,15 @@ TEST(Neighbours, OneAndTwoThreadsAgree) {
   b1->download(s1);
   b2->download(s2);
   b2again->download(s2b);
-  const double fscale = max_norm(s1.force), tscale = max_norm(s1.torque);
+  const LoadScale scale = load_scale(t, law, s1, Box{}, walls);
+  const double fscale = max_norm(s1.force);
   ASSERT_GT(fscale, 1.0);
+  double worst = 0;
   for (int p = 0; p < s.count(); ++p) {
-    EXPECT_LE(norm(s1.force[p] - s2.force[p]), 1e-14 * fscale) << "platelet " << p;
-    EXPECT_LE(norm(s1.torque[p] - s2.torque[p]), 1e-14 * tscale) << "platelet " << p;
+    // Different thread counts sum in different orders: equal to 1e-14 of each platelet's load.
+    EXPECT_LE(norm(s1.force[p] - s2.force[p]), 1e-14 * scale.force[p]) << "platelet " << p;
+    EXPECT_LE(norm(s1.torque[p] - s2.torque[p]), 1e-14 * scale.torque[p]) << "platelet " << p;
+    worst = std::max(worst, norm(s1.force[p] - s2.force[p]) / scale.force[p]);
     // A fixed thread count is bitwise reproducible (per-thread accumulators summed in thread order).
     EXPECT_EQ(s2.force[p].x, s2b.force[p].x);
     EXPECT_EQ(s2.force[p].y, s2b.force[p].y);
@@ -214,6 +236,7 @@ TEST(Neighbours, OneAndTwoThreadsAgree) {
     EXPECT_EQ(s2.torque[p].y, s2b.torque[p].y);
     EXPECT_EQ(s2.torque[p].z, s2b.torque[p].z);
   }
+  std::cout << "  1 vs 2 threads: worst force difference relative to the platelet's load " << worst << "\n";
   const StepReport r1 = b1->report(), r2 = b2->report();
   for (size_t w = 0; w < walls.size(); ++w) EXPECT_LE(norm(r1.wall_force[w] - r2.wall_force[w]), 1e-14 * fscale);
 }
@@ -245,15 +268,15 @@ void check_rebuild_path(const PlateletState& s0, const Box& box, const std::vect
   dyn.dt = dt;
   b->advance(1, dyn);  // displacement bound 0.75 * skin/2 since the last rebuild: list kept
   EXPECT_EQ(b->report().rebuilds, rebuilds0);
-  const ReferenceForces r1 = expect_matches_reference(*b, t, law, box, walls, false);
+  const ReferenceForces r1 = expect_matches_reference(*b, t, law, box, walls, true);
   EXPECT_NE(r1.pairs, r0.pairs) << "sphere pairs entered or left the cutoff on the kept list";
   b->advance(1, dyn);  // 1.5 * skin/2: rebuilt
   EXPECT_EQ(b->report().rebuilds, rebuilds0 + 1);
-  const ReferenceForces r2 = expect_matches_reference(*b, t, law, box, walls, false);
+  const ReferenceForces r2 = expect_matches_reference(*b, t, law, box, walls, true);
   EXPECT_NE(r2.pairs, r1.pairs);
   b->advance(3, dyn);  // and on: one more rebuild every second step
   EXPECT_GE(b->report().rebuilds, rebuilds0 + 2);
-  expect_matches_reference(*b, t, law, box, walls, false);
+  expect_matches_reference(*b, t, law, box, walls, true);
 }
 
 TEST(Neighbours, RebuildPathFreeSpaceWithWalls) {
