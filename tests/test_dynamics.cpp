@@ -305,3 +305,94 @@ TEST(Dynamics, FreeClusterConservesMomentum) {
   EXPECT_LT(norm(P1 - P0), 1e-12 * ps);
   EXPECT_LT(norm(L1 - L0), 1e-12 * ls);
 }
+
+// Gravity, damping and velocity scaling on a free platelet, against closed forms of the kick-drift-kick scheme.
+namespace {
+struct FreeRun {
+  PlateletState s;
+  StepReport r;
+};
+FreeRun run_single(const PlateletState& s0, const Dynamics& dyn, int steps, double scale = 1.0) {
+  auto b = make_cpu_backend();
+  b->initialize(make_setup(default_template(), test_law(), Box{}, {}, 1), s0);
+  b->advance(steps, dyn);
+  if (scale != 1.0) b->scale_velocities(scale);
+  FreeRun out;
+  b->download(out.s);
+  out.r = b->report();
+  return out;
+}
+PlateletState moving_platelet() {
+  const PlateletTemplate& t = default_template();
+  PlateletState s;
+  s.add({0.1, -0.2, 5.0}, normalized(Quat{0.9, 0.2, -0.1, 0.3}));
+  s.vel[0] = {0.3, -0.1, 0.2};
+  s.angmom[0] = {t.inertia.x * 0.7, t.inertia.y * -0.4, t.inertia.z * 1.1};
+  return s;
+}
+}  // namespace
+
+TEST(Dynamics, GravityFreeFallIsExactForConstantForce) {
+  // Velocity Verlet integrates a constant force exactly: v = v0 + g t, x = x0 + v0 t + g t^2 / 2.
+  const PlateletState s0 = moving_platelet();
+  Dynamics dyn;
+  dyn.dt = 0.01;
+  dyn.gravity = {0, 0, -1e-5 * 1e4};
+  const int n = 500;
+  const FreeRun f = run_single(s0, dyn, n);
+  const double T = n * dyn.dt;
+  EXPECT_NEAR(f.s.vel[0].z, s0.vel[0].z + dyn.gravity.z * T, 1e-13);
+  EXPECT_NEAR(f.s.pos[0].z, s0.pos[0].z + s0.vel[0].z * T + 0.5 * dyn.gravity.z * T * T, 1e-12);
+  EXPECT_NEAR(f.s.pos[0].x, s0.pos[0].x + s0.vel[0].x * T, 1e-12);
+  EXPECT_EQ(f.s.vel[0].x, s0.vel[0].x);
+  // The net force on a free falling platelet is its weight: the unbalanced ratio is that of free motion.
+  EXPECT_EQ(f.r.interacting_pairs, 0);
+  EXPECT_NEAR(f.r.sum_net_force, default_template().mass * 0.1, 1e-15);
+}
+
+TEST(Dynamics, ViscousDampingDecaysAtItsRate) {
+  // With only viscous damping each half kick multiplies v (and the body L, whose length the free rotation keeps)
+  // by (1 - c dt/2): after n steps the factor is (1 - c dt/2)^(2n) ~ exp(-c t).
+  const PlateletState s0 = moving_platelet();
+  Dynamics dyn;
+  dyn.dt = 0.01;
+  dyn.damping.viscous = 0.5;  // 1/us
+  const int n = 300;
+  const FreeRun f = run_single(s0, dyn, n);
+  const double factor = std::pow(1 - 0.5 * dyn.damping.viscous * dyn.dt, 2 * n);
+  EXPECT_NEAR(norm(f.s.vel[0]) / norm(s0.vel[0]), factor, 1e-12);
+  EXPECT_NEAR(norm(f.s.angmom[0]) / norm(s0.angmom[0]), factor, 1e-12);
+  EXPECT_NEAR(factor, std::exp(-dyn.damping.viscous * n * dyn.dt), 2e-3);
+}
+
+TEST(Dynamics, LocalDampingReducesTheDrivingForceAgainstTheMotion) {
+  // Cundall local damping with coefficient a: a platelet falling from rest feels (1 - a) of its weight once it
+  // moves (the very first half kick, at v = 0, is undamped): v_z(n) = g dt (n - a (n - 1/2)).
+  PlateletState s0 = moving_platelet();
+  s0.vel[0] = {0, 0, 0};
+  s0.angmom[0] = {0, 0, 0};
+  Dynamics dyn;
+  dyn.dt = 0.01;
+  dyn.gravity = {0, 0, -0.1};
+  dyn.damping.local = 0.3;
+  const int n = 200;
+  const FreeRun f = run_single(s0, dyn, n);
+  EXPECT_NEAR(f.s.vel[0].z, dyn.gravity.z * dyn.dt * (n - 0.3 * (n - 0.5)), 1e-12);
+  EXPECT_EQ(f.s.vel[0].x, 0.0);
+  // Without motion there is nothing to damp: a platelet at rest under no force stays at rest.
+  Dynamics none;
+  none.dt = 0.01;
+  none.damping.local = 0.3;
+  const FreeRun g = run_single(s0, none, 10);
+  EXPECT_EQ(norm(g.s.vel[0]), 0.0);
+}
+
+TEST(Dynamics, ScaleVelocitiesScalesTranslationAndRotation) {
+  const PlateletState s0 = moving_platelet();
+  Dynamics dyn;
+  dyn.dt = 0.01;
+  const FreeRun a = run_single(s0, dyn, 3), b = run_single(s0, dyn, 3, 0.99);
+  EXPECT_NEAR(norm(b.s.vel[0]) / norm(a.s.vel[0]), 0.99, 1e-15);
+  EXPECT_NEAR(norm(b.s.angmom[0]) / norm(a.s.angmom[0]), 0.99, 1e-15);
+  EXPECT_NEAR(b.r.kinetic_energy / a.r.kinetic_energy, 0.99 * 0.99, 1e-14);
+}
