@@ -43,15 +43,20 @@ target_link_libraries(claydem_kernels_cpu PUBLIC OpenMP::OpenMP_CXX)
 target_compile_options(claydem_kernels_cpu PRIVATE ${CLAYDEM_CXX_FLAGS} -O3)
 
 if(CLAYDEM_ENABLE_CUDA)
-  enable_language(CUDA)
-  find_package(CUDAToolkit REQUIRED)
+  # Before enable_language: afterwards CMake has filled in nvcc's own default (sm_75 for CUDA 13).
+  # "90" = sm_90 machine code plus compute_90 PTX.
   if(NOT DEFINED CMAKE_CUDA_ARCHITECTURES OR CMAKE_CUDA_ARCHITECTURES STREQUAL "")
     set(CMAKE_CUDA_ARCHITECTURES 90)
   endif()
+  enable_language(CUDA)
+  find_package(CUDAToolkit REQUIRED)
   file(GLOB CLAYDEM_CUDA_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/kernels/cuda/*.cu
        ${PROJECT_SOURCE_DIR}/kernels/cuda/*.cpp)
+  set(CMAKE_CUDA_STANDARD 17)
+  set(CMAKE_CUDA_STANDARD_REQUIRED ON)
   add_library(claydem_kernels_cuda STATIC ${CLAYDEM_CUDA_SOURCES})
-  target_include_directories(claydem_kernels_cuda PUBLIC ${PROJECT_SOURCE_DIR}/include)
+  # kernels/cuda/cuda_api.hpp (plain C++) is what tests and benchmarks include for the GPU-only options.
+  target_include_directories(claydem_kernels_cuda PUBLIC ${PROJECT_SOURCE_DIR}/include ${PROJECT_SOURCE_DIR}/kernels/cuda)
   target_link_libraries(claydem_kernels_cuda PUBLIC CUDA::cudart)
   target_compile_options(claydem_kernels_cuda PRIVATE $<$<COMPILE_LANGUAGE:CUDA>:--expt-relaxed-constexpr -lineinfo>)
   set_target_properties(claydem_kernels_cuda PROPERTIES CUDA_SEPARABLE_COMPILATION OFF POSITION_INDEPENDENT_CODE ON)

@@ -5,5 +5,7 @@ target_link_libraries(claydem_tests PRIVATE claydem_core GTest::gmock GTest::gte
 target_compile_definitions(claydem_tests PRIVATE CLAYDEM_BINARY="$<TARGET_FILE:claydem>")
 add_dependencies(claydem_tests claydem)
 include(GoogleTest)
-gtest_discover_tests(claydem_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS cpu)
-# GPU-only tests live in test_gpu_*.cpp files and are labelled by their names (GPU*).
+# GPU-only tests live in test_gpu_*.cpp files, are named GPU*, and are labelled gpu (ctest -L gpu); without a
+# GPU they skip, and CLAYDEM_REQUIRE_GPU=1 turns that skip into a failure.
+gtest_discover_tests(claydem_tests DISCOVERY_TIMEOUT 60 TEST_FILTER "-GPU*" PROPERTIES LABELS cpu)
+gtest_discover_tests(claydem_tests DISCOVERY_TIMEOUT 60 TEST_FILTER "GPU*" PROPERTIES LABELS gpu)

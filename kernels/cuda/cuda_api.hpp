@@ -1,0 +1,52 @@
+// Host-side entry points of the CUDA backend beyond the common Backend interface: the precision and
+// reduction modes, statistics for the benchmark, and a copy-bandwidth probe. Plain C++ (no CUDA header), so
+// tests and benchmarks compiled by g++ can include it; it is only linked when CLAYDEM_HAVE_CUDA is defined.
+#pragma once
+#include <cstddef>
+#include <memory>
+#include <string>
+
+#include "claydem/backend.hpp"
+
+namespace claydem::cuda {
+
+enum class Precision { Double, Mixed };  // Mixed: relative vector in double, distance and law in float
+enum class Reduction { Fixed, Atomic };  // Fixed: 64-bit fixed-point integer atomics (bitwise reproducible)
+
+struct CudaOptions {
+  Precision precision = Precision::Double;
+  Reduction reduction = Reduction::Fixed;
+  int device = 0;
+};
+
+// Reads CLAYDEM_GPU_PRECISION (double|mixed) and CLAYDEM_GPU_REDUCTION (fixed|atomic); defaults otherwise.
+CudaOptions options_from_environment();
+std::string to_string(Precision p);
+std::string to_string(Reduction r);
+
+struct CudaStats {
+  long long steps = 0;             // steps timed since reset
+  long long rebuilds = 0;          // neighbour rebuilds since reset
+  double rebuild_seconds = 0;      // host wall time spent in rebuilds since reset (synchronised)
+  long long active_spheres = 0;    // spheres in the current neighbour structure
+  long long list_capacity = 0;     // neighbour slots per sphere (column-major list)
+  long long list_entries = 0;      // neighbour entries (full list: each pair twice)
+  long long cells = 0;             // cells of the current grid
+  std::size_t device_bytes = 0;    // bytes the backend holds on the device
+  std::size_t step_bytes = 0;      // bytes one step must move through device memory (model, see NOTES.md)
+  std::string device_name;
+};
+
+std::unique_ptr<Backend> make_cuda_backend(const CudaOptions& options);
+// Throws std::invalid_argument when b is not a CUDA backend.
+CudaStats stats(Backend& b);
+void reset_stats(Backend& b);
+
+// Device-to-device copy bandwidth of the current device, bytes read + written per second (cudaMemcpy D2D
+// of `bytes`, best of `repeats`).
+double copy_bandwidth(std::size_t bytes = std::size_t(1) << 30, int repeats = 10);
+std::string device_name();
+// Free and total device memory, bytes.
+void memory_info(std::size_t& free_bytes, std::size_t& total_bytes);
+
+}  // namespace claydem::cuda

@@ -1,0 +1,555 @@
+// The CUDA backend: platelet state, the template, the Morton-sorted active spheres and their neighbour list
+// live on the device; the host keeps the walls (they move by a few bytes a step), decides rebuilds from a
+// 4-byte flag and reads back only small reductions. Step: kick + drift (+ rebuild flag), [rebuild],
+// positions, pair forces, wall forces, finish + kick. Kernels are in neighbours.cu, pair_forces.cu,
+// integrate.cu.
+#include <cub/device/device_radix_sort.cuh>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdlib>
+#include <cstring>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "cuda_api.hpp"
+#include "cuda_check.hpp"
+#include "device_array.hpp"
+#include "kernels.hpp"
+
+namespace claydem::cuda {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+class CudaBackend final : public Backend {
+ public:
+  explicit CudaBackend(const CudaOptions& o) : opt_(o) {
+    CLAYDEM_CUDA(cudaSetDevice(o.device));
+    CLAYDEM_CUDA(cudaStreamCreateWithFlags(&stream_, cudaStreamNonBlocking));
+    CLAYDEM_CUDA(cudaMallocHost(&pinned_, 64 * sizeof(unsigned long long)));
+    cudaDeviceProp prop;
+    CLAYDEM_CUDA(cudaGetDeviceProperties(&prop, o.device));
+    device_name_ = prop.name;
+  }
+  ~CudaBackend() override {
+    cudaStreamSynchronize(stream_);
+    cudaFreeHost(pinned_);
+    cudaStreamDestroy(stream_);
+  }
+
+  std::string name() const override {
+    return "cuda (" + to_string(opt_.precision) + ", " + to_string(opt_.reduction) + ")";
+  }
+  void initialize(const BackendSetup& setup, const PlateletState& state) override;
+  void upload(const PlateletState& state) override;
+  void download(PlateletState& state) override;
+  void set_walls(const std::vector<Wall>& walls) override;
+  std::vector<Wall> walls() const override { return walls_; }
+  void compute_forces() override;
+  void advance(int n_steps, const Dynamics& dyn) override;
+  void scale_velocities(double factor) override;
+  StepReport report() override;
+  double potential_energy() override;
+
+  CudaStats stats() const;
+  void reset_stats() {
+    stat_steps_ = 0;
+    stat_rebuilds_ = 0;
+    stat_rebuild_s_ = 0;
+  }
+
+ private:
+  PlateletsView plate_view() const {
+    return PlateletsView{n_,         pos_.get(),      vel_.get(),  angmom_.get(), force_.get(), torque_.get(),
+                         ref_pos_.get(), quat_.get(), ref_quat_.get(), rot_.get(), contact_.get()};
+  }
+  TemplateView tmpl_view() const {
+    const PlateletTemplate& t = setup_.tmpl;
+    return TemplateView{t_offset_.get(), t_radius_.get(), t_kind_.get(), t.count(), tbits_, t.mass, t.inertia,
+                        t.bounding_radius};
+  }
+  SpheresView sphere_view() const {
+    return SpheresView{n_active_spheres_, ids_.get(), spos_.get(), count_.get(), nbr_.get(), cap_};
+  }
+  AccView acc_view() const {
+    char* base = reinterpret_cast<char*>(acc_.get());
+    AccView a;
+    a.plate = base;
+    a.wall = base + sizeof(double) * kAccStride * n_;
+    a.counters = reinterpret_cast<unsigned long long*>(base + sizeof(double) * (kAccStride * n_ + kMaxWalls * kWallStride));
+    a.energy = reinterpret_cast<double*>(a.counters + 2);
+    return a;
+  }
+  size_t acc_words() const { return static_cast<size_t>(kAccStride) * n_ + kMaxWalls * kWallStride + 3; }
+  WallsView walls_view() const;
+  bool walls_need_rebuild() const;
+  void rebuild();
+  void evaluate(bool energy);
+  void sync() { CLAYDEM_CUDA(cudaStreamSynchronize(stream_)); }
+  bool fixed() const { return opt_.reduction == Reduction::Fixed; }
+
+  CudaOptions opt_;
+  cudaStream_t stream_ = nullptr;
+  unsigned long long* pinned_ = nullptr;  // small host mirror for flags and counters
+  std::string device_name_;
+  BackendSetup setup_;
+  std::vector<Wall> walls_;
+  BoxView box_{};
+  int n_ = 0, tbits_ = 0;
+  std::vector<int> id_;
+
+  DeviceArray<Vec3> pos_, vel_, angmom_, force_, torque_, ref_pos_;
+  DeviceArray<Quat> quat_, ref_quat_;
+  DeviceArray<Mat3> rot_;
+  DeviceArray<double> contact_, acc_, wall_now_, wall_sum_;
+  DeviceArray<Vec3> t_offset_;
+  DeviceArray<double> t_radius_;
+  DeviceArray<unsigned char> t_kind_, active_flag_, wall_flag_;
+  DeviceArray<int> active_list_, flag_;
+  DeviceArray<int2> wall_items_;
+  // Spheres and list.
+  DeviceArray<unsigned long long> keys_, keys_sorted_, list_counters_;
+  DeviceArray<int> vals_, vals_sorted_, count_, nbr_, cell_start_, cell_end_;
+  DeviceArray<unsigned> ids_;
+  DeviceArray<double4_32a> spos_;
+  DeviceArray<char> cub_temp_;
+  int n_active_spheres_ = 0, n_active_plates_ = 0, n_wall_items_ = 0, cap_ = 32;
+  long long list_entries_ = 0, cells_ = 0;
+  GridView grid_{};
+
+  std::vector<double> ref_wall_pos_;
+  int wall_samples_ = 0;
+  long long steps_ = 0, rebuilds_ = 0;
+  unsigned long long hits_ = 0, wall_hits_ = 0;
+  bool forces_valid_ = false, counters_valid_ = false;
+  Vec3 last_gravity_{0, 0, 0};
+  long long stat_steps_ = 0, stat_rebuilds_ = 0;
+  double stat_rebuild_s_ = 0;
+};
+
+WallsView CudaBackend::walls_view() const {
+  WallsView w{};
+  w.n = static_cast<int>(walls_.size());
+  for (int i = 0; i < w.n; ++i) {
+    w.type[i] = static_cast<int>(walls_[i].type);
+    w.point[i] = walls_[i].point;
+    w.normal[i] = walls_[i].normal;
+    w.radius[i] = walls_[i].radius;
+  }
+  return w;
+}
+
+void CudaBackend::initialize(const BackendSetup& setup, const PlateletState& state) {
+  setup_ = setup;
+  walls_ = setup.walls;
+  if (walls_.size() > static_cast<size_t>(kMaxWalls))
+    throw std::invalid_argument("cuda backend: at most " + std::to_string(kMaxWalls) + " walls");
+  const PlateletTemplate& t = setup.tmpl;
+  tbits_ = 1;
+  while ((1 << tbits_) < t.count()) ++tbits_;
+  const Vec3 L = setup.box.length();
+  const double len[3] = {L.x, L.y, L.z};
+  box_.any = setup.box.any_periodic();
+  for (int a = 0; a < 3; ++a) {
+    box_.periodic[a] = setup.box.periodic[a];
+    box_.len[a] = len[a];
+    box_.inv_len[a] = len[a] > 0 ? 1.0 / len[a] : 0.0;
+  }
+  t_offset_.upload(t.offset.data(), t.count(), stream_);
+  t_radius_.upload(t.radius.data(), t.count(), stream_);
+  t_kind_.upload(t.kind.data(), t.count(), stream_);
+  steps_ = rebuilds_ = 0;
+  upload(state);
+}
+
+void CudaBackend::upload(const PlateletState& s) {
+  n_ = s.count();
+  if (n_ > 0 && static_cast<long long>(n_ - 1) >= (1LL << (32 - tbits_)))
+    throw std::invalid_argument("cuda backend: too many platelets for the packed sphere id");
+  id_ = s.id;
+  pos_.upload(s.pos.data(), n_, stream_);
+  vel_.upload(s.vel.data(), n_, stream_);
+  angmom_.upload(s.angmom.data(), n_, stream_);
+  quat_.upload(s.quat.data(), n_, stream_);
+  force_.reserve(n_); torque_.reserve(n_); ref_pos_.reserve(n_); ref_quat_.reserve(n_); rot_.reserve(n_);
+  contact_.reserve(n_);
+  acc_.reserve(acc_words());
+  wall_now_.reserve(kMaxWalls * kWallStride);
+  wall_sum_.reserve(kMaxWalls * kWallStride);
+  CLAYDEM_CUDA(cudaMemsetAsync(wall_now_.get(), 0, sizeof(double) * kMaxWalls * kWallStride, stream_));
+  CLAYDEM_CUDA(cudaMemsetAsync(wall_sum_.get(), 0, sizeof(double) * kMaxWalls * kWallStride, stream_));
+  flag_.reserve(1);
+  CLAYDEM_CUDA(cudaMemsetAsync(flag_.get(), 0, sizeof(int), stream_));
+  wall_samples_ = 0;
+  launch_rotations(plate_view(), stream_);
+  rebuild();
+  forces_valid_ = false;
+}
+
+void CudaBackend::download(PlateletState& s) {
+  if (!forces_valid_) compute_forces();
+  s.resize(n_);
+  s.id = id_;
+  pos_.download(s.pos.data(), n_, stream_);
+  vel_.download(s.vel.data(), n_, stream_);
+  angmom_.download(s.angmom.data(), n_, stream_);
+  quat_.download(s.quat.data(), n_, stream_);
+  force_.download(s.force.data(), n_, stream_);
+  torque_.download(s.torque.data(), n_, stream_);
+  sync();
+}
+
+void CudaBackend::set_walls(const std::vector<Wall>& walls) {
+  if (walls.size() != walls_.size()) throw std::invalid_argument("set_walls: the number of walls changed");
+  walls_ = walls;
+  forces_valid_ = false;
+}
+
+bool CudaBackend::walls_need_rebuild() const {
+  const double half_skin = 0.5 * setup_.neighbours.skin;
+  for (size_t w = 0; w < walls_.size(); ++w)
+    if (walls_[w].type == WallType::Plane &&
+        std::fabs(dot(walls_[w].point, walls_[w].normal) - ref_wall_pos_[w]) > half_skin)
+      return true;
+  return false;
+}
+
+void CudaBackend::rebuild() {
+  const auto t0 = Clock::now();
+  ++rebuilds_;
+  ++stat_rebuilds_;
+  const PlateletTemplate& t = setup_.tmpl;
+  const double skin = setup_.neighbours.skin, cut = setup_.law.shape.cutoff;
+  const size_t nW = walls_.size();
+  ref_wall_pos_.resize(nW);
+  for (size_t w = 0; w < nW; ++w) ref_wall_pos_[w] = dot(walls_[w].point, walls_[w].normal);
+  if (n_ > 0) {
+    CLAYDEM_CUDA(cudaMemcpyAsync(ref_pos_.get(), pos_.get(), sizeof(Vec3) * n_, cudaMemcpyDeviceToDevice, stream_));
+    CLAYDEM_CUDA(cudaMemcpyAsync(ref_quat_.get(), quat_.get(), sizeof(Quat) * n_, cudaMemcpyDeviceToDevice, stream_));
+  }
+
+  // Broad phase on the device; the flags (a few KB) come back to build the active list and wall items.
+  active_flag_.reserve(std::max(n_, 1));
+  wall_flag_.reserve(std::max<size_t>(nW * n_, 1));
+  launch_broad_phase(plate_view(), box_, walls_view(), 2 * t.bounding_radius + cut + skin,
+                     t.bounding_radius + cut + skin, active_flag_.get(), wall_flag_.get(), stream_);
+  std::vector<unsigned char> aflag(n_), wflag(nW * n_);
+  std::vector<Vec3> pos(n_);
+  active_flag_.download(aflag.data(), n_, stream_);
+  wall_flag_.download(wflag.data(), nW * n_, stream_);
+  pos_.download(pos.data(), n_, stream_);
+  sync();
+  std::vector<int> active;
+  std::vector<int2> items;
+  for (int p = 0; p < n_; ++p)
+    if (aflag[p]) active.push_back(p);
+  for (size_t w = 0; w < nW; ++w)
+    for (int p = 0; p < n_; ++p)
+      if (wflag[w * n_ + p]) items.push_back(make_int2(static_cast<int>(w), p));
+  n_active_plates_ = static_cast<int>(active.size());
+  n_wall_items_ = static_cast<int>(items.size());
+  active_list_.upload(active.data(), active.size(), stream_);
+  wall_items_.upload(items.data(), items.size(), stream_);
+  const long long nA = static_cast<long long>(active.size()) * t.count();
+  if (nA > 2000000000LL) throw std::invalid_argument("cuda backend: more than 2e9 active spheres");
+  n_active_spheres_ = static_cast<int>(nA);
+
+  // Grid: cells of the sphere reach; periodic axes tile the period, others span the active platelets.
+  const double reach = 2 * t.max_radius + cut + skin;
+  GridView g{};
+  double lo[3] = {1e300, 1e300, 1e300}, hi[3] = {-1e300, -1e300, -1e300};
+  for (int p : active) {
+    const double x[3] = {pos[p].x, pos[p].y, pos[p].z};
+    for (int a = 0; a < 3; ++a) lo[a] = std::min(lo[a], x[a]), hi[a] = std::max(hi[a], x[a]);
+  }
+  const double blo[3] = {setup_.box.lo.x, setup_.box.lo.y, setup_.box.lo.z};
+  double cell = reach;
+  for (int attempt = 0;; ++attempt) {
+    long long total = 1;
+    for (int a = 0; a < 3; ++a) {
+      g.periodic[a] = box_.periodic[a];
+      if (g.periodic[a]) {
+        g.ncell[a] = std::max(1, static_cast<int>(std::floor(box_.len[a] / cell)));
+        g.cell[a] = box_.len[a] / g.ncell[a];
+        g.origin[a] = blo[a];
+      } else {
+        const double l = active.empty() ? 0.0 : lo[a] - t.bounding_radius - reach;
+        const double h = active.empty() ? 0.0 : hi[a] + t.bounding_radius + reach;
+        g.cell[a] = cell;
+        g.origin[a] = l;
+        g.ncell[a] = std::max(1, static_cast<int>(std::floor((h - l) / cell)) + 1);
+      }
+      total *= g.ncell[a];
+    }
+    // Keep the dense cell table within ~256 MB and the coordinates within 21 bits: coarser cells only cost
+    // more distance checks.
+    if ((total <= (1LL << 25) && std::max({g.ncell[0], g.ncell[1], g.ncell[2]}) < (1 << 21)) || attempt > 40) {
+      cells_ = total;
+      break;
+    }
+    cell *= 1.25;
+  }
+  int maxn = std::max({g.ncell[0], g.ncell[1], g.ncell[2]}), bits = 1;
+  while ((1 << bits) < maxn) ++bits;
+
+  keys_.reserve(nA); keys_sorted_.reserve(nA); vals_.reserve(nA); vals_sorted_.reserve(nA);
+  ids_.reserve(nA); spos_.reserve(nA); count_.reserve(nA);
+  cell_start_.reserve(cells_); cell_end_.reserve(cells_);
+  const PlateletsView pv = plate_view();
+  const TemplateView tv = tmpl_view();
+  launch_sphere_keys(pv, tv, active_list_.get(), n_active_spheres_, g, keys_.get(), vals_.get(), stream_);
+  size_t temp = 0;
+  CLAYDEM_CUDA(cub::DeviceRadixSort::SortPairs(nullptr, temp, keys_.get(), keys_sorted_.get(), vals_.get(),
+                                               vals_sorted_.get(), n_active_spheres_, 0, 3 * bits, stream_));
+  cub_temp_.reserve(std::max<size_t>(temp, 1));
+  temp = cub_temp_.capacity();
+  if (n_active_spheres_ > 0)
+    CLAYDEM_CUDA(cub::DeviceRadixSort::SortPairs(cub_temp_.get(), temp, keys_.get(), keys_sorted_.get(), vals_.get(),
+                                                 vals_sorted_.get(), n_active_spheres_, 0, 3 * bits, stream_));
+  launch_gather_ids(vals_sorted_.get(), active_list_.get(), n_active_spheres_, tv, ids_.get(), stream_);
+  launch_sphere_positions(sphere_view(), pv, tv, stream_);
+  CLAYDEM_CUDA(cudaMemsetAsync(cell_start_.get(), 0xff, sizeof(int) * cells_, stream_));
+  launch_cell_ranges(keys_sorted_.get(), n_active_spheres_, g, cell_start_.get(), cell_end_.get(), stream_);
+  g.start = cell_start_.get();
+  g.end = cell_end_.get();
+  grid_ = g;
+  list_counters_.reserve(2);
+  for (int pass = 0; pass < 2; ++pass) {
+    nbr_.reserve(static_cast<size_t>(cap_) * nA);
+    CLAYDEM_CUDA(cudaMemsetAsync(list_counters_.get(), 0, 2 * sizeof(unsigned long long), stream_));
+    launch_build_list(sphere_view(), keys_sorted_.get(), g, box_, tv, cut + skin, count_.get(), nbr_.get(), cap_,
+                      list_counters_.get(), stream_);
+    list_counters_.download(pinned_, 2, stream_);
+    sync();
+    const int maxc = static_cast<int>(pinned_[0]);
+    list_entries_ = static_cast<long long>(pinned_[1]);
+    if (maxc <= cap_) break;
+    cap_ = maxc + 4;  // the second pass fits by construction
+  }
+  const double s = std::chrono::duration<double>(Clock::now() - t0).count();
+  stat_rebuild_s_ += s;
+}
+
+void CudaBackend::evaluate(bool energy) {
+  if (walls_need_rebuild()) rebuild();
+  CLAYDEM_CUDA(cudaMemsetAsync(acc_.get(), 0, sizeof(double) * acc_words(), stream_));
+  const PlateletsView pv = plate_view();
+  const TemplateView tv = tmpl_view();
+  const AccView av = acc_view();
+  launch_sphere_positions(sphere_view(), pv, tv, stream_);
+  launch_pair_forces(sphere_view(), pv, tv, box_, setup_.law, av, opt_.precision == Precision::Mixed, fixed(),
+                     energy, stream_);
+  launch_wall_forces(wall_items_.get(), n_wall_items_, pv, tv, walls_view(), setup_.law, av, fixed(), energy,
+                     stream_);
+  counters_valid_ = false;
+}
+
+void CudaBackend::compute_forces() {
+  evaluate(false);
+  launch_finish(plate_view(), tmpl_view(), acc_view(), static_cast<int>(walls_.size()), fixed(), false, Dynamics{},
+                false, wall_now_.get(), wall_sum_.get(), flag_.get(), stream_);
+  forces_valid_ = true;
+}
+
+double CudaBackend::potential_energy() {
+  evaluate(true);
+  launch_finish(plate_view(), tmpl_view(), acc_view(), static_cast<int>(walls_.size()), fixed(), false, Dynamics{},
+                false, wall_now_.get(), wall_sum_.get(), flag_.get(), stream_);
+  forces_valid_ = true;
+  double e = 0;
+  CLAYDEM_CUDA(cudaMemcpyAsync(&pinned_[8], acc_view().energy, sizeof(double), cudaMemcpyDeviceToHost, stream_));
+  sync();
+  std::memcpy(&e, &pinned_[8], sizeof(double));
+  return e;
+}
+
+void CudaBackend::advance(int n_steps, const Dynamics& dyn) {
+  if (!(dyn.dt > 0)) throw std::invalid_argument("advance: time step must be positive");
+  if (!forces_valid_) compute_forces();
+  const double half_skin = 0.5 * setup_.neighbours.skin;
+  CLAYDEM_CUDA(cudaMemsetAsync(wall_sum_.get(), 0, sizeof(double) * kMaxWalls * kWallStride, stream_));
+  wall_samples_ = 0;
+  int* flag_host = reinterpret_cast<int*>(&pinned_[16]);
+  for (int step = 0; step < n_steps; ++step) {
+    launch_kick_drift(plate_view(), tmpl_view(), dyn, half_skin, flag_.get(), stream_);
+    for (auto& w : walls_)
+      if (w.type == WallType::Plane && w.speed != 0.0) w.point += (w.speed * dyn.dt) * w.normal;
+    // The one per-step synchronisation: 4 bytes saying whether any sphere may have moved half the skin.
+    CLAYDEM_CUDA(cudaMemcpyAsync(flag_host, flag_.get(), sizeof(int), cudaMemcpyDeviceToHost, stream_));
+    sync();
+    if (*flag_host) rebuild();
+    evaluate(false);
+    launch_finish(plate_view(), tmpl_view(), acc_view(), static_cast<int>(walls_.size()), fixed(), true, dyn, true,
+                  wall_now_.get(), wall_sum_.get(), flag_.get(), stream_);
+    ++wall_samples_;
+    ++steps_;
+    ++stat_steps_;
+  }
+  forces_valid_ = true;
+  last_gravity_ = dyn.gravity;
+  sync();
+}
+
+void CudaBackend::scale_velocities(double factor) {
+  std::vector<Vec3> v(n_), l(n_);
+  vel_.download(v.data(), n_, stream_);
+  angmom_.download(l.data(), n_, stream_);
+  sync();
+  for (auto& x : v) x = factor * x;
+  for (auto& x : l) x = factor * x;
+  vel_.upload(v.data(), n_, stream_);
+  angmom_.upload(l.data(), n_, stream_);
+  sync();
+}
+
+StepReport CudaBackend::report() {
+  if (!forces_valid_) compute_forces();
+  const PlateletTemplate& t = setup_.tmpl;
+  std::vector<Vec3> v(n_), l(n_), f(n_);
+  std::vector<double> c(n_), wn(kMaxWalls * kWallStride), ws(kMaxWalls * kWallStride);
+  vel_.download(v.data(), n_, stream_);
+  angmom_.download(l.data(), n_, stream_);
+  force_.download(f.data(), n_, stream_);
+  contact_.download(c.data(), n_, stream_);
+  wall_now_.download(wn.data(), wn.size(), stream_);
+  wall_sum_.download(ws.data(), ws.size(), stream_);
+  CLAYDEM_CUDA(cudaMemcpyAsync(&pinned_[24], acc_view().counters, 2 * sizeof(unsigned long long),
+                               cudaMemcpyDeviceToHost, stream_));
+  sync();
+  StepReport r;
+  r.steps_done = steps_;
+  for (int p = 0; p < n_; ++p) {
+    r.kinetic_energy += kinetic_energy(v[p], l[p], t.mass, t.inertia);
+    r.max_speed = std::max(r.max_speed, norm(v[p]));
+    r.sum_net_force += norm(f[p] + t.mass * last_gravity_);
+    r.sum_contact_force += c[p];
+  }
+  r.interacting_pairs = static_cast<long long>(pinned_[24] / 2);  // full list: each pair seen from both sides
+  r.wall_pairs = static_cast<long long>(pinned_[25]);
+  r.list_pairs = list_entries_ / 2;
+  r.active_platelets = n_active_plates_;
+  r.rebuilds = rebuilds_;
+  const size_t nW = walls_.size();
+  r.wall_force.resize(nW); r.wall_force_mean.resize(nW); r.wall_normal.resize(nW); r.wall_normal_mean.resize(nW);
+  for (size_t w = 0; w < nW; ++w) {
+    const double* a = &wn[w * kWallStride];
+    const double* b = &ws[w * kWallStride];
+    r.wall_force[w] = {a[0], a[1], a[2]};
+    r.wall_normal[w] = a[3];
+    const double k = wall_samples_ ? 1.0 / wall_samples_ : 0.0;
+    r.wall_force_mean[w] = wall_samples_ ? Vec3{k * b[0], k * b[1], k * b[2]} : r.wall_force[w];
+    r.wall_normal_mean[w] = wall_samples_ ? k * b[3] : a[3];
+  }
+  return r;
+}
+
+CudaStats CudaBackend::stats() const {
+  CudaStats s;
+  s.steps = stat_steps_;
+  s.rebuilds = stat_rebuilds_;
+  s.rebuild_seconds = stat_rebuild_s_;
+  s.active_spheres = n_active_spheres_;
+  s.list_capacity = cap_;
+  s.list_entries = list_entries_;
+  s.cells = cells_;
+  s.device_bytes = device_bytes_counter();
+  // What one step must move through device memory at least (see bench/NOTES.md): positions kernel reads the
+  // packed id and writes the position (4 + 32 B a sphere); the pair kernel reads the id, the position and the
+  // count of its own sphere (4 + 32 + 4 B) and each list entry (4 B), neighbour positions assumed cached;
+  // platelets and walls are ~1 KB a platelet.
+  s.step_bytes = static_cast<size_t>(n_active_spheres_) * 76 + static_cast<size_t>(list_entries_) * 4 +
+                 static_cast<size_t>(n_) * 1024 + static_cast<size_t>(n_wall_items_) * 64;
+  s.device_name = device_name_;
+  return s;
+}
+
+}  // namespace
+
+std::string to_string(Precision p) { return p == Precision::Double ? "double" : "mixed"; }
+std::string to_string(Reduction r) { return r == Reduction::Fixed ? "fixed" : "atomic"; }
+
+CudaOptions options_from_environment() {
+  CudaOptions o;
+  if (const char* p = std::getenv("CLAYDEM_GPU_PRECISION")) {
+    const std::string v = p;
+    if (v == "double") o.precision = Precision::Double;
+    else if (v == "mixed") o.precision = Precision::Mixed;
+    else throw std::invalid_argument("CLAYDEM_GPU_PRECISION must be double or mixed, got '" + v + "'");
+  }
+  if (const char* r = std::getenv("CLAYDEM_GPU_REDUCTION")) {
+    const std::string v = r;
+    if (v == "fixed") o.reduction = Reduction::Fixed;
+    else if (v == "atomic") o.reduction = Reduction::Atomic;
+    else throw std::invalid_argument("CLAYDEM_GPU_REDUCTION must be fixed or atomic, got '" + v + "'");
+  }
+  return o;
+}
+
+std::unique_ptr<Backend> make_cuda_backend(const CudaOptions& options) {
+  return std::make_unique<CudaBackend>(options);
+}
+
+CudaStats stats(Backend& b) {
+  auto* c = dynamic_cast<CudaBackend*>(&b);
+  if (!c) throw std::invalid_argument("cuda::stats: not a CUDA backend");
+  return c->stats();
+}
+
+void reset_stats(Backend& b) {
+  auto* c = dynamic_cast<CudaBackend*>(&b);
+  if (!c) throw std::invalid_argument("cuda::reset_stats: not a CUDA backend");
+  c->reset_stats();
+}
+
+double copy_bandwidth(size_t bytes, int repeats) {
+  DeviceArray<char> a, b;
+  a.reserve(bytes);
+  b.reserve(bytes);
+  CLAYDEM_CUDA(cudaMemset(a.get(), 1, bytes));
+  cudaEvent_t e0, e1;
+  CLAYDEM_CUDA(cudaEventCreate(&e0));
+  CLAYDEM_CUDA(cudaEventCreate(&e1));
+  float best = 1e30f;
+  for (int r = 0; r < repeats + 1; ++r) {
+    CLAYDEM_CUDA(cudaEventRecord(e0));
+    CLAYDEM_CUDA(cudaMemcpy(b.get(), a.get(), bytes, cudaMemcpyDeviceToDevice));
+    CLAYDEM_CUDA(cudaEventRecord(e1));
+    CLAYDEM_CUDA(cudaEventSynchronize(e1));
+    float ms = 0;
+    CLAYDEM_CUDA(cudaEventElapsedTime(&ms, e0, e1));
+    if (r > 0) best = std::min(best, ms);  // the first copy warms up
+  }
+  cudaEventDestroy(e0);
+  cudaEventDestroy(e1);
+  return 2.0 * static_cast<double>(bytes) / (best * 1e-3);
+}
+
+std::string device_name() {
+  int dev = 0;
+  CLAYDEM_CUDA(cudaGetDevice(&dev));
+  cudaDeviceProp prop;
+  CLAYDEM_CUDA(cudaGetDeviceProperties(&prop, dev));
+  return prop.name;
+}
+
+void memory_info(size_t& free_bytes, size_t& total_bytes) { CLAYDEM_CUDA(cudaMemGetInfo(&free_bytes, &total_bytes)); }
+
+}  // namespace claydem::cuda
+
+namespace claydem {
+
+bool cuda_backend_available() {
+  int n = 0;
+  return cudaGetDeviceCount(&n) == cudaSuccess && n > 0;
+}
+
+std::unique_ptr<Backend> make_cuda_backend() {
+  if (!cuda_backend_available()) return nullptr;
+  return cuda::make_cuda_backend(cuda::options_from_environment());
+}
+
+}  // namespace claydem

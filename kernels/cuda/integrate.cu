@@ -1,0 +1,85 @@
+// Rigid-body integration on the device, one thread per platelet, with the shared kick/drift of
+// claydem/rigid_body.hpp (the CPU backend runs the same functions). No reductions except the rebuild flag,
+// which any thread may set (a benign race: every writer writes 1).
+#include "cuda_check.hpp"
+#include "kernels.hpp"
+
+namespace claydem::cuda {
+
+namespace {
+
+__global__ void k_rotations(PlateletsView p) {
+  const int i = blockIdx.x * blockDim.x + threadIdx.x;
+  if (i < p.n) p.rot[i] = rotation_matrix(p.quat[i]);
+}
+
+__global__ void k_kick_drift(PlateletsView p, TemplateView t, Dynamics dyn, double half_skin, int* flag) {
+  const int i = blockIdx.x * blockDim.x + threadIdx.x;
+  if (i >= p.n) return;
+  Vec3 vel = p.vel[i], L = p.angmom[i], x = p.pos[i];
+  Quat q = p.quat[i];
+  kick(vel, L, q, p.force[i], p.torque[i], t.mass, t.inertia, dyn.gravity, dyn.damping, 0.5 * dyn.dt);
+  drift(x, q, L, vel, t.inertia, dyn.dt);
+  p.vel[i] = vel; p.angmom[i] = L; p.pos[i] = x; p.quat[i] = q;
+  p.rot[i] = rotation_matrix(q);
+  if (displacement_bound(p.ref_pos[i], p.ref_quat[i], x, q, t.bounding_radius) > half_skin) *flag = 1;
+}
+
+template <bool Fixed>
+__global__ void k_finish(PlateletsView p, TemplateView t, AccView acc, int n_walls, bool do_kick, Dynamics dyn,
+                         bool accumulate, double* wall_now, double* wall_sum, int* flag) {
+  const int i = blockIdx.x * blockDim.x + threadIdx.x;
+  if (i == 0) {
+    for (int k = 0; k < n_walls * kWallStride; ++k) {
+      const double v = Fixed ? static_cast<long long*>(acc.wall)[k] * kFixedInv : static_cast<double*>(acc.wall)[k];
+      wall_now[k] = v;
+      if (accumulate) wall_sum[k] += v;
+    }
+    *flag = 0;
+  }
+  if (i >= p.n) return;
+  double a[7];
+  for (int k = 0; k < 7; ++k)
+    a[k] = Fixed ? static_cast<long long*>(acc.plate)[static_cast<size_t>(i) * kAccStride + k] * kFixedInv
+                 : static_cast<double*>(acc.plate)[static_cast<size_t>(i) * kAccStride + k];
+  const Vec3 f{a[0], a[1], a[2]}, tq{a[3], a[4], a[5]};
+  p.force[i] = f;
+  p.torque[i] = tq;
+  p.contact[i] = a[6];
+  if (do_kick) {
+    Vec3 vel = p.vel[i], L = p.angmom[i];
+    kick(vel, L, p.quat[i], f, tq, t.mass, t.inertia, dyn.gravity, dyn.damping, 0.5 * dyn.dt);
+    p.vel[i] = vel;
+    p.angmom[i] = L;
+  }
+}
+
+inline int blocks(long long n, int t) { return static_cast<int>((n + t - 1) / t); }
+
+}  // namespace
+
+void launch_rotations(const PlateletsView& p, cudaStream_t s) {
+  if (p.n == 0) return;
+  k_rotations<<<blocks(p.n, 128), 128, 0, s>>>(p);
+  CLAYDEM_CUDA_LAUNCH("k_rotations");
+}
+
+void launch_kick_drift(const PlateletsView& p, const TemplateView& t, const Dynamics& dyn, double half_skin,
+                       int* flag, cudaStream_t s) {
+  if (p.n == 0) return;
+  k_kick_drift<<<blocks(p.n, 128), 128, 0, s>>>(p, t, dyn, half_skin, flag);
+  CLAYDEM_CUDA_LAUNCH("k_kick_drift");
+}
+
+void launch_finish(const PlateletsView& p, const TemplateView& t, const AccView& acc, int n_walls, bool fixed,
+                   bool kick, const Dynamics& dyn, bool accumulate, double* wall_now, double* wall_sum, int* flag,
+                   cudaStream_t s) {
+  const int nb = blocks(p.n > 0 ? p.n : 1, 128);
+  if (fixed)
+    k_finish<true><<<nb, 128, 0, s>>>(p, t, acc, n_walls, kick, dyn, accumulate, wall_now, wall_sum, flag);
+  else
+    k_finish<false><<<nb, 128, 0, s>>>(p, t, acc, n_walls, kick, dyn, accumulate, wall_now, wall_sum, flag);
+  CLAYDEM_CUDA_LAUNCH("k_finish");
+}
+
+}  // namespace claydem::cuda

@@ -1,0 +1,120 @@
+// Plain views of the device buffers and the launchers the CUDA backend calls. Each kernel file documents its
+// thread-to-work mapping, its reduction and its determinism. Included only by .cu files.
+#pragma once
+#include <cuda_runtime.h>
+
+#include <cstdint>
+
+#include "claydem/force_law.hpp"
+#include "claydem/rigid_body.hpp"
+#include "claydem/system.hpp"
+#include "claydem/vec.hpp"
+
+namespace claydem::cuda {
+
+constexpr int kMaxWalls = 8;
+constexpr int kAccStride = 8;  // per platelet: fx fy fz tx ty tz sum|f| (pad)
+constexpr int kWallStride = 4; // per wall: force on the wall (3), sum of normal law forces
+// Fixed point: 2^-32 nN resolution, range +-2.1e9 nN per platelet sum (far beyond any sane force).
+constexpr double kFixedScale = 4294967296.0;
+constexpr double kFixedInv = 1.0 / 4294967296.0;
+
+struct BoxView {
+  bool periodic[3];
+  bool any;
+  double len[3], inv_len[3];
+};
+
+CLAYDEM_HD Vec3 box_min_image(const BoxView& b, Vec3 d) {
+  if (b.periodic[0]) d.x -= b.len[0] * rint(d.x * b.inv_len[0]);
+  if (b.periodic[1]) d.y -= b.len[1] * rint(d.y * b.inv_len[1]);
+  if (b.periodic[2]) d.z -= b.len[2] * rint(d.z * b.inv_len[2]);
+  return d;
+}
+
+struct WallsView {
+  int n;
+  int type[kMaxWalls];
+  Vec3 point[kMaxWalls], normal[kMaxWalls];
+  double radius[kMaxWalls];
+};
+
+struct TemplateView {
+  const Vec3* offset;
+  const double* radius;
+  const unsigned char* kind;
+  int n;
+  int bits;  // packed sphere id = platelet << bits | template index
+  double mass;
+  Vec3 inertia;
+  double bounding_radius;
+};
+
+struct PlateletsView {
+  int n;
+  Vec3 *pos, *vel, *angmom, *force, *torque, *ref_pos;
+  Quat *quat, *ref_quat;
+  Mat3* rot;
+  double* contact;
+};
+
+// Per-evaluation accumulators, zeroed by one memset: platelets x kAccStride words, walls x kWallStride
+// words (long long in fixed mode, double otherwise), then counters.
+struct AccView {
+  void* plate;       // n x kAccStride
+  void* wall;        // kMaxWalls x kWallStride
+  unsigned long long* counters;  // [0] sphere-pair hits (full list: twice per pair), [1] wall pairs
+  double* energy;
+};
+
+struct GridView {
+  double origin[3], cell[3];
+  int ncell[3];
+  bool periodic[3];
+  const int* start;
+  const int* end;
+};
+
+struct SpheresView {
+  int n;                     // active spheres
+  const unsigned* id;        // packed (platelet, template), Morton order
+  double4_32a* pos;              // world position, w = radius (negative: edge sphere)
+  const int* count;          // neighbours per sphere
+  const int* nbr;            // column-major: entry k of sphere i at nbr[k * n + i]
+  int cap;
+};
+
+// --- neighbours.cu ---
+void launch_broad_phase(const PlateletsView& p, const BoxView& box, const WallsView& walls, double plate_reach,
+                        double wall_reach, unsigned char* active, unsigned char* near_wall, cudaStream_t s);
+void launch_sphere_keys(const PlateletsView& p, const TemplateView& t, const int* active_list, int n_spheres,
+                        const GridView& g, unsigned long long* keys, int* vals, cudaStream_t s);
+void launch_gather_ids(const int* sorted_vals, const int* active_list, int n_spheres, const TemplateView& t,
+                       unsigned* ids, cudaStream_t s);
+void launch_cell_ranges(const unsigned long long* sorted_keys, int n_spheres, const GridView& g, int* start,
+                        int* end, cudaStream_t s);
+// Writes up to cap entries per sphere; counters: [0] max count, [1] total entries.
+void launch_build_list(const SpheresView& sp, const unsigned long long* sorted_keys, const GridView& g,
+                       const BoxView& box, const TemplateView& t, double reach_extra, int* count, int* nbr,
+                       int cap, unsigned long long* counters, cudaStream_t s);
+
+// --- pair_forces.cu ---
+void launch_sphere_positions(const SpheresView& sp, const PlateletsView& p, const TemplateView& t, cudaStream_t s);
+void launch_pair_forces(const SpheresView& sp, const PlateletsView& p, const TemplateView& t, const BoxView& box,
+                        const LawTable& law, const AccView& acc, bool mixed, bool fixed, bool energy,
+                        cudaStream_t s);
+void launch_wall_forces(const int2* items, int n_items, const PlateletsView& p, const TemplateView& t,
+                        const WallsView& walls, const LawTable& law, const AccView& acc, bool fixed, bool energy,
+                        cudaStream_t s);
+
+// --- integrate.cu ---
+void launch_rotations(const PlateletsView& p, cudaStream_t s);
+void launch_kick_drift(const PlateletsView& p, const TemplateView& t, const Dynamics& dyn, double half_skin,
+                       int* rebuild_flag, cudaStream_t s);
+// Turns the accumulators into forces/torques (and wall forces, added to wall_sum when accumulate), then
+// kicks by dt/2 when kick is set. Clears rebuild_flag for the next step.
+void launch_finish(const PlateletsView& p, const TemplateView& t, const AccView& acc, int n_walls, bool fixed,
+                   bool kick, const Dynamics& dyn, bool accumulate, double* wall_now, double* wall_sum,
+                   int* rebuild_flag, cudaStream_t s);
+
+}  // namespace claydem::cuda

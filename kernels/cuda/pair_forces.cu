@@ -1,0 +1,290 @@
+// Per-step sphere positions, the pair-force kernel and the wall kernel.
+//
+// positions: one thread per active sphere (Morton order) forms pos + R * offset from its platelet's pose
+//   and the shared template; w carries the radius, negative for edge spheres.
+// pair forces: one thread per active sphere walks its full neighbour list (column-major, so each step of
+//   the walk is one coalesced load across the warp) and sums the force on its own sphere only; there is no
+//   scattered write for the partner. Torque = lever arm x summed force. The seven per-sphere values are
+//   then reduced over the lanes of the warp that share a platelet (__match_any_sync + a log-step shuffle
+//   tree), and only the lowest lane of each group touches global memory, with one atomic per value.
+//   Fixed mode: every pair force is rounded to 64-bit fixed point (2^-32 nN) before it is summed and the
+//   torque is formed from the exact integer sum, so every sum is an integer sum: bitwise identical whatever
+//   the neighbour order, the sphere order or the order of the atomics. Atomic mode: the same reduction in
+//   double with double atomics, which are order dependent (last-bit run-to-run spread).
+//   Mixed precision: the relative vector is formed in double (coordinates of ~20 um against separations of
+//   ~0.002 um), the distance, the law and the force direction in float.
+// walls: one warp per (wall, platelet-near-the-wall) item; lanes stride over the template spheres, a shuffle
+//   tree sums, lane 0 adds once to the platelet and once to the wall (fixed or double like the pairs).
+#include <type_traits>
+
+#include "cuda_check.hpp"
+#include "kernels.hpp"
+
+namespace claydem::cuda {
+
+namespace {
+
+constexpr unsigned kFull = 0xffffffffu;
+
+__global__ void k_sphere_positions(SpheresView sp, PlateletsView p, TemplateView t) {
+  const int i = blockIdx.x * blockDim.x + threadIdx.x;
+  if (i >= sp.n) return;
+  const unsigned id = sp.id[i];
+  const int pl = static_cast<int>(id >> t.bits), k = static_cast<int>(id & ((1u << t.bits) - 1));
+  const Vec3 o = p.rot[pl] * t.offset[k];
+  const Vec3 x = p.pos[pl];
+  const double r = t.radius[k];
+  sp.pos[i] = make_double4_32a(x.x + o.x, x.y + o.y, x.z + o.z, t.kind[k] == kEdge ? -r : r);
+}
+
+// Sum of v over the lanes whose key equals this lane's; the result is valid in the group's lowest lane,
+// which is reported by leader. All 32 lanes must call it.
+template <class T, int N>
+__device__ __forceinline__ void peer_reduce(int key, T (&v)[N], bool& leader) {
+  const int lane = threadIdx.x & 31;
+  unsigned peers = __match_any_sync(kFull, key);
+  int rank = __popc(peers & ((1u << lane) - 1u));
+  leader = rank == 0;
+  peers &= ~((2u << lane) - 1u);  // strictly higher lanes of the group (lane 31: none)
+  while (__any_sync(kFull, peers != 0)) {
+    const int next = __ffs(peers);  // 1-based lane of the next remaining higher peer, 0 if none
+#pragma unroll
+    for (int k = 0; k < N; ++k) {
+      const T o = __shfl_sync(kFull, v[k], (next - 1) & 31);
+      if (next) v[k] += o;
+    }
+    // Lanes at odd rank have been absorbed by their lower neighbour: drop them from every group.
+    peers &= __ballot_sync(kFull, !(rank & 1));
+    rank >>= 1;
+  }
+}
+
+__device__ __forceinline__ long long to_fixed(double v) { return __double2ll_rn(v * kFixedScale); }
+
+__device__ __forceinline__ float law_force_f(float aa, float ab, float B, float k, float rl, float rmin,
+                                             int alpha, int beta, float r) {
+  r = r < rmin ? rmin : r;
+  const float inv = 1.0f / r;
+  float ib = 1.0f;
+  for (int i = 0; i < beta; ++i) ib *= inv;
+  float ia = ib;
+  for (int i = beta; i < alpha; ++i) ia *= inv;
+  float f = aa * ia - ab * ib;
+  if (B != 0.0f) f += B / (1.0f + __expf(k * (r - rl)));
+  return f;
+}
+
+struct LawF {
+  float aa[kNumLawClasses], ab[kNumLawClasses], B[kNumLawClasses];
+  float k, rl, rmin;
+  int alpha, beta;
+};
+
+template <bool Mixed, bool Fixed, bool Energy, bool Periodic>
+__global__ void __launch_bounds__(256) k_pair_forces(SpheresView sp, PlateletsView p, TemplateView t, BoxView box,
+                                                     LawTable law, LawF lf, AccView acc) {
+  const int i = blockIdx.x * blockDim.x + threadIdx.x;
+  using Acc = typename std::conditional<Fixed, long long, double>::type;
+  Acc v[7] = {0, 0, 0, 0, 0, 0, 0};
+  unsigned hits = 0;
+  double energy = 0;
+  int key = -1;
+  if (i < sp.n) {
+    const unsigned id = sp.id[i];
+    const int pl = static_cast<int>(id >> t.bits), tk = static_cast<int>(id & ((1u << t.bits) - 1));
+    key = pl;
+    const double4_32a A = sp.pos[i];
+    const double ra = fabs(A.w);
+    const int ka = A.w < 0 ? kEdge : kFace;
+    const double cut = law.shape.cutoff;
+    const int n = sp.count[i];
+    double fx = 0, fy = 0, fz = 0, fs = 0;
+    long long ix = 0, iy = 0, iz = 0, is = 0;
+    for (int e = 0; e < n; ++e) {
+      const int j = sp.nbr[static_cast<size_t>(e) * sp.n + i];
+      const double4_32a B = sp.pos[j];
+      Vec3 d{A.x - B.x, A.y - B.y, A.z - B.z};
+      if (Periodic) d = box_min_image(box, d);
+      const double d2 = d.x * d.x + d.y * d.y + d.z * d.z;
+      const double rb = fabs(B.w);
+      const double lim = ra + rb + cut;
+      if (d2 >= lim * lim) continue;
+      const int cls = pair_class(ka, B.w < 0 ? kEdge : kFace);
+      ++hits;
+      double gx, gy, gz, af;
+      if (Mixed) {
+        const float dist = sqrtf(static_cast<float>(d2));
+        const float r = dist - static_cast<float>(ra + rb);
+        const float f = law_force_f(lf.aa[cls], lf.ab[cls], lf.B[cls], lf.k, lf.rl, lf.rmin, lf.alpha, lf.beta, r);
+        const float s = f / dist;
+        gx = s * static_cast<float>(d.x); gy = s * static_cast<float>(d.y); gz = s * static_cast<float>(d.z);
+        af = fabsf(f);
+        if (Energy) energy += 0.5 * law_energy(law.cls[cls], law.shape, static_cast<double>(r));
+      } else {
+        const double dist = sqrt(d2);
+        const double r = dist - ra - rb;
+        const double f = law_force(law.cls[cls], law.shape, r);
+        const double s = f / dist;
+        gx = s * d.x; gy = s * d.y; gz = s * d.z;
+        af = fabs(f);
+        if (Energy) energy += 0.5 * law_energy(law.cls[cls], law.shape, r);
+      }
+      if (Fixed) {
+        ix += to_fixed(gx); iy += to_fixed(gy); iz += to_fixed(gz); is += to_fixed(af);
+      } else {
+        fx += gx; fy += gy; fz += gz; fs += af;
+      }
+    }
+    if (Fixed) {
+      fx = ix * kFixedInv; fy = iy * kFixedInv; fz = iz * kFixedInv;
+    }
+    const Vec3 o = p.rot[pl] * t.offset[tk];
+    const double tx = o.y * fz - o.z * fy, ty = o.z * fx - o.x * fz, tz = o.x * fy - o.y * fx;
+    if (Fixed) {
+      v[0] = ix; v[1] = iy; v[2] = iz; v[3] = to_fixed(tx); v[4] = to_fixed(ty); v[5] = to_fixed(tz); v[6] = is;
+    } else {
+      v[0] = fx; v[1] = fy; v[2] = fz; v[3] = tx; v[4] = ty; v[5] = tz; v[6] = fs;
+    }
+  }
+  // A sphere with no hit contributes zeros; it still takes part in its group's reduction.
+  bool leader;
+  peer_reduce(key, v, leader);
+  if (leader && key >= 0) {
+    if (Fixed) {
+      unsigned long long* a = static_cast<unsigned long long*>(acc.plate) + static_cast<size_t>(key) * kAccStride;
+#pragma unroll
+      for (int k = 0; k < 7; ++k)
+        if (v[k] != 0) atomicAdd(a + k, static_cast<unsigned long long>(v[k]));
+    } else {
+      double* a = static_cast<double*>(acc.plate) + static_cast<size_t>(key) * kAccStride;
+#pragma unroll
+      for (int k = 0; k < 7; ++k)
+        if (v[k] != 0) atomicAdd(a + k, static_cast<double>(v[k]));
+    }
+  }
+  hits = __reduce_add_sync(kFull, hits);
+  if (Energy) {
+#pragma unroll
+    for (int o = 16; o > 0; o >>= 1) energy += __shfl_down_sync(kFull, energy, o);
+  }
+  if ((threadIdx.x & 31) == 0) {
+    if (hits) atomicAdd(&acc.counters[0], static_cast<unsigned long long>(hits));
+    if (Energy && energy != 0) atomicAdd(acc.energy, energy);
+  }
+}
+
+template <bool Fixed, bool Energy>
+__global__ void k_wall_forces(const int2* items, int n_items, PlateletsView p, TemplateView t, WallsView walls,
+                              LawTable law, AccView acc) {
+  const int item = (blockIdx.x * blockDim.x + threadIdx.x) >> 5;
+  const int lane = threadIdx.x & 31;
+  if (item >= n_items) return;  // whole warps leave together
+  const int w = items[item].x, pl = items[item].y;
+  const Mat3 R = p.rot[pl];
+  const Vec3 x0 = p.pos[pl];
+  double v[7] = {0, 0, 0, 0, 0, 0, 0}, wf[4] = {0, 0, 0, 0}, energy = 0;
+  unsigned hits = 0;
+  for (int s = lane; s < t.n; s += 32) {
+    const Vec3 o = R * t.offset[s];
+    Vec3 dir;
+    const double r = wall_separation(walls.type[w], walls.point[w], walls.normal[w], walls.radius[w], x0 + o,
+                                     t.radius[s], dir);
+    if (r >= law.shape.cutoff) continue;
+    const LawCoeffs& c = law.cls[wall_class(t.kind[s])];
+    const double f = law_force(c, law.shape, r);
+    if (Energy) energy += law_energy(c, law.shape, r);
+    ++hits;
+    const Vec3 g = f * dir;
+    const Vec3 tq = cross(o, g);
+    v[0] += g.x; v[1] += g.y; v[2] += g.z; v[3] += tq.x; v[4] += tq.y; v[5] += tq.z; v[6] += fabs(f);
+    wf[0] -= g.x; wf[1] -= g.y; wf[2] -= g.z; wf[3] += f;
+  }
+#pragma unroll
+  for (int o = 16; o > 0; o >>= 1) {
+#pragma unroll
+    for (int k = 0; k < 7; ++k) v[k] += __shfl_down_sync(kFull, v[k], o);
+#pragma unroll
+    for (int k = 0; k < 4; ++k) wf[k] += __shfl_down_sync(kFull, wf[k], o);
+    if (Energy) energy += __shfl_down_sync(kFull, energy, o);
+  }
+  hits = __reduce_add_sync(kFull, hits);
+  if (lane != 0 || hits == 0) return;
+  if (Fixed) {
+    unsigned long long* a = static_cast<unsigned long long*>(acc.plate) + static_cast<size_t>(pl) * kAccStride;
+    for (int k = 0; k < 7; ++k) atomicAdd(a + k, static_cast<unsigned long long>(to_fixed(v[k])));
+    unsigned long long* b = static_cast<unsigned long long*>(acc.wall) + w * kWallStride;
+    for (int k = 0; k < 4; ++k) atomicAdd(b + k, static_cast<unsigned long long>(to_fixed(wf[k])));
+  } else {
+    double* a = static_cast<double*>(acc.plate) + static_cast<size_t>(pl) * kAccStride;
+    for (int k = 0; k < 7; ++k) atomicAdd(a + k, v[k]);
+    double* b = static_cast<double*>(acc.wall) + w * kWallStride;
+    for (int k = 0; k < 4; ++k) atomicAdd(b + k, wf[k]);
+  }
+  atomicAdd(&acc.counters[1], static_cast<unsigned long long>(hits));
+  if (Energy) atomicAdd(acc.energy, energy);
+}
+
+inline int blocks(long long n, int t) { return static_cast<int>((n + t - 1) / t); }
+
+template <bool Mixed, bool Fixed, bool Energy>
+void pair_dispatch(const SpheresView& sp, const PlateletsView& p, const TemplateView& t, const BoxView& box,
+                   const LawTable& law, const LawF& lf, const AccView& acc, cudaStream_t s) {
+  if (box.any)
+    k_pair_forces<Mixed, Fixed, Energy, true><<<blocks(sp.n, 256), 256, 0, s>>>(sp, p, t, box, law, lf, acc);
+  else
+    k_pair_forces<Mixed, Fixed, Energy, false><<<blocks(sp.n, 256), 256, 0, s>>>(sp, p, t, box, law, lf, acc);
+  CLAYDEM_CUDA_LAUNCH("k_pair_forces");
+}
+
+}  // namespace
+
+void launch_sphere_positions(const SpheresView& sp, const PlateletsView& p, const TemplateView& t, cudaStream_t s) {
+  if (sp.n == 0) return;
+  k_sphere_positions<<<blocks(sp.n, 256), 256, 0, s>>>(sp, p, t);
+  CLAYDEM_CUDA_LAUNCH("k_sphere_positions");
+}
+
+void launch_pair_forces(const SpheresView& sp, const PlateletsView& p, const TemplateView& t, const BoxView& box,
+                        const LawTable& law, const AccView& acc, bool mixed, bool fixed, bool energy,
+                        cudaStream_t s) {
+  if (sp.n == 0) return;
+  LawF lf;
+  for (int c = 0; c < kNumLawClasses; ++c) {
+    lf.aa[c] = static_cast<float>(law.cls[c].a_alpha);
+    lf.ab[c] = static_cast<float>(law.cls[c].a_beta);
+    lf.B[c] = static_cast<float>(law.cls[c].B);
+  }
+  lf.k = static_cast<float>(law.shape.k);
+  lf.rl = static_cast<float>(law.shape.r_logistic);
+  lf.rmin = static_cast<float>(law.shape.r_min);
+  lf.alpha = law.shape.alpha;
+  lf.beta = law.shape.beta;
+  if (mixed) {
+    if (fixed) energy ? pair_dispatch<true, true, true>(sp, p, t, box, law, lf, acc, s)
+                      : pair_dispatch<true, true, false>(sp, p, t, box, law, lf, acc, s);
+    else energy ? pair_dispatch<true, false, true>(sp, p, t, box, law, lf, acc, s)
+                : pair_dispatch<true, false, false>(sp, p, t, box, law, lf, acc, s);
+  } else {
+    if (fixed) energy ? pair_dispatch<false, true, true>(sp, p, t, box, law, lf, acc, s)
+                      : pair_dispatch<false, true, false>(sp, p, t, box, law, lf, acc, s);
+    else energy ? pair_dispatch<false, false, true>(sp, p, t, box, law, lf, acc, s)
+                : pair_dispatch<false, false, false>(sp, p, t, box, law, lf, acc, s);
+  }
+}
+
+void launch_wall_forces(const int2* items, int n_items, const PlateletsView& p, const TemplateView& t,
+                        const WallsView& walls, const LawTable& law, const AccView& acc, bool fixed, bool energy,
+                        cudaStream_t s) {
+  if (n_items == 0) return;
+  const int threads = 128, nb = blocks(static_cast<long long>(n_items) * 32, threads);
+  if (fixed) {
+    if (energy) k_wall_forces<true, true><<<nb, threads, 0, s>>>(items, n_items, p, t, walls, law, acc);
+    else k_wall_forces<true, false><<<nb, threads, 0, s>>>(items, n_items, p, t, walls, law, acc);
+  } else {
+    if (energy) k_wall_forces<false, true><<<nb, threads, 0, s>>>(items, n_items, p, t, walls, law, acc);
+    else k_wall_forces<false, false><<<nb, threads, 0, s>>>(items, n_items, p, t, walls, law, acc);
+  }
+  CLAYDEM_CUDA_LAUNCH("k_wall_forces");
+}
+
+}  // namespace claydem::cuda

@@ -1,0 +1,389 @@
+// GPU backend against the CPU backend (the reference). Every test here is named GPUBackend.* (ctest label
+// gpu): without a GPU they skip, and with CLAYDEM_REQUIRE_GPU=1 a missing GPU is a failure, so GPU coverage
+// cannot vanish silently on a GPU machine.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdlib>
+#include <iostream>
+#include <numeric>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "case.hpp"
+#include "claydem/backend.hpp"
+#include "scene.hpp"
+#include "simulation.hpp"
+#include "timestep.hpp"
+#ifdef CLAYDEM_HAVE_CUDA
+#include "cuda_api.hpp"
+#endif
+
+using namespace claydem;
+
+namespace {
+
+bool gpu_required() {
+  const char* e = std::getenv("CLAYDEM_REQUIRE_GPU");
+  return e && std::string(e) == "1";
+}
+
+#define CLAYDEM_NEED_GPU()                                                                          \
+  do {                                                                                              \
+    if (!cuda_backend_available()) {                                                                \
+      if (gpu_required()) FAIL() << "CLAYDEM_REQUIRE_GPU=1 but no CUDA backend/GPU is available";    \
+      GTEST_SKIP() << "no GPU (set CLAYDEM_REQUIRE_GPU=1 to make this a failure)";                   \
+    }                                                                                               \
+  } while (0)
+
+// Dense stacks with every law term on (B > 0 in every class) and distinct classes.
+std::string dense_case(int platelets, int stack_height) {
+  return R"(
+[run]
+name = "gpu-dense"
+seed = 11
+[law]
+cutoff = 0.010
+[law.FF]
+A = 0.45
+B = 0.02
+ell = 0.0024
+[law.EF]
+A = 0.05
+B = 0.002
+ell = 0.0022
+[law.EE]
+A = 0.06
+B = 0.003
+ell = 0.0026
+[law.FW]
+A = 0.40
+B = 0.015
+ell = 0.0025
+[law.EW]
+A = 0.055
+B = 0.0025
+ell = 0.0021
+[scene]
+source = "stacks"
+stack_gap = 0.002
+platelets = )" + std::to_string(platelets) + "\nstack_height = " + std::to_string(stack_height) + "\n";
+}
+
+struct Config {
+  Case c;
+  PlateletTemplate t;
+  LawTable law;
+  Scene scene;
+};
+
+// Stacks, each platelet shifted and tilted a little so that net forces are far from zero and edge spheres
+// meet faces (EF pairs), optionally with in-plane velocities and spins so that lists get rebuilt.
+Config make_dense(int platelets, int stack_height, bool moving) {
+  Config k;
+  k.c = read_case_string(dense_case(platelets, stack_height), "<gpu test>");
+  k.t = make_template(k.c);
+  k.law = make_law_table(k.c);
+  k.scene = build_scene(k.c, k.t);
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  PlateletState& s = k.scene.state;
+  for (int p = 0; p < s.count(); ++p) {
+    s.pos[p] += Vec3{0.02 * u(rng), 0.02 * u(rng), 0.0002 * u(rng)};
+    const double a = 2 * M_PI * 0.5 * (u(rng) + 1);
+    s.quat[p] = normalized(quat_from_axis_angle({std::cos(a), std::sin(a), 0.0}, 0.001 * u(rng)) * s.quat[p]);
+    if (moving) {
+      s.vel[p] = {0.1 * u(rng), 0.1 * u(rng), 0.002 * u(rng)};
+      s.angmom[p] = {0, 0, k.t.inertia.z * 0.1 * u(rng)};
+    }
+  }
+  return k;
+}
+
+BackendSetup setup_of(const Config& k) {
+  BackendSetup b;
+  b.tmpl = k.t;
+  b.law = k.law;
+  b.box = k.scene.box;
+  b.walls = k.scene.walls;
+  b.neighbours = k.c.neighbours;
+  return b;
+}
+
+std::unique_ptr<Backend> gpu(int mode) {
+#ifdef CLAYDEM_HAVE_CUDA
+  cuda::CudaOptions o;
+  o.precision = (mode & 1) ? cuda::Precision::Mixed : cuda::Precision::Double;
+  o.reduction = (mode & 2) ? cuda::Reduction::Atomic : cuda::Reduction::Fixed;
+  return cuda::make_cuda_backend(o);
+#else
+  (void)mode;
+  return nullptr;
+#endif
+}
+const char* mode_name(int mode) {
+  static const char* n[4] = {"double/fixed", "mixed/fixed", "double/atomic", "mixed/atomic"};
+  return n[mode];
+}
+
+struct Diff {
+  double force = 0, torque = 0;  // max |difference| / max |CPU value| over platelets
+};
+Diff compare(const PlateletState& cpu, const PlateletState& gpu) {
+  double df = 0, dt = 0, sf = 0, st = 0;
+  std::vector<int> at(cpu.count());
+  for (int p = 0; p < gpu.count(); ++p) at[gpu.id[p]] = p;
+  for (int p = 0; p < cpu.count(); ++p) {
+    const int q = at[cpu.id[p]];
+    df = std::max(df, norm(cpu.force[p] - gpu.force[q]));
+    dt = std::max(dt, norm(cpu.torque[p] - gpu.torque[q]));
+    sf = std::max(sf, norm(cpu.force[p]));
+    st = std::max(st, norm(cpu.torque[p]));
+  }
+  return {df / sf, dt / st};
+}
+
+}  // namespace
+
+TEST(GPUBackend, ForcesAndTorquesMatchCpuOnDenseStacks) {
+  CLAYDEM_NEED_GPU();
+  const Config k = make_dense(120, 10, false);
+  auto cpu = make_cpu_backend();
+  cpu->initialize(setup_of(k), k.scene.state);
+  PlateletState sc;
+  cpu->download(sc);
+  const StepReport rc = cpu->report();
+  const double ec = cpu->potential_energy();
+  ASSERT_GT(rc.interacting_pairs, 100000) << "the configuration must be dense";
+  for (int mode = 0; mode < 4; ++mode) {
+    auto g = gpu(mode);
+    g->initialize(setup_of(k), k.scene.state);
+    PlateletState sg;
+    g->download(sg);
+    const StepReport rg = g->report();
+    const double eg = g->potential_energy();
+    const Diff d = compare(sc, sg);
+    const double de = std::fabs(eg - ec) / std::fabs(ec);
+    std::cout << "[gpu agreement] dense stacks, " << k.scene.state.count() << " platelets, " << rc.interacting_pairs
+              << " pairs, " << mode_name(mode) << ": force " << d.force << ", torque " << d.torque << ", energy " << de
+              << " (relative to the largest CPU value)\n";
+    const bool dbl = (mode & 1) == 0;
+    const double tol = dbl ? 1e-10 : 2e-4;  // mixed: float distance and law, ~1e-5 measured
+    EXPECT_LT(d.force, tol) << mode_name(mode);
+    EXPECT_LT(d.torque, tol) << mode_name(mode);
+    EXPECT_LT(de, dbl ? 1e-10 : 2e-4) << mode_name(mode);
+    if (dbl) EXPECT_EQ(rg.interacting_pairs, rc.interacting_pairs) << mode_name(mode);
+    EXPECT_EQ(rg.active_platelets, rc.active_platelets);
+    EXPECT_NEAR(rg.sum_contact_force, rc.sum_contact_force, (dbl ? 1e-10 : 2e-4) * rc.sum_contact_force);
+  }
+}
+
+TEST(GPUBackend, WallForcesMatchCpu) {
+  CLAYDEM_NEED_GPU();
+  // 3 x 3 columns of 12 between two platens and inside a cylinder that just touches the outermost spheres.
+  Config k = make_dense(108, 12, false);
+  PlateletState& s = k.scene.state;
+  k.scene.box = Box{};
+  double zlo = 1e300, zhi = -1e300, cx = 0, cy = 0, rho = 0;
+  for (int p = 0; p < s.count(); ++p) {
+    zlo = std::min(zlo, s.pos[p].z);
+    zhi = std::max(zhi, s.pos[p].z);
+    cx += s.pos[p].x / s.count();
+    cy += s.pos[p].y / s.count();
+  }
+  for (int p = 0; p < s.count(); ++p)
+    for (int i = 0; i < k.t.count(); ++i) {
+      const Vec3 x = s.pos[p] + rotate(s.quat[p], k.t.offset[i]);
+      rho = std::max(rho, std::hypot(x.x - cx, x.y - cy) + k.t.radius[i]);
+    }
+  const double half = 0.5 * k.t.thickness;
+  Wall bottom{"bottom", WallType::Plane, {0, 0, zlo - half - 0.0025}, {0, 0, 1}, 0, 0};
+  Wall top{"top", WallType::Plane, {0, 0, zhi + half + 0.0025}, {0, 0, -1}, 0, 0};
+  Wall side{"side", WallType::CylinderInside, {cx, cy, 0}, {0, 0, 1}, rho + 0.003, 0};
+  k.scene.walls = {bottom, top, side};
+  auto cpu = make_cpu_backend();
+  cpu->initialize(setup_of(k), s);
+  PlateletState sc;
+  cpu->download(sc);
+  const StepReport rc = cpu->report();
+  ASSERT_GT(rc.wall_pairs, 1000);
+  for (int mode : {0, 2}) {
+    auto g = gpu(mode);
+    g->initialize(setup_of(k), s);
+    PlateletState sg;
+    g->download(sg);
+    const StepReport rg = g->report();
+    const Diff d = compare(sc, sg);
+    std::cout << "[gpu agreement] walls, " << rc.wall_pairs << " wall pairs, " << mode_name(mode) << ": force "
+              << d.force << ", torque " << d.torque << "\n";
+    EXPECT_LT(d.force, 1e-10);
+    EXPECT_LT(d.torque, 1e-10);
+    EXPECT_EQ(rg.wall_pairs, rc.wall_pairs);
+    for (size_t w = 0; w < 3; ++w) {
+      EXPECT_NEAR(rg.wall_normal[w], rc.wall_normal[w], 1e-10 * std::fabs(rc.wall_normal[w]) + 1e-9) << w;
+      EXPECT_LT(norm(rg.wall_force[w] - rc.wall_force[w]), 1e-10 * std::fabs(rc.wall_normal[w]) + 1e-9) << w;
+    }
+  }
+}
+
+TEST(GPUBackend, ResortingChangesNoResult) {
+  CLAYDEM_NEED_GPU();
+  const Config k = make_dense(120, 10, false);
+  // The same platelets in another order: other sphere order within cells, other list order.
+  PlateletState perm;
+  std::vector<int> order(k.scene.state.count());
+  std::iota(order.begin(), order.end(), 0);
+  std::shuffle(order.begin(), order.end(), std::mt19937_64(3));
+  perm.resize(0);
+  for (int p : order) {
+    perm.add(k.scene.state.pos[p], k.scene.state.quat[p]);
+    perm.id.back() = k.scene.state.id[p];
+  }
+  for (int mode : {0, 1, 2}) {
+    auto g = gpu(mode);
+    g->initialize(setup_of(k), k.scene.state);
+    PlateletState a, b, c;
+    g->download(a);
+    g->upload(k.scene.state);  // forced rebuild, same order
+    g->download(b);
+    g->upload(perm);
+    g->download(c);
+    std::vector<int> at(c.count());
+    for (int p = 0; p < c.count(); ++p) at[c.id[p]] = p;
+    const bool fixed = (mode & 2) == 0;
+    double worst = 0, scale = 0;
+    for (int p = 0; p < a.count(); ++p) {
+      const int q = at[a.id[p]];
+      if (fixed) {  // integer sums: bitwise identical whatever the order
+        EXPECT_EQ(a.force[p].x, c.force[q].x);
+        EXPECT_EQ(a.force[p].z, c.force[q].z);
+        EXPECT_EQ(a.torque[p].y, c.torque[q].y);
+        EXPECT_EQ(a.force[p].y, b.force[p].y);
+      }
+      worst = std::max({worst, norm(a.force[p] - c.force[q]), norm(a.force[p] - b.force[p])});
+      scale = std::max(scale, norm(a.force[p]));
+    }
+    std::cout << "[gpu resort] " << mode_name(mode) << ": max force change " << worst / scale << " (relative)\n";
+    EXPECT_LT(worst, 1e-12 * scale) << mode_name(mode);
+  }
+}
+
+TEST(GPUBackend, ThousandStepTrajectoriesMatchCpu) {
+  CLAYDEM_NEED_GPU();
+  const Config k = make_dense(120, 10, true);
+  const double dt = estimate_time_step(k.c, k.t, k.law).dt;
+  Dynamics dyn;
+  dyn.dt = dt;
+  auto cpu = make_cpu_backend();
+  cpu->initialize(setup_of(k), k.scene.state);
+  cpu->advance(1000, dyn);
+  PlateletState sc;
+  cpu->download(sc);
+  const StepReport rc = cpu->report();
+  double travel = 0;
+  for (int p = 0; p < sc.count(); ++p) travel = std::max(travel, norm(sc.pos[p] - k.scene.state.pos[p]));
+  ASSERT_GT(rc.rebuilds, 1) << "the trajectory should need neighbour rebuilds";
+  for (int mode : {0, 2, 1}) {
+    auto g = gpu(mode);
+    g->initialize(setup_of(k), k.scene.state);
+    g->advance(1000, dyn);
+    PlateletState sg;
+    g->download(sg);
+    const StepReport rg = g->report();
+    double dx = 0, dq = 0, dv = 0, vmax = 0;
+    for (int p = 0; p < sc.count(); ++p) {
+      dx = std::max(dx, norm(sc.pos[p] - sg.pos[p]));
+      const Quat a = sc.quat[p], b = sg.quat[p];
+      dq = std::max(dq, std::sqrt((a.w - b.w) * (a.w - b.w) + (a.x - b.x) * (a.x - b.x) + (a.y - b.y) * (a.y - b.y) +
+                                  (a.z - b.z) * (a.z - b.z)));
+      dv = std::max(dv, norm(sc.vel[p] - sg.vel[p]));
+      vmax = std::max(vmax, norm(sc.vel[p]));
+    }
+    const double dke = std::fabs(rg.kinetic_energy - rc.kinetic_energy) / rc.kinetic_energy;
+    std::cout << "[gpu trajectory] 1000 steps dt " << dt << " us, max travel " << travel << " um, rebuilds cpu "
+              << rc.rebuilds << " gpu " << rg.rebuilds << ", " << mode_name(mode) << ": max |dx| " << dx
+              << " um, max |dq| " << dq << ", max |dv|/vmax " << dv / vmax << ", dKE/KE " << dke << "\n";
+    // Stated tolerances: double 1e-9 um (5e-7 of the FF gap); mixed 1e-5 um.
+    const bool dbl = (mode & 1) == 0;
+    EXPECT_LT(dx, dbl ? 1e-9 : 1e-5) << mode_name(mode);
+    EXPECT_LT(dq, dbl ? 1e-8 : 1e-4) << mode_name(mode);
+    EXPECT_LT(dke, dbl ? 1e-6 : 1e-2) << mode_name(mode);
+  }
+}
+
+TEST(GPUBackend, SettleCaseGivesSameOutcome) {
+  CLAYDEM_NEED_GPU();
+  // A small full case: 16 platelets settle under scaled gravity in a cylinder with two platens, with a strong
+  // velocity scaling (drag) so that the outcome is set by packing rather than by the last bounce.
+  const std::string text = R"(
+[run]
+name = "gpu-settle"
+seed = 7
+[law]
+cutoff = 0.010
+[law.FF]
+A = 0.45
+ell = 0.0024
+[law.EF]
+A = 0.05
+ell = 0.0024
+[law.EE]
+A = 0.05
+ell = 0.0024
+[law.FW]
+A = 0.45
+ell = 0.0024
+[law.EW]
+A = 0.05
+ell = 0.0024
+[scene]
+source = "random"
+platelets = 16
+min_separation = 0.02
+[scene.container]
+type = "cylinder"
+diameter = 2.2
+height = 2.5
+[speed]
+gravity_factor = 1e5
+[[stages]]
+type = "settle"
+name = "settle"
+max_time = 6.0
+viscous_damping = 2.0
+check_interval = 0.25
+scale_factor = 0.95
+scale_interval = 0.25
+)";
+  struct Out {
+    double h, e;
+    long long pairs, wall_pairs, steps;
+    int active;
+  };
+  auto run = [&](const std::string& backend) {
+    RunOptions o;
+    o.backend = backend;
+    o.quiet = true;
+    o.write_outputs = false;
+    Simulation sim(read_case_string(text, "<gpu settle case>"), o);
+    sim.run();
+    PlateletState s;
+    sim.backend().download(s);
+    const double h = sim.sediment_height(s);
+    const StepReport r = sim.backend().report();
+    return Out{h, sim.void_ratio(h), r.interacting_pairs, r.wall_pairs, sim.results().at(0).steps, r.active_platelets};
+  };
+  const Out a = run("cpu");
+  const Out b = run("cuda");
+  std::cout << "[gpu settle] 16 platelets, " << a.steps << " steps: cpu h " << a.h << " um, e " << a.e << ", pairs "
+            << a.pairs << ", wall pairs " << a.wall_pairs << ", active " << a.active << "; gpu h " << b.h << " um, e "
+            << b.e << ", pairs " << b.pairs << ", wall pairs " << b.wall_pairs << ", active " << b.active << "\n";
+  // Stated tolerances: settling is chaotic, so only the outcome is compared: sediment height (hence void
+  // ratio) within 10 %, sphere contacts with platelets and walls within 30 % (+ 20), same number of steps.
+  EXPECT_EQ(b.steps, a.steps);
+  EXPECT_NEAR(b.h, a.h, 0.10 * a.h);
+  EXPECT_NEAR(static_cast<double>(b.pairs), static_cast<double>(a.pairs), 0.30 * a.pairs + 20);
+  EXPECT_NEAR(static_cast<double>(b.wall_pairs), static_cast<double>(a.wall_pairs), 0.30 * a.wall_pairs + 20);
+}
