@@ -20,23 +20,28 @@ k = 1000.0
 r_logistic = 0.004
 cutoff = 0.010
 
-# Provisional strengths (FF near F_A = -10 nN at r0 = 0.002 um, B = 0) until cases/paper holds calibrated values.
+# Calibrated paper case B ('acidic', Table 1) for the default template: cases/paper/laws/B.toml
+# (`claydem calibrate --targets B`, docs/CALIBRATION.md).
 [law.FF]
-A = 0.45
-B = 0.0
-ell = 0.0024
+A = 2.13080344907
+B = 0.0946765858885
+ell = 0.00221902695853
 [law.EF]
-A = 0.05
-ell = 0.0024
+A = 0.728932148678
+B = 0
+ell = 0.00246944594911
 [law.EE]
-A = 0.05
-ell = 0.0024
+A = 2.12665795932
+B = 0.0831470131774
+ell = 0.00211309358425
 [law.FW]
-A = 0.45
-ell = 0.0024
+A = 0.395830749755
+B = 0.0131430525408
+ell = 0.00193416516431
 [law.EW]
-A = 0.05
-ell = 0.0024
+A = 0.298598112878
+B = 0
+ell = 0.002
 
 [scene]
 source = "random"

@@ -350,7 +350,10 @@ CurveFeatures curve_features(const std::vector<double>& s, const std::vector<dou
   }
   f.r0 = s[i - 1] + (s[i] - s[i - 1]) * F[i - 1] / (F[i - 1] - F[i]);
   auto parabola = [&](int j, double& xs, double& ys) {
-    if (j <= 0 || j >= n - 1) {
+    // Only a strict interior extremum is refined (not a step where pairs leave the cutoff).
+    const bool strict = j > 0 && j < n - 1 &&
+                        ((F[j] < F[j - 1] && F[j] < F[j + 1]) || (F[j] > F[j - 1] && F[j] > F[j + 1]));
+    if (!strict) {
       xs = s[j];
       ys = F[j];
       return;
