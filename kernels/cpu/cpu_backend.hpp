@@ -67,7 +67,7 @@ class CpuBackend final : public Backend {
   // pair_forces.cpp
   void evaluate(bool want_energy, double* energy);
   void update_sphere_positions();
-  template <bool Periodic, bool Energy>
+  template <bool Periodic, bool Energy, int Law>
   void pair_loop(int tid, double* acc, long long& inter, double& energy) const;
   template <bool Energy>
   void wall_loop(int tid, double* acc, double* wall_acc, long long& pairs, double& energy) const;
@@ -89,16 +89,25 @@ class CpuBackend final : public Backend {
   std::vector<Quat> ref_quat_;
   std::vector<Wall> ref_walls_;      // walls at the last rebuild
 
-  // Listed spheres, Morton-sorted (structure of arrays).
+  // Listed spheres, Morton-sorted. Per sphere one 32-byte record of position and radius and one of lever arm,
+  // so that the pair loop's gather of sphere b touches two cache lines, not seven.
+  struct alignas(32) Sphere4 {
+    double x, y, z, w;
+  };
+  std::vector<Sphere4> s_pos_;  // world position (platelet centre shifted by its image, see img_) and radius
+  std::vector<Sphere4> s_lev_;  // lever arm: world offset from the platelet centre (w unused)
   std::vector<int> s_plate_, s_tmpl_;
   std::vector<unsigned char> s_kind_;
-  std::vector<double> s_rad_;
-  std::vector<double> s_x_, s_y_, s_z_;     // world positions
-  std::vector<double> s_ox_, s_oy_, s_oz_;  // lever arms (world offset from the platelet centre)
+  // Periodic boxes: at a rebuild every platelet centre is shifted by whole periods into the box (img_, kept
+  // until the next rebuild), and each list entry records which whole-period shift of b is its minimum image
+  // (an index into img_table_). Between rebuilds no pair moves by half a period, so the shift stays right.
+  std::vector<Vec3> img_;
+  std::vector<double> img_table_;  // 3 per shift
   // Half neighbour list: for sorted sphere a, entries nbr_[nbr_start_[a] .. nbr_start_[a+1]) are b > a, sorted
-  // by the platelet of b, then b.
+  // by the platelet of b, then b; nbr_img_ is the shift of each entry.
   std::vector<long long> nbr_start_;
   std::vector<int> nbr_;
+  std::vector<unsigned char> nbr_img_;
   std::vector<int> row_split_;  // thread th takes rows [row_split_[th], row_split_[th+1]): equal list entries
   // Wall items: (wall, platelet, template sphere) within reach of the wall, sorted by wall then platelet.
   struct WallItem {

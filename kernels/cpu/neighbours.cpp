@@ -13,6 +13,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <stdexcept>
 
 #include "cpu_backend.hpp"
 
@@ -137,13 +138,25 @@ void CpuBackend::rebuild() {
     }
   }
 
+  // Platelet centres shifted by whole periods into the box (kept until the next rebuild).
+  const Box& box = setup_.box;
+  const Vec3 L = box.length();
+  const double Ls[3] = {L.x, L.y, L.z}, los[3] = {box.lo.x, box.lo.y, box.lo.z};
+  img_.assign(nP, {0, 0, 0});
+  for (int p = 0; p < nP; ++p) {
+    double* im = &img_[p].x;
+    const double* x = &pos_[p].x;
+    for (int ax = 0; ax < 3; ++ax)
+      if (box.periodic[ax]) im[ax] = -Ls[ax] * std::floor((x[ax] - los[ax]) / Ls[ax]);
+  }
+
   // Candidate spheres in Morton order of their cell.
   std::vector<Vec3> pts;
   std::vector<int> plate, tmpl;
   for (int p = 0; p < nP; ++p)
     for (int i = 0; i < nt; ++i)
       if (cand[static_cast<size_t>(p) * nt + i]) {
-        pts.push_back(pos_[p] + rot_[p] * t.offset[i]);
+        pts.push_back(pos_[p] + img_[p] + rot_[p] * t.offset[i]);
         plate.push_back(p);
         tmpl.push_back(i);
       }
@@ -161,16 +174,21 @@ void CpuBackend::rebuild() {
   }
 
   // Half list over sorted candidates: b > a, other platelet, within reach; rows sorted by (platelet of b, b).
-  // Sorted by key, so a cell's points are contiguous and every b in a later cell has b > a.
-  std::vector<std::vector<int>> part_nbr(threads_);
+  // Sorted by key, so a cell's points are contiguous and every b in a later cell has b > a. Each entry keeps
+  // the whole-period shift k (per axis) of its minimum image, packed as (kx+128) | (ky+128) << 8 | (kz+128) << 16.
+  struct Entry {
+    int plate, b, shift;
+    bool operator<(const Entry& o) const { return plate != o.plate ? plate < o.plate : b < o.b; }
+  };
+  std::vector<std::vector<Entry>> part_nbr(threads_);
   std::vector<int> row_len(nC, 0);
 #pragma omp parallel num_threads(threads_)
   {
     const int tid = omp_get_thread_num(), nth = omp_get_num_threads();
     int a = static_cast<int>(static_cast<long long>(nC) * tid / nth);
     const int a1 = static_cast<int>(static_cast<long long>(nC) * (tid + 1) / nth);
-    std::vector<int>& out = part_nbr[tid];
-    std::vector<std::pair<int, int>> row;
+    std::vector<Entry>& out = part_nbr[tid];
+    std::vector<Entry> row;
     CellIndex::Range rg[27];
     while (a < a1) {
       const int n = cells.ranges_near(spts[a], rg);
@@ -184,16 +202,37 @@ void CpuBackend::rebuild() {
           for (int b = std::max(rg[k].first, a + 1); b < rg[k].last; ++b) {
             if (splate[b] == splate[a]) continue;
             const double lim = ra + t.radius[stmpl[b]] + cut + skin;
-            const Vec3 d = mi(spts[a] - spts[b]);
-            if (dot(d, d) < lim * lim) row.emplace_back(splate[b], b);
+            const Vec3 d = spts[a] - spts[b];
+            const double* dv = &d.x;
+            double dm[3];
+            int kk[3] = {0, 0, 0};
+            for (int ax = 0; ax < 3; ++ax) {
+              if (box.periodic[ax]) kk[ax] = static_cast<int>(std::nearbyint(dv[ax] / Ls[ax]));
+              dm[ax] = dv[ax] - Ls[ax] * kk[ax];
+            }
+            if (dm[0] * dm[0] + dm[1] * dm[1] + dm[2] * dm[2] < lim * lim)
+              row.push_back({splate[b], b, (kk[0] + 128) | (kk[1] + 128) << 8 | (kk[2] + 128) << 16});
           }
         }
         std::sort(row.begin(), row.end());
-        for (const auto& e : row) out.push_back(e.second);
+        out.insert(out.end(), row.begin(), row.end());
         row_len[a] = static_cast<int>(row.size());
       }
     }
   }
+
+  // The distinct shifts, numbered.
+  std::vector<int> shifts;
+  for (const auto& part_list : part_nbr)
+    for (const auto& e : part_list) shifts.push_back(e.shift);
+  std::sort(shifts.begin(), shifts.end());
+  shifts.erase(std::unique(shifts.begin(), shifts.end()), shifts.end());
+  if (shifts.size() > 256)
+    throw std::runtime_error("CPU backend: more than 256 distinct periodic images in the neighbour list; the periodic box is "
+                             "too small for the platelets (make it at least one platelet diameter along each axis)");
+  img_table_.assign(3 * std::max<size_t>(shifts.size(), 1), 0.0);
+  for (size_t i = 0; i < shifts.size(); ++i)
+    for (int ax = 0; ax < 3; ++ax) img_table_[3 * i + ax] = Ls[ax] * (((shifts[i] >> (8 * ax)) & 0xff) - 128);
 
   // Compaction: keep the candidates that have a list entry (as a or as b), in the same (sorted) order.
   std::vector<int> new_index(nC, -1);
@@ -201,12 +240,11 @@ void CpuBackend::rebuild() {
     std::vector<unsigned char> used(nC, 0);
     for (int a = 0; a < nC; ++a) used[a] = row_len[a] > 0;
     for (const auto& part_list : part_nbr)
-      for (int b : part_list) used[b] = 1;
+      for (const auto& e : part_list) used[e.b] = 1;
     int n = 0;
     for (int a = 0; a < nC; ++a)
       if (used[a]) new_index[a] = n++;
-    s_plate_.resize(n); s_tmpl_.resize(n); s_kind_.resize(n); s_rad_.resize(n);
-    s_x_.resize(n); s_y_.resize(n); s_z_.resize(n); s_ox_.resize(n); s_oy_.resize(n); s_oz_.resize(n);
+    s_plate_.resize(n); s_tmpl_.resize(n); s_kind_.resize(n); s_pos_.resize(n); s_lev_.resize(n);
     nbr_start_.assign(n + 1, 0);
     for (int a = 0; a < nC; ++a) {
       const int i = new_index[a];
@@ -214,14 +252,20 @@ void CpuBackend::rebuild() {
       s_plate_[i] = splate[a];
       s_tmpl_[i] = stmpl[a];
       s_kind_[i] = t.kind[stmpl[a]];
-      s_rad_[i] = t.radius[stmpl[a]];
+      s_pos_[i].w = t.radius[stmpl[a]];
+      s_lev_[i].w = 0;
       nbr_start_[i + 1] = row_len[a];
     }
     for (int i = 0; i < n; ++i) nbr_start_[i + 1] += nbr_start_[i];
     nbr_.resize(nbr_start_[n]);
+    nbr_img_.resize(nbr_start_[n]);
     long long off = 0;
     for (const auto& part_list : part_nbr)
-      for (int b : part_list) nbr_[off++] = new_index[b];
+      for (const auto& e : part_list) {
+        nbr_[off] = new_index[e.b];
+        nbr_img_[off] = static_cast<unsigned char>(std::lower_bound(shifts.begin(), shifts.end(), e.shift) - shifts.begin());
+        ++off;
+      }
   }
 
   // Rows split over threads by list entries, so each thread gets an equal share of the pair loop.

@@ -7,11 +7,18 @@
 // bitwise reproducible for a fixed thread count.
 //
 // In a row (sphere a) the entries are sorted by the platelet of b, so the reaction on b's platelet is summed in
-// registers over each run of equal platelets and written once per run.
+// registers over each run of equal platelets and written once per run. Periodic boxes: each entry carries its
+// whole-period shift (fixed at the rebuild), so no rounding is done per pair.
 #include <omp.h>
+
+// Square roots here are of sums of squares: errno is never set, so let sqrt be one instruction with no errno branch.
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC optimize("no-math-errno")
+#endif
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 
 #include "cpu_backend.hpp"
 
@@ -22,12 +29,11 @@ namespace {
 constexpr int kAcc = 7;
 constexpr int kParallelPlatelets = 1024;
 
-// Nearest integer for |v| < 2^62 by truncating v +- 1/2: one conversion each way, no libm call (nearbyint is one
-// without SSE4.1). It differs from nearbyint only where v is within an ulp of a half, i.e. where the pair is
-// half a period apart and out of reach in every image (boxes hold 3 sphere reaches).
-inline double round_nearest(double v) {
-  return static_cast<double>(static_cast<long long>(v + (v >= 0 ? 0.5 : -0.5)));
-}
+// Law kernels of the pair loop. kGeneral calls law_force() behind the cutoff test (any exponents; also the
+// energy path); the branch-free kernels evaluate the law for every list entry with alpha = 6, beta = 5 written
+// out and mask the force by the cutoff test, which costs some arithmetic on the ~40% of entries beyond the
+// cutoff but no mispredicted branches.
+enum PairLaw : int { kGeneral = 0, k65 = 1, k65Logistic = 2 };
 
 }  // namespace
 
@@ -39,103 +45,117 @@ void CpuBackend::update_sphere_positions() {
   for (int p = 0; p < nP; ++p) rot_[p] = rotation_matrix(quat_[p]);
   const Mat3* __restrict rot = rot_.data();
   const Vec3* __restrict pos = pos_.data();
+  const Vec3* __restrict img = img_.data();
   const Vec3* __restrict off = t.offset.data();
   const int* __restrict plate = s_plate_.data();
   const int* __restrict tm = s_tmpl_.data();
-  double* __restrict x = s_x_.data();
-  double* __restrict y = s_y_.data();
-  double* __restrict z = s_z_.data();
-  double* __restrict ox = s_ox_.data();
-  double* __restrict oy = s_oy_.data();
-  double* __restrict oz = s_oz_.data();
-#pragma omp parallel for num_threads(threads_) schedule(static) if (nS >= 4096)
+  Sphere4* __restrict sp = s_pos_.data();
+  Sphere4* __restrict lv = s_lev_.data();
+#pragma omp parallel for num_threads(threads_) schedule(static) if (nS >= 8192)
   for (int a = 0; a < nS; ++a) {
     const int p = plate[a];
     const Vec3 o = rot[p] * off[tm[a]];
-    ox[a] = o.x; oy[a] = o.y; oz[a] = o.z;
-    x[a] = pos[p].x + o.x; y[a] = pos[p].y + o.y; z[a] = pos[p].z + o.z;
+    lv[a].x = o.x; lv[a].y = o.y; lv[a].z = o.z;
+    sp[a].x = (pos[p].x + img[p].x) + o.x;
+    sp[a].y = (pos[p].y + img[p].y) + o.y;
+    sp[a].z = (pos[p].z + img[p].z) + o.z;
   }
 }
 
-template <bool Periodic, bool Energy>
+template <bool Periodic, bool Energy, int Law>
 void CpuBackend::pair_loop(int tid, double* A, long long& inter_out, double& energy_out) const {
   const LawShape shape = law_.shape;
   const LawCoeffs coef[3] = {law_.cls[0], law_.cls[1], law_.cls[2]};
-  const double cut = shape.cutoff;
-  const Box& box = setup_.box;
-  const Vec3 L = box.length();
-  // Non-periodic axes get L = 0 (no shift).
-  const double Lx = box.periodic[0] ? L.x : 0, Ly = box.periodic[1] ? L.y : 0, Lz = box.periodic[2] ? L.z : 0;
-  const double iLx = Lx > 0 ? 1 / Lx : 0, iLy = Ly > 0 ? 1 / Ly : 0, iLz = Lz > 0 ? 1 / Lz : 0;
-  const double* __restrict x = s_x_.data();
-  const double* __restrict y = s_y_.data();
-  const double* __restrict z = s_z_.data();
-  const double* __restrict ox = s_ox_.data();
-  const double* __restrict oy = s_oy_.data();
-  const double* __restrict oz = s_oz_.data();
-  const double* __restrict rad = s_rad_.data();
+  const double aa0 = coef[0].a_alpha, aa1 = coef[1].a_alpha, aa2 = coef[2].a_alpha;
+  const double ab0 = coef[0].a_beta, ab1 = coef[1].a_beta, ab2 = coef[2].a_beta;
+  const double bb0 = coef[0].B, bb1 = coef[1].B, bb2 = coef[2].B;
+  const double cut = shape.cutoff, r_min = shape.r_min, kl = shape.k, rl = shape.r_logistic;
+  const Sphere4* __restrict sp = s_pos_.data();
+  const Sphere4* __restrict lv = s_lev_.data();
   const unsigned char* __restrict kind = s_kind_.data();
   const int* __restrict plate = s_plate_.data();
   const int* __restrict nbr = nbr_.data();
+  const unsigned char* __restrict nimg = nbr_img_.data();
+  const double* __restrict shift = img_table_.data();
   const long long* __restrict start = nbr_start_.data();
   long long inter = 0;
   double energy = 0;
   const int a0 = row_split_[tid], a1 = row_split_[tid + 1];
   for (int a = a0; a < a1; ++a) {
-    const double xa = x[a], ya = y[a], za = z[a], ra = rad[a];
+    const double xa = sp[a].x, ya = sp[a].y, za = sp[a].z, ra = sp[a].w;
     const int ka = kind[a];
     double fx = 0, fy = 0, fz = 0, fs = 0;
     // Running sums for the current run of b's platelet.
     int cur = -1;
     double bfx = 0, bfy = 0, bfz = 0, btx = 0, bty = 0, btz = 0, bfs = 0;
-    auto flush = [&]() {
-      if (cur < 0) return;
-      double* B = A + static_cast<size_t>(cur) * kAcc;
-      B[0] += bfx; B[1] += bfy; B[2] += bfz; B[3] += btx; B[4] += bty; B[5] += btz; B[6] += bfs;
-    };
     const long long e1 = start[a + 1];
     for (long long e = start[a]; e < e1; ++e) {
       const int b = nbr[e];
-      double dx = xa - x[b], dy = ya - y[b], dz = za - z[b];
+      const Sphere4 sb = sp[b];
+      double dx = xa - sb.x, dy = ya - sb.y, dz = za - sb.z;
       if (Periodic) {
-        dx -= Lx * round_nearest(dx * iLx);
-        dy -= Ly * round_nearest(dy * iLy);
-        dz -= Lz * round_nearest(dz * iLz);
+        const double* sh = shift + 3 * nimg[e];
+        dx -= sh[0]; dy -= sh[1]; dz -= sh[2];
       }
       const double d2 = dx * dx + dy * dy + dz * dz;
-      const double rb = rad[b];
+      const double rb = sb.w;
       const double lim = ra + rb + cut;
-      if (d2 >= lim * lim) continue;
-      const double dist = std::sqrt(d2);
-      const double r = dist - ra - rb;
-      const LawCoeffs& c = coef[pair_class(ka, kind[b])];
-      const double f = law_force(c, shape, r);
-      if (Energy) energy += law_energy(c, shape, r);
-      ++inter;
+      const int cls = pair_class(ka, kind[b]);
+      double f, dist;
+      if (Law == kGeneral) {
+        if (d2 >= lim * lim) continue;
+        dist = std::sqrt(d2);
+        const double r = dist - ra - rb;
+        f = law_force(coef[cls], shape, r);
+        if (Energy) energy += law_energy(coef[cls], shape, r);
+        ++inter;
+      } else {
+        const bool in = d2 < lim * lim;
+        dist = std::sqrt(d2);
+        double r = dist - ra - rb;
+        r = r < r_min ? r_min : r;
+        const double inv = 1.0 / r;
+        const double inv2 = inv * inv;
+        const double inv5 = inv2 * inv2 * inv;
+        const double ca = cls == 0 ? aa0 : (cls == 1 ? aa1 : aa2);
+        const double cb = cls == 0 ? ab0 : (cls == 1 ? ab1 : ab2);
+        f = ca * (inv5 * inv) - cb * inv5;
+        if (Law == k65Logistic) f += (cls == 0 ? bb0 : (cls == 1 ? bb1 : bb2)) / (1.0 + std::exp(kl * (r - rl)));
+        f = in ? f : 0.0;
+        inter += in ? 1 : 0;
+      }
       const double s = f / dist;
       const double gx = s * dx, gy = s * dy, gz = s * dz;
       const double af = std::fabs(f);
       fx += gx; fy += gy; fz += gz; fs += af;
       const int pb = plate[b];
       if (pb != cur) {
-        flush();
+        if (cur >= 0) {
+          double* B = A + static_cast<size_t>(cur) * kAcc;
+          B[0] += bfx; B[1] += bfy; B[2] += bfz; B[3] += btx; B[4] += bty; B[5] += btz; B[6] += bfs;
+        }
         cur = pb;
         bfx = bfy = bfz = btx = bty = btz = bfs = 0;
       }
       // Reaction on b's platelet, with b's lever arm.
+      const Sphere4 ob = lv[b];
       bfx -= gx; bfy -= gy; bfz -= gz;
-      btx -= oy[b] * gz - oz[b] * gy;
-      bty -= oz[b] * gx - ox[b] * gz;
-      btz -= ox[b] * gy - oy[b] * gx;
+      btx -= ob.y * gz - ob.z * gy;
+      bty -= ob.z * gx - ob.x * gz;
+      btz -= ob.x * gy - ob.y * gx;
       bfs += af;
     }
-    flush();
+    if (cur >= 0) {
+      double* B = A + static_cast<size_t>(cur) * kAcc;
+      B[0] += bfx; B[1] += bfy; B[2] += bfz; B[3] += btx; B[4] += bty; B[5] += btz; B[6] += bfs;
+    }
     if (fs != 0.0) {
+      const Sphere4 oa = lv[a];
       double* P = A + static_cast<size_t>(plate[a]) * kAcc;
       P[0] += fx; P[1] += fy; P[2] += fz;
-      P[3] += oy[a] * fz - oz[a] * fy;
-      P[4] += oz[a] * fx - ox[a] * fz;
-      P[5] += ox[a] * fy - oy[a] * fx;
+      P[3] += oa.y * fz - oa.z * fy;
+      P[4] += oa.z * fx - oa.x * fz;
+      P[5] += oa.x * fy - oa.y * fx;
       P[6] += fs;
     }
   }
@@ -196,6 +216,12 @@ void CpuBackend::evaluate(bool want_energy, double* energy_out) {
   const int nW = static_cast<int>(walls_.size());
   const int nWs = std::max(nW, 1);
   const bool periodic = setup_.box.any_periodic();
+  const LawShape& sh = law_.shape;
+  int law = kGeneral;
+  if (sh.alpha == 6 && sh.beta == 5 && !std::getenv("CLAYDEM_CPU_GENERAL_LAW")) {
+    const bool logistic = law_.cls[0].B != 0 || law_.cls[1].B != 0 || law_.cls[2].B != 0;
+    law = logistic ? k65Logistic : k65;
+  }
   long long inter = 0, wpairs = 0;
   double energy = 0, t_pairs_end = t2;
 #pragma omp parallel num_threads(threads_) reduction(+ : inter, wpairs, energy)
@@ -207,12 +233,18 @@ void CpuBackend::evaluate(bool want_energy, double* energy_out) {
       std::fill(A, A + static_cast<size_t>(nP) * kAcc, 0.0);
       std::fill(wall_acc_.data() + static_cast<size_t>(tid) * nWs * 4,
                 wall_acc_.data() + static_cast<size_t>(tid + 1) * nWs * 4, 0.0);
-      if (periodic) {
-        if (want_energy) pair_loop<true, true>(tid, A, inter, energy);
-        else pair_loop<true, false>(tid, A, inter, energy);
+      if (want_energy) {
+        if (periodic) pair_loop<true, true, kGeneral>(tid, A, inter, energy);
+        else pair_loop<false, true, kGeneral>(tid, A, inter, energy);
+      } else if (law == kGeneral) {
+        if (periodic) pair_loop<true, false, kGeneral>(tid, A, inter, energy);
+        else pair_loop<false, false, kGeneral>(tid, A, inter, energy);
+      } else if (law == k65) {
+        if (periodic) pair_loop<true, false, k65>(tid, A, inter, energy);
+        else pair_loop<false, false, k65>(tid, A, inter, energy);
       } else {
-        if (want_energy) pair_loop<false, true>(tid, A, inter, energy);
-        else pair_loop<false, false>(tid, A, inter, energy);
+        if (periodic) pair_loop<true, false, k65Logistic>(tid, A, inter, energy);
+        else pair_loop<false, false, k65Logistic>(tid, A, inter, energy);
       }
     }
     if (!wall_items_.empty()) {
