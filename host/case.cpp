@@ -6,6 +6,7 @@
 
 #include "case_reader.hpp"
 #include "config_io.hpp"
+#include "stages/stage_config.hpp"
 
 namespace claydem {
 
@@ -137,25 +138,14 @@ void read_stages(const CaseReader& r, Case& c) {
   if (!arr) r.fail("stages", "must be an array of tables ([[stages]])");
   for (size_t i = 0; i < arr->size(); ++i) {
     const toml::table* t = (*arr)[i].as_table();
-    const std::string where = r.file() + " [[stages]] #" + std::to_string(i + 1);
-    if (!t) throw CaseError(where + ": must be a table");
-    CaseReader sr(*t, where);
-    StageConfig st;
-    st.type = sr.string("type", std::nullopt, {"settle"});
-    st.name = sr.string("name", st.type + "_" + std::to_string(i + 1));
-    st.max_time = sr.number("max_time", std::nullopt, 0.0, 1e12, "us", true);
-    st.check_interval = sr.number("check_interval", 1.0, 0.0, 1e9, "us", true);
-    st.scale_factor = sr.number("scale_factor", 0.99, 0.0, 1.0, "(velocity multiplier)", true);
-    st.scale_interval = sr.number("scale_interval", 100.0, 0.0, 1e12, "us", true);
-    st.local_damping = sr.number("local_damping", 0.0, 0.0, 1.0, "", false, true);
-    st.viscous_damping = sr.number("viscous_damping", 0.0, 0.0, 1e6, "1/us");
-    st.gravity = sr.boolean("gravity", true);
-    st.ke_per_platelet = sr.number("ke_per_platelet", 1e-9, 0.0, 1e12, "fJ");
-    st.max_speed = sr.number("max_speed", 1e-4, 0.0, 1e6, "um/us");
-    st.window = static_cast<int>(sr.integer("window", 3, 1, 1000000));
-    sr.reject_unknown();
-    c.stages.push_back(st);
+    if (!t) throw CaseError(r.file() + " [[stages]] #" + std::to_string(i + 1) + ": must be a table");
+    c.stages.push_back(read_stage(*t, r.file(), i));  // host/stages/stage_config.cpp
   }
+  for (size_t i = 0; i < c.stages.size(); ++i)
+    for (size_t j = 0; j < i; ++j)
+      if (c.stages[i].name == c.stages[j].name)
+        throw CaseError(r.file() + " [[stages]] #" + std::to_string(i + 1) + ": name \"" + c.stages[i].name +
+                        "\" is used by stage #" + std::to_string(j + 1) + "; stage names must be unique");
 }
 
 Case read_root(const toml::table& root, const std::string& file) {
@@ -186,6 +176,7 @@ Case read_root(const toml::table& root, const std::string& file) {
   c.output.snapshot_interval = r.number("output.snapshot_interval", 0.0, 0.0, 1e12, "us");
   c.output.progress_seconds = r.number("output.progress_seconds", 5.0, 0.0, 1e6, "s");
   c.output.hdf5 = r.boolean("output.hdf5", true);
+  read_run_control_sections(r, c);  // [fidelity], [checkpoint]: host/stages/stage_config.cpp
   r.reject_unknown();
   if (c.scene.source == "random" && c.scene.container.type == "none" && !c.scene.periodic.enabled)
     r.fail("scene.container.type", "a random scene needs a container or a periodic box to fill");
@@ -220,6 +211,19 @@ toml::table parse_with_overrides(const std::string& text, const std::string& nam
     for (size_t dot; (dot = path.find('.', start)) != std::string::npos; start = dot + 1) {
       const std::string part = path.substr(start, dot - start);
       if (!t->contains(part)) t->insert(part, toml::table{});
+      // An array of tables is indexed by a number from 0: --set stages.1.max_time=50
+      if (toml::array* arr = (*t)[part].as_array()) {
+        start = dot + 1;
+        dot = path.find('.', start);
+        const std::string idx = path.substr(start, dot == std::string::npos ? std::string::npos : dot - start);
+        size_t k = 0;
+        try { k = std::stoul(idx); } catch (const std::exception&) { k = arr->size(); }
+        if (dot == std::string::npos || k >= arr->size() || !(*arr)[k].as_table())
+          throw CaseError("--set " + o + ": " + part + " is an array of " + std::to_string(arr->size()) +
+                          " tables; index it from 0, e.g. " + part + ".0.key=value");
+        t = (*arr)[k].as_table();
+        continue;
+      }
       t = (*t)[part].as_table();
       if (!t) throw CaseError("--set " + o + ": " + part + " is not a table");
     }

@@ -58,8 +58,8 @@ struct SpeedOptions {
 
 struct StageConfig {
   std::string name;
-  std::string type = "settle";          // "settle" (more types in host/stages)
-  double max_time = 0;                  // us, hard limit on the stage's simulated time
+  std::string type = "settle";          // "settle" or "compress" (host/stages/stage_config.cpp reads both)
+  double max_time = 0;                  // us, hard limit on the stage's simulated time (compress: per target)
   double check_interval = 1.0;          // us between criterion checks
   // Settling: velocities scaled by `scale_factor` every `scale_interval` (paper: 0.99 every 100 us).
   double scale_factor = 0.99;
@@ -72,6 +72,36 @@ struct StageConfig {
   double ke_per_platelet = 1e-9;  // fJ
   double max_speed = 1e-4;        // um/us
   int window = 3;
+  double dt_scale = 1.0;          // speed option: this stage's step = dt_scale x the case's dt
+  // Compression ("compress"): the servo drives the top platen to each target of `programme` in turn. A target
+  // is in equilibrium when |sigma_top - target| <= tolerance * target and the unbalanced-force ratio is below
+  // `unbalanced` for `consecutive` checks in a row.
+  std::vector<double> programme;  // kPa, from `targets` or sigma_start * ratio^k to sigma_end
+  double tolerance = 0.02;        // relative stress tolerance
+  double unbalanced = 0.01;       // unbalanced-force ratio threshold
+  int consecutive = 5;            // checks in a row
+  double servo_alpha = 0.5;       // gain G = alpha * A_platelet / (k_FF * dt)   (um/us per kPa)
+  double servo_speed_fraction = 0.1;  // speed limit v_max = fraction * s0 / T_c, T_c = 2 pi sqrt(m / k_FF)
+  double servo_inertial_cap = 0;  // > 0: also v_max <= cap * H * sqrt(target / rho) / d (inertial number)
+  int servo_interval = 20;        // steps between servo updates
+  // Before its first target, a compress stage lowers the top platen (touching nothing) to the top of the
+  // sediment plus approach_gap, so no time is spent on free travel. 0 disables.
+  double approach_gap = 0.02;     // um
+};
+
+// Fidelity thresholds: crossing one prints a warning and writes it into fidelity.txt (design section 4).
+struct FidelityConfig {
+  double impact_barrier_ratio = 0.5;  // warn when the largest platelet KE while settling exceeds this x barrier
+  double inertial_number = 1e-3;      // warn when the inertial number while loading exceeds this
+};
+
+// Checkpoints of the whole state (host/checkpoint.hpp).
+struct CheckpointConfig {
+  double interval_seconds = 600;  // wall-clock seconds between checkpoints (0: only at stage ends and on stop)
+  // true: the neighbour lists are rebuilt (and re-sorted) at every check, so the trajectory cannot depend on
+  // where a checkpoint fell; with a fixed thread count a resumed CPU run is bitwise identical to an
+  // uninterrupted one. false: a little faster; a resume then agrees only to round-off.
+  bool exact_resume = true;
 };
 
 struct OutputConfig {
@@ -97,6 +127,8 @@ struct Case {
   NeighbourParams neighbours;
   std::vector<StageConfig> stages;
   OutputConfig output;
+  FidelityConfig fidelity;
+  CheckpointConfig checkpoint;
   std::string resolved_toml;  // the case as understood, with every default filled in
 };
 

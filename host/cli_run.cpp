@@ -1,5 +1,6 @@
 #include <iostream>
 
+#include "checkpoint.hpp"
 #include "commands.hpp"
 #include "simulation.hpp"
 
@@ -7,12 +8,18 @@ namespace claydem {
 
 void add_run_command(CLI::App& app) {
   auto* cmd = app.add_subcommand("run", "Run a case (no CASE: the embedded demo, a few dozen platelets settling)");
-  static std::string case_file, out, backend = "auto";
+  static std::string case_file, out, backend = "auto", resume;
   static int threads = 0;
+  static double max_hours = 0;
   static std::vector<std::string> sets;
   cmd->add_option("case", case_file, "Case file (TOML)");
   cmd->add_option("--out", out, "Run directory (default runs/<case name>)");
-  cmd->add_option("--threads", threads, "CPU threads (default: all)");
+  cmd->add_option("--resume", resume,
+                  "Continue the run in this directory from its checkpoint (give the same CASE and --set options)");
+  cmd->add_option("--max-hours", max_hours,
+                  "Stop cleanly (checkpoint, exit code 75) before this many hours of wall-clock time")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--threads", threads, "CPU threads (default: all; keep it fixed across a resume for bitwise identity)");
   cmd->add_option("--backend", backend, "cpu, cuda or auto")->check(CLI::IsMember({"cpu", "cuda", "auto"}));
   cmd->add_option("--set", sets, "Override a case key, e.g. --set scene.platelets=20 (repeatable)");
   cmd->callback([] {
@@ -22,10 +29,19 @@ void add_run_command(CLI::App& app) {
     o.out_dir = out;
     o.threads = threads;
     o.backend = backend;
+    o.resume_dir = resume;
+    o.max_hours = max_hours;
     Simulation sim(std::move(c), o);
     sim.open_output();
+    install_stop_handlers();
     sim.run();
-    std::cout << "claydem: outputs in " << sim.out_dir() << "/ (series.csv, series.h5, snapshot_*.h5, case.resolved.toml)\n";
+    if (sim.stopped()) {
+      std::cout << "claydem: stopped cleanly with a checkpoint; continue with: claydem run "
+                << (case_file.empty() ? std::string() : case_file + " ") << "--resume " << sim.out_dir() << "\n";
+      std::exit(75);  // EX_TEMPFAIL: not finished, resumable
+    }
+    std::cout << "claydem: outputs in " << sim.out_dir()
+              << "/ (series.csv, series.h5, stages.csv, fidelity.txt, checkpoint.bin, snapshot_*.h5, case.resolved.toml)\n";
   });
 }
 

@@ -116,37 +116,65 @@ void generate_random(const Case& c, const PlateletTemplate& t, Scene& sc) {
   std::mt19937_64 rng(c.seed);
   std::uniform_real_distribution<double> uni(0.0, 1.0);
   const double Rb = t.bounding_radius, margin = s.min_separation + c.law_shape.cutoff;
-  // Sampling region: centres keep every sphere off the walls.
+  // Hull of the template in its body frame: every sphere lies within in-plane radius Rp and |z| <= Hz.
+  double Rp = 0, Hz = 0;
+  for (int i = 0; i < t.count(); ++i) {
+    Rp = std::max(Rp, std::hypot(t.offset[i].x, t.offset[i].y) + t.radius[i]);
+    Hz = std::max(Hz, std::fabs(t.offset[i].z) + t.radius[i]);
+  }
+  // Extent of an oriented platelet (normal n) along a unit direction u: the flat cylinder hull's support.
+  auto extent = [&](Vec3 n, Vec3 u) {
+    const double c = std::min(1.0, std::fabs(dot(n, u)));
+    return Rp * std::sqrt(std::max(0.0, 1 - c * c)) + Hz * c;
+  };
+  // Orientation first, then a centre that keeps every sphere at least `margin` off the walls, using the
+  // platelet's actual extent (a flat platelet needs only its half thickness above the bottom platen).
   const bool periodic = s.periodic.enabled;
-  auto sample = [&]() -> Vec3 {
+  auto sample = [&](Quat q, Vec3& x) -> bool {
     if (periodic) {
       const Vec3 lo = s.periodic.lo, hi = s.periodic.hi;
-      return {lo.x + (hi.x - lo.x) * uni(rng), lo.y + (hi.y - lo.y) * uni(rng), lo.z + (hi.z - lo.z) * uni(rng)};
+      x = {lo.x + (hi.x - lo.x) * uni(rng), lo.y + (hi.y - lo.y) * uni(rng), lo.z + (hi.z - lo.z) * uni(rng)};
+      return true;
     }
     const auto& k = s.container;
-    const double z = Rb + margin + (k.height - 2 * (Rb + margin)) * uni(rng);
+    const Vec3 n = body_normal(q);
+    const double ez = extent(n, {0, 0, 1});
+    const double zlo = ez + margin, zhi = k.height - ez - margin;
+    if (zhi <= zlo) return false;
+    const double z = zlo + (zhi - zlo) * uni(rng);
     if (k.type == "cylinder") {
-      const double R = 0.5 * k.diameter - Rb - margin;
-      const double r = R * std::sqrt(uni(rng)), a = 2 * M_PI * uni(rng);
-      return {r * std::cos(a), r * std::sin(a), z};
+      const double Rc = 0.5 * k.diameter - margin;
+      const double r = Rc * std::sqrt(uni(rng)), a = 2 * M_PI * uni(rng);
+      x = {r * std::cos(a), r * std::sin(a), z};
+      // The farthest point from the axis lies along the radial direction or near it; bound it by the
+      // radial extent plus the in-plane hull (exact for the radial direction, conservative otherwise).
+      const Vec3 u{std::cos(a), std::sin(a), 0};
+      const double er = extent(n, u);
+      const Vec3 w{-u.y, u.x, 0};
+      const double et = extent(n, w);
+      return std::hypot(r + er, et) <= Rc;
     }
-    const double h = 0.5 * k.width - Rb - margin;
-    return {-h + 2 * h * uni(rng), -h + 2 * h * uni(rng), z};
+    const double h = 0.5 * k.width - margin;
+    const double ex = extent(n, {1, 0, 0}), ey = extent(n, {0, 1, 0});
+    if (h <= ex || h <= ey) return false;
+    x = {-(h - ex) + 2 * (h - ex) * uni(rng), -(h - ey) + 2 * (h - ey) * uni(rng), z};
+    return true;
   };
   if (!periodic) {
     const auto& k = s.container;
     const double room = k.type == "cylinder" ? 0.5 * k.diameter : 0.5 * k.width;
-    if (room <= Rb + margin || k.height <= 2 * (Rb + margin))
+    if (room <= Rb + margin || k.height <= 2 * (Hz + margin))
       throw SceneError(c.file + ": scene.container is too small for one platelet (needs diameter/width > " +
-                       std::to_string(2 * (Rb + margin)) + " um and height > " + std::to_string(2 * (Rb + margin)) + " um)");
+                       std::to_string(2 * (Rb + margin)) + " um and height > " + std::to_string(2 * (Hz + margin)) + " um)");
   }
   Grid grid{2 * Rb + s.min_separation, {}};
-  const long long max_attempts = 2000LL * n + 100000;
+  const long long max_attempts = 4000LL * n + 200000;
   long long attempts = 0;
   while (sc.state.count() < n && attempts < max_attempts) {
     ++attempts;
-    const Vec3 x = sample();
     const Quat q = random_quaternion(uni(rng), uni(rng), uni(rng));
+    Vec3 x;
+    if (!sample(q, x)) continue;
     int cc[3];
     grid.cell_of(x, cc);
     bool clash = false;

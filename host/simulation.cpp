@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <csignal>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -33,10 +34,25 @@ std::unique_ptr<Backend> make_backend(const std::string& which) {
   throw std::runtime_error("--backend must be cpu, cuda or auto, got '" + which + "'");
 }
 
+namespace {
+std::atomic<int> g_stop{0};
+extern "C" void claydem_stop_handler(int sig) { g_stop.store(sig); }
+}  // namespace
+
+void install_stop_handlers() {
+  std::signal(SIGINT, claydem_stop_handler);
+  std::signal(SIGTERM, claydem_stop_handler);
+}
+void request_stop(int sig) { g_stop.store(sig); }
+void clear_stop_request() { g_stop.store(0); }
+int stop_request() { return g_stop.load(); }
+
 std::vector<std::string> series_columns() {
   return {"step", "time_us", "stage", "kinetic_energy_fJ", "max_speed_um_per_us", "unbalanced_ratio",
           "interacting_pairs", "wall_pairs", "active_platelets", "sediment_height_um", "void_ratio_sediment",
-          "void_ratio_platens", "sigma_top_kPa", "sigma_bottom_kPa", "sigma_h_kPa", "K0", "rebuilds"};
+          "void_ratio_platens", "sigma_top_kPa", "sigma_bottom_kPa", "sigma_h_kPa", "K0", "rebuilds",
+          "target_kPa", "servo_speed_um_per_us", "servo_stiffness_nN_per_um", "inertial_number", "stage_end",
+          "top_platen_z_um"};
 }
 
 Simulation::Simulation(Case c, RunOptions o) : case_(std::move(c)), opt_(std::move(o)) {
@@ -47,6 +63,12 @@ Simulation::Simulation(Case c, RunOptions o) : case_(std::move(c)), opt_(std::mo
   if (!(dt_.dt > 0) || !std::isfinite(dt_.dt))
     throw CaseError(case_.file + ": time.dt: the automatic step is not positive (FF stiffness " +
                     fmt_num(dt_.stiffness) + " nN/um); set time.dt explicitly");
+  bool has_top = false;
+  for (const auto& w : scene_.walls) has_top = has_top || w.name == "top";
+  for (size_t i = 0; i < case_.stages.size(); ++i)
+    if (case_.stages[i].type == "compress" && !has_top)
+      throw CaseError(case_.file + " [[stages]] #" + std::to_string(i + 1) + " (\"" + case_.stages[i].name +
+                      "\"): a compress stage needs a top platen: a container with scene.container.top_platen = true");
   backend_ = make_backend(opt_.backend);
   BackendSetup setup;
   setup.tmpl = tmpl_;
@@ -56,12 +78,23 @@ Simulation::Simulation(Case c, RunOptions o) : case_(std::move(c)), opt_(std::mo
   setup.neighbours = case_.neighbours;
   setup.threads = opt_.threads;
   backend_->initialize(setup, scene_.state);
-  out_dir_ = opt_.out_dir.empty() ? "runs/" + case_.name : opt_.out_dir;
+  if (!opt_.resume_dir.empty()) {
+    if (!opt_.out_dir.empty() && fs::path(opt_.out_dir).lexically_normal() != fs::path(opt_.resume_dir).lexically_normal())
+      throw std::runtime_error("--resume " + opt_.resume_dir + " continues the run in that directory; drop --out " + opt_.out_dir);
+    out_dir_ = opt_.resume_dir;
+  } else {
+    out_dir_ = opt_.out_dir.empty() ? "runs/" + case_.name : opt_.out_dir;
+  }
+  case_hash_ = hash_text(case_.resolved_toml);
+  template_hash_ = hash_template(tmpl_);
+  bool any_settle = false;
+  for (const auto& st : case_.stages) any_settle = any_settle || st.type == "settle";
+  if (any_settle) barriers_ = law_barriers(tmpl_, law_);
 }
 
 Dynamics Simulation::dynamics(const StageConfig& st) const {
   Dynamics d;
-  d.dt = dt_.dt;
+  d.dt = dt_.dt * st.dt_scale;
   if (st.gravity) d.gravity = {0, 0, -case_.gravity * case_.speed.gravity_factor};
   d.damping.local = st.local_damping;
   d.damping.viscous = st.viscous_damping;
@@ -70,8 +103,13 @@ Dynamics Simulation::dynamics(const StageConfig& st) const {
 
 void Simulation::open_output() {
   if (!opt_.write_outputs) return;
+  if (!opt_.resume_dir.empty()) {
+    restore_checkpoint();
+    return;
+  }
   if (fs::exists(out_dir_ / fs::path("series.csv")))
-    throw std::runtime_error(out_dir_ + ": holds a run already (series.csv); choose another --out or remove it");
+    throw std::runtime_error(out_dir_ + ": holds a run already (series.csv); resume it with --resume " + out_dir_ +
+                             ", or choose another --out");
   fs::create_directories(out_dir_);
   std::ostringstream head;
   head << "# claydem resolved case: " << case_.file << "\n"
@@ -82,8 +120,15 @@ void Simulation::open_output() {
        << "# derived: dt " << dt_.dt << " us (" << (dt_.automatic ? "automatic" : "explicit") << "; FF equilibrium "
        << dt_.s0 << " um, FF stiffness " << dt_.stiffness << " nN/um, critical " << dt_.critical << " us)\n"
        << "# speed options: density_scale " << case_.speed.density_scale << ", gravity_factor "
-       << case_.speed.gravity_factor << ", time.factor " << case_.time.factor << "\n"
-       << "# scene: " << scene_.summary << "\n\n";
+       << case_.speed.gravity_factor << ", time.factor " << case_.time.factor << ", time.contacts " << case_.time.contacts;
+  for (const auto& st : case_.stages) {
+    head << "; stage " << st.name << ": dt_scale " << st.dt_scale << ", local_damping " << st.local_damping
+         << ", viscous_damping " << st.viscous_damping;
+    if (st.type == "settle") head << ", scale " << st.scale_factor << " every " << st.scale_interval << " us";
+    else head << ", tolerance " << st.tolerance << ", unbalanced " << st.unbalanced << " x" << st.consecutive;
+  }
+  head << "\n# case hash " << fmt::format("{:016x}", case_hash_) << ", template hash " << fmt::format("{:016x}", template_hash_)
+       << "\n# scene: " << scene_.summary << "\n\n";
   write_file_atomic(out_dir_ + "/case.resolved.toml", head.str() + case_.resolved_toml + "\n");
   write_template_csv(out_dir_ + "/template.csv", tmpl_);
   if (case_.output.hdf5) write_template_h5(out_dir_ + "/template.h5", tmpl_);
@@ -103,11 +148,15 @@ double Simulation::sediment_height(const PlateletState& s) const {
   return top;
 }
 
-double Simulation::void_ratio(double h) const {
+double Simulation::platen_area() const {
   const auto& k = case_.scene.container;
-  double area = 0;
-  if (k.type == "cylinder") area = M_PI * 0.25 * k.diameter * k.diameter;
-  if (k.type == "box") area = k.width * k.width;
+  if (k.type == "cylinder") return M_PI * 0.25 * k.diameter * k.diameter;
+  if (k.type == "box") return k.width * k.width;
+  return 0;
+}
+
+double Simulation::void_ratio(double h) const {
+  const double area = platen_area();
   const double vs = scene_.state.count() * hexagon_prism_volume(case_.platelet.diameter, case_.platelet.thickness);
   if (area <= 0 || vs <= 0) return 0;
   return area * h / vs - 1.0;
@@ -123,37 +172,52 @@ double Simulation::platen_gap() const {
   return ht && hb ? top - bottom : 0;
 }
 
-std::vector<double> Simulation::series_row(int stage_index, const StepReport& r) {
+double Simulation::sigma_top(const StepReport& r) const {
+  const auto walls = backend_->walls();
+  const double area = platen_area();
+  for (size_t w = 0; w < walls.size(); ++w)
+    if (walls[w].name == "top" && area > 0 && w < r.wall_normal_mean.size()) return r.wall_normal_mean[w] / area;
+  return 0;
+}
+
+std::vector<double> Simulation::series_row(int stage_index, const StepReport& r, bool stage_end) {
   PlateletState s;
   backend_->download(s);
   const double h = sediment_height(s);
   const auto walls = backend_->walls();
   const auto& k = case_.scene.container;
-  double area = k.type == "cylinder" ? M_PI * 0.25 * k.diameter * k.diameter : k.width * k.width;
-  double sig_top = 0, sig_bot = 0, sig_h = 0;
+  const double area = platen_area();
+  double sig_top = 0, sig_bot = 0, sig_h = 0, top_z = 0;
   const double gap = platen_gap();
   double side_area = 0, side_force = 0;
   for (size_t w = 0; w < walls.size(); ++w) {
     const double fn = r.wall_normal_mean.empty() ? 0 : r.wall_normal_mean[w];
-    if (walls[w].name == "top") sig_top = fn / area;
-    else if (walls[w].name == "bottom") sig_bot = fn / area;
-    else {
+    if (walls[w].name == "top") {
+      sig_top = fn / area;
+      top_z = walls[w].point.z;
+    } else if (walls[w].name == "bottom") {
+      sig_bot = fn / area;
+    } else {
       side_force += fn;
       side_area += walls[w].type == WallType::CylinderInside ? 2 * M_PI * walls[w].radius * gap : k.width * gap;
     }
   }
   if (side_area > 0) sig_h = side_force / side_area;
   const double sv = 0.5 * (sig_top + sig_bot);
-  return {static_cast<double>(step_), time_, static_cast<double>(stage_index), r.kinetic_energy, r.max_speed,
+  const double rho = case_.platelet.density * case_.speed.density_scale;
+  const double inertial = current_target_ > 0 ? inertial_number(progress_.servo_speed, gap, case_.platelet.diameter, rho, current_target_) : 0.0;
+  return {static_cast<double>(progress_.step), progress_.time, static_cast<double>(stage_index), r.kinetic_energy, r.max_speed,
           r.unbalanced_ratio(), static_cast<double>(r.interacting_pairs), static_cast<double>(r.wall_pairs),
           static_cast<double>(r.active_platelets), h, void_ratio(h), gap > 0 ? void_ratio(gap) : 0.0, sig_top, sig_bot,
-          sig_h, sv > 0 ? sig_h / sv : 0.0, static_cast<double>(r.rebuilds)};
+          sig_h, sv > 0 ? sig_h / sv : 0.0, static_cast<double>(r.rebuilds + rebuild_offset_), current_target_,
+          progress_.servo_speed, progress_.servo_stiffness, inertial, stage_end ? 1.0 : 0.0, top_z};
 }
 
-void Simulation::record_row(int stage_index, const StepReport& r) {
+void Simulation::record_row(int stage_index, const StepReport& r, bool stage_end) {
   if (!series_) return;
-  series_->add_row(series_row(stage_index, r));
-  last_series_time_ = time_;
+  series_->add_row(series_row(stage_index, r, stage_end));
+  progress_.series_rows = static_cast<long long>(series_->rows());
+  progress_.last_series_time = progress_.time;
 }
 
 void Simulation::write_snapshot(const std::string& tag) {
@@ -162,84 +226,77 @@ void Simulation::write_snapshot(const std::string& tag) {
   backend_->download(snap.state);
   snap.walls = backend_->walls();
   snap.box = scene_.box;
-  snap.step = step_;
-  snap.time = time_;
+  snap.step = progress_.step;
+  snap.time = progress_.time;
   snap.stage = tag;
   snap.case_name = case_.name;
-  write_snapshot_h5(fmt::format("{}/snapshot_{:04d}_{}.h5", out_dir_, snapshot_count_++, tag), snap);
+  write_snapshot_h5(fmt::format("{}/snapshot_{:04d}_{}.h5", out_dir_, progress_.snapshot_count++, tag), snap);
   if (series_) series_->flush_h5();
 }
 
-Simulation::StageResult Simulation::run_settle(const StageConfig& st, int index) {
-  StageResult res;
-  res.name = st.name;
-  const Dynamics dyn = dynamics(st);
-  const auto wall0 = Clock::now();
-  auto last_progress = wall0;
-  const double t0 = time_;
-  const long long step0 = step_;
-  const long long check_steps = std::max<long long>(1, std::llround(st.check_interval / dyn.dt));
-  const long long scale_steps = std::max<long long>(1, std::llround(st.scale_interval / dyn.dt));
-  const long long max_steps = std::max<long long>(1, std::llround(st.max_time / dyn.dt));
-  long long since_scale = 0;
-  int calm_checks = 0;
-  const int nP = scene_.state.count();
-  if (!opt_.quiet)
-    std::cout << fmt::format("[{}] settle: dt {:.3e} us, up to {} steps ({} us), check every {} steps; settled when "
-                             "KE/platelet < {:.1e} fJ and max speed < {:.1e} um/us for {} checks\n",
-                             st.name, dyn.dt, max_steps, st.max_time, check_steps, st.ke_per_platelet, st.max_speed,
-                             st.window)
-              << std::flush;
-  StepReport r = backend_->report();
-  record_row(index, r);
-  while (step_ - step0 < max_steps) {
-    const long long n = std::min<long long>({check_steps, scale_steps - since_scale, max_steps - (step_ - step0)});
-    backend_->advance(static_cast<int>(n), dyn);
-    step_ += n;
-    time_ += n * dyn.dt;
-    since_scale += n;
-    if (since_scale >= scale_steps) {
-      backend_->scale_velocities(st.scale_factor);
-      since_scale = 0;
-    }
-    r = backend_->report();
-    if (!std::isfinite(r.kinetic_energy))
-      throw std::runtime_error(fmt::format("[{}] step {}: kinetic energy is not finite; the run diverged. "
-                                           "Reduce time.factor or set a smaller time.dt", st.name, step_));
-    const bool calm = r.kinetic_energy / std::max(nP, 1) < st.ke_per_platelet && r.max_speed < st.max_speed;
-    calm_checks = calm ? calm_checks + 1 : 0;
-    if (time_ - last_series_time_ >= case_.output.series_interval - 1e-12) record_row(index, r);
-    if (case_.output.snapshot_interval > 0 && time_ - last_snapshot_time_ >= case_.output.snapshot_interval) {
-      write_snapshot(st.name);
-      last_snapshot_time_ = time_;
-    }
-    const auto now = Clock::now();
-    if (!opt_.quiet && std::chrono::duration<double>(now - last_progress).count() >= case_.output.progress_seconds) {
-      const double el = std::chrono::duration<double>(now - wall0).count();
-      const double rate = (step_ - step0) / std::max(el, 1e-9);
-      std::cout << fmt::format("[{}] step {} t {:.4g} us  KE {:.3e} fJ  vmax {:.3e} um/us  unbal {:.3f}  "
-                               "h {:.3f} um  e {:.3f}  pairs {}  {:.0f} steps/s  <= {:.0f} s left\n",
-                               st.name, step_, time_, r.kinetic_energy, r.max_speed, r.unbalanced_ratio(),
-                               series_ ? series_->column("sediment_height_um").back() : 0.0,
-                               series_ ? series_->column("void_ratio_sediment").back() : 0.0, r.interacting_pairs,
-                               rate, (max_steps - (step_ - step0)) / std::max(rate, 1e-9))
-                << std::flush;
-      last_progress = now;
-    }
-    if (calm_checks >= st.window) {
-      res.criterion_met = true;
-      break;
+std::string Simulation::fidelity_report() const {
+  std::ostringstream o;
+  o << "claydem fidelity report: case '" << case_.name << "'\n"
+    << fmt::format("speed options: density_scale {}, gravity_factor {}, time.factor {}, time.contacts {}, dt {:.4e} us ({})\n",
+                   case_.speed.density_scale, case_.speed.gravity_factor, case_.time.factor, case_.time.contacts, dt_.dt,
+                   dt_.automatic ? "automatic" : "explicit");
+  for (const auto& st : case_.stages) {
+    o << fmt::format("  stage {} ({}): dt_scale {}, local_damping {}, viscous_damping {} 1/us, gravity {}", st.name, st.type,
+                     st.dt_scale, st.local_damping, st.viscous_damping, st.gravity ? "on" : "off");
+    if (st.type == "settle")
+      o << fmt::format(", velocity scaling {} every {} us (= drag {:.4g} 1/us); settled when KE/platelet < {:.3g} fJ and "
+                       "vmax < {:.3g} um/us for {} checks of {} us\n",
+                       st.scale_factor, st.scale_interval, -std::log(st.scale_factor) / st.scale_interval, st.ke_per_platelet,
+                       st.max_speed, st.window, st.check_interval);
+    else
+      o << fmt::format(", {} targets; equilibrium: |sigma - target| <= {} target and unbalanced < {} for {} checks of {} us; "
+                       "servo alpha {}, speed_fraction {}, inertial_cap {}, every {} steps\n",
+                       st.programme.size(), st.tolerance, st.unbalanced, st.consecutive, st.check_interval, st.servo_alpha,
+                       st.servo_speed_fraction, st.servo_inertial_cap, st.servo_interval);
+  }
+  bool any_settle = false, any_compress = false;
+  for (const auto& st : case_.stages) (st.type == "settle" ? any_settle : any_compress) = true;
+  if (any_settle) {
+    o << "long-range barriers of the law (platelet level, idealised configurations):\n" << barriers_.describe();
+    const double ke = progress_.max_settle_ke;
+    if (barriers_.smallest < 0) {
+      o << fmt::format("settling: largest platelet kinetic energy {:.3e} fJ; the law has no long-range barrier in any class, "
+                       "so impact energy cannot carry platelets over one\n", ke);
+    } else {
+      const double eb = barriers_.smallest_energy();
+      const double ratio = ke / eb;
+      o << fmt::format("settling: largest platelet kinetic energy {:.3e} fJ = {:.3g} x the smallest barrier ({} {:.3e} fJ); "
+                       "threshold {}: {}\n", ke, ratio, barriers_.classes[barriers_.smallest].cls, eb,
+                       case_.fidelity.impact_barrier_ratio,
+                       ratio > case_.fidelity.impact_barrier_ratio ? "WARNING: impacts may cross barriers the real settling "
+                                                                     "would not (lower gravity_factor / density_scale or add drag)"
+                                                                   : "ok");
     }
   }
-  if (last_series_time_ != time_) record_row(index, r);
-  res.steps = step_ - step0;
-  res.sim_time = time_ - t0;
-  res.wall_seconds = std::chrono::duration<double>(Clock::now() - wall0).count();
-  write_snapshot(st.name);
-  return res;
+  if (any_compress)
+    o << fmt::format("loading: largest inertial number {:.3e} (at target {:.4g} kPa); threshold {}: {}\n", progress_.max_inertial,
+                     progress_.max_inertial_sigma, case_.fidelity.inertial_number,
+                     progress_.max_inertial > case_.fidelity.inertial_number
+                         ? "WARNING: loading is not quasi-static (lower servo.speed_fraction or set servo.inertial_cap)"
+                         : "ok");
+  for (const auto& w : warnings_) o << "warning: " << w << "\n";
+  return o.str();
+}
+
+void Simulation::write_stage_table() const {
+  if (!opt_.write_outputs) return;
+  std::ostringstream o;
+  o << "# speed options: density_scale " << case_.speed.density_scale << ", gravity_factor " << case_.speed.gravity_factor
+    << ", time.factor " << case_.time.factor << ", dt " << dt_.dt << " us; wall seconds on this machine\n";
+  o << "stage,type,target_kPa,criterion_met,steps,sim_time_us,wall_seconds,sigma_top_kPa,void_ratio\n";
+  for (const auto& r : progress_.results)
+    o << r.name << "," << r.type << "," << r.target << "," << (r.criterion_met ? 1 : 0) << "," << r.steps << "," << r.sim_time
+      << "," << r.wall_seconds << "," << r.sigma_top << "," << r.void_ratio << "\n";
+  write_file_atomic(out_dir_ + "/stages.csv", o.str());
 }
 
 void Simulation::run() {
+  stopped_ = false;
   if (!opt_.quiet) {
     std::cout << fmt::format("claydem: case '{}' ({}), backend {}, {}\n", case_.name, case_.file, backend_->name(),
                              scene_.summary)
@@ -248,30 +305,45 @@ void Simulation::run() {
                              tmpl_.count(), tmpl_.count_kind(kFace), tmpl_.count_kind(kEdge), tmpl_.mass, dt_.dt,
                              dt_.automatic ? "automatic" : "explicit", dt_.s0, dt_.stiffness)
               << fmt::format("claydem: speed options: density_scale {}, gravity_factor {}, time.factor {}\n",
-                             case_.speed.density_scale, case_.speed.gravity_factor, case_.time.factor)
-              << std::flush;
+                             case_.speed.density_scale, case_.speed.gravity_factor, case_.time.factor);
+    if (!barriers_.classes.empty()) std::cout << "claydem: long-range barriers of the law:\n" << barriers_.describe();
+    std::cout << std::flush;
   }
   if (opt_.write_outputs && !series_) open_output();
-  for (size_t i = 0; i < case_.stages.size(); ++i) {
+  const double now = std::chrono::duration<double>(Clock::now().time_since_epoch()).count();
+  run_wall0_ = last_checkpoint_wall_ = last_check_wall_ = now;
+  check_wall_dt_ = 0;
+  for (int i = progress_.stage; i < static_cast<int>(case_.stages.size()); i = progress_.stage) {
     const StageConfig& st = case_.stages[i];
-    StageResult r = run_settle(st, static_cast<int>(i));
-    results_.push_back(r);
-    if (!opt_.quiet)
-      std::cout << fmt::format("[{}] {} after {} steps, {:.4g} us simulated, {:.1f} s wall\n", st.name,
-                               r.criterion_met ? "settled" : "stopped at max_time (criterion NOT met)", r.steps,
-                               r.sim_time, r.wall_seconds)
-                << std::flush;
+    const bool done = st.type == "settle" ? run_settle(st, i) : run_compress(st, i);
+    if (!done) {
+      stopped_ = true;
+      break;
+    }
+    if (stop_request() || stopped_) {
+      stopped_ = progress_.stage < static_cast<int>(case_.stages.size());
+      if (stopped_ && !opt_.quiet)
+        std::cout << fmt::format("claydem: stopped (signal {}) after a stage end; resume with --resume {}\n", stop_request(), out_dir_);
+      break;
+    }
   }
   if (series_) series_->flush_h5();
+  write_stage_table();
   if (opt_.write_outputs) {
-    std::ostringstream o;
-    o << "stage,criterion_met,steps,sim_time_us,wall_seconds\n";
-    for (const auto& r : results_)
-      o << r.name << "," << (r.criterion_met ? 1 : 0) << "," << r.steps << "," << r.sim_time << "," << r.wall_seconds << "\n";
-    write_file_atomic(out_dir_ + "/stages.csv", o.str());
-    PlateletState s;
-    backend_->download(s);
-    write_poses_csv(out_dir_ + "/final_poses.csv", s, scene_.box.any_periodic() ? &scene_.box : nullptr);
+    write_file_atomic(out_dir_ + "/fidelity.txt", fidelity_report());
+    if (finished()) {
+      PlateletState s;
+      backend_->download(s);
+      write_poses_csv(out_dir_ + "/final_poses.csv", s, scene_.box.any_periodic() ? &scene_.box : nullptr);
+    }
+  }
+  if (!opt_.quiet) {
+    std::cout << "claydem: stage times (this machine):\n";
+    for (const auto& r : progress_.results)
+      std::cout << fmt::format("  {:<24} {:>10} steps {:>10.4g} us {:>9.1f} s  {}  e {:.3f}  sigma_top {:.4g} kPa\n", r.name,
+                               r.steps, r.sim_time, r.wall_seconds, r.criterion_met ? "criterion met" : "max_time reached",
+                               r.void_ratio, r.sigma_top);
+    std::cout << fidelity_report() << std::flush;
   }
 }
 

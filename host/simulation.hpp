@@ -1,16 +1,27 @@
 // The run driver: builds a case's scene and backend, runs its stages, writes its outputs. Stage logic,
 // servo control and output live here on the host; only small reductions cross from the backend.
+//
+// The run loop (host/stages/run_stages.cpp) advances in chunks that end at the stage's events (checks,
+// velocity scalings, servo updates). At every check, with [checkpoint] exact_resume, the neighbour lists
+// are rebuilt from the current state, so the trajectory does not depend on where a checkpoint fell; a
+// checkpoint (host/checkpoint.hpp) is written only at checks, at target and stage ends and on a stop.
 #pragma once
+#include <atomic>
+#include <functional>
 #include <memory>
 #include <string>
 
 #include "case.hpp"
+#include "checkpoint.hpp"
 #include "claydem/backend.hpp"
 #include "output.hpp"
 #include "scene.hpp"
+#include "stages/fidelity.hpp"
 #include "timestep.hpp"
 
 namespace claydem {
+
+class Simulation;
 
 struct RunOptions {
   std::string out_dir;          // empty: runs/<case name>
@@ -18,18 +29,36 @@ struct RunOptions {
   std::string backend = "auto"; // "cpu", "cuda", "auto"
   bool quiet = false;           // no progress lines (tests)
   bool write_outputs = true;    // false: run in memory only (tests, benchmarks)
+  std::string resume_dir;       // continue the run in this directory from its checkpoint
+  double max_hours = 0;         // > 0: stop cleanly (checkpoint) before this much wall-clock time has passed
+  // Called at every check (tests use it to raise a signal at a chosen step).
+  std::function<void(const Simulation&)> on_check;
 };
 
 std::unique_ptr<Backend> make_backend(const std::string& which);
 
+// SIGINT / SIGTERM: the handlers only set a flag; the run loop writes a checkpoint at its next check and
+// returns with stopped() true. install_stop_handlers() is called by `claydem run`.
+void install_stop_handlers();
+void request_stop(int signal_number);  // what the handlers call; tests may call it directly
+void clear_stop_request();
+int stop_request();                    // 0: none, else the signal number
+
 class Simulation {
  public:
+  using StageResult = claydem::StageResult;
+
   // Validates and builds everything; writes nothing. Throws CaseError / SceneError on bad input.
   Simulation(Case c, RunOptions o);
-  // Creates the run directory and writes the resolved case, template and the series header.
+  // New run: creates the run directory and writes the resolved case, template and the series header.
+  // Resume (RunOptions::resume_dir): reads and checks the checkpoint (refusing, with nothing written, one
+  // that is damaged or from another case or template) and restores the whole state.
   void open_output();
-  // Runs every stage of the case in order.
+  // Runs the stages of the case in order (from the checkpoint's position when resuming). Returns when all
+  // are done, or early after writing a checkpoint on SIGINT/SIGTERM or the wall-clock limit (stopped()).
   void run();
+  bool stopped() const { return stopped_; }
+  bool finished() const { return progress_.stage >= static_cast<int>(case_.stages.size()); }
 
   Backend& backend() { return *backend_; }
   const Case& config() const { return case_; }
@@ -37,28 +66,41 @@ class Simulation {
   const Scene& scene() const { return scene_; }
   const TimeStepEstimate& time_step() const { return dt_; }
   Dynamics dynamics(const StageConfig& st) const;
-  double time() const { return time_; }
-  long long step() const { return step_; }
+  double time() const { return progress_.time; }
+  long long step() const { return progress_.step; }
   const std::string& out_dir() const { return out_dir_; }
+  const RunProgress& progress() const { return progress_; }
+  const LawBarriers& barriers() const { return barriers_; }
+  std::uint64_t case_hash() const { return case_hash_; }
 
   // Derived measures of the current state.
   double sediment_height(const PlateletState& s) const;  // top of the highest platelet above the bottom
   double void_ratio(double sample_height) const;
   double platen_gap() const;                             // top minus bottom platen (0 without both)
+  double platen_area() const;                            // um^2, cross-section of the container
+  double sigma_top(const StepReport& r) const;           // kPa, mean normal stress on the top platen
 
-  struct StageResult {
-    std::string name;
-    bool criterion_met = false;
-    long long steps = 0;
-    double sim_time = 0, wall_seconds = 0;
-  };
-  const std::vector<StageResult>& results() const { return results_; }
+  const std::vector<StageResult>& results() const { return progress_.results; }
+  // The fidelity report as text (also written to RUN_DIR/fidelity.txt at the end of the run).
+  std::string fidelity_report() const;
 
  private:
-  StageResult run_settle(const StageConfig& st, int index);
-  void record_row(int stage_index, const StepReport& r);
+  // host/stages/run_stages.cpp
+  bool run_settle(const StageConfig& st, int index);
+  bool run_compress(const StageConfig& st, int index);
+  bool at_check(const StageConfig& st, int index, const StepReport& r, double eta_seconds);
+  void begin_stage(const StageConfig& st, int index);
+  void end_stage(const StageConfig& st, int index, StageResult res, const StepReport& r);
+  void refresh_lists();
+  void save_checkpoint(const std::string& why);
+  void restore_checkpoint();
+  void progress_line(const StageConfig& st, const StepReport& r, double eta_seconds);
+  void fidelity_warnings_for_settle(double ke);
+
+  void record_row(int stage_index, const StepReport& r, bool stage_end = false);
   void write_snapshot(const std::string& tag);
-  std::vector<double> series_row(int stage_index, const StepReport& r);
+  std::vector<double> series_row(int stage_index, const StepReport& r, bool stage_end);
+  void write_stage_table() const;
 
   Case case_;
   RunOptions opt_;
@@ -66,14 +108,20 @@ class Simulation {
   LawTable law_;
   Scene scene_;
   TimeStepEstimate dt_;
+  LawBarriers barriers_;
   std::unique_ptr<Backend> backend_;
   std::string out_dir_;
   std::unique_ptr<SeriesWriter> series_;
-  std::vector<StageResult> results_;
-  double time_ = 0;
-  long long step_ = 0;
-  double last_series_time_ = -1e300, last_snapshot_time_ = 0;
-  int snapshot_count_ = 0;
+  RunProgress progress_;
+  std::uint64_t case_hash_ = 0, template_hash_ = 0;
+  long long rebuild_offset_ = 0;
+  double run_wall0_ = 0;            // steady-clock seconds at run() start
+  double last_checkpoint_wall_ = 0; // steady-clock seconds of the last checkpoint
+  double last_check_wall_ = 0, check_wall_dt_ = 0;
+  double last_progress_wall_ = -1e300;
+  double current_target_ = 0;       // kPa, the compression target being run (0 while settling)
+  bool stopped_ = false;
+  std::vector<std::string> warnings_;
 };
 
 std::vector<std::string> series_columns();

@@ -1,0 +1,431 @@
+// The stage loops of Simulation: settling and servo-controlled compression, with checks, checkpoints,
+// progress lines and the stop conditions (signal, wall-clock limit).
+//
+// Determinism. Every event (check, velocity scaling, servo update, stage limit) falls on a multiple of its
+// step count counted from the start of the stage (or target), so the chunks passed to advance() are the
+// same however often the run was interrupted. With [checkpoint] exact_resume the neighbour lists are rebuilt
+// (download + upload) at every check in every run, and checkpoints are written only at checks and stage
+// ends, i.e. right after such a rebuild: a resumed run starts from exactly the backend state the
+// uninterrupted run had at that point.
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+
+#include <fmt/format.h>
+
+#include "config_io.hpp"
+#include "simulation.hpp"
+#include "stages/servo.hpp"
+
+namespace claydem {
+
+namespace {
+
+double wall_now() {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+long long steps_for(double interval, double dt) { return std::max<long long>(1, std::llround(interval / dt)); }
+
+int wall_index(const std::vector<Wall>& walls, const std::string& name) {
+  for (size_t i = 0; i < walls.size(); ++i)
+    if (walls[i].name == name) return static_cast<int>(i);
+  return -1;
+}
+
+}  // namespace
+
+void Simulation::refresh_lists() {
+  PlateletState s;
+  backend_->download(s);
+  backend_->upload(s);
+}
+
+void Simulation::save_checkpoint(const std::string& why) {
+  if (!opt_.write_outputs) return;
+  Checkpoint c;
+  c.case_hash = case_hash_;
+  c.template_hash = template_hash_;
+  c.case_name = case_.name;
+  c.threads = opt_.threads;
+  c.backend = backend_->name();
+  c.progress = progress_;
+  c.progress.rebuilds = backend_->report().rebuilds + rebuild_offset_;
+  backend_->download(c.state);
+  c.walls = backend_->walls();
+  if (series_) series_->flush_h5();
+  write_checkpoint(out_dir_ + "/checkpoint.bin", c);
+  last_checkpoint_wall_ = wall_now();
+  if (!opt_.quiet && why != "interval" && why != "target end" && why != "stage end")
+    std::cout << fmt::format("claydem: checkpoint written ({}) at step {}, t {:.6g} us -> {}/checkpoint.bin\n", why,
+                             progress_.step, progress_.time, out_dir_)
+              << std::flush;
+}
+
+void Simulation::restore_checkpoint() {
+  const std::string path = out_dir_ + "/checkpoint.bin";
+  if (!std::filesystem::exists(out_dir_))
+    throw CheckpointError("--resume " + out_dir_ + ": no such run directory");
+  Checkpoint c = read_checkpoint(path);  // throws on damage, nothing written
+  if (c.case_hash != case_hash_)
+    throw CheckpointError(fmt::format(
+        "{}: written by another case (resolved-case hash {:016x}; this case gives {:016x}; checkpoint case name '{}', "
+        "this '{}'). Resume with the same case file and the same --set options; nothing was changed",
+        path, c.case_hash, case_hash_, c.case_name, case_.name));
+  if (c.template_hash != template_hash_)
+    throw CheckpointError(fmt::format("{}: written with another platelet template (hash {:016x}, this {:016x}); nothing "
+                                      "was changed", path, c.template_hash, template_hash_));
+  if (c.state.count() != scene_.state.count())
+    throw CheckpointError(fmt::format("{}: holds {} platelets, this case has {}; nothing was changed", path, c.state.count(),
+                                      scene_.state.count()));
+  if (c.walls.size() != backend_->walls().size())
+    throw CheckpointError(fmt::format("{}: holds {} walls, this case has {}; nothing was changed", path, c.walls.size(),
+                                      backend_->walls().size()));
+  const std::string csv = out_dir_ + "/series.csv";
+  std::vector<std::string> lines;
+  {
+    std::ifstream in(csv);
+    if (!in) throw CheckpointError(csv + ": missing; cannot resume the series of this run");
+    for (std::string l; std::getline(in, l);) lines.push_back(l);
+  }
+  if (static_cast<long long>(lines.size()) < c.progress.series_rows + 1)
+    throw CheckpointError(fmt::format("{}: has {} rows but the checkpoint counted {}; the run directory is inconsistent",
+                                      csv, lines.size() ? lines.size() - 1 : 0, c.progress.series_rows));
+  if (c.threads != opt_.threads)
+    warnings_.push_back(fmt::format("resumed with --threads {} (checkpoint written with {}): the continuation is exact "
+                                    "physics but not bitwise identical to an uninterrupted run", opt_.threads, c.threads));
+  // Accepted: from here on the run directory is ours to continue.
+  backend_->set_walls(c.walls);
+  backend_->upload(c.state);
+  progress_ = c.progress;
+  rebuild_offset_ = progress_.rebuilds - backend_->report().rebuilds;
+  // Drop series rows written after the checkpoint (they will be written again).
+  std::string keep;
+  for (long long i = 0; i <= progress_.series_rows; ++i) keep += lines[i] + "\n";
+  write_file_atomic(csv, keep);
+  series_ = std::make_unique<SeriesWriter>(csv, case_.output.hdf5 ? out_dir_ + "/series.h5" : "", series_columns(), true);
+  if (!opt_.quiet)
+    std::cout << fmt::format("claydem: resuming {} at step {}, t {:.6g} us, stage {} of {}{}\n", out_dir_, progress_.step,
+                             progress_.time, progress_.stage + 1, case_.stages.size(),
+                             progress_.stage < static_cast<int>(case_.stages.size()) &&
+                                     case_.stages[progress_.stage].type == "compress"
+                                 ? fmt::format(", target {}", progress_.target + 1)
+                                 : std::string())
+              << std::flush;
+}
+
+void Simulation::progress_line(const StageConfig& st, const StepReport& r, double eta) {
+  if (opt_.quiet) return;
+  const double now = wall_now();
+  if (now - last_progress_wall_ < case_.output.progress_seconds) return;
+  static thread_local long long last_step = 0;
+  static thread_local double last_wall = 0;
+  const double rate = last_wall > 0 && now > last_wall && progress_.step > last_step ? (progress_.step - last_step) / (now - last_wall) : 0;
+  last_step = progress_.step;
+  last_wall = now;
+  last_progress_wall_ = now;
+  const double gap = platen_gap();
+  PlateletState s;
+  backend_->download(s);
+  const double e = st.type == "settle" ? void_ratio(sediment_height(s)) : (gap > 0 ? void_ratio(gap) : 0.0);
+  std::string extra;
+  if (st.type == "compress")
+    extra = fmt::format("  target {}/{} {:.4g} kPa  v {:+.3e} um/us", progress_.target + 1, st.programme.size(),
+                        current_target_, progress_.servo_speed);
+  std::cout << fmt::format("[{}] step {} t {:.5g} us  sigma {:.4g} kPa  e {:.3f}  KE {:.3e} fJ  unbal {:.3f}{}  {:.0f} steps/s  "
+                           "ETA {}\n",
+                           st.name, progress_.step, progress_.time, sigma_top(r), e, r.kinetic_energy, r.unbalanced_ratio(),
+                           extra, rate, eta >= 0 && rate > 0 ? fmt::format("<= {:.0f} s", eta / std::max(rate, 1e-9)) : "?")
+            << std::flush;
+}
+
+// Everything done at a check that is not the stage's own criterion. Returns false when the run must stop.
+bool Simulation::at_check(const StageConfig& st, int index, const StepReport& r, double eta_steps) {
+  const double now = wall_now();
+  progress_.stage_wall += now - last_check_wall_;
+  progress_.target_wall += now - last_check_wall_;
+  check_wall_dt_ = now - last_check_wall_;
+  last_check_wall_ = now;
+  if (progress_.time - progress_.last_series_time >= case_.output.series_interval - 1e-12) record_row(index, r);
+  if (case_.output.snapshot_interval > 0 && progress_.time - progress_.last_snapshot_time >= case_.output.snapshot_interval) {
+    write_snapshot(st.name);
+    progress_.last_snapshot_time = progress_.time;
+  }
+  progress_line(st, r, eta_steps);
+  if (opt_.on_check) opt_.on_check(*this);
+  if (case_.checkpoint.exact_resume) refresh_lists();
+  if (const int sig = stop_request()) {
+    if (!case_.checkpoint.exact_resume) refresh_lists();
+    save_checkpoint(fmt::format("signal {}", sig));
+    if (!opt_.quiet)
+      std::cout << fmt::format("claydem: stopped on signal {}; continue with: claydem run CASE --resume {}\n", sig, out_dir_);
+    return false;
+  }
+  if (opt_.max_hours > 0) {
+    // Stop when the next check (and a checkpoint) might not fit before the deadline.
+    const double left = opt_.max_hours * 3600 - (now - run_wall0_);
+    if (left < 2 * check_wall_dt_ + 5.0) {
+      save_checkpoint("wall-clock limit");
+      if (!opt_.quiet)
+        std::cout << fmt::format("claydem: stopping before the --max-hours {} limit; continue with --resume {}\n",
+                                 opt_.max_hours, out_dir_);
+      return false;
+    }
+  }
+  if (case_.checkpoint.interval_seconds > 0 && now - last_checkpoint_wall_ >= case_.checkpoint.interval_seconds)
+    save_checkpoint("interval");
+  return true;
+}
+
+void Simulation::begin_stage(const StageConfig& st, int index) {
+  const Dynamics dyn = dynamics(st);
+  progress_.stage_step0 = progress_.step;
+  progress_.stage_time0 = progress_.time;
+  progress_.stage_wall = 0;
+  progress_.calm_checks = 0;
+  progress_.target = 0;
+  progress_.target_step0 = -1;
+  backend_->advance(0, dyn);  // sets the dynamics the reports refer to (gravity in the net force)
+  if (st.type == "compress" && st.approach_gap > 0) {
+    auto walls = backend_->walls();
+    const int top = wall_index(walls, "top");
+    PlateletState s;
+    backend_->download(s);
+    const double h = sediment_height(s) + st.approach_gap;
+    if (top >= 0 && walls[top].point.z > h) {
+      if (!opt_.quiet)
+        std::cout << fmt::format("[{}] top platen lowered from z = {:.4f} um to the sediment top + {} um: z = {:.4f} um\n",
+                                 st.name, walls[top].point.z, st.approach_gap, h);
+      walls[top].point.z = h;
+      walls[top].speed = 0;
+      backend_->set_walls(walls);
+    }
+  }
+  refresh_lists();
+  backend_->advance(0, dyn);
+  if (!opt_.quiet) {
+    if (st.type == "settle")
+      std::cout << fmt::format("[{}] settle: dt {:.3e} us, up to {} us; velocities x{} every {} us; settled when KE/platelet "
+                               "< {:.1e} fJ and max speed < {:.1e} um/us for {} checks of {} us\n",
+                               st.name, dyn.dt, st.max_time, st.scale_factor, st.scale_interval, st.ke_per_platelet,
+                               st.max_speed, st.window, st.check_interval);
+    else
+      std::cout << fmt::format("[{}] compress: dt {:.3e} us, {} targets {:.4g} .. {:.4g} kPa, local damping {}; equilibrium "
+                               "when |sigma - target| <= {} target and unbalanced < {} for {} checks of {} us; up to {} us "
+                               "per target\n",
+                               st.name, dyn.dt, st.programme.size(), st.programme.front(), st.programme.back(),
+                               st.local_damping, st.tolerance, st.unbalanced, st.consecutive, st.check_interval, st.max_time);
+    std::cout << std::flush;
+  }
+  record_row(index, backend_->report());
+  progress_.stage_started = true;
+}
+
+void Simulation::end_stage(const StageConfig& st, int index, StageResult res, const StepReport& r) {
+  const double now = wall_now();
+  progress_.stage_wall += now - last_check_wall_;
+  progress_.target_wall += now - last_check_wall_;
+  last_check_wall_ = now;
+  res.name = res.name.empty() ? st.name : res.name;
+  res.type = st.type;
+  res.wall_seconds = st.type == "settle" ? progress_.stage_wall : progress_.target_wall;
+  res.sigma_top = sigma_top(r);
+  const double gap = platen_gap();
+  PlateletState s;
+  backend_->download(s);
+  res.void_ratio = st.type == "settle" ? void_ratio(sediment_height(s)) : (gap > 0 ? void_ratio(gap) : 0.0);
+  record_row(index, r, true);
+  progress_.results.push_back(res);
+  if (!opt_.quiet)
+    std::cout << fmt::format("[{}] {} after {} steps, {:.5g} us simulated, {:.1f} s wall; e = {:.3f}, sigma_top = {:.4g} kPa\n",
+                             res.name, res.criterion_met ? (st.type == "settle" ? "settled" : "in equilibrium")
+                                                         : "stopped at max_time (criterion NOT met)",
+                             res.steps, res.sim_time, res.wall_seconds, res.void_ratio, res.sigma_top)
+              << std::flush;
+}
+
+bool Simulation::run_settle(const StageConfig& st, int index) {
+  const Dynamics dyn = dynamics(st);
+  current_target_ = 0;
+  if (!progress_.stage_started) begin_stage(st, index);
+  const long long check_steps = steps_for(st.check_interval, dyn.dt);
+  const long long scale_steps = steps_for(st.scale_interval, dyn.dt);
+  const long long max_steps = steps_for(st.max_time, dyn.dt);
+  const int nP = scene_.state.count();
+  last_check_wall_ = wall_now();
+  StepReport r = backend_->report();
+  bool met = false;
+  for (;;) {
+    const long long done = progress_.step - progress_.stage_step0;
+    if (done >= max_steps) break;
+    const long long next = std::min({(done / check_steps + 1) * check_steps, (done / scale_steps + 1) * scale_steps, max_steps});
+    backend_->advance(static_cast<int>(next - done), dyn);
+    progress_.step = progress_.stage_step0 + next;
+    progress_.time = progress_.stage_time0 + next * dyn.dt;
+    if (next % scale_steps == 0) backend_->scale_velocities(st.scale_factor);
+    if (next % check_steps != 0 && next != max_steps) continue;
+    r = backend_->report();
+    if (!std::isfinite(r.kinetic_energy))
+      throw std::runtime_error(fmt::format("[{}] step {}: kinetic energy is not finite; the run diverged. Reduce time.factor "
+                                           "or dt_scale, or set a smaller time.dt", st.name, progress_.step));
+    // Largest platelet kinetic energy (translation + rotation), for the fidelity report.
+    {
+      PlateletState s;
+      backend_->download(s);
+      double kmax = 0;
+      for (int p = 0; p < nP; ++p) kmax = std::max(kmax, kinetic_energy(s.vel[p], s.angmom[p], tmpl_.mass, tmpl_.inertia));
+      if (kmax > progress_.max_settle_ke) {
+        const double eb = barriers_.smallest_energy();
+        const double lim = case_.fidelity.impact_barrier_ratio * eb;
+        if (barriers_.smallest >= 0 && kmax > lim && progress_.max_settle_ke <= lim && !opt_.quiet)
+          std::cout << fmt::format("[{}] FIDELITY WARNING: a platelet carries {:.3e} fJ > {} x the smallest barrier ({} {:.3e} "
+                                   "fJ): impacts may cross barriers (gravity_factor {}, density_scale {})\n",
+                                   st.name, kmax, case_.fidelity.impact_barrier_ratio,
+                                   barriers_.classes[barriers_.smallest].cls, eb, case_.speed.gravity_factor,
+                                   case_.speed.density_scale)
+                    << std::flush;
+        progress_.max_settle_ke = kmax;
+      }
+    }
+    const bool calm = r.kinetic_energy / std::max(nP, 1) < st.ke_per_platelet && r.max_speed < st.max_speed;
+    progress_.calm_checks = calm ? progress_.calm_checks + 1 : 0;
+    if (progress_.calm_checks >= st.window) {
+      met = true;
+      break;
+    }
+    if (next == max_steps) break;
+    if (!at_check(st, index, r, static_cast<double>(max_steps - next))) return false;
+  }
+  StageResult res;
+  res.criterion_met = met;
+  res.steps = progress_.step - progress_.stage_step0;
+  res.sim_time = progress_.time - progress_.stage_time0;
+  end_stage(st, index, res, r);
+  write_snapshot(st.name);
+  progress_.stage = index + 1;
+  progress_.stage_started = false;
+  refresh_lists();
+  save_checkpoint("stage end");
+  return true;
+}
+
+bool Simulation::run_compress(const StageConfig& st, int index) {
+  const Dynamics dyn = dynamics(st);
+  if (!progress_.stage_started) begin_stage(st, index);
+  ServoSettings ss;
+  ss.alpha = st.servo_alpha;
+  ss.speed_fraction = st.servo_speed_fraction;
+  ss.inertial_cap = st.servo_inertial_cap;
+  ss.interval = st.servo_interval;
+  const ServoLimits lim = servo_limits(ss, dt_.s0 > 0 ? dt_.s0 : 0.002, dt_.stiffness, tmpl_.mass);
+  const long long check_steps = steps_for(st.check_interval, dyn.dt);
+  const long long servo_steps = ss.interval;
+  const long long max_steps = steps_for(st.max_time, dyn.dt);
+  const double area = platen_area();
+  const double rho = case_.platelet.density * case_.speed.density_scale;
+  const double period = servo_steps * dyn.dt;
+  const int top = wall_index(backend_->walls(), "top");
+  last_check_wall_ = wall_now();
+  StepReport r = backend_->report();
+  for (; progress_.target < static_cast<int>(st.programme.size());) {
+    const double target = st.programme[progress_.target];
+    current_target_ = target;
+    if (progress_.target_step0 < 0) {
+      progress_.target_step0 = progress_.step;
+      progress_.target_time0 = progress_.time;
+      progress_.target_wall = 0;
+      progress_.calm_checks = 0;
+    }
+    bool met = false;
+    for (;;) {
+      const long long done = progress_.step - progress_.target_step0;
+      if (done >= max_steps) break;
+      const long long next = std::min({(done / check_steps + 1) * check_steps, (done / servo_steps + 1) * servo_steps, max_steps});
+      backend_->advance(static_cast<int>(next - done), dyn);
+      progress_.step = progress_.target_step0 + next;
+      progress_.time = progress_.target_time0 + next * dyn.dt;
+      const bool check = next % check_steps == 0 || next == max_steps;
+      if (next % servo_steps != 0 && !check) continue;
+      r = backend_->report();
+      if (!std::isfinite(r.kinetic_energy))
+        throw std::runtime_error(fmt::format("[{}] step {}: kinetic energy is not finite; the run diverged. Reduce time.factor, "
+                                             "dt_scale or servo.speed_fraction", st.name, progress_.step));
+      // Servo update.
+      const double sigma = sigma_top(r);
+      progress_.last_sigma = sigma;
+      {
+        PlateletState s;
+        backend_->download(s);
+        auto walls = backend_->walls();
+        progress_.servo_stiffness = wall_tangent_stiffness(tmpl_, law_, s, walls[top]);
+        progress_.servo_vmax = servo_speed_limit(ss, lim, target, platen_gap(), rho, case_.platelet.diameter);
+        progress_.servo_speed = servo_speed(ss, progress_.servo_vmax, target, sigma, area, progress_.servo_stiffness, period);
+        walls[top].speed = progress_.servo_speed;
+        backend_->set_walls(walls);
+      }
+      if (!check) continue;
+      const double I = inertial_number(progress_.servo_speed, platen_gap(), case_.platelet.diameter, rho, target);
+      if (I > progress_.max_inertial) {
+        if (I > case_.fidelity.inertial_number && progress_.max_inertial <= case_.fidelity.inertial_number && !opt_.quiet)
+          std::cout << fmt::format("[{}] FIDELITY WARNING: inertial number {:.3e} > {} at target {:.4g} kPa: loading is not "
+                                   "quasi-static (servo.speed_fraction {}, density_scale {})\n",
+                                   st.name, I, case_.fidelity.inertial_number, target, st.servo_speed_fraction,
+                                   case_.speed.density_scale)
+                    << std::flush;
+        progress_.max_inertial = I;
+        progress_.max_inertial_sigma = target;
+      }
+      const bool eq = std::fabs(sigma - target) <= st.tolerance * target && r.unbalanced_ratio() < st.unbalanced;
+      progress_.calm_checks = eq ? progress_.calm_checks + 1 : 0;
+      if (progress_.calm_checks >= st.consecutive) {
+        met = true;
+        break;
+      }
+      if (next == max_steps) break;
+      // ETA (steps): the mean of the completed targets of this stage for each target left, else the limit.
+      double eta = static_cast<double>(max_steps - next);
+      long long n_done = 0, s_done = 0;
+      for (const auto& res : progress_.results)
+        if (res.type == "compress" && res.name.rfind(st.name + "@", 0) == 0) { ++n_done; s_done += res.steps; }
+      if (n_done > 0)
+        eta = std::max(0.0, static_cast<double>(s_done) / n_done * (st.programme.size() - progress_.target) - next);
+      if (!at_check(st, index, r, eta)) return false;
+    }
+    // Target end: the platen stops; the next target starts from rest.
+    auto walls = backend_->walls();
+    walls[top].speed = 0;
+    backend_->set_walls(walls);
+    StageResult res;
+    res.name = fmt::format("{}@{}kPa", st.name, target);
+    res.target = target;
+    res.criterion_met = met;
+    res.steps = progress_.step - progress_.target_step0;
+    res.sim_time = progress_.time - progress_.target_time0;
+    end_stage(st, index, res, r);
+    write_snapshot(fmt::format("{}_{}kPa", st.name, target));
+    progress_.target += 1;
+    progress_.target_step0 = -1;
+    progress_.servo_speed = 0;
+    if (progress_.target >= static_cast<int>(st.programme.size())) {
+      progress_.stage = index + 1;
+      progress_.stage_started = false;
+    }
+    refresh_lists();
+    backend_->advance(0, dyn);
+    save_checkpoint(progress_.stage > index ? "stage end" : "target end");
+    if (stop_request()) {
+      if (!opt_.quiet)
+        std::cout << fmt::format("claydem: stopped on signal {}; continue with: claydem run CASE --resume {}\n", stop_request(),
+                                 out_dir_);
+      return false;
+    }
+  }
+  current_target_ = 0;
+  return true;
+}
+
+}  // namespace claydem

@@ -1,0 +1,55 @@
+#include "stages/servo.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace claydem {
+
+ServoLimits servo_limits(const ServoSettings& s, double s0, double k_ff, double mass) {
+  ServoLimits l;
+  l.contact_period = 2 * M_PI * std::sqrt(mass / std::max(k_ff, 1e-300));
+  l.v_max_contact = s.speed_fraction * s0 / l.contact_period;
+  return l;
+}
+
+double servo_speed_limit(const ServoSettings& s, const ServoLimits& l, double target, double height, double rho,
+                         double diameter) {
+  double v = l.v_max_contact;
+  if (s.inertial_cap > 0 && height > 0 && rho > 0 && diameter > 0)
+    v = std::min(v, s.inertial_cap * height * std::sqrt(target / rho) / diameter);
+  return v;
+}
+
+double servo_speed(const ServoSettings& s, double v_max, double target, double sigma, double area, double k_wall,
+                   double period) {
+  const double err = target - sigma;
+  if (!(k_wall > 0)) return err > 0 ? v_max : (err < 0 ? -v_max : 0.0);
+  const double gain = s.alpha * area / (k_wall * period);
+  return std::clamp(gain * err, -v_max, v_max);
+}
+
+double wall_tangent_stiffness(const PlateletTemplate& t, const LawTable& law, const PlateletState& s,
+                              const Wall& w, int* touching) {
+  const double cut = law.shape.cutoff;
+  double k = 0;
+  int n = 0;
+  for (int p = 0; p < s.count(); ++p) {
+    Vec3 dir;
+    const double c = wall_separation(static_cast<int>(w.type), w.point, w.normal, w.radius, s.pos[p], 0.0, dir);
+    if (c > t.bounding_radius + cut) continue;
+    const Mat3 R = rotation_matrix(s.quat[p]);
+    bool any = false;
+    for (int i = 0; i < t.count(); ++i) {
+      const double r = wall_separation(static_cast<int>(w.type), w.point, w.normal, w.radius, s.pos[p] + R * t.offset[i],
+                                       t.radius[i], dir);
+      if (r >= cut) continue;
+      any = true;
+      k += std::max(0.0, law_stiffness(law.cls[wall_class(t.kind[i])], law.shape, r));
+    }
+    n += any;
+  }
+  if (touching) *touching = n;
+  return k;
+}
+
+}  // namespace claydem

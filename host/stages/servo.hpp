@@ -1,0 +1,55 @@
+// The platen servo of the compression stages (design section 4, paper section 3.1).
+//
+// The top platen moves along its normal (positive speed = into the sample). Every `interval` steps the
+// servo reads the platen's mean normal stress sigma over those steps and sets
+//
+//     v = clamp(G (target - sigma), -v_max, +v_max)
+//
+// Gain: G = alpha * A / (k_w * T_s)   (um/us per kPa)
+//   A     platen area (um^2); T_s = interval * dt, the servo period (us);
+//   k_w   the platen's current tangent stiffness (nN/um): the sum over its sphere-wall interactions of the
+//         law's sphere-level stiffness -dF/dr at their separations (only stiffening terms, > 0). Moving the
+//         platen by dz changes its load by about k_w dz, so in one servo period the stress error shrinks by
+//         the fraction alpha (alpha < 2 is stable against a rigid backing; alpha = 0.5 halves it). The
+//         sample behind the platen contacts is softer than k_w, so this G is conservative; with no contact
+//         (k_w = 0) the platen moves at the speed limit.
+// Speed limit: v_max = speed_fraction * s0 / T_c, T_c = 2 pi sqrt(m / k_FF): the platen advances at most
+//   that fraction of the FF equilibrium gap s0 in one period of a platelet on a FF contact of platelet-level
+//   stiffness k_FF (the time-step estimate's stiffness), so contacts can follow it. Optionally also
+//   v_max <= inertial_cap * H * sqrt(target / rho) / d, which keeps the inertial number
+//   I = (v / H) d sqrt(rho / sigma) below inertial_cap (H sample height, d platelet diameter, rho the
+//   scaled solid density).
+#pragma once
+#include "claydem/force_law.hpp"
+#include "claydem/platelet_template.hpp"
+#include "claydem/system.hpp"
+
+namespace claydem {
+
+struct ServoSettings {
+  double alpha = 0.5;
+  double speed_fraction = 0.1;
+  double inertial_cap = 0;  // 0: off
+  int interval = 20;        // steps between updates
+};
+
+struct ServoLimits {
+  double v_max_contact = 0;  // um/us, speed_fraction * s0 / T_c
+  double contact_period = 0; // us, T_c
+};
+
+ServoLimits servo_limits(const ServoSettings& s, double s0, double k_ff, double mass);
+
+// Speed limit for one target: the contact limit, and the inertial cap if set.
+double servo_speed_limit(const ServoSettings& s, const ServoLimits& l, double target, double height, double rho,
+                         double diameter);
+
+// One update: the new platen speed (positive = into the sample).
+double servo_speed(const ServoSettings& s, double v_max, double target, double sigma, double area, double k_wall,
+                   double period);
+
+// Tangent stiffness of one wall against the platelets (nN/um) and the number of platelets touching it.
+double wall_tangent_stiffness(const PlateletTemplate& t, const LawTable& law, const PlateletState& s,
+                              const Wall& w, int* touching = nullptr);
+
+}  // namespace claydem
