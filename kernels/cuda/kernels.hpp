@@ -15,9 +15,11 @@ namespace claydem::cuda {
 constexpr int kMaxWalls = 8;
 constexpr int kAccStride = 8;  // per platelet: fx fy fz tx ty tz sum|f| (pad)
 constexpr int kWallStride = 4; // per wall: force on the wall (3), sum of normal law forces
-// Fixed point: 2^-32 nN resolution, range +-2.1e9 nN per platelet sum (far beyond any sane force).
-constexpr double kFixedScale = 4294967296.0;
-constexpr double kFixedInv = 1.0 / 4294967296.0;
+// Fixed point: 2^-38 nN (3.6e-12 nN) resolution, so a platelet's ~3000 rounded pair forces stay ~1e-12 of
+// its force; range +-3.4e7 nN (or nN um) per platelet or wall sum, beyond any force of a run that has not
+// diverged (1280 kPa on a platelet is ~1e3 nN).
+constexpr double kFixedScale = 274877906944.0;  // 2^38
+constexpr double kFixedInv = 1.0 / 274877906944.0;
 
 struct BoxView {
   bool periodic[3];

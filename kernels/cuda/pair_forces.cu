@@ -7,7 +7,7 @@
 //   scattered write for the partner. Torque = lever arm x summed force. The seven per-sphere values are
 //   then reduced over the lanes of the warp that share a platelet (__match_any_sync + a log-step shuffle
 //   tree), and only the lowest lane of each group touches global memory, with one atomic per value.
-//   Fixed mode: every pair force is rounded to 64-bit fixed point (2^-32 nN) before it is summed and the
+//   Fixed mode: every pair force is rounded to 64-bit fixed point (2^-38 nN) before it is summed and the
 //   torque is formed from the exact integer sum, so every sum is an integer sum: bitwise identical whatever
 //   the neighbour order, the sphere order or the order of the atomics. Atomic mode: the same reduction in
 //   double with double atomics, which are order dependent (last-bit run-to-run spread).
