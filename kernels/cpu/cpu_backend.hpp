@@ -69,6 +69,8 @@ class CpuBackend final : public Backend {
   void update_sphere_positions();
   template <bool Periodic, bool Energy, int Law>
   void pair_loop(int tid, double* acc, long long& inter, double& energy) const;
+  template <bool Periodic, int Law>
+  void pair_loop_chunked(int tid, double* acc, long long& inter);
   template <bool Energy>
   void wall_loop(int tid, double* acc, double* wall_acc, long long& pairs, double& energy) const;
 
@@ -108,6 +110,9 @@ class CpuBackend final : public Backend {
   std::vector<long long> nbr_start_;
   std::vector<int> nbr_;
   std::vector<unsigned char> nbr_img_;
+  std::vector<int> owner_;       // row (sphere a) of each list entry
+  long long chunk_cap_ = 0;      // list entries per chunk of the pair loop (>= the longest row)
+  std::vector<double> scratch_;  // threads x chunk_cap_ x 5: per-entry results of the pair loop's first pass
   std::vector<int> row_split_;  // thread th takes rows [row_split_[th], row_split_[th+1]): equal list entries
   // Wall items: (wall, platelet, template sphere) within reach of the wall, sorted by wall then platelet.
   struct WallItem {

@@ -150,7 +150,10 @@ void CpuBackend::rebuild() {
       if (box.periodic[ax]) im[ax] = -Ls[ax] * std::floor((x[ax] - los[ax]) / Ls[ax]);
   }
 
-  // Candidate spheres in Morton order of their cell.
+  // Candidate spheres, platelet by platelet in template order: the order of the per-step buffers. A sphere's
+  // list partners then lie in the few platelets next to its own, each a contiguous block of ~50 KB, so the
+  // pair loop's gathers stay in L2 (a global Morton order interleaves all platelets of a stack and measured
+  // ~1.5x slower on the dense benchmark). The cell index, sorted by Morton code, serves the search.
   std::vector<Vec3> pts;
   std::vector<int> plate, tmpl;
   for (int p = 0; p < nP; ++p)
@@ -164,18 +167,11 @@ void CpuBackend::rebuild() {
   CellIndex cells;
   cells.build(pts, 2 * t.max_radius + cut + skin, setup_.box);
   const auto& order = cells.order();
-  const auto& keys = cells.keys();
-  std::vector<Vec3> spts(nC);
-  std::vector<int> splate(nC), stmpl(nC);
-  for (int a = 0; a < nC; ++a) {
-    spts[a] = pts[order[a]];
-    splate[a] = plate[order[a]];
-    stmpl[a] = tmpl[order[a]];
-  }
+  std::vector<std::uint64_t> key_of(nC);
+  for (int j = 0; j < nC; ++j) key_of[order[j]] = cells.keys()[j];
 
-  // Half list over sorted candidates: b > a, other platelet, within reach; rows sorted by (platelet of b, b).
-  // Sorted by key, so a cell's points are contiguous and every b in a later cell has b > a. Each entry keeps
-  // the whole-period shift k (per axis) of its minimum image, packed as (kx+128) | (ky+128) << 8 | (kz+128) << 16.
+  // Half list: b > a, other platelet, within reach; rows sorted by (platelet of b, b). Each entry keeps the
+  // whole-period shift k (per axis) of its minimum image, packed as (kx+128) | (ky+128) << 8 | (kz+128) << 16.
   struct Entry {
     int plate, b, shift;
     bool operator<(const Entry& o) const { return plate != o.plate ? plate < o.plate : b < o.b; }
@@ -185,39 +181,35 @@ void CpuBackend::rebuild() {
 #pragma omp parallel num_threads(threads_)
   {
     const int tid = omp_get_thread_num(), nth = omp_get_num_threads();
-    int a = static_cast<int>(static_cast<long long>(nC) * tid / nth);
+    const int a0 = static_cast<int>(static_cast<long long>(nC) * tid / nth);
     const int a1 = static_cast<int>(static_cast<long long>(nC) * (tid + 1) / nth);
     std::vector<Entry>& out = part_nbr[tid];
     std::vector<Entry> row;
     CellIndex::Range rg[27];
-    while (a < a1) {
-      const int n = cells.ranges_near(spts[a], rg);
-      int cell_end = a + 1;
-      while (cell_end < nC && keys[cell_end] == keys[a]) ++cell_end;
-      for (; a < std::min(cell_end, a1); ++a) {
-        row.clear();
-        const double ra = t.radius[stmpl[a]];
-        for (int k = 0; k < n; ++k) {
-          if (rg[k].last <= a) continue;  // an earlier cell, or this one's points before a
-          for (int b = std::max(rg[k].first, a + 1); b < rg[k].last; ++b) {
-            if (splate[b] == splate[a]) continue;
-            const double lim = ra + t.radius[stmpl[b]] + cut + skin;
-            const Vec3 d = spts[a] - spts[b];
-            const double* dv = &d.x;
-            double dm[3];
-            int kk[3] = {0, 0, 0};
-            for (int ax = 0; ax < 3; ++ax) {
-              if (box.periodic[ax]) kk[ax] = static_cast<int>(std::nearbyint(dv[ax] / Ls[ax]));
-              dm[ax] = dv[ax] - Ls[ax] * kk[ax];
-            }
-            if (dm[0] * dm[0] + dm[1] * dm[1] + dm[2] * dm[2] < lim * lim)
-              row.push_back({splate[b], b, (kk[0] + 128) | (kk[1] + 128) << 8 | (kk[2] + 128) << 16});
+    int n = 0;
+    for (int a = a0; a < a1; ++a) {
+      if (a == a0 || key_of[a] != key_of[a - 1]) n = cells.ranges_near(pts[a], rg);  // neighbours in the template
+      row.clear();                                                                    // often share a cell
+      const double ra = t.radius[tmpl[a]];
+      for (int k = 0; k < n; ++k)
+        for (int j = rg[k].first; j < rg[k].last; ++j) {
+          const int b = order[j];
+          if (b <= a || plate[b] == plate[a]) continue;
+          const double lim = ra + t.radius[tmpl[b]] + cut + skin;
+          const Vec3 d = pts[a] - pts[b];
+          const double* dv = &d.x;
+          double dm[3];
+          int kk[3] = {0, 0, 0};
+          for (int ax = 0; ax < 3; ++ax) {
+            if (box.periodic[ax]) kk[ax] = static_cast<int>(std::nearbyint(dv[ax] / Ls[ax]));
+            dm[ax] = dv[ax] - Ls[ax] * kk[ax];
           }
+          if (dm[0] * dm[0] + dm[1] * dm[1] + dm[2] * dm[2] < lim * lim)
+            row.push_back({plate[b], b, (kk[0] + 128) | (kk[1] + 128) << 8 | (kk[2] + 128) << 16});
         }
-        std::sort(row.begin(), row.end());
-        out.insert(out.end(), row.begin(), row.end());
-        row_len[a] = static_cast<int>(row.size());
-      }
+      std::sort(row.begin(), row.end());
+      out.insert(out.end(), row.begin(), row.end());
+      row_len[a] = static_cast<int>(row.size());
     }
   }
 
@@ -249,10 +241,10 @@ void CpuBackend::rebuild() {
     for (int a = 0; a < nC; ++a) {
       const int i = new_index[a];
       if (i < 0) continue;
-      s_plate_[i] = splate[a];
-      s_tmpl_[i] = stmpl[a];
-      s_kind_[i] = t.kind[stmpl[a]];
-      s_pos_[i].w = t.radius[stmpl[a]];
+      s_plate_[i] = plate[a];
+      s_tmpl_[i] = tmpl[a];
+      s_kind_[i] = t.kind[tmpl[a]];
+      s_pos_[i].w = t.radius[tmpl[a]];
       s_lev_[i].w = 0;
       nbr_start_[i + 1] = row_len[a];
     }
@@ -267,6 +259,15 @@ void CpuBackend::rebuild() {
         ++off;
       }
   }
+
+  owner_.resize(nbr_.size());
+  long long longest = 0;
+  for (int i = 0; i < static_cast<int>(s_plate_.size()); ++i) {
+    std::fill(owner_.begin() + nbr_start_[i], owner_.begin() + nbr_start_[i + 1], i);
+    longest = std::max(longest, nbr_start_[i + 1] - nbr_start_[i]);
+  }
+  chunk_cap_ = std::max<long long>(256, longest);
+  scratch_.resize(static_cast<size_t>(threads_) * 5 * chunk_cap_);
 
   // Rows split over threads by list entries, so each thread gets an equal share of the pair loop.
   const int nS = static_cast<int>(s_plate_.size());

@@ -163,6 +163,117 @@ void CpuBackend::pair_loop(int tid, double* A, long long& inter_out, double& ene
   energy_out += energy;
 }
 
+// The branch-free kernels in two passes over chunks of whole rows. Rows are short (a few entries) and of
+// varying length, so a loop per row mispredicts its exit about once per row and the CPU cannot overlap the
+// square root and divisions of one row with the next. Pass 1 runs over all entries of the chunk, free of
+// data-dependent branches, and leaves per entry the separation vector, F/dist and |F| (0 beyond the cutoff);
+// pass 2 walks the rows and does the cheap sums: a's force, and b's force and torque summed over each run of
+// equal platelets in registers.
+template <bool Periodic, int Law>
+void CpuBackend::pair_loop_chunked(int tid, double* A, long long& inter_out) {
+  const LawShape shape = law_.shape;
+  const double aa0 = law_.cls[0].a_alpha, aa1 = law_.cls[1].a_alpha, aa2 = law_.cls[2].a_alpha;
+  const double ab0 = law_.cls[0].a_beta, ab1 = law_.cls[1].a_beta, ab2 = law_.cls[2].a_beta;
+  const double bb0 = law_.cls[0].B, bb1 = law_.cls[1].B, bb2 = law_.cls[2].B;
+  const double cut = shape.cutoff, r_min = shape.r_min, kl = shape.k, rl = shape.r_logistic;
+  const Sphere4* __restrict sp = s_pos_.data();
+  const Sphere4* __restrict lv = s_lev_.data();
+  const unsigned char* __restrict kind = s_kind_.data();
+  const int* __restrict plate = s_plate_.data();
+  const int* __restrict nbr = nbr_.data();
+  const int* __restrict owner = owner_.data();
+  const unsigned char* __restrict nimg = nbr_img_.data();
+  const double* __restrict shift = img_table_.data();
+  const long long* __restrict start = nbr_start_.data();
+  const long long cap = chunk_cap_;
+  double* __restrict buf = scratch_.data() + static_cast<size_t>(tid) * 5 * cap;
+  long long inter = 0;
+  int a = row_split_[tid];
+  const int a1 = row_split_[tid + 1];
+  while (a < a1) {
+    const long long e0 = start[a];
+    int a_end = a + 1;  // rows [a, a_end): at least one; cap >= the longest row
+    while (a_end < a1 && start[a_end + 1] - e0 <= cap) ++a_end;
+    const int n = static_cast<int>(start[a_end] - e0);
+    // Pass 1.
+    for (int i = 0; i < n; ++i) {
+      const long long e = e0 + i;
+      const int ia = owner[e], b = nbr[e];
+      const Sphere4 sa = sp[ia], sb = sp[b];
+      double dx = sa.x - sb.x, dy = sa.y - sb.y, dz = sa.z - sb.z;
+      if (Periodic) {
+        const double* sh = shift + 3 * nimg[e];
+        dx -= sh[0]; dy -= sh[1]; dz -= sh[2];
+      }
+      const double d2 = dx * dx + dy * dy + dz * dz;
+      const double lim = sa.w + sb.w + cut;
+      const int cls = kind[ia] + kind[b];  // = pair_class() for kinds 0 (face) and 1 (edge)
+      const bool in = d2 < lim * lim;
+      const double dist = std::sqrt(d2);
+      double r = dist - sa.w - sb.w;
+      r = r < r_min ? r_min : r;
+      const double inv = 1.0 / r;
+      const double inv2 = inv * inv;
+      const double inv5 = inv2 * inv2 * inv;
+      const double ca = cls == 0 ? aa0 : (cls == 1 ? aa1 : aa2);
+      const double cb = cls == 0 ? ab0 : (cls == 1 ? ab1 : ab2);
+      double f = ca * (inv5 * inv) - cb * inv5;
+      if (Law == k65Logistic) f += (cls == 0 ? bb0 : (cls == 1 ? bb1 : bb2)) / (1.0 + std::exp(kl * (r - rl)));
+      f = in ? f : 0.0;
+      inter += in ? 1 : 0;
+      double* o = buf + 5 * i;
+      o[0] = f / dist;
+      o[1] = std::fabs(f);
+      o[2] = dx;
+      o[3] = dy;
+      o[4] = dz;
+    }
+    // Pass 2.
+    for (; a < a_end; ++a) {
+      double fx = 0, fy = 0, fz = 0, fs = 0;
+      int cur = -1;
+      double bfx = 0, bfy = 0, bfz = 0, btx = 0, bty = 0, btz = 0, bfs = 0;
+      const int i1 = static_cast<int>(start[a + 1] - e0);
+      for (int i = static_cast<int>(start[a] - e0); i < i1; ++i) {
+        const double* o = buf + 5 * i;
+        const int b = nbr[e0 + i];
+        const double gx = o[0] * o[2], gy = o[0] * o[3], gz = o[0] * o[4];
+        const double af = o[1];
+        fx += gx; fy += gy; fz += gz; fs += af;
+        const int pb = plate[b];
+        if (pb != cur) {
+          if (cur >= 0) {
+            double* B = A + static_cast<size_t>(cur) * kAcc;
+            B[0] += bfx; B[1] += bfy; B[2] += bfz; B[3] += btx; B[4] += bty; B[5] += btz; B[6] += bfs;
+          }
+          cur = pb;
+          bfx = bfy = bfz = btx = bty = btz = bfs = 0;
+        }
+        const Sphere4 ob = lv[b];
+        bfx -= gx; bfy -= gy; bfz -= gz;
+        btx -= ob.y * gz - ob.z * gy;
+        bty -= ob.z * gx - ob.x * gz;
+        btz -= ob.x * gy - ob.y * gx;
+        bfs += af;
+      }
+      if (cur >= 0) {
+        double* B = A + static_cast<size_t>(cur) * kAcc;
+        B[0] += bfx; B[1] += bfy; B[2] += bfz; B[3] += btx; B[4] += bty; B[5] += btz; B[6] += bfs;
+      }
+      if (fs != 0.0) {
+        const Sphere4 oa = lv[a];
+        double* P = A + static_cast<size_t>(plate[a]) * kAcc;
+        P[0] += fx; P[1] += fy; P[2] += fz;
+        P[3] += oa.y * fz - oa.z * fy;
+        P[4] += oa.z * fx - oa.x * fz;
+        P[5] += oa.x * fy - oa.y * fx;
+        P[6] += fs;
+      }
+    }
+  }
+  inter_out += inter;
+}
+
 template <bool Energy>
 void CpuBackend::wall_loop(int tid, double* A, double* WA, long long& pairs_out, double& energy_out) const {
   const PlateletTemplate& t = setup_.tmpl;
@@ -240,11 +351,11 @@ void CpuBackend::evaluate(bool want_energy, double* energy_out) {
         if (periodic) pair_loop<true, false, kGeneral>(tid, A, inter, energy);
         else pair_loop<false, false, kGeneral>(tid, A, inter, energy);
       } else if (law == k65) {
-        if (periodic) pair_loop<true, false, k65>(tid, A, inter, energy);
-        else pair_loop<false, false, k65>(tid, A, inter, energy);
+        if (periodic) pair_loop_chunked<true, k65>(tid, A, inter);
+        else pair_loop_chunked<false, k65>(tid, A, inter);
       } else {
-        if (periodic) pair_loop<true, false, k65Logistic>(tid, A, inter, energy);
-        else pair_loop<false, false, k65Logistic>(tid, A, inter, energy);
+        if (periodic) pair_loop_chunked<true, k65Logistic>(tid, A, inter);
+        else pair_loop_chunked<false, k65Logistic>(tid, A, inter);
       }
     }
     if (!wall_items_.empty()) {
