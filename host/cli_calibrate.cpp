@@ -40,7 +40,8 @@ void add_calibrate_command(CLI::App& app) {
   static std::string case_file, targets = "B", targets_file, out = "calibration", fragment_dir;
   static std::vector<std::string> sets;
   static std::vector<int> samples;
-  static bool no_plot = false, shear = false, unjittered = false;
+  static bool no_plot = false, shear = false, unjittered = false, moving_flip = false;
+  static long long moving_seed = -1;
   static std::vector<double> shear_loads{1.0};
   static int shear_steps = 50;
   cmd->add_option("case", case_file,
@@ -53,6 +54,11 @@ void add_calibrate_command(CLI::App& app) {
       ->expected(5);
   cmd->add_option("--set", sets, "Override a case key, e.g. --set platelet.jitter=0");
   cmd->add_flag("--unjittered", unjittered, "Use the lattice-aligned template (comparison only)");
+  cmd->add_option("--moving-seed", moving_seed,
+                  "Diagnostic: the moving platelet uses a template jittered with this seed (per-platelet jitter); "
+                  "the fragments are then not for a shared-template run");
+  cmd->add_flag("--moving-flip", moving_flip,
+                "Diagnostic: the moving platelet is turned upside down (rotation by pi about its x axis)");
   cmd->add_flag("--no-plot", no_plot, "Do not run scripts/plot_calibration.py");
   cmd->add_flag("--shear", shear, "Also run the FF shear scene (sliding friction) for each case");
   cmd->add_option("--shear-loads", shear_loads, "Normal loads of the shear scene, nN")->capture_default_str();
@@ -64,6 +70,16 @@ void add_calibrate_command(CLI::App& app) {
                                : read_case_file(case_file, sets);
     if (unjittered) c.platelet.jitter_enabled = false;
     const PlateletTemplate t = make_template(c);
+    PlateletTemplate tb = t;
+    if (moving_seed >= 0) {
+      if (!c.template_file.empty()) throw calib::CalibrationError("--moving-seed needs the generated template");
+      TemplateParams p = c.platelet;
+      p.seed = static_cast<std::uint64_t>(moving_seed);
+      tb = make_hexagonal_platelet(p);
+    }
+    if (moving_flip)
+      for (auto& o : tb.offset) o = {o.x, -o.y, -o.z};
+    const bool diagnostic = moving_seed >= 0 || moving_flip;
     calib::SampleOptions opt;
     if (!samples.empty())
       for (int k = 0; k < kNumLawClasses; ++k) opt.samples[k] = samples[k];
@@ -84,7 +100,10 @@ void add_calibrate_command(CLI::App& app) {
                              t.count_kind(kEdge), c.platelet.jitter_enabled ? fmt::format("{} um", c.platelet.jitter) : "off");
     std::cout << fmt::format("samples FF/EF/EE/FW/EW: {}/{}/{}/{}/{}; grid {}..{} um step {} um\n", opt.samples[0],
                              opt.samples[1], opt.samples[2], opt.samples[3], opt.samples[4], opt.s_lo, opt.s_hi, opt.ds);
-    const calib::Sums sums = calib::compute_sums(t, c.law_shape, opt);
+    if (diagnostic)
+      std::cout << fmt::format("diagnostic: moving platelet {}{}\n", moving_seed >= 0 ? fmt::format("jittered with seed {} ", moving_seed) : "",
+                               moving_flip ? "upside down" : "");
+    const calib::Sums sums = calib::compute_sums(t, c.law_shape, opt, diagnostic ? &tb : nullptr);
     const auto t1 = clock::now();
     std::cout << fmt::format("pair sums: {:.2f} s\n", std::chrono::duration<double>(t1 - t0).count());
 
@@ -95,6 +114,8 @@ void add_calibrate_command(CLI::App& app) {
       const double fit_s = std::chrono::duration<double>(clock::now() - ta).count();
       std::string prov = "claydem calibrate";
       if (!case_file.empty()) prov += " " + case_file;
+      if (moving_seed >= 0) prov += fmt::format(" --moving-seed {}", moving_seed);
+      if (moving_flip) prov += " --moving-flip";
       prov += targets_file.empty() ? " --targets " + tg.name : " --targets-file " + targets_file;
       const std::string frag = calib::fragment_toml(r, t, opt, prov);
       write_text((std::filesystem::path(out) / (tg.name + ".toml")).string(), frag);

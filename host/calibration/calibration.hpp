@@ -104,9 +104,11 @@ struct ConfigSums {
   int nsamples() const { return static_cast<int>(samples.size()); }
 };
 
-// Builds the samples of one configuration and its sums.
+// Builds the samples of one configuration and its sums. `moving`: template of the moving body b (default:
+// the same as the fixed body a, as in a run where every platelet shares one template); a second, differently
+// jittered template shows what per-platelet jitter would give.
 ConfigSums compute_config_sums(const PlateletTemplate& t, const LawShape& shape, int config,
-                               const SampleOptions& opt);
+                               const SampleOptions& opt, const PlateletTemplate* moving = nullptr);
 
 // All five configurations.
 struct Sums {
@@ -114,7 +116,8 @@ struct Sums {
   SampleOptions options;
   LawShape shape;
 };
-Sums compute_sums(const PlateletTemplate& t, const LawShape& shape, const SampleOptions& opt);
+Sums compute_sums(const PlateletTemplate& t, const LawShape& shape, const SampleOptions& opt,
+                  const PlateletTemplate* moving = nullptr);
 
 // Exact platelet-level normal force on the moving body of one sample at separation s (direct pair sum).
 double sample_force(const ConfigSums& c, int sample, const LawTable& law, double s);

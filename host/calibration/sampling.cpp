@@ -88,23 +88,24 @@ double edge_sphere_spacing(const PlateletTemplate& t) {
   return 0.02;
 }
 
-void build_pairs(const PlateletTemplate& t, const LawShape& shape, ConfigSums& c, Sample& smp) {
+void build_pairs(const PlateletTemplate& t, const PlateletTemplate& tb, const LawShape& shape, ConfigSums& c,
+                 Sample& smp) {
   const Vec3 n = c.normal;
   const double reach = 2 * (shape.cutoff + (c.s.back() + 1e-12)) + 2 * t.max_radius;
   const Mat3 Rb = rotation_matrix(smp.qb);
-  std::vector<Vec3> xb(t.count());
+  std::vector<Vec3> xb(tb.count());
   double lo_b = 1e300;
-  for (int j = 0; j < t.count(); ++j) {
-    xb[j] = smp.xb + Rb * t.offset[j];
-    lo_b = std::min(lo_b, dot(xb[j], n) - t.radius[j]);
+  for (int j = 0; j < tb.count(); ++j) {
+    xb[j] = smp.xb + Rb * tb.offset[j];
+    lo_b = std::min(lo_b, dot(xb[j], n) - tb.radius[j]);
   }
   const double s0 = c.s.front(), s1 = c.s.back();
   if (c.wall) {
-    for (int j = 0; j < t.count(); ++j) {
-      if (dot(xb[j], n) - t.radius[j] > lo_b + reach) continue;
+    for (int j = 0; j < tb.count(); ++j) {
+      if (dot(xb[j], n) - tb.radius[j] > lo_b + reach) continue;
       const double h = dot(xb[j], n);  // wall at the origin, normal n
-      if (h + s0 - t.radius[j] >= shape.cutoff) continue;
-      smp.pairs.push_back({Vec3{0, 0, h}, t.radius[j], wall_class(t.kind[j])});
+      if (h + s0 - tb.radius[j] >= shape.cutoff) continue;
+      smp.pairs.push_back({Vec3{0, 0, h}, tb.radius[j], wall_class(tb.kind[j])});
     }
     return;
   }
@@ -118,12 +119,12 @@ void build_pairs(const PlateletTemplate& t, const LawShape& shape, ConfigSums& c
   std::vector<int> ia, jb;
   for (int i = 0; i < t.count(); ++i)
     if (dot(xa[i], n) + t.radius[i] >= hi_a - reach) ia.push_back(i);
-  for (int j = 0; j < t.count(); ++j)
-    if (dot(xb[j], n) - t.radius[j] <= lo_b + reach) jb.push_back(j);
+  for (int j = 0; j < tb.count(); ++j)
+    if (dot(xb[j], n) - tb.radius[j] <= lo_b + reach) jb.push_back(j);
   for (int i : ia)
     for (int j : jb) {
       const Vec3 d0 = xb[j] - xa[i];
-      const double rs = t.radius[i] + t.radius[j];
+      const double rs = t.radius[i] + tb.radius[j];
       // |d0 + s n| < cutoff + rs  <=>  s^2 + 2 p s + q < 0
       const double p = dot(d0, n);
       const double q = dot(d0, d0) - (shape.cutoff + rs) * (shape.cutoff + rs);
@@ -131,13 +132,16 @@ void build_pairs(const PlateletTemplate& t, const LawShape& shape, ConfigSums& c
       if (disc <= 0) continue;
       const double sa = -p - std::sqrt(disc), sb = -p + std::sqrt(disc);
       if (sb < s0 || sa > s1) continue;
-      smp.pairs.push_back({d0, rs, pair_class(t.kind[i], t.kind[j])});
+      smp.pairs.push_back({d0, rs, pair_class(t.kind[i], tb.kind[j])});
     }
 }
 
 }  // namespace
 
-ConfigSums compute_config_sums(const PlateletTemplate& t, const LawShape& shape, int config, const SampleOptions& opt) {
+ConfigSums compute_config_sums(const PlateletTemplate& t, const LawShape& shape, int config, const SampleOptions& opt,
+                               const PlateletTemplate* moving) {
+  const PlateletTemplate& tb = moving ? *moving : t;
+  if (tb.count() != t.count()) throw CalibrationError("calibration: the two templates must have the same spheres");
   if (opt.s_lo <= 0 || opt.s_hi <= opt.s_lo || opt.ds <= 0)
     throw CalibrationError("calibration grid: need 0 < s_lo < s_hi and ds > 0");
   if (opt.samples[config] < 1) throw CalibrationError("calibration: at least one sample per configuration");
@@ -167,7 +171,7 @@ ConfigSums compute_config_sums(const PlateletTemplate& t, const LawShape& shape,
         smp.offset = disc;
         smp.edge_b = static_cast<int>(uni(rng) * 6) % 6;
         smp.qb = rot_z(smp.angle) * edge_down(smp.edge_b);
-        smp.xb = {disc.x, disc.y, top_a + extent(t, edge_normal(smp.edge_b))};
+        smp.xb = {disc.x, disc.y, top_a + extent(tb, edge_normal(smp.edge_b))};
         break;
       }
       case 2: {  // EE: coplanar, edges parallel, approaching along x
@@ -180,20 +184,20 @@ ConfigSums compute_config_sums(const PlateletTemplate& t, const LawShape& shape,
         smp.qa = rot_z(-pa);
         smp.qb = rot_x(smp.flip ? M_PI : 0.0) * rot_z(M_PI - pb);
         smp.angle = smp.flip ? M_PI : 0.0;
-        smp.xb = {extent(t, edge_normal(smp.edge_a)) + extent(t, edge_normal(smp.edge_b)), smp.offset.y, smp.offset.z};
+        smp.xb = {extent(t, edge_normal(smp.edge_a)) + extent(tb, edge_normal(smp.edge_b)), smp.offset.y, smp.offset.z};
         break;
       }
       case 3:  // FW: flat over a wall
         smp.qb = rot_z(smp.angle);
-        smp.xb = {0, 0, extent(t, {0, 0, -1})};
+        smp.xb = {0, 0, extent(tb, {0, 0, -1})};
         break;
       case 4:  // EW: edge-on against a wall
         smp.edge_b = static_cast<int>(uni(rng) * 6) % 6;
         smp.qb = rot_z(smp.angle) * edge_down(smp.edge_b);
-        smp.xb = {0, 0, extent(t, edge_normal(smp.edge_b))};
+        smp.xb = {0, 0, extent(tb, edge_normal(smp.edge_b))};
         break;
     }
-    build_pairs(t, shape, c, smp);
+    build_pairs(t, tb, shape, c, smp);
     c.samples.push_back(std::move(smp));
   }
 
@@ -246,11 +250,12 @@ ConfigSums compute_config_sums(const PlateletTemplate& t, const LawShape& shape,
   return c;
 }
 
-Sums compute_sums(const PlateletTemplate& t, const LawShape& shape, const SampleOptions& opt) {
+Sums compute_sums(const PlateletTemplate& t, const LawShape& shape, const SampleOptions& opt,
+                  const PlateletTemplate* moving) {
   Sums s;
   s.options = opt;
   s.shape = shape;
-  for (int k = 0; k < kNumLawClasses; ++k) s.cfg[k] = compute_config_sums(t, shape, k, opt);
+  for (int k = 0; k < kNumLawClasses; ++k) s.cfg[k] = compute_config_sums(t, shape, k, opt, moving);
   return s;
 }
 
