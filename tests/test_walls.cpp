@@ -168,8 +168,8 @@ TEST(Walls, CylinderMatchesHandSum) {
   expect_backend_matches(t, law, x2, q_edge, {cyl}, 2, "cylinder, edge-on");
   const HandSum h2 = hand_sum(t, law, x2, q_edge, cyl);
   EXPECT_GT(h2.edge_pairs, 0);
-  // The force points inwards (repulsion here) and, the wall being curved, only nearly radially.
-  EXPECT_NE(dot(h2.force, out), 0.0);
+  // At 0.0012 um (< ell) the wall repels: the force points towards the axis, nearly radially.
+  EXPECT_LT(dot(h2.force, out), -0.9 * norm(h2.force));
 }
 
 // A platelet in the corner between the bottom platen and the cylinder: both walls load it, each wall records its
