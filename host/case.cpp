@@ -177,6 +177,7 @@ Case read_root(const toml::table& root, const std::string& file) {
   c.output.progress_seconds = r.number("output.progress_seconds", 5.0, 0.0, 1e6, "s");
   c.output.hdf5 = r.boolean("output.hdf5", true);
   read_run_control_sections(r, c);  // [fidelity], [checkpoint]: host/stages/stage_config.cpp
+  read_analysis_section(r, c.analysis);
   r.reject_unknown();
   if (c.scene.source == "random" && c.scene.container.type == "none" && !c.scene.periodic.enabled)
     r.fail("scene.container.type", "a random scene needs a container or a periodic box to fill");

@@ -6,6 +6,7 @@
 #include <string>
 #include <vector>
 
+#include "analysis/analysis_config.hpp"
 #include "claydem/force_law.hpp"
 #include "claydem/platelet_template.hpp"
 #include "claydem/system.hpp"
@@ -129,6 +130,7 @@ struct Case {
   OutputConfig output;
   FidelityConfig fidelity;
   CheckpointConfig checkpoint;
+  AnalysisConfig analysis;   // [analysis], read by host/analysis/analysis_config.cpp
   std::string resolved_toml;  // the case as understood, with every default filled in
 };
 

@@ -6,4 +6,5 @@ namespace claydem {
 void add_run_command(CLI::App& app);
 void add_platelet_command(CLI::App& app);
 void add_calibrate_command(CLI::App& app);
+void add_analyze_command(CLI::App& app);
 }  // namespace claydem

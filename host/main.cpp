@@ -11,6 +11,7 @@ int main(int argc, char** argv) {
   claydem::add_run_command(app);
   claydem::add_platelet_command(app);
   claydem::add_calibrate_command(app);
+  claydem::add_analyze_command(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

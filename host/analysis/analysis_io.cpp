@@ -1,0 +1,397 @@
+#include "analysis/analysis_io.hpp"
+
+#include <hdf5.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <stdexcept>
+
+#include <fmt/format.h>
+#include <toml++/toml.h>
+
+#include "case.hpp"
+#include "case_reader.hpp"
+#include "config_io.hpp"
+
+namespace claydem {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+struct H5 {
+  hid_t id;
+  herr_t (*close)(hid_t);
+  H5(hid_t i, herr_t (*c)(hid_t)) : id(i), close(c) {}
+  ~H5() {
+    if (id >= 0) close(id);
+  }
+  H5(const H5&) = delete;
+  H5& operator=(const H5&) = delete;
+  operator hid_t() const { return id; }
+};
+
+void h5check(herr_t e, const std::string& what) {
+  if (e < 0) throw std::runtime_error("HDF5: " + what);
+}
+
+template <class T>
+void h5write(hid_t loc, const std::string& name, hid_t type, const std::vector<T>& v, hsize_t cols) {
+  hsize_t dims[2] = {cols ? v.size() / cols : 0, cols};
+  H5 space(H5Screate_simple(cols == 1 ? 1 : 2, dims, nullptr), H5Sclose);
+  H5 ds(H5Dcreate2(loc, name.c_str(), type, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Dclose);
+  if (ds.id < 0) throw std::runtime_error("HDF5: create " + name);
+  if (!v.empty()) h5check(H5Dwrite(ds, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data()), "write " + name);
+}
+
+template <class T>
+std::vector<T> h5read(hid_t loc, const std::string& name, hid_t type) {
+  H5 ds(H5Dopen2(loc, name.c_str(), H5P_DEFAULT), H5Dclose);
+  if (ds.id < 0) throw std::runtime_error("HDF5: no dataset " + name);
+  H5 space(H5Dget_space(ds), H5Sclose);
+  std::vector<T> out(H5Sget_simple_extent_npoints(space));
+  if (!out.empty()) h5check(H5Dread(ds, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, out.data()), "read " + name);
+  return out;
+}
+
+std::string json_num(double v) {
+  if (!std::isfinite(v)) return "null";
+  return fmt::format("{:.10g}", v);
+}
+
+template <class T>
+std::string json_array(const std::vector<T>& v) {
+  std::string s = "[";
+  for (size_t i = 0; i < v.size(); ++i) s += (i ? ", " : "") + json_num(static_cast<double>(v[i]));
+  return s + "]";
+}
+
+std::string stem_of(const std::string& path) { return fs::path(path).stem().string(); }
+
+void write_text(const std::string& path, const std::string& text) {
+  std::ofstream out(path);
+  if (!out) throw std::runtime_error(path + ": cannot write");
+  out << text;
+}
+
+double series_value(const RunInputs& in, size_t row, const std::string& col) {
+  for (size_t c = 0; c < in.series_columns.size(); ++c)
+    if (in.series_columns[c] == col && c < in.series_rows[row].size()) return in.series_rows[row][c];
+  return NAN;
+}
+
+}  // namespace
+
+PlateletTemplate read_template_h5(const std::string& path) {
+  H5 file(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
+  if (file.id < 0) throw std::runtime_error(path + ": cannot open template");
+  PlateletTemplate t;
+  const auto off = h5read<double>(file, "offset", H5T_NATIVE_DOUBLE);
+  t.radius = h5read<double>(file, "radius", H5T_NATIVE_DOUBLE);
+  const auto kind = h5read<int>(file, "kind", H5T_NATIVE_INT);
+  if (off.size() != 3 * t.radius.size() || kind.size() != t.radius.size())
+    throw std::runtime_error(path + ": offset, radius and kind disagree in length");
+  for (size_t k = 0; k < t.radius.size(); ++k) {
+    t.offset.push_back({off[3 * k], off[3 * k + 1], off[3 * k + 2]});
+    t.kind.push_back(static_cast<unsigned char>(kind[k]));
+    t.bounding_radius = std::max(t.bounding_radius, norm(t.offset.back()) + t.radius[k]);
+    t.max_radius = std::max(t.max_radius, t.radius[k]);
+  }
+  if (H5Aexists(file, "thickness_um") > 0) {
+    H5 a(H5Aopen(file, "thickness_um", H5P_DEFAULT), H5Aclose);
+    h5check(H5Aread(a, H5T_NATIVE_DOUBLE, &t.thickness), "thickness_um");
+  }
+  return t;
+}
+
+RunInputs load_run_inputs(const std::string& dir) {
+  RunInputs in;
+  in.dir = dir;
+  if (fs::exists(dir + "/template.h5")) in.tmpl = read_template_h5(dir + "/template.h5");
+  else if (fs::exists(dir + "/template.csv")) in.tmpl = read_template_csv(dir + "/template.csv");
+  else throw std::runtime_error(dir + ": no template.h5 or template.csv (is this a claydem run directory?)");
+  if (in.tmpl.bounding_radius <= 0)
+    for (int k = 0; k < in.tmpl.count(); ++k)
+      in.tmpl.bounding_radius = std::max(in.tmpl.bounding_radius, norm(in.tmpl.offset[k]) + in.tmpl.radius[k]);
+  const std::string resolved = dir + "/case.resolved.toml";
+  if (fs::exists(resolved)) {
+    toml::table root;
+    try {
+      root = toml::parse_file(resolved);
+    } catch (const toml::parse_error& e) {
+      throw CaseError(resolved + ": " + std::string(e.description()));
+    }
+    CaseReader r(root, resolved);
+    AnalysisConfig a;
+    read_analysis_section(r, a);
+    const double cutoff = r.number("law.cutoff", 0.010, 0.0, 0.2, "um (surface separation)", true);
+    in.options = analysis_options(a, cutoff);
+    const double d = r.number("platelet.diameter", 1.0, 0.05, 20.0, "um", true);
+    const double th = r.number("platelet.thickness", 0.04, 0.001, 1.0, "um", true);
+    in.prism_volume = hexagon_prism_volume(d, th);
+    if (in.tmpl.thickness <= 0) in.tmpl.thickness = th;
+  }
+  std::ifstream sc(dir + "/series.csv");
+  std::string line;
+  bool header = true;
+  while (std::getline(sc, line)) {
+    if (line.empty() || line[0] == '#') continue;
+    std::stringstream ss(line);
+    std::string cell;
+    std::vector<std::string> cells;
+    while (std::getline(ss, cell, ',')) cells.push_back(cell);
+    if (header) {
+      in.series_columns = cells;
+      header = false;
+      continue;
+    }
+    std::vector<double> row;
+    for (const auto& c : cells) row.push_back(std::strtod(c.c_str(), nullptr));
+    in.series_rows.push_back(row);
+  }
+  return in;
+}
+
+std::vector<std::string> list_snapshots(const std::string& dir) {
+  std::vector<std::string> out;
+  for (const auto& e : fs::directory_iterator(dir)) {
+    const std::string name = e.path().filename().string();
+    if (name.rfind("snapshot_", 0) == 0 && e.path().extension() == ".h5") out.push_back(e.path().string());
+  }
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+void write_analysis_files(const std::string& out_dir, const std::string& stem, const Snapshot& snap,
+                          const PlateletTemplate& t, const AnalysisOptions& o, const AnalysisResult& r,
+                          const WriteOptions& w) {
+  fs::create_directories(out_dir);
+  const std::string base = out_dir + "/" + stem;
+  const PlateletState& s = snap.state;
+  const int n = s.count();
+  {
+    std::string c = "a,b,class,pairs,ff,ef_a,ef_b,ee,angle_deg,min_gap_um,ff_separation_um,cohesive\n";
+    for (const auto& k : r.contacts)
+      c += fmt::format("{},{},{},{},{},{},{},{},{:.4f},{:.6g},{},{}\n", s.id[k.a], s.id[k.b], contact_class_name(k.cls),
+                       k.pairs, k.ff, k.edge_a, k.edge_b, k.ee, k.angle_deg, k.min_gap,
+                       k.cls == kContactFF ? fmt::format("{:.6g}", k.ff_separation) : std::string(), k.cohesive ? 1 : 0);
+    write_text(base + ".contacts.csv", c);
+  }
+  {
+    std::string c = "platelet,wall,wall_name,class,pairs,face,edge,angle_deg,min_gap_um\n";
+    for (const auto& k : r.wall_contacts)
+      c += fmt::format("{},{},{},{},{},{},{},{:.4f},{:.6g}\n", s.id[k.platelet], k.wall,
+                       k.wall < static_cast<int>(snap.walls.size()) ? snap.walls[k.wall].name : std::string(),
+                       contact_class_name(k.cls), k.pairs, k.face, k.edge, k.angle_deg, k.min_gap);
+    write_text(base + ".wall_contacts.csv", c);
+  }
+  {
+    std::string c = "index,id,x,y,z,nx,ny,nz,stack,stack_size,contacts,wall_contacts\n";
+    for (int i = 0; i < n; ++i) {
+      const Vec3 nr = body_normal(s.quat[i]);
+      const int st = r.stack_id[i];
+      c += fmt::format("{},{},{:.7g},{:.7g},{:.7g},{:.6f},{:.6f},{:.6f},{},{},{},{}\n", i, s.id[i], s.pos[i].x, s.pos[i].y,
+                       s.pos[i].z, nr.x, nr.y, nr.z, st, st >= 0 ? r.stack_size[st] : 1, r.degree[i], r.wall_degree[i]);
+    }
+    write_text(base + ".platelets.csv", c);
+  }
+  {
+    std::string c = "L,N_eq,N_ge\n";
+    for (size_t k = 0; k < r.fractal.sizes.size(); ++k)
+      c += fmt::format("{},{},{}\n", r.fractal.sizes[k], r.fractal.count_eq[k], r.fractal.count_ge[k]);
+    write_text(base + ".stack_sizes.csv", c);
+  }
+  // FF separation histogram from 0 to past the largest separation.
+  std::vector<long long> hist;
+  double hmax = o.cutoff;
+  for (double v : r.ff_separations) hmax = std::max(hmax, v);
+  const int nb = std::max(1, static_cast<int>(std::ceil(hmax / w.histogram_bin)));
+  hist.assign(nb, 0);
+  long long below = 0;
+  for (double v : r.ff_separations) {
+    if (v < 0) { ++below; continue; }
+    ++hist[std::min(nb - 1, static_cast<int>(v / w.histogram_bin))];
+  }
+  {
+    const FractalFit& f = r.fractal;
+    int largest = 0;
+    for (int v : r.stack_size) largest = std::max(largest, v);
+    std::string j = "{\n";
+    j += fmt::format("  \"snapshot\": \"{}\",\n  \"step\": {},\n  \"time_us\": {},\n  \"stage\": \"{}\",\n", stem, snap.step,
+                     json_num(snap.time), snap.stage);
+    j += fmt::format("  \"platelets\": {},\n  \"options\": {{\"cutoff_um\": {}, \"parallel_tolerance_deg\": {}, "
+                     "\"cohesive_separation_um\": {}, \"fit_min_size\": {}, \"fit_min_count\": {}}},\n",
+                     n, json_num(o.cutoff), json_num(o.parallel_tolerance_deg), json_num(o.cohesive_separation),
+                     o.fit_min_size, o.fit_min_count);
+    j += "  \"contacts\": {";
+    for (int k = 0; k < kNumLawClasses; ++k) j += fmt::format("{}\"{}\": {}", k ? ", " : "", kLawClassNames[k], r.count[k]);
+    j += fmt::format(", \"platelet_platelet\": {}, \"platelet_wall\": {}, \"cohesive_FF\": {}}},\n", r.contacts.size(),
+                     r.wall_contacts.size(), r.cohesive_ff);
+    j += fmt::format("  \"stacks\": {},\n  \"free_platelets\": {},\n  \"bodies\": {},\n  \"largest_stack\": {},\n",
+                     r.stacks, r.free_platelets, r.bodies, largest);
+    j += fmt::format("  \"coordination\": {},\n  \"coordination_with_walls\": {},\n  \"body_contacts\": {},\n"
+                     "  \"body_coordination\": {},\n",
+                     json_num(r.coordination), json_num(r.coordination_with_walls), r.body_contacts,
+                     json_num(r.body_coordination));
+    j += fmt::format("  \"stack_size_distribution\": {{\"L\": {}, \"N_eq\": {}, \"N_ge\": {}}},\n", json_array(f.sizes),
+                     json_array(f.count_eq), json_array(f.count_ge));
+    j += fmt::format("  \"fractal_fit\": {{\"D\": {}, \"D_stderr\": {}, \"log10_N1\": {}, \"r2\": {}, \"L_lo\": {}, "
+                     "\"L_hi\": {}, \"points\": {}}},\n",
+                     json_num(f.D), json_num(f.D_stderr), json_num(f.intercept), json_num(f.r2), f.fit_lo, f.fit_hi,
+                     f.points);
+    j += fmt::format("  \"ff_separation_histogram\": {{\"bin_um\": {}, \"counts\": {}, \"below_zero\": {}}},\n",
+                     json_num(w.histogram_bin), json_array(hist), below);
+    j += fmt::format("  \"analysis_seconds\": {}\n}}\n", json_num(r.seconds));
+    write_text(base + ".json", j);
+  }
+  // ParaView: HDF5 + XDMF. Platelets as points (normal vector, stack id); spheres optional.
+  const std::string h5path = base + ".h5";
+  const long long ns = w.spheres ? 1LL * n * t.count() : 0;
+  {
+    H5 file(H5Fcreate(h5path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose);
+    if (file.id < 0) throw std::runtime_error(h5path + ": cannot create");
+    H5 g(H5Gcreate2(file, "platelets", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose);
+    std::vector<double> pos(3 * n), nrm(3 * n);
+    std::vector<int> stack(r.stack_id), ssize(n), id(s.id);
+    for (int i = 0; i < n; ++i) {
+      const Vec3 nr = body_normal(s.quat[i]);
+      pos[3 * i] = s.pos[i].x; pos[3 * i + 1] = s.pos[i].y; pos[3 * i + 2] = s.pos[i].z;
+      nrm[3 * i] = nr.x; nrm[3 * i + 1] = nr.y; nrm[3 * i + 2] = nr.z;
+      ssize[i] = stack[i] >= 0 ? r.stack_size[stack[i]] : 1;
+    }
+    h5write(g, "pos", H5T_NATIVE_DOUBLE, pos, 3);
+    h5write(g, "normal", H5T_NATIVE_DOUBLE, nrm, 3);
+    h5write(g, "stack", H5T_NATIVE_INT, stack, 1);
+    h5write(g, "stack_size", H5T_NATIVE_INT, ssize, 1);
+    h5write(g, "contacts", H5T_NATIVE_INT, r.degree, 1);
+    h5write(g, "id", H5T_NATIVE_INT, id, 1);
+    if (ns > 0) {
+      H5 gs(H5Gcreate2(file, "spheres", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose);
+      std::vector<float> sp(3 * ns), rad(ns);
+      std::vector<int> plat(ns), kind(ns), sst(ns);
+      for (int i = 0; i < n; ++i) {
+        const Mat3 rm = rotation_matrix(s.quat[i]);
+        for (int k = 0; k < t.count(); ++k) {
+          const long long q = 1LL * i * t.count() + k;
+          const Vec3 x = s.pos[i] + rm * t.offset[k];
+          sp[3 * q] = static_cast<float>(x.x); sp[3 * q + 1] = static_cast<float>(x.y); sp[3 * q + 2] = static_cast<float>(x.z);
+          rad[q] = static_cast<float>(t.radius[k]);
+          plat[q] = s.id[i];
+          kind[q] = t.kind[k];
+          sst[q] = r.stack_id[i];
+        }
+      }
+      h5write(gs, "pos", H5T_NATIVE_FLOAT, sp, 3);
+      h5write(gs, "radius", H5T_NATIVE_FLOAT, rad, 1);
+      h5write(gs, "platelet", H5T_NATIVE_INT, plat, 1);
+      h5write(gs, "kind", H5T_NATIVE_INT, kind, 1);
+      h5write(gs, "stack", H5T_NATIVE_INT, sst, 1);
+    }
+  }
+  {
+    const std::string h5name = fs::path(h5path).filename().string();
+    auto attr = [&](const std::string& name, const std::string& type, long long count, int comps, const std::string& path,
+                    const std::string& num, int prec) {
+      return fmt::format("      <Attribute Name=\"{}\" AttributeType=\"{}\" Center=\"Node\">\n"
+                         "        <DataItem Dimensions=\"{}{}\" NumberType=\"{}\" Precision=\"{}\" Format=\"HDF\">{}:{}</DataItem>\n"
+                         "      </Attribute>\n",
+                         name, type, count, comps > 1 ? fmt::format(" {}", comps) : std::string(), num, prec, h5name, path);
+    };
+    auto grid = [&](const std::string& name, long long count, const std::string& group, int prec) {
+      return fmt::format("    <Grid Name=\"{}\" GridType=\"Uniform\">\n"
+                         "      <Topology TopologyType=\"Polyvertex\" NumberOfElements=\"{}\"/>\n"
+                         "      <Geometry GeometryType=\"XYZ\">\n"
+                         "        <DataItem Dimensions=\"{} 3\" NumberType=\"Float\" Precision=\"{}\" Format=\"HDF\">{}:/{}/pos</DataItem>\n"
+                         "      </Geometry>\n",
+                         name, count, count, prec, h5name, group);
+    };
+    std::string x = "<?xml version=\"1.0\" ?>\n<!DOCTYPE Xdmf SYSTEM \"Xdmf.dtd\" []>\n<Xdmf Version=\"3.0\">\n  <Domain>\n";
+    x += grid("platelets", n, "platelets", 8);
+    x += attr("normal", "Vector", n, 3, "/platelets/normal", "Float", 8);
+    x += attr("stack", "Scalar", n, 1, "/platelets/stack", "Int", 4);
+    x += attr("stack_size", "Scalar", n, 1, "/platelets/stack_size", "Int", 4);
+    x += attr("contacts", "Scalar", n, 1, "/platelets/contacts", "Int", 4);
+    x += attr("id", "Scalar", n, 1, "/platelets/id", "Int", 4);
+    x += "    </Grid>\n";
+    if (ns > 0) {
+      x += grid("spheres", ns, "spheres", 4);
+      x += attr("radius", "Scalar", ns, 1, "/spheres/radius", "Float", 4);
+      x += attr("stack", "Scalar", ns, 1, "/spheres/stack", "Int", 4);
+      x += attr("platelet", "Scalar", ns, 1, "/spheres/platelet", "Int", 4);
+      x += attr("kind", "Scalar", ns, 1, "/spheres/kind", "Int", 4);
+      x += "    </Grid>\n";
+    }
+    x += fmt::format("    <Information Name=\"time_us\" Value=\"{}\"/>\n  </Domain>\n</Xdmf>\n", json_num(snap.time));
+    write_text(base + ".xdmf", x);
+  }
+}
+
+std::vector<std::string> summary_columns() {
+  return {"snapshot", "step", "time_us", "stage", "sigma_v_kPa", "sigma_top_kPa", "sigma_bottom_kPa", "sigma_h_kPa", "K0",
+          "void_ratio", "void_ratio_source", "FF", "EF", "EE", "FW", "EW", "platelet_contacts", "wall_contacts",
+          "cohesive_FF", "stacks", "free_platelets", "bodies", "largest_stack", "coordination",
+          "coordination_with_walls", "body_coordination", "fractal_D", "fractal_D_stderr", "fit_L_lo", "fit_L_hi",
+          "mean_ff_separation_um", "analysis_seconds"};
+}
+
+std::vector<std::string> summary_row(const std::string& stem, const Snapshot& snap, const AnalysisResult& r,
+                                     const RunInputs& in) {
+  double st = NAN, sb = NAN, sh = NAN, k0 = NAN, e = NAN;
+  std::string esrc = "none";
+  if (!in.series_rows.empty()) {
+    // The series row nearest the snapshot's step.
+    size_t best = 0;
+    double bd = 1e300;
+    for (size_t k = 0; k < in.series_rows.size(); ++k) {
+      const double d = std::fabs(series_value(in, k, "step") - static_cast<double>(snap.step));
+      if (d < bd) { bd = d; best = k; }
+    }
+    st = series_value(in, best, "sigma_top_kPa");
+    sb = series_value(in, best, "sigma_bottom_kPa");
+    sh = series_value(in, best, "sigma_h_kPa");
+    k0 = series_value(in, best, "K0");
+    const double ep = series_value(in, best, "void_ratio_platens"), es = series_value(in, best, "void_ratio_sediment");
+    if (std::isfinite(ep) && ep > 0) { e = ep; esrc = "platens"; }
+    else if (std::isfinite(es)) { e = es; esrc = "sediment"; }
+  }
+  const double sv = std::isfinite(st) && std::isfinite(sb) ? 0.5 * (st + sb) : NAN;
+  int largest = 0;
+  for (int v : r.stack_size) largest = std::max(largest, v);
+  double mean_sep = NAN;
+  if (!r.ff_separations.empty()) {
+    mean_sep = 0;
+    for (double v : r.ff_separations) mean_sep += v;
+    mean_sep /= r.ff_separations.size();
+  }
+  auto g = [](double v) { return std::isfinite(v) ? fmt::format("{:.8g}", v) : std::string(); };
+  return {stem, std::to_string(snap.step), g(snap.time), snap.stage, g(sv), g(st), g(sb), g(sh), g(k0), g(e), esrc,
+          std::to_string(r.count[0]), std::to_string(r.count[1]), std::to_string(r.count[2]), std::to_string(r.count[3]),
+          std::to_string(r.count[4]), std::to_string(r.contacts.size()), std::to_string(r.wall_contacts.size()),
+          std::to_string(r.cohesive_ff), std::to_string(r.stacks), std::to_string(r.free_platelets),
+          std::to_string(r.bodies), std::to_string(largest), g(r.coordination), g(r.coordination_with_walls),
+          g(r.body_coordination), g(r.fractal.D), g(r.fractal.D_stderr), std::to_string(r.fractal.fit_lo),
+          std::to_string(r.fractal.fit_hi), g(mean_sep), g(r.seconds)};
+}
+
+void append_contacts_row(const std::string& csv_path, const Case& c, const PlateletTemplate& t,
+                         const PlateletState& s, const std::vector<Wall>& walls, const Box& box, long long step,
+                         double time, int stage_index) {
+  const AnalysisOptions o = analysis_options(c.analysis, c.law_shape.cutoff);
+  const AnalysisResult r = analyze(t, o, s, walls, box);
+  const bool fresh = !fs::exists(csv_path);
+  std::ofstream out(csv_path, std::ios::app);
+  if (!out) throw std::runtime_error(csv_path + ": cannot append");
+  if (fresh)
+    out << "step,time_us,stage,FF,EF,EE,FW,EW,platelet_contacts,wall_contacts,cohesive_FF,stacks,free_platelets,bodies,"
+           "coordination,body_coordination,fractal_D,analysis_seconds\n";
+  out << fmt::format("{},{:.8g},{},{},{},{},{},{},{},{},{},{},{},{},{:.6g},{:.6g},{:.6g},{:.4g}\n", step, time, stage_index,
+                     r.count[0], r.count[1], r.count[2], r.count[3], r.count[4], r.contacts.size(),
+                     r.wall_contacts.size(), r.cohesive_ff, r.stacks, r.free_platelets, r.bodies, r.coordination,
+                     r.body_coordination, r.fractal.D, r.seconds);
+  out.flush();
+}
+
+}  // namespace claydem
