@@ -66,6 +66,7 @@ class Run:
         self.series = read_csv(os.path.join(self.path, "series.csv"))
         self.contacts = read_csv(os.path.join(self.path, "contacts.csv"))
         self.summary = read_csv(os.path.join(self.path, "analysis", "summary.csv"))
+        self.stages = read_csv(os.path.join(self.path, "stages.csv"))
         if self.series is None:
             raise SystemExit(f"{self.path}: no series.csv (not a claydem run directory?)")
 
@@ -124,7 +125,20 @@ def fig_e_log_sigma(runs, out):
             any_comp = True
             sv = r.sigma_v(r.series)
             ok = sv > 0
-            ax.semilogx(sv[ok], e[ok], "o-", ms=3, label=f"{r.label} (e from {src})")
+            (line,) = ax.semilogx(sv[ok], e[ok], "-", lw=0.6, alpha=0.5, label=f"{r.label}: series (e from {src})")
+            st = r.stages
+            if st is not None and "type" in st:
+                # Equilibrium at each load step (stages.csv): the points of the paper's e-log sigma curves.
+                comp = (st["type"] == "compress") & (st["sigma_top_kPa"] > 0)
+                names = st["stage"][comp]
+                for name in dict.fromkeys(names):
+                    m = comp & (st["stage"] == name)
+                    met = st["criterion_met"][m] > 0
+                    x, y = st["sigma_top_kPa"][m], st["void_ratio"][m]
+                    ax.semilogx(x, y, "o-" if "un" not in name else "s--", ms=4, color=line.get_color(),
+                                label=f"{r.label}: {name} steps ({int(met.sum())}/{len(met)} at equilibrium)")
+                    if (~met).any():
+                        ax.semilogx(x[~met], y[~met], "x", color="k", ms=6)
             k0 = r.series.get("K0")
             if k0 is not None:
                 axk.semilogx(sv[ok], k0[ok], "o-", ms=3, label=r.label)
