@@ -170,6 +170,32 @@ double cpu_seconds() {
   return ts.tv_sec + 1e-9 * ts.tv_nsec;
 }
 
+// The law as a LAMMPS pair_style table (one section per sphere-pair class, FF EF EE), tabulated against the
+// centre distance d = r + r_i + r_j from the separation clamp r_min to the cutoff: energy law_energy(r),
+// force law_force(r) (LAMMPS: positive = repulsive, as here). Radii taken from the template (largest of
+// each kind).
+void write_lammps_table(const std::string& path, const PlateletTemplate& t, const LawTable& law, int n) {
+  double rad[2] = {0, 0};
+  for (int i = 0; i < t.count(); ++i) rad[t.kind[i]] = std::max(rad[t.kind[i]], t.radius[i]);
+  const char* names[3] = {"FF", "EF", "EE"};
+  const double rsum[3] = {2 * rad[kFace], rad[kFace] + rad[kEdge], 2 * rad[kEdge]};
+  std::ostringstream o;
+  o.precision(12);
+  o << "# claydem law (bench_cpu --write-config): centre distance (um), energy (fJ), force (nN)\n\n";
+  for (int c = 0; c < 3; ++c) {
+    const double lo = rsum[c] + law.shape.r_min, hi = rsum[c] + law.shape.cutoff;
+    o << names[c] << "\nN " << n << " R " << lo << " " << hi << "\n\n";
+    for (int i = 0; i < n; ++i) {
+      const double d = lo + (hi - lo) * i / (n - 1);
+      const double r = std::min(d - rsum[c], law.shape.cutoff * (1 - 1e-12));
+      o << i + 1 << " " << d << " " << law_energy(law.cls[c], law.shape, r) << " " << law_force(law.cls[c], law.shape, r)
+        << "\n";
+    }
+    o << "\n";
+  }
+  std::ofstream(path) << o.str();
+}
+
 double rss_mb() {
   std::ifstream in("/proc/self/status");
   std::string line;
@@ -277,7 +303,9 @@ int main(int argc, char** argv) {
   app.add_option("--dense-columns", dense_columns, "stacks of the dense configuration (default 9)");
   app.add_option("--dense-height", dense_height, "platelets per stack of the dense configuration (default 14)");
   app.add_option("--dense-fraction", dense_fraction, "solid fraction of the dense configuration (default 0.4)");
-  app.add_option("--write-config", write_dir, "write <DIR>/<config>_poses.csv and <DIR>/template.csv");
+  app.add_option("--write-config", write_dir,
+                 "write <DIR>/<config>_poses.csv, <DIR>/template.csv, <DIR>/<config>_info.txt (dt, mass, ...) and "
+                 "<DIR>/lammps_table.txt (the law as a LAMMPS pair table)");
   app.add_flag("--check", check, "compare forces and torques against the brute-force oracle before and after the runs");
   app.add_flag("--no-run", no_run, "only build (and write / check) the configurations");
   CLI11_PARSE(app, argc, argv);
@@ -310,6 +338,7 @@ int main(int argc, char** argv) {
       write_poses_csv(write_dir + "/" + k.name + "_poses.csv", k.scene.state,
                       k.scene.box.any_periodic() ? &k.scene.box : nullptr);
       write_template_csv(write_dir + "/template.csv", k.tmpl);
+      write_lammps_table(write_dir + "/lammps_table.txt", k.tmpl, k.law, 20000);
       std::ofstream info(write_dir + "/" + k.name + "_info.txt");
       info << fmt::format("dt_us {:.17g}\nskin_um {}\ncutoff_um {}\nmass_pg {:.17g}\ninertia_pg_um2 {:.17g} {:.17g} {:.17g}\n",
                           k.dt, k.c.neighbours.skin, k.law.shape.cutoff, k.tmpl.mass, k.tmpl.inertia.x,

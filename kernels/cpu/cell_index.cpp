@@ -70,6 +70,20 @@ void CellIndex::build(const std::vector<Vec3>& points, double cell_size, const B
   std::stable_sort(order_.begin(), order_.end(), [&](int a, int b) { return key[a] < key[b]; });
   keys_.resize(n);
   for (int i = 0; i < n; ++i) keys_[i] = key[order_[i]];
+
+  table_.clear();
+  const long long cells = static_cast<long long>(ncell_[0]) * ncell_[1] * ncell_[2];
+  if (n > 0 && cells <= kTableCellsPerPoint * n) {
+    table_.assign(cells, Range{0, 0});
+    for (int i = 0; i < n;) {
+      int j = i + 1;
+      while (j < n && keys_[j] == keys_[i]) ++j;
+      int c[3];
+      cell_of(points[order_[i]], c);
+      table_[(static_cast<size_t>(c[0]) * ncell_[1] + c[1]) * ncell_[2] + c[2]] = Range{i, j};
+      i = j;
+    }
+  }
 }
 
 }  // namespace claydem::cpu

@@ -38,6 +38,11 @@ class CellIndex {
   bool periodic_[3] = {false, false, false};
   std::vector<int> order_;
   std::vector<std::uint64_t> keys_;  // sorted
+  // Where the grid has few cells per point (at most kTableCellsPerPoint), a direct table by linear cell
+  // index of each cell's range in the sorted order replaces the binary searches; dilute scenes spanning
+  // a large empty volume keep the O(N) memory of the sorted keys alone.
+  static constexpr long long kTableCellsPerPoint = 8;
+  std::vector<Range> table_;
 };
 
 template <class F>
@@ -67,6 +72,15 @@ inline int CellIndex::ranges_near(Vec3 p, Range out[27]) const {
     }
   }
   int n = 0;
+  if (!table_.empty()) {
+    for (int i = 0; i < ncand[0]; ++i)
+      for (int j = 0; j < ncand[1]; ++j)
+        for (int k = 0; k < ncand[2]; ++k) {
+          const Range r = table_[(static_cast<size_t>(cand[0][i]) * ncell_[1] + cand[1][j]) * ncell_[2] + cand[2][k]];
+          if (r.last > r.first) out[n++] = r;
+        }
+    return n;
+  }
   for (int i = 0; i < ncand[0]; ++i)
     for (int j = 0; j < ncand[1]; ++j)
       for (int k = 0; k < ncand[2]; ++k) {

@@ -25,6 +25,11 @@
 
 namespace claydem::cpu {
 
+// A 32-byte sphere record of the per-step buffers (position and radius, or lever arm).
+struct alignas(32) Sphere4 {
+  double x, y, z, w;
+};
+
 // Wall-clock seconds spent in each phase since initialize() (for bench/bench_cpu; omp_get_wtime per phase).
 struct PhaseTimes {
   double check = 0;      // needs_rebuild()
@@ -93,9 +98,6 @@ class CpuBackend final : public Backend {
 
   // Listed spheres, Morton-sorted. Per sphere one 32-byte record of position and radius and one of lever arm,
   // so that the pair loop's gather of sphere b touches two cache lines, not seven.
-  struct alignas(32) Sphere4 {
-    double x, y, z, w;
-  };
   std::vector<Sphere4> s_pos_;  // world position (platelet centre shifted by its image, see img_) and radius
   std::vector<Sphere4> s_lev_;  // lever arm: world offset from the platelet centre (w unused)
   std::vector<int> s_plate_, s_tmpl_;

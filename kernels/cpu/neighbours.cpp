@@ -142,6 +142,7 @@ void CpuBackend::rebuild() {
   const Box& box = setup_.box;
   const Vec3 L = box.length();
   const double Ls[3] = {L.x, L.y, L.z}, los[3] = {box.lo.x, box.lo.y, box.lo.z};
+  const double half_L[3] = {0.5 * L.x, 0.5 * L.y, 0.5 * L.z};
   img_.assign(nP, {0, 0, 0});
   for (int p = 0; p < nP; ++p) {
     double* im = &img_[p].x;
@@ -201,7 +202,8 @@ void CpuBackend::rebuild() {
           double dm[3];
           int kk[3] = {0, 0, 0};
           for (int ax = 0; ax < 3; ++ax) {
-            if (box.periodic[ax]) kk[ax] = static_cast<int>(std::nearbyint(dv[ax] / Ls[ax]));
+            if (box.periodic[ax] && std::fabs(dv[ax]) > half_L[ax])  // (nearbyint is a libm call: rarely needed)
+              kk[ax] = static_cast<int>(std::nearbyint(dv[ax] / Ls[ax]));
             dm[ax] = dv[ax] - Ls[ax] * kk[ax];
           }
           if (dm[0] * dm[0] + dm[1] * dm[1] + dm[2] * dm[2] < lim * lim)

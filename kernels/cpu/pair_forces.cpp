@@ -13,7 +13,7 @@
 
 // Square roots here are of sums of squares: errno is never set, so let sqrt be one instruction with no errno branch.
 #if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC optimize("no-math-errno")
+#pragma GCC optimize("no-math-errno", "simd-cost-model=unlimited")
 #endif
 
 #include <algorithm>
@@ -28,6 +28,7 @@ namespace {
 
 constexpr int kAcc = 7;
 constexpr int kParallelPlatelets = 1024;
+constexpr long long kParallelEntries = 20000;
 
 // Law kernels of the pair loop. kGeneral calls law_force() behind the cutoff test (any exponents; also the
 // energy path); the branch-free kernels evaluate the law for every list entry with alpha = 6, beta = 5 written
@@ -163,6 +164,108 @@ void CpuBackend::pair_loop(int tid, double* A, long long& inter_out, double& ene
   energy_out += energy;
 }
 
+namespace {
+
+struct LawParams {
+  double aa0, aa1, aa2, ab0, ab1, ab2, bb0, bb1, bb2, cut, r_min, k, r_logistic;
+};
+LawParams law_params(const LawTable& l) {
+  return {l.cls[0].a_alpha, l.cls[1].a_alpha, l.cls[2].a_alpha, l.cls[0].a_beta, l.cls[1].a_beta, l.cls[2].a_beta,
+          l.cls[0].B, l.cls[1].B, l.cls[2].B, l.shape.cutoff, l.shape.r_min, l.shape.k, l.shape.r_logistic};
+}
+struct Pass1In {
+  const int* owner;
+  const int* nbr;
+  const Sphere4* sp;
+  const unsigned char* kind;
+  const unsigned char* nimg;
+  const double* shift;
+};
+struct Pass1Out {
+  double *s, *af, *dx, *dy, *dz;  // F/dist, |F|, separation vector; per entry of the chunk
+};
+
+// Pass 1 of the chunked kernel over entries [e0, e0 + n): independent iterations, written so that the
+// compiler vectorises them (gathers of the 32-byte sphere records). Returns the number inside the cutoff.
+template <bool Periodic, int Law>
+inline __attribute__((always_inline)) long long pass1_body(int n, long long e0, const Pass1In& in,
+                                                           const LawParams& lp, const Pass1Out& out) {
+  const int* __restrict owner = in.owner + e0;
+  const int* __restrict nbr = in.nbr + e0;
+  const unsigned char* __restrict nimg = in.nimg + e0;
+  const Sphere4* __restrict sp = in.sp;
+  const unsigned char* __restrict kind = in.kind;
+  const double* __restrict shift = in.shift;
+  double* __restrict os = out.s;
+  double* __restrict oaf = out.af;
+  double* __restrict odx = out.dx;
+  double* __restrict ody = out.dy;
+  double* __restrict odz = out.dz;
+  long long inter = 0;
+#pragma omp simd reduction(+ : inter)
+  for (int i = 0; i < n; ++i) {
+    const int ia = owner[i], b = nbr[i];
+    double dx = sp[ia].x - sp[b].x, dy = sp[ia].y - sp[b].y, dz = sp[ia].z - sp[b].z;
+    if (Periodic) {
+      const int c = 3 * nimg[i];
+      dx -= shift[c]; dy -= shift[c + 1]; dz -= shift[c + 2];
+    }
+    const double ra = sp[ia].w, rb = sp[b].w;
+    const double d2 = dx * dx + dy * dy + dz * dz;
+    const double lim = ra + rb + lp.cut;
+    const int cls = kind[ia] + kind[b];  // = pair_class() for kinds 0 (face) and 1 (edge)
+    const bool inside = d2 < lim * lim;
+    const double dist = std::sqrt(d2);
+    double r = dist - ra - rb;
+    r = r < lp.r_min ? lp.r_min : r;
+    const double inv = 1.0 / r;
+    const double inv2 = inv * inv;
+    const double inv5 = inv2 * inv2 * inv;
+    const double ca = cls == 0 ? lp.aa0 : (cls == 1 ? lp.aa1 : lp.aa2);
+    const double cb = cls == 0 ? lp.ab0 : (cls == 1 ? lp.ab1 : lp.ab2);
+    double f = ca * (inv5 * inv) - cb * inv5;
+    if (Law == k65Logistic)
+      f += (cls == 0 ? lp.bb0 : (cls == 1 ? lp.bb1 : lp.bb2)) / (1.0 + std::exp(lp.k * (r - lp.r_logistic)));
+    f = inside ? f : 0.0;
+    inter += inside ? 1 : 0;
+    os[i] = f / dist;
+    oaf[i] = std::fabs(f);
+    odx[i] = dx;
+    ody[i] = dy;
+    odz[i] = dz;
+  }
+  return inter;
+}
+
+// The same pass compiled twice: for the baseline x86-64 ISA and, chosen at run time where the CPU has them,
+// for AVX2 + FMA (4-wide double vectors with hardware gathers). FMA rounds differently from separate multiply
+// and add, so the two differ in the last bits (far below the 1e-12 of the oracle tests); a given machine
+// always takes the same one, so runs stay bitwise reproducible for a fixed thread count.
+template <bool Periodic, int Law>
+long long pass1_plain(int n, long long e0, const Pass1In& in, const LawParams& lp, const Pass1Out& out) {
+  return pass1_body<Periodic, Law>(n, e0, in, lp, out);
+}
+#if defined(__GNUC__) && defined(__x86_64__)
+template <bool Periodic, int Law>
+__attribute__((target("avx2,fma"))) long long pass1_avx2(int n, long long e0, const Pass1In& in, const LawParams& lp,
+                                                         const Pass1Out& out) {
+  return pass1_body<Periodic, Law>(n, e0, in, lp, out);
+}
+bool have_avx2() {
+  static const bool yes = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma") &&
+                          !std::getenv("CLAYDEM_CPU_NO_AVX2");
+  return yes;
+}
+#else
+template <bool Periodic, int Law>
+long long pass1_avx2(int n, long long e0, const Pass1In& in, const LawParams& lp, const Pass1Out& out) {
+  return pass1_body<Periodic, Law>(n, e0, in, lp, out);
+}
+bool have_avx2() { return false; }
+#endif
+
+}  // namespace
+
 // The branch-free kernels in two passes over chunks of whole rows. Rows are short (a few entries) and of
 // varying length, so a loop per row mispredicts its exit about once per row and the CPU cannot overlap the
 // square root and divisions of one row with the next. Pass 1 runs over all entries of the chunk, free of
@@ -171,22 +274,15 @@ void CpuBackend::pair_loop(int tid, double* A, long long& inter_out, double& ene
 // equal platelets in registers.
 template <bool Periodic, int Law>
 void CpuBackend::pair_loop_chunked(int tid, double* A, long long& inter_out) {
-  const LawShape shape = law_.shape;
-  const double aa0 = law_.cls[0].a_alpha, aa1 = law_.cls[1].a_alpha, aa2 = law_.cls[2].a_alpha;
-  const double ab0 = law_.cls[0].a_beta, ab1 = law_.cls[1].a_beta, ab2 = law_.cls[2].a_beta;
-  const double bb0 = law_.cls[0].B, bb1 = law_.cls[1].B, bb2 = law_.cls[2].B;
-  const double cut = shape.cutoff, r_min = shape.r_min, kl = shape.k, rl = shape.r_logistic;
-  const Sphere4* __restrict sp = s_pos_.data();
+  const LawParams lp = law_params(law_);
   const Sphere4* __restrict lv = s_lev_.data();
-  const unsigned char* __restrict kind = s_kind_.data();
   const int* __restrict plate = s_plate_.data();
   const int* __restrict nbr = nbr_.data();
-  const int* __restrict owner = owner_.data();
-  const unsigned char* __restrict nimg = nbr_img_.data();
-  const double* __restrict shift = img_table_.data();
   const long long* __restrict start = nbr_start_.data();
+  const Pass1In in1{owner_.data(), nbr_.data(), s_pos_.data(), s_kind_.data(), nbr_img_.data(), img_table_.data()};
   const long long cap = chunk_cap_;
-  double* __restrict buf = scratch_.data() + static_cast<size_t>(tid) * 5 * cap;
+  double* base = scratch_.data() + static_cast<size_t>(tid) * 5 * cap;
+  const Pass1Out buf{base, base + cap, base + 2 * cap, base + 3 * cap, base + 4 * cap};
   long long inter = 0;
   int a = row_split_[tid];
   const int a1 = row_split_[tid + 1];
@@ -196,38 +292,7 @@ void CpuBackend::pair_loop_chunked(int tid, double* A, long long& inter_out) {
     while (a_end < a1 && start[a_end + 1] - e0 <= cap) ++a_end;
     const int n = static_cast<int>(start[a_end] - e0);
     // Pass 1.
-    for (int i = 0; i < n; ++i) {
-      const long long e = e0 + i;
-      const int ia = owner[e], b = nbr[e];
-      const Sphere4 sa = sp[ia], sb = sp[b];
-      double dx = sa.x - sb.x, dy = sa.y - sb.y, dz = sa.z - sb.z;
-      if (Periodic) {
-        const double* sh = shift + 3 * nimg[e];
-        dx -= sh[0]; dy -= sh[1]; dz -= sh[2];
-      }
-      const double d2 = dx * dx + dy * dy + dz * dz;
-      const double lim = sa.w + sb.w + cut;
-      const int cls = kind[ia] + kind[b];  // = pair_class() for kinds 0 (face) and 1 (edge)
-      const bool in = d2 < lim * lim;
-      const double dist = std::sqrt(d2);
-      double r = dist - sa.w - sb.w;
-      r = r < r_min ? r_min : r;
-      const double inv = 1.0 / r;
-      const double inv2 = inv * inv;
-      const double inv5 = inv2 * inv2 * inv;
-      const double ca = cls == 0 ? aa0 : (cls == 1 ? aa1 : aa2);
-      const double cb = cls == 0 ? ab0 : (cls == 1 ? ab1 : ab2);
-      double f = ca * (inv5 * inv) - cb * inv5;
-      if (Law == k65Logistic) f += (cls == 0 ? bb0 : (cls == 1 ? bb1 : bb2)) / (1.0 + std::exp(kl * (r - rl)));
-      f = in ? f : 0.0;
-      inter += in ? 1 : 0;
-      double* o = buf + 5 * i;
-      o[0] = f / dist;
-      o[1] = std::fabs(f);
-      o[2] = dx;
-      o[3] = dy;
-      o[4] = dz;
-    }
+    inter += have_avx2() ? pass1_avx2<Periodic, Law>(n, e0, in1, lp, buf) : pass1_plain<Periodic, Law>(n, e0, in1, lp, buf);
     // Pass 2.
     for (; a < a_end; ++a) {
       double fx = 0, fy = 0, fz = 0, fs = 0;
@@ -235,10 +300,10 @@ void CpuBackend::pair_loop_chunked(int tid, double* A, long long& inter_out) {
       double bfx = 0, bfy = 0, bfz = 0, btx = 0, bty = 0, btz = 0, bfs = 0;
       const int i1 = static_cast<int>(start[a + 1] - e0);
       for (int i = static_cast<int>(start[a] - e0); i < i1; ++i) {
-        const double* o = buf + 5 * i;
         const int b = nbr[e0 + i];
-        const double gx = o[0] * o[2], gy = o[0] * o[3], gz = o[0] * o[4];
-        const double af = o[1];
+        const double sc = buf.s[i];
+        const double gx = sc * buf.dx[i], gy = sc * buf.dy[i], gz = sc * buf.dz[i];
+        const double af = buf.af[i];
         fx += gx; fy += gy; fz += gz; fs += af;
         const int pb = plate[b];
         if (pb != cur) {
@@ -335,7 +400,10 @@ void CpuBackend::evaluate(bool want_energy, double* energy_out) {
   }
   long long inter = 0, wpairs = 0;
   double energy = 0, t_pairs_end = t2;
-#pragma omp parallel num_threads(threads_) reduction(+ : inter, wpairs, energy)
+  // Below kParallelEntries list entries and wall items (dilute states) a fork/join costs more than the loops:
+  // one thread then takes every share, with the same result.
+  const bool parallel = static_cast<long long>(nbr_.size() + wall_items_.size()) >= kParallelEntries;
+#pragma omp parallel num_threads(threads_) reduction(+ : inter, wpairs, energy) if (parallel)
   {
     // Work is cut into threads_ shares; should the runtime give fewer threads, each takes several shares.
     const int nth = omp_get_num_threads();
