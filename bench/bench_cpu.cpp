@@ -244,7 +244,7 @@ struct Result {
   StepReport report;
   cpu::PhaseTimes times;
   double memory_mb = 0, rss = 0;
-  long long rebuilds = 0;
+  long long rebuilds = 0, prunes = 0, loop_entries = 0;
 };
 
 Result run_once(const Config& k, int threads, int steps) {
@@ -253,7 +253,7 @@ Result run_once(const Config& k, int threads, int steps) {
   Dynamics dyn;
   dyn.dt = k.dt;
   b.advance(5, dyn);  // warm-up: first forces, page faults
-  const long long rb0 = b.report().rebuilds;
+  const long long rb0 = b.report().rebuilds, pr0 = b.prunes();
   b.reset_phase_times();
   const double c0 = cpu_seconds();
   const auto t0 = std::chrono::steady_clock::now();
@@ -271,6 +271,8 @@ Result run_once(const Config& k, int threads, int steps) {
   r.times = b.phase_times();
   r.report = b.report();
   r.rebuilds = r.report.rebuilds - rb0;
+  r.prunes = b.prunes() - pr0;
+  r.loop_entries = b.pruned_pairs();
   r.memory_mb = b.memory_bytes() / 1048576.0;
   r.rss = rss_mb();
   if (!std::isfinite(r.report.kinetic_energy)) throw std::runtime_error(k.name + ": the run diverged");
@@ -375,28 +377,30 @@ int main(int argc, char** argv) {
     }
 
   std::cout << "| config | platelets | spheres | threads | steps/s | sphere-steps/s | list pairs/step | interacting "
-               "pairs/step | list pair evals/s | interacting evals/s | neighbours/sphere (list, interacting) | "
-               "active platelets | rebuilds | rebuild share | backend MB | RSS MB | CPU s / wall s |\n"
-               "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+               "pairs/step | pair-loop entries/step (pruned list) | list pair evals/s | interacting evals/s | neighbours/sphere (list, interacting) | "
+               "active platelets | rebuilds, prunes | rebuild share | backend MB | RSS MB | CPU s / wall s |\n"
+               "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
   for (const auto& r : best) {
     const double sps = r.steps / r.seconds;
     const double lp = static_cast<double>(r.report.list_pairs), ip = static_cast<double>(r.report.interacting_pairs);
-    std::cout << fmt::format("| {} | {} | {} | {} | {:.0f} | {} | {} | {} | {} | {} | {:.2f}, {:.2f} | {} | {} | {:.1f}% | {:.1f} | {:.0f} | {:.2f} |\n",
+    std::cout << fmt::format("| {} | {} | {} | {} | {:.0f} | {} | {} | {} | {} | {} | {} | {:.2f}, {:.2f} | {} | {}, {} | {:.1f}% | {:.1f} | {:.0f} | {:.2f} |\n",
                              r.config, r.platelets, r.spheres, r.threads, sps, sci(sps * r.spheres), sci(lp), sci(ip),
-                             sci(lp * sps), sci(ip * sps), 2 * lp / r.spheres, 2 * ip / r.spheres,
-                             r.report.active_platelets, r.rebuilds, 100 * r.times.rebuild / r.seconds, r.memory_mb,
+                             sci(static_cast<double>(r.loop_entries)), sci(lp * sps), sci(ip * sps), 2 * lp / r.spheres,
+                             2 * ip / r.spheres, r.report.active_platelets, r.rebuilds, r.prunes,
+                             100 * r.times.rebuild / r.seconds, r.memory_mb,
                              r.rss, r.cpu / r.seconds);
   }
   std::cout << "\nTime per phase (share of the timed run):\n\n"
-               "| config | threads | check | rebuild | positions | pairs | walls | reduce | integrate | other |\n"
-               "|---|---|---|---|---|---|---|---|---|---|\n";
+               "| config | threads | check | rebuild | positions | prune | pairs | walls | reduce | integrate | other |\n"
+               "|---|---|---|---|---|---|---|---|---|---|---|\n";
   for (const auto& r : best) {
     const auto& t = r.times;
-    const double other = r.seconds - (t.check + t.rebuild + t.positions + t.pairs + t.walls + t.reduce + t.integrate);
+    const double other =
+        r.seconds - (t.check + t.rebuild + t.positions + t.prune + t.pairs + t.walls + t.reduce + t.integrate);
     auto pc = [&](double v) { return fmt::format("{:.1f}%", 100 * v / r.seconds); };
-    std::cout << fmt::format("| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n", r.config, r.threads, pc(t.check),
-                             pc(t.rebuild), pc(t.positions), pc(t.pairs), pc(t.walls), pc(t.reduce), pc(t.integrate),
-                             pc(other));
+    std::cout << fmt::format("| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n", r.config, r.threads,
+                             pc(t.check), pc(t.rebuild), pc(t.positions), pc(t.prune), pc(t.pairs), pc(t.walls),
+                             pc(t.reduce), pc(t.integrate), pc(other));
   }
 
   if (check) {

@@ -35,6 +35,7 @@ struct PhaseTimes {
   double check = 0;      // needs_rebuild()
   double rebuild = 0;    // broad phase, sorting, neighbour and wall lists
   double positions = 0;  // rotation matrices, sphere positions and lever arms
+  double prune = 0;      // dynamic pruning of the list (prune check included in check)
   double pairs = 0;      // sphere-sphere forces
   double walls = 0;      // sphere-wall forces
   double reduce = 0;     // per-thread accumulators to platelet forces
@@ -62,6 +63,9 @@ class CpuBackend final : public Backend {
   // Spheres in the per-step buffers (those with a list entry) and platelet pairs passing the broad phase.
   int listed_spheres() const { return static_cast<int>(s_plate_.size()); }
   long long candidate_pairs() const { return candidate_pairs_; }
+  // Entries of the pruned list the pair loop reads, and prunes so far.
+  long long pruned_pairs() const { return static_cast<long long>(nbr_.size()); }
+  long long prunes() const { return prunes_; }
 
  private:
   // neighbours.cpp
@@ -69,6 +73,9 @@ class CpuBackend final : public Backend {
   void rebuild();
   void broad_phase(std::vector<std::pair<int, int>>& pairs) const;
   void build_wall_lists();
+  double inner_skin() const;
+  bool needs_prune() const;
+  void prune();
   // pair_forces.cpp
   void evaluate(bool want_energy, double* energy);
   void update_sphere_positions();
@@ -107,11 +114,19 @@ class CpuBackend final : public Backend {
   // (an index into img_table_). Between rebuilds no pair moves by half a period, so the shift stays right.
   std::vector<Vec3> img_;
   std::vector<double> img_table_;  // 3 per shift
-  // Half neighbour list: for sorted sphere a, entries nbr_[nbr_start_[a] .. nbr_start_[a+1]) are b > a, sorted
+  // Half neighbour list (pruned, see prune()): for sorted sphere a, entries nbr_[nbr_start_[a] .. nbr_start_[a+1]) are b > a, sorted
   // by the platelet of b, then b; nbr_img_ is the shift of each entry.
   std::vector<long long> nbr_start_;
   std::vector<int> nbr_;
   std::vector<unsigned char> nbr_img_;
+  // The outer list (cutoff + skin at the rebuild), same layout; nbr_* above is its pruned copy.
+  std::vector<long long> outer_start_;
+  std::vector<int> outer_nbr_;
+  std::vector<unsigned char> outer_img_;
+  std::vector<Vec3> prune_pos_;  // poses at the last prune
+  std::vector<Quat> prune_quat_;
+  bool prune_due_ = true;
+  long long prunes_ = 0;
   std::vector<int> owner_;       // row (sphere a) of each list entry
   long long chunk_cap_ = 0;      // list entries per chunk of the pair loop (>= the longest row)
   std::vector<double> scratch_;  // threads x chunk_cap_ x 5: per-entry results of the pair loop's first pass

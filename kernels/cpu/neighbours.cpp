@@ -22,6 +22,7 @@ namespace claydem::cpu {
 namespace {
 
 constexpr int kParallelPlatelets = 1024;
+constexpr double kInnerSkinFraction = 0.2;
 
 // How far a wall has moved between two states of it (infinite if it changed shape or orientation).
 double wall_motion(const Wall& ref, const Wall& now) {
@@ -262,9 +263,68 @@ void CpuBackend::rebuild() {
       }
   }
 
+  // That is the outer list; the pair loop reads the pruned list that prune() derives from it.
+  outer_start_.swap(nbr_start_);
+  outer_nbr_.swap(nbr_);
+  outer_img_.swap(nbr_img_);
+  prune_due_ = true;
+  const int nS = static_cast<int>(s_plate_.size());
+
+  build_wall_lists();
+  plate_active_.assign(nP, 0);
+  for (int i = 0; i < nS; ++i) plate_active_[s_plate_[i]] = 1;
+  for (const auto& w : wall_items_) plate_active_[w.plate] = 1;
+}
+
+// Dynamic pruning (two-level Verlet list). The outer list holds pairs within cutoff + skin at the rebuild;
+// the list the pair loop reads holds those of its entries within cutoff + inner skin at the last prune
+// (inner skin = kInnerSkinFraction x skin), re-pruned once some platelet may have moved half the inner skin
+// since. A pruned entry cannot come within the cutoff before that, by the same argument as for the skin. On
+// the dense benchmark this drops ~40% of the entries from every step for a filter pass every few tens of steps.
+double CpuBackend::inner_skin() const { return kInnerSkinFraction * setup_.neighbours.skin; }
+
+bool CpuBackend::needs_prune() const {
+  if (prune_due_) return true;
+  const double half = 0.5 * inner_skin();
+  const double R = setup_.tmpl.bounding_radius;
+  const int n = static_cast<int>(pos_.size());
+  bool over = false;
+#pragma omp parallel for num_threads(threads_) reduction(|| : over) schedule(static) if (n >= kParallelPlatelets)
+  for (int p = 0; p < n; ++p)
+    over = over || displacement_bound(prune_pos_[p], prune_quat_[p], pos_[p], quat_[p], R) > half;
+  return over;
+}
+
+// Needs current sphere positions (update_sphere_positions). Keeps the order of the outer list.
+void CpuBackend::prune() {
+  ++prunes_;
+  prune_due_ = false;
+  prune_pos_ = pos_;
+  prune_quat_ = quat_;
+  const double reach = law_.shape.cutoff + inner_skin();
+  const int nS = static_cast<int>(s_plate_.size());
+  const Sphere4* sp = s_pos_.data();
+  const double* shift = img_table_.data();
+  nbr_start_.assign(nS + 1, 0);
+  nbr_.clear();
+  nbr_img_.clear();
+  for (int a = 0; a < nS; ++a) {
+    for (long long e = outer_start_[a]; e < outer_start_[a + 1]; ++e) {
+      const int b = outer_nbr_[e];
+      const double* sh = shift + 3 * outer_img_[e];
+      const double dx = sp[a].x - sp[b].x - sh[0], dy = sp[a].y - sp[b].y - sh[1], dz = sp[a].z - sp[b].z - sh[2];
+      const double lim = sp[a].w + sp[b].w + reach;
+      if (dx * dx + dy * dy + dz * dz < lim * lim) {
+        nbr_.push_back(b);
+        nbr_img_.push_back(outer_img_[e]);
+      }
+    }
+    nbr_start_[a + 1] = static_cast<long long>(nbr_.size());
+  }
+
   owner_.resize(nbr_.size());
   long long longest = 0;
-  for (int i = 0; i < static_cast<int>(s_plate_.size()); ++i) {
+  for (int i = 0; i < nS; ++i) {
     std::fill(owner_.begin() + nbr_start_[i], owner_.begin() + nbr_start_[i + 1], i);
     longest = std::max(longest, nbr_start_[i + 1] - nbr_start_[i]);
   }
@@ -272,7 +332,6 @@ void CpuBackend::rebuild() {
   scratch_.resize(static_cast<size_t>(threads_) * 5 * chunk_cap_);
 
   // Rows split over threads by list entries, so each thread gets an equal share of the pair loop.
-  const int nS = static_cast<int>(s_plate_.size());
   row_split_.assign(threads_ + 1, nS);
   row_split_[0] = 0;
   for (int th = 1; th < threads_; ++th) {
@@ -280,11 +339,6 @@ void CpuBackend::rebuild() {
     row_split_[th] = static_cast<int>(std::lower_bound(nbr_start_.begin(), nbr_start_.end(), target) - nbr_start_.begin());
     row_split_[th] = std::min(std::max(row_split_[th], row_split_[th - 1]), nS);
   }
-
-  build_wall_lists();
-  plate_active_.assign(nP, 0);
-  for (int i = 0; i < nS; ++i) plate_active_[s_plate_[i]] = 1;
-  for (const auto& w : wall_items_) plate_active_[w.plate] = 1;
 }
 
 // Wall items: spheres whose separation from the wall is below cutoff + skin. A platelet is tested sphere by

@@ -385,8 +385,14 @@ void CpuBackend::evaluate(bool want_energy, double* energy_out) {
     times_.rebuild += t1 - t0;
   }
   update_sphere_positions();
-  const double t2 = omp_get_wtime();
+  double t2 = omp_get_wtime();
   times_.positions += t2 - t1;
+  if (needs_prune()) {
+    prune();
+    const double t = omp_get_wtime();
+    times_.prune += t - t2;
+    t2 = t;
+  }
 
   const int nP = static_cast<int>(pos_.size());
   const int nW = static_cast<int>(walls_.size());
