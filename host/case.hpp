@@ -85,6 +85,7 @@ struct StageConfig {
   double servo_speed_fraction = 0.1;  // speed limit v_max = fraction * s0 / T_c, T_c = 2 pi sqrt(m / k_FF)
   double servo_inertial_cap = 0;  // > 0: also v_max <= cap * H * sqrt(target / rho) / d (inertial number)
   int servo_interval = 20;        // steps between servo updates
+  double servo_band = 0.5;        // within band * target the platen slows in proportion to the error
   // Before its first target, a compress stage lowers the top platen (touching nothing) to the top of the
   // sediment plus approach_gap, so no time is spent on free travel. 0 disables.
   double approach_gap = 0.02;     // um
@@ -94,6 +95,7 @@ struct StageConfig {
 struct FidelityConfig {
   double impact_barrier_ratio = 0.5;  // warn when the largest platelet KE while settling exceeds this x barrier
   double inertial_number = 1e-3;      // warn when the inertial number while loading exceeds this
+  bool barriers = true;               // false: skip the barrier scan (a few seconds; tests)
 };
 
 // Checkpoints of the whole state (host/checkpoint.hpp).

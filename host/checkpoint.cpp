@@ -146,6 +146,9 @@ std::string encode_checkpoint(const Checkpoint& c) {
   w.pod(p.servo_speed);
   w.pod(p.servo_stiffness);
   w.pod(p.servo_vmax);
+  w.pod(p.servo_ks);
+  w.pod(p.servo_z_prev);
+  w.pod(p.servo_sigma_prev);
   w.pod(p.last_sigma);
   w.pod(p.last_series_time);
   w.pod(p.last_snapshot_time);
@@ -227,6 +230,9 @@ Checkpoint decode_checkpoint(const std::string& b, const std::string& where) {
   p.servo_speed = r.pod<double>();
   p.servo_stiffness = r.pod<double>();
   p.servo_vmax = r.pod<double>();
+  p.servo_ks = r.pod<double>();
+  p.servo_z_prev = r.pod<double>();
+  p.servo_sigma_prev = r.pod<double>();
   p.last_sigma = r.pod<double>();
   p.last_series_time = r.pod<double>();
   p.last_snapshot_time = r.pod<double>();

@@ -89,7 +89,7 @@ Simulation::Simulation(Case c, RunOptions o) : case_(std::move(c)), opt_(std::mo
   template_hash_ = hash_template(tmpl_);
   bool any_settle = false;
   for (const auto& st : case_.stages) any_settle = any_settle || st.type == "settle";
-  if (any_settle) barriers_ = law_barriers(tmpl_, law_);
+  if (any_settle && case_.fidelity.barriers) barriers_ = law_barriers(tmpl_, law_);
 }
 
 Dynamics Simulation::dynamics(const StageConfig& st) const {
@@ -259,7 +259,10 @@ std::string Simulation::fidelity_report() const {
   if (any_settle) {
     o << "long-range barriers of the law (platelet level, idealised configurations):\n" << barriers_.describe();
     const double ke = progress_.max_settle_ke;
-    if (barriers_.smallest < 0) {
+    if (barriers_.classes.empty()) {
+      o << fmt::format("settling: largest platelet kinetic energy {:.3e} fJ; barrier scan off ([fidelity] barriers = false)\n",
+                       progress_.max_settle_ke);
+    } else if (barriers_.smallest < 0) {
       o << fmt::format("settling: largest platelet kinetic energy {:.3e} fJ; the law has no long-range barrier in any class, "
                        "so impact energy cannot carry platelets over one\n", ke);
     } else {

@@ -50,8 +50,8 @@ double idealised_platelet_force(const PlateletTemplate& t, const LawTable& law, 
 
 namespace {
 
-// Mean idealised curve of one class at gap g. EE averages 8 line-ups of the two zig-zag rows (shifts along
-// the edge by quarters of the edge-sphere spacing, and b flipped over, which swaps its stagger), since the
+// Mean idealised curve of one class at gap g. EE averages 4 line-ups of the two zig-zag rows (shifts along
+// the edge by 0 and half the edge-sphere spacing, and b flipped over, which swaps its stagger), since the
 // edge spheres are not jittered; FF and EF use one configuration (the face jitter makes FF smooth).
 double mean_force(const PlateletTemplate& t, const LawTable& law, const Config& c, const std::string& cls, double g,
                   double edge_pitch) {
@@ -62,7 +62,7 @@ double mean_force(const PlateletTemplate& t, const LawTable& law, const Config& 
   double sum = 0;
   int n = 0;
   for (int flip = 0; flip < 2; ++flip)
-    for (int k = 0; k < 4; ++k) {
+    for (int k = 0; k < 4; k += 2) {
       const Quat q = flip ? quat_from_axis_angle({0, 1, 0}, M_PI) : Quat{1, 0, 0, 0};
       const Vec3 shift{0.25 * k * edge_pitch, 0, 0};
       const PairProbe p = probe_pair(t, law, {0, 0, 0}, {1, 0, 0, 0}, (c.reach + g) * c.axis + shift, q);

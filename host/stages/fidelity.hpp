@@ -37,7 +37,7 @@ struct LawBarriers {
 // ("FF", "EF", "EE") at surface gap g (um) along the approach axis.
 double idealised_platelet_force(const PlateletTemplate& t, const LawTable& law, const std::string& cls, double g);
 
-LawBarriers law_barriers(const PlateletTemplate& t, const LawTable& law, int samples = 160);
+LawBarriers law_barriers(const PlateletTemplate& t, const LawTable& law, int samples = 120);
 
 double inertial_number(double platen_speed, double height, double diameter, double rho, double sigma);
 

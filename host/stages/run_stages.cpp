@@ -189,6 +189,8 @@ void Simulation::begin_stage(const StageConfig& st, int index) {
   progress_.calm_checks = 0;
   progress_.target = 0;
   progress_.target_step0 = -1;
+  progress_.servo_ks = -1;
+  progress_.servo_z_prev = 0;
   backend_->advance(0, dyn);  // sets the dynamics the reports refer to (gravity in the net force)
   if (st.type == "compress" && st.approach_gap > 0) {
     auto walls = backend_->walls();
@@ -315,13 +317,20 @@ bool Simulation::run_settle(const StageConfig& st, int index) {
 
 bool Simulation::run_compress(const StageConfig& st, int index) {
   const Dynamics dyn = dynamics(st);
-  if (!progress_.stage_started) begin_stage(st, index);
   ServoSettings ss;
   ss.alpha = st.servo_alpha;
   ss.speed_fraction = st.servo_speed_fraction;
   ss.inertial_cap = st.servo_inertial_cap;
   ss.interval = st.servo_interval;
-  const ServoLimits lim = servo_limits(ss, dt_.s0 > 0 ? dt_.s0 : 0.002, dt_.stiffness, tmpl_.mass);
+  ss.band = st.servo_band;
+  double s0 = 0, k_ff = 0;
+  ff_equilibrium(tmpl_, law_, s0, k_ff);
+  const ServoLimits lim = servo_limits(ss, s0, k_ff, tmpl_.mass);
+  if (!progress_.stage_started && !opt_.quiet)
+    std::cout << fmt::format("[{}] servo: s0 {:.5f} um, k_FF {:.4g} nN/um, T_c {:.4g} us -> speed limit {:.4g} um/us; gain "
+                             "alpha A / (k_w {} steps dt)\n", st.name, s0, k_ff, lim.contact_period, lim.v_max_contact,
+                             ss.interval);
+  if (!progress_.stage_started) begin_stage(st, index);
   const long long check_steps = steps_for(st.check_interval, dyn.dt);
   const long long servo_steps = ss.interval;
   const long long max_steps = steps_for(st.max_time, dyn.dt);
@@ -363,7 +372,24 @@ bool Simulation::run_compress(const StageConfig& st, int index) {
         auto walls = backend_->walls();
         progress_.servo_stiffness = wall_tangent_stiffness(tmpl_, law_, s, walls[top]);
         progress_.servo_vmax = servo_speed_limit(ss, lim, target, platen_gap(), rho, case_.platelet.diameter);
-        progress_.servo_speed = servo_speed(ss, progress_.servo_vmax, target, sigma, area, progress_.servo_stiffness, period);
+        if (check) {
+          // The sample's own stiffness, measured from the last check: k_s = A dsigma / dz (dz into the sample).
+          const double z = walls[top].point.z;
+          if (progress_.servo_ks > -0.5 || progress_.servo_z_prev != 0) {
+            const double dz = progress_.servo_z_prev - z;
+            if (std::fabs(dz) > 1e-7) {
+              const double km = std::max(0.0, (sigma - progress_.servo_sigma_prev) / dz) * area;
+              progress_.servo_ks = progress_.servo_ks < 0 ? km : 0.5 * (progress_.servo_ks + km);
+            }
+          }
+          progress_.servo_z_prev = z;
+          progress_.servo_sigma_prev = sigma;
+        }
+        // The measured sample stiffness is trusted only while the platen bears a good part of the target;
+        // approaching (through the attractive well, or with no load) the contact stiffness rules.
+        const double k_eff = servo_effective_stiffness(progress_.servo_stiffness,
+                                                       sigma > 0.25 * target ? progress_.servo_ks : -1.0);
+        progress_.servo_speed = servo_speed(ss, progress_.servo_vmax, target, sigma, area, k_eff, period);
         walls[top].speed = progress_.servo_speed;
         backend_->set_walls(walls);
       }

@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "timestep.hpp"
+
 namespace claydem {
 
 ServoLimits servo_limits(const ServoSettings& s, double s0, double k_ff, double mass) {
@@ -10,6 +12,29 @@ ServoLimits servo_limits(const ServoSettings& s, double s0, double k_ff, double 
   l.contact_period = 2 * M_PI * std::sqrt(mass / std::max(k_ff, 1e-300));
   l.v_max_contact = s.speed_fraction * s0 / l.contact_period;
   return l;
+}
+
+void ff_equilibrium(const PlateletTemplate& t, const LawTable& law, double& s0, double& k_ff) {
+  const double cut = law.shape.cutoff;
+  s0 = 0;
+  double prev_g = 0.05 * cut, prev_f = ff_platelet_force(t, law, prev_g);
+  for (int i = 1; i <= 200 && s0 == 0; ++i) {
+    const double g = 0.05 * cut + 0.95 * cut * i / 200.0;
+    const double f = ff_platelet_force(t, law, g);
+    if (prev_f > 0 && f <= 0) {
+      double lo = prev_g, hi = g;  // f(lo) > 0 >= f(hi)
+      for (int k = 0; k < 40; ++k) {
+        const double mid = 0.5 * (lo + hi);
+        (ff_platelet_force(t, law, mid) > 0 ? lo : hi) = mid;
+      }
+      s0 = 0.5 * (lo + hi);
+    }
+    prev_g = g;
+    prev_f = f;
+  }
+  if (s0 == 0) s0 = 0.2 * cut;
+  const double sc = 0.75 * s0, h = 1e-3 * sc;
+  k_ff = std::fabs(ff_platelet_force(t, law, sc - h) - ff_platelet_force(t, law, sc + h)) / (2 * h);
 }
 
 double servo_speed_limit(const ServoSettings& s, const ServoLimits& l, double target, double height, double rho,
@@ -20,11 +45,17 @@ double servo_speed_limit(const ServoSettings& s, const ServoLimits& l, double ta
   return v;
 }
 
+double servo_effective_stiffness(double kc, double ks) {
+  if (!(kc > 0)) return 0;
+  if (ks < 0) return kc;
+  return std::clamp(ks, 1e-3 * kc, kc);
+}
+
 double servo_speed(const ServoSettings& s, double v_max, double target, double sigma, double area, double k_wall,
                    double period) {
   const double err = target - sigma;
-  if (!(k_wall > 0)) return err > 0 ? v_max : (err < 0 ? -v_max : 0.0);
-  const double gain = s.alpha * area / (k_wall * period);
+  double gain = s.band > 0 && target > 0 ? v_max / (s.band * target) : 1e300;
+  if (k_wall > 0) gain = std::min(gain, s.alpha * area / (k_wall * period));
   return std::clamp(gain * err, -v_max, v_max);
 }
 

@@ -7,12 +7,17 @@
 //
 // Gain: G = alpha * A / (k_w * T_s)   (um/us per kPa)
 //   A     platen area (um^2); T_s = interval * dt, the servo period (us);
-//   k_w   the platen's current tangent stiffness (nN/um): the sum over its sphere-wall interactions of the
-//         law's sphere-level stiffness -dF/dr at their separations (only stiffening terms, > 0). Moving the
-//         platen by dz changes its load by about k_w dz, so in one servo period the stress error shrinks by
-//         the fraction alpha (alpha < 2 is stable against a rigid backing; alpha = 0.5 halves it). The
-//         sample behind the platen contacts is softer than k_w, so this G is conservative; with no contact
-//         (k_w = 0) the platen moves at the speed limit.
+//   k_w   the stiffness the platen works against (nN/um): k_w = clamp(k_s, 1e-3 k_c, k_c), where
+//         k_c is the platen's contact tangent stiffness, the sum over its sphere-wall interactions of the law's
+//         sphere-level stiffness -dF/dr at their separations (stiffening terms only), an upper bound, and
+//         k_s = A dsigma/dz the sample's stiffness measured between the last two checks, used only while
+//         the platen carries more than a quarter of the target (else, or none measured yet: k_w = k_c).
+//         Moving the platen by dz changes its load by about k_w dz, so in one servo period the stress error
+//         shrinks by the fraction alpha (alpha < 2 is stable; 0.5 halves it). A loose sample is far softer
+//         than its contacts (k_s << k_c), and the platen then moves at the speed limit until it bears load;
+//         with no contact (k_c = 0) it moves at the speed limit.
+//   and, for loose samples whose measured stiffness lags behind the platen, G <= v_max / (band * target):
+//   within band * target of the target the platen slows in proportion to the error.
 // Speed limit: v_max = speed_fraction * s0 / T_c, T_c = 2 pi sqrt(m / k_FF): the platen advances at most
 //   that fraction of the FF equilibrium gap s0 in one period of a platelet on a FF contact of platelet-level
 //   stiffness k_FF (the time-step estimate's stiffness), so contacts can follow it. Optionally also
@@ -31,6 +36,7 @@ struct ServoSettings {
   double speed_fraction = 0.1;
   double inertial_cap = 0;  // 0: off
   int interval = 20;        // steps between updates
+  double band = 0.5;        // relative error below which the platen slows (G <= v_max / (band target))
 };
 
 struct ServoLimits {
@@ -40,9 +46,17 @@ struct ServoLimits {
 
 ServoLimits servo_limits(const ServoSettings& s, double s0, double k_ff, double mass);
 
+// The platelet-level FF equilibrium s0 (the closest zero of the FF curve, found scanning outwards from the
+// close-range repulsion, so an outer zero before a long-range hump is never taken) and the FF stiffness
+// -dF/ds at 0.75 s0 (nN/um), for the speed limit.
+void ff_equilibrium(const PlateletTemplate& t, const LawTable& law, double& s0, double& k_ff);
+
 // Speed limit for one target: the contact limit, and the inertial cap if set.
 double servo_speed_limit(const ServoSettings& s, const ServoLimits& l, double target, double height, double rho,
                          double diameter);
+
+// k_w from the contact stiffness k_c and the measured sample stiffness k_s (< 0: not measured yet).
+double servo_effective_stiffness(double k_contact, double k_sample);
 
 // One update: the new platen speed (positive = into the sample).
 double servo_speed(const ServoSettings& s, double v_max, double target, double sigma, double area, double k_wall,

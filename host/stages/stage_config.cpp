@@ -76,6 +76,7 @@ StageConfig read_stage(const toml::table& t, const std::string& file, size_t i) 
         r.number("servo.speed_fraction", 0.1, 0.0, 10.0, "(of s0 per contact period)", true);
     st.servo_inertial_cap = r.number("servo.inertial_cap", 0.0, 0.0, 10.0, "(inertial number; 0: off)");
     st.servo_interval = static_cast<int>(r.integer("servo.interval", 20, 1, 1000000));
+    st.servo_band = r.number("servo.band", 0.5, 0.0, 100.0, "(relative stress error; 0: off)");
     st.approach_gap = r.number("approach_gap", 0.02, 0.0, 1e4, "um (0: no approach)");
   }
   r.reject_unknown();
@@ -87,6 +88,7 @@ void read_run_control_sections(const CaseReader& r, Case& c) {
   c.fidelity.impact_barrier_ratio =
       r.number("fidelity.impact_barrier_ratio", 0.5, 0.0, 1e9, "(largest settling KE / smallest barrier)", true);
   c.fidelity.inertial_number = r.number("fidelity.inertial_number", 1e-3, 0.0, 10.0, "", true);
+  c.fidelity.barriers = r.boolean("fidelity.barriers", true);
   r.section("checkpoint");
   c.checkpoint.interval_seconds = r.number("checkpoint.interval_seconds", 600.0, 0.0, 1e9, "s (wall clock)");
   c.checkpoint.exact_resume = r.boolean("checkpoint.exact_resume", true);

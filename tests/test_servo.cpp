@@ -1,0 +1,116 @@
+// The platen servo: its control law, its limits, and a target stress reached with bounded overshoot on a
+// small elastic sample (three stacked platelets between the platens).
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+
+#include "case.hpp"
+#include "simulation.hpp"
+#include "stages/servo.hpp"
+#include "test_helpers.hpp"
+
+namespace claydem::test {
+
+std::string experiment_stack_case(const std::string& stages, const std::string& extra);  // test_experiment.cpp
+Case experiment_case_from_text(const std::string& text, const std::string& name);
+
+TEST(Servo, ControlLaw) {
+  ServoSettings s;
+  s.alpha = 0.5;
+  s.band = 0;
+  const double vmax = 0.1, area = 2.0, period = 1e-3;
+  // No contact: full speed towards the target, either way.
+  EXPECT_EQ(servo_speed(s, vmax, 10.0, 0.0, area, 0.0, period), vmax);
+  EXPECT_EQ(servo_speed(s, vmax, 10.0, 12.0, area, 0.0, period), -vmax);
+  // Stiff contact: G = alpha A / (k T); error halves per period against a rigid backing.
+  const double k = 1e6;
+  const double v = servo_speed(s, vmax, 10.0, 9.0, area, k, period);
+  EXPECT_NEAR(v, 0.5 * area / (k * period) * 1.0, 1e-15);
+  EXPECT_NEAR(v * period * k / area, 0.5, 1e-12);  // stress change in one period = alpha x error
+  // Clamped to the speed limit.
+  EXPECT_EQ(servo_speed(s, vmax, 10.0, 0.0, area, 1.0, period), vmax);
+  // The band: within band x target the speed falls in proportion to the error.
+  s.band = 0.5;
+  EXPECT_NEAR(servo_speed(s, vmax, 10.0, 9.0, area, 0.0, period), vmax * 1.0 / 5.0, 1e-15);
+  EXPECT_EQ(servo_speed(s, vmax, 10.0, 10.0, area, 0.0, period), 0.0);
+  // Effective stiffness: the measured sample stiffness, bounded by the contact stiffness.
+  EXPECT_EQ(servo_effective_stiffness(1e5, -1), 1e5);
+  EXPECT_EQ(servo_effective_stiffness(1e5, 1e6), 1e5);
+  EXPECT_EQ(servo_effective_stiffness(1e5, 10.0), 100.0);
+  EXPECT_EQ(servo_effective_stiffness(1e5, 500.0), 500.0);
+  EXPECT_EQ(servo_effective_stiffness(0.0, 500.0), 0.0);
+}
+
+TEST(Servo, LimitsFollowTheLawStiffness) {
+  Case c = experiment_case_from_text(std::string("include = [\"") + CLAYDEM_SOURCE_DIR +
+                                         "/cases/paper/laws/B.toml\"]\n[scene]\nsource = \"explicit\"\n"
+                                         "[[scene.platelet]]\npos = [0.0, 0.0, 0.0]\n",
+                                     "lawB.toml");
+  const PlateletTemplate t = make_template(c);
+  const LawTable law = make_law_table(c);
+  double s0 = 0, k = 0;
+  ff_equilibrium(t, law, s0, k);
+  EXPECT_NEAR(s0, 0.002, 2e-4);  // the calibrated r0, not the outer zero before the long-range hump
+  EXPECT_GT(k, 1e5);
+  ServoSettings s;
+  s.speed_fraction = 0.1;
+  const ServoLimits l = servo_limits(s, s0, k, t.mass);
+  EXPECT_NEAR(l.contact_period, 2 * M_PI * std::sqrt(t.mass / k), 1e-15);
+  EXPECT_NEAR(l.v_max_contact, 0.1 * s0 / l.contact_period, 1e-15);
+  // The inertial cap lowers the limit at low stress.
+  s.inertial_cap = 1e-3;
+  const double v = servo_speed_limit(s, l, 0.1, 2.0, 2.6, 1.0);
+  EXPECT_NEAR(v, std::min(l.v_max_contact, 1e-3 * 2.0 * std::sqrt(0.1 / 2.6)), 1e-15);
+  EXPECT_NEAR(v / 2.0 * 1.0 * std::sqrt(2.6 / 0.1), 1e-3, 1e-12);
+}
+
+TEST(Servo, ReachesTheTargetWithBoundedOvershootOnAStack) {
+  const char* stages = R"(
+[[stages]]
+type = "compress"
+name = "load"
+targets = [20.0, 40.0]
+max_time = 3.0
+check_interval = 0.001
+local_damping = 0.2
+tolerance = 0.03
+unbalanced = 0.05
+consecutive = 5
+approach_gap = 0.01
+servo = { alpha = 0.5, speed_fraction = 0.03, interval = 20 }
+)";
+  std::string text = experiment_stack_case(stages, "");
+  text.replace(text.find("interval_seconds = 0\n"), 21, "interval_seconds = 0\nexact_resume = false\n");
+  Case c = experiment_case_from_text(text, "servo.toml");
+  RunOptions o;
+  o.quiet = true;
+  o.write_outputs = false;
+  o.threads = 2;
+  std::vector<std::pair<double, double>> trace;  // (target, sigma) at every check
+  double target = 0;
+  o.on_check = [&](const Simulation& s) {
+    const auto& p = s.progress();
+    target = s.config().stages[0].programme[p.target];
+    trace.emplace_back(target, p.last_sigma);
+  };
+  Simulation sim(std::move(c), o);
+  sim.run();
+  ASSERT_EQ(sim.results().size(), 2u);
+  for (const auto& r : sim.results()) {
+    EXPECT_TRUE(r.criterion_met) << r.name;
+    EXPECT_NEAR(r.sigma_top, r.target, 0.03 * r.target) << r.name;
+  }
+  ASSERT_GT(trace.size(), 10u);
+  double worst = 0;
+  size_t iw = 0;
+  for (size_t i = 0; i < trace.size(); ++i)
+    if (trace[i].second / trace[i].first - 1.0 > worst) { worst = trace[i].second / trace[i].first - 1.0; iw = i; }
+  if (getenv("CLAYDEM_TEST_VERBOSE"))
+    for (size_t i = 0; i < trace.size(); ++i) printf("%zu %g %g\n", i, trace[i].first, trace[i].second);
+  std::cout << "servo test: " << trace.size() << " checks, worst overshoot " << worst * 100 << " % at check " << iw << "\n";
+  EXPECT_LT(worst, 0.25) << "overshoot " << worst * 100 << " % of the target";
+}
+
+}  // namespace claydem::test
