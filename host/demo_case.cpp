@@ -56,20 +56,34 @@ height = 4.0
 [physics]
 gravity = 1e-5
 
+# Speed options (state them; docs/EXPERIMENT.md): gravity x4000 (weight 2.7e-3 nN, < 1/15 of the smallest
+# barrier force of this law), a drag of x0.95 every 0.04 us (viscous 1.28 /us; the paper: x0.99 every 100 us),
+# so platelets sink at ~0.03 um/us; time step explicit (the automatic estimate takes the outer zero of the
+# calibrated FF curve and is far too large): 5e-5 us, x8 while settling (contacts near r0).
 [speed]
-gravity_factor = 1e4
+gravity_factor = 4000.0
+
+[time]
+dt = 5e-5
+
+[checkpoint]
+interval_seconds = 60
 
 [[stages]]
 type = "settle"
 name = "settle"
-max_time = 20.0
+max_time = 120.0
 check_interval = 1.0
-scale_factor = 0.99
-scale_interval = 1.0
+scale_factor = 0.95
+scale_interval = 0.04
+dt_scale = 8.0
+ke_per_platelet = 2e-7
+max_speed = 3e-3
+window = 3
 
 [output]
 series_interval = 5.0
-progress_seconds = 5.0
+progress_seconds = 10.0
 )CLAYDEM_CASE";
 }
 }  // namespace claydem

@@ -1,0 +1,73 @@
+#!/usr/bin/python3
+"""Compression curve of a claydem run: void ratio e against log sigma_v, loading and unloading.
+
+Needs matplotlib (Debian: python3-matplotlib; use /usr/bin/python3 where a pyenv python lacks it).
+Usage: scripts/plot_compression.py RUN_DIR [RUN_DIR ...] [-o out.png] [--all-rows]
+
+Reads RUN_DIR/series.csv. Each point is the end of one target of a compress stage (rows with stage_end = 1
+and target_kPa > 0): sigma_v is the top platen's mean normal stress there (kPa), e the void ratio of the
+sample between the platens. Targets that ended at their max_time (stages.csv criterion_met = 0) are drawn
+hollow. --all-rows also draws every series row of the compress stages as a thin line (the path between
+equilibria). The settled void ratio (end of the last settle stage, from the sediment height) is marked on the
+left axis. Several runs are overlaid with their case names as labels.
+"""
+import argparse
+import csv
+import os
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+
+def read_csv(path):
+    with open(path) as f:
+        rows = [r for r in csv.reader(line for line in f if not line.startswith("#"))]
+    head, body = rows[0], rows[1:]
+    return [dict(zip(head, r)) for r in body]
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("runs", nargs="+")
+    ap.add_argument("-o", "--out", default=None, help="PNG (default RUN_DIR/compression.png)")
+    ap.add_argument("--all-rows", action="store_true")
+    a = ap.parse_args()
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    for run in a.runs:
+        series = read_csv(os.path.join(run, "series.csv"))
+        stages = read_csv(os.path.join(run, "stages.csv")) if os.path.exists(os.path.join(run, "stages.csv")) else []
+        met = [s for s in stages if s["type"] == "compress"]
+        label = os.path.basename(os.path.normpath(run))
+        ends = [r for r in series if float(r["stage_end"]) == 1 and float(r["target_kPa"]) > 0]
+        sig = [float(r["sigma_top_kPa"]) for r in ends]
+        e = [float(r["void_ratio_platens"]) for r in ends]
+        ok = [int(m["criterion_met"]) == 1 for m in met[: len(ends)]] + [True] * max(0, len(ends) - len(met))
+        if a.all_rows:
+            path = [r for r in series if float(r["target_kPa"]) > 0 and float(r["sigma_top_kPa"]) > 0]
+            ax.plot([float(r["sigma_top_kPa"]) for r in path], [float(r["void_ratio_platens"]) for r in path], "-",
+                    lw=0.5, alpha=0.4)
+        line, = ax.plot(sig, e, "-", lw=1.2, label=label)
+        for s, v, k in zip(sig, e, ok):
+            ax.plot([s], [v], "o", color=line.get_color(), mfc=line.get_color() if k else "white", ms=5)
+        settle_ends = [r for r in series if float(r["stage_end"]) == 1 and float(r["target_kPa"]) == 0]
+        if settle_ends:
+            es = float(settle_ends[0]["void_ratio_sediment"])
+            ax.axhline(es, color=line.get_color(), ls=":", lw=0.8)
+            ax.annotate(f"settled e = {es:.2f}", (0.02, es), xycoords=("axes fraction", "data"), fontsize=8,
+                        color=line.get_color(), va="bottom")
+    ax.set_xscale("log")
+    ax.set_xlabel("vertical stress on the top platen sigma_v (kPa)")
+    ax.set_ylabel("void ratio e")
+    ax.set_title("one-dimensional compression (filled: equilibrium reached)")
+    ax.grid(True, which="both", lw=0.3)
+    ax.legend(fontsize=8)
+    out = a.out or os.path.join(a.runs[0], "compression.png")
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    print(out)
+
+
+if __name__ == "__main__":
+    main()
