@@ -72,7 +72,7 @@ void CpuBackend::scale_velocities(double factor) {
 std::size_t CpuBackend::memory_bytes() const {
   auto b = [](const auto& v) { return v.capacity() * sizeof(v[0]); };
   return b(pos_) + b(vel_) + b(angmom_) + b(force_) + b(torque_) + b(quat_) + b(rot_) + b(id_) + b(contact_sum_) +
-         b(ref_pos_) + b(ref_quat_) + b(s_plate_) + b(s_tmpl_) + b(s_kind_) + b(s_pos_) + b(s_lev_) + b(img_) +
+         b(ref_pos_) + b(ref_quat_) + b(s_plate_) + b(s_tmpl_) + b(s_kind_) + b(s_lev_) + b(img_) +
          b(img_table_) + b(nbr_start_) + b(nbr_) + b(nbr_img_) + b(outer_start_) + b(outer_nbr_) + b(outer_img_) + b(prune_pos_) +
          b(prune_quat_) + b(owner_) + b(scratch_) + b(wall_items_) + b(plate_active_) +
          b(acc_) + b(wall_acc_);

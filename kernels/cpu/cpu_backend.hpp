@@ -4,18 +4,20 @@
 //  - a platelet broad phase: pairs whose bounding spheres come within reach (cell index over centres), then a
 //    slab test (each platelet is a thin disc: the other's extent along its normal must reach its slab);
 //  - candidate spheres: those of a candidate pair that lie inside the partner's slab and rim, within reach;
-//  - candidate spheres binned into cells sorted by Morton code (CellIndex), a half Verlet list (CSR, b > a)
-//    between spheres of different platelets, each row sorted by the platelet of b;
-//  - the listed spheres (those with at least one list entry) compacted, still in Morton order, into the
-//    structure-of-arrays buffers the force loop reads; spheres with nothing nearby cost nothing per step;
+//  - candidate spheres binned into cells sorted by Morton code (CellIndex) for the search; a half Verlet list
+//    (CSR, b > a) between spheres of different platelets, rows sorted by the platelet of b, each entry with
+//    its periodic shift;
+//  - the listed spheres (those with at least one list entry) compacted, platelet by platelet in template
+//    order, into the per-sphere buffers the force loop reads; spheres with nothing nearby cost nothing;
 //  - per wall, the (platelet, sphere) items within reach of the wall.
-// Per step (pair_forces.cpp): platelet rotation matrices, listed sphere positions and lever arms, the pair loop,
-// the wall loop, the reduction; integrate.cpp: kicks and drifts.
+// Per step (pair_forces.cpp): rotation matrices and lever arms of the listed spheres, the list pruned to
+// cutoff + skin/5 when due (two-level Verlet list), the pair loop, the wall loop, the reduction;
+// integrate.cpp: kicks and drifts.
 //
-// Thread mapping: the pair loop splits list rows (sorted spheres a) over threads with a static schedule, the
-// wall loop splits wall items likewise; each thread reduces into its own per-platelet force/torque
-// accumulator, and the accumulators are summed in thread order, so results are bitwise reproducible for a
-// fixed thread count (no atomics anywhere).
+// Thread mapping: the pair loop splits list rows over threads in equal shares of list entries, the wall loop
+// splits wall items likewise; each thread reduces into its own per-platelet force/torque accumulator, and the
+// accumulators are summed in thread order, so results are bitwise reproducible for a fixed thread count (no
+// atomics anywhere). Loops over platelets, and all of a step's force work below a threshold, run on one thread.
 #pragma once
 #include <cstddef>
 #include <vector>
@@ -103,15 +105,15 @@ class CpuBackend final : public Backend {
   std::vector<Quat> ref_quat_;
   std::vector<Wall> ref_walls_;      // walls at the last rebuild
 
-  // Listed spheres, Morton-sorted. Per sphere one 32-byte record of position and radius and one of lever arm,
-  // so that the pair loop's gather of sphere b touches two cache lines, not seven.
-  std::vector<Sphere4> s_pos_;  // world position (platelet centre shifted by its image, see img_) and radius
-  std::vector<Sphere4> s_lev_;  // lever arm: world offset from the platelet centre (w unused)
+  // Listed spheres, platelet by platelet (see rebuild()). Per sphere one 32-byte record of lever arm and radius,
+  // so the pair loop's gather of sphere b touches one cache line; its position is its platelet's centre (pos_)
+  // plus the lever arm, and separations are formed from centre and lever differences (pair_forces.cpp).
+  std::vector<Sphere4> s_lev_;  // lever arm (world offset from the platelet centre) and radius
   std::vector<int> s_plate_, s_tmpl_;
   std::vector<unsigned char> s_kind_;
-  // Periodic boxes: at a rebuild every platelet centre is shifted by whole periods into the box (img_, kept
-  // until the next rebuild), and each list entry records which whole-period shift of b is its minimum image
-  // (an index into img_table_). Between rebuilds no pair moves by half a period, so the shift stays right.
+  // Periodic boxes: at a rebuild every platelet centre is shifted by whole periods into the box (img_) for the
+  // cell search, and each list entry records the whole-period shift of b's unwrapped position that is its
+  // minimum image (an index into img_table_). Between rebuilds no pair moves by half a period, so it stays right.
   std::vector<Vec3> img_;
   std::vector<double> img_table_;  // 3 per shift
   // Half neighbour list (pruned, see prune()): for sorted sphere a, entries nbr_[nbr_start_[a] .. nbr_start_[a+1]) are b > a, sorted

@@ -13,6 +13,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <stdexcept>
 
 #include "cpu_backend.hpp"
@@ -139,17 +140,22 @@ void CpuBackend::rebuild() {
     }
   }
 
-  // Platelet centres shifted by whole periods into the box (kept until the next rebuild).
+  // Platelet centres shifted by whole periods into the box, for the cell index; the list entries record the
+  // shift relative to the unwrapped centres pos_.
   const Box& box = setup_.box;
   const Vec3 L = box.length();
   const double Ls[3] = {L.x, L.y, L.z}, los[3] = {box.lo.x, box.lo.y, box.lo.z};
   const double half_L[3] = {0.5 * L.x, 0.5 * L.y, 0.5 * L.z};
   img_.assign(nP, {0, 0, 0});
+  std::vector<int> wraps(3 * static_cast<size_t>(nP), 0);  // whole periods between pos_ and its image in the box
   for (int p = 0; p < nP; ++p) {
     double* im = &img_[p].x;
     const double* x = &pos_[p].x;
     for (int ax = 0; ax < 3; ++ax)
-      if (box.periodic[ax]) im[ax] = -Ls[ax] * std::floor((x[ax] - los[ax]) / Ls[ax]);
+      if (box.periodic[ax]) {
+        wraps[3 * p + ax] = static_cast<int>(std::floor((x[ax] - los[ax]) / Ls[ax]));
+        im[ax] = -Ls[ax] * wraps[3 * p + ax];
+      }
   }
 
   // Candidate spheres, platelet by platelet in template order: the order of the per-step buffers. A sphere's
@@ -173,7 +179,7 @@ void CpuBackend::rebuild() {
   for (int j = 0; j < nC; ++j) key_of[order[j]] = cells.keys()[j];
 
   // Half list: b > a, other platelet, within reach; rows sorted by (platelet of b, b). Each entry keeps the
-  // whole-period shift k (per axis) of its minimum image, packed as (kx+128) | (ky+128) << 8 | (kz+128) << 16.
+  // whole-period shift m (per axis) of its minimum image, packed as (mx+128) | (my+128) << 8 | (mz+128) << 16.
   struct Entry {
     int plate, b, shift;
     bool operator<(const Entry& o) const { return plate != o.plate ? plate < o.plate : b < o.b; }
@@ -207,8 +213,14 @@ void CpuBackend::rebuild() {
               kk[ax] = static_cast<int>(std::nearbyint(dv[ax] / Ls[ax]));
             dm[ax] = dv[ax] - Ls[ax] * kk[ax];
           }
-          if (dm[0] * dm[0] + dm[1] * dm[1] + dm[2] * dm[2] < lim * lim)
-            row.push_back({plate[b], b, (kk[0] + 128) | (kk[1] + 128) << 8 | (kk[2] + 128) << 16});
+          if (dm[0] * dm[0] + dm[1] * dm[1] + dm[2] * dm[2] < lim * lim) {
+            // The shift for the unwrapped centres pos_ the pair loop uses: k + wraps(a) - wraps(b) periods.
+            int m[3];
+            for (int ax = 0; ax < 3; ++ax) m[ax] = kk[ax] + wraps[3 * plate[a] + ax] - wraps[3 * plate[b] + ax];
+            if (std::abs(m[0]) > 127 || std::abs(m[1]) > 127 || std::abs(m[2]) > 127)
+              throw std::runtime_error("CPU backend: two platelets drifted more than 127 periodic boxes apart");
+            row.push_back({plate[b], b, (m[0] + 128) | (m[1] + 128) << 8 | (m[2] + 128) << 16});
+          }
         }
       std::sort(row.begin(), row.end());
       out.insert(out.end(), row.begin(), row.end());
@@ -239,7 +251,7 @@ void CpuBackend::rebuild() {
     int n = 0;
     for (int a = 0; a < nC; ++a)
       if (used[a]) new_index[a] = n++;
-    s_plate_.resize(n); s_tmpl_.resize(n); s_kind_.resize(n); s_pos_.resize(n); s_lev_.resize(n);
+    s_plate_.resize(n); s_tmpl_.resize(n); s_kind_.resize(n); s_lev_.resize(n);
     nbr_start_.assign(n + 1, 0);
     for (int a = 0; a < nC; ++a) {
       const int i = new_index[a];
@@ -247,8 +259,7 @@ void CpuBackend::rebuild() {
       s_plate_[i] = plate[a];
       s_tmpl_[i] = tmpl[a];
       s_kind_[i] = t.kind[tmpl[a]];
-      s_pos_[i].w = t.radius[tmpl[a]];
-      s_lev_[i].w = 0;
+      s_lev_[i].w = t.radius[tmpl[a]];
       nbr_start_[i + 1] = row_len[a];
     }
     for (int i = 0; i < n; ++i) nbr_start_[i + 1] += nbr_start_[i];
@@ -303,7 +314,8 @@ void CpuBackend::prune() {
   prune_quat_ = quat_;
   const double reach = law_.shape.cutoff + inner_skin();
   const int nS = static_cast<int>(s_plate_.size());
-  const Sphere4* sp = s_pos_.data();
+  const Sphere4* lv = s_lev_.data();
+  const Vec3* cen = pos_.data();
   const double* shift = img_table_.data();
   nbr_start_.assign(nS + 1, 0);
   nbr_.clear();
@@ -312,8 +324,11 @@ void CpuBackend::prune() {
     for (long long e = outer_start_[a]; e < outer_start_[a + 1]; ++e) {
       const int b = outer_nbr_[e];
       const double* sh = shift + 3 * outer_img_[e];
-      const double dx = sp[a].x - sp[b].x - sh[0], dy = sp[a].y - sp[b].y - sh[1], dz = sp[a].z - sp[b].z - sh[2];
-      const double lim = sp[a].w + sp[b].w + reach;
+      const Vec3 ca = cen[s_plate_[a]], cb = cen[s_plate_[b]];
+      const double dx = ((ca.x - cb.x) - sh[0]) + (lv[a].x - lv[b].x);
+      const double dy = ((ca.y - cb.y) - sh[1]) + (lv[a].y - lv[b].y);
+      const double dz = ((ca.z - cb.z) - sh[2]) + (lv[a].z - lv[b].z);
+      const double lim = lv[a].w + lv[b].w + reach;
       if (dx * dx + dy * dy + dz * dz < lim * lim) {
         nbr_.push_back(b);
         nbr_img_.push_back(outer_img_[e]);

@@ -9,6 +9,11 @@
 // In a row (sphere a) the entries are sorted by the platelet of b, so the reaction on b's platelet is summed in
 // registers over each run of equal platelets and written once per run. Periodic boxes: each entry carries its
 // whole-period shift (fixed at the rebuild), so no rounding is done per pair.
+//
+// Precision: a separation is formed as ((centre difference - whole-period shift) + lever arm of a) - lever arm
+// of b, from the unwrapped platelet centres, as the brute-force oracle forms it, never as a difference of world
+// sphere positions: neighbouring centres subtract almost exactly, so the ~0.002 um gaps keep their digits
+// whatever the coordinates (world positions of ~20 um would lose ~1e-15 um per pair).
 #include <omp.h>
 
 // Square roots here are of sums of squares: errno is never set, so let sqrt be one instruction with no errno branch.
@@ -45,21 +50,14 @@ void CpuBackend::update_sphere_positions() {
 #pragma omp parallel for num_threads(threads_) schedule(static) if (nP >= kParallelPlatelets)
   for (int p = 0; p < nP; ++p) rot_[p] = rotation_matrix(quat_[p]);
   const Mat3* __restrict rot = rot_.data();
-  const Vec3* __restrict pos = pos_.data();
-  const Vec3* __restrict img = img_.data();
   const Vec3* __restrict off = t.offset.data();
   const int* __restrict plate = s_plate_.data();
   const int* __restrict tm = s_tmpl_.data();
-  Sphere4* __restrict sp = s_pos_.data();
   Sphere4* __restrict lv = s_lev_.data();
 #pragma omp parallel for num_threads(threads_) schedule(static) if (nS >= 8192)
   for (int a = 0; a < nS; ++a) {
-    const int p = plate[a];
-    const Vec3 o = rot[p] * off[tm[a]];
+    const Vec3 o = rot[plate[a]] * off[tm[a]];
     lv[a].x = o.x; lv[a].y = o.y; lv[a].z = o.z;
-    sp[a].x = (pos[p].x + img[p].x) + o.x;
-    sp[a].y = (pos[p].y + img[p].y) + o.y;
-    sp[a].z = (pos[p].z + img[p].z) + o.z;
   }
 }
 
@@ -71,7 +69,7 @@ void CpuBackend::pair_loop(int tid, double* A, long long& inter_out, double& ene
   const double ab0 = coef[0].a_beta, ab1 = coef[1].a_beta, ab2 = coef[2].a_beta;
   const double bb0 = coef[0].B, bb1 = coef[1].B, bb2 = coef[2].B;
   const double cut = shape.cutoff, r_min = shape.r_min, kl = shape.k, rl = shape.r_logistic;
-  const Sphere4* __restrict sp = s_pos_.data();
+  const Vec3* __restrict cen = pos_.data();
   const Sphere4* __restrict lv = s_lev_.data();
   const unsigned char* __restrict kind = s_kind_.data();
   const int* __restrict plate = s_plate_.data();
@@ -83,7 +81,9 @@ void CpuBackend::pair_loop(int tid, double* A, long long& inter_out, double& ene
   double energy = 0;
   const int a0 = row_split_[tid], a1 = row_split_[tid + 1];
   for (int a = a0; a < a1; ++a) {
-    const double xa = sp[a].x, ya = sp[a].y, za = sp[a].z, ra = sp[a].w;
+    const Sphere4 la = lv[a];
+    const Vec3 ca = cen[plate[a]];
+    const double ra = la.w;
     const int ka = kind[a];
     double fx = 0, fy = 0, fz = 0, fs = 0;
     // Running sums for the current run of b's platelet.
@@ -92,14 +92,16 @@ void CpuBackend::pair_loop(int tid, double* A, long long& inter_out, double& ene
     const long long e1 = start[a + 1];
     for (long long e = start[a]; e < e1; ++e) {
       const int b = nbr[e];
-      const Sphere4 sb = sp[b];
-      double dx = xa - sb.x, dy = ya - sb.y, dz = za - sb.z;
+      const Sphere4 ob = lv[b];
+      const Vec3 cb = cen[plate[b]];
+      double dx = ca.x - cb.x, dy = ca.y - cb.y, dz = ca.z - cb.z;
       if (Periodic) {
         const double* sh = shift + 3 * nimg[e];
         dx -= sh[0]; dy -= sh[1]; dz -= sh[2];
       }
+      dx = (dx + la.x) - ob.x; dy = (dy + la.y) - ob.y; dz = (dz + la.z) - ob.z;
       const double d2 = dx * dx + dy * dy + dz * dz;
-      const double rb = sb.w;
+      const double rb = ob.w;
       const double lim = ra + rb + cut;
       const int cls = pair_class(ka, kind[b]);
       double f, dist;
@@ -139,7 +141,6 @@ void CpuBackend::pair_loop(int tid, double* A, long long& inter_out, double& ene
         bfx = bfy = bfz = btx = bty = btz = bfs = 0;
       }
       // Reaction on b's platelet, with b's lever arm.
-      const Sphere4 ob = lv[b];
       bfx -= gx; bfy -= gy; bfz -= gz;
       btx -= ob.y * gz - ob.z * gy;
       bty -= ob.z * gx - ob.x * gz;
@@ -151,12 +152,11 @@ void CpuBackend::pair_loop(int tid, double* A, long long& inter_out, double& ene
       B[0] += bfx; B[1] += bfy; B[2] += bfz; B[3] += btx; B[4] += bty; B[5] += btz; B[6] += bfs;
     }
     if (fs != 0.0) {
-      const Sphere4 oa = lv[a];
       double* P = A + static_cast<size_t>(plate[a]) * kAcc;
       P[0] += fx; P[1] += fy; P[2] += fz;
-      P[3] += oa.y * fz - oa.z * fy;
-      P[4] += oa.z * fx - oa.x * fz;
-      P[5] += oa.x * fy - oa.y * fx;
+      P[3] += la.y * fz - la.z * fy;
+      P[4] += la.z * fx - la.x * fz;
+      P[5] += la.x * fy - la.y * fx;
       P[6] += fs;
     }
   }
@@ -176,7 +176,9 @@ LawParams law_params(const LawTable& l) {
 struct Pass1In {
   const int* owner;
   const int* nbr;
-  const Sphere4* sp;
+  const int* plate;
+  const Vec3* cen;
+  const Sphere4* lev;
   const unsigned char* kind;
   const unsigned char* nimg;
   const double* shift;
@@ -193,7 +195,9 @@ inline __attribute__((always_inline)) long long pass1_body(int n, long long e0, 
   const int* __restrict owner = in.owner + e0;
   const int* __restrict nbr = in.nbr + e0;
   const unsigned char* __restrict nimg = in.nimg + e0;
-  const Sphere4* __restrict sp = in.sp;
+  const int* __restrict plate = in.plate;
+  const Vec3* __restrict cen = in.cen;
+  const Sphere4* __restrict lev = in.lev;
   const unsigned char* __restrict kind = in.kind;
   const double* __restrict shift = in.shift;
   double* __restrict os = out.s;
@@ -205,12 +209,14 @@ inline __attribute__((always_inline)) long long pass1_body(int n, long long e0, 
 #pragma omp simd reduction(+ : inter)
   for (int i = 0; i < n; ++i) {
     const int ia = owner[i], b = nbr[i];
-    double dx = sp[ia].x - sp[b].x, dy = sp[ia].y - sp[b].y, dz = sp[ia].z - sp[b].z;
+    const int pa = plate[ia], pb = plate[b];
+    double dx = cen[pa].x - cen[pb].x, dy = cen[pa].y - cen[pb].y, dz = cen[pa].z - cen[pb].z;
     if (Periodic) {
       const int c = 3 * nimg[i];
       dx -= shift[c]; dy -= shift[c + 1]; dz -= shift[c + 2];
     }
-    const double ra = sp[ia].w, rb = sp[b].w;
+    dx = (dx + lev[ia].x) - lev[b].x; dy = (dy + lev[ia].y) - lev[b].y; dz = (dz + lev[ia].z) - lev[b].z;
+    const double ra = lev[ia].w, rb = lev[b].w;
     const double d2 = dx * dx + dy * dy + dz * dz;
     const double lim = ra + rb + lp.cut;
     const int cls = kind[ia] + kind[b];  // = pair_class() for kinds 0 (face) and 1 (edge)
@@ -279,7 +285,8 @@ void CpuBackend::pair_loop_chunked(int tid, double* A, long long& inter_out) {
   const int* __restrict plate = s_plate_.data();
   const int* __restrict nbr = nbr_.data();
   const long long* __restrict start = nbr_start_.data();
-  const Pass1In in1{owner_.data(), nbr_.data(), s_pos_.data(), s_kind_.data(), nbr_img_.data(), img_table_.data()};
+  const Pass1In in1{owner_.data(), nbr_.data(), s_plate_.data(), pos_.data(), s_lev_.data(), s_kind_.data(),
+                    nbr_img_.data(), img_table_.data()};
   const long long cap = chunk_cap_;
   double* base = scratch_.data() + static_cast<size_t>(tid) * 5 * cap;
   const Pass1Out buf{base, base + cap, base + 2 * cap, base + 3 * cap, base + 4 * cap};
