@@ -4,12 +4,12 @@
 Needs matplotlib (Debian: python3-matplotlib; use /usr/bin/python3 where a pyenv python lacks it).
 Usage: scripts/plot_compression.py RUN_DIR [RUN_DIR ...] [-o out.png] [--all-rows]
 
-Reads RUN_DIR/series.csv. Each point is the end of one target of a compress stage (rows with stage_end = 1
-and target_kPa > 0): sigma_v is the top platen's mean normal stress there (kPa), e the void ratio of the
-sample between the platens. Targets that ended at their max_time (stages.csv criterion_met = 0) are drawn
-hollow. --all-rows also draws every series row of the compress stages as a thin line (the path between
-equilibria). The settled void ratio (end of the last settle stage, from the sediment height) is marked on the
-left axis. Several runs are overlaid with their case names as labels.
+Reads RUN_DIR/stages.csv (and series.csv). Each point is the end of one target of a compress stage:
+sigma_v the top platen's normal stress (kPa, mean over the target's last check interval), e the void ratio of
+the sample between the platens. Targets that ended at their max_time (criterion_met = 0) are drawn hollow;
+points with sigma_v <= 0 (platen held by adhesion) are left out. --all-rows also draws every series row of
+the compress stages as a thin line (the path between equilibria). The settled void ratio (end of the last
+settle stage, from the sediment height) is a dotted line. Several runs are overlaid, labelled by directory.
 """
 import argparse
 import csv
@@ -40,20 +40,26 @@ def main():
         stages = read_csv(os.path.join(run, "stages.csv")) if os.path.exists(os.path.join(run, "stages.csv")) else []
         met = [s for s in stages if s["type"] == "compress"]
         label = os.path.basename(os.path.normpath(run))
-        ends = [r for r in series if float(r["stage_end"]) == 1 and float(r["target_kPa"]) > 0]
-        sig = [float(r["sigma_top_kPa"]) for r in ends]
-        e = [float(r["void_ratio_platens"]) for r in ends]
-        ok = [int(m["criterion_met"]) == 1 for m in met[: len(ends)]] + [True] * max(0, len(ends) - len(met))
         if a.all_rows:
             path = [r for r in series if float(r["target_kPa"]) > 0 and float(r["sigma_top_kPa"]) > 0]
             ax.plot([float(r["sigma_top_kPa"]) for r in path], [float(r["void_ratio_platens"]) for r in path], "-",
                     lw=0.5, alpha=0.4)
-        line, = ax.plot(sig, e, "-", lw=1.2, label=label)
-        for s, v, k in zip(sig, e, ok):
-            ax.plot([s], [v], "o", color=line.get_color(), mfc=line.get_color() if k else "white", ms=5)
-        settle_ends = [r for r in series if float(r["stage_end"]) == 1 and float(r["target_kPa"]) == 0]
-        if settle_ends:
-            es = float(settle_ends[0]["void_ratio_sediment"])
+        if met:  # one point per target: stress (mean over its last check interval) and e, from stages.csv
+            sig = [float(m["sigma_top_kPa"]) for m in met]
+            e = [float(m["void_ratio"]) for m in met]
+            ok = [int(m["criterion_met"]) == 1 for m in met]
+        else:  # no stages.csv yet (run in progress): the target-end rows of the series
+            ends = [r for r in series if float(r["stage_end"]) == 1 and float(r["target_kPa"]) > 0]
+            sig = [float(r["sigma_top_kPa"]) for r in ends]
+            e = [float(r["void_ratio_platens"]) for r in ends]
+            ok = [True] * len(ends)
+        keep = [i for i, v in enumerate(sig) if v > 0]
+        line, = ax.plot([sig[i] for i in keep], [e[i] for i in keep], "-", lw=1.2, label=label)
+        for i in keep:
+            ax.plot([sig[i]], [e[i]], "o", color=line.get_color(), mfc=line.get_color() if ok[i] else "white", ms=5)
+        settled = [m for m in stages if m["type"] == "settle"]
+        if settled:
+            es = float(settled[-1]["void_ratio"])
             ax.axhline(es, color=line.get_color(), ls=":", lw=0.8)
             ax.annotate(f"settled e = {es:.2f}", (0.02, es), xycoords=("axes fraction", "data"), fontsize=8,
                         color=line.get_color(), va="bottom")

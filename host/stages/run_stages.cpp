@@ -350,6 +350,8 @@ bool Simulation::run_compress(const StageConfig& st, int index) {
       progress_.calm_checks = 0;
     }
     bool met = false;
+    double sig_acc = 0, last_check_sigma = progress_.last_sigma;
+    int sig_n = 0;
     for (;;) {
       const long long done = progress_.step - progress_.target_step0;
       if (done >= max_steps) break;
@@ -366,6 +368,8 @@ bool Simulation::run_compress(const StageConfig& st, int index) {
       // Servo update.
       const double sigma = sigma_top(r);
       progress_.last_sigma = sigma;
+      sig_acc += sigma;
+      ++sig_n;
       {
         PlateletState s;
         backend_->download(s);
@@ -394,6 +398,12 @@ bool Simulation::run_compress(const StageConfig& st, int index) {
         backend_->set_walls(walls);
       }
       if (!check) continue;
+      // The equilibrium test uses the platen stress averaged over the servo periods since the last check,
+      // which filters the ringing of a dynamic sample (reset at every check, so checkpoints need not hold it).
+      const double sigma_check = sig_n > 0 ? sig_acc / sig_n : sigma;
+      sig_acc = 0;
+      sig_n = 0;
+      last_check_sigma = sigma_check;
       const double I = inertial_number(progress_.servo_speed, platen_gap(), case_.platelet.diameter, rho, target);
       if (I > progress_.max_inertial) {
         if (I > case_.fidelity.inertial_number && progress_.max_inertial <= case_.fidelity.inertial_number && !opt_.quiet)
@@ -405,7 +415,7 @@ bool Simulation::run_compress(const StageConfig& st, int index) {
         progress_.max_inertial = I;
         progress_.max_inertial_sigma = target;
       }
-      const bool eq = std::fabs(sigma - target) <= st.tolerance * target && r.unbalanced_ratio() < st.unbalanced;
+      const bool eq = std::fabs(sigma_check - target) <= st.tolerance * target && r.unbalanced_ratio() < st.unbalanced;
       progress_.calm_checks = eq ? progress_.calm_checks + 1 : 0;
       if (progress_.calm_checks >= st.consecutive) {
         met = true;
@@ -432,6 +442,7 @@ bool Simulation::run_compress(const StageConfig& st, int index) {
     res.steps = progress_.step - progress_.target_step0;
     res.sim_time = progress_.time - progress_.target_time0;
     end_stage(st, index, res, r);
+    progress_.results.back().sigma_top = last_check_sigma;  // the mean over the last check interval
     write_snapshot(fmt::format("{}_{}kPa", st.name, target));
     progress_.target += 1;
     progress_.target_step0 = -1;
