@@ -33,6 +33,8 @@ def main():
     ap.add_argument("runs", nargs="+")
     ap.add_argument("-o", "--out", default=None, help="PNG (default RUN_DIR/compression.png)")
     ap.add_argument("--all-rows", action="store_true")
+    ap.add_argument("--settled-from", default=None,
+                    help="run whose settle stage gives the settled e line (when the compression ran from its poses)")
     a = ap.parse_args()
     fig, ax = plt.subplots(figsize=(6, 4.5))
     for run in a.runs:
@@ -58,6 +60,8 @@ def main():
         for i in keep:
             ax.plot([sig[i]], [e[i]], "o", color=line.get_color(), mfc=line.get_color() if ok[i] else "white", ms=5)
         settled = [m for m in stages if m["type"] == "settle"]
+        if not settled and a.settled_from:
+            settled = [m for m in read_csv(os.path.join(a.settled_from, "stages.csv")) if m["type"] == "settle"]
         if settled:
             es = float(settled[-1]["void_ratio"])
             ax.axhline(es, color=line.get_color(), ls=":", lw=0.8)
