@@ -235,7 +235,7 @@ void Simulation::end_stage(const StageConfig& st, int index, StageResult res, co
   res.name = res.name.empty() ? st.name : res.name;
   res.type = st.type;
   res.wall_seconds = st.type == "settle" ? progress_.stage_wall : progress_.target_wall;
-  res.sigma_top = sigma_top(r);
+  if (st.type == "settle") res.sigma_top = sigma_top(r);  // compress: the caller's check-interval mean
   const double gap = platen_gap();
   PlateletState s;
   backend_->download(s);
@@ -441,8 +441,8 @@ bool Simulation::run_compress(const StageConfig& st, int index) {
     res.criterion_met = met;
     res.steps = progress_.step - progress_.target_step0;
     res.sim_time = progress_.time - progress_.target_time0;
+    res.sigma_top = last_check_sigma;  // the mean over the last check interval
     end_stage(st, index, res, r);
-    progress_.results.back().sigma_top = last_check_sigma;  // the mean over the last check interval
     write_snapshot(fmt::format("{}_{}kPa", st.name, target));
     progress_.target += 1;
     progress_.target_step0 = -1;
