@@ -4,7 +4,7 @@
 # Logs go to $OUT (the device tool's output folder) or out/gpu.
 #
 #   scripts/gpu/build_and_test.sh [configure|build|test|all]     (default all)
-# Environment: BUILD_DIR (default build-gpu), JOBS, BENCH_ARGS (extra bench_gpu arguments),
+# Environment: BUILD_DIR (default build-gpu), JOBS, NINJA_TARGETS, BENCH_ARGS (extra bench_gpu arguments),
 #   SIMULATE_BARE=1 ignores /usr prefixes when configuring, to check on a developer machine that everything
 #   really comes from .deps.
 set -uo pipefail
@@ -41,7 +41,8 @@ configure() {
 
 build() {
   step build
-  ninja -C "$BUILD" -j"$JOBS" 2>&1 | tail -40 | tee "$LOGS/build.log"
+  # Only what the GPU run needs (tests, their claydem binary, the benchmark): device time is scarce.
+  ninja -C "$BUILD" -j"$JOBS" ${NINJA_TARGETS:-claydem claydem_tests bench_gpu} 2>&1 | tail -40 | tee "$LOGS/build.log"
   return ${PIPESTATUS[0]}
 }
 
