@@ -338,3 +338,14 @@ TEST(Analysis, RunHookAppendsContactCountsPerClass) {
   EXPECT_EQ(row2.rfind("20,1,0,1,0,0,0,0,", 0), 0u) << row2;
   std::remove(path.c_str());
 }
+
+TEST(Analysis, FaceToFaceSeparationIsSymmetricForTiltedPlatelets) {
+  const Quat qa{1, 0, 0, 0}, qb = quat_from_axis_angle({0, 1, 0}, 1.5 * M_PI / 180);
+  const Vec3 d{0.4, 0.1, 0.043};
+  const double th = tmpl().thickness;
+  EXPECT_NEAR(ff_separation(d, qa, qb, th), ff_separation(-d, qb, qa, th), 1e-15);
+  // Halfway between the centres (x = 0.2) b's mid-plane is at z = 0.043 + 0.2 tan(1.5 deg) (to first order).
+  EXPECT_NEAR(ff_separation(d, qa, qb, th), 0.043 + 0.2 * std::tan(1.5 * M_PI / 180) - th, 2e-4);
+  // Parallel: exactly the COM-to-plane distance less the thickness.
+  EXPECT_NEAR(ff_separation(d, qa, qa, th), 0.003, 1e-12);
+}

@@ -269,10 +269,13 @@ int classify_contact(const PlateletContact& c, double tol_deg) {
 }
 
 double ff_separation(Vec3 d, Quat qa, Quat qb, double thickness) {
-  // Shortest distance from the centre of mass of one platelet to the mid-plane of the other, less the
-  // thickness; for parallel platelets both directions agree, otherwise the shorter is taken.
+  // Distance from the centre of mass of one platelet to the mid-plane of the other, less the thickness (the
+  // paper's measure). For parallel platelets both directions agree; for platelets tilted by a small angle
+  // (a mixed contact within the tolerance) they differ by ~ lateral offset x angle, and taking the shorter
+  // would bias separations low (even below zero for an offset pair). The mean of the two directions is the
+  // separation of the mid-planes halfway between the centres, symmetric in a and b.
   const double da = std::fabs(dot(d, body_normal(qa))), db = std::fabs(dot(d, body_normal(qb)));
-  return std::min(da, db) - thickness;
+  return 0.5 * (da + db) - thickness;
 }
 
 bool platelet_pair_contact(const PlateletTemplate& t, const AnalysisOptions& o, Vec3 d, Quat qa, Quat qb,

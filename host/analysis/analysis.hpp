@@ -37,6 +37,7 @@ struct PlateletContact {
   double angle_deg = 0;   // angle between the platelet normals, 0..90
   double min_gap = 0;     // um, smallest sphere surface separation
   double ff_separation = 0;  // um, FF only: COM of one to the mid-plane of the other, less the thickness
+                             // (mean of both directions; see ff_separation())
   bool cohesive = false;  // FF and ff_separation <= r0
 };
 

@@ -26,6 +26,7 @@ import glob
 import json
 import math
 import os
+import re
 import sys
 
 import matplotlib
@@ -71,13 +72,35 @@ class Run:
             raise SystemExit(f"{self.path}: no series.csv (not a claydem run directory?)")
 
     def sigma_v(self, table):
-        """Vertical stress of a table with sigma_top/sigma_bottom columns (kPa), mean of the two platens."""
-        if "sigma_v_kPa" in table:
-            return table["sigma_v_kPa"]
-        top, bot = table.get("sigma_top_kPa"), table.get("sigma_bottom_kPa")
+        """Applied vertical stress (kPa): the top platen's, which the servo controls. For snapshot rows
+        written when a load step reached its target (names like load_0.4kPa) the target itself."""
+        top = table.get("sigma_top_kPa")
         if top is None:
             return None
-        return 0.5 * (top + bot) if bot is not None else top
+        top = top.copy()
+        if "snapshot" in table:
+            for k, name in enumerate(table["snapshot"]):
+                m = re.search(r"_([0-9.eE+-]+)kPa$", str(name))
+                if m:
+                    top[k] = float(m.group(1))
+        return top
+
+    def equilibrium_points(self):
+        """(sigma, e, K0, label, met) at the end of each load step: stages.csv when it lists compress rows,
+        else the analysed snapshots written at each target (analysis/summary.csv)."""
+        st = self.stages
+        if st is not None and "type" in st and (st["type"] == "compress").any():
+            m = (st["type"] == "compress") & (st["sigma_top_kPa"] > 0)
+            return st["sigma_top_kPa"][m], st["void_ratio"][m], None, st["stage"][m], st["criterion_met"][m] > 0, "stages.csv"
+        sm = self.summary
+        if sm is not None and sm["_rows"] > 0:
+            names = np.array([str(n) for n in sm["snapshot"]])
+            m = np.array([bool(re.search(r"kPa$", n)) for n in names])
+            if m.any():
+                sv = self.sigma_v(sm)
+                stage = np.array([n.split("_", 2)[2].rsplit("_", 1)[0] if n.count("_") >= 3 else n for n in names])
+                return sv[m], sm["void_ratio"][m], sm["K0"][m], stage[m], np.ones(m.sum(), bool), "snapshots at each target"
+        return None
 
     def series_at(self, steps, column):
         """Series column at the rows nearest the given steps."""
@@ -104,11 +127,11 @@ class Run:
 def x_axis(run, table):
     """(x values, label, log?) for a table: vertical stress when the run was compressed, else time."""
     if run.compressed():
-        if "sigma_v_kPa" in table:
-            sv = table["sigma_v_kPa"]
+        if "sigma_top_kPa" in table:
+            sv = run.sigma_v(table)
         else:
             sv = run.series_at(table["step"], "sigma_top_kPa")
-        return sv, r"vertical stress $\sigma_v$ (kPa)", True
+        return sv, r"applied vertical stress $\sigma_v$ (kPa)", True
     return table["time_us"], "time (µs)  [no compression stage in this run: against time]", False
 
 
@@ -121,48 +144,47 @@ def fig_e_log_sigma(runs, out):
     any_comp = False
     for r in runs:
         e, src = r.void_ratio()
+        k0 = r.series.get("K0")
         if r.compressed():
             any_comp = True
             sv = r.sigma_v(r.series)
             ok = sv > 0
-            (line,) = ax.semilogx(sv[ok], e[ok], "-", lw=0.6, alpha=0.5, label=f"{r.label}: series (e from {src})")
-            st = r.stages
-            if st is not None and "type" in st:
-                # Equilibrium at each load step (stages.csv): the points of the paper's e-log sigma curves.
-                comp = (st["type"] == "compress") & (st["sigma_top_kPa"] > 0)
-                names = st["stage"][comp]
-                for name in dict.fromkeys(names):
-                    m = comp & (st["stage"] == name)
-                    met = st["criterion_met"][m] > 0
-                    x, y = st["sigma_top_kPa"][m], st["void_ratio"][m]
-                    ax.semilogx(x, y, "o-" if "un" not in name else "s--", ms=4, color=line.get_color(),
-                                label=f"{r.label}: {name} steps ({int(met.sum())}/{len(met)} at equilibrium)")
-                    if (~met).any():
-                        ax.semilogx(x[~met], y[~met], "x", color="k", ms=6)
-            k0 = r.series.get("K0")
+            (line,) = ax.semilogx(sv[ok], e[ok], "-", lw=0.6, alpha=0.45, label=f"{r.label}: every series row")
+            c = line.get_color()
             if k0 is not None:
-                axk.semilogx(sv[ok], k0[ok], "o-", ms=3, label=r.label)
+                axk.semilogx(sv[ok], k0[ok], ".", ms=2, alpha=0.3, color=c)
+            eq = r.equilibrium_points()
+            if eq is not None:
+                x, y, k, stage, met, where = eq
+                for name in dict.fromkeys(stage):
+                    m = stage == name
+                    ax.semilogx(x[m], y[m], "s--" if "unload" in name else "o-", ms=5, color=c,
+                                label=f"{r.label}: {name} steps ({where})")
+                    if (~met[m]).any():
+                        ax.semilogx(x[m][~met[m]], y[m][~met[m]], "x", color="k", ms=7)
+                    if k is not None:
+                        axk.semilogx(x[m], k[m], "o-", ms=5, color=c, label=f"{r.label}: {name}")
         else:
             ax.plot(r.series["time_us"], e, "-", label=f"{r.label}: settling only (e from {src})")
-            k0 = r.series.get("K0")
             if k0 is not None:
                 axk.plot(r.series["time_us"], k0, "-", label=r.label)
     if any_comp:
-        ax.set_xlabel(r"vertical stress $\sigma_v$ (kPa)")
-        axk.set_xlabel(r"vertical stress $\sigma_v$ (kPa)")
+        ax.set_xlabel(r"applied vertical stress $\sigma_v$ (kPa, top platen)")
+        axk.set_xlabel(r"applied vertical stress $\sigma_v$ (kPa, top platen)")
         axk.axhline(0.85, color="0.6", ls="--", lw=1)
         axk.text(0.98, 0.85, "paper: 0.85", transform=axk.get_yaxis_transform(), ha="right", va="bottom", fontsize=7)
+        note(axk, "dots: every series row (transients); markers: at each load step")
     else:
         ax.set_xlabel("time (µs)")
         axk.set_xlabel("time (µs)")
         note(ax, "no compression stage in these runs yet: e against time")
         note(axk, "no compression: K0 = sigma_h / sigma_v of the settling sediment")
-    ax.set_ylabel("void ratio e")
+    ax.set_ylabel("void ratio e (from the platens)" if any_comp else "void ratio e")
     axk.set_ylabel(r"$K_0 = \sigma_h / \sigma_v$")
-    ax.set_title("(a) void ratio (Figs 7, 9, 10)")
-    axk.set_title("(b) K0")
-    ax.legend(fontsize=7)
-    axk.legend(fontsize=7)
+    ax.set_title("(a) one-dimensional compression (Figs 7, 9, 10)", fontsize=9)
+    axk.set_title("(b) K0", fontsize=9)
+    ax.legend(fontsize=6)
+    axk.legend(fontsize=6)
     fig.tight_layout()
     fig.savefig(out, dpi=110)
     plt.close(fig)
@@ -206,18 +228,19 @@ def fig_contacts(runs, out):
 
 def fig_stacks(runs, out):
     fig, (ax, axz) = plt.subplots(1, 2, figsize=(10, 4.2))
-    for r in runs:
+    for k, r in enumerate(runs):
         t, src = contact_table(r)
         if t is None or "stacks" not in t:
             continue
         x, xl, logx = x_axis(r, t)
+        c = f"C{k}"
         plot = ax.semilogx if logx else ax.plot
         plotz = axz.semilogx if logx else axz.plot
-        plot(x, t["stacks"], "-", label=f"{r.label}: stacks")
-        plot(x, t["free_platelets"], "--", label=f"{r.label}: free platelets")
-        plot(x, t["bodies"], ":", label=f"{r.label}: bodies")
-        plotz(x, t["coordination"], "-", label=f"{r.label}: per platelet")
-        plotz(x, t["body_coordination"], "--", label=f"{r.label}: per body")
+        plot(x, t["stacks"], "o-", ms=3, color=c, label=f"{r.label}: stacks")
+        plot(x, t["free_platelets"], "s--", ms=3, color=c, label=f"{r.label}: free platelets")
+        plot(x, t["bodies"], "^:", ms=3, color=c, label=f"{r.label}: bodies")
+        plotz(x, t["coordination"], "o-", ms=3, color=c, label=f"{r.label}: per platelet")
+        plotz(x, t["body_coordination"], "s--", ms=3, color=c, label=f"{r.label}: per body")
         ax.set_xlabel(xl if logx else "time (µs)")
         axz.set_xlabel(xl if logx else "time (µs)")
         if not logx:
@@ -242,7 +265,7 @@ def fig_stack_sizes(runs, out):
         j = json.load(open(jpath))
         d = j["stack_size_distribution"]
         L, N = np.array(d["L"], float), np.array(d["N_ge"], float)
-        (line,) = ax.loglog(L, N, "o", label=f"{r.label} ({os.path.basename(jpath)[:13]}, {j['stage']})")
+        (line,) = ax.loglog(L, N, "o", label=f"{r.label} ({j['snapshot']})")
         f = j["fractal_fit"]
         if f["points"] >= 2:
             Lf = np.array([f["L_lo"], f["L_hi"]], float)
@@ -264,7 +287,15 @@ def fig_stack_sizes(runs, out):
 
 def fig_ff_separation(runs, out):
     fig, ax = plt.subplots(figsize=(5.5, 4.2))
-    bins = np.arange(0, 0.0122, 0.0002)
+    seps = []
+    for r in runs:
+        cpath = r.analysis_file(".contacts.csv")
+        c = read_csv(cpath) if cpath else None
+        if c is not None and c["_rows"] > 0:
+            v = c["ff_separation_um"]
+            seps.append(v[np.isfinite(v)])
+    top = max([0.006] + [float(np.max(v)) + 0.0004 for v in seps if len(v)])
+    bins = np.arange(min([0.0] + [float(np.min(v)) - 0.0002 for v in seps if len(v)]), min(top, 0.0122), 0.0002)
     for r in runs:
         cpath = r.analysis_file(".contacts.csv")
         if not cpath:
@@ -274,7 +305,7 @@ def fig_ff_separation(runs, out):
             continue
         sep = c["ff_separation_um"]
         sep = sep[np.isfinite(sep)]
-        stem = os.path.basename(cpath).split(".")[0]
+        stem = os.path.basename(cpath)[: -len(".contacts.csv")]
         ax.hist(sep, bins=bins, histtype="step", lw=1.5, label=f"{r.label} {stem}: {len(sep)} FF contacts")
     ax.axvline(0.002, color="0.5", ls="--", lw=1)
     ax.text(0.002, 1.0, r" $r_0$", transform=ax.get_xaxis_transform(), va="top", fontsize=8)
@@ -312,7 +343,7 @@ def fig_cross_section(run, out, slab=0.25):
     if not ppath:
         return False
     p = read_csv(ppath)
-    stem = os.path.basename(ppath).split(".")[0]
+    stem = os.path.basename(ppath)[: -len(".platelets.csv")]
     snap = os.path.join(run.path, stem + ".h5")
     import h5py
 
