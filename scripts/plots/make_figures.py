@@ -91,7 +91,8 @@ class Run:
         st = self.stages
         if st is not None and "type" in st and (st["type"] == "compress").any():
             m = (st["type"] == "compress") & (st["sigma_top_kPa"] > 0)
-            return st["sigma_top_kPa"][m], st["void_ratio"][m], None, st["stage"][m], st["criterion_met"][m] > 0, "stages.csv"
+            stage = np.array([str(n).split("@")[0] for n in st["stage"][m]])  # "load@0.1kPa" -> "load"
+            return st["sigma_top_kPa"][m], st["void_ratio"][m], None, stage, st["criterion_met"][m] > 0, "stages.csv"
         sm = self.summary
         if sm is not None and sm["_rows"] > 0:
             names = np.array([str(n) for n in sm["snapshot"]])
@@ -119,9 +120,20 @@ class Run:
             return ep, "platens"
         return es, "sediment height"
 
-    def analysis_file(self, suffix, which=-1):
+    def analysis_file(self, suffix, which="peak"):
+        """An analysed snapshot's file: "peak" = the one at the highest target stress (the paper's "ultimate
+        stress" pictures), falling back to the last; "last" = the last one."""
         files = sorted(glob.glob(os.path.join(self.path, "analysis", "snapshot_*" + suffix)))
-        return files[which] if files else None
+        if not files:
+            return None
+        if which == "peak":
+            best, bs = files[-1], -1.0
+            for f in files:
+                m = re.search(r"_([0-9.eE+-]+)kPa" + re.escape(suffix) + "$", f)
+                if m and float(m.group(1)) > bs:
+                    best, bs = f, float(m.group(1))
+            return best
+        return files[-1]
 
 
 def x_axis(run, table):
@@ -164,6 +176,13 @@ def fig_e_log_sigma(runs, out):
                         ax.semilogx(x[m][~met[m]], y[m][~met[m]], "x", color="k", ms=7)
                     if k is not None:
                         axk.semilogx(x[m], k[m], "o-", ms=5, color=c, label=f"{r.label}: {name}")
+            sm = r.summary
+            if (eq is None or eq[2] is None) and sm is not None and sm["_rows"] > 0:
+                # K0 at the analysed snapshots (written when each load step reached its target).
+                ks = r.sigma_v(sm)
+                m = np.array([str(n).endswith("kPa") for n in sm["snapshot"]])
+                if m.any():
+                    axk.semilogx(ks[m], sm["K0"][m], "o-", ms=5, color=c, label=f"{r.label}: at each target")
         else:
             ax.plot(r.series["time_us"], e, "-", label=f"{r.label}: settling only (e from {src})")
             if k0 is not None:
@@ -208,7 +227,7 @@ def fig_contacts(runs, out):
                     transform=ax.transAxes)
             continue
         x, xl, logx = x_axis(r, t)
-        order = np.argsort(x, kind="stable") if logx else np.arange(len(x))
+        order = np.arange(len(x))  # in time order: unloading runs back along the stress axis (Fig 12)
         for cls in ["FF", "EF", "EE", "FW", "EW"]:
             if cls in t:
                 (ax.semilogx if logx else ax.plot)(x[order], t[cls][order], "o-" if logx else "-", ms=3,
@@ -297,16 +316,17 @@ def fig_ff_separation(runs, out):
     top = max([0.006] + [float(np.max(v)) + 0.0004 for v in seps if len(v)])
     bins = np.arange(min([0.0] + [float(np.min(v)) - 0.0002 for v in seps if len(v)]), min(top, 0.0122), 0.0002)
     for r in runs:
-        cpath = r.analysis_file(".contacts.csv")
-        if not cpath:
-            continue
-        c = read_csv(cpath)
-        if c is None or c["_rows"] == 0:
-            continue
-        sep = c["ff_separation_um"]
-        sep = sep[np.isfinite(sep)]
-        stem = os.path.basename(cpath)[: -len(".contacts.csv")]
-        ax.hist(sep, bins=bins, histtype="step", lw=1.5, label=f"{r.label} {stem}: {len(sep)} FF contacts")
+        # At the highest stress and, when the run went on (unloading), at its end: Fig 13 (a) and (b).
+        paths = list(dict.fromkeys(p for p in (r.analysis_file(".contacts.csv"), r.analysis_file(".contacts.csv", "last")) if p))
+        for k, cpath in enumerate(paths):
+            c = read_csv(cpath)
+            if c is None or c["_rows"] == 0:
+                continue
+            sep = c["ff_separation_um"]
+            sep = sep[np.isfinite(sep)]
+            stem = os.path.basename(cpath)[: -len(".contacts.csv")]
+            ax.hist(sep, bins=bins, histtype="step", lw=1.5, ls="-" if k == 0 else "--",
+                    label=f"{r.label} {stem}: {len(sep)} FF contacts")
     ax.axvline(0.002, color="0.5", ls="--", lw=1)
     ax.text(0.002, 1.0, r" $r_0$", transform=ax.get_xaxis_transform(), va="top", fontsize=8)
     ax.set_xlabel("FF separation (µm): COM to the other's mid-plane, less the thickness")
