@@ -12,6 +12,7 @@
 
 #include <fmt/format.h>
 
+#include "analysis/analysis_io.hpp"
 #include "case_reader.hpp"
 #include "config_io.hpp"
 
@@ -218,6 +219,13 @@ void Simulation::record_row(int stage_index, const StepReport& r, bool stage_end
   series_->add_row(series_row(stage_index, r, stage_end));
   progress_.series_rows = static_cast<long long>(series_->rows());
   progress_.last_series_time = progress_.time;
+  // Contact counts per class, only when the case asks for analysis, every interval_rows-th series row.
+  if (case_.analysis.enabled && (series_->rows() - 1) % case_.analysis.interval_rows == 0) {
+    PlateletState s;
+    backend_->download(s);
+    append_contacts_row(out_dir_ + "/contacts.csv", case_, tmpl_, s, backend_->walls(), scene_.box, progress_.step,
+                        progress_.time, stage_index);
+  }
 }
 
 void Simulation::write_snapshot(const std::string& tag) {

@@ -13,30 +13,33 @@ double ff_platelet_force(const PlateletTemplate& t, const LawTable& law, double 
   return p.force_on_b.z;
 }
 
-TimeStepEstimate estimate_time_step(const Case& c, const PlateletTemplate& t, const LawTable& law) {
-  TimeStepEstimate e;
+void ff_equilibrium(const PlateletTemplate& t, const LawTable& law, double& s0, double& k_ff) {
   const double cut = law.shape.cutoff;
-  // Scan from the cutoff inwards for the first change of sign from attraction to repulsion.
-  const int n = 80;
-  double prev_s = cut, prev_f = ff_platelet_force(t, law, cut * 0.999);
-  for (int i = 1; i <= n; ++i) {
-    const double s = cut * (1.0 - static_cast<double>(i) / (n + 1));
-    const double f = ff_platelet_force(t, law, s);
-    if (prev_f < 0 && f >= 0) {
-      double lo = s, hi = prev_s;  // f(lo) >= 0, f(hi) < 0
+  s0 = 0;
+  double prev_g = 0.05 * cut, prev_f = ff_platelet_force(t, law, prev_g);
+  for (int i = 1; i <= 200 && s0 == 0; ++i) {
+    const double g = 0.05 * cut + 0.95 * cut * i / 200.0;
+    const double f = ff_platelet_force(t, law, g);
+    if (prev_f > 0 && f <= 0) {
+      double lo = prev_g, hi = g;  // f(lo) > 0 >= f(hi)
       for (int k = 0; k < 40; ++k) {
         const double mid = 0.5 * (lo + hi);
-        (ff_platelet_force(t, law, mid) >= 0 ? lo : hi) = mid;
+        (ff_platelet_force(t, law, mid) > 0 ? lo : hi) = mid;
       }
-      e.s0 = 0.5 * (lo + hi);
-      break;
+      s0 = 0.5 * (lo + hi);
     }
-    prev_s = s;
+    prev_g = g;
     prev_f = f;
   }
-  const double sc = e.s0 > 0 ? 0.75 * e.s0 : 0.2 * cut;
+  if (s0 == 0) s0 = 0.2 * cut;  // no well: a purely repulsive law; stiffness taken well inside the cutoff
+  const double sc = 0.75 * s0;
   const double h = 1e-3 * sc;
-  e.stiffness = std::fabs(ff_platelet_force(t, law, sc - h) - ff_platelet_force(t, law, sc + h)) / (2 * h);
+  k_ff = std::fabs(ff_platelet_force(t, law, sc - h) - ff_platelet_force(t, law, sc + h)) / (2 * h);
+}
+
+TimeStepEstimate estimate_time_step(const Case& c, const PlateletTemplate& t, const LawTable& law) {
+  TimeStepEstimate e;
+  ff_equilibrium(t, law, e.s0, e.stiffness);
   e.critical = 2.0 * std::sqrt(t.mass / (c.time.contacts * std::max(e.stiffness, 1e-30)));
   if (c.time.dt) {
     e.dt = *c.time.dt;

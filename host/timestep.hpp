@@ -22,6 +22,10 @@ struct TimeStepEstimate {
 // FF force on the upper of two parallel platelets (positive = repulsive) at separation s.
 double ff_platelet_force(const PlateletTemplate& t, const LawTable& law, double s);
 
+// Platelet-level FF equilibrium s0 (the closest zero: scanning outwards from the close-range repulsion, so a
+// long-range hump's outer zero is never taken) and the stiffness k_ff = -dF/ds at 0.75 s0.
+void ff_equilibrium(const PlateletTemplate& t, const LawTable& law, double& s0, double& k_ff);
+
 TimeStepEstimate estimate_time_step(const Case& c, const PlateletTemplate& t, const LawTable& law);
 
 }  // namespace claydem

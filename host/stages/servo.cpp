@@ -14,29 +14,6 @@ ServoLimits servo_limits(const ServoSettings& s, double s0, double k_ff, double 
   return l;
 }
 
-void ff_equilibrium(const PlateletTemplate& t, const LawTable& law, double& s0, double& k_ff) {
-  const double cut = law.shape.cutoff;
-  s0 = 0;
-  double prev_g = 0.05 * cut, prev_f = ff_platelet_force(t, law, prev_g);
-  for (int i = 1; i <= 200 && s0 == 0; ++i) {
-    const double g = 0.05 * cut + 0.95 * cut * i / 200.0;
-    const double f = ff_platelet_force(t, law, g);
-    if (prev_f > 0 && f <= 0) {
-      double lo = prev_g, hi = g;  // f(lo) > 0 >= f(hi)
-      for (int k = 0; k < 40; ++k) {
-        const double mid = 0.5 * (lo + hi);
-        (ff_platelet_force(t, law, mid) > 0 ? lo : hi) = mid;
-      }
-      s0 = 0.5 * (lo + hi);
-    }
-    prev_g = g;
-    prev_f = f;
-  }
-  if (s0 == 0) s0 = 0.2 * cut;
-  const double sc = 0.75 * s0, h = 1e-3 * sc;
-  k_ff = std::fabs(ff_platelet_force(t, law, sc - h) - ff_platelet_force(t, law, sc + h)) / (2 * h);
-}
-
 double servo_speed_limit(const ServoSettings& s, const ServoLimits& l, double target, double height, double rho,
                          double diameter) {
   double v = l.v_max_contact;

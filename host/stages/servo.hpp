@@ -25,6 +25,7 @@
 //   I = (v / H) d sqrt(rho / sigma) below inertial_cap (H sample height, d platelet diameter, rho the
 //   scaled solid density).
 #pragma once
+#include "timestep.hpp"  // ff_equilibrium
 #include "claydem/force_law.hpp"
 #include "claydem/platelet_template.hpp"
 #include "claydem/system.hpp"
@@ -49,7 +50,6 @@ ServoLimits servo_limits(const ServoSettings& s, double s0, double k_ff, double 
 // The platelet-level FF equilibrium s0 (the closest zero of the FF curve, found scanning outwards from the
 // close-range repulsion, so an outer zero before a long-range hump is never taken) and the FF stiffness
 // -dF/ds at 0.75 s0 (nN/um), for the speed limit.
-void ff_equilibrium(const PlateletTemplate& t, const LawTable& law, double& s0, double& k_ff);
 
 // Speed limit for one target: the contact limit, and the inertial cap if set.
 double servo_speed_limit(const ServoSettings& s, const ServoLimits& l, double target, double height, double rho,
