@@ -29,7 +29,8 @@ std::unique_ptr<Backend> make_backend(const std::string& which) {
     return b;
   }
   if (which == "auto") {
-    if (auto b = make_cuda_backend()) return b;
+    // The CUDA backend compiles and passes its tests' CPU-side checks, but has not yet run its GPU tests on a
+    // GPU (bench/NOTES.md): until it has, "auto" means the validated CPU backend; ask for CUDA explicitly.
     return make_cpu_backend();
   }
   throw std::runtime_error("--backend must be cpu, cuda or auto, got '" + which + "'");
