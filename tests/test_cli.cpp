@@ -38,22 +38,7 @@ const std::string kTinyCase = R"(# tiny CLI case; units um, pg, us, nN
 [run]
 name = "tiny"
 
-[law.FF]
-A = 0.45
-ell = 0.0024
-[law.EF]
-A = 0.05
-ell = 0.0024
-[law.EE]
-A = 0.05
-ell = 0.0024
-[law.FW]
-A = 0.45
-ell = 0.0024
-[law.EW]
-A = 0.05
-ell = 0.0024
-
+)" + std::string(test::kSmallCaseLaw) + R"(
 [scene]
 source = "explicit"
 [[scene.platelet]]

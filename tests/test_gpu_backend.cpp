@@ -3,6 +3,8 @@
 // cannot vanish silently on a GPU machine.
 #include <gtest/gtest.h>
 
+#include "test_helpers.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
@@ -323,22 +325,7 @@ name = "gpu-settle"
 seed = 7
 [law]
 cutoff = 0.010
-[law.FF]
-A = 0.45
-ell = 0.0024
-[law.EF]
-A = 0.05
-ell = 0.0024
-[law.EE]
-A = 0.05
-ell = 0.0024
-[law.FW]
-A = 0.45
-ell = 0.0024
-[law.EW]
-A = 0.05
-ell = 0.0024
-[scene]
+)" + std::string(test::kSmallCaseLaw) + R"([scene]
 source = "random"
 platelets = 16
 min_separation = 0.02

@@ -22,6 +22,24 @@
 
 namespace claydem::test {
 
+// The law sections of a small test case (provisional strengths: FF near -10 nN at r0 = 0.002 um, B = 0).
+inline const char* kSmallCaseLaw = R"([law.FF]
+A = 0.45
+ell = 0.0024
+[law.EF]
+A = 0.05
+ell = 0.0024
+[law.EE]
+A = 0.05
+ell = 0.0024
+[law.FW]
+A = 0.45
+ell = 0.0024
+[law.EW]
+A = 0.05
+ell = 0.0024
+)";
+
 // Every class has its own A, B (> 0, so the logistic term is exercised) and ell: a pair evaluated with the
 // wrong class gives a visibly different force. Strengths are of the demo's order (FF near -10 nN per platelet).
 inline LawTable test_law() {
