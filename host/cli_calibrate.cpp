@@ -12,6 +12,7 @@
 #include "calibration/calibration.hpp"
 #include "case.hpp"
 #include "commands.hpp"
+#include "config_io.hpp"
 
 namespace claydem {
 
@@ -26,11 +27,6 @@ std::vector<std::string> split_ids(const std::string& s) {
   return out;
 }
 
-void write_text(const std::string& path, const std::string& text) {
-  std::ofstream f(path);
-  if (!f) throw calib::CalibrationError(path + ": cannot write");
-  f << text;
-}
 
 }  // namespace
 
@@ -118,8 +114,8 @@ void add_calibrate_command(CLI::App& app) {
       if (moving_flip) prov += " --moving-flip";
       prov += targets_file.empty() ? " --targets " + tg.name : " --targets-file " + targets_file;
       const std::string frag = calib::fragment_toml(r, t, opt, prov);
-      write_text((std::filesystem::path(out) / (tg.name + ".toml")).string(), frag);
-      if (!fragment_dir.empty()) write_text((std::filesystem::path(fragment_dir) / (tg.name + ".toml")).string(), frag);
+      write_file_atomic((std::filesystem::path(out) / (tg.name + ".toml")).string(), frag);
+      if (!fragment_dir.empty()) write_file_atomic((std::filesystem::path(fragment_dir) / (tg.name + ".toml")).string(), frag);
       const std::string curves = (std::filesystem::path(out) / ("curves_" + tg.name + ".csv")).string();
       const std::string summary = (std::filesystem::path(out) / ("summary_" + tg.name + ".csv")).string();
       calib::write_curves_csv(curves, sums, r);
@@ -156,7 +152,7 @@ void add_calibrate_command(CLI::App& app) {
           std::cout << "plot: failed (" << cmdline << "); the CSVs are written\n";
       }
     }
-    write_text((std::filesystem::path(out) / "report.txt").string(), report);
+    write_file_atomic((std::filesystem::path(out) / "report.txt").string(), report);
     std::cout << fmt::format("total: {:.2f} s; outputs in {}\n",
                              std::chrono::duration<double>(clock::now() - t0).count(), out);
   });

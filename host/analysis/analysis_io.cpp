@@ -69,13 +69,6 @@ std::string json_array(const std::vector<T>& v) {
   return s + "]";
 }
 
-std::string stem_of(const std::string& path) { return fs::path(path).stem().string(); }
-
-void write_text(const std::string& path, const std::string& text) {
-  std::ofstream out(path);
-  if (!out) throw std::runtime_error(path + ": cannot write");
-  out << text;
-}
 
 double series_value(const RunInputs& in, size_t row, const std::string& col) {
   for (size_t c = 0; c < in.series_columns.size(); ++c)
@@ -178,7 +171,7 @@ void write_analysis_files(const std::string& out_dir, const std::string& stem, c
       c += fmt::format("{},{},{},{},{},{},{},{},{:.4f},{:.6g},{},{}\n", s.id[k.a], s.id[k.b], contact_class_name(k.cls),
                        k.pairs, k.ff, k.edge_a, k.edge_b, k.ee, k.angle_deg, k.min_gap,
                        k.cls == kContactFF ? fmt::format("{:.6g}", k.ff_separation) : std::string(), k.cohesive ? 1 : 0);
-    write_text(base + ".contacts.csv", c);
+    write_file_atomic(base + ".contacts.csv", c);
   }
   {
     std::string c = "platelet,wall,wall_name,class,pairs,face,edge,angle_deg,min_gap_um\n";
@@ -186,7 +179,7 @@ void write_analysis_files(const std::string& out_dir, const std::string& stem, c
       c += fmt::format("{},{},{},{},{},{},{},{:.4f},{:.6g}\n", s.id[k.platelet], k.wall,
                        k.wall < static_cast<int>(snap.walls.size()) ? snap.walls[k.wall].name : std::string(),
                        contact_class_name(k.cls), k.pairs, k.face, k.edge, k.angle_deg, k.min_gap);
-    write_text(base + ".wall_contacts.csv", c);
+    write_file_atomic(base + ".wall_contacts.csv", c);
   }
   {
     std::string c = "index,id,x,y,z,nx,ny,nz,stack,stack_size,contacts,wall_contacts\n";
@@ -196,13 +189,13 @@ void write_analysis_files(const std::string& out_dir, const std::string& stem, c
       c += fmt::format("{},{},{:.7g},{:.7g},{:.7g},{:.6f},{:.6f},{:.6f},{},{},{},{}\n", i, s.id[i], s.pos[i].x, s.pos[i].y,
                        s.pos[i].z, nr.x, nr.y, nr.z, st, st >= 0 ? r.stack_size[st] : 1, r.degree[i], r.wall_degree[i]);
     }
-    write_text(base + ".platelets.csv", c);
+    write_file_atomic(base + ".platelets.csv", c);
   }
   {
     std::string c = "L,N_eq,N_ge\n";
     for (size_t k = 0; k < r.fractal.sizes.size(); ++k)
       c += fmt::format("{},{},{}\n", r.fractal.sizes[k], r.fractal.count_eq[k], r.fractal.count_ge[k]);
-    write_text(base + ".stack_sizes.csv", c);
+    write_file_atomic(base + ".stack_sizes.csv", c);
   }
   // FF separation histogram from 0 to past the largest separation.
   std::vector<long long> hist;
@@ -245,7 +238,7 @@ void write_analysis_files(const std::string& out_dir, const std::string& stem, c
     j += fmt::format("  \"ff_separation_histogram\": {{\"bin_um\": {}, \"counts\": {}, \"below_zero\": {}}},\n",
                      json_num(w.histogram_bin), json_array(hist), below);
     j += fmt::format("  \"analysis_seconds\": {}\n}}\n", json_num(r.seconds));
-    write_text(base + ".json", j);
+    write_file_atomic(base + ".json", j);
   }
   // ParaView: HDF5 + XDMF. Platelets as points (normal vector, stack id); spheres optional.
   const std::string h5path = base + ".h5";
@@ -325,7 +318,7 @@ void write_analysis_files(const std::string& out_dir, const std::string& stem, c
       x += "    </Grid>\n";
     }
     x += fmt::format("    <Information Name=\"time_us\" Value=\"{}\"/>\n  </Domain>\n</Xdmf>\n", json_num(snap.time));
-    write_text(base + ".xdmf", x);
+    write_file_atomic(base + ".xdmf", x);
   }
 }
 

@@ -136,6 +136,19 @@ void build_pairs(const PlateletTemplate& t, const PlateletTemplate& tb, const La
     }
 }
 
+// Surface separation of a sampled sphere pair when the moving platelet is displaced by s along the normal,
+// and the cosine between the pair axis and the normal (the share of the pair force on the normal).
+double pair_separation(const ConfigSums& c, const PairGeom& pg, double s, double& cosn) {
+  if (c.wall) {
+    cosn = 1.0;
+    return pg.d0.z + s - pg.rsum;
+  }
+  const Vec3 d = pg.d0 + s * c.normal;
+  const double dist = norm(d);
+  cosn = dot(d, c.normal) / dist;
+  return dist - pg.rsum;
+}
+
 }  // namespace
 
 ConfigSums compute_config_sums(const PlateletTemplate& t, const LawShape& shape, int config, const SampleOptions& opt,
@@ -211,26 +224,17 @@ ConfigSums compute_config_sums(const PlateletTemplate& t, const LawShape& shape,
     for (const PairGeom& pg : c.samples[j].pairs) {
       for (int i = 0; i < ns; ++i) {
         const double s = c.s[i];
-        double r, cosn;
-        if (c.wall) {
-          r = pg.d0.z + s - pg.rsum;
-          cosn = 1.0;
-        } else {
-          const Vec3 d = pg.d0 + s * n;
-          const double dist = norm(d);
-          r = dist - pg.rsum;
-          cosn = dot(d, n) / dist;
-        }
+        double cosn;
+        const double r = pair_separation(c, pg, s, cosn);
         if (r >= shape.cutoff) {
           // Beyond the cutoff; all our configurations separate monotonically, so later s are too.
           if (c.wall || dot(pg.d0 + s * n, n) > 0) break;
           continue;
         }
-        const double rho = r < shape.r_min ? shape.r_min : r;
-        const double inv = 1.0 / rho;
-        const double ib = ipow(inv, shape.beta);
-        const double ia = ib * ipow(inv, shape.alpha - shape.beta);
-        const double lg = 1.0 / (1.0 + std::exp(shape.k * (rho - shape.r_logistic)));
+        const double rho = clamp_separation(shape, r);
+        double ia, ib;
+        law_inverse_powers(shape, rho, ia, ib);
+        const double lg = law_hump(shape, rho);
         double* o = out + (static_cast<size_t>(i) * kNumLawClasses + pg.cls) * kTerms;
         o[0] += cosn * ia;
         o[1] += cosn * ib;
@@ -244,8 +248,8 @@ ConfigSums compute_config_sums(const PlateletTemplate& t, const LawShape& shape,
   for (double& v : c.mean) v /= nsmp;
   for (const Sample& smp : c.samples)
     for (const PairGeom& pg : smp.pairs) {
-      const double r = c.wall ? pg.d0.z + c.s[0] - pg.rsum : norm(pg.d0 + c.s[0] * n) - pg.rsum;
-      if (r < shape.cutoff) ++c.pairs_at_lo[pg.cls];
+      double cosn;
+      if (pair_separation(c, pg, c.s[0], cosn) < shape.cutoff) ++c.pairs_at_lo[pg.cls];
     }
   return c;
 }
@@ -261,18 +265,9 @@ Sums compute_sums(const PlateletTemplate& t, const LawShape& shape, const Sample
 
 double sample_force(const ConfigSums& c, int sample, const LawTable& law, double s) {
   double f = 0;
-  const Vec3 n = c.normal;
   for (const PairGeom& pg : c.samples[sample].pairs) {
-    double r, cosn;
-    if (c.wall) {
-      r = pg.d0.z + s - pg.rsum;
-      cosn = 1.0;
-    } else {
-      const Vec3 d = pg.d0 + s * n;
-      const double dist = norm(d);
-      r = dist - pg.rsum;
-      cosn = dot(d, n) / dist;
-    }
+    double cosn;
+    const double r = pair_separation(c, pg, s, cosn);
     if (r >= law.shape.cutoff) continue;
     f += cosn * law_force(law.cls[pg.cls], law.shape, r);
   }

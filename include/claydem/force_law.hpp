@@ -65,14 +65,25 @@ CLAYDEM_HD double ipow(double x, int n) {
   return r;
 }
 
+// The law's basis terms at separation r (clamped at r_min): F = a_alpha*inv_alpha - a_beta*inv_beta + B*hump.
+// Calibration fits the coefficients from sums of exactly these terms, so they are defined once, here.
+CLAYDEM_HD double clamp_separation(const LawShape& s, double r) { return r < s.r_min ? s.r_min : r; }
+CLAYDEM_HD void law_inverse_powers(const LawShape& s, double r_clamped, double& inv_alpha, double& inv_beta) {
+  const double inv = 1.0 / r_clamped;
+  inv_beta = ipow(inv, s.beta);
+  inv_alpha = inv_beta * ipow(inv, s.alpha - s.beta);
+}
+CLAYDEM_HD double law_hump(const LawShape& s, double r_clamped) {
+  return 1.0 / (1.0 + exp(s.k * (r_clamped - s.r_logistic)));  // 1 - L(r)
+}
+
 // Force (nN) at surface separation r (um). Caller guarantees r < cutoff.
 CLAYDEM_HD double law_force(const LawCoeffs& c, const LawShape& s, double r) {
-  r = r < s.r_min ? s.r_min : r;
-  const double inv = 1.0 / r;
-  const double inv_beta = ipow(inv, s.beta);
-  const double inv_alpha = inv_beta * ipow(inv, s.alpha - s.beta);
+  r = clamp_separation(s, r);
+  double inv_alpha, inv_beta;
+  law_inverse_powers(s, r, inv_alpha, inv_beta);
   double f = c.a_alpha * inv_alpha - c.a_beta * inv_beta;
-  if (c.B != 0.0) f += c.B / (1.0 + exp(s.k * (r - s.r_logistic)));
+  if (c.B != 0.0) f += c.B * law_hump(s, r);
   return f;
 }
 
