@@ -23,8 +23,9 @@ void read_platelet(const CaseReader& r, Case& c) {
   p.edge_diameter = r.number("platelet.edge_diameter", 0.02, 0.1 * p.thickness, p.thickness, "um");
   p.edge_spacing = r.number("platelet.edge_spacing", 0.02, 0.25 * p.edge_diameter, 10 * p.edge_diameter, "um");
   p.edge_stagger = r.number("platelet.edge_stagger", 0.008, 0.0, 0.5 * p.thickness, "um");
-  p.jitter = r.number("platelet.jitter", 0.008, 0.0, 0.5 * p.face_spacing, "um (less than face_spacing/2)", false, true);
+  p.jitter = r.number("platelet.jitter", 0.015, 0.0, 0.5 * p.face_spacing, "um (less than face_spacing/2)", false, true);
   p.jitter_enabled = r.boolean("platelet.jitter_enabled", true);
+  p.variants = static_cast<int>(r.integer("platelet.variants", 16, 1, kMaxTemplateVariants));
   p.seed = static_cast<std::uint64_t>(r.integer("platelet.seed", 20220101, 0, (1LL << 62)));
   // Density in g/cm^3 = pg/um^3: a value in kg/m^3 (2600) is the usual slip, so name the unit.
   p.density = r.number("platelet.density", 2.6, 0.1, 25.0,

@@ -151,6 +151,9 @@ void write_template_csv(const std::string& path, const PlateletTemplate& t) {
   o.precision(17);
   o << "# claydem platelet template; body frame, origin at the centre of mass; units um\n";
   o << "# mass_pg " << t.mass << " inertia_pg_um2 " << t.inertia.x << " " << t.inertia.y << " " << t.inertia.z << "\n";
+  if (t.variants > 1)
+    o << "# variant 0 of " << t.variants << " jittered variants (template.h5 holds all; platelet id i uses i % "
+      << t.variants << ")\n";
   o << "x,y,z,radius,kind\n";
   for (int i = 0; i < t.count(); ++i)
     o << t.offset[i].x << "," << t.offset[i].y << "," << t.offset[i].z << "," << t.radius[i] << ","

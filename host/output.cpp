@@ -71,6 +71,11 @@ void attr_double(hid_t loc, const char* name, double v) {
   H5Handle a(H5Acreate2(loc, name, H5T_NATIVE_DOUBLE, space, H5P_DEFAULT, H5P_DEFAULT), H5Aclose);
   check(H5Awrite(a, H5T_NATIVE_DOUBLE, &v), name);
 }
+void attr_int(hid_t loc, const char* name, int v) {
+  H5Handle space(H5Screate(H5S_SCALAR), H5Sclose);
+  H5Handle a(H5Acreate2(loc, name, H5T_NATIVE_INT, space, H5P_DEFAULT, H5P_DEFAULT), H5Aclose);
+  check(H5Awrite(a, H5T_NATIVE_INT, &v), name);
+}
 void attr_string(hid_t loc, const char* name, const std::string& v) {
   H5Handle type(H5Tcopy(H5T_C_S1), H5Tclose);
   H5Tset_size(type, v.size() + 1);
@@ -246,7 +251,9 @@ Snapshot read_snapshot_h5(const std::string& path) {
 
 void write_template_h5(const std::string& path, const PlateletTemplate& t) {
   AtomicH5 f(path);
-  write_array(f.file, "offset", flatten<Vec3, 3>(t.offset).data(), t.count(), 3);
+  // All template variants, one after the other: sphere i of variant v is row v * count + i.
+  write_array(f.file, "offset", flatten<Vec3, 3>(t.offset).data(), static_cast<int>(t.offset.size()), 3);
+  attr_int(f.file, "variants", t.variants);
   write_array(f.file, "radius", t.radius.data(), t.count(), 1);
   std::vector<int> kind(t.kind.begin(), t.kind.end());
   write_ints(f.file, "kind", kind);

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <random>
 #include <stdexcept>
+#include <string>
 
 namespace claydem {
 
@@ -25,6 +26,9 @@ PlateletTemplate make_hexagonal_platelet(const TemplateParams& p) {
   if (n < 1) throw std::invalid_argument("platelet: face_spacing too large for the diameter");
   if (p.jitter < 0 || p.jitter >= 0.5 * p.face_spacing)
     throw std::invalid_argument("platelet: jitter must be in [0, face_spacing/2) so no two spheres coincide");
+
+  if (p.variants < 1 || p.variants > kMaxTemplateVariants)
+    throw std::invalid_argument("platelet: variants must be in [1, " + std::to_string(kMaxTemplateVariants) + "]");
 
   PlateletTemplate t;
   std::mt19937_64 rng(p.seed);
@@ -72,6 +76,26 @@ PlateletTemplate make_hexagonal_platelet(const TemplateParams& p) {
       t.perimeter.push_back(0);
     }
   }
+  // Further variants: the same lattice, each interior face sphere jittered again from its own stream
+  // (variant 0 keeps the stream above, so variants = 1 is the single template).
+  const int nt = t.count();
+  t.variants = p.variants;
+  t.offset.resize(static_cast<size_t>(nt) * p.variants);
+  for (int v = 1; v < p.variants; ++v) {
+    std::mt19937_64 rv(p.seed ^ (0x9E3779B97F4A7C15ULL * static_cast<std::uint64_t>(v)));
+    Vec3* o = t.offset.data() + static_cast<size_t>(v) * nt;
+    for (int i = 0; i < nt; ++i) {
+      o[i] = t.unjittered[i];
+      if (t.kind[i] != kFace || t.perimeter[i] || !p.jitter_enabled || p.jitter <= 0) {
+        o[i] = t.offset[i];
+        continue;
+      }
+      const double rad = p.jitter * std::sqrt(0.01 + 0.99 * uni(rv));
+      const double ang = 2 * M_PI * uni(rv);
+      o[i].x += rad * std::cos(ang);
+      o[i].y += rad * std::sin(ang);
+    }
+  }
   // Mass and inertia of the solid prism of notional density (paper: 2.6 g/cm^3): the spheres' own volume
   // is not the platelet's, and the prism is what the paper's mass refers to. Its principal axes are the
   // body axes; the jitter moves the sphere centroid by < 1e-4 um, which we do not chase.
@@ -81,8 +105,9 @@ PlateletTemplate make_hexagonal_platelet(const TemplateParams& p) {
                t.mass * (5.0 * R * R / 12.0)};
   t.inertia_source = "prism";
   t.thickness = p.thickness;
-  for (int i = 0; i < t.count(); ++i) {
-    t.bounding_radius = std::max(t.bounding_radius, norm(t.offset[i]) + t.radius[i]);
+  for (size_t k = 0; k < t.offset.size(); ++k) {
+    const int i = static_cast<int>(k % nt);
+    t.bounding_radius = std::max(t.bounding_radius, norm(t.offset[k]) + t.radius[i]);
     t.max_radius = std::max(t.max_radius, t.radius[i]);
   }
   return t;
@@ -90,6 +115,8 @@ PlateletTemplate make_hexagonal_platelet(const TemplateParams& p) {
 
 void finalize_external_template(PlateletTemplate& t, double mass) {
   if (t.count() == 0) throw std::invalid_argument("template has no spheres");
+  if (t.offset.size() != t.radius.size()) throw std::invalid_argument("external template: one variant only");
+  t.variants = 1;
   double vol = 0;
   Vec3 c{0, 0, 0};
   for (int i = 0; i < t.count(); ++i) {

@@ -22,7 +22,8 @@ ReferenceForces reference_forces(const PlateletTemplate& t, const LawTable& law,
   std::vector<std::vector<Vec3>> lever(nP, std::vector<Vec3>(nt));
   for (int p = 0; p < nP; ++p) {
     const Mat3 R = rotation_matrix(s.quat[p]);
-    for (int i = 0; i < nt; ++i) lever[p][i] = R * t.offset[i];
+    const Vec3* off = t.offsets_of_platelet(s.id[p]);
+    for (int i = 0; i < nt; ++i) lever[p][i] = R * off[i];
   }
   const double cut = law.shape.cutoff;
   for (int p = 0; p < nP; ++p)
@@ -66,17 +67,21 @@ ReferenceForces reference_forces(const PlateletTemplate& t, const LawTable& law,
   return out;
 }
 
-PairProbe probe_pair(const PlateletTemplate& t, const LawTable& law, Vec3 xa, Quat qa, Vec3 xb, Quat qb) {
+PairProbe probe_pair(const PlateletTemplate& t, const LawTable& law, Vec3 xa, Quat qa, Vec3 xb, Quat qb,
+                     int variant_a, int variant_b) {
   PlateletState s;
   s.add(xa, qa);
   s.add(xb, qb);
+  s.id = {variant_a, variant_b};  // ids only select the variants here
   const ReferenceForces r = reference_forces(t, law, s, Box{}, {});
   return {r.force[1], r.torque[1], r.energy, r.pairs};
 }
 
-PairProbe probe_wall(const PlateletTemplate& t, const LawTable& law, Vec3 x, Quat q, const std::vector<Wall>& walls) {
+PairProbe probe_wall(const PlateletTemplate& t, const LawTable& law, Vec3 x, Quat q, const std::vector<Wall>& walls,
+                     int variant) {
   PlateletState s;
   s.add(x, q);
+  s.id = {variant};
   const ReferenceForces r = reference_forces(t, law, s, Box{}, walls);
   return {r.force[0], r.torque[0], r.energy, r.class_pairs[3] + r.class_pairs[4]};
 }

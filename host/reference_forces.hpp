@@ -21,15 +21,18 @@ struct ReferenceForces {
 ReferenceForces reference_forces(const PlateletTemplate& t, const LawTable& law, const PlateletState& s,
                                  const Box& box, const std::vector<Wall>& walls);
 
-// Force and torque on platelet b from platelet a (two platelets in free space).
+// Force and torque on platelet b from platelet a (two platelets in free space) using template variants
+// variant_a and variant_b (by default two different ones, like two platelets of ids 0 and 1).
 struct PairProbe {
   Vec3 force_on_b, torque_on_b;
   double energy;
   long long pairs;
 };
-PairProbe probe_pair(const PlateletTemplate& t, const LawTable& law, Vec3 xa, Quat qa, Vec3 xb, Quat qb);
+PairProbe probe_pair(const PlateletTemplate& t, const LawTable& law, Vec3 xa, Quat qa, Vec3 xb, Quat qb,
+                     int variant_a = 0, int variant_b = 1);
 
 // Force on one platelet from a set of walls.
-PairProbe probe_wall(const PlateletTemplate& t, const LawTable& law, Vec3 x, Quat q, const std::vector<Wall>& walls);
+PairProbe probe_wall(const PlateletTemplate& t, const LawTable& law, Vec3 x, Quat q, const std::vector<Wall>& walls,
+                     int variant = 0);
 
 }  // namespace claydem

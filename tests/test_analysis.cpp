@@ -266,7 +266,7 @@ TEST(Analysis, FastContactSearchMatchesAllPairsInAPeriodicBox) {
   const int n = s.count();
   std::vector<std::vector<Vec3>> body(n);  // sphere offsets rotated into the world frame
   for (int a = 0; a < n; ++a)
-    for (int i = 0; i < t.count(); ++i) body[a].push_back(rotate(s.quat[a], t.offset[i]));
+    for (int i = 0; i < t.count(); ++i) body[a].push_back(rotate(s.quat[a], t.offsets_of_platelet(s.id[a])[i]));
   int found = 0;
   for (int a = 0; a < n; ++a)
     for (int b = a + 1; b < n; ++b) {

@@ -67,9 +67,11 @@ TEST(Calibration, PairSumsMatchTheBruteForceOracle) {
           Wall w;
           w.point = {0, 0, 0};
           w.normal = {0, 0, 1};
-          oracle = probe_wall(t, law, smp.xb + s * c.normal, smp.qb, {w}).force_on_b.z;
+          oracle = probe_wall(t, law, smp.xb + s * c.normal, smp.qb, {w}, smp.variant_b).force_on_b.z;
         } else {
-          oracle = dot(probe_pair(t, law, smp.xa, smp.qa, smp.xb + s * c.normal, smp.qb).force_on_b, c.normal);
+          oracle = dot(probe_pair(t, law, smp.xa, smp.qa, smp.xb + s * c.normal, smp.qb, smp.variant_a, smp.variant_b)
+                           .force_on_b,
+                       c.normal);
         }
         // Direct sum and the grid sums with the law's coefficients.
         EXPECT_NEAR(sample_force(c, j, law, s), oracle, 1e-9 * std::fabs(oracle) + 1e-12);
@@ -187,9 +189,10 @@ TEST(Calibration, JitterReducesTheFaceToFaceSpread) {
   // depends more on the relative rotation. Same law (case B), same samples.
   const LawTable law = table_from(read_fragment_params(law_path("B")));
   SampleOptions opt;  // full FF sample count: the spread is set by the few near-aligned rotations
-  auto spread = [&](bool jitter) {
+  auto spread = [&](bool jitter, int variants) {
     TemplateParams tp;
     tp.jitter_enabled = jitter;
+    tp.variants = variants;
     const PlateletTemplate t = make_hexagonal_platelet(tp);
     const ConfigSums c = compute_config_sums(t, LawShape{}, 0, opt);
     const Curve cv = class_curve(c, law);
@@ -204,8 +207,13 @@ TEST(Calibration, JitterReducesTheFaceToFaceSpread) {
     m /= c.nsamples();
     return std::sqrt(m2 / c.nsamples() - m * m) / std::fabs(f.F_A);
   };
-  const double jittered = spread(true), aligned = spread(false);
+  const double jittered = spread(true, TemplateParams{}.variants), aligned = spread(false, 1);
   EXPECT_GT(aligned, 1.2 * jittered) << "jittered " << jittered << ", aligned " << aligned;
+  // The acceptance of the default template (16 independently jittered variants): at most 10% of |F_A|.
+  EXPECT_LE(jittered, 0.10);
+  // One shared jitter pattern lies in register with itself at near-aligned rotations: a larger spread.
+  const double shared = spread(true, 1);
+  EXPECT_GT(shared, 1.5 * jittered) << "shared " << shared << ", variants " << jittered;
 }
 
 TEST(Calibration, FragmentIsReadByTheCaseReader) {

@@ -77,23 +77,70 @@ TEST(Template, JitterDisabledGivesTheLattice) {
 
 TEST(Template, NoTwoSpheresCoincide) {
   const PlateletTemplate& t = default_template();
-  double min_centres = INFINITY, min_face_face = INFINITY;
-  for (int i = 0; i < t.count(); ++i)
-    for (int j = i + 1; j < t.count(); ++j) {
-      const double d = norm(t.offset[i] - t.offset[j]);
-      min_centres = std::min(min_centres, d);
-      if (t.kind[i] == kFace && t.kind[j] == kFace) min_face_face = std::min(min_face_face, d);
+  const TemplateParams p;
+  for (int v = 0; v < t.variants; ++v) {
+    const Vec3* o = t.offsets(v);
+    double min_centres = INFINITY, min_face_face = INFINITY;
+    for (int i = 0; i < t.count(); ++i)
+      for (int j = i + 1; j < t.count(); ++j) {
+        const double d = norm(o[i] - o[j]);
+        min_centres = std::min(min_centres, d);
+        if (t.kind[i] == kFace && t.kind[j] == kFace) min_face_face = std::min(min_face_face, d);
+      }
+    // Jitter < spacing/2 keeps face centres at least spacing - 2 jitter apart; edge spheres are 0.0196 um
+    // apart along an edge (and staggered), and clear of the face lattice.
+    EXPECT_GE(min_face_face, p.face_spacing - 2 * p.jitter) << "variant " << v;
+    EXPECT_GT(min_centres, 0.0) << "variant " << v;
+    // Every sphere lies within the nominal hexagon (corner radius 0.5 um) and the slab of the thickness.
+    for (int i = 0; i < t.count(); ++i) {
+      EXPECT_LE(std::hypot(o[i].x, o[i].y) + t.radius[i], 0.5 + 1e-12);
+      EXPECT_LE(std::fabs(o[i].z) + t.radius[i], 0.02 + 1e-12);
     }
-  // Jitter < spacing/2 keeps face centres at least spacing - 2 jitter apart; edge spheres are 0.0196 um apart
-  // along an edge (and staggered), and clear of the face lattice.
-  EXPECT_GE(min_face_face, 0.032 - 2 * 0.008);
-  EXPECT_GT(min_centres, 0.01);
-  // Every sphere lies within the nominal hexagon (corner radius 0.5 um) and the slab of the thickness.
-  for (int i = 0; i < t.count(); ++i) {
-    EXPECT_LE(std::hypot(t.offset[i].x, t.offset[i].y) + t.radius[i], 0.5 + 1e-12);
-    EXPECT_LE(std::fabs(t.offset[i].z) + t.radius[i], 0.02 + 1e-12);
   }
   EXPECT_NEAR(t.bounding_radius, 0.5, 0.02);
+}
+
+TEST(Template, VariantsDifferOnlyInTheInteriorJitter) {
+  const PlateletTemplate& t = default_template();
+  const TemplateParams p;
+  ASSERT_EQ(t.variants, p.variants);
+  ASSERT_EQ(t.offset.size(), static_cast<size_t>(t.variants) * t.count());
+  for (int v = 1; v < t.variants; ++v) {
+    const Vec3* o = t.offsets(v);
+    double dmin = INFINITY, dmax = 0, from_v0 = INFINITY;
+    for (int i = 0; i < t.count(); ++i) {
+      const double d = norm(o[i] - t.unjittered[i]);
+      if (t.kind[i] == kEdge || t.perimeter[i]) {
+        EXPECT_EQ(o[i].x, t.offset[i].x);  // edge and perimeter spheres are shared by all variants
+        EXPECT_EQ(o[i].y, t.offset[i].y);
+        EXPECT_EQ(o[i].z, t.offset[i].z);
+        continue;
+      }
+      EXPECT_EQ(o[i].z, 0.0);
+      dmin = std::min(dmin, d);
+      dmax = std::max(dmax, d);
+      from_v0 = std::min(from_v0, norm(o[i] - t.offset[i]));
+    }
+    EXPECT_GE(dmin, 0.1 * p.jitter * (1 - 1e-12)) << "variant " << v;
+    EXPECT_LE(dmax, p.jitter * (1 + 1e-12)) << "variant " << v;
+    EXPECT_GT(from_v0, 0.0) << "variant " << v << ": some interior sphere sits where variant 0 has it";
+  }
+  // A platelet's variant is fixed by its stable id.
+  EXPECT_EQ(template_variant(0, 16), 0);
+  EXPECT_EQ(template_variant(17, 16), 1);
+  EXPECT_EQ(template_variant(17, 1), 0);
+  EXPECT_EQ(t.offsets_of_platelet(33), t.offsets(1));
+  // One variant is the single shared template: the same spheres as variant 0 of the default.
+  TemplateParams one;
+  one.variants = 1;
+  const PlateletTemplate t1 = make_hexagonal_platelet(one);
+  ASSERT_EQ(t1.offset.size(), static_cast<size_t>(t1.count()));
+  for (int i = 0; i < t1.count(); ++i) EXPECT_EQ(norm(t1.offset[i] - t.offset[i]), 0.0);
+  TemplateParams bad;
+  bad.variants = 0;
+  EXPECT_THROW(make_hexagonal_platelet(bad), std::invalid_argument);
+  bad.variants = kMaxTemplateVariants + 1;
+  EXPECT_THROW(make_hexagonal_platelet(bad), std::invalid_argument);
 }
 
 TEST(Template, MassAndInertiaOfThePrism) {

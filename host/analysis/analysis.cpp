@@ -21,17 +21,18 @@ namespace {
 
 constexpr double kRadToDeg = 180.0 / M_PI;
 
-// In-plane grid over the template spheres (body frame), so that a query sphere finds its neighbours among
-// ~9 cells instead of all 781 spheres.
+// In-plane grid over the spheres of one template variant (body frame), so that a query sphere finds its
+// neighbours among ~9 cells instead of all 781 spheres.
 struct TemplateGrid {
   double lo = 0, h = 1;
   int n = 1;
+  const Vec3* offset = nullptr;   // the variant's offsets
   std::vector<int> start, index;  // CSR: spheres of cell c are index[start[c] .. start[c+1])
   double z_extent = 0, r_extent = 0, max_radius = 0;
 
-  explicit TemplateGrid(const PlateletTemplate& t, double cutoff) {
+  TemplateGrid(const PlateletTemplate& t, int variant, double cutoff) : offset(t.offsets(variant)) {
     for (int k = 0; k < t.count(); ++k) {
-      const Vec3 o = t.offset[k];
+      const Vec3 o = offset[k];
       z_extent = std::max(z_extent, std::fabs(o.z) + t.radius[k]);
       r_extent = std::max(r_extent, std::hypot(o.x, o.y) + t.radius[k]);
       max_radius = std::max(max_radius, t.radius[k]);
@@ -41,7 +42,7 @@ struct TemplateGrid {
     n = std::max(1, static_cast<int>(std::ceil(2 * r_extent / h)));
     std::vector<int> cell(t.count()), count(n * n + 1, 0);
     for (int k = 0; k < t.count(); ++k) {
-      cell[k] = cell_of(t.offset[k].x, t.offset[k].y);
+      cell[k] = cell_of(offset[k].x, offset[k].y);
       ++count[cell[k] + 1];
     }
     start.assign(n * n + 1, 0);
@@ -56,15 +57,21 @@ struct TemplateGrid {
   }
 };
 
+// One grid per template variant.
 struct PairScratch {
   const PlateletTemplate* t;
-  const TemplateGrid* g;
+  std::vector<TemplateGrid> grids;
   double cutoff;
+  PairScratch(const PlateletTemplate& tm, double cut) : t(&tm), cutoff(cut) {
+    for (int v = 0; v < tm.variants; ++v) grids.emplace_back(tm, v, cut);
+  }
 };
 
-bool pair_contact_grid(const PairScratch& ps, Vec3 d, Quat qa, Quat qb, PlateletContact& out) {
+// a and b use template variants va and vb.
+bool pair_contact_grid(const PairScratch& ps, Vec3 d, Quat qa, Quat qb, int va, int vb, PlateletContact& out) {
   const PlateletTemplate& t = *ps.t;
-  const TemplateGrid& g = *ps.g;
+  const TemplateGrid& g = ps.grids[va];
+  const Vec3* off_b = t.offsets(vb);
   const double cut = ps.cutoff;
   const Mat3 ra = rotation_matrix(qa), rb = rotation_matrix(qb);
   // R = Ra^T Rb (b's body frame to a's body frame), dl = Ra^T d.
@@ -77,7 +84,7 @@ bool pair_contact_grid(const PairScratch& ps, Vec3 d, Quat qa, Quat qb, Platelet
   double min_gap = 1e300;
   const double zlim = g.z_extent + cut, rlim = g.r_extent + cut;
   for (int k = 0; k < t.count(); ++k) {
-    const Vec3 p = r * t.offset[k] + dl;
+    const Vec3 p = r * off_b[k] + dl;
     const double rk = t.radius[k];
     if (std::fabs(p.z) - rk > zlim) continue;
     const double rho2 = p.x * p.x + p.y * p.y, rl = rlim + rk;
@@ -89,7 +96,7 @@ bool pair_contact_grid(const PairScratch& ps, Vec3 d, Quat qa, Quat qb, Platelet
         const int c = y * g.n + x;
         for (int s = g.start[c]; s < g.start[c + 1]; ++s) {
           const int j = g.index[s];
-          const Vec3 q = p - t.offset[j];
+          const Vec3 q = p - g.offset[j];
           const double reach = cut + rk + t.radius[j];
           const double d2 = dot(q, q);
           if (d2 >= reach * reach) continue;
@@ -279,10 +286,9 @@ double ff_separation(Vec3 d, Quat qa, Quat qb, double thickness) {
 }
 
 bool platelet_pair_contact(const PlateletTemplate& t, const AnalysisOptions& o, Vec3 d, Quat qa, Quat qb,
-                           PlateletContact& out) {
-  const TemplateGrid g(t, o.cutoff);
-  const PairScratch ps{&t, &g, o.cutoff};
-  if (!pair_contact_grid(ps, d, qa, qb, out)) return false;
+                           PlateletContact& out, int variant_a, int variant_b) {
+  const PairScratch ps(t, o.cutoff);
+  if (!pair_contact_grid(ps, d, qa, qb, variant_a, variant_b, out)) return false;
   finish_contact(out, o, d, qa, qb, template_thickness(t));
   return true;
 }
@@ -351,8 +357,7 @@ AnalysisResult analyze(const PlateletTemplate& t, const AnalysisOptions& o, cons
   const int n = s.count();
   res.platelets = n;
   const double thickness = template_thickness(t), bound = template_bounding_radius(t);
-  const TemplateGrid grid(t, o.cutoff);
-  const PairScratch ps{&t, &grid, o.cutoff};
+  const PairScratch ps(t, o.cutoff);
 
   // Platelet-platelet contacts.
   const auto cand = candidate_pairs(s, box, 2 * bound + o.cutoff);
@@ -365,7 +370,9 @@ AnalysisResult analyze(const PlateletTemplate& t, const AnalysisOptions& o, cons
       const int i = cand[k].first, j = cand[k].second;
       const Vec3 d = displacement(s, box, i, j);
       PlateletContact c;
-      if (!pair_contact_grid(ps, d, s.quat[i], s.quat[j], c)) continue;
+      if (!pair_contact_grid(ps, d, s.quat[i], s.quat[j], template_variant(s.id[i], t.variants),
+                             template_variant(s.id[j], t.variants), c))
+        continue;
       c.a = i;
       c.b = j;
       finish_contact(c, o, d, s.quat[i], s.quat[j], thickness);
@@ -397,7 +404,7 @@ AnalysisResult analyze(const PlateletTemplate& t, const AnalysisOptions& o, cons
         Vec3 near_dir = dir;
         for (int k = 0; k < t.count(); ++k) {
           const double g = wall_separation(static_cast<int>(wl.type), wl.point, wl.normal, wl.radius,
-                                           s.pos[i] + r * t.offset[k], t.radius[k], dir);
+                                           s.pos[i] + r * t.offsets_of_platelet(s.id[i])[k], t.radius[k], dir);
           if (g >= o.cutoff) continue;
           ++c.pairs;
           (t.kind[k] == kFace ? c.face : c.edge)++;

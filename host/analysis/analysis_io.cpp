@@ -85,12 +85,23 @@ PlateletTemplate read_template_h5(const std::string& path) {
   const auto off = h5read<double>(file, "offset", H5T_NATIVE_DOUBLE);
   t.radius = h5read<double>(file, "radius", H5T_NATIVE_DOUBLE);
   const auto kind = h5read<int>(file, "kind", H5T_NATIVE_INT);
-  if (off.size() != 3 * t.radius.size() || kind.size() != t.radius.size())
-    throw std::runtime_error(path + ": offset, radius and kind disagree in length");
-  for (size_t k = 0; k < t.radius.size(); ++k) {
+  // Files of runs with template variants hold them one after the other (attribute "variants").
+  int variants = 1;
+  if (H5Aexists(file, "variants") > 0) {
+    H5 a(H5Aopen(file, "variants", H5P_DEFAULT), H5Aclose);
+    h5check(H5Aread(a, H5T_NATIVE_INT, &variants), "variants");
+  }
+  const size_t nt = t.radius.size();
+  if (variants < 1 || off.size() != 3 * nt * variants || kind.size() != nt)
+    throw std::runtime_error(path + ": offset (" + std::to_string(off.size() / 3) + " rows), radius (" +
+                             std::to_string(nt) + ") and kind disagree for " + std::to_string(variants) + " variants");
+  t.variants = variants;
+  for (size_t k = 0; k < nt * variants; ++k) {
     t.offset.push_back({off[3 * k], off[3 * k + 1], off[3 * k + 2]});
+    t.bounding_radius = std::max(t.bounding_radius, norm(t.offset.back()) + t.radius[k % nt]);
+  }
+  for (size_t k = 0; k < nt; ++k) {
     t.kind.push_back(static_cast<unsigned char>(kind[k]));
-    t.bounding_radius = std::max(t.bounding_radius, norm(t.offset.back()) + t.radius[k]);
     t.max_radius = std::max(t.max_radius, t.radius[k]);
   }
   if (H5Aexists(file, "thickness_um") > 0) {
@@ -269,7 +280,7 @@ void write_analysis_files(const std::string& out_dir, const std::string& stem, c
         const Mat3 rm = rotation_matrix(s.quat[i]);
         for (int k = 0; k < t.count(); ++k) {
           const long long q = 1LL * i * t.count() + k;
-          const Vec3 x = s.pos[i] + rm * t.offset[k];
+          const Vec3 x = s.pos[i] + rm * t.offsets_of_platelet(s.id[i])[k];
           sp[3 * q] = static_cast<float>(x.x); sp[3 * q + 1] = static_cast<float>(x.y); sp[3 * q + 2] = static_cast<float>(x.z);
           rad[q] = static_cast<float>(t.radius[k]);
           plat[q] = s.id[i];

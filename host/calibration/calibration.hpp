@@ -82,6 +82,7 @@ struct Sample {
   double angle = 0;  // rad, rotation about the contact normal
   Vec3 offset{0, 0, 0};
   int edge_a = -1, edge_b = -1, flip = 0;
+  int variant_a = 0, variant_b = 0;  // template variants of the two bodies
   // Poses at s = 0 (fixed body a, moving body b; walls: only b). b moves along n with s.
   Vec3 xa{0, 0, 0}, xb{0, 0, 0};
   Quat qa{1, 0, 0, 0}, qb{1, 0, 0, 0};

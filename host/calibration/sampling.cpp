@@ -82,7 +82,7 @@ double edge_sphere_spacing(const PlateletTemplate& t) {
         first = i;
         continue;
       }
-      const Vec3 d = t.offset[i] - t.offset[first];
+      const Vec3 d = t.offset[i] - t.offset[first];  // variant 0: edge spheres are the same in all
       return std::sqrt(d.x * d.x + d.y * d.y);
     }
   return 0.02;
@@ -96,7 +96,7 @@ void build_pairs(const PlateletTemplate& t, const PlateletTemplate& tb, const La
   std::vector<Vec3> xb(tb.count());
   double lo_b = 1e300;
   for (int j = 0; j < tb.count(); ++j) {
-    xb[j] = smp.xb + Rb * tb.offset[j];
+    xb[j] = smp.xb + Rb * tb.offsets(smp.variant_b)[j];
     lo_b = std::min(lo_b, dot(xb[j], n) - tb.radius[j]);
   }
   const double s0 = c.s.front(), s1 = c.s.back();
@@ -113,7 +113,7 @@ void build_pairs(const PlateletTemplate& t, const PlateletTemplate& tb, const La
   std::vector<Vec3> xa(t.count());
   double hi_a = -1e300;
   for (int i = 0; i < t.count(); ++i) {
-    xa[i] = smp.xa + Ra * t.offset[i];
+    xa[i] = smp.xa + Ra * t.offsets(smp.variant_a)[i];
     hi_a = std::max(hi_a, dot(xa[i], n) + t.radius[i]);
   }
   std::vector<int> ia, jb;
@@ -171,6 +171,10 @@ ConfigSums compute_config_sums(const PlateletTemplate& t, const LawShape& shape,
   const double period = 2 * edge_sphere_spacing(t);
   for (int j = 0; j < opt.samples[config]; ++j) {
     Sample smp;
+    // Each body takes a random variant, independently, as two platelets of a run do (same variant with
+    // probability 1/variants).
+    smp.variant_a = std::min(t.variants - 1, static_cast<int>(uni(rng) * t.variants));
+    smp.variant_b = std::min(tb.variants - 1, static_cast<int>(uni(rng) * tb.variants));
     smp.angle = 2 * M_PI * uni(rng);
     const double rad = opt.offset * std::sqrt(uni(rng)), ang = 2 * M_PI * uni(rng);
     const Vec3 disc{rad * std::cos(ang), rad * std::sin(ang), 0};

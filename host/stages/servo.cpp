@@ -47,8 +47,9 @@ double wall_tangent_stiffness(const PlateletTemplate& t, const LawTable& law, co
     if (c > t.bounding_radius + cut) continue;
     const Mat3 R = rotation_matrix(s.quat[p]);
     bool any = false;
+    const Vec3* off = t.offsets_of_platelet(s.id[p]);
     for (int i = 0; i < t.count(); ++i) {
-      const double r = wall_separation(static_cast<int>(w.type), w.point, w.normal, w.radius, s.pos[p] + R * t.offset[i],
+      const double r = wall_separation(static_cast<int>(w.type), w.point, w.normal, w.radius, s.pos[p] + R * off[i],
                                        t.radius[i], dir);
       if (r >= cut) continue;
       any = true;

@@ -6,9 +6,12 @@
 #include <vector>
 
 #include "claydem/force_law.hpp"
+#include "claydem/hd.hpp"
 #include "claydem/vec.hpp"
 
 namespace claydem {
+
+constexpr int kMaxTemplateVariants = 64;
 
 // Generator parameters (case section [platelet]); lengths in um, density in g/cm^3 = pg/um^3.
 struct TemplateParams {
@@ -18,15 +21,27 @@ struct TemplateParams {
   double edge_diameter = 0.02;  // edge sphere diameter
   double edge_spacing = 0.02;   // spacing of edge spheres along an edge
   double edge_stagger = 0.008;  // zig-zag: edge spheres alternate at z = +/- stagger
-  double jitter = 0.008;        // max in-plane random displacement of interior face spheres
+  double jitter = 0.015;        // max in-plane random displacement of interior face spheres
+  // Independently jittered copies of the template; platelet with stable id i uses variant i % variants
+  // (template_variant()). One shared pattern lies in register with itself whenever two platelets are
+  // parallel and nearly aligned, which more than doubles the face-face force there (docs/CALIBRATION.md).
+  int variants = 16;
   std::uint64_t seed = 20220101;
   double density = 2.6;         // notional density of the solid hexagonal prism
   bool jitter_enabled = true;   // false gives the lattice-aligned template (for comparison only)
 };
 
+// The template variant a platelet uses: fixed by its stable id, so re-sorting, checkpoints and both backends
+// agree without storing it.
+CLAYDEM_HD int template_variant(int id, int variants) { return variants > 1 ? id % variants : 0; }
+
 struct PlateletTemplate {
-  // Per sphere, body frame, origin at the centre of mass, z along the platelet normal.
+  // Body frame, origin at the centre of mass, z along the platelet normal. offset holds the variants one
+  // after the other: sphere i of variant v is offset[v * count() + i]. The variants differ only in the
+  // in-plane jitter of interior face spheres, so radii, kinds, extents and the perimeter are shared.
   std::vector<Vec3> offset;
+  int variants = 1;
+  // Per sphere (shared by all variants).
   std::vector<double> radius;
   std::vector<unsigned char> kind;       // SphereKind
   std::vector<unsigned char> perimeter;  // 1 for face spheres on the lattice perimeter (never jittered)
@@ -39,7 +54,10 @@ struct PlateletTemplate {
   double max_radius = 0;        // largest sphere radius
   std::string inertia_source;   // "prism" or "spheres"
 
-  int count() const { return static_cast<int>(offset.size()); }
+  int count() const { return static_cast<int>(radius.size()); }
+  // First offset of a variant, and of the variant a platelet of stable id `id` uses.
+  const Vec3* offsets(int variant) const { return offset.data() + static_cast<size_t>(variant) * count(); }
+  const Vec3* offsets_of_platelet(int id) const { return offsets(template_variant(id, variants)); }
   int count_kind(unsigned char k) const {
     int n = 0;
     for (auto v : kind) n += (v == k);

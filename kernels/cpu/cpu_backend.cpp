@@ -19,9 +19,9 @@ void CpuBackend::initialize(const BackendSetup& setup, const PlateletState& stat
   times_ = PhaseTimes{};
   const PlateletTemplate& t = setup_.tmpl;
   tmpl_zc_ = tmpl_rhoc_ = 0;
-  for (int i = 0; i < t.count(); ++i) {
-    tmpl_zc_ = std::max(tmpl_zc_, std::fabs(t.offset[i].z));
-    tmpl_rhoc_ = std::max(tmpl_rhoc_, std::hypot(t.offset[i].x, t.offset[i].y));
+  for (const Vec3& o : t.offset) {  // all variants
+    tmpl_zc_ = std::max(tmpl_zc_, std::fabs(o.z));
+    tmpl_rhoc_ = std::max(tmpl_rhoc_, std::hypot(o.x, o.y));
   }
   upload(state);
 }
@@ -29,6 +29,9 @@ void CpuBackend::initialize(const BackendSetup& setup, const PlateletState& stat
 void CpuBackend::upload(const PlateletState& s) {
   pos_ = s.pos; vel_ = s.vel; angmom_ = s.angmom; quat_ = s.quat; id_ = s.id;
   const int n = s.count();
+  offset_base_.resize(n);
+  for (int p = 0; p < n; ++p)
+    offset_base_[p] = template_variant(id_[p], setup_.tmpl.variants) * setup_.tmpl.count();
   force_.assign(n, {0, 0, 0});
   torque_.assign(n, {0, 0, 0});
   contact_sum_.assign(n, 0);
@@ -71,7 +74,7 @@ void CpuBackend::scale_velocities(double factor) {
 
 std::size_t CpuBackend::memory_bytes() const {
   auto b = [](const auto& v) { return v.capacity() * sizeof(v[0]); };
-  return b(pos_) + b(vel_) + b(angmom_) + b(force_) + b(torque_) + b(quat_) + b(rot_) + b(id_) + b(contact_sum_) +
+  return b(pos_) + b(vel_) + b(angmom_) + b(force_) + b(torque_) + b(quat_) + b(rot_) + b(id_) + b(offset_base_) + b(contact_sum_) +
          b(ref_pos_) + b(ref_quat_) + b(s_plate_) + b(s_tmpl_) + b(s_kind_) + b(s_lev_) + b(img_) +
          b(img_table_) + b(nbr_start_) + b(nbr_) + b(nbr_img_) + b(outer_start_) + b(outer_nbr_) + b(outer_img_) + b(prune_pos_) +
          b(prune_quat_) + b(owner_) + b(scratch_) + b(wall_items_) + b(plate_active_) +

@@ -100,6 +100,7 @@ class CpuBackend final : public Backend {
   std::vector<Quat> quat_;
   std::vector<Mat3> rot_;            // rotation matrices of the current poses
   std::vector<int> id_;
+  std::vector<int> offset_base_;     // index of the platelet's template variant in tmpl.offset
   std::vector<double> contact_sum_;  // sum |f| per platelet
   std::vector<Vec3> ref_pos_;        // poses at the last rebuild
   std::vector<Quat> ref_quat_;

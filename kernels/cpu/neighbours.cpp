@@ -132,7 +132,7 @@ void CpuBackend::rebuild() {
                            rot_[q].m[6 + i] * rot_[p].m[6 + j];
       for (int i = 0; i < nt; ++i) {
         if (flag[i]) continue;
-        const Vec3 u = v + M * t.offset[i];
+        const Vec3 u = v + M * t.offset[offset_base_[p] + i];
         const double reach = t.radius[i] + t.max_radius + cut + skin;
         if (std::fabs(u.z) < tmpl_zc_ + reach && u.x * u.x + u.y * u.y < (tmpl_rhoc_ + reach) * (tmpl_rhoc_ + reach))
           flag[i] = 1;
@@ -167,7 +167,7 @@ void CpuBackend::rebuild() {
   for (int p = 0; p < nP; ++p)
     for (int i = 0; i < nt; ++i)
       if (cand[static_cast<size_t>(p) * nt + i]) {
-        pts.push_back(pos_[p] + img_[p] + rot_[p] * t.offset[i]);
+        pts.push_back(pos_[p] + img_[p] + rot_[p] * t.offset[offset_base_[p] + i]);
         plate.push_back(p);
         tmpl.push_back(i);
       }
@@ -378,7 +378,7 @@ void CpuBackend::build_wall_lists() {
       }
       if (centre_sep - ext >= reach) continue;
       for (int i = 0; i < nt; ++i) {
-        const double sep = wall_separation(type, wl.point, wl.normal, wl.radius, pos_[p] + rot_[p] * t.offset[i],
+        const double sep = wall_separation(type, wl.point, wl.normal, wl.radius, pos_[p] + rot_[p] * t.offset[offset_base_[p] + i],
                                            t.radius[i], dir);
         if (sep < reach) wall_items_.push_back({w, p, i});
       }

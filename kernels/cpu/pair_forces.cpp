@@ -53,10 +53,11 @@ void CpuBackend::update_sphere_positions() {
   const Vec3* __restrict off = t.offset.data();
   const int* __restrict plate = s_plate_.data();
   const int* __restrict tm = s_tmpl_.data();
+  const int* __restrict base = offset_base_.data();
   Sphere4* __restrict lv = s_lev_.data();
 #pragma omp parallel for num_threads(threads_) schedule(static) if (nS >= 8192)
   for (int a = 0; a < nS; ++a) {
-    const Vec3 o = rot[plate[a]] * off[tm[a]];
+    const Vec3 o = rot[plate[a]] * off[base[plate[a]] + tm[a]];
     lv[a].x = o.x; lv[a].y = o.y; lv[a].z = o.z;
   }
 }
@@ -358,7 +359,7 @@ void CpuBackend::wall_loop(int tid, double* A, double* WA, long long& pairs_out,
   for (long long i = i0; i < i1; ++i) {
     const WallItem it = wall_items_[i];
     const Wall& wl = walls_[it.wall];
-    const Vec3 o = rot_[it.plate] * t.offset[it.sphere];
+    const Vec3 o = rot_[it.plate] * t.offset[offset_base_[it.plate] + it.sphere];
     Vec3 dir;
     const double r = wall_separation(static_cast<int>(wl.type), wl.point, wl.normal, wl.radius, pos_[it.plate] + o,
                                      t.radius[it.sphere], dir);

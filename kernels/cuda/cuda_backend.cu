@@ -65,7 +65,8 @@ class CudaBackend final : public Backend {
  private:
   PlateletsView plate_view() const {
     return PlateletsView{n_,         pos_.get(),      vel_.get(),  angmom_.get(), force_.get(), torque_.get(),
-                         ref_pos_.get(), quat_.get(), ref_quat_.get(), rot_.get(), contact_.get()};
+                         ref_pos_.get(), quat_.get(), ref_quat_.get(), rot_.get(), contact_.get(),
+                         offset_base_.get()};
   }
   TemplateView tmpl_view() const {
     const PlateletTemplate& t = setup_.tmpl;
@@ -109,7 +110,7 @@ class CudaBackend final : public Backend {
   DeviceArray<Vec3> t_offset_;
   DeviceArray<double> t_radius_;
   DeviceArray<unsigned char> t_kind_, active_flag_, wall_flag_;
-  DeviceArray<int> active_list_, flag_;
+  DeviceArray<int> active_list_, flag_, offset_base_;
   DeviceArray<int2> wall_items_;
   // Spheres and list.
   DeviceArray<unsigned long long> keys_, keys_sorted_, list_counters_;
@@ -159,7 +160,7 @@ void CudaBackend::initialize(const BackendSetup& setup, const PlateletState& sta
     box_.len[a] = len[a];
     box_.inv_len[a] = len[a] > 0 ? 1.0 / len[a] : 0.0;
   }
-  t_offset_.upload(t.offset.data(), t.count(), stream_);
+  t_offset_.upload(t.offset.data(), t.offset.size(), stream_);  // every variant
   t_radius_.upload(t.radius.data(), t.count(), stream_);
   t_kind_.upload(t.kind.data(), t.count(), stream_);
   steps_ = rebuilds_ = 0;
@@ -171,6 +172,9 @@ void CudaBackend::upload(const PlateletState& s) {
   if (n_ > 0 && static_cast<long long>(n_ - 1) >= (1LL << (32 - tbits_)))
     throw std::invalid_argument("cuda backend: too many platelets for the packed sphere id");
   id_ = s.id;
+  std::vector<int> base(n_);
+  for (int p = 0; p < n_; ++p) base[p] = template_variant(id_[p], setup_.tmpl.variants) * setup_.tmpl.count();
+  offset_base_.upload(base.data(), n_, stream_);
   pos_.upload(s.pos.data(), n_, stream_);
   vel_.upload(s.vel.data(), n_, stream_);
   angmom_.upload(s.angmom.data(), n_, stream_);

@@ -42,7 +42,7 @@ struct WallsView {
 };
 
 struct TemplateView {
-  const Vec3* offset;
+  const Vec3* offset;  // all variants, n per variant
   const double* radius;
   const unsigned char* kind;
   int n;
@@ -58,6 +58,7 @@ struct PlateletsView {
   Quat *quat, *ref_quat;
   Mat3* rot;
   double* contact;
+  const int* offset_base;  // per platelet: index of its template variant's first sphere in TemplateView::offset
 };
 
 // Per-evaluation accumulators, zeroed by one memset: platelets x kAccStride words, walls x kWallStride

@@ -71,7 +71,7 @@ __global__ void k_sphere_keys(PlateletsView p, TemplateView t, const int* active
   if (s >= n) return;
   const int a = s / t.n, k = s - a * t.n;
   const int pl = active_list[a];
-  const Vec3 x = p.pos[pl] + rotation_matrix(p.quat[pl]) * t.offset[k];
+  const Vec3 x = p.pos[pl] + rotation_matrix(p.quat[pl]) * t.offset[p.offset_base[pl] + k];
   const int cx = cell_coord(g, 0, x.x), cy = cell_coord(g, 1, x.y), cz = cell_coord(g, 2, x.z);
   keys[s] = spread3(cx) | spread3(cy) << 1 | spread3(cz) << 2;
   vals[s] = s;

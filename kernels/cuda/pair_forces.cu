@@ -31,7 +31,7 @@ __global__ void k_sphere_positions(SpheresView sp, PlateletsView p, TemplateView
   if (i >= sp.n) return;
   const unsigned id = sp.id[i];
   const int pl = static_cast<int>(id >> t.bits), k = static_cast<int>(id & ((1u << t.bits) - 1));
-  const Vec3 o = p.rot[pl] * t.offset[k];
+  const Vec3 o = p.rot[pl] * t.offset[p.offset_base[pl] + k];
   const Vec3 x = p.pos[pl];
   const double r = t.radius[k];
   sp.pos[i] = make_double4_32a(x.x + o.x, x.y + o.y, x.z + o.z, t.kind[k] == kEdge ? -r : r);
@@ -138,7 +138,7 @@ __global__ void __launch_bounds__(256) k_pair_forces(SpheresView sp, PlateletsVi
     if (Fixed) {
       fx = ix * kFixedInv; fy = iy * kFixedInv; fz = iz * kFixedInv;
     }
-    const Vec3 o = p.rot[pl] * t.offset[tk];
+    const Vec3 o = p.rot[pl] * t.offset[p.offset_base[pl] + tk];
     const double tx = o.y * fz - o.z * fy, ty = o.z * fx - o.x * fz, tz = o.x * fy - o.y * fx;
     if (Fixed) {
       v[0] = ix; v[1] = iy; v[2] = iz; v[3] = to_fixed(tx); v[4] = to_fixed(ty); v[5] = to_fixed(tz); v[6] = is;
@@ -182,10 +182,11 @@ __global__ void k_wall_forces(const int2* items, int n_items, PlateletsView p, T
   const int w = items[item].x, pl = items[item].y;
   const Mat3 R = p.rot[pl];
   const Vec3 x0 = p.pos[pl];
+  const Vec3* off = t.offset + p.offset_base[pl];
   double v[7] = {0, 0, 0, 0, 0, 0, 0}, wf[4] = {0, 0, 0, 0}, energy = 0;
   unsigned hits = 0;
   for (int s = lane; s < t.n; s += 32) {
-    const Vec3 o = R * t.offset[s];
+    const Vec3 o = R * off[s];
     Vec3 dir;
     const double r = wall_separation(walls.type[w], walls.point[w], walls.normal[w], walls.radius[w], x0 + o,
                                      t.radius[s], dir);
