@@ -87,6 +87,20 @@ CLAYDEM_HD double law_force(const LawCoeffs& c, const LawShape& s, double r) {
   return f;
 }
 
+// The same law for alpha = 6, beta = 5 (the paper's exponents, every shipped case's), with the exponents
+// fixed at compile time so the pair loops need no power loops; Logistic: B != 0 for some class. The kernels
+// pick it when the case's exponents are 6 and 5; it agrees with law_force to rounding.
+template <bool Logistic>
+CLAYDEM_HD double law_force_65(double a_alpha, double a_beta, double B, const LawShape& s, double r) {
+  r = clamp_separation(s, r);
+  const double inv = 1.0 / r;
+  const double inv2 = inv * inv;
+  const double inv5 = inv2 * inv2 * inv;
+  double f = a_alpha * (inv5 * inv) - a_beta * inv5;
+  if (Logistic) f += B / (1.0 + exp(s.k * (r - s.r_logistic)));
+  return f;
+}
+
 // Stable log(1 + exp(x)).
 CLAYDEM_HD double softplus(double x) { return x > 0 ? x + log1p(exp(-x)) : log1p(exp(x)); }
 

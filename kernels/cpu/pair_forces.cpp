@@ -69,7 +69,7 @@ void CpuBackend::pair_loop(int tid, double* A, long long& inter_out, double& ene
   const double aa0 = coef[0].a_alpha, aa1 = coef[1].a_alpha, aa2 = coef[2].a_alpha;
   const double ab0 = coef[0].a_beta, ab1 = coef[1].a_beta, ab2 = coef[2].a_beta;
   const double bb0 = coef[0].B, bb1 = coef[1].B, bb2 = coef[2].B;
-  const double cut = shape.cutoff, r_min = shape.r_min, kl = shape.k, rl = shape.r_logistic;
+  const double cut = shape.cutoff;
   const Vec3* __restrict cen = pos_.data();
   const Sphere4* __restrict lv = s_lev_.data();
   const unsigned char* __restrict kind = s_kind_.data();
@@ -116,15 +116,10 @@ void CpuBackend::pair_loop(int tid, double* A, long long& inter_out, double& ene
       } else {
         const bool in = d2 < lim * lim;
         dist = std::sqrt(d2);
-        double r = dist - ra - rb;
-        r = r < r_min ? r_min : r;
-        const double inv = 1.0 / r;
-        const double inv2 = inv * inv;
-        const double inv5 = inv2 * inv2 * inv;
         const double ca = cls == 0 ? aa0 : (cls == 1 ? aa1 : aa2);
         const double cb = cls == 0 ? ab0 : (cls == 1 ? ab1 : ab2);
-        f = ca * (inv5 * inv) - cb * inv5;
-        if (Law == k65Logistic) f += (cls == 0 ? bb0 : (cls == 1 ? bb1 : bb2)) / (1.0 + std::exp(kl * (r - rl)));
+        const double cB = cls == 0 ? bb0 : (cls == 1 ? bb1 : bb2);
+        f = law_force_65<Law == k65Logistic>(ca, cb, cB, shape, dist - ra - rb);
         f = in ? f : 0.0;
         inter += in ? 1 : 0;
       }
@@ -207,6 +202,10 @@ inline __attribute__((always_inline)) long long pass1_body(int n, long long e0, 
   double* __restrict ody = out.dy;
   double* __restrict odz = out.dz;
   long long inter = 0;
+  LawShape shape;
+  shape.r_min = lp.r_min;
+  shape.k = lp.k;
+  shape.r_logistic = lp.r_logistic;
 #pragma omp simd reduction(+ : inter)
   for (int i = 0; i < n; ++i) {
     const int ia = owner[i], b = nbr[i];
@@ -223,16 +222,10 @@ inline __attribute__((always_inline)) long long pass1_body(int n, long long e0, 
     const int cls = kind[ia] + kind[b];  // = pair_class() for kinds 0 (face) and 1 (edge)
     const bool inside = d2 < lim * lim;
     const double dist = std::sqrt(d2);
-    double r = dist - ra - rb;
-    r = r < lp.r_min ? lp.r_min : r;
-    const double inv = 1.0 / r;
-    const double inv2 = inv * inv;
-    const double inv5 = inv2 * inv2 * inv;
     const double ca = cls == 0 ? lp.aa0 : (cls == 1 ? lp.aa1 : lp.aa2);
     const double cb = cls == 0 ? lp.ab0 : (cls == 1 ? lp.ab1 : lp.ab2);
-    double f = ca * (inv5 * inv) - cb * inv5;
-    if (Law == k65Logistic)
-      f += (cls == 0 ? lp.bb0 : (cls == 1 ? lp.bb1 : lp.bb2)) / (1.0 + std::exp(lp.k * (r - lp.r_logistic)));
+    const double cB = cls == 0 ? lp.bb0 : (cls == 1 ? lp.bb1 : lp.bb2);
+    double f = law_force_65<Law == k65Logistic>(ca, cb, cB, shape, dist - ra - rb);
     f = inside ? f : 0.0;
     inter += inside ? 1 : 0;
     os[i] = f / dist;

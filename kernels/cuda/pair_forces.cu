@@ -15,6 +15,8 @@
 //   ~0.002 um), the distance, the law and the force direction in float.
 // walls: one warp per (wall, platelet-near-the-wall) item; lanes stride over the template spheres, a shuffle
 //   tree sums, lane 0 adds once to the platelet and once to the wall (fixed or double like the pairs).
+#include <cstdlib>
+#include <string>
 #include <type_traits>
 
 #include "cuda_check.hpp"
@@ -80,7 +82,8 @@ struct LawF {
   int alpha, beta;
 };
 
-template <bool Mixed, bool Fixed, bool Energy, bool Periodic>
+// Law: 0 = law_force (any exponents), 1 / 2 = law_force_65 without / with the logistic term (double only).
+template <bool Mixed, bool Fixed, bool Energy, bool Periodic, int Law>
 __global__ void __launch_bounds__(256) k_pair_forces(SpheresView sp, PlateletsView p, TemplateView t, BoxView box,
                                                      LawTable law, LawF lf, AccView acc) {
   const int i = blockIdx.x * blockDim.x + threadIdx.x;
@@ -112,7 +115,24 @@ __global__ void __launch_bounds__(256) k_pair_forces(SpheresView sp, PlateletsVi
       const int cls = pair_class(ka, B.w < 0 ? kEdge : kFace);
       ++hits;
       double gx, gy, gz, af;
-      if (Mixed) {
+      if (!Mixed && Law != 0) {
+        // Exponents 6 and 5 at compile time, coefficients picked by value (no indexed parameter array), and
+        // one reciprocal square root for both the distance and the direction.
+        const double inv_d = rsqrt(d2);
+        const double dist = d2 * inv_d;
+        const double r = dist - ra - rb;
+        const LawCoeffs& c0 = law.cls[0];
+        const LawCoeffs& c1 = law.cls[1];
+        const LawCoeffs& c2 = law.cls[2];
+        const double caa = cls == 0 ? c0.a_alpha : (cls == 1 ? c1.a_alpha : c2.a_alpha);
+        const double cab = cls == 0 ? c0.a_beta : (cls == 1 ? c1.a_beta : c2.a_beta);
+        const double cB = cls == 0 ? c0.B : (cls == 1 ? c1.B : c2.B);
+        const double f = law_force_65<Law == 2>(caa, cab, cB, law.shape, r);
+        const double s = f * inv_d;
+        gx = s * d.x; gy = s * d.y; gz = s * d.z;
+        af = fabs(f);
+        if (Energy) energy += 0.5 * law_energy(law.cls[cls], law.shape, r);
+      } else if (Mixed) {
         const float dist = sqrtf(static_cast<float>(d2));
         const float r = dist - static_cast<float>(ra + rb);
         const float f = law_force_f(lf.aa[cls], lf.ab[cls], lf.B[cls], lf.k, lf.rl, lf.rmin, lf.alpha, lf.beta, r);
@@ -227,14 +247,39 @@ __global__ void k_wall_forces(const int2* items, int n_items, PlateletsView p, T
 
 inline int blocks(long long n, int t) { return static_cast<int>((n + t - 1) / t); }
 
+template <bool Mixed, bool Fixed, bool Energy, int Law>
+void pair_dispatch_law(const SpheresView& sp, const PlateletsView& p, const TemplateView& t, const BoxView& box,
+                       const LawTable& law, const LawF& lf, const AccView& acc, cudaStream_t s) {
+  if (box.any)
+    k_pair_forces<Mixed, Fixed, Energy, true, Law><<<blocks(sp.n, 256), 256, 0, s>>>(sp, p, t, box, law, lf, acc);
+  else
+    k_pair_forces<Mixed, Fixed, Energy, false, Law><<<blocks(sp.n, 256), 256, 0, s>>>(sp, p, t, box, law, lf, acc);
+  CLAYDEM_CUDA_LAUNCH("k_pair_forces");
+}
+
+// The specialised law for exponents 6 and 5 unless CLAYDEM_GPU_LAW=general (kept to measure the difference).
+int pair_law_kind(const LawTable& law) {
+  static const bool general = [] {
+    const char* e = std::getenv("CLAYDEM_GPU_LAW");
+    return e && std::string(e) == "general";
+  }();
+  if (general || law.shape.alpha != 6 || law.shape.beta != 5) return 0;
+  for (int c = 0; c < 3; ++c)
+    if (law.cls[c].B != 0.0) return 2;
+  return 1;
+}
+
 template <bool Mixed, bool Fixed, bool Energy>
 void pair_dispatch(const SpheresView& sp, const PlateletsView& p, const TemplateView& t, const BoxView& box,
                    const LawTable& law, const LawF& lf, const AccView& acc, cudaStream_t s) {
-  if (box.any)
-    k_pair_forces<Mixed, Fixed, Energy, true><<<blocks(sp.n, 256), 256, 0, s>>>(sp, p, t, box, law, lf, acc);
-  else
-    k_pair_forces<Mixed, Fixed, Energy, false><<<blocks(sp.n, 256), 256, 0, s>>>(sp, p, t, box, law, lf, acc);
-  CLAYDEM_CUDA_LAUNCH("k_pair_forces");
+  if constexpr (Mixed) {
+    pair_dispatch_law<Mixed, Fixed, Energy, 0>(sp, p, t, box, law, lf, acc, s);
+  } else {
+    const int kind = pair_law_kind(law);
+    if (kind == 2) pair_dispatch_law<Mixed, Fixed, Energy, 2>(sp, p, t, box, law, lf, acc, s);
+    else if (kind == 1) pair_dispatch_law<Mixed, Fixed, Energy, 1>(sp, p, t, box, law, lf, acc, s);
+    else pair_dispatch_law<Mixed, Fixed, Energy, 0>(sp, p, t, box, law, lf, acc, s);
+  }
 }
 
 }  // namespace

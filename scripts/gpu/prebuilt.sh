@@ -10,8 +10,15 @@ ROOT=$(cd "$(dirname "$0")/../.." && pwd)
 case ${1:-} in
   pack)
     set -e
-    rm -rf "$ROOT/.deps/snap" && mkdir -p "$ROOT/.deps/snap"
-    git -C "$ROOT" archive HEAD | tar -x -C "$ROOT/.deps/snap"
+    # Refresh the snapshot file by file, so unchanged files keep their times and ninja rebuilds only what changed.
+    SNAP=$ROOT/.deps/snap NEW=$ROOT/.deps/snap.new
+    rm -rf "$NEW" && mkdir -p "$NEW" "$SNAP"
+    git -C "$ROOT" archive HEAD | tar -x -C "$NEW"
+    (cd "$NEW" && find . -type f) | while read -r f; do
+      cmp -s "$NEW/$f" "$SNAP/$f" || { mkdir -p "$(dirname "$SNAP/$f")"; cp "$NEW/$f" "$SNAP/$f"; }
+    done
+    (cd "$SNAP" && find . -type f) | while read -r f; do [ -e "$NEW/$f" ] || rm -f "$SNAP/$f"; done
+    rm -rf "$NEW"
     cmake -S "$ROOT/.deps/snap" -B "$ROOT/build-gpu-pack" -G Ninja -DCLAYDEM_ENABLE_CUDA=ON -DCMAKE_CUDA_ARCHITECTURES=90
     ninja -C "$ROOT/build-gpu-pack" -j"${JOBS:-2}" claydem_tests bench_gpu
     mkdir -p "$ROOT/.deps/bin"
