@@ -1,5 +1,6 @@
-// The rigid sphere template shared by every platelet of a run. A sphere's world position is its platelet's
-// pose applied to its template offset, so only the template (a few hundred spheres) is stored per sphere.
+// The rigid sphere template of a run, in a few independently jittered variants. A sphere's world position is
+// its platelet's pose applied to its offset in the platelet's variant, so only the template (a few hundred
+// spheres per variant) is stored, never a per-sphere state.
 #pragma once
 #include <cstdint>
 #include <string>

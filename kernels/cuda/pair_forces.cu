@@ -1,7 +1,7 @@
 // Per-step sphere positions, the pair-force kernel and the wall kernel.
 //
 // positions: one thread per active sphere (Morton order) forms pos + R * offset from its platelet's pose
-//   and the shared template; w carries the radius, negative for edge spheres.
+//   and its template variant's offsets; w carries the radius, negative for edge spheres.
 // pair forces: one thread per active sphere walks its full neighbour list (column-major, so each step of
 //   the walk is one coalesced load across the warp) and sums the force on its own sphere only; there is no
 //   scattered write for the partner. Torque = lever arm x summed force. The seven per-sphere values are
