@@ -127,6 +127,7 @@ void print_row(const Row& r) {
 int main(int argc, char** argv) {
   std::string backend = "both", configs = "dense,dilute", csv;
   int platelets = 3628, steps = 200, warmup = 20, cpu_steps = 3;
+  double skin = 0;  // um; 0: the case default (neighbours.skin)
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto next = [&]() -> std::string {
@@ -140,9 +141,10 @@ int main(int argc, char** argv) {
     else if (a == "--cpu-steps") cpu_steps = std::stoi(next());
     else if (a == "--configs") configs = next();
     else if (a == "--csv") csv = next();
+    else if (a == "--skin") skin = std::stod(next());
     else {
       std::cerr << "usage: bench_gpu [--backend cuda|cpu|both] [--platelets N] [--steps N] [--warmup N] "
-                   "[--cpu-steps N] [--configs dense,dilute] [--csv FILE]\n";
+                   "[--cpu-steps N] [--configs dense,dilute] [--skin UM] [--csv FILE]\n";
       return 2;
     }
   }
@@ -168,8 +170,10 @@ int main(int argc, char** argv) {
   for (std::string which; std::getline(cs, which, ',');) {
     const auto tb = Clock::now();
     Bench b = make_bench(which, platelets);
+    if (skin > 0) b.c.neighbours.skin = skin;  // list size against rebuild frequency
     const double nsph = static_cast<double>(b.scene.state.count()) * b.t.count();
-    std::printf("# %s: %s; dt %.3e us; scene built in %.1f s\n", which.c_str(), b.scene.summary.c_str(), b.dyn.dt,
+    std::printf("# %s: %s; dt %.3e us; skin %g um; scene built in %.1f s\n", which.c_str(), b.scene.summary.c_str(),
+                b.dyn.dt, b.c.neighbours.skin,
                 std::chrono::duration<double>(Clock::now() - tb).count());
     PlateletState reference;
 #ifdef CLAYDEM_HAVE_CUDA

@@ -29,8 +29,9 @@ std::unique_ptr<Backend> make_backend(const std::string& which) {
     return b;
   }
   if (which == "auto") {
-    // The CUDA backend compiles and passes its tests' CPU-side checks, but has not yet run its GPU tests on a
-    // GPU (bench/NOTES.md): until it has, "auto" means the validated CPU backend; ask for CUDA explicitly.
+    // The GPU when this build has CUDA and a device is visible (its tests passed on H100, bench/NOTES.md),
+    // otherwise the CPU.
+    if (auto b = make_cuda_backend()) return b;
     return make_cpu_backend();
   }
   throw std::runtime_error("--backend must be cpu, cuda or auto, got '" + which + "'");

@@ -343,11 +343,23 @@ viscous_damping = 2.0
 check_interval = 0.25
 scale_factor = 0.95
 scale_interval = 0.25
+
+[[stages]]
+type = "compress"
+name = "load"
+sigma_start = 2.0
+sigma_end = 4.0
+ratio = 2.0
+max_time = 1.0
+check_interval = 0.25
+local_damping = 0.1
+tolerance = 0.05
 )";
   struct Out {
     double h, e;
     long long pairs, wall_pairs, steps;
     int active;
+    std::vector<StageResult> stages;
   };
   auto run = [&](const std::string& backend) {
     RunOptions o;
@@ -360,7 +372,8 @@ scale_interval = 0.25
     sim.backend().download(s);
     const double h = sim.sediment_height(s);
     const StepReport r = sim.backend().report();
-    return Out{h, sim.void_ratio(h), r.interacting_pairs, r.wall_pairs, sim.results().at(0).steps, r.active_platelets};
+    return Out{h, sim.void_ratio(h), r.interacting_pairs, r.wall_pairs, sim.results().at(0).steps, r.active_platelets,
+               sim.results()};
   };
   const Out a = run("cpu");
   const Out b = run("cuda");
@@ -373,4 +386,15 @@ scale_interval = 0.25
   EXPECT_NEAR(b.h, a.h, 0.10 * a.h);
   EXPECT_NEAR(static_cast<double>(b.pairs), static_cast<double>(a.pairs), 0.30 * a.pairs + 20);
   EXPECT_NEAR(static_cast<double>(b.wall_pairs), static_cast<double>(a.wall_pairs), 0.30 * a.wall_pairs + 20);
+  // Two load steps (2 and 4 kPa on the top platen, servo on the host): the same programme, and the void
+  // ratio from the platens after each within 10 %.
+  ASSERT_EQ(a.stages.size(), 3u);
+  ASSERT_EQ(b.stages.size(), a.stages.size());
+  for (size_t k = 1; k < a.stages.size(); ++k) {
+    std::cout << "[gpu load] target " << a.stages[k].target << " kPa: cpu e " << a.stages[k].void_ratio << " sigma "
+              << a.stages[k].sigma_top << " kPa (" << a.stages[k].steps << " steps); gpu e " << b.stages[k].void_ratio
+              << " sigma " << b.stages[k].sigma_top << " kPa (" << b.stages[k].steps << " steps)\n";
+    EXPECT_EQ(b.stages[k].target, a.stages[k].target);
+    EXPECT_NEAR(b.stages[k].void_ratio, a.stages[k].void_ratio, 0.10 * a.stages[k].void_ratio);
+  }
 }
