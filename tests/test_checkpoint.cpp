@@ -70,6 +70,7 @@ std::string stack_case_text() { return experiment_stack_case(kStackStages, ""); 
 
 RunOptions options(const std::string& dir) {
   RunOptions o;
+  o.backend = "cpu";  // the CPU engine's exact-resume contract (the GPU has its own tests)
   o.quiet = true;
   o.threads = 2;
   o.out_dir = dir;

@@ -85,7 +85,7 @@ TEST(Cli, BadCaseExitsNonZeroAndWritesNothing) {
   };
   for (const auto& b : bad) {
     write_text(dir.file("bad.toml"), b.text);
-    const CliResult r = run_claydem("run '" + dir.file("bad.toml") + "' --out '" + out + "' --threads 1", dir);
+    const CliResult r = run_claydem("run '" + dir.file("bad.toml") + "' --out '" + out + "' --threads 1 --backend cpu", dir);
     EXPECT_NE(r.exit_code, 0) << b.key;
     EXPECT_THAT(r.output, AllOf(HasSubstr("bad.toml"), HasSubstr(b.key), HasSubstr("error"))) << b.key;
     EXPECT_FALSE(std::filesystem::exists(out)) << b.key << ": the run directory was created";
@@ -96,13 +96,13 @@ TEST(Cli, BadCaseExitsNonZeroAndWritesNothing) {
                             "diameter = 0.5\nheight = 0.5\n" +
                             kTinyCase.substr(kTinyCase.find("[time]"));
   write_text(dir.file("scene.toml"), random_case);
-  const CliResult r = run_claydem("run '" + dir.file("scene.toml") + "' --out '" + out + "' --threads 1", dir);
+  const CliResult r = run_claydem("run '" + dir.file("scene.toml") + "' --out '" + out + "' --threads 1 --backend cpu", dir);
   EXPECT_NE(r.exit_code, 0);
   EXPECT_THAT(r.output, AllOf(HasSubstr("scene.toml"), HasSubstr("container")));
   EXPECT_FALSE(std::filesystem::exists(out));
   // A bad --set override: same.
   write_text(dir.file("good.toml"), kTinyCase);
-  const CliResult s = run_claydem("run '" + dir.file("good.toml") + "' --out '" + out + "' --set physics.gravity=10", dir);
+  const CliResult s = run_claydem("run '" + dir.file("good.toml") + "' --out '" + out + "' --backend cpu --set physics.gravity=10", dir);
   EXPECT_NE(s.exit_code, 0);
   EXPECT_THAT(s.output, AllOf(HasSubstr("physics.gravity"), HasSubstr("um/us^2")));
   EXPECT_FALSE(std::filesystem::exists(out));
@@ -112,7 +112,7 @@ TEST(Cli, TinyRunWritesItsOutputs) {
   TempDir dir("cli_run");
   const std::string out = dir.file("run_out");
   write_text(dir.file("tiny.toml"), kTinyCase);
-  const CliResult r = run_claydem("run '" + dir.file("tiny.toml") + "' --out '" + out + "' --threads 1", dir);
+  const CliResult r = run_claydem("run '" + dir.file("tiny.toml") + "' --out '" + out + "' --threads 1 --backend cpu", dir);
   ASSERT_EQ(r.exit_code, 0) << r.output;
   for (const char* f : {"case.resolved.toml", "series.csv", "series.h5", "template.csv", "initial_poses.csv",
                         "final_poses.csv"})
@@ -132,7 +132,7 @@ TEST(Cli, TinyRunWritesItsOutputs) {
   EXPECT_GT(s.step, 0);
   EXPECT_NE(s.state.pos[1].z, 0.046);  // it moved
   // A second run into the same directory refuses to overwrite it.
-  const CliResult again = run_claydem("run '" + dir.file("tiny.toml") + "' --out '" + out + "' --threads 1", dir);
+  const CliResult again = run_claydem("run '" + dir.file("tiny.toml") + "' --out '" + out + "' --threads 1 --backend cpu", dir);
   EXPECT_NE(again.exit_code, 0);
   EXPECT_THAT(again.output, HasSubstr("holds a run already"));
 }

@@ -160,6 +160,7 @@ TEST(Experiment, StagesRunInOrderAndEachEndsByItsCriterion) {
   ASSERT_EQ(c.stages.size(), 3u);
   EXPECT_EQ(c.stages[1].programme, (std::vector<double>{10.0, 20.0}));
   RunOptions o;
+  o.backend = "cpu";
   o.quiet = true;
   o.write_outputs = false;
   o.threads = 2;
@@ -211,6 +212,7 @@ TEST(Experiment, BadStageDefinitionsGetClearErrors) {
   std::string no_top = stage("type = \"compress\"\nmax_time = 1.0\ntargets = [1.0]\n");
   no_top.replace(no_top.find("height = 0.3"), 12, "height = 0.3\ntop_platen = false");
   RunOptions o;
+  o.backend = "cpu";
   o.quiet = true;
   o.write_outputs = false;
   try {

@@ -85,6 +85,7 @@ servo = { alpha = 0.5, speed_fraction = 0.03, interval = 20 }
   text.replace(text.find("interval_seconds = 0\n"), 21, "interval_seconds = 0\nexact_resume = false\n");
   Case c = experiment_case_from_text(text, "servo.toml");
   RunOptions o;
+  o.backend = "cpu";
   o.quiet = true;
   o.write_outputs = false;
   o.threads = 2;

@@ -376,7 +376,9 @@ def fig_cross_section(run, out, slab=0.25):
         with h5py.File(tpath, "r") as t:
             off, rad = t["offset"][:], t["radius"][:]
             th = float(t.attrs.get("thickness_um", th))
-            R = float(np.max(np.hypot(off[:, 0], off[:, 1]) + rad))
+            # offset holds every template variant one after the other (attribute "variants"); radii are shared.
+            rad_all = np.tile(rad, len(off) // len(rad))
+            R = float(np.max(np.hypot(off[:, 0], off[:, 1]) + rad_all))
     stacks = p["stack"].astype(int)
     colours = stack_colours(stacks)
     y0 = float(np.median(pos[:, 1]))
