@@ -216,7 +216,7 @@ int main(int argc, char** argv) {
           r.steps = steps;
           r.ms = 1e3 * sec / steps;
           r.sphere_steps = nsph * steps / sec;
-          r.pair_evals = static_cast<double>(st.list_entries) * steps / sec;
+          r.pair_evals = static_cast<double>(st.inner_entries) * steps / sec;
           r.interacting = static_cast<double>(rep.interacting_pairs) * steps / sec;
           r.rebuilds = st.rebuilds;
           r.rebuild_share = st.rebuild_seconds / sec;
@@ -226,10 +226,12 @@ int main(int argc, char** argv) {
           r.fraction = r.floor_ms / r.ms;
           r.mem_mb = (free0 - free1) / 1e6;
           print_row(r);
-          std::printf("#   %s: active spheres %lld, list cap %lld, list entries %lld (%.2f per sphere), cells %lld, "
-                      "interacting pairs %lld, wall pairs %lld, backend-held %.0f MB\n",
+          std::printf("#   %s: active spheres %lld, list cap %lld, list entries %lld (%.2f per sphere), pruned list "
+                      "%lld (%.2f per sphere, %lld prunes), cells %lld, interacting pairs %lld, wall pairs %lld, "
+                      "backend-held %.0f MB\n",
                       r.mode.c_str(), st.active_spheres, st.list_capacity, st.list_entries,
-                      st.active_spheres ? double(st.list_entries) / st.active_spheres : 0.0, st.cells,
+                      st.active_spheres ? double(st.list_entries) / st.active_spheres : 0.0, st.inner_entries,
+                      st.active_spheres ? double(st.inner_entries) / st.active_spheres : 0.0, st.prunes, st.cells,
                       rep.interacting_pairs, rep.wall_pairs, st.device_bytes / 1e6);
           rows.push_back(r);
         }

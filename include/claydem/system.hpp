@@ -76,4 +76,8 @@ struct NeighbourParams {
   double skin = 0.005;  // um, Verlet skin: lists rebuilt when a sphere may have moved skin/2
 };
 
+// Two-level Verlet list (both backends): the list built with the skin is pruned to cutoff + this fraction of
+// the skin, and re-pruned once some sphere may have moved half of that; the force loops read the pruned list.
+constexpr double kInnerSkinFraction = 0.2;
+
 }  // namespace claydem

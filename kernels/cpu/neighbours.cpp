@@ -23,7 +23,6 @@ namespace claydem::cpu {
 namespace {
 
 constexpr int kParallelPlatelets = 1024;
-constexpr double kInnerSkinFraction = 0.2;
 
 // How far a wall has moved between two states of it (infinite if it changed shape or orientation).
 double wall_motion(const Wall& ref, const Wall& now) {

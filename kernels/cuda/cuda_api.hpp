@@ -16,10 +16,12 @@ enum class Reduction { Fixed, Atomic };  // Fixed: 64-bit fixed-point integer at
 struct CudaOptions {
   Precision precision = Precision::Double;
   Reduction reduction = Reduction::Fixed;
+  bool prune = true;  // force kernel reads the pruned (two-level) list; CLAYDEM_GPU_PRUNE=0 turns it off
   int device = 0;
 };
 
-// Reads CLAYDEM_GPU_PRECISION (double|mixed) and CLAYDEM_GPU_REDUCTION (fixed|atomic); defaults otherwise.
+// Reads CLAYDEM_GPU_PRECISION (double|mixed), CLAYDEM_GPU_REDUCTION (fixed|atomic) and CLAYDEM_GPU_PRUNE
+// (1|0); defaults otherwise.
 CudaOptions options_from_environment();
 std::string to_string(Precision p);
 std::string to_string(Reduction r);
@@ -30,7 +32,9 @@ struct CudaStats {
   double rebuild_seconds = 0;      // host wall time spent in rebuilds since reset (synchronised)
   long long active_spheres = 0;    // spheres in the current neighbour structure
   long long list_capacity = 0;     // neighbour slots per sphere (column-major list)
-  long long list_entries = 0;      // neighbour entries (full list: each pair twice)
+  long long list_entries = 0;      // neighbour entries (full list: each pair twice), outer list
+  long long inner_entries = 0;     // entries of the pruned list the force kernel reads (at the last prune)
+  long long prunes = 0;            // prunes since the backend was created
   long long cells = 0;             // cells of the current grid
   std::size_t device_bytes = 0;    // bytes the backend holds on the device
   std::size_t step_bytes = 0;      // bytes one step must move through device memory (model, see NOTES.md)

@@ -27,7 +27,7 @@ using Clock = std::chrono::steady_clock;
 
 class CudaBackend final : public Backend {
  public:
-  explicit CudaBackend(const CudaOptions& o) : opt_(o) {
+  explicit CudaBackend(const CudaOptions& o) : opt_(o), prune_enabled_(o.prune) {
     CLAYDEM_CUDA(cudaSetDevice(o.device));
     CLAYDEM_CUDA(cudaStreamCreateWithFlags(&stream_, cudaStreamNonBlocking));
     CLAYDEM_CUDA(cudaMallocHost(&pinned_, 64 * sizeof(unsigned long long)));
@@ -66,15 +66,19 @@ class CudaBackend final : public Backend {
   PlateletsView plate_view() const {
     return PlateletsView{n_,         pos_.get(),      vel_.get(),  angmom_.get(), force_.get(), torque_.get(),
                          ref_pos_.get(), quat_.get(), ref_quat_.get(), rot_.get(), contact_.get(),
-                         offset_base_.get()};
+                         offset_base_.get(), prune_pos_.get(), prune_quat_.get()};
   }
   TemplateView tmpl_view() const {
     const PlateletTemplate& t = setup_.tmpl;
     return TemplateView{t_offset_.get(), t_radius_.get(), t_kind_.get(), t.count(), tbits_, t.mass, t.inertia,
                         t.bounding_radius};
   }
-  SpheresView sphere_view() const {
+  SpheresView sphere_view() const {  // the outer list (cutoff + skin at the last rebuild)
     return SpheresView{n_active_spheres_, ids_.get(), spos_.get(), count_.get(), nbr_.get(), cap_};
+  }
+  SpheresView force_view() const {  // the list the force kernel reads: the pruned one unless pruning is off
+    if (!prune_enabled_) return sphere_view();
+    return SpheresView{n_active_spheres_, ids_.get(), spos_.get(), inner_count_.get(), inner_nbr_.get(), cap_};
   }
   AccView acc_view() const {
     char* base = reinterpret_cast<char*>(acc_.get());
@@ -89,6 +93,7 @@ class CudaBackend final : public Backend {
   WallsView walls_view() const;
   bool walls_need_rebuild() const;
   void rebuild();
+  void prune();
   void evaluate(bool energy);
   void sync() { CLAYDEM_CUDA(cudaStreamSynchronize(stream_)); }
   bool fixed() const { return opt_.reduction == Reduction::Fixed; }
@@ -115,6 +120,12 @@ class CudaBackend final : public Backend {
   // Spheres and list.
   DeviceArray<unsigned long long> keys_, keys_sorted_, list_counters_;
   DeviceArray<int> vals_, vals_sorted_, count_, nbr_, cell_start_, cell_end_;
+  // Pruned (inner) list, same layout and capacity, and the poses at the last prune (design: two-level list).
+  DeviceArray<int> inner_count_, inner_nbr_;
+  DeviceArray<Vec3> prune_pos_;
+  DeviceArray<Quat> prune_quat_;
+  bool prune_enabled_ = true, prune_due_ = true;
+  long long prunes_ = 0;
   DeviceArray<unsigned> ids_;
   DeviceArray<double4_32a> spos_;
   DeviceArray<char> cub_temp_;
@@ -180,6 +191,7 @@ void CudaBackend::upload(const PlateletState& s) {
   angmom_.upload(s.angmom.data(), n_, stream_);
   quat_.upload(s.quat.data(), n_, stream_);
   force_.reserve(n_); torque_.reserve(n_); ref_pos_.reserve(n_); ref_quat_.reserve(n_); rot_.reserve(n_);
+  prune_pos_.reserve(n_); prune_quat_.reserve(n_);
   contact_.reserve(n_);
   acc_.reserve(acc_words());
   wall_now_.reserve(kMaxWalls * kWallStride);
@@ -321,7 +333,7 @@ void CudaBackend::rebuild() {
   g.start = cell_start_.get();
   g.end = cell_end_.get();
   grid_ = g;
-  list_counters_.reserve(2);
+  list_counters_.reserve(3);  // [0] longest row, [1] outer entries, [2] inner entries (prune)
   for (int pass = 0; pass < 2; ++pass) {
     nbr_.reserve(static_cast<size_t>(cap_) * nA);
     CLAYDEM_CUDA(cudaMemsetAsync(list_counters_.get(), 0, 2 * sizeof(unsigned long long), stream_));
@@ -334,8 +346,27 @@ void CudaBackend::rebuild() {
     if (maxc <= cap_) break;
     cap_ = maxc + 4;  // the second pass fits by construction
   }
+  prune_due_ = true;  // the next evaluation prunes the new list at its positions
   const double s = std::chrono::duration<double>(Clock::now() - t0).count();
   stat_rebuild_s_ += s;
+}
+
+void CudaBackend::prune() {
+  ++prunes_;
+  prune_due_ = false;
+  const long long nA = n_active_spheres_;
+  inner_count_.reserve(std::max<long long>(nA, 1));
+  inner_nbr_.reserve(std::max<size_t>(static_cast<size_t>(cap_) * nA, 1));
+  if (n_ > 0) {
+    CLAYDEM_CUDA(cudaMemcpyAsync(prune_pos_.get(), pos_.get(), sizeof(Vec3) * n_, cudaMemcpyDeviceToDevice, stream_));
+    CLAYDEM_CUDA(cudaMemcpyAsync(prune_quat_.get(), quat_.get(), sizeof(Quat) * n_, cudaMemcpyDeviceToDevice, stream_));
+  }
+  unsigned long long* counter = list_counters_.get() + 2;
+  CLAYDEM_CUDA(cudaMemsetAsync(counter, 0, sizeof(unsigned long long), stream_));
+  launch_prune_list(sphere_view(), box_, setup_.law.shape.cutoff + kInnerSkinFraction * setup_.neighbours.skin,
+                    inner_count_.get(), inner_nbr_.get(), counter, stream_);
+  // Read by stats() after the next synchronisation; no wait here.
+  CLAYDEM_CUDA(cudaMemcpyAsync(&pinned_[32], counter, sizeof(unsigned long long), cudaMemcpyDeviceToHost, stream_));
 }
 
 void CudaBackend::evaluate(bool energy) {
@@ -345,7 +376,8 @@ void CudaBackend::evaluate(bool energy) {
   const TemplateView tv = tmpl_view();
   const AccView av = acc_view();
   launch_sphere_positions(sphere_view(), pv, tv, stream_);
-  launch_pair_forces(sphere_view(), pv, tv, box_, setup_.law, av, opt_.precision == Precision::Mixed, fixed(),
+  if (prune_enabled_ && prune_due_) prune();
+  launch_pair_forces(force_view(), pv, tv, box_, setup_.law, av, opt_.precision == Precision::Mixed, fixed(),
                      energy, stream_);
   launch_wall_forces(wall_items_.get(), n_wall_items_, pv, tv, walls_view(), setup_.law, av, fixed(), energy,
                      stream_);
@@ -375,17 +407,20 @@ void CudaBackend::advance(int n_steps, const Dynamics& dyn) {
   if (!(dyn.dt > 0)) throw std::invalid_argument("advance: time step must be positive");
   if (!forces_valid_) compute_forces();
   const double half_skin = 0.5 * setup_.neighbours.skin;
+  const double half_inner = prune_enabled_ ? 0.5 * kInnerSkinFraction * setup_.neighbours.skin : 1e300;
   CLAYDEM_CUDA(cudaMemsetAsync(wall_sum_.get(), 0, sizeof(double) * kMaxWalls * kWallStride, stream_));
   wall_samples_ = 0;
   int* flag_host = reinterpret_cast<int*>(&pinned_[16]);
   for (int step = 0; step < n_steps; ++step) {
-    launch_kick_drift(plate_view(), tmpl_view(), dyn, half_skin, flag_.get(), stream_);
+    launch_kick_drift(plate_view(), tmpl_view(), dyn, half_skin, half_inner, flag_.get(), stream_);
     for (auto& w : walls_)
       if (w.type == WallType::Plane && w.speed != 0.0) w.point += (w.speed * dyn.dt) * w.normal;
-    // The one per-step synchronisation: 4 bytes saying whether any sphere may have moved half the skin.
+    // The one per-step synchronisation: 4 bytes saying whether any sphere may have moved half the skin
+    // (bit 0: rebuild) or half the inner skin (bit 1: prune).
     CLAYDEM_CUDA(cudaMemcpyAsync(flag_host, flag_.get(), sizeof(int), cudaMemcpyDeviceToHost, stream_));
     sync();
-    if (*flag_host) rebuild();
+    if (*flag_host & 1) rebuild();
+    else if (*flag_host & 2) prune_due_ = true;
     evaluate(false);
     launch_finish(plate_view(), tmpl_view(), acc_view(), static_cast<int>(walls_.size()), fixed(), true, dyn, true,
                   wall_now_.get(), wall_sum_.get(), flag_.get(), stream_);
@@ -459,13 +494,15 @@ CudaStats CudaBackend::stats() const {
   s.active_spheres = n_active_spheres_;
   s.list_capacity = cap_;
   s.list_entries = list_entries_;
+  s.prunes = prunes_;
+  s.inner_entries = prune_enabled_ ? static_cast<long long>(pinned_[32]) : list_entries_;
   s.cells = cells_;
   s.device_bytes = device_bytes_counter();
   // What one step must move through device memory at least (see bench/NOTES.md): positions kernel reads the
   // packed id and writes the position (4 + 32 B a sphere); the pair kernel reads the id, the position and the
   // count of its own sphere (4 + 32 + 4 B) and each list entry (4 B), neighbour positions assumed cached;
   // platelets and walls are ~1 KB a platelet.
-  s.step_bytes = static_cast<size_t>(n_active_spheres_) * 76 + static_cast<size_t>(list_entries_) * 4 +
+  s.step_bytes = static_cast<size_t>(n_active_spheres_) * 76 + static_cast<size_t>(s.inner_entries) * 4 +
                  static_cast<size_t>(n_) * 1024 + static_cast<size_t>(n_wall_items_) * 64;
   s.device_name = device_name_;
   return s;
@@ -489,6 +526,12 @@ CudaOptions options_from_environment() {
     if (v == "fixed") o.reduction = Reduction::Fixed;
     else if (v == "atomic") o.reduction = Reduction::Atomic;
     else throw std::invalid_argument("CLAYDEM_GPU_REDUCTION must be fixed or atomic, got '" + v + "'");
+  }
+  if (const char* q = std::getenv("CLAYDEM_GPU_PRUNE")) {
+    const std::string v = q;
+    if (v == "1") o.prune = true;
+    else if (v == "0") o.prune = false;
+    else throw std::invalid_argument("CLAYDEM_GPU_PRUNE must be 1 or 0, got '" + v + "'");
   }
   return o;
 }

@@ -1,6 +1,6 @@
 // Rigid-body integration on the device, one thread per platelet, with the shared kick/drift of
-// claydem/rigid_body.hpp (the CPU backend runs the same functions). No reductions except the rebuild flag,
-// which any thread may set (a benign race: every writer writes 1).
+// claydem/rigid_body.hpp (the CPU backend runs the same functions). No reductions except the rebuild and
+// prune flag bits, set with atomicOr by the platelets that need them.
 #include "cuda_check.hpp"
 #include "kernels.hpp"
 
@@ -13,7 +13,8 @@ __global__ void k_rotations(PlateletsView p) {
   if (i < p.n) p.rot[i] = rotation_matrix(p.quat[i]);
 }
 
-__global__ void k_kick_drift(PlateletsView p, TemplateView t, Dynamics dyn, double half_skin, int* flag) {
+__global__ void k_kick_drift(PlateletsView p, TemplateView t, Dynamics dyn, double half_skin, double half_inner,
+                             int* flag) {
   const int i = blockIdx.x * blockDim.x + threadIdx.x;
   if (i >= p.n) return;
   Vec3 vel = p.vel[i], L = p.angmom[i], x = p.pos[i];
@@ -22,7 +23,9 @@ __global__ void k_kick_drift(PlateletsView p, TemplateView t, Dynamics dyn, doub
   drift(x, q, L, vel, t.inertia, dyn.dt);
   p.vel[i] = vel; p.angmom[i] = L; p.pos[i] = x; p.quat[i] = q;
   p.rot[i] = rotation_matrix(q);
-  if (displacement_bound(p.ref_pos[i], p.ref_quat[i], x, q, t.bounding_radius) > half_skin) *flag = 1;
+  // Rare (a few platelets on the steps that need it), so plain atomics.
+  if (displacement_bound(p.ref_pos[i], p.ref_quat[i], x, q, t.bounding_radius) > half_skin) atomicOr(flag, 1);
+  if (displacement_bound(p.prune_pos[i], p.prune_quat[i], x, q, t.bounding_radius) > half_inner) atomicOr(flag, 2);
 }
 
 template <bool Fixed>
@@ -65,9 +68,9 @@ void launch_rotations(const PlateletsView& p, cudaStream_t s) {
 }
 
 void launch_kick_drift(const PlateletsView& p, const TemplateView& t, const Dynamics& dyn, double half_skin,
-                       int* flag, cudaStream_t s) {
+                       double half_inner_skin, int* flag, cudaStream_t s) {
   if (p.n == 0) return;
-  k_kick_drift<<<blocks(p.n, 128), 128, 0, s>>>(p, t, dyn, half_skin, flag);
+  k_kick_drift<<<blocks(p.n, 128), 128, 0, s>>>(p, t, dyn, half_skin, half_inner_skin, flag);
   CLAYDEM_CUDA_LAUNCH("k_kick_drift");
 }
 

@@ -153,9 +153,39 @@ __global__ void k_build_list(SpheresView sp, const unsigned long long* keys, Gri
   }
 }
 
+// One thread per sphere walks its outer list and keeps the entries within reach; the kept entries stay in
+// list order, so the pruned list is a deterministic function of the outer list and the positions.
+__global__ void k_prune_list(SpheresView outer, BoxView box, double reach_extra, int* count_in, int* nbr_in,
+                             unsigned long long* counters) {
+  const int i = blockIdx.x * blockDim.x + threadIdx.x;
+  int kept = 0;
+  if (i < outer.n) {
+    const double4_32a A = outer.pos[i];
+    const double ra = fabs(A.w);
+    const int n = outer.count[i];
+    for (int e = 0; e < n; ++e) {
+      const int j = outer.nbr[static_cast<size_t>(e) * outer.n + i];
+      const double4_32a B = outer.pos[j];
+      const Vec3 d = box_min_image(box, Vec3{A.x - B.x, A.y - B.y, A.z - B.z});
+      const double lim = ra + fabs(B.w) + reach_extra;
+      if (dot(d, d) < lim * lim) nbr_in[static_cast<size_t>(kept++) * outer.n + i] = j;
+    }
+    count_in[i] = kept;
+  }
+  const unsigned sum = __reduce_add_sync(0xffffffffu, static_cast<unsigned>(kept));
+  if ((threadIdx.x & 31) == 0 && sum) atomicAdd(&counters[0], static_cast<unsigned long long>(sum));
+}
+
 inline int blocks(long long n, int t) { return static_cast<int>((n + t - 1) / t); }
 
 }  // namespace
+
+void launch_prune_list(const SpheresView& outer, const BoxView& box, double reach_extra, int* count_in, int* nbr_in,
+                       unsigned long long* counters, cudaStream_t s) {
+  if (outer.n == 0) return;
+  k_prune_list<<<blocks(outer.n, 256), 256, 0, s>>>(outer, box, reach_extra, count_in, nbr_in, counters);
+  CLAYDEM_CUDA_LAUNCH("k_prune_list");
+}
 
 void launch_broad_phase(const PlateletsView& p, const BoxView& box, const WallsView& walls, double plate_reach,
                         double wall_reach, unsigned char* active, unsigned char* near_wall, cudaStream_t s) {
