@@ -182,7 +182,7 @@ int main(int argc, char** argv) {
       const cuda::Reduction reds[2] = {cuda::Reduction::Fixed, cuda::Reduction::Atomic};
       for (auto red : reds)
         for (auto prec : precs) {
-          cuda::CudaOptions o;
+          cuda::CudaOptions o = cuda::options_from_environment();  // CLAYDEM_GPU_PRUNE; modes set below
           o.precision = prec;
           o.reduction = red;
           size_t free0 = 0, total = 0;
