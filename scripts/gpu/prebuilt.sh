@@ -20,9 +20,10 @@ case ${1:-} in
     (cd "$SNAP" && find . -type f) | while read -r f; do [ -e "$NEW/$f" ] || rm -f "$SNAP/$f"; done
     rm -rf "$NEW"
     cmake -S "$ROOT/.deps/snap" -B "$ROOT/build-gpu-pack" -G Ninja -DCLAYDEM_ENABLE_CUDA=ON -DCMAKE_CUDA_ARCHITECTURES=90
-    ninja -C "$ROOT/build-gpu-pack" -j"${JOBS:-2}" claydem_tests bench_gpu
+    ninja -C "$ROOT/build-gpu-pack" -j"${JOBS:-2}" claydem_tests bench_gpu claydem
     mkdir -p "$ROOT/.deps/bin"
-    cp "$ROOT/build-gpu-pack/tests/claydem_tests" "$ROOT/build-gpu-pack/bench/bench_gpu" "$ROOT/.deps/bin/"
+    cp "$ROOT/build-gpu-pack/tests/claydem_tests" "$ROOT/build-gpu-pack/bench/bench_gpu" "$ROOT/build-gpu-pack/claydem" \
+       "$ROOT/.deps/bin/"
     cp -L "$(ldd "$ROOT/.deps/bin/bench_gpu" | awk '/libcudart/ {print $3}')" \
           "$(ldd "$ROOT/.deps/bin/bench_gpu" | awk '/libgomp/ {print $3}')" "$ROOT/.deps/bin/"
     du -sh "$ROOT/.deps/bin" ;;
