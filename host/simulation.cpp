@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <csignal>
+#include <unistd.h>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -39,7 +40,20 @@ std::unique_ptr<Backend> make_backend(const std::string& which) {
 
 namespace {
 std::atomic<int> g_stop{0};
-extern "C" void claydem_stop_handler(int sig) { g_stop.store(sig); }
+// First signal: stop at the next check with a checkpoint (checkpoints fall on checks so that a resume is
+// exact; on a slow machine the next check can be minutes away, so say so). Second signal: quit at once; the
+// last checkpoint on disk is intact (written atomically). Only async-signal-safe calls here.
+extern "C" void claydem_stop_handler(int sig) {
+  if (g_stop.exchange(sig) != 0) {
+    static const char quit[] = "\nclaydem: second stop signal: quitting now without a new checkpoint (the last one "
+                               "on disk, if any, is intact)\n";
+    (void)!write(2, quit, sizeof(quit) - 1);
+    _exit(130);
+  }
+  static const char note[] = "\nclaydem: stop requested: a checkpoint is written at the next check; send the "
+                             "signal again (Ctrl-C) to quit at once\n";
+  (void)!write(2, note, sizeof(note) - 1);
+}
 }  // namespace
 
 void install_stop_handlers() {

@@ -137,6 +137,27 @@ TEST(Cli, TinyRunWritesItsOutputs) {
   EXPECT_THAT(again.output, HasSubstr("holds a run already"));
 }
 
+TEST(Cli, SecondStopSignalQuitsAtOnce) {
+  // The first Ctrl-C asks for a checkpoint at the next check, which here is ~1e6 steps away; the second must
+  // quit at once (exit 130) and say that the last checkpoint is left as it was.
+  TempDir dir("cli_signal");
+  const std::string out = dir.file("run_out");
+  std::string slow = replace_once(kTinyCase, "name = \"short\"\nmax_time = 0.002", "name = \"slow\"\nmax_time = 1000.0\ncheck_interval = 100.0");
+  write_text(dir.file("slow.toml"), slow);
+  const std::string log = dir.file("run.log"), rc = dir.file("rc.txt");
+  const std::string script =
+      std::string("'") + CLAYDEM_BINARY + "' run '" + dir.file("slow.toml") + "' --out '" + out +
+      "' --threads 1 --backend cpu > '" + log + "' 2>&1 & p=$!; "
+      // Wait (up to 60 s) until the stage has begun, i.e. the handlers are installed.
+      "for i in $(seq 600); do grep -q '^\\[slow\\]' '" + log + "' && break; sleep 0.1; done; "
+      "kill -INT $p; sleep 0.5; kill -INT $p; wait $p; echo $? > '" + rc + "'\n";
+  write_text(dir.file("signal.sh"), script);
+  ASSERT_EQ(std::system(("bash '" + dir.file("signal.sh") + "'").c_str()), 0);
+  const std::string output = read_text(log);
+  EXPECT_EQ(read_text(rc), "130\n") << output;
+  EXPECT_THAT(output, AllOf(HasSubstr("stop requested"), HasSubstr("second stop signal")));
+}
+
 TEST(Cli, PlateletCommandPrintsTheTemplate) {
   TempDir dir("cli_platelet");
   const CliResult r =
