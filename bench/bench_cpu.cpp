@@ -204,16 +204,7 @@ double rss_mb() {
   return 0;
 }
 
-BackendSetup setup_of(const Config& k, int threads) {
-  BackendSetup s;
-  s.tmpl = k.tmpl;
-  s.law = k.law;
-  s.box = k.scene.box;
-  s.walls = k.scene.walls;
-  s.neighbours = k.c.neighbours;
-  s.threads = threads;
-  return s;
-}
+BackendSetup setup_of(const Config& k, int threads) { return backend_setup(k.c, k.tmpl, k.law, k.scene, threads); }
 
 // Largest force / torque difference against the brute-force oracle, relative to the largest |F| / |T|.
 struct CheckResult {

@@ -88,15 +88,7 @@ Bench make_bench(const std::string& which, int platelets) {
   return b;
 }
 
-BackendSetup setup_of(const Bench& b) {
-  BackendSetup s;
-  s.tmpl = b.t;
-  s.law = b.law;
-  s.box = b.scene.box;
-  s.walls = b.scene.walls;
-  s.neighbours = b.c.neighbours;
-  return s;
-}
+BackendSetup setup_of(const Bench& b) { return backend_setup(b.c, b.t, b.law, b.scene); }
 
 double max_rel_diff(const PlateletState& a, const PlateletState& b) {
   double d = 0, s = 0;

@@ -287,4 +287,16 @@ Scene build_scene(const Case& c, const PlateletTemplate& t) {
   return sc;
 }
 
+BackendSetup backend_setup(const Case& c, const PlateletTemplate& t, const LawTable& law, const Scene& s,
+                           int threads) {
+  BackendSetup b;
+  b.tmpl = t;
+  b.law = law;
+  b.box = s.box;
+  b.walls = s.walls;
+  b.neighbours = c.neighbours;
+  b.threads = threads;
+  return b;
+}
+
 }  // namespace claydem

@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "case.hpp"
+#include "claydem/backend.hpp"
 #include "claydem/platelet_template.hpp"
 #include "claydem/system.hpp"
 
@@ -26,6 +27,10 @@ class SceneError : public std::runtime_error {
 };
 
 Scene build_scene(const Case& c, const PlateletTemplate& t);
+
+// What a backend is initialised with for this case and scene (threads: CPU only, 0 = OpenMP default).
+BackendSetup backend_setup(const Case& c, const PlateletTemplate& t, const LawTable& law, const Scene& s,
+                           int threads = 0);
 
 // Container walls as the case declares them (bottom platen z=0, top platen z=height, side walls).
 std::vector<Wall> make_container_walls(const ContainerConfig& k);

@@ -87,14 +87,7 @@ Simulation::Simulation(Case c, RunOptions o) : case_(std::move(c)), opt_(std::mo
       throw CaseError(case_.file + " [[stages]] #" + std::to_string(i + 1) + " (\"" + case_.stages[i].name +
                       "\"): a compress stage needs a top platen: a container with scene.container.top_platen = true");
   backend_ = make_backend(opt_.backend);
-  BackendSetup setup;
-  setup.tmpl = tmpl_;
-  setup.law = law_;
-  setup.box = scene_.box;
-  setup.walls = scene_.walls;
-  setup.neighbours = case_.neighbours;
-  setup.threads = opt_.threads;
-  backend_->initialize(setup, scene_.state);
+  backend_->initialize(backend_setup(case_, tmpl_, law_, scene_, opt_.threads), scene_.state);
   if (!opt_.resume_dir.empty()) {
     if (!opt_.out_dir.empty() && fs::path(opt_.out_dir).lexically_normal() != fs::path(opt_.resume_dir).lexically_normal())
       throw std::runtime_error("--resume " + opt_.resume_dir + " continues the run in that directory; drop --out " + opt_.out_dir);

@@ -104,15 +104,7 @@ Config make_dense(int platelets, int stack_height, bool moving) {
   return k;
 }
 
-BackendSetup setup_of(const Config& k) {
-  BackendSetup b;
-  b.tmpl = k.t;
-  b.law = k.law;
-  b.box = k.scene.box;
-  b.walls = k.scene.walls;
-  b.neighbours = k.c.neighbours;
-  return b;
-}
+BackendSetup setup_of(const Config& k) { return backend_setup(k.c, k.t, k.law, k.scene); }
 
 std::unique_ptr<Backend> gpu(int mode) {
 #ifdef CLAYDEM_HAVE_CUDA
