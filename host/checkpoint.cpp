@@ -29,6 +29,13 @@ class Writer {
     pod<std::uint64_t>(v.size());
     if (!v.empty()) out_.append(reinterpret_cast<const char*>(v.data()), v.size() * sizeof(T));
   }
+  // The symmetric field interface (see the *_fields templates below): io() a field as its own type, as<S>()
+  // stored as S.
+  template <class T>
+  void io(const T& v) { pod(v); }
+  void io(const std::string& v) { str(v); }
+  template <class S, class T>
+  void as(const T& v) { pod<S>(static_cast<S>(v)); }
   std::string& bytes() { return out_; }
 
  private:
@@ -63,6 +70,11 @@ class Reader {
     return v;
   }
   bool done() const { return p_ == end_; }
+  template <class T>
+  void io(T& v) { v = pod<T>(); }
+  void io(std::string& v) { v = str(); }
+  template <class S, class T>
+  void as(T& v) { v = static_cast<T>(pod<S>()); }
 
  private:
   void need(size_t n) const {
@@ -76,29 +88,59 @@ class Reader {
   std::string where_;
 };
 
-void put_result(Writer& w, const StageResult& r) {
-  w.str(r.name);
-  w.str(r.type);
-  w.pod(r.target);
-  w.pod<std::uint8_t>(r.criterion_met);
-  w.pod(r.steps);
-  w.pod(r.sim_time);
-  w.pod(r.wall_seconds);
-  w.pod(r.sigma_top);
-  w.pod(r.void_ratio);
+// Each record's fields, once, in file order; IO is Writer (encode) or Reader (decode).
+template <class IO>
+void result_fields(IO& a, StageResult& r) {
+  a.io(r.name);
+  a.io(r.type);
+  a.io(r.target);
+  a.template as<std::uint8_t>(r.criterion_met);
+  a.io(r.steps);
+  a.io(r.sim_time);
+  a.io(r.wall_seconds);
+  a.io(r.sigma_top);
+  a.io(r.void_ratio);
 }
-StageResult get_result(Reader& r) {
-  StageResult s;
-  s.name = r.str();
-  s.type = r.str();
-  s.target = r.pod<double>();
-  s.criterion_met = r.pod<std::uint8_t>() != 0;
-  s.steps = r.pod<long long>();
-  s.sim_time = r.pod<double>();
-  s.wall_seconds = r.pod<double>();
-  s.sigma_top = r.pod<double>();
-  s.void_ratio = r.pod<double>();
-  return s;
+
+template <class IO>
+void progress_fields(IO& a, RunProgress& p) {
+  a.io(p.step);
+  a.io(p.time);
+  a.template as<std::int32_t>(p.stage);
+  a.template as<std::uint8_t>(p.stage_started);
+  a.template as<std::int32_t>(p.target);
+  a.io(p.stage_step0);
+  a.io(p.target_step0);
+  a.io(p.stage_time0);
+  a.io(p.target_time0);
+  a.io(p.stage_wall);
+  a.io(p.target_wall);
+  a.template as<std::int32_t>(p.calm_checks);
+  a.io(p.servo_speed);
+  a.io(p.servo_stiffness);
+  a.io(p.servo_vmax);
+  a.io(p.servo_ks);
+  a.io(p.servo_z_prev);
+  a.io(p.servo_sigma_prev);
+  a.io(p.last_sigma);
+  a.io(p.last_series_time);
+  a.io(p.last_snapshot_time);
+  a.template as<std::int32_t>(p.snapshot_count);
+  a.io(p.series_rows);
+  a.io(p.rebuilds);
+  a.io(p.max_settle_ke);
+  a.io(p.max_inertial);
+  a.io(p.max_inertial_sigma);
+}
+
+template <class IO>
+void wall_fields(IO& a, Wall& w) {
+  a.io(w.name);
+  a.template as<std::int32_t>(w.type);
+  a.io(w.point);
+  a.io(w.normal);
+  a.io(w.radius);
+  a.io(w.speed);
 }
 
 }  // namespace
@@ -130,36 +172,10 @@ std::string encode_checkpoint(const Checkpoint& c) {
   w.str(c.case_name);
   w.pod<std::int32_t>(c.threads);
   w.str(c.backend);
-  const RunProgress& p = c.progress;
-  w.pod(p.step);
-  w.pod(p.time);
-  w.pod<std::int32_t>(p.stage);
-  w.pod<std::uint8_t>(p.stage_started);
-  w.pod<std::int32_t>(p.target);
-  w.pod(p.stage_step0);
-  w.pod(p.target_step0);
-  w.pod(p.stage_time0);
-  w.pod(p.target_time0);
-  w.pod(p.stage_wall);
-  w.pod(p.target_wall);
-  w.pod<std::int32_t>(p.calm_checks);
-  w.pod(p.servo_speed);
-  w.pod(p.servo_stiffness);
-  w.pod(p.servo_vmax);
-  w.pod(p.servo_ks);
-  w.pod(p.servo_z_prev);
-  w.pod(p.servo_sigma_prev);
-  w.pod(p.last_sigma);
-  w.pod(p.last_series_time);
-  w.pod(p.last_snapshot_time);
-  w.pod<std::int32_t>(p.snapshot_count);
-  w.pod(p.series_rows);
-  w.pod(p.rebuilds);
-  w.pod(p.max_settle_ke);
-  w.pod(p.max_inertial);
-  w.pod(p.max_inertial_sigma);
+  RunProgress p = c.progress;  // the field templates take non-const references; the Writer only reads them
+  progress_fields(w, p);
   w.pod<std::uint64_t>(p.results.size());
-  for (const auto& r : p.results) put_result(w, r);
+  for (StageResult r : p.results) result_fields(w, r);
   const PlateletState& s = c.state;
   w.vec(s.id);
   w.vec(s.pos);
@@ -167,14 +183,7 @@ std::string encode_checkpoint(const Checkpoint& c) {
   w.vec(s.vel);
   w.vec(s.angmom);
   w.pod<std::uint64_t>(c.walls.size());
-  for (const auto& wl : c.walls) {
-    w.str(wl.name);
-    w.pod<std::int32_t>(static_cast<int>(wl.type));
-    w.pod(wl.point);
-    w.pod(wl.normal);
-    w.pod(wl.radius);
-    w.pod(wl.speed);
-  }
+  for (Wall wl : c.walls) wall_fields(w, wl);
   const std::string payload = std::move(w.bytes());
   std::string out(kMagic, sizeof(kMagic));
   Writer h;
@@ -215,36 +224,11 @@ Checkpoint decode_checkpoint(const std::string& b, const std::string& where) {
   c.threads = r.pod<std::int32_t>();
   c.backend = r.str();
   RunProgress& p = c.progress;
-  p.step = r.pod<long long>();
-  p.time = r.pod<double>();
-  p.stage = r.pod<std::int32_t>();
-  p.stage_started = r.pod<std::uint8_t>() != 0;
-  p.target = r.pod<std::int32_t>();
-  p.stage_step0 = r.pod<long long>();
-  p.target_step0 = r.pod<long long>();
-  p.stage_time0 = r.pod<double>();
-  p.target_time0 = r.pod<double>();
-  p.stage_wall = r.pod<double>();
-  p.target_wall = r.pod<double>();
-  p.calm_checks = r.pod<std::int32_t>();
-  p.servo_speed = r.pod<double>();
-  p.servo_stiffness = r.pod<double>();
-  p.servo_vmax = r.pod<double>();
-  p.servo_ks = r.pod<double>();
-  p.servo_z_prev = r.pod<double>();
-  p.servo_sigma_prev = r.pod<double>();
-  p.last_sigma = r.pod<double>();
-  p.last_series_time = r.pod<double>();
-  p.last_snapshot_time = r.pod<double>();
-  p.snapshot_count = r.pod<std::int32_t>();
-  p.series_rows = r.pod<long long>();
-  p.rebuilds = r.pod<long long>();
-  p.max_settle_ke = r.pod<double>();
-  p.max_inertial = r.pod<double>();
-  p.max_inertial_sigma = r.pod<double>();
+  progress_fields(r, p);
   const auto nr = r.pod<std::uint64_t>();
   if (nr > 1000000) throw CheckpointError(where + ": checkpoint is damaged (stage result count)");
-  for (std::uint64_t i = 0; i < nr; ++i) p.results.push_back(get_result(r));
+  p.results.resize(nr);
+  for (auto& res : p.results) result_fields(r, res);
   PlateletState& s = c.state;
   s.id = r.vec<int>();
   s.pos = r.vec<Vec3>();
@@ -258,16 +242,8 @@ Checkpoint decode_checkpoint(const std::string& b, const std::string& where) {
   s.torque.assign(np, {0, 0, 0});
   const auto nw = r.pod<std::uint64_t>();
   if (nw > 10000) throw CheckpointError(where + ": checkpoint is damaged (wall count)");
-  for (std::uint64_t i = 0; i < nw; ++i) {
-    Wall w;
-    w.name = r.str();
-    w.type = static_cast<WallType>(r.pod<std::int32_t>());
-    w.point = r.pod<Vec3>();
-    w.normal = r.pod<Vec3>();
-    w.radius = r.pod<double>();
-    w.speed = r.pod<double>();
-    c.walls.push_back(w);
-  }
+  c.walls.resize(nw);
+  for (auto& w : c.walls) wall_fields(r, w);
   if (!r.done()) throw CheckpointError(where + ": checkpoint is damaged (trailing bytes in the payload)");
   return c;
 }
