@@ -14,6 +14,18 @@ double hexagon_prism_volume(double diameter, double thickness) {
   return 1.5 * std::sqrt(3.0) * R * R * thickness;
 }
 
+namespace {
+// One in-plane jitter draw: uniform in a disc of radius `jitter`, never exactly zero so every jittered
+// sphere moves.
+template <class Rng>
+Vec3 jittered(Vec3 lattice, double jitter, Rng& rng) {
+  std::uniform_real_distribution<double> uni(0.0, 1.0);
+  const double rad = jitter * std::sqrt(0.01 + 0.99 * uni(rng));
+  const double ang = 2 * M_PI * uni(rng);
+  return {lattice.x + rad * std::cos(ang), lattice.y + rad * std::sin(ang), lattice.z};
+}
+}  // namespace
+
 PlateletTemplate make_hexagonal_platelet(const TemplateParams& p) {
   const double R = 0.5 * p.diameter;
   const double rf = 0.5 * p.thickness;
@@ -32,23 +44,15 @@ PlateletTemplate make_hexagonal_platelet(const TemplateParams& p) {
 
   PlateletTemplate t;
   std::mt19937_64 rng(p.seed);
-  std::uniform_real_distribution<double> uni(0.0, 1.0);
   const double s = p.face_spacing;
+  const bool jitter_on = p.jitter_enabled && p.jitter > 0;
   for (int q = -n; q <= n; ++q) {
     for (int r = -n; r <= n; ++r) {
       const int ring = std::max({std::abs(q), std::abs(r), std::abs(q + r)});
       if (ring > n) continue;
       Vec3 lattice{s * (q + 0.5 * r), s * (std::sqrt(3.0) / 2.0) * r, 0.0};
-      Vec3 pos = lattice;
       const bool on_perimeter = ring == n;
-      if (!on_perimeter && p.jitter_enabled && p.jitter > 0) {
-        // Uniform in a disc of radius jitter, never exactly zero so every interior sphere moves.
-        const double rad = p.jitter * std::sqrt(0.01 + 0.99 * uni(rng));
-        const double ang = 2 * M_PI * uni(rng);
-        pos.x += rad * std::cos(ang);
-        pos.y += rad * std::sin(ang);
-      }
-      t.offset.push_back(pos);
+      t.offset.push_back(!on_perimeter && jitter_on ? jittered(lattice, p.jitter, rng) : lattice);
       t.unjittered.push_back(lattice);
       t.radius.push_back(rf);
       t.kind.push_back(kFace);
@@ -84,17 +88,8 @@ PlateletTemplate make_hexagonal_platelet(const TemplateParams& p) {
   for (int v = 1; v < p.variants; ++v) {
     std::mt19937_64 rv(p.seed ^ (0x9E3779B97F4A7C15ULL * static_cast<std::uint64_t>(v)));
     Vec3* o = t.offset.data() + static_cast<size_t>(v) * nt;
-    for (int i = 0; i < nt; ++i) {
-      o[i] = t.unjittered[i];
-      if (t.kind[i] != kFace || t.perimeter[i] || !p.jitter_enabled || p.jitter <= 0) {
-        o[i] = t.offset[i];
-        continue;
-      }
-      const double rad = p.jitter * std::sqrt(0.01 + 0.99 * uni(rv));
-      const double ang = 2 * M_PI * uni(rv);
-      o[i].x += rad * std::cos(ang);
-      o[i].y += rad * std::sin(ang);
-    }
+    for (int i = 0; i < nt; ++i)
+      o[i] = t.kind[i] == kFace && !t.perimeter[i] && jitter_on ? jittered(t.unjittered[i], p.jitter, rv) : t.offset[i];
   }
   // Mass and inertia of the solid prism of notional density (paper: 2.6 g/cm^3): the spheres' own volume
   // is not the platelet's, and the prism is what the paper's mass refers to. Its principal axes are the

@@ -285,14 +285,6 @@ double ff_separation(Vec3 d, Quat qa, Quat qb, double thickness) {
   return 0.5 * (da + db) - thickness;
 }
 
-bool platelet_pair_contact(const PlateletTemplate& t, const AnalysisOptions& o, Vec3 d, Quat qa, Quat qb,
-                           PlateletContact& out, int variant_a, int variant_b) {
-  const PairScratch ps(t, o.cutoff);
-  if (!pair_contact_grid(ps, d, qa, qb, variant_a, variant_b, out)) return false;
-  finish_contact(out, o, d, qa, qb, template_thickness(t));
-  return true;
-}
-
 std::vector<int> group_components(int n, const std::vector<std::pair<int, int>>& edges, std::vector<int>& sizes) {
   UnionFind uf(n);
   for (const auto& e : edges) uf.unite(e.first, e.second);

@@ -87,11 +87,6 @@ AnalysisResult analyze(const PlateletTemplate& t, const AnalysisOptions& o, cons
 
 // --- building blocks, exposed for tests ---------------------------------------------------------------------
 
-// Sphere-level interaction counts of one platelet pair; false when no pair interacts. `d` is b's centre minus
-// a's (already minimum-imaged); a and b use template variants variant_a and variant_b.
-bool platelet_pair_contact(const PlateletTemplate& t, const AnalysisOptions& o, Vec3 d, Quat qa, Quat qb,
-                           PlateletContact& out, int variant_a = 0, int variant_b = 0);
-// The paper's ordered class rules for the counts and angle already in `c`.
 int classify_contact(const PlateletContact& c, double parallel_tolerance_deg);
 // Face-to-face separation measure (see PlateletContact::ff_separation).
 double ff_separation(Vec3 d, Quat qa, Quat qb, double thickness);

@@ -101,6 +101,15 @@ CLAYDEM_HD double law_force_65(double a_alpha, double a_beta, double B, const La
   return f;
 }
 
+// Which form of the law the pair kernels compile for a table: law_force_65 when the exponents are 6 and 5,
+// with the logistic term only when some platelet-platelet class (FF, EF, EE) has B != 0; law_force otherwise.
+enum class LawForm : int { General = 0, Fixed65 = 1, Fixed65Logistic = 2 };
+inline LawForm law_form(const LawTable& t) {
+  if (t.shape.alpha != 6 || t.shape.beta != 5) return LawForm::General;
+  const bool logistic = t.cls[0].B != 0.0 || t.cls[1].B != 0.0 || t.cls[2].B != 0.0;
+  return logistic ? LawForm::Fixed65Logistic : LawForm::Fixed65;
+}
+
 // Stable log(1 + exp(x)).
 CLAYDEM_HD double softplus(double x) { return x > 0 ? x + log1p(exp(-x)) : log1p(exp(x)); }
 

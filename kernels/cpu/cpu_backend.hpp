@@ -81,7 +81,7 @@ class CpuBackend final : public Backend {
   // pair_forces.cpp
   void evaluate(bool want_energy, double* energy);
   void update_sphere_positions();
-  template <bool Periodic, bool Energy, int Law>
+  template <bool Periodic, bool Energy>
   void pair_loop(int tid, double* acc, long long& inter, double& energy) const;
   template <bool Periodic, int Law>
   void pair_loop_chunked(int tid, double* acc, long long& inter);

@@ -35,11 +35,51 @@ constexpr int kAcc = 7;
 constexpr int kParallelPlatelets = 1024;
 constexpr long long kParallelEntries = 20000;
 
-// Law kernels of the pair loop. kGeneral calls law_force() behind the cutoff test (any exponents; also the
-// energy path); the branch-free kernels evaluate the law for every list entry with alpha = 6, beta = 5 written
-// out and mask the force by the cutoff test, which costs some arithmetic on the ~40% of entries beyond the
-// cutoff but no mispredicted branches.
-enum PairLaw : int { kGeneral = 0, k65 = 1, k65Logistic = 2 };
+// Law kernels of the pair loop (law_form()). pair_loop calls law_force() behind the cutoff test (any
+// exponents; also the energy path); the chunked loop evaluates law_force_65 for every list entry and masks the
+// force by the cutoff test, which costs some arithmetic on the ~40% of entries beyond the cutoff but no
+// mispredicted branches.
+constexpr int kFixed65 = static_cast<int>(LawForm::Fixed65);
+constexpr int kFixed65Logistic = static_cast<int>(LawForm::Fixed65Logistic);
+
+// Sums of one sphere's list row: the force on the row's own sphere, and the reaction on the platelet of the
+// current run of partners (rows are sorted by the partner's platelet), added to the thread's accumulator A
+// once per run.
+struct RowSums {
+  double fx = 0, fy = 0, fz = 0, fs = 0;
+  int cur = -1;
+  double b[7] = {0, 0, 0, 0, 0, 0, 0};
+  void flush_run(double* A) {
+    if (cur < 0) return;
+    double* B = A + static_cast<size_t>(cur) * kAcc;
+    for (int k = 0; k < 7; ++k) B[k] += b[k];
+  }
+  // Pair force g (on the row's sphere) with partner platelet pb, partner lever arm ob, |f| = af.
+  void add(double* A, int pb, const Sphere4& ob, double gx, double gy, double gz, double af) {
+    fx += gx; fy += gy; fz += gz; fs += af;
+    if (pb != cur) {
+      flush_run(A);
+      cur = pb;
+      for (double& v : b) v = 0;
+    }
+    b[0] -= gx; b[1] -= gy; b[2] -= gz;
+    b[3] -= ob.y * gz - ob.z * gy;
+    b[4] -= ob.z * gx - ob.x * gz;
+    b[5] -= ob.x * gy - ob.y * gx;
+    b[6] += af;
+  }
+  // End of the row: the last run, then the own sphere's force and torque (lever arm la) on its platelet.
+  void finish(double* A, int plate_a, const Sphere4& la) {
+    flush_run(A);
+    if (fs == 0.0) return;
+    double* P = A + static_cast<size_t>(plate_a) * kAcc;
+    P[0] += fx; P[1] += fy; P[2] += fz;
+    P[3] += la.y * fz - la.z * fy;
+    P[4] += la.z * fx - la.x * fz;
+    P[5] += la.x * fy - la.y * fx;
+    P[6] += fs;
+  }
+};
 
 }  // namespace
 
@@ -62,13 +102,10 @@ void CpuBackend::update_sphere_positions() {
   }
 }
 
-template <bool Periodic, bool Energy, int Law>
+template <bool Periodic, bool Energy>
 void CpuBackend::pair_loop(int tid, double* A, long long& inter_out, double& energy_out) const {
   const LawShape shape = law_.shape;
   const LawCoeffs coef[3] = {law_.cls[0], law_.cls[1], law_.cls[2]};
-  const double aa0 = coef[0].a_alpha, aa1 = coef[1].a_alpha, aa2 = coef[2].a_alpha;
-  const double ab0 = coef[0].a_beta, ab1 = coef[1].a_beta, ab2 = coef[2].a_beta;
-  const double bb0 = coef[0].B, bb1 = coef[1].B, bb2 = coef[2].B;
   const double cut = shape.cutoff;
   const Vec3* __restrict cen = pos_.data();
   const Sphere4* __restrict lv = s_lev_.data();
@@ -86,10 +123,7 @@ void CpuBackend::pair_loop(int tid, double* A, long long& inter_out, double& ene
     const Vec3 ca = cen[plate[a]];
     const double ra = la.w;
     const int ka = kind[a];
-    double fx = 0, fy = 0, fz = 0, fs = 0;
-    // Running sums for the current run of b's platelet.
-    int cur = -1;
-    double bfx = 0, bfy = 0, bfz = 0, btx = 0, bty = 0, btz = 0, bfs = 0;
+    RowSums row;
     const long long e1 = start[a + 1];
     for (long long e = start[a]; e < e1; ++e) {
       const int b = nbr[e];
@@ -104,57 +138,17 @@ void CpuBackend::pair_loop(int tid, double* A, long long& inter_out, double& ene
       const double d2 = dx * dx + dy * dy + dz * dz;
       const double rb = ob.w;
       const double lim = ra + rb + cut;
+      if (d2 >= lim * lim) continue;
       const int cls = pair_class(ka, kind[b]);
-      double f, dist;
-      if (Law == kGeneral) {
-        if (d2 >= lim * lim) continue;
-        dist = std::sqrt(d2);
-        const double r = dist - ra - rb;
-        f = law_force(coef[cls], shape, r);
-        if (Energy) energy += law_energy(coef[cls], shape, r);
-        ++inter;
-      } else {
-        const bool in = d2 < lim * lim;
-        dist = std::sqrt(d2);
-        const double ca = cls == 0 ? aa0 : (cls == 1 ? aa1 : aa2);
-        const double cb = cls == 0 ? ab0 : (cls == 1 ? ab1 : ab2);
-        const double cB = cls == 0 ? bb0 : (cls == 1 ? bb1 : bb2);
-        f = law_force_65<Law == k65Logistic>(ca, cb, cB, shape, dist - ra - rb);
-        f = in ? f : 0.0;
-        inter += in ? 1 : 0;
-      }
+      const double dist = std::sqrt(d2);
+      const double r = dist - ra - rb;
+      const double f = law_force(coef[cls], shape, r);
+      if (Energy) energy += law_energy(coef[cls], shape, r);
+      ++inter;
       const double s = f / dist;
-      const double gx = s * dx, gy = s * dy, gz = s * dz;
-      const double af = std::fabs(f);
-      fx += gx; fy += gy; fz += gz; fs += af;
-      const int pb = plate[b];
-      if (pb != cur) {
-        if (cur >= 0) {
-          double* B = A + static_cast<size_t>(cur) * kAcc;
-          B[0] += bfx; B[1] += bfy; B[2] += bfz; B[3] += btx; B[4] += bty; B[5] += btz; B[6] += bfs;
-        }
-        cur = pb;
-        bfx = bfy = bfz = btx = bty = btz = bfs = 0;
-      }
-      // Reaction on b's platelet, with b's lever arm.
-      bfx -= gx; bfy -= gy; bfz -= gz;
-      btx -= ob.y * gz - ob.z * gy;
-      bty -= ob.z * gx - ob.x * gz;
-      btz -= ob.x * gy - ob.y * gx;
-      bfs += af;
+      row.add(A, plate[b], ob, s * dx, s * dy, s * dz, std::fabs(f));
     }
-    if (cur >= 0) {
-      double* B = A + static_cast<size_t>(cur) * kAcc;
-      B[0] += bfx; B[1] += bfy; B[2] += bfz; B[3] += btx; B[4] += bty; B[5] += btz; B[6] += bfs;
-    }
-    if (fs != 0.0) {
-      double* P = A + static_cast<size_t>(plate[a]) * kAcc;
-      P[0] += fx; P[1] += fy; P[2] += fz;
-      P[3] += la.y * fz - la.z * fy;
-      P[4] += la.z * fx - la.x * fz;
-      P[5] += la.x * fy - la.y * fx;
-      P[6] += fs;
-    }
+    row.finish(A, plate[a], la);
   }
   inter_out += inter;
   energy_out += energy;
@@ -225,7 +219,7 @@ inline __attribute__((always_inline)) long long pass1_body(int n, long long e0, 
     const double ca = cls == 0 ? lp.aa0 : (cls == 1 ? lp.aa1 : lp.aa2);
     const double cb = cls == 0 ? lp.ab0 : (cls == 1 ? lp.ab1 : lp.ab2);
     const double cB = cls == 0 ? lp.bb0 : (cls == 1 ? lp.bb1 : lp.bb2);
-    double f = law_force_65<Law == k65Logistic>(ca, cb, cB, shape, dist - ra - rb);
+    double f = law_force_65<Law == kFixed65Logistic>(ca, cb, cB, shape, dist - ra - rb);
     f = inside ? f : 0.0;
     inter += inside ? 1 : 0;
     os[i] = f / dist;
@@ -296,45 +290,14 @@ void CpuBackend::pair_loop_chunked(int tid, double* A, long long& inter_out) {
     inter += have_avx2() ? pass1_avx2<Periodic, Law>(n, e0, in1, lp, buf) : pass1_plain<Periodic, Law>(n, e0, in1, lp, buf);
     // Pass 2.
     for (; a < a_end; ++a) {
-      double fx = 0, fy = 0, fz = 0, fs = 0;
-      int cur = -1;
-      double bfx = 0, bfy = 0, bfz = 0, btx = 0, bty = 0, btz = 0, bfs = 0;
+      RowSums row;
       const int i1 = static_cast<int>(start[a + 1] - e0);
       for (int i = static_cast<int>(start[a] - e0); i < i1; ++i) {
         const int b = nbr[e0 + i];
         const double sc = buf.s[i];
-        const double gx = sc * buf.dx[i], gy = sc * buf.dy[i], gz = sc * buf.dz[i];
-        const double af = buf.af[i];
-        fx += gx; fy += gy; fz += gz; fs += af;
-        const int pb = plate[b];
-        if (pb != cur) {
-          if (cur >= 0) {
-            double* B = A + static_cast<size_t>(cur) * kAcc;
-            B[0] += bfx; B[1] += bfy; B[2] += bfz; B[3] += btx; B[4] += bty; B[5] += btz; B[6] += bfs;
-          }
-          cur = pb;
-          bfx = bfy = bfz = btx = bty = btz = bfs = 0;
-        }
-        const Sphere4 ob = lv[b];
-        bfx -= gx; bfy -= gy; bfz -= gz;
-        btx -= ob.y * gz - ob.z * gy;
-        bty -= ob.z * gx - ob.x * gz;
-        btz -= ob.x * gy - ob.y * gx;
-        bfs += af;
+        row.add(A, plate[b], lv[b], sc * buf.dx[i], sc * buf.dy[i], sc * buf.dz[i], buf.af[i]);
       }
-      if (cur >= 0) {
-        double* B = A + static_cast<size_t>(cur) * kAcc;
-        B[0] += bfx; B[1] += bfy; B[2] += bfz; B[3] += btx; B[4] += bty; B[5] += btz; B[6] += bfs;
-      }
-      if (fs != 0.0) {
-        const Sphere4 oa = lv[a];
-        double* P = A + static_cast<size_t>(plate[a]) * kAcc;
-        P[0] += fx; P[1] += fy; P[2] += fz;
-        P[3] += oa.y * fz - oa.z * fy;
-        P[4] += oa.z * fx - oa.x * fz;
-        P[5] += oa.x * fy - oa.y * fx;
-        P[6] += fs;
-      }
+      row.finish(A, plate[a], lv[a]);
     }
   }
   inter_out += inter;
@@ -399,12 +362,7 @@ void CpuBackend::evaluate(bool want_energy, double* energy_out) {
   const int nW = static_cast<int>(walls_.size());
   const int nWs = std::max(nW, 1);
   const bool periodic = setup_.box.any_periodic();
-  const LawShape& sh = law_.shape;
-  int law = kGeneral;
-  if (sh.alpha == 6 && sh.beta == 5 && !std::getenv("CLAYDEM_CPU_GENERAL_LAW")) {
-    const bool logistic = law_.cls[0].B != 0 || law_.cls[1].B != 0 || law_.cls[2].B != 0;
-    law = logistic ? k65Logistic : k65;
-  }
+  const LawForm law = std::getenv("CLAYDEM_CPU_GENERAL_LAW") ? LawForm::General : law_form(law_);
   long long inter = 0, wpairs = 0;
   double energy = 0, t_pairs_end = t2;
   // Below kParallelEntries list entries and wall items (dilute states) a fork/join costs more than the loops:
@@ -420,17 +378,17 @@ void CpuBackend::evaluate(bool want_energy, double* energy_out) {
       std::fill(wall_acc_.data() + static_cast<size_t>(tid) * nWs * 4,
                 wall_acc_.data() + static_cast<size_t>(tid + 1) * nWs * 4, 0.0);
       if (want_energy) {
-        if (periodic) pair_loop<true, true, kGeneral>(tid, A, inter, energy);
-        else pair_loop<false, true, kGeneral>(tid, A, inter, energy);
-      } else if (law == kGeneral) {
-        if (periodic) pair_loop<true, false, kGeneral>(tid, A, inter, energy);
-        else pair_loop<false, false, kGeneral>(tid, A, inter, energy);
-      } else if (law == k65) {
-        if (periodic) pair_loop_chunked<true, k65>(tid, A, inter);
-        else pair_loop_chunked<false, k65>(tid, A, inter);
+        if (periodic) pair_loop<true, true>(tid, A, inter, energy);
+        else pair_loop<false, true>(tid, A, inter, energy);
+      } else if (law == LawForm::General) {
+        if (periodic) pair_loop<true, false>(tid, A, inter, energy);
+        else pair_loop<false, false>(tid, A, inter, energy);
+      } else if (law == LawForm::Fixed65) {
+        if (periodic) pair_loop_chunked<true, kFixed65>(tid, A, inter);
+        else pair_loop_chunked<false, kFixed65>(tid, A, inter);
       } else {
-        if (periodic) pair_loop_chunked<true, k65Logistic>(tid, A, inter);
-        else pair_loop_chunked<false, k65Logistic>(tid, A, inter);
+        if (periodic) pair_loop_chunked<true, kFixed65Logistic>(tid, A, inter);
+        else pair_loop_chunked<false, kFixed65Logistic>(tid, A, inter);
       }
     }
     if (!wall_items_.empty()) {

@@ -58,9 +58,9 @@ struct PlateletsView {
   Quat *quat, *ref_quat;
   Mat3* rot;
   double* contact;
-  const int* offset_base;
-  Vec3* prune_pos;  // poses at the last prune of the neighbour list
-  Quat* prune_quat;  // per platelet: index of its template variant's first sphere in TemplateView::offset
+  const int* offset_base;  // per platelet: index of its template variant's first sphere in TemplateView::offset
+  Vec3* prune_pos;         // poses at the last prune of the neighbour list
+  Quat* prune_quat;
 };
 
 // Per-evaluation accumulators, zeroed by one memset: platelets x kAccStride words, walls x kWallStride
@@ -98,11 +98,11 @@ void launch_gather_ids(const int* sorted_vals, const int* active_list, int n_sph
                        unsigned* ids, cudaStream_t s);
 void launch_cell_ranges(const unsigned long long* sorted_keys, int n_spheres, const GridView& g, int* start,
                         int* end, cudaStream_t s);
-// Writes up to cap entries per sphere; counters: [0] max count, [1] total entries.
 // Copies into the inner list (same layout and capacity) the entries of `outer` within reach_extra of contact at
 // the current positions; counters[0] += entries kept.
 void launch_prune_list(const SpheresView& outer, const BoxView& box, double reach_extra, int* count_in, int* nbr_in,
                        unsigned long long* counters, cudaStream_t s);
+// Writes up to cap entries per sphere; counters: [0] max count, [1] total entries.
 void launch_build_list(const SpheresView& sp, const unsigned long long* sorted_keys, const GridView& g,
                        const BoxView& box, const TemplateView& t, double reach_extra, int* count, int* nbr,
                        int cap, unsigned long long* counters, cudaStream_t s);
@@ -123,7 +123,7 @@ void launch_rotations(const PlateletsView& p, cudaStream_t s);
 void launch_kick_drift(const PlateletsView& p, const TemplateView& t, const Dynamics& dyn, double half_skin,
                        double half_inner_skin, int* flag, cudaStream_t s);
 // Turns the accumulators into forces/torques (and wall forces, added to wall_sum when accumulate), then
-// kicks by dt/2 when kick is set. Clears rebuild_flag for the next step.
+// kicks by dt/2 when kick is set. Clears the rebuild/prune flag for the next step.
 void launch_finish(const PlateletsView& p, const TemplateView& t, const AccView& acc, int n_walls, bool fixed,
                    bool kick, const Dynamics& dyn, bool accumulate, double* wall_now, double* wall_sum,
                    int* rebuild_flag, cudaStream_t s);

@@ -82,7 +82,7 @@ struct LawF {
   int alpha, beta;
 };
 
-// Law: 0 = law_force (any exponents), 1 / 2 = law_force_65 without / with the logistic term (double only).
+// Law: a LawForm (force_law.hpp): law_force, or law_force_65 without / with the logistic term (double only).
 template <bool Mixed, bool Fixed, bool Energy, bool Periodic, int Law>
 __global__ void __launch_bounds__(256) k_pair_forces(SpheresView sp, PlateletsView p, TemplateView t, BoxView box,
                                                      LawTable law, LawF lf, AccView acc) {
@@ -115,7 +115,7 @@ __global__ void __launch_bounds__(256) k_pair_forces(SpheresView sp, PlateletsVi
       const int cls = pair_class(ka, B.w < 0 ? kEdge : kFace);
       ++hits;
       double gx, gy, gz, af;
-      if (!Mixed && Law != 0) {
+      if (!Mixed && Law != static_cast<int>(LawForm::General)) {
         // Exponents 6 and 5 at compile time, coefficients picked by value (no indexed parameter array), and
         // one reciprocal square root for both the distance and the direction.
         const double inv_d = rsqrt(d2);
@@ -127,7 +127,7 @@ __global__ void __launch_bounds__(256) k_pair_forces(SpheresView sp, PlateletsVi
         const double caa = cls == 0 ? c0.a_alpha : (cls == 1 ? c1.a_alpha : c2.a_alpha);
         const double cab = cls == 0 ? c0.a_beta : (cls == 1 ? c1.a_beta : c2.a_beta);
         const double cB = cls == 0 ? c0.B : (cls == 1 ? c1.B : c2.B);
-        const double f = law_force_65<Law == 2>(caa, cab, cB, law.shape, r);
+        const double f = law_force_65<Law == static_cast<int>(LawForm::Fixed65Logistic)>(caa, cab, cB, law.shape, r);
         const double s = f * inv_d;
         gx = s * d.x; gy = s * d.y; gz = s * d.z;
         af = fabs(f);
@@ -257,28 +257,32 @@ void pair_dispatch_law(const SpheresView& sp, const PlateletsView& p, const Temp
   CLAYDEM_CUDA_LAUNCH("k_pair_forces");
 }
 
-// The specialised law for exponents 6 and 5 unless CLAYDEM_GPU_LAW=general (kept to measure the difference).
-int pair_law_kind(const LawTable& law) {
+// law_form(), unless CLAYDEM_GPU_LAW=general (kept to measure the difference).
+LawForm pair_law_form(const LawTable& law) {
   static const bool general = [] {
     const char* e = std::getenv("CLAYDEM_GPU_LAW");
     return e && std::string(e) == "general";
   }();
-  if (general || law.shape.alpha != 6 || law.shape.beta != 5) return 0;
-  for (int c = 0; c < 3; ++c)
-    if (law.cls[c].B != 0.0) return 2;
-  return 1;
+  return general ? LawForm::General : law_form(law);
 }
 
 template <bool Mixed, bool Fixed, bool Energy>
 void pair_dispatch(const SpheresView& sp, const PlateletsView& p, const TemplateView& t, const BoxView& box,
                    const LawTable& law, const LawF& lf, const AccView& acc, cudaStream_t s) {
+  constexpr int kGeneral = static_cast<int>(LawForm::General);
   if constexpr (Mixed) {
-    pair_dispatch_law<Mixed, Fixed, Energy, 0>(sp, p, t, box, law, lf, acc, s);
+    pair_dispatch_law<Mixed, Fixed, Energy, kGeneral>(sp, p, t, box, law, lf, acc, s);
   } else {
-    const int kind = pair_law_kind(law);
-    if (kind == 2) pair_dispatch_law<Mixed, Fixed, Energy, 2>(sp, p, t, box, law, lf, acc, s);
-    else if (kind == 1) pair_dispatch_law<Mixed, Fixed, Energy, 1>(sp, p, t, box, law, lf, acc, s);
-    else pair_dispatch_law<Mixed, Fixed, Energy, 0>(sp, p, t, box, law, lf, acc, s);
+    switch (pair_law_form(law)) {
+      case LawForm::Fixed65Logistic:
+        pair_dispatch_law<Mixed, Fixed, Energy, static_cast<int>(LawForm::Fixed65Logistic)>(sp, p, t, box, law, lf, acc, s);
+        break;
+      case LawForm::Fixed65:
+        pair_dispatch_law<Mixed, Fixed, Energy, static_cast<int>(LawForm::Fixed65)>(sp, p, t, box, law, lf, acc, s);
+        break;
+      default:
+        pair_dispatch_law<Mixed, Fixed, Energy, kGeneral>(sp, p, t, box, law, lf, acc, s);
+    }
   }
 }
 
