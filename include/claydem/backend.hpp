@@ -28,6 +28,11 @@ struct StepReport {
   // Sum over each wall's sphere contacts of the law's normal force (repulsion > 0): the wall's normal load.
   // For a cylinder the vector sum cancels; this scalar is what the radial stress needs.
   std::vector<double> wall_normal, wall_normal_mean;
+  // Guards, over the steps of the last advance() call (or the last force evaluation when none ran):
+  long long clamped_pairs = 0;    // sphere-sphere and sphere-wall evaluations at a separation below law r_min
+  bool nonfinite = false;         // a non-finite force, torque, position or velocity was produced
+  bool sum_out_of_range = false;  // a per-platelet or per-wall sum left the backend's accumulator range
+  double max_contact_sum = 0;     // nN, largest per-platelet sum of |pair force| (walls included), last step
   // Unbalanced-force ratio (0 in static equilibrium, ~1 in free motion).
   double unbalanced_ratio() const { return sum_contact_force > 0 ? sum_net_force / sum_contact_force : 1.0; }
 };
