@@ -101,14 +101,14 @@ double max_rel_diff(const PlateletState& a, const PlateletState& b) {
 
 struct Row {
   std::string config, mode, card;
-  double ms = 0, sphere_steps = 0, pair_evals = 0, interacting = 0, rebuild_share = 0, rebuild_ms = 0;
+  double ms = 0, sphere_steps = 0, platelet_steps = 0, pair_evals = 0, interacting = 0, rebuild_share = 0, rebuild_ms = 0;
   double step_mb = 0, floor_ms = 0, fraction = 0, mem_mb = 0, err = 0, spread = 0;
   long long rebuilds = 0, steps = 0;
 };
 
 void print_row(const Row& r) {
-  std::printf("| %-6s | %-13s | %8.3f | %9.3e | %9.3e | %9.3e | %5.1f%% (%lld, %.1f ms each) | %7.1f | %6.3f | %5.1f%% | %7.0f | %8.1e | %8.1e |\n",
-              r.config.c_str(), r.mode.c_str(), r.ms, r.sphere_steps, r.pair_evals, r.interacting,
+  std::printf("| %-6s | %-20s | %8.4f | %9.3e | %9.3e | %9.3e | %9.3e | %5.1f%% (%lld, %.2f ms each) | %7.1f | %6.4f | %5.1f%% | %7.0f | %8.1e | %8.1e |\n",
+              r.config.c_str(), r.mode.c_str(), r.ms, r.sphere_steps, r.platelet_steps, r.pair_evals, r.interacting,
               100 * r.rebuild_share, r.rebuilds, r.rebuild_ms, r.step_mb, r.floor_ms, 100 * r.fraction, r.mem_mb,
               r.err, r.spread);
   std::fflush(stdout);
@@ -156,8 +156,8 @@ int main(int argc, char** argv) {
 #else
   if (want_gpu) std::printf("# built without CUDA: CUDA rows skipped\n");
 #endif
-  std::printf("| config | mode | ms/step | sphere-steps/s | list evals/s | pairs/s | rebuilds (share) | MB/step | floor ms | of bw | dev MB | max dF vs double/fixed | run-to-run |\n");
-  std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+  std::printf("| config | path mode | ms/step | sphere-steps/s | platelet-steps/s | list evals/s | pairs/s | rebuilds (share) | MB/step | floor ms | of bw | dev MB | max dF vs first row | run-to-run |\n");
+  std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
   std::stringstream cs(configs);
   for (std::string which; std::getline(cs, which, ',');) {
     const auto tb = Clock::now();
@@ -170,13 +170,27 @@ int main(int argc, char** argv) {
     PlateletState reference;
 #ifdef CLAYDEM_HAVE_CUDA
     if (want_gpu && cuda_backend_available()) {
-      const cuda::Precision precs[2] = {cuda::Precision::Double, cuda::Precision::Mixed};
-      const cuda::Reduction reds[2] = {cuda::Reduction::Fixed, cuda::Reduction::Atomic};
-      for (auto red : reds)
-        for (auto prec : precs) {
+      // Rigid path (default) in both reductions, then the sphere path (the previous design, same run: the
+      // baseline) in double/fixed and mixed/fixed. CLAYDEM_BENCH_VARIANTS=N keeps the first N.
+      struct Variant {
+        bool rigid;
+        cuda::Precision prec;
+        cuda::Reduction red;
+      };
+      std::vector<Variant> variants = {{true, cuda::Precision::Double, cuda::Reduction::Fixed},
+                                       {true, cuda::Precision::Double, cuda::Reduction::Atomic},
+                                       {false, cuda::Precision::Double, cuda::Reduction::Fixed},
+                                       {false, cuda::Precision::Double, cuda::Reduction::Atomic},
+                                       {false, cuda::Precision::Mixed, cuda::Reduction::Fixed}};
+      if (const char* e = std::getenv("CLAYDEM_BENCH_VARIANTS")) variants.resize(std::min<size_t>(variants.size(), std::stoul(e)));
+      for (const Variant& var : variants) {
+        {
+          const auto prec = var.prec;
+          const auto red = var.red;
           cuda::CudaOptions o = cuda::options_from_environment();  // CLAYDEM_GPU_PRUNE; modes set below
           o.precision = prec;
           o.reduction = red;
+          o.rigid = var.rigid;
           size_t free0 = 0, total = 0;
           cuda::memory_info(free0, total);
           auto g = cuda::make_cuda_backend(o);
@@ -192,7 +206,7 @@ int main(int argc, char** argv) {
           if (reference.count() == 0) reference = s0;
           Row r;
           r.config = which;
-          r.mode = cuda::to_string(prec) + "/" + cuda::to_string(red);
+          r.mode = std::string(var.rigid ? "rigid " : "sphere ") + cuda::to_string(prec) + "/" + cuda::to_string(red);
           r.card = card;
           r.err = max_rel_diff(reference, s0);
           r.spread = max_rel_diff(s0, s1);
@@ -208,6 +222,7 @@ int main(int argc, char** argv) {
           r.steps = steps;
           r.ms = 1e3 * sec / steps;
           r.sphere_steps = nsph * steps / sec;
+          r.platelet_steps = static_cast<double>(b.scene.state.count()) * steps / sec;
           r.pair_evals = static_cast<double>(st.inner_entries) * steps / sec;
           r.interacting = static_cast<double>(rep.interacting_pairs) * steps / sec;
           r.rebuilds = st.rebuilds;
@@ -225,8 +240,15 @@ int main(int argc, char** argv) {
                       st.active_spheres ? double(st.list_entries) / st.active_spheres : 0.0, st.inner_entries,
                       st.active_spheres ? double(st.inner_entries) / st.active_spheres : 0.0, st.prunes, st.cells,
                       rep.interacting_pairs, rep.wall_pairs, st.device_bytes / 1e6);
+          if (st.path == "rigid")
+            std::printf("#   %s: platelet pairs %lld, rows %lld, template pairs %lld (%.2f per row), longest row %lld, "
+                        "batches %lld, replayed %lld; FP64 model %.3g ops/step = %.1f TFLOP/s achieved\n",
+                        r.mode.c_str(), st.platelet_pairs, st.rows, st.inner_entries,
+                        st.rows ? double(st.inner_entries) / st.rows : 0.0, st.list_capacity, st.batches, st.replays,
+                        st.fp64_per_step, st.fp64_per_step * steps / sec / 1e12);
           rows.push_back(r);
         }
+      }
     }
 #endif
     if (want_cpu && cpu_steps > 0) {
@@ -247,6 +269,7 @@ int main(int argc, char** argv) {
       r.steps = cpu_steps;
       r.ms = 1e3 * sec / cpu_steps;
       r.sphere_steps = nsph * cpu_steps / sec;
+      r.platelet_steps = static_cast<double>(b.scene.state.count()) * cpu_steps / sec;
       r.pair_evals = 2.0 * rep.list_pairs * cpu_steps / sec;
       r.interacting = static_cast<double>(rep.interacting_pairs) * cpu_steps / sec;
       r.rebuilds = rep.rebuilds;
@@ -256,10 +279,11 @@ int main(int argc, char** argv) {
   }
   if (!csv.empty()) {
     std::ofstream f(csv);
-    f << "config,mode,card,ms_per_step,sphere_steps_per_s,list_evals_per_s,pairs_per_s,rebuilds,rebuild_share,"
+    f << "config,mode,card,ms_per_step,sphere_steps_per_s,platelet_steps_per_s,list_evals_per_s,pairs_per_s,rebuilds,rebuild_share,"
          "rebuild_ms,step_MB,floor_ms,fraction_of_bw,device_MB,max_dF_vs_double_fixed,run_to_run,copy_bw_GBs\n";
     for (const auto& r : rows)
-      f << r.config << "," << r.mode << "," << r.card << "," << r.ms << "," << r.sphere_steps << "," << r.pair_evals
+      f << r.config << "," << r.mode << "," << r.card << "," << r.ms << "," << r.sphere_steps << "," << r.platelet_steps
+        << "," << r.pair_evals
         << "," << r.interacting << "," << r.rebuilds << "," << r.rebuild_share << "," << r.rebuild_ms << ","
         << r.step_mb << "," << r.floor_ms << "," << r.fraction << "," << r.mem_mb << "," << r.err << "," << r.spread
         << "," << bw / 1e9 << "\n";

@@ -390,3 +390,88 @@ tolerance = 0.05
     EXPECT_NEAR(b.stages[k].void_ratio, a.stages[k].void_ratio, 0.10 * a.stages[k].void_ratio);
   }
 }
+
+#ifdef CLAYDEM_HAVE_CUDA
+// The rigid path rebuilds ahead of time from the largest relative-motion bound of each batch; when a batch still
+// reaches the skin (here: platelets ten times faster than in the trajectory test and a 0.001 um skin, so the
+// first batch after a rebuild always does), the batch is undone and replayed step by step. The trajectory must
+// still be the CPU's, whose list is checked every step.
+TEST(GPUBackend, RigidPathReplaysBatchesThatOutranTheSkin) {
+  CLAYDEM_NEED_GPU();
+  Config k = make_dense(60, 10, true);
+  for (int p = 0; p < k.scene.state.count(); ++p) {
+    k.scene.state.vel[p] = 10.0 * k.scene.state.vel[p];
+    k.scene.state.angmom[p] = 10.0 * k.scene.state.angmom[p];
+  }
+  k.c.neighbours.skin = 0.001;
+  const double dt = estimate_time_step(k.c, k.t, k.law).dt;
+  Dynamics dyn;
+  dyn.dt = dt;
+  auto cpu = make_cpu_backend();
+  cpu->initialize(setup_of(k), k.scene.state);
+  cpu->advance(300, dyn);
+  PlateletState sc;
+  cpu->download(sc);
+  auto g = gpu(0);
+  g->initialize(setup_of(k), k.scene.state);
+  g->advance(300, dyn);
+  PlateletState sg;
+  g->download(sg);
+  const cuda::CudaStats st = cuda::stats(*g);
+  double dx = 0;
+  for (int p = 0; p < sc.count(); ++p) dx = std::max(dx, norm(sc.pos[p] - sg.pos[p]));
+  std::cout << "[gpu replay] " << st.path << " path, 300 steps, skin 0.001 um: batches " << st.batches << ", replayed "
+            << st.replays << ", rebuilds " << st.rebuilds << ", max |dx| vs cpu " << dx << " um\n";
+  ASSERT_EQ(st.path, "rigid");
+  EXPECT_GT(st.replays, 0) << "the configuration must outrun the skin within a batch";
+  EXPECT_LT(dx, 1e-9);
+}
+
+// Both GPU paths on the same state: the rigid path (template pairs from relative poses) and the sphere path
+// (world positions, sphere list) must give the same forces to rounding, and the same pair counts.
+TEST(GPUBackend, RigidAndSpherePathsAgree) {
+  CLAYDEM_NEED_GPU();
+  const Config k = make_dense(120, 10, false);
+  cuda::CudaOptions o;
+  o.rigid = true;
+  auto a = cuda::make_cuda_backend(o);
+  o.rigid = false;
+  auto b = cuda::make_cuda_backend(o);
+  a->initialize(setup_of(k), k.scene.state);
+  b->initialize(setup_of(k), k.scene.state);
+  PlateletState sa, sb;
+  a->download(sa);
+  b->download(sb);
+  const Diff d = compare(sb, sa);
+  const StepReport ra = a->report(), rb = b->report();
+  std::cout << "[gpu paths] rigid vs sphere: force " << d.force << ", torque " << d.torque << ", pairs "
+            << ra.interacting_pairs << " / " << rb.interacting_pairs << "\n";
+  EXPECT_EQ(cuda::stats(*a).path, "rigid");
+  EXPECT_EQ(cuda::stats(*b).path, "sphere");
+  EXPECT_LT(d.force, 1e-10);
+  EXPECT_LT(d.torque, 1e-10);
+  EXPECT_EQ(ra.interacting_pairs, rb.interacting_pairs);
+  EXPECT_EQ(ra.active_platelets, rb.active_platelets);
+}
+
+// Guards: an overlapping pair (two platelets 0.0001 um apart, below r_min) is counted, and on the rigid path in
+// fixed mode the clamped force (beyond the per-pair fixed-point limit) is reported as out of range.
+TEST(GPUBackend, GuardsCountClampedPairs) {
+  CLAYDEM_NEED_GPU();
+  Config k = make_dense(2, 2, false);
+  k.scene.state.pos[1] = k.scene.state.pos[0] + (k.t.thickness + 0.0001) * body_normal(k.scene.state.quat[0]);
+  k.scene.state.quat[1] = k.scene.state.quat[0];
+  auto cpu = make_cpu_backend();
+  cpu->initialize(setup_of(k), k.scene.state);
+  const StepReport rc = cpu->report();
+  auto g = gpu(0);
+  g->initialize(setup_of(k), k.scene.state);
+  const StepReport rg = g->report();
+  std::cout << "[gpu guards] clamped pairs cpu " << rc.clamped_pairs << " gpu " << rg.clamped_pairs
+            << ", out of range " << rg.sum_out_of_range << ", largest contact sum " << rg.max_contact_sum << " nN\n";
+  EXPECT_GT(rg.clamped_pairs, 100);
+  EXPECT_GT(rg.max_contact_sum, 1e5);
+  EXPECT_TRUE(rg.sum_out_of_range) << "a clamped face-to-face overlap exceeds the fixed-point range";
+  EXPECT_FALSE(rg.nonfinite);
+}
+#endif

@@ -16,12 +16,17 @@ enum class Reduction { Fixed, Atomic };  // Fixed: 64-bit fixed-point integer at
 struct CudaOptions {
   Precision precision = Precision::Double;
   Reduction reduction = Reduction::Fixed;
-  bool prune = true;  // force kernel reads the pruned (two-level) list; CLAYDEM_GPU_PRUNE=0 turns it off
+  bool prune = true;  // sphere path: force kernel reads the pruned (two-level) list; CLAYDEM_GPU_PRUNE=0 turns it off
+  // Rigid path (default): platelet-pair lists of template sphere pairs evaluated from relative poses, batches of
+  // steps as one CUDA graph with the host synchronised once a batch. The sphere path (per-sphere world positions,
+  // Morton-sorted sphere list; CLAYDEM_GPU_PATH=sphere) is kept for comparison and for what the rigid path does
+  // not cover: mixed precision and periodic boxes shorter than two platelet reaches.
+  bool rigid = true;
   int device = 0;
 };
 
-// Reads CLAYDEM_GPU_PRECISION (double|mixed), CLAYDEM_GPU_REDUCTION (fixed|atomic) and CLAYDEM_GPU_PRUNE
-// (1|0); defaults otherwise.
+// Reads CLAYDEM_GPU_PRECISION (double|mixed), CLAYDEM_GPU_REDUCTION (fixed|atomic), CLAYDEM_GPU_PRUNE (1|0)
+// and CLAYDEM_GPU_PATH (rigid|sphere); defaults otherwise.
 CudaOptions options_from_environment();
 std::string to_string(Precision p);
 std::string to_string(Reduction r);
@@ -39,6 +44,11 @@ struct CudaStats {
   std::size_t device_bytes = 0;    // bytes the backend holds on the device
   std::size_t step_bytes = 0;      // bytes one step must move through device memory (model, see NOTES.md)
   std::string device_name;
+  // Rigid path (path == "rigid"): platelet pairs within bounding reach, rows (sphere a of i with a partner in
+  // j), template sphere pairs listed; batches whose validity check failed and were replayed step by step.
+  std::string path;
+  long long platelet_pairs = 0, rows = 0, replays = 0, batches = 0;
+  double fp64_per_step = 0;        // double-precision operations one step needs (model, see NOTES.md)
 };
 
 std::unique_ptr<Backend> make_cuda_backend(const CudaOptions& options);

@@ -4,6 +4,7 @@
 // positions, pair forces, wall forces, finish + kick. Kernels are in neighbours.cu, pair_forces.cu,
 // integrate.cu.
 #include <cub/device/device_radix_sort.cuh>
+#include <cub/device/device_scan.cuh>
 
 #include <algorithm>
 #include <chrono>
@@ -18,6 +19,7 @@
 #include "cuda_check.hpp"
 #include "device_array.hpp"
 #include "kernels.hpp"
+#include "rigid_kernels.hpp"
 
 namespace claydem::cuda {
 
@@ -37,12 +39,14 @@ class CudaBackend final : public Backend {
   }
   ~CudaBackend() override {
     cudaStreamSynchronize(stream_);
+    if (graph_) cudaGraphExecDestroy(graph_);
     cudaFreeHost(pinned_);
     cudaStreamDestroy(stream_);
   }
 
   std::string name() const override {
-    return "cuda (" + to_string(opt_.precision) + ", " + to_string(opt_.reduction) + ")";
+    return "cuda (" + to_string(opt_.precision) + ", " + to_string(opt_.reduction) + (rigid_ ? ", rigid" : ", sphere") +
+           ")";
   }
   void initialize(const BackendSetup& setup, const PlateletState& state) override;
   void upload(const PlateletState& state) override;
@@ -70,8 +74,17 @@ class CudaBackend final : public Backend {
   }
   TemplateView tmpl_view() const {
     const PlateletTemplate& t = setup_.tmpl;
-    return TemplateView{t_offset_.get(), t_radius_.get(), t_kind_.get(), t.count(), tbits_, t.mass, t.inertia,
-                        t.bounding_radius};
+    return TemplateView{t_offset_.get(), t_off4_.get(), t_radius_.get(), t_kind_.get(), t.count(), tbits_, t.mass,
+                        t.inertia, t.bounding_radius, t.max_radius};
+  }
+  RigidPairsView pairs_view() const {
+    return RigidPairsView{n_pairs_, pair_ij_.get(), pair_shift_.get(), pair_ref_q_.get(), pair_ref_t_.get(),
+                          pair_pose_.get(), pair_acc_.get()};
+  }
+  RigidRowsView rows_view() const { return RigidRowsView{n_rows_, rows_.get(), rnbr_.get()}; }
+  Snapshot snapshot_view() const {
+    return Snapshot{snap_pos_.get(), snap_vel_.get(), snap_angmom_.get(), snap_force_.get(), snap_torque_.get(),
+                    snap_quat_.get(), snap_contact_.get(), walls_snap_.get(), snap_wall_sum_.get()};
   }
   SpheresView sphere_view() const {  // the outer list (cutoff + skin at the last rebuild)
     return SpheresView{n_active_spheres_, ids_.get(), spos_.get(), count_.get(), nbr_.get(), cap_};
@@ -86,15 +99,25 @@ class CudaBackend final : public Backend {
     a.plate = base;
     a.wall = base + sizeof(double) * kAccStride * n_;
     a.counters = reinterpret_cast<unsigned long long*>(base + sizeof(double) * (kAccStride * n_ + kMaxWalls * kWallStride));
-    a.energy = reinterpret_cast<double*>(a.counters + 2);
+    a.energy = reinterpret_cast<double*>(a.counters + 4);
     return a;
   }
-  size_t acc_words() const { return static_cast<size_t>(kAccStride) * n_ + kMaxWalls * kWallStride + 3; }
+  size_t acc_words() const { return static_cast<size_t>(kAccStride) * n_ + kMaxWalls * kWallStride + 5; }
   WallsView walls_view() const;
   bool walls_need_rebuild() const;
   void rebuild();
   void prune();
   void evaluate(bool energy);
+  // Rigid path (rigid_pairs.cu).
+  void build_template_grid();
+  void rebuild_rigid();
+  void evaluate_rigid(bool energy);
+  void enqueue_rigid_step(const Dynamics& dyn);
+  void run_rigid_batch(int m, const Dynamics& dyn);
+  void advance_rigid(int n_steps, const Dynamics& dyn);
+  void upload_walls();
+  void download_walls();
+  int steps_before_wall_rebuild(double dt) const;
   void sync() { CLAYDEM_CUDA(cudaStreamSynchronize(stream_)); }
   bool fixed() const { return opt_.reduction == Reduction::Fixed; }
 
@@ -141,7 +164,38 @@ class CudaBackend final : public Backend {
   Vec3 last_gravity_{0, 0, 0};
   long long stat_steps_ = 0, stat_rebuilds_ = 0;
   double stat_rebuild_s_ = 0;
+
+  // Rigid path.
+  bool rigid_ = false;
+  DeviceArray<double4_32a> t_off4_;
+  DeviceArray<int> tg_start_, ids_dev_;
+  DeviceArray<unsigned short> tg_idx_;
+  TemplateGridView tgrid_{};
+  int n_pairs_ = 0, pair_cap_ = 0, n_rows_ = 0, row_cap_ = 0;
+  long long entries_ = 0;
+  DeviceArray<int2> pair_ij_tmp_, pair_ij_, rows_;
+  DeviceArray<Vec3> pair_shift_tmp_, pair_shift_, pair_ref_t_;
+  DeviceArray<unsigned long long> pair_keys_, pair_keys_sorted_, narrow_counters_;
+  DeviceArray<int> pair_vals_, pair_vals_sorted_, pair_rows_, row_offset_;
+  DeviceArray<unsigned> pair_count_;
+  DeviceArray<Quat> pair_ref_q_;
+  DeviceArray<RelPose> pair_pose_;
+  DeviceArray<long long> pair_acc_;
+  DeviceArray<unsigned short> rnbr_;
+  DeviceArray<RigidStatus> status_;
+  DeviceArray<WallsView> walls_dev_, walls_snap_;
+  DeviceArray<Vec3> snap_pos_, snap_vel_, snap_angmom_, snap_force_, snap_torque_;
+  DeviceArray<Quat> snap_quat_;
+  DeviceArray<double> snap_contact_, snap_wall_sum_;
+  cudaGraphExec_t graph_ = nullptr;
+  bool graph_valid_ = false;
+  Dynamics graph_dyn_{};
+  double last_pair_bound_ = 0, last_centre_bound_ = 0;
+  long long replays_ = 0, batches_ = 0;
+  bool status_nonfinite_ = false, status_range_ = false;
 };
+
+constexpr int kBatch = 32;  // steps per CUDA graph launch (one host synchronisation each)
 
 WallsView CudaBackend::walls_view() const {
   WallsView w{};
@@ -151,8 +205,24 @@ WallsView CudaBackend::walls_view() const {
     w.point[i] = walls_[i].point;
     w.normal[i] = walls_[i].normal;
     w.radius[i] = walls_[i].radius;
+    w.speed[i] = walls_[i].speed;
   }
   return w;
+}
+
+// The device copy of the walls: the wall kernel reads it; the rigid path also moves the platens there.
+void CudaBackend::upload_walls() {
+  const WallsView w = walls_view();
+  walls_dev_.reserve(1);
+  // From pageable memory: staged before the call returns, so the local may go.
+  CLAYDEM_CUDA(cudaMemcpyAsync(walls_dev_.get(), &w, sizeof(WallsView), cudaMemcpyHostToDevice, stream_));
+}
+
+void CudaBackend::download_walls() {
+  WallsView w;
+  CLAYDEM_CUDA(cudaMemcpyAsync(&w, walls_dev_.get(), sizeof(WallsView), cudaMemcpyDeviceToHost, stream_));
+  sync();
+  for (size_t i = 0; i < walls_.size(); ++i) walls_[i].point = w.point[i];
 }
 
 void CudaBackend::initialize(const BackendSetup& setup, const PlateletState& state) {
@@ -172,6 +242,31 @@ void CudaBackend::initialize(const BackendSetup& setup, const PlateletState& sta
     box_.inv_len[a] = len[a] > 0 ? 1.0 / len[a] : 0.0;
   }
   t_offset_.upload(t.offset.data(), t.offset.size(), stream_);  // every variant
+  {
+    std::vector<double4_32a> o4(t.offset.size());
+    for (size_t k = 0; k < o4.size(); ++k) {
+      const int i = static_cast<int>(k % t.count());
+      const double r = t.kind[i] == kEdge ? -t.radius[i] : t.radius[i];
+      o4[k] = make_double4_32a(t.offset[k].x, t.offset[k].y, t.offset[k].z, r);
+    }
+    t_off4_.upload(o4.data(), o4.size(), stream_);
+    sync();
+  }
+  // The rigid path needs double precision and template indices that fit 16 bits; otherwise the sphere path runs.
+  // (Periodic images: at most 15 periods of reach per axis, ids below 2^24, for the pair sort key.)
+  {
+    const double plate_reach = 2 * t.bounding_radius + setup.law.shape.cutoff + setup.neighbours.skin;
+    bool ok = opt_.rigid && opt_.precision == Precision::Double && t.count() < 65536;
+    for (int a = 0; a < 3; ++a)
+      if (box_.periodic[a] && plate_reach > 14 * box_.len[a]) ok = false;
+    for (int id : state.id)
+      if (id < 0 || id >= (1 << 24)) ok = false;
+    rigid_ = ok;
+  }
+  if (rigid_) build_template_grid();
+  status_.reserve(1);
+  CLAYDEM_CUDA(cudaMemsetAsync(status_.get(), 0, sizeof(RigidStatus), stream_));
+  upload_walls();
   t_radius_.upload(t.radius.data(), t.count(), stream_);
   t_kind_.upload(t.kind.data(), t.count(), stream_);
   steps_ = rebuilds_ = 0;
@@ -186,6 +281,14 @@ void CudaBackend::upload(const PlateletState& s) {
   std::vector<int> base(n_);
   for (int p = 0; p < n_; ++p) base[p] = template_variant(id_[p], setup_.tmpl.variants) * setup_.tmpl.count();
   offset_base_.upload(base.data(), n_, stream_);
+  ids_dev_.upload(id_.data(), n_, stream_);
+  if (rigid_) {
+    snap_pos_.reserve(n_); snap_vel_.reserve(n_); snap_angmom_.reserve(n_); snap_force_.reserve(n_);
+    snap_torque_.reserve(n_); snap_quat_.reserve(n_); snap_contact_.reserve(n_);
+    walls_snap_.reserve(1);
+    snap_wall_sum_.reserve(kMaxWalls * kWallStride);
+    graph_valid_ = false;  // buffers may have moved
+  }
   pos_.upload(s.pos.data(), n_, stream_);
   vel_.upload(s.vel.data(), n_, stream_);
   angmom_.upload(s.angmom.data(), n_, stream_);
@@ -222,6 +325,7 @@ void CudaBackend::download(PlateletState& s) {
 void CudaBackend::set_walls(const std::vector<Wall>& walls) {
   if (walls.size() != walls_.size()) throw std::invalid_argument("set_walls: the number of walls changed");
   walls_ = walls;
+  upload_walls();
   forces_valid_ = false;
 }
 
@@ -235,6 +339,10 @@ bool CudaBackend::walls_need_rebuild() const {
 }
 
 void CudaBackend::rebuild() {
+  if (rigid_) {
+    rebuild_rigid();
+    return;
+  }
   const auto t0 = Clock::now();
   ++rebuilds_;
   ++stat_rebuilds_;
@@ -370,7 +478,12 @@ void CudaBackend::prune() {
 }
 
 void CudaBackend::evaluate(bool energy) {
+  if (rigid_) {
+    evaluate_rigid(energy);
+    return;
+  }
   if (walls_need_rebuild()) rebuild();
+  upload_walls();
   CLAYDEM_CUDA(cudaMemsetAsync(acc_.get(), 0, sizeof(double) * acc_words(), stream_));
   const PlateletsView pv = plate_view();
   const TemplateView tv = tmpl_view();
@@ -379,22 +492,329 @@ void CudaBackend::evaluate(bool energy) {
   if (prune_enabled_ && prune_due_) prune();
   launch_pair_forces(force_view(), pv, tv, box_, setup_.law, av, opt_.precision == Precision::Mixed, fixed(),
                      energy, stream_);
-  launch_wall_forces(wall_items_.get(), n_wall_items_, pv, tv, walls_view(), setup_.law, av, fixed(), energy,
+  launch_wall_forces(wall_items_.get(), n_wall_items_, pv, tv, walls_dev_.get(), setup_.law, av, fixed(), energy,
                      stream_);
   counters_valid_ = false;
+}
+
+// --- rigid path ------------------------------------------------------------------------------------------
+
+// Per template variant, the sphere indices grouped by in-plane cell (body frame), cells of the largest
+// sphere-pair reach (2 r_max + cutoff + skin) so that the narrow phase looks at 3 x 3 cells.
+void CudaBackend::build_template_grid() {
+  const PlateletTemplate& t = setup_.tmpl;
+  const int n = t.count(), nv = t.variants;
+  const double cell = 2 * t.max_radius + setup_.law.shape.cutoff + setup_.neighbours.skin;
+  double lo[2] = {1e300, 1e300}, hi[2] = {-1e300, -1e300}, zc = 0;
+  for (const Vec3& o : t.offset) {
+    lo[0] = std::min(lo[0], o.x); hi[0] = std::max(hi[0], o.x);
+    lo[1] = std::min(lo[1], o.y); hi[1] = std::max(hi[1], o.y);
+    zc = std::max(zc, std::fabs(o.z));
+  }
+  TemplateGridView g{};
+  g.origin[0] = lo[0];
+  g.origin[1] = lo[1];
+  g.cell = cell;
+  g.nx = static_cast<int>(std::floor((hi[0] - lo[0]) / cell)) + 1;
+  g.ny = static_cast<int>(std::floor((hi[1] - lo[1]) / cell)) + 1;
+  g.zc = zc;
+  const int nc = g.nx * g.ny;
+  std::vector<int> start(static_cast<size_t>(nv) * (nc + 1));
+  std::vector<unsigned short> idx(static_cast<size_t>(nv) * n);
+  for (int v = 0; v < nv; ++v) {
+    const Vec3* off = t.offsets(v);
+    std::vector<int> cell_of(n), count(nc + 1, 0);
+    for (int i = 0; i < n; ++i) {
+      const int cx = std::min(g.nx - 1, std::max(0, static_cast<int>(std::floor((off[i].x - lo[0]) / cell))));
+      const int cy = std::min(g.ny - 1, std::max(0, static_cast<int>(std::floor((off[i].y - lo[1]) / cell))));
+      cell_of[i] = cy * g.nx + cx;
+      ++count[cell_of[i] + 1];
+    }
+    for (int c = 0; c < nc; ++c) count[c + 1] += count[c];
+    int* st = &start[static_cast<size_t>(v) * (nc + 1)];
+    for (int c = 0; c <= nc; ++c) st[c] = count[c];
+    std::vector<int> fill(count.begin(), count.end() - 1);
+    for (int i = 0; i < n; ++i) idx[static_cast<size_t>(v) * n + fill[cell_of[i]]++] = static_cast<unsigned short>(i);
+  }
+  tg_start_.upload(start.data(), start.size(), stream_);
+  tg_idx_.upload(idx.data(), idx.size(), stream_);
+  sync();
+  g.start = tg_start_.get();
+  g.idx = tg_idx_.get();
+  tgrid_ = g;
+}
+
+void CudaBackend::rebuild_rigid() {
+  const auto t0 = Clock::now();
+  ++rebuilds_;
+  ++stat_rebuilds_;
+  const PlateletTemplate& t = setup_.tmpl;
+  const double skin = setup_.neighbours.skin, cut = setup_.law.shape.cutoff;
+  const size_t nW = walls_.size();
+  ref_wall_pos_.resize(nW);
+  for (size_t w = 0; w < nW; ++w) ref_wall_pos_[w] = dot(walls_[w].point, walls_[w].normal);
+  if (n_ > 0) {
+    CLAYDEM_CUDA(cudaMemcpyAsync(ref_pos_.get(), pos_.get(), sizeof(Vec3) * n_, cudaMemcpyDeviceToDevice, stream_));
+    CLAYDEM_CUDA(cudaMemcpyAsync(ref_quat_.get(), quat_.get(), sizeof(Quat) * n_, cudaMemcpyDeviceToDevice, stream_));
+  }
+  const PlateletsView pv = plate_view();
+  const TemplateView tv = tmpl_view();
+
+  // Wall items (the sphere path's broad phase kernel; its platelet flags are not used here).
+  active_flag_.reserve(std::max(n_, 1));
+  wall_flag_.reserve(std::max<size_t>(nW * n_, 1));
+  launch_broad_phase(pv, box_, walls_view(), 2 * t.bounding_radius + cut + skin, t.bounding_radius + cut + skin,
+                     active_flag_.get(), wall_flag_.get(), stream_);
+  std::vector<unsigned char> wflag(nW * n_);
+  wall_flag_.download(wflag.data(), nW * n_, stream_);
+
+  // Platelet pairs within bounding reach, sorted by stable ids.
+  const double plate_reach = 2 * t.bounding_radius + cut + skin;
+  pair_count_.reserve(1);
+  for (int pass = 0; pass < 2; ++pass) {
+    const int cap = std::max(pair_cap_, 64);
+    pair_ij_tmp_.reserve(cap); pair_shift_tmp_.reserve(cap); pair_keys_.reserve(cap); pair_vals_.reserve(cap);
+    CLAYDEM_CUDA(cudaMemsetAsync(pair_count_.get(), 0, sizeof(unsigned), stream_));
+    launch_broad_pairs(pv, ids_dev_.get(), box_, plate_reach, cap, pair_ij_tmp_.get(), pair_shift_tmp_.get(),
+                       pair_keys_.get(), pair_vals_.get(), pair_count_.get(), stream_);
+    unsigned count = 0;
+    CLAYDEM_CUDA(cudaMemcpyAsync(&pinned_[56], pair_count_.get(), sizeof(unsigned), cudaMemcpyDeviceToHost, stream_));
+    sync();
+    std::memcpy(&count, &pinned_[56], sizeof(unsigned));
+    n_pairs_ = static_cast<int>(count);
+    if (n_pairs_ <= cap) break;
+    pair_cap_ = n_pairs_ + n_pairs_ / 4 + 64;
+  }
+  pair_cap_ = std::max(pair_cap_, n_pairs_);
+  const int nP = n_pairs_;
+  pair_keys_sorted_.reserve(std::max(nP, 1)); pair_vals_sorted_.reserve(std::max(nP, 1));
+  pair_ij_.reserve(std::max(nP, 1)); pair_shift_.reserve(std::max(nP, 1));
+  pair_ref_q_.reserve(std::max(nP, 1)); pair_ref_t_.reserve(std::max(nP, 1)); pair_pose_.reserve(std::max(nP, 1));
+  pair_acc_.reserve(static_cast<size_t>(std::max(nP, 1)) * kPairStride);
+  pair_rows_.reserve(std::max(nP, 1)); row_offset_.reserve(std::max(nP, 1));
+  if (nP > 0) {
+    size_t temp = 0;
+    CLAYDEM_CUDA(cub::DeviceRadixSort::SortPairs(nullptr, temp, pair_keys_.get(), pair_keys_sorted_.get(),
+                                                 pair_vals_.get(), pair_vals_sorted_.get(), nP, 0, 64, stream_));
+    cub_temp_.reserve(std::max<size_t>(temp, 1));
+    temp = cub_temp_.capacity();
+    CLAYDEM_CUDA(cub::DeviceRadixSort::SortPairs(cub_temp_.get(), temp, pair_keys_.get(), pair_keys_sorted_.get(),
+                                                 pair_vals_.get(), pair_vals_sorted_.get(), nP, 0, 64, stream_));
+    launch_gather_pairs(pair_vals_sorted_.get(), nP, pair_ij_tmp_.get(), pair_shift_tmp_.get(), pair_ij_.get(),
+                        pair_shift_.get(), stream_);
+  }
+
+  // Narrow phase: count, scan, fill.
+  narrow_counters_.reserve(3);
+  CLAYDEM_CUDA(cudaMemsetAsync(narrow_counters_.get(), 0, 3 * sizeof(unsigned long long), stream_));
+  const double reach_extra = cut + skin;
+  launch_narrow(false, pairs_view(), pv, tv, tgrid_, reach_extra, pair_rows_.get(), nullptr, rows_view(),
+                narrow_counters_.get(), stream_);
+  if (nP > 0) {
+    size_t temp = 0;
+    CLAYDEM_CUDA(cub::DeviceScan::ExclusiveSum(nullptr, temp, pair_rows_.get(), row_offset_.get(), nP, stream_));
+    cub_temp_.reserve(std::max<size_t>(temp, 1));
+    temp = cub_temp_.capacity();
+    CLAYDEM_CUDA(cub::DeviceScan::ExclusiveSum(cub_temp_.get(), temp, pair_rows_.get(), row_offset_.get(), nP, stream_));
+  }
+  std::vector<int> prows(nP), poff(nP);
+  std::vector<int2> pij(nP);
+  pair_rows_.download(prows.data(), nP, stream_);
+  row_offset_.download(poff.data(), nP, stream_);
+  pair_ij_.download(pij.data(), nP, stream_);
+  narrow_counters_.download(&pinned_[48], 3, stream_);
+  sync();
+  if (pinned_[50] > 0)
+    throw std::runtime_error("cuda backend (rigid path): a sphere has more than 48 partners within cutoff + skin, so "
+                             "two platelets overlap: the run has diverged (time step too large, or a speed option); "
+                             "the last checkpoint is the state to go back to");
+  row_cap_ = static_cast<int>(pinned_[48]);
+  entries_ = static_cast<long long>(pinned_[49]);
+  n_rows_ = nP > 0 ? poff[nP - 1] + prows[nP - 1] : 0;
+  rows_.reserve(std::max(n_rows_, 1));
+  rnbr_.reserve(static_cast<size_t>(std::max(row_cap_, 1)) * std::max(n_rows_, 1));
+  launch_narrow(true, pairs_view(), pv, tv, tgrid_, reach_extra, pair_rows_.get(), row_offset_.get(), rows_view(),
+                narrow_counters_.get(), stream_);
+
+  // Active platelets (the CPU backend's definition: a listed sphere pair or a sphere near a wall), wall items.
+  std::vector<unsigned char> active(n_, 0);
+  for (int k = 0; k < nP; ++k)
+    if (prows[k] > 0) active[pij[k].x] = active[pij[k].y] = 1;
+  std::vector<int2> items;
+  for (size_t w = 0; w < nW; ++w)
+    for (int p = 0; p < n_; ++p)
+      if (wflag[w * n_ + p]) items.push_back(make_int2(static_cast<int>(w), p)), active[p] = 1;
+  n_wall_items_ = static_cast<int>(items.size());
+  wall_items_.upload(items.data(), items.size(), stream_);
+  n_active_plates_ = 0;
+  for (unsigned char a : active) n_active_plates_ += a;
+  n_active_spheres_ = n_rows_;
+  list_entries_ = entries_;
+
+  // The bounds restart from the new reference poses.
+  CLAYDEM_CUDA(cudaMemsetAsync(status_.get(), 0, 2 * sizeof(unsigned long long), stream_));
+  last_pair_bound_ = last_centre_bound_ = 0;
+  graph_valid_ = false;
+  sync();
+  stat_rebuild_s_ += std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+void CudaBackend::evaluate_rigid(bool energy) {
+  if (walls_need_rebuild()) rebuild_rigid();
+  upload_walls();
+  CLAYDEM_CUDA(cudaMemsetAsync(acc_.get(), 0, sizeof(double) * acc_words(), stream_));
+  const PlateletsView pv = plate_view();
+  const TemplateView tv = tmpl_view();
+  const AccView av = acc_view();
+  launch_rigid_pose(pairs_view(), pv, setup_.tmpl.bounding_radius, setup_.neighbours.skin, status_.get(), stream_);
+  launch_rigid_rows(rows_view(), pairs_view(), pv, tv, setup_.law, av, fixed(), energy, law_form(setup_.law), stream_);
+  launch_rigid_scatter(pairs_view(), pv, av, fixed(), status_.get(), stream_);
+  launch_wall_forces(wall_items_.get(), n_wall_items_, pv, tv, walls_dev_.get(), setup_.law, av, fixed(), energy,
+                     stream_);
+}
+
+// One step: kick + drift (platens move), relative poses, rows, scatter, walls, finish + kick. No memset: the
+// finish kernel clears the accumulators it has read.
+void CudaBackend::enqueue_rigid_step(const Dynamics& dyn) {
+  const PlateletsView pv = plate_view();
+  const TemplateView tv = tmpl_view();
+  const AccView av = acc_view();
+  const RigidPairsView rp = pairs_view();
+  launch_rigid_kick_drift(pv, tv, dyn, 0.5 * setup_.neighbours.skin, walls_dev_.get(), av, status_.get(), stream_);
+  launch_rigid_pose(rp, pv, setup_.tmpl.bounding_radius, setup_.neighbours.skin, status_.get(), stream_);
+  launch_rigid_rows(rows_view(), rp, pv, tv, setup_.law, av, fixed(), false, law_form(setup_.law), stream_);
+  launch_rigid_scatter(rp, pv, av, fixed(), status_.get(), stream_);
+  launch_wall_forces(wall_items_.get(), n_wall_items_, pv, tv, walls_dev_.get(), setup_.law, av, fixed(), false,
+                     stream_);
+  launch_finish(pv, tv, av, static_cast<int>(walls_.size()), fixed(), true, dyn, true, wall_now_.get(),
+                wall_sum_.get(), nullptr, stream_, true, status_.get());
+}
+
+// m steps after a snapshot; the full batch length replays one captured CUDA graph.
+void CudaBackend::run_rigid_batch(int m, const Dynamics& dyn) {
+  auto same = [](const Dynamics& a, const Dynamics& b) {
+    return a.dt == b.dt && a.gravity.x == b.gravity.x && a.gravity.y == b.gravity.y && a.gravity.z == b.gravity.z &&
+           a.damping.local == b.damping.local && a.damping.viscous == b.damping.viscous;
+  };
+  if (m == kBatch) {
+    if (!graph_valid_ || !same(dyn, graph_dyn_)) {
+      if (graph_) {
+        CLAYDEM_CUDA(cudaGraphExecDestroy(graph_));
+        graph_ = nullptr;
+      }
+      cudaGraph_t g;
+      CLAYDEM_CUDA(cudaStreamBeginCapture(stream_, cudaStreamCaptureModeThreadLocal));
+      launch_batch_begin(plate_view(), snapshot_view(), walls_dev_.get(), wall_sum_.get(), status_.get(), stream_);
+      for (int k = 0; k < kBatch; ++k) enqueue_rigid_step(dyn);
+      CLAYDEM_CUDA(cudaStreamEndCapture(stream_, &g));
+      CLAYDEM_CUDA(cudaGraphInstantiate(&graph_, g, 0));
+      CLAYDEM_CUDA(cudaGraphDestroy(g));
+      graph_valid_ = true;
+      graph_dyn_ = dyn;
+    }
+    CLAYDEM_CUDA(cudaGraphLaunch(graph_, stream_));
+  } else {
+    launch_batch_begin(plate_view(), snapshot_view(), walls_dev_.get(), wall_sum_.get(), status_.get(), stream_);
+    for (int k = 0; k < m; ++k) enqueue_rigid_step(dyn);
+  }
+  ++batches_;
+}
+
+// Steps the platens may still move before one of them has moved half the skin since the rebuild.
+int CudaBackend::steps_before_wall_rebuild(double dt) const {
+  long long best = kBatch;
+  const double half_skin = 0.5 * setup_.neighbours.skin;
+  for (size_t w = 0; w < walls_.size(); ++w) {
+    if (walls_[w].type != WallType::Plane || walls_[w].speed == 0.0) continue;
+    const double moved = std::fabs(dot(walls_[w].point, walls_[w].normal) - ref_wall_pos_[w]);
+    const double per_step = std::fabs(walls_[w].speed) * dt;
+    best = std::min<long long>(best, static_cast<long long>(std::floor((half_skin - moved) / per_step)) - 1);
+  }
+  return static_cast<int>(std::max<long long>(best, 0));
+}
+
+// Batches of up to kBatch steps with one synchronisation each. After a batch the host reads the largest
+// relative-motion and centre bounds: it rebuilds when, growing as in the last batch, they would reach their
+// limits within two more batches. A batch in which a limit was reached (a force may have missed a pair) is
+// undone from its snapshot and replayed one step at a time with a rebuild as soon as a bound passes 70% of its
+// limit, so every step is computed from a valid list: the trajectory is the one of a per-step check.
+void CudaBackend::advance_rigid(int n_steps, const Dynamics& dyn) {
+  if (!forces_valid_) compute_forces();
+  const double skin = setup_.neighbours.skin, half_skin = 0.5 * skin;
+  CLAYDEM_CUDA(cudaMemsetAsync(wall_sum_.get(), 0, sizeof(double) * kMaxWalls * kWallStride, stream_));
+  CLAYDEM_CUDA(cudaMemsetAsync(acc_view().counters + 2, 0, sizeof(unsigned long long), stream_));
+  CLAYDEM_CUDA(cudaMemsetAsync(&status_.get()->nonfinite, 0, 3 * sizeof(int), stream_));
+  upload_walls();
+  wall_samples_ = 0;
+  status_nonfinite_ = status_range_ = false;
+  auto read_status = [&]() {
+    RigidStatus st;
+    CLAYDEM_CUDA(cudaMemcpyAsync(&pinned_[40], status_.get(), sizeof(RigidStatus), cudaMemcpyDeviceToHost, stream_));
+    download_walls();  // synchronises
+    std::memcpy(&st, &pinned_[40], sizeof(RigidStatus));
+    return st;
+  };
+  auto bounds = [](const RigidStatus& st, double& pb, double& cb) {
+    std::memcpy(&pb, &st.max_pair_bound, sizeof(double));
+    std::memcpy(&cb, &st.max_centre_bound, sizeof(double));
+  };
+  int done = 0;
+  while (done < n_steps) {
+    int m = std::min({kBatch, n_steps - done, steps_before_wall_rebuild(dyn.dt)});
+    if (m <= 0) {
+      rebuild_rigid();
+      m = std::min({kBatch, n_steps - done, steps_before_wall_rebuild(dyn.dt)});
+      if (m <= 0) m = 1;  // a platen faster than half the skin per step: rebuild every step
+    }
+    const std::vector<Wall> walls_before = walls_;
+    run_rigid_batch(m, dyn);
+    RigidStatus st = read_status();
+    double pb, cb;
+    bounds(st, pb, cb);
+    if (st.violation) {
+      ++replays_;
+      launch_batch_restore(plate_view(), snapshot_view(), walls_dev_.get(), wall_sum_.get(), stream_);
+      walls_ = walls_before;
+      rebuild_rigid();
+      for (int k = 0; k < m; ++k) {
+        launch_batch_begin(plate_view(), snapshot_view(), walls_dev_.get(), wall_sum_.get(), status_.get(), stream_);
+        enqueue_rigid_step(dyn);
+        st = read_status();
+        if (st.violation)
+          throw std::runtime_error("cuda backend (rigid path): in one step a platelet moved more than 30% of the "
+                                   "neighbour skin: the time step is far too large for the velocities (or the run "
+                                   "has diverged); reduce time.factor or time.dt");
+        bounds(st, pb, cb);
+        if (pb >= 0.7 * skin || cb >= 0.7 * half_skin) rebuild_rigid();
+      }
+    } else {
+      const double gp = std::max(0.0, pb - last_pair_bound_), gc = std::max(0.0, cb - last_centre_bound_);
+      last_pair_bound_ = pb;
+      last_centre_bound_ = cb;
+      if (pb + 2 * gp >= 0.9 * skin || cb + 2 * gc >= 0.9 * half_skin) rebuild_rigid();
+    }
+    status_nonfinite_ = status_nonfinite_ || st.nonfinite;
+    status_range_ = status_range_ || st.out_of_range;
+    wall_samples_ += m;
+    steps_ += m;
+    stat_steps_ += m;
+    done += m;
+  }
+  forces_valid_ = true;
+  last_gravity_ = dyn.gravity;
 }
 
 void CudaBackend::compute_forces() {
   evaluate(false);
   launch_finish(plate_view(), tmpl_view(), acc_view(), static_cast<int>(walls_.size()), fixed(), false, Dynamics{},
-                false, wall_now_.get(), wall_sum_.get(), flag_.get(), stream_);
+                false, wall_now_.get(), wall_sum_.get(), flag_.get(), stream_, rigid_, status_.get());
   forces_valid_ = true;
 }
 
 double CudaBackend::potential_energy() {
   evaluate(true);
   launch_finish(plate_view(), tmpl_view(), acc_view(), static_cast<int>(walls_.size()), fixed(), false, Dynamics{},
-                false, wall_now_.get(), wall_sum_.get(), flag_.get(), stream_);
+                false, wall_now_.get(), wall_sum_.get(), flag_.get(), stream_, rigid_, status_.get());
   forces_valid_ = true;
   double e = 0;
   CLAYDEM_CUDA(cudaMemcpyAsync(&pinned_[8], acc_view().energy, sizeof(double), cudaMemcpyDeviceToHost, stream_));
@@ -405,6 +825,10 @@ double CudaBackend::potential_energy() {
 
 void CudaBackend::advance(int n_steps, const Dynamics& dyn) {
   if (!(dyn.dt > 0)) throw std::invalid_argument("advance: time step must be positive");
+  if (rigid_) {
+    advance_rigid(n_steps, dyn);
+    return;
+  }
   if (!forces_valid_) compute_forces();
   const double half_skin = 0.5 * setup_.neighbours.skin;
   const double half_inner = prune_enabled_ ? 0.5 * kInnerSkinFraction * setup_.neighbours.skin : 1e300;
@@ -456,9 +880,12 @@ StepReport CudaBackend::report() {
   contact_.download(c.data(), n_, stream_);
   wall_now_.download(wn.data(), wn.size(), stream_);
   wall_sum_.download(ws.data(), ws.size(), stream_);
-  CLAYDEM_CUDA(cudaMemcpyAsync(&pinned_[24], acc_view().counters, 2 * sizeof(unsigned long long),
+  CLAYDEM_CUDA(cudaMemcpyAsync(&pinned_[24], acc_view().counters, 3 * sizeof(unsigned long long),
                                cudaMemcpyDeviceToHost, stream_));
+  CLAYDEM_CUDA(cudaMemcpyAsync(&pinned_[40], status_.get(), sizeof(RigidStatus), cudaMemcpyDeviceToHost, stream_));
   sync();
+  RigidStatus st;
+  std::memcpy(&st, &pinned_[40], sizeof(RigidStatus));
   StepReport r;
   r.steps_done = steps_;
   for (int p = 0; p < n_; ++p) {
@@ -466,10 +893,16 @@ StepReport CudaBackend::report() {
     r.max_speed = std::max(r.max_speed, norm(v[p]));
     r.sum_net_force += norm(f[p] + t.mass * last_gravity_);
     r.sum_contact_force += c[p];
+    r.max_contact_sum = std::max(r.max_contact_sum, c[p]);
+    if (!std::isfinite(norm(f[p]) + norm(v[p]) + norm(l[p]) + c[p])) r.nonfinite = true;
   }
-  r.interacting_pairs = static_cast<long long>(pinned_[24] / 2);  // full list: each pair seen from both sides
+  // Sphere path: full list, each pair seen from both sides; rigid path: each pair once.
+  r.interacting_pairs = static_cast<long long>(rigid_ ? pinned_[24] : pinned_[24] / 2);
   r.wall_pairs = static_cast<long long>(pinned_[25]);
-  r.list_pairs = list_entries_ / 2;
+  r.clamped_pairs = static_cast<long long>(pinned_[26]);
+  r.nonfinite = r.nonfinite || st.nonfinite || status_nonfinite_;
+  r.sum_out_of_range = fixed() && (st.out_of_range || status_range_);
+  r.list_pairs = rigid_ ? list_entries_ : list_entries_ / 2;
   r.active_platelets = n_active_plates_;
   r.rebuilds = rebuilds_;
   const size_t nW = walls_.size();
@@ -492,7 +925,7 @@ CudaStats CudaBackend::stats() const {
   s.rebuilds = stat_rebuilds_;
   s.rebuild_seconds = stat_rebuild_s_;
   s.active_spheres = n_active_spheres_;
-  s.list_capacity = cap_;
+  s.list_capacity = rigid_ ? row_cap_ : cap_;
   s.list_entries = list_entries_;
   s.prunes = prunes_;
   s.inner_entries = prune_enabled_ ? static_cast<long long>(pinned_[32]) : list_entries_;
@@ -505,6 +938,24 @@ CudaStats CudaBackend::stats() const {
   s.step_bytes = static_cast<size_t>(n_active_spheres_) * 76 + static_cast<size_t>(s.inner_entries) * 4 +
                  static_cast<size_t>(n_) * 1024 + static_cast<size_t>(n_wall_items_) * 64;
   s.device_name = device_name_;
+  s.path = rigid_ ? "rigid" : "sphere";
+  if (rigid_) {
+    // Rigid path, per step (bench/NOTES.md v4): rows read their header (8 B), their partners (2 B each) and a's
+    // template record (32 B); pairs write and read their pose (96 B) and accumulators (64 B), and scatter reads
+    // the poses of both platelets again; the platelets ~1 KB each as before. Partner template records (32 B per
+    // entry) are not counted: they come from the 400 KB template, which stays in L2.
+    s.platelet_pairs = n_pairs_;
+    s.rows = n_rows_;
+    s.inner_entries = entries_;
+    s.step_bytes = static_cast<size_t>(n_rows_) * (8 + 32) + static_cast<size_t>(entries_) * 2 +
+                   static_cast<size_t>(n_pairs_) * (96 * 2 + 64 * 2 + 24) + static_cast<size_t>(n_) * 1024 +
+                   static_cast<size_t>(n_wall_items_) * 64;
+    // Per entry: R o_b + t and the distance test (~18 FP64 operations); per interacting entry another ~40 (the
+    // reciprocal square root, the law, the force vector and the sums). Interacting entries from the last step.
+    s.fp64_per_step = 18.0 * entries_ + 40.0 * static_cast<double>(pinned_[24]);
+  }
+  s.replays = replays_;
+  s.batches = batches_;
   return s;
 }
 
@@ -526,6 +977,12 @@ CudaOptions options_from_environment() {
     if (v == "fixed") o.reduction = Reduction::Fixed;
     else if (v == "atomic") o.reduction = Reduction::Atomic;
     else throw std::invalid_argument("CLAYDEM_GPU_REDUCTION must be fixed or atomic, got '" + v + "'");
+  }
+  if (const char* q = std::getenv("CLAYDEM_GPU_PATH")) {
+    const std::string v = q;
+    if (v == "rigid") o.rigid = true;
+    else if (v == "sphere") o.rigid = false;
+    else throw std::invalid_argument("CLAYDEM_GPU_PATH must be rigid or sphere, got '" + v + "'");
   }
   if (const char* q = std::getenv("CLAYDEM_GPU_PRUNE")) {
     const std::string v = q;

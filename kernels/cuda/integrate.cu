@@ -3,6 +3,7 @@
 // prune flag bits, set with atomicOr by the platelets that need them.
 #include "cuda_check.hpp"
 #include "kernels.hpp"
+#include "rigid_kernels.hpp"
 
 namespace claydem::cuda {
 
@@ -30,22 +31,26 @@ __global__ void k_kick_drift(PlateletsView p, TemplateView t, Dynamics dyn, doub
 
 template <bool Fixed>
 __global__ void k_finish(PlateletsView p, TemplateView t, AccView acc, int n_walls, bool do_kick, Dynamics dyn,
-                         bool accumulate, double* wall_now, double* wall_sum, int* flag) {
+                         bool accumulate, double* wall_now, double* wall_sum, int* flag, bool clear, RigidStatus* st) {
   const int i = blockIdx.x * blockDim.x + threadIdx.x;
   if (i == 0) {
     for (int k = 0; k < n_walls * kWallStride; ++k) {
       const double v = Fixed ? static_cast<long long*>(acc.wall)[k] * kFixedInv : static_cast<double*>(acc.wall)[k];
       wall_now[k] = v;
       if (accumulate) wall_sum[k] += v;
+      if (clear) static_cast<long long*>(acc.wall)[k] = 0;
     }
-    *flag = 0;
+    if (flag) *flag = 0;
   }
   if (i >= p.n) return;
   double a[7];
-  for (int k = 0; k < 7; ++k)
-    a[k] = Fixed ? static_cast<long long*>(acc.plate)[static_cast<size_t>(i) * kAccStride + k] * kFixedInv
-                 : static_cast<double*>(acc.plate)[static_cast<size_t>(i) * kAccStride + k];
+  long long* word = static_cast<long long*>(acc.plate) + static_cast<size_t>(i) * kAccStride;
+  for (int k = 0; k < 7; ++k) {
+    a[k] = Fixed ? word[k] * kFixedInv : reinterpret_cast<double*>(word)[k];
+    if (clear) word[k] = 0;  // the next step's accumulators (0 is 0.0 too), so the step needs no memset
+  }
   const Vec3 f{a[0], a[1], a[2]}, tq{a[3], a[4], a[5]};
+  if (st && !isfinite(a[0] + a[1] + a[2] + a[3] + a[4] + a[5])) st->nonfinite = 1;
   p.force[i] = f;
   p.torque[i] = tq;
   p.contact[i] = a[6];
@@ -76,12 +81,14 @@ void launch_kick_drift(const PlateletsView& p, const TemplateView& t, const Dyna
 
 void launch_finish(const PlateletsView& p, const TemplateView& t, const AccView& acc, int n_walls, bool fixed,
                    bool kick, const Dynamics& dyn, bool accumulate, double* wall_now, double* wall_sum, int* flag,
-                   cudaStream_t s) {
+                   cudaStream_t s, bool clear_acc, RigidStatus* status) {
   const int nb = blocks(p.n > 0 ? p.n : 1, 128);
   if (fixed)
-    k_finish<true><<<nb, 128, 0, s>>>(p, t, acc, n_walls, kick, dyn, accumulate, wall_now, wall_sum, flag);
+    k_finish<true><<<nb, 128, 0, s>>>(p, t, acc, n_walls, kick, dyn, accumulate, wall_now, wall_sum, flag, clear_acc,
+                                      status);
   else
-    k_finish<false><<<nb, 128, 0, s>>>(p, t, acc, n_walls, kick, dyn, accumulate, wall_now, wall_sum, flag);
+    k_finish<false><<<nb, 128, 0, s>>>(p, t, acc, n_walls, kick, dyn, accumulate, wall_now, wall_sum, flag, clear_acc,
+                                       status);
   CLAYDEM_CUDA_LAUNCH("k_finish");
 }
 

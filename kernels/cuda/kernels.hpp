@@ -39,10 +39,12 @@ struct WallsView {
   int type[kMaxWalls];
   Vec3 point[kMaxWalls], normal[kMaxWalls];
   double radius[kMaxWalls];
+  double speed[kMaxWalls];  // planes move along their normal (the rigid path moves them on the device)
 };
 
 struct TemplateView {
   const Vec3* offset;  // all variants, n per variant
+  const double4_32a* off4;  // the same offsets with w = radius (negative: edge sphere), for the rigid path
   const double* radius;
   const unsigned char* kind;
   int n;
@@ -50,6 +52,7 @@ struct TemplateView {
   double mass;
   Vec3 inertia;
   double bounding_radius;
+  double max_radius;
 };
 
 struct PlateletsView {
@@ -68,7 +71,9 @@ struct PlateletsView {
 struct AccView {
   void* plate;       // n x kAccStride
   void* wall;        // kMaxWalls x kWallStride
-  unsigned long long* counters;  // [0] sphere-pair hits (full list: twice per pair), [1] wall pairs
+  // [0] sphere-pair hits (sphere path: full list, twice per pair; rigid path: once), [1] wall pairs,
+  // [2] evaluations below law r_min (sphere pairs and wall pairs), [3] unused; then energy.
+  unsigned long long* counters;
   double* energy;
 };
 
@@ -112,8 +117,9 @@ void launch_sphere_positions(const SpheresView& sp, const PlateletsView& p, cons
 void launch_pair_forces(const SpheresView& sp, const PlateletsView& p, const TemplateView& t, const BoxView& box,
                         const LawTable& law, const AccView& acc, bool mixed, bool fixed, bool energy,
                         cudaStream_t s);
+// walls: a device copy (the rigid path moves the platens on the device between host synchronisations).
 void launch_wall_forces(const int2* items, int n_items, const PlateletsView& p, const TemplateView& t,
-                        const WallsView& walls, const LawTable& law, const AccView& acc, bool fixed, bool energy,
+                        const WallsView* walls, const LawTable& law, const AccView& acc, bool fixed, bool energy,
                         cudaStream_t s);
 
 // --- integrate.cu ---
@@ -122,10 +128,12 @@ void launch_rotations(const PlateletsView& p, cudaStream_t s);
 // half the inner skin since the last prune (prune).
 void launch_kick_drift(const PlateletsView& p, const TemplateView& t, const Dynamics& dyn, double half_skin,
                        double half_inner_skin, int* flag, cudaStream_t s);
+struct RigidStatus;
 // Turns the accumulators into forces/torques (and wall forces, added to wall_sum when accumulate), then
-// kicks by dt/2 when kick is set. Clears the rebuild/prune flag for the next step.
+// kicks by dt/2 when kick is set. Clears the rebuild/prune flag (when given) for the next step; clear_acc
+// zeroes the platelet and wall accumulators after reading them; status (when given) records non-finite sums.
 void launch_finish(const PlateletsView& p, const TemplateView& t, const AccView& acc, int n_walls, bool fixed,
                    bool kick, const Dynamics& dyn, bool accumulate, double* wall_now, double* wall_sum,
-                   int* rebuild_flag, cudaStream_t s);
+                   int* rebuild_flag, cudaStream_t s, bool clear_acc = false, RigidStatus* status = nullptr);
 
 }  // namespace claydem::cuda

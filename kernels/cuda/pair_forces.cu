@@ -21,12 +21,12 @@
 
 #include "cuda_check.hpp"
 #include "kernels.hpp"
+#include "warp_reduce.cuh"
 
 namespace claydem::cuda {
 
 namespace {
 
-constexpr unsigned kFull = 0xffffffffu;
 
 __global__ void k_sphere_positions(SpheresView sp, PlateletsView p, TemplateView t) {
   const int i = blockIdx.x * blockDim.x + threadIdx.x;
@@ -39,29 +39,6 @@ __global__ void k_sphere_positions(SpheresView sp, PlateletsView p, TemplateView
   sp.pos[i] = make_double4_32a(x.x + o.x, x.y + o.y, x.z + o.z, t.kind[k] == kEdge ? -r : r);
 }
 
-// Sum of v over the lanes whose key equals this lane's; the result is valid in the group's lowest lane,
-// which is reported by leader. All 32 lanes must call it.
-template <class T, int N>
-__device__ __forceinline__ void peer_reduce(int key, T (&v)[N], bool& leader) {
-  const int lane = threadIdx.x & 31;
-  unsigned peers = __match_any_sync(kFull, key);
-  int rank = __popc(peers & ((1u << lane) - 1u));
-  leader = rank == 0;
-  peers &= ~((2u << lane) - 1u);  // strictly higher lanes of the group (lane 31: none)
-  while (__any_sync(kFull, peers != 0)) {
-    const int next = __ffs(peers);  // 1-based lane of the next remaining higher peer, 0 if none
-#pragma unroll
-    for (int k = 0; k < N; ++k) {
-      const T o = __shfl_sync(kFull, v[k], (next - 1) & 31);
-      if (next) v[k] += o;
-    }
-    // Lanes at odd rank have been absorbed by their lower neighbour: drop them from every group.
-    peers &= __ballot_sync(kFull, !(rank & 1));
-    rank >>= 1;
-  }
-}
-
-__device__ __forceinline__ long long to_fixed(double v) { return __double2ll_rn(v * kFixedScale); }
 
 __device__ __forceinline__ float law_force_f(float aa, float ab, float B, float k, float rl, float rmin,
                                              int alpha, int beta, float r) {
@@ -89,7 +66,7 @@ __global__ void __launch_bounds__(256) k_pair_forces(SpheresView sp, PlateletsVi
   const int i = blockIdx.x * blockDim.x + threadIdx.x;
   using Acc = typename std::conditional<Fixed, long long, double>::type;
   Acc v[7] = {0, 0, 0, 0, 0, 0, 0};
-  unsigned hits = 0;
+  unsigned hits = 0, clamped = 0;
   double energy = 0;
   int key = -1;
   if (i < sp.n) {
@@ -121,6 +98,7 @@ __global__ void __launch_bounds__(256) k_pair_forces(SpheresView sp, PlateletsVi
         const double inv_d = rsqrt(d2);
         const double dist = d2 * inv_d;
         const double r = dist - ra - rb;
+        clamped += r < law.shape.r_min;
         const LawCoeffs& c0 = law.cls[0];
         const LawCoeffs& c1 = law.cls[1];
         const LawCoeffs& c2 = law.cls[2];
@@ -135,6 +113,7 @@ __global__ void __launch_bounds__(256) k_pair_forces(SpheresView sp, PlateletsVi
       } else if (Mixed) {
         const float dist = sqrtf(static_cast<float>(d2));
         const float r = dist - static_cast<float>(ra + rb);
+        clamped += r < lf.rmin;
         const float f = law_force_f(lf.aa[cls], lf.ab[cls], lf.B[cls], lf.k, lf.rl, lf.rmin, lf.alpha, lf.beta, r);
         const float s = f / dist;
         gx = s * static_cast<float>(d.x); gy = s * static_cast<float>(d.y); gz = s * static_cast<float>(d.z);
@@ -143,6 +122,7 @@ __global__ void __launch_bounds__(256) k_pair_forces(SpheresView sp, PlateletsVi
       } else {
         const double dist = sqrt(d2);
         const double r = dist - ra - rb;
+        clamped += r < law.shape.r_min;
         const double f = law_force(law.cls[cls], law.shape, r);
         const double s = f / dist;
         gx = s * d.x; gy = s * d.y; gz = s * d.z;
@@ -183,34 +163,38 @@ __global__ void __launch_bounds__(256) k_pair_forces(SpheresView sp, PlateletsVi
     }
   }
   hits = __reduce_add_sync(kFull, hits);
+  clamped = __reduce_add_sync(kFull, clamped);
   if (Energy) {
 #pragma unroll
     for (int o = 16; o > 0; o >>= 1) energy += __shfl_down_sync(kFull, energy, o);
   }
   if ((threadIdx.x & 31) == 0) {
     if (hits) atomicAdd(&acc.counters[0], static_cast<unsigned long long>(hits));
+    if (clamped) atomicAdd(&acc.counters[2], static_cast<unsigned long long>(clamped));
     if (Energy && energy != 0) atomicAdd(acc.energy, energy);
   }
 }
 
 template <bool Fixed, bool Energy>
-__global__ void k_wall_forces(const int2* items, int n_items, PlateletsView p, TemplateView t, WallsView walls,
-                              LawTable law, AccView acc) {
+__global__ void k_wall_forces(const int2* items, int n_items, PlateletsView p, TemplateView t,
+                              const WallsView* walls_dev, LawTable law, AccView acc) {
   const int item = (blockIdx.x * blockDim.x + threadIdx.x) >> 5;
   const int lane = threadIdx.x & 31;
   if (item >= n_items) return;  // whole warps leave together
   const int w = items[item].x, pl = items[item].y;
+  const WallsView& walls = *walls_dev;
   const Mat3 R = p.rot[pl];
   const Vec3 x0 = p.pos[pl];
   const Vec3* off = t.offset + p.offset_base[pl];
   double v[7] = {0, 0, 0, 0, 0, 0, 0}, wf[4] = {0, 0, 0, 0}, energy = 0;
-  unsigned hits = 0;
+  unsigned hits = 0, clamped = 0;
   for (int s = lane; s < t.n; s += 32) {
     const Vec3 o = R * off[s];
     Vec3 dir;
     const double r = wall_separation(walls.type[w], walls.point[w], walls.normal[w], walls.radius[w], x0 + o,
                                      t.radius[s], dir);
     if (r >= law.shape.cutoff) continue;
+    clamped += r < law.shape.r_min;
     const LawCoeffs& c = law.cls[wall_class(t.kind[s])];
     const double f = law_force(c, law.shape, r);
     if (Energy) energy += law_energy(c, law.shape, r);
@@ -229,7 +213,9 @@ __global__ void k_wall_forces(const int2* items, int n_items, PlateletsView p, T
     if (Energy) energy += __shfl_down_sync(kFull, energy, o);
   }
   hits = __reduce_add_sync(kFull, hits);
+  clamped = __reduce_add_sync(kFull, clamped);
   if (lane != 0 || hits == 0) return;
+  if (clamped) atomicAdd(&acc.counters[2], static_cast<unsigned long long>(clamped));
   if (Fixed) {
     unsigned long long* a = static_cast<unsigned long long*>(acc.plate) + static_cast<size_t>(pl) * kAccStride;
     for (int k = 0; k < 7; ++k) atomicAdd(a + k, static_cast<unsigned long long>(to_fixed(v[k])));
@@ -323,7 +309,7 @@ void launch_pair_forces(const SpheresView& sp, const PlateletsView& p, const Tem
 }
 
 void launch_wall_forces(const int2* items, int n_items, const PlateletsView& p, const TemplateView& t,
-                        const WallsView& walls, const LawTable& law, const AccView& acc, bool fixed, bool energy,
+                        const WallsView* walls, const LawTable& law, const AccView& acc, bool fixed, bool energy,
                         cudaStream_t s) {
   if (n_items == 0) return;
   const int threads = 128, nb = blocks(static_cast<long long>(n_items) * 32, threads);

@@ -1,0 +1,80 @@
+// Views and launchers of the rigid path (rigid_pairs.cu). Included only by .cu files.
+#pragma once
+#include "claydem/rigid_pairs.hpp"
+#include "kernels.hpp"
+
+namespace claydem::cuda {
+
+constexpr int kPairStride = 8;  // per platelet pair: F (3), tau_i (3), sum |f| (1), pad; in i's frame
+// Largest magnitude one pair may add to a fixed-point platelet sum: the sums hold +-2^25 nN (kFixedScale), and a
+// platelet has at most a few tens of interacting partners. A pair beyond this has diverged (an overlap).
+constexpr double kFixedLimit = 1048576.0;  // 2^20 nN
+
+// In-plane cell grid over each template variant in its body frame, for the narrow phase: cells of the largest
+// sphere-pair reach, so the partners of a sphere lie in the 3 x 3 cells around its projection.
+struct TemplateGridView {
+  double origin[2];
+  double cell;
+  int nx, ny;
+  const int* start;           // per variant nx*ny + 1 offsets into idx
+  const unsigned short* idx;  // per variant t.n sphere indices grouped by cell
+  double zc;                  // largest |z| of a sphere centre
+};
+
+struct RigidPairsView {
+  int n;
+  const int2* ij;    // platelets (i, j), i of the lower stable id: the frame the pair is summed in
+  const Vec3* shift; // periodic image added to x_j
+  Quat* ref_q;       // relative orientation at the rebuild
+  Vec3* ref_t;       // relative translation at the rebuild
+  RelPose* pose;     // this step's relative pose
+  void* acc;         // n x kPairStride (long long in fixed mode, double otherwise)
+};
+
+struct RigidRowsView {
+  int n;                      // rows
+  int2* row;                  // (pair, a | count << 16)
+  unsigned short* nbr;        // column-major partners b of j
+};
+
+// Device status of the rigid path, read by the host after each batch.
+struct RigidStatus {
+  unsigned long long max_pair_bound;    // largest relative-motion bound since the rebuild (double bits)
+  unsigned long long max_centre_bound;  // largest platelet centre displacement since the rebuild (double bits)
+  int violation;                        // in this batch: bit 0 pair bound >= skin, bit 1 centre >= skin/2
+  int nonfinite;                        // a non-finite position, velocity, angular momentum or force
+  int out_of_range;                     // a value beyond the fixed-point range
+  int pad;
+};
+
+// Copies of the evolving state at the start of a batch, for a replay.
+struct Snapshot {
+  Vec3 *pos, *vel, *angmom, *force, *torque;
+  Quat* quat;
+  double* contact;
+  WallsView* walls;
+  double* wall_sum;
+};
+
+void launch_broad_pairs(const PlateletsView& p, const int* ids, const BoxView& box, double reach, int cap, int2* ij,
+                        Vec3* shift, unsigned long long* keys, int* vals, unsigned* count, cudaStream_t s);
+void launch_gather_pairs(const int* order, int n, const int2* ij_in, const Vec3* shift_in, int2* ij, Vec3* shift,
+                         cudaStream_t s);
+void launch_narrow(bool fill, const RigidPairsView& pv, const PlateletsView& p, const TemplateView& t,
+                   const TemplateGridView& g, double reach_extra, int* pair_rows, const int* row_offset,
+                   const RigidRowsView& out, unsigned long long* counters, cudaStream_t s);
+void launch_rigid_kick_drift(const PlateletsView& p, const TemplateView& t, const Dynamics& dyn, double half_skin,
+                             WallsView* walls, const AccView& acc, RigidStatus* st, cudaStream_t s);
+void launch_rigid_pose(const RigidPairsView& pv, const PlateletsView& p, double radius, double skin,
+                       RigidStatus* st, cudaStream_t s);
+void launch_rigid_rows(const RigidRowsView& rv, const RigidPairsView& pv, const PlateletsView& p,
+                       const TemplateView& t, const LawTable& law, const AccView& acc, bool fixed, bool energy,
+                       LawForm form, cudaStream_t s);
+void launch_rigid_scatter(const RigidPairsView& pv, const PlateletsView& p, const AccView& acc, bool fixed,
+                          RigidStatus* st, cudaStream_t s);
+void launch_batch_begin(const PlateletsView& p, const Snapshot& snap, const WallsView* walls, const double* wall_sum,
+                        RigidStatus* st, cudaStream_t s);
+void launch_batch_restore(const PlateletsView& p, const Snapshot& snap, WallsView* walls, double* wall_sum,
+                          cudaStream_t s);
+
+}  // namespace claydem::cuda

@@ -1,0 +1,483 @@
+// The rigid path of the CUDA backend: platelet-pair lists of template sphere pairs, evaluated from the relative
+// pose of the two platelets (claydem/rigid_pairs.hpp), so a step forms no sphere world position and touches
+// only platelets, interacting platelet pairs and their listed sphere pairs.
+//
+// rebuild: broad pairs — one block per platelet, threads over the others and their periodic images within
+//   bounding reach (O(N^2) centre distances), pairs appended with an atomic counter and then sorted by stable ids
+//   and image (CUB), so the list is a function of the positions; narrow phase — one warp per platelet pair, lanes over the template spheres a of i: a is placed
+//   in j's body frame, and the spheres of j's template variant in the 3 x 3 in-plane cells around it (a cell
+//   grid over each template variant, built once) are tested against cutoff + skin; each row (pair, a) keeps its
+//   partners b in ascending order. Two passes: count (rows per pair, longest row) and fill (rows at the
+//   scanned offsets, partners column-major: entry e of row r at nbr[e * rows + r], so a warp's loads coalesce).
+// step: kick + drift (centre displacement bound) → relative poses of all broad pairs (relative-motion bound) →
+//   rows: one thread per row sums its partners' forces in i's frame in ascending b order, converts the row sum
+//   to fixed point (fixed mode) and the lanes of a warp that share a pair reduce before one atomic per value
+//   into the pair's accumulator → scatter: one thread per pair turns the pair sums into world-frame force and
+//   torques on both platelets (torque on j from the exact identity of rigid_pairs.hpp) → walls → finish + kick.
+//   Fixed mode: every row sum is an integer, every pair sum an integer sum, every platelet sum an integer sum
+//   of deterministic per-pair values: bitwise independent of row order, pair order and atomic order.
+// validity: the kernels record the largest relative-motion bound over pairs and the largest centre
+//   displacement (for pairs not yet listed) since the rebuild, and flag a violation when either reaches the
+//   limit (skin; skin/2); the host rebuilds ahead of that from the two maxima and replays a batch in which a
+//   violation happened (cuda_backend.cu).
+#include <cub/device/device_radix_sort.cuh>
+#include <cub/device/device_scan.cuh>
+
+#include "claydem/rigid_pairs.hpp"
+#include "cuda_check.hpp"
+#include "kernels.hpp"
+#include "rigid_kernels.hpp"
+#include "warp_reduce.cuh"
+
+namespace claydem::cuda {
+
+namespace {
+
+inline int blocks(long long n, int t) { return static_cast<int>((n + t - 1) / t); }
+
+__device__ __forceinline__ double warp_max(double v) {
+#pragma unroll
+  for (int o = 16; o > 0; o >>= 1) v = fmax(v, __shfl_xor_sync(kFull, v, o));
+  return v;
+}
+// Non-negative doubles order like their bit patterns.
+__device__ __forceinline__ void atomic_max_nonneg(unsigned long long* slot, double v) {
+  atomicMax(slot, static_cast<unsigned long long>(__double_as_longlong(v)));
+}
+
+__device__ __forceinline__ Vec3 xyz(const double4_32a& a) { return Vec3{a.x, a.y, a.z}; }
+
+// --- rebuild -----------------------------------------------------------------------------------------------
+
+// Periodic axes: every image of q within reach is its own pair (short periods — a stack of a few platelets — put
+// several images of one partner, and images of the platelet itself, within reach). Each unordered pair once:
+// (i, q, s) with id_i < id_q, and for q = i only the images with s lexicographically positive.
+__global__ void k_broad_pairs(PlateletsView p, const int* ids, BoxView box, double reach, int cap, int2* ij,
+                              Vec3* shift, unsigned long long* keys, int* vals, unsigned* count) {
+  const int i = blockIdx.x;
+  const Vec3 xi = p.pos[i];
+  const int idi = ids[i];
+  const double reach2 = reach * reach;
+  int lo[3], hi[3];
+  for (int q = threadIdx.x; q < p.n; q += blockDim.x) {
+    if (ids[q] < idi) continue;
+    const Vec3 d0 = p.pos[q] - xi;
+    const double dv[3] = {d0.x, d0.y, d0.z};
+    for (int a = 0; a < 3; ++a) {
+      if (box.periodic[a]) {
+        const int k0 = static_cast<int>(rint(dv[a] * box.inv_len[a]));
+        const int n = static_cast<int>(ceil(reach * box.inv_len[a]));
+        lo[a] = -k0 - n;
+        hi[a] = -k0 + n;
+      } else {
+        lo[a] = hi[a] = 0;
+      }
+    }
+    for (int kx = lo[0]; kx <= hi[0]; ++kx)
+      for (int ky = lo[1]; ky <= hi[1]; ++ky)
+        for (int kz = lo[2]; kz <= hi[2]; ++kz) {
+          if (q == i) {  // self-images: s > 0 lexicographically
+            if (kx < 0 || (kx == 0 && (ky < 0 || (ky == 0 && kz <= 0)))) continue;
+          }
+          const Vec3 sh{kx * box.len[0], ky * box.len[1], kz * box.len[2]};
+          const Vec3 d = d0 + sh;
+          if (dot(d, d) >= reach2) continue;
+          const unsigned slot = atomicAdd(count, 1u);
+          if (slot >= static_cast<unsigned>(cap)) continue;
+          ij[slot] = make_int2(i, q);
+          shift[slot] = sh;
+          const unsigned code = static_cast<unsigned>((kx + 16) & 31) << 10 | static_cast<unsigned>((ky + 16) & 31) << 5 |
+                                static_cast<unsigned>((kz + 16) & 31);
+          keys[slot] = static_cast<unsigned long long>(idi) << 40 | static_cast<unsigned long long>(ids[q]) << 16 | code;
+          vals[slot] = static_cast<int>(slot);
+        }
+  }
+}
+
+__global__ void k_gather_pairs(const int* order, int n, const int2* ij_in, const Vec3* shift_in, int2* ij,
+                               Vec3* shift) {
+  const int k = blockIdx.x * blockDim.x + threadIdx.x;
+  if (k >= n) return;
+  ij[k] = ij_in[order[k]];
+  shift[k] = shift_in[order[k]];
+}
+
+constexpr int kMaxRow = 48;  // partners of one sphere a within cutoff + skin; far beyond any packing
+
+// One warp per pair. Count: rows[pair] = rows with a partner, counters [0] longest row, [1] entries,
+// [2] rows that overflowed kMaxRow. Fill: writes rows and partners at row_offset[pair].
+template <bool Fill>
+__global__ void k_narrow(RigidPairsView pv, PlateletsView p, TemplateView t, TemplateGridView g, double reach_extra,
+                         int* pair_rows, const int* row_offset, RigidRowsView out, unsigned long long* counters) {
+  const int pair = (blockIdx.x * blockDim.x + threadIdx.x) >> 5;
+  const int lane = threadIdx.x & 31;
+  if (pair >= pv.n) return;  // whole warps leave together
+  const int2 ij = pv.ij[pair];
+  const int i = ij.x, j = ij.y;
+  const RelPose P = relative_pose(p.rot[i], p.rot[j], p.pos[j] + pv.shift[pair] - p.pos[i]);
+  if (!Fill && lane == 0) {
+    pv.ref_q[pair] = relative_quat(p.quat[i], p.quat[j]);
+    pv.ref_t[pair] = P.t;
+  }
+  const double4_32a* oi = t.off4 + p.offset_base[i];
+  const double4_32a* oj = t.off4 + p.offset_base[j];
+  const int vj = p.offset_base[j] / t.n;
+  const int* gstart = g.start + static_cast<size_t>(vj) * (g.nx * g.ny + 1);
+  const unsigned short* gidx = g.idx + static_cast<size_t>(vj) * t.n;
+  int running = Fill ? row_offset[pair] : 0;
+  unsigned longest = 0, entries = 0, overflow = 0;
+  for (int base = 0; base < t.n; base += 32) {
+    const int a = base + lane;
+    unsigned short list[kMaxRow];
+    int cnt = 0;
+    if (a < t.n) {
+      const double4_32a A = oi[a];
+      const Vec3 oa = xyz(A);
+      const double ra = fabs(A.w);
+      const Vec3 u = transpose_mul(P.R, oa - P.t);  // a in j's body frame
+      if (fabs(u.z) < g.zc + ra + t.max_radius + reach_extra) {
+        const int cx = static_cast<int>(floor((u.x - g.origin[0]) / g.cell));
+        const int cy = static_cast<int>(floor((u.y - g.origin[1]) / g.cell));
+        for (int y = max(cy - 1, 0); y <= min(cy + 1, g.ny - 1); ++y)
+          for (int x = max(cx - 1, 0); x <= min(cx + 1, g.nx - 1); ++x) {
+            const int c = y * g.nx + x;
+            for (int k = gstart[c]; k < gstart[c + 1]; ++k) {
+              const int b = gidx[k];
+              const double4_32a B = oj[b];
+              Vec3 lever;
+              const Vec3 d = pair_separation(P, oa, xyz(B), lever);
+              const double lim = ra + fabs(B.w) + reach_extra;
+              if (dot(d, d) >= lim * lim) continue;
+              if (cnt < kMaxRow) {
+                int e = cnt++;  // insertion in ascending b
+                while (e > 0 && list[e - 1] > b) {
+                  list[e] = list[e - 1];
+                  --e;
+                }
+                list[e] = static_cast<unsigned short>(b);
+              } else {
+                ++overflow;
+              }
+            }
+          }
+      }
+    }
+    const unsigned has = __ballot_sync(kFull, cnt > 0);
+    if (Fill && cnt > 0) {
+      const int r = running + __popc(has & ((1u << lane) - 1u));
+      out.row[r] = make_int2(pair, a | cnt << 16);
+      for (int e = 0; e < cnt; ++e) out.nbr[static_cast<size_t>(e) * out.n + r] = list[e];
+    }
+    running += __popc(has);
+    longest = max(longest, static_cast<unsigned>(cnt));
+    entries += cnt;
+  }
+  if (!Fill) {
+    longest = __reduce_max_sync(kFull, longest);
+    entries = __reduce_add_sync(kFull, entries);
+    overflow = __reduce_add_sync(kFull, overflow);
+    if (lane == 0) {
+      pair_rows[pair] = running;
+      atomicMax(&counters[0], static_cast<unsigned long long>(longest));
+      atomicAdd(&counters[1], static_cast<unsigned long long>(entries));
+      if (overflow) atomicAdd(&counters[2], static_cast<unsigned long long>(overflow));
+    }
+  }
+}
+
+// --- step --------------------------------------------------------------------------------------------------
+
+__global__ void k_rigid_kick_drift(PlateletsView p, TemplateView t, Dynamics dyn, double half_skin,
+                                   WallsView* walls, AccView acc, RigidStatus* st) {
+  const int i = blockIdx.x * blockDim.x + threadIdx.x;
+  if (i == 0) {
+    // The platens move before the forces of the step, as in the sphere path (there on the host). Explicit
+    // roundings: no contraction into an FMA, so the motion is the host's expression.
+    for (int w = 0; w < walls->n; ++w)
+      if (walls->type[w] == 0 && walls->speed[w] != 0.0) {
+        const double s = __dmul_rn(walls->speed[w], dyn.dt);
+        Vec3& x = walls->point[w];
+        const Vec3 n = walls->normal[w];
+        x.x = __dadd_rn(x.x, __dmul_rn(s, n.x));
+        x.y = __dadd_rn(x.y, __dmul_rn(s, n.y));
+        x.z = __dadd_rn(x.z, __dmul_rn(s, n.z));
+      }
+    acc.counters[0] = 0;
+    acc.counters[1] = 0;
+  }
+  double moved = 0;
+  if (i < p.n) {
+    Vec3 vel = p.vel[i], L = p.angmom[i], x = p.pos[i];
+    Quat q = p.quat[i];
+    kick(vel, L, q, p.force[i], p.torque[i], t.mass, t.inertia, dyn.gravity, dyn.damping, 0.5 * dyn.dt);
+    drift(x, q, L, vel, t.inertia, dyn.dt);
+    p.vel[i] = vel; p.angmom[i] = L; p.pos[i] = x; p.quat[i] = q;
+    p.rot[i] = rotation_matrix(q);
+    moved = norm(x - p.ref_pos[i]);
+    if (!(moved < 1e300) || !isfinite(vel.x + vel.y + vel.z + L.x + L.y + L.z + q.w)) {
+      st->nonfinite = 1;
+      moved = 0;
+    }
+  }
+  moved = warp_max(moved);
+  if ((threadIdx.x & 31) == 0 && moved > 0) {
+    atomic_max_nonneg(&st->max_centre_bound, moved);
+    if (moved >= half_skin) atomicOr(&st->violation, 2);
+  }
+}
+
+__global__ void k_rigid_pose(RigidPairsView pv, PlateletsView p, double radius, double skin, RigidStatus* st) {
+  const int k = blockIdx.x * blockDim.x + threadIdx.x;
+  double bound = 0;
+  if (k < pv.n) {
+    const int2 ij = pv.ij[k];
+    const RelPose P = relative_pose(p.rot[ij.x], p.rot[ij.y], p.pos[ij.y] + pv.shift[k] - p.pos[ij.x]);
+    pv.pose[k] = P;
+    bound = relative_motion_bound(pv.ref_q[k], pv.ref_t[k], relative_quat(p.quat[ij.x], p.quat[ij.y]), P.t, radius);
+    if (!(bound < 1e300)) bound = 1e300;
+    unsigned long long* a = static_cast<unsigned long long*>(pv.acc) + static_cast<size_t>(k) * kPairStride;
+#pragma unroll
+    for (int c = 0; c < kPairStride; ++c) a[c] = 0;  // 0 is 0.0 in both modes
+  }
+  bound = warp_max(bound);
+  if ((threadIdx.x & 31) == 0 && bound > 0) {
+    atomic_max_nonneg(&st->max_pair_bound, bound);
+    if (bound >= skin) atomicOr(&st->violation, 1);
+  }
+}
+
+// Coefficients of class c picked by value (no indexed parameter array in the hot loop).
+__device__ __forceinline__ LawCoeffs coeffs_of(const LawTable& law, int c) {
+  return c == 0 ? law.cls[0] : (c == 1 ? law.cls[1] : law.cls[2]);
+}
+
+template <bool Fixed, bool Energy, int Law>
+__global__ void __launch_bounds__(256) k_rigid_rows(RigidRowsView rv, RigidPairsView pv, PlateletsView p,
+                                                    TemplateView t, LawTable law, AccView acc) {
+  const int r = blockIdx.x * blockDim.x + threadIdx.x;
+  using Acc = typename std::conditional<Fixed, long long, double>::type;
+  Acc v[7] = {0, 0, 0, 0, 0, 0, 0};
+  unsigned hits = 0, clamped = 0;
+  double energy = 0;
+  int key = -1;
+  if (r < rv.n) {
+    const int2 h = rv.row[r];
+    const int pair = h.x, a = h.y & 0xffff, cnt = h.y >> 16;
+    key = pair;
+    const int2 ij = pv.ij[pair];
+    const RelPose P = pv.pose[pair];
+    const double4_32a A = t.off4[p.offset_base[ij.x] + a];
+    const Vec3 oa = xyz(A);
+    const double ra = fabs(A.w);
+    const int ka = A.w < 0 ? kEdge : kFace;
+    const double4_32a* oj = t.off4 + p.offset_base[ij.y];
+    Vec3 G{0, 0, 0};
+    double fs = 0;
+    for (int e = 0; e < cnt; ++e) {
+      const int b = rv.nbr[static_cast<size_t>(e) * rv.n + r];
+      const double4_32a B = oj[b];
+      Vec3 lever;
+      const Vec3 d = pair_separation(P, oa, xyz(B), lever);
+      const double rb = fabs(B.w);
+      const int cls = pair_class(ka, B.w < 0 ? kEdge : kFace);
+      const LawCoeffs c = coeffs_of(law, cls);
+      Vec3 g;
+      double fa;
+      bool cl;
+      if (!sphere_pair_force<Law>(d, ra, rb, c, law.shape, g, fa, cl)) continue;
+      ++hits;
+      clamped += cl;
+      G += g;
+      fs += fa;
+      if (Energy) energy += law_energy(c, law.shape, sqrt(dot(d, d)) - ra - rb);
+    }
+    if (Fixed) {
+      v[0] = to_fixed(G.x); v[1] = to_fixed(G.y); v[2] = to_fixed(G.z);
+      // Torque from the rounded force, so that it too is a deterministic function of the row.
+      const Vec3 Gr{v[0] * kFixedInv, v[1] * kFixedInv, v[2] * kFixedInv};
+      const Vec3 tq = cross(oa, Gr);
+      v[3] = to_fixed(tq.x); v[4] = to_fixed(tq.y); v[5] = to_fixed(tq.z); v[6] = to_fixed(fs);
+    } else {
+      const Vec3 tq = cross(oa, G);
+      v[0] = G.x; v[1] = G.y; v[2] = G.z; v[3] = tq.x; v[4] = tq.y; v[5] = tq.z; v[6] = fs;
+    }
+  }
+  bool leader;
+  peer_reduce(key, v, leader);
+  if (leader && key >= 0) {
+    if (Fixed) {
+      unsigned long long* a = static_cast<unsigned long long*>(pv.acc) + static_cast<size_t>(key) * kPairStride;
+#pragma unroll
+      for (int k = 0; k < 7; ++k)
+        if (v[k] != 0) atomicAdd(a + k, static_cast<unsigned long long>(v[k]));
+    } else {
+      double* a = static_cast<double*>(pv.acc) + static_cast<size_t>(key) * kPairStride;
+#pragma unroll
+      for (int k = 0; k < 7; ++k)
+        if (v[k] != 0) atomicAdd(a + k, static_cast<double>(v[k]));
+    }
+  }
+  hits = __reduce_add_sync(kFull, hits);
+  clamped = __reduce_add_sync(kFull, clamped);
+  if (Energy) {
+#pragma unroll
+    for (int o = 16; o > 0; o >>= 1) energy += __shfl_down_sync(kFull, energy, o);
+  }
+  if ((threadIdx.x & 31) == 0) {
+    if (hits) atomicAdd(&acc.counters[0], static_cast<unsigned long long>(hits));
+    if (clamped) atomicAdd(&acc.counters[2], static_cast<unsigned long long>(clamped));
+    if (Energy && energy != 0) atomicAdd(acc.energy, energy);
+  }
+}
+
+template <bool Fixed>
+__global__ void k_rigid_scatter(RigidPairsView pv, PlateletsView p, AccView acc, RigidStatus* st) {
+  const int k = blockIdx.x * blockDim.x + threadIdx.x;
+  if (k >= pv.n) return;
+  double s[7];
+  if (Fixed) {
+    const long long* a = static_cast<const long long*>(pv.acc) + static_cast<size_t>(k) * kPairStride;
+    for (int c = 0; c < 7; ++c) s[c] = a[c] * kFixedInv;
+  } else {
+    const double* a = static_cast<const double*>(pv.acc) + static_cast<size_t>(k) * kPairStride;
+    for (int c = 0; c < 7; ++c) s[c] = a[c];
+  }
+  if (s[6] == 0.0) return;  // no sphere pair of this platelet pair within the cutoff
+  const int2 ij = pv.ij[k];
+  const Mat3 Ri = p.rot[ij.x];
+  const Vec3 F{s[0], s[1], s[2]}, tau{s[3], s[4], s[5]};
+  const Vec3 Fw = Ri * F, ti = Ri * tau, tj = Ri * partner_torque(tau, F, pv.pose[k].t);
+  const double vi[7] = {Fw.x, Fw.y, Fw.z, ti.x, ti.y, ti.z, s[6]};
+  const double vj[7] = {-Fw.x, -Fw.y, -Fw.z, tj.x, tj.y, tj.z, s[6]};
+  if (Fixed) {
+    unsigned long long* ai = static_cast<unsigned long long*>(acc.plate) + static_cast<size_t>(ij.x) * kAccStride;
+    unsigned long long* aj = static_cast<unsigned long long*>(acc.plate) + static_cast<size_t>(ij.y) * kAccStride;
+    bool range = false;
+    for (int c = 0; c < 7; ++c) {
+      range |= !(fabs(vi[c]) < kFixedLimit) || !(fabs(vj[c]) < kFixedLimit);
+      atomicAdd(ai + c, static_cast<unsigned long long>(to_fixed(vi[c])));
+      atomicAdd(aj + c, static_cast<unsigned long long>(to_fixed(vj[c])));
+    }
+    if (range) st->out_of_range = 1;
+  } else {
+    double* ai = static_cast<double*>(acc.plate) + static_cast<size_t>(ij.x) * kAccStride;
+    double* aj = static_cast<double*>(acc.plate) + static_cast<size_t>(ij.y) * kAccStride;
+    for (int c = 0; c < 7; ++c) {
+      atomicAdd(ai + c, vi[c]);
+      atomicAdd(aj + c, vj[c]);
+    }
+  }
+}
+
+__global__ void k_batch_begin(PlateletsView p, Snapshot snap, const WallsView* walls, const double* wall_sum,
+                              RigidStatus* st) {
+  const int i = blockIdx.x * blockDim.x + threadIdx.x;
+  if (i == 0) {
+    *snap.walls = *walls;
+    for (int k = 0; k < kMaxWalls * kWallStride; ++k) snap.wall_sum[k] = wall_sum[k];
+    st->violation = 0;
+  }
+  if (i >= p.n) return;
+  snap.pos[i] = p.pos[i]; snap.quat[i] = p.quat[i]; snap.vel[i] = p.vel[i]; snap.angmom[i] = p.angmom[i];
+  snap.force[i] = p.force[i]; snap.torque[i] = p.torque[i]; snap.contact[i] = p.contact[i];
+}
+
+__global__ void k_batch_restore(PlateletsView p, Snapshot snap, WallsView* walls, double* wall_sum) {
+  const int i = blockIdx.x * blockDim.x + threadIdx.x;
+  if (i == 0) {
+    *walls = *snap.walls;
+    for (int k = 0; k < kMaxWalls * kWallStride; ++k) wall_sum[k] = snap.wall_sum[k];
+  }
+  if (i >= p.n) return;
+  p.pos[i] = snap.pos[i]; p.quat[i] = snap.quat[i]; p.vel[i] = snap.vel[i]; p.angmom[i] = snap.angmom[i];
+  p.force[i] = snap.force[i]; p.torque[i] = snap.torque[i]; p.contact[i] = snap.contact[i];
+  p.rot[i] = rotation_matrix(snap.quat[i]);
+}
+
+template <bool Fixed, bool Energy>
+void rows_dispatch_law(LawForm form, const RigidRowsView& rv, const RigidPairsView& pv, const PlateletsView& p,
+                       const TemplateView& t, const LawTable& law, const AccView& acc, cudaStream_t s) {
+  const int nb = blocks(rv.n, 256);
+  switch (form) {
+    case LawForm::Fixed65Logistic:
+      k_rigid_rows<Fixed, Energy, static_cast<int>(LawForm::Fixed65Logistic)><<<nb, 256, 0, s>>>(rv, pv, p, t, law, acc);
+      break;
+    case LawForm::Fixed65:
+      k_rigid_rows<Fixed, Energy, static_cast<int>(LawForm::Fixed65)><<<nb, 256, 0, s>>>(rv, pv, p, t, law, acc);
+      break;
+    default:
+      k_rigid_rows<Fixed, Energy, static_cast<int>(LawForm::General)><<<nb, 256, 0, s>>>(rv, pv, p, t, law, acc);
+  }
+}
+
+}  // namespace
+
+void launch_broad_pairs(const PlateletsView& p, const int* ids, const BoxView& box, double reach, int cap, int2* ij,
+                        Vec3* shift, unsigned long long* keys, int* vals, unsigned* count, cudaStream_t s) {
+  if (p.n == 0) return;
+  k_broad_pairs<<<p.n, 128, 0, s>>>(p, ids, box, reach, cap, ij, shift, keys, vals, count);
+  CLAYDEM_CUDA_LAUNCH("k_broad_pairs");
+}
+
+void launch_gather_pairs(const int* order, int n, const int2* ij_in, const Vec3* shift_in, int2* ij, Vec3* shift,
+                         cudaStream_t s) {
+  if (n == 0) return;
+  k_gather_pairs<<<blocks(n, 256), 256, 0, s>>>(order, n, ij_in, shift_in, ij, shift);
+  CLAYDEM_CUDA_LAUNCH("k_gather_pairs");
+}
+
+void launch_narrow(bool fill, const RigidPairsView& pv, const PlateletsView& p, const TemplateView& t,
+                   const TemplateGridView& g, double reach_extra, int* pair_rows, const int* row_offset,
+                   const RigidRowsView& out, unsigned long long* counters, cudaStream_t s) {
+  if (pv.n == 0) return;
+  const int nb = blocks(static_cast<long long>(pv.n) * 32, 128);
+  if (fill) k_narrow<true><<<nb, 128, 0, s>>>(pv, p, t, g, reach_extra, pair_rows, row_offset, out, counters);
+  else k_narrow<false><<<nb, 128, 0, s>>>(pv, p, t, g, reach_extra, pair_rows, row_offset, out, counters);
+  CLAYDEM_CUDA_LAUNCH("k_narrow");
+}
+
+void launch_rigid_kick_drift(const PlateletsView& p, const TemplateView& t, const Dynamics& dyn, double half_skin,
+                             WallsView* walls, const AccView& acc, RigidStatus* st, cudaStream_t s) {
+  k_rigid_kick_drift<<<blocks(p.n > 0 ? p.n : 1, 128), 128, 0, s>>>(p, t, dyn, half_skin, walls, acc, st);
+  CLAYDEM_CUDA_LAUNCH("k_rigid_kick_drift");
+}
+
+void launch_rigid_pose(const RigidPairsView& pv, const PlateletsView& p, double radius, double skin,
+                       RigidStatus* st, cudaStream_t s) {
+  if (pv.n == 0) return;
+  k_rigid_pose<<<blocks(pv.n, 128), 128, 0, s>>>(pv, p, radius, skin, st);
+  CLAYDEM_CUDA_LAUNCH("k_rigid_pose");
+}
+
+void launch_rigid_rows(const RigidRowsView& rv, const RigidPairsView& pv, const PlateletsView& p,
+                       const TemplateView& t, const LawTable& law, const AccView& acc, bool fixed, bool energy,
+                       LawForm form, cudaStream_t s) {
+  if (rv.n == 0) return;
+  if (fixed) energy ? rows_dispatch_law<true, true>(form, rv, pv, p, t, law, acc, s)
+                    : rows_dispatch_law<true, false>(form, rv, pv, p, t, law, acc, s);
+  else energy ? rows_dispatch_law<false, true>(form, rv, pv, p, t, law, acc, s)
+              : rows_dispatch_law<false, false>(form, rv, pv, p, t, law, acc, s);
+  CLAYDEM_CUDA_LAUNCH("k_rigid_rows");
+}
+
+void launch_rigid_scatter(const RigidPairsView& pv, const PlateletsView& p, const AccView& acc, bool fixed,
+                          RigidStatus* st, cudaStream_t s) {
+  if (pv.n == 0) return;
+  if (fixed) k_rigid_scatter<true><<<blocks(pv.n, 128), 128, 0, s>>>(pv, p, acc, st);
+  else k_rigid_scatter<false><<<blocks(pv.n, 128), 128, 0, s>>>(pv, p, acc, st);
+  CLAYDEM_CUDA_LAUNCH("k_rigid_scatter");
+}
+
+void launch_batch_begin(const PlateletsView& p, const Snapshot& snap, const WallsView* walls, const double* wall_sum,
+                        RigidStatus* st, cudaStream_t s) {
+  k_batch_begin<<<blocks(p.n > 0 ? p.n : 1, 128), 128, 0, s>>>(p, snap, walls, wall_sum, st);
+  CLAYDEM_CUDA_LAUNCH("k_batch_begin");
+}
+
+void launch_batch_restore(const PlateletsView& p, const Snapshot& snap, WallsView* walls, double* wall_sum,
+                          cudaStream_t s) {
+  k_batch_restore<<<blocks(p.n > 0 ? p.n : 1, 128), 128, 0, s>>>(p, snap, walls, wall_sum);
+  CLAYDEM_CUDA_LAUNCH("k_batch_restore");
+}
+
+}  // namespace claydem::cuda
