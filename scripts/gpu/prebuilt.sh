@@ -2,7 +2,10 @@
 # Device time is scarce: build the GPU test and benchmark binaries HERE (nvcc needs no GPU; sm_90 + PTX) and
 # carry them, so the device only runs them. Two halves:
 #   scripts/gpu/prebuilt.sh pack          (here)  build-gpu-pack from a HEAD snapshot, binaries -> .deps/bin
-#   scripts/gpu/prebuilt.sh run           (device, with carry [".deps/root", ".deps/bin"]) bench + GPU tests
+#   scripts/gpu/prebuilt.sh run           (device, with carry [".deps/bin", ".deps/rt"]) bench + GPU tests
+#   scripts/gpu/prebuilt.sh copy          (here) the binaries of an existing CUDA build dir (BUILD=build) instead
+# The binaries are stripped and their shared libraries (less the C/C++ runtime) copied to .deps/rt, so the
+# carried tree stays under the device's 64 MiB.
 # The snapshot keeps others' uncommitted edits out of the binaries. Runtime libraries come from .deps/root
 # (Debian 12 HDF5 and friends, see fetch_deps.sh) plus the toolkit's libcudart and libgomp copied here.
 set -uo pipefail
@@ -22,18 +25,26 @@ case ${1:-} in
     cmake -S "$ROOT/.deps/snap" -B "$ROOT/build-gpu-pack" -G Ninja -DCLAYDEM_ENABLE_CUDA=ON -DCMAKE_CUDA_ARCHITECTURES=90
     ninja -C "$ROOT/build-gpu-pack" -j"${JOBS:-2}" claydem_tests bench_gpu claydem
     mkdir -p "$ROOT/.deps/bin"
-    cp "$ROOT/build-gpu-pack/tests/claydem_tests" "$ROOT/build-gpu-pack/bench/bench_gpu" "$ROOT/build-gpu-pack/claydem" \
-       "$ROOT/.deps/bin/"
-    cp -L "$(ldd "$ROOT/.deps/bin/bench_gpu" | awk '/libcudart/ {print $3}')" \
-          "$(ldd "$ROOT/.deps/bin/bench_gpu" | awk '/libgomp/ {print $3}')" "$ROOT/.deps/bin/"
-    du -sh "$ROOT/.deps/bin" ;;
+    "$0" copy BUILD="$ROOT/build-gpu-pack" ;;
+  copy)
+    set -e
+    B=${BUILD:-$ROOT/build}
+    [[ ${2:-} == BUILD=* ]] && B=${2#BUILD=}
+    mkdir -p "$ROOT/.deps/bin"
+    rm -rf "$ROOT/.deps/rt" && mkdir -p "$ROOT/.deps/rt"
+    cp "$B/tests/claydem_tests" "$B/bench/bench_gpu" "$B/claydem" "$ROOT/.deps/bin/"
+    strip "$ROOT/.deps/bin/claydem_tests" "$ROOT/.deps/bin/bench_gpu" "$ROOT/.deps/bin/claydem"
+    for b in claydem_tests bench_gpu claydem; do ldd "$ROOT/.deps/bin/$b" | awk '/=> \// {print $3}'; done | sort -u |
+      grep -vE "/(libc|libm|libstdc\+\+|libgcc_s|ld-linux-x86-64|libpthread|libdl|librt)\.so" |
+      while read -r f; do cp -L "$f" "$ROOT/.deps/rt/"; done
+    du -sh "$ROOT/.deps/bin" "$ROOT/.deps/rt" ;;
   run)
     LOGS=${OUT:-$ROOT/out/gpu}
     mkdir -p "$LOGS"
-    export LD_LIBRARY_PATH=$ROOT/.deps/bin:$ROOT/.deps/root/usr/lib/x86_64-linux-gnu:$ROOT/.deps/root/lib/x86_64-linux-gnu:${LD_LIBRARY_PATH:-}
+    export LD_LIBRARY_PATH=$ROOT/.deps/rt:$ROOT/.deps/bin:$ROOT/.deps/root/usr/lib/x86_64-linux-gnu:$ROOT/.deps/root/lib/x86_64-linux-gnu:${LD_LIBRARY_PATH:-}
     nvidia-smi -L
     "$ROOT/.deps/bin/bench_gpu" --csv "$LOGS/bench.csv" ${BENCH_ARGS:---cpu-steps 0} 2>&1 | tee "$LOGS/bench.log"
     CLAYDEM_REQUIRE_GPU=1 "$ROOT/.deps/bin/claydem_tests" --gtest_filter='GPU*' 2>&1 | tee "$LOGS/gpu_tests.log"
     exit "${PIPESTATUS[0]}" ;;
-  *) echo "usage: $0 pack|run"; exit 2 ;;
+  *) echo "usage: $0 pack|copy|run"; exit 2 ;;
 esac

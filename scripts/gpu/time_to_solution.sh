@@ -1,0 +1,36 @@
+#!/usr/bin/env bash
+# Issue 10 on the device, one call (carry [".deps/bin", ".deps/rt"]): the GPU tests, bench_gpu (rigid and sphere
+# paths in the same run, so the baseline is on the same card), then `claydem run cases/reduced/B.toml` for
+# RUN_SECONDS on each path, reporting steps per second from its series. Logs under $OUT.
+#   STAGES="tests bench reduced" RUN_SECONDS=60 scripts/gpu/time_to_solution.sh
+set -uo pipefail
+ROOT=$(cd "$(dirname "$0")/../.." && pwd)
+LOGS=${OUT:-$ROOT/out/gpu}
+mkdir -p "$LOGS"
+export LD_LIBRARY_PATH=$ROOT/.deps/rt:$ROOT/.deps/bin:${LD_LIBRARY_PATH:-}
+BIN=$ROOT/.deps/bin
+STAGES=${STAGES:-tests bench reduced}
+nvidia-smi -L
+for stage in $STAGES; do
+  case $stage in
+    tests)
+      CLAYDEM_REQUIRE_GPU=1 "$BIN/claydem_tests" --gtest_filter="${GTEST_FILTER:-GPU*}" 2>&1 | tee "$LOGS/gpu_tests.log" | grep -E "^\[|OK|FAILED|gpu" ;;
+    bench)
+      "$BIN/bench_gpu" --csv "$LOGS/bench.csv" ${BENCH_ARGS:---cpu-steps 0} 2>&1 | tee "$LOGS/bench.log" ;;
+    reduced)
+      for path in ${PATHS:-rigid sphere}; do
+        rm -rf "/tmp/red_$path"
+        CLAYDEM_GPU_PATH=$path timeout $(( ${RUN_SECONDS:-60} + 60 )) "$BIN/claydem" run "$ROOT/cases/reduced/${CASE:-B}.toml" \
+          --out "/tmp/red_$path" --backend cuda --max-hours "$(python3 -c "print(${RUN_SECONDS:-60}/3600)")" \
+          > "$LOGS/reduced_$path.log" 2>&1
+        echo "reduced ${CASE:-B} $path: exit $?"; tail -4 "$LOGS/reduced_$path.log"
+        python3 - "/tmp/red_$path" "$path" <<'PY'
+import csv, sys
+rows = list(csv.DictReader(l for l in open(sys.argv[1] + "/series.csv") if not l.startswith("#")))
+if len(rows) >= 2:
+    print(f"{sys.argv[2]}: rows {len(rows)}, last step {rows[-1].get('step')}, time {rows[-1].get('time')} us")
+PY
+        cp "/tmp/red_$path/stages.csv" "$LOGS/stages_$path.csv" 2>/dev/null
+      done ;;
+  esac
+done
