@@ -64,11 +64,9 @@ __global__ void k_broad_pairs(PlateletsView p, const int* ids, BoxView box, doub
     const Vec3 d0 = p.pos[q] - xi;
     const double dv[3] = {d0.x, d0.y, d0.z};
     for (int a = 0; a < 3; ++a) {
-      if (box.periodic[a]) {
-        const int k0 = static_cast<int>(rint(dv[a] * box.inv_len[a]));
-        const int n = static_cast<int>(ceil(reach * box.inv_len[a]));
-        lo[a] = -k0 - n;
-        hi[a] = -k0 + n;
+      if (box.periodic[a]) {  // the images k with |d + k L| < reach
+        lo[a] = static_cast<int>(ceil((-reach - dv[a]) * box.inv_len[a]));
+        hi[a] = static_cast<int>(floor((reach - dv[a]) * box.inv_len[a]));
       } else {
         lo[a] = hi[a] = 0;
       }
