@@ -483,7 +483,7 @@ void CudaBackend::evaluate(bool energy) {
     return;
   }
   if (walls_need_rebuild()) rebuild();
-  upload_walls();
+  if (!walls_.empty()) upload_walls();  // the host moved them (initialize() uploaded the empty set)
   CLAYDEM_CUDA(cudaMemsetAsync(acc_.get(), 0, sizeof(double) * acc_words(), stream_));
   const PlateletsView pv = plate_view();
   const TemplateView tv = tmpl_view();
