@@ -17,6 +17,11 @@ for stage in $STAGES; do
       CLAYDEM_REQUIRE_GPU=1 "$BIN/claydem_tests" --gtest_filter="${GTEST_FILTER:-GPU*}" 2>&1 | tee "$LOGS/gpu_tests.log" | grep -E "^\[|OK|FAILED|gpu" ;;
     bench)
       "$BIN/bench_gpu" --csv "$LOGS/bench.csv" ${BENCH_ARGS:---cpu-steps 0} 2>&1 | tee "$LOGS/bench.log" ;;
+    ncu)  # the limiter of the rigid rows kernel on the dense configuration (one launch)
+      CLAYDEM_BENCH_VARIANTS=1 ncu --kernel-name regex:${NCU_KERNEL:-k_rigid_rows} --launch-skip 5 --launch-count 1 \
+        --section SpeedOfLight --section MemoryWorkloadAnalysis --section ComputeWorkloadAnalysis --section Occupancy \
+        "$BIN/bench_gpu" --configs dense --steps 20 --warmup 2 --cpu-steps 0 > "$LOGS/ncu.log" 2>&1
+      grep -E "Duration|Throughput|Busy|Pipe|Hit Rate|Achieved Occupancy|Registers|Warp Cycles|Issue Slots|Executed Ipc" "$LOGS/ncu.log" | head -40 ;;
     reduced)
       for path in ${PATHS:-rigid sphere}; do
         rm -rf "/tmp/red_$path"
