@@ -132,9 +132,9 @@ PlateletTemplate read_template_csv(const std::string& path) {
     const double r = to_double(c[3], where);
     if (!(r > 0)) throw std::runtime_error(where + ": radius must be positive");
     unsigned char k;
-    if (c[4] == "face") k = kFace;
-    else if (c[4] == "edge") k = kEdge;
-    else throw std::runtime_error(where + ": kind must be face or edge, got '" + c[4] + "'");
+    if (c[4] == "face" || c[4] == "0") k = kFace;
+    else if (c[4] == "edge" || c[4] == "1") k = kEdge;
+    else throw std::runtime_error(where + ": kind must be face or edge (or 0 = face, 1 = edge), got '" + c[4] + "'");
     const Vec3 p{to_double(c[0], where), to_double(c[1], where), to_double(c[2], where)};
     t.offset.push_back(p);
     t.unjittered.push_back(p);
@@ -149,7 +149,8 @@ PlateletTemplate read_template_csv(const std::string& path) {
 void write_template_csv(const std::string& path, const PlateletTemplate& t) {
   std::ostringstream o;
   o.precision(17);
-  o << "# claydem platelet template; body frame, origin at the centre of mass; units um\n";
+  o << "# claydem platelet template; body frame: origin at the centre of mass, principal axes, z the normal "
+       "(largest moment); units um; poses written by the same run are in this frame\n";
   o << "# mass_pg " << t.mass << " inertia_pg_um2 " << t.inertia.x << " " << t.inertia.y << " " << t.inertia.z << "\n";
   if (t.variants > 1)
     o << "# variant 0 of " << t.variants << " jittered variants (template.h5 holds all; platelet id i uses i % "
@@ -159,6 +160,38 @@ void write_template_csv(const std::string& path, const PlateletTemplate& t) {
     o << t.offset[i].x << "," << t.offset[i].y << "," << t.offset[i].z << "," << t.radius[i] << ","
       << (t.kind[i] == kFace ? "face" : "edge") << "\n";
   write_file_atomic(path, o.str());
+}
+
+void pose_from_file_frame(const PlateletTemplate& t, Vec3& x, Quat& q) {
+  if (!t.reframed()) return;
+  x += rotate(q, t.file_com);
+  q = normalized(q * t.file_axes);
+}
+
+void pose_to_file_frame(const PlateletTemplate& t, Vec3& x, Quat& q) {
+  if (!t.reframed()) return;
+  q = normalized(q * conj(t.file_axes));
+  x -= rotate(q, t.file_com);
+}
+
+void poses_from_file_frame(const PlateletTemplate& t, PlateletState& s) {
+  for (int i = 0; i < s.count(); ++i) pose_from_file_frame(t, s.pos[i], s.quat[i]);
+}
+
+std::string template_frame_note(const PlateletTemplate& t, const std::string& file) {
+  if (file.empty()) return "generated template: body frame = centre of mass, principal axes, z the normal";
+  if (!t.reframed())
+    return "template_file " + file + " kept in its own frame (already centred and in principal axes, z the normal)";
+  const double w = std::min(1.0, std::fabs(t.file_axes.w));
+  const double angle = 2 * std::acos(w) * 180.0 / M_PI;
+  std::ostringstream o;
+  o.precision(17);
+  o << "template_file " << file << " re-framed to its centre of mass and principal axes: centre of mass ("
+    << t.file_com.x << ", " << t.file_com.y << ", " << t.file_com.z << ") um in the file's frame, axes turned by "
+    << angle << " deg (quaternion body->file " << t.file_axes.w << " " << t.file_axes.x << " " << t.file_axes.y << " "
+    << t.file_axes.z << "); poses read for the file's frame moved to match (x' = x + R(q) c, q' = q q_axes), so "
+    << "every sphere stays where the files put it; poses this run writes are in the frame of its template.csv";
+  return o.str();
 }
 
 void write_template_vtk(const std::string& path, const PlateletTemplate& t) {

@@ -108,34 +108,75 @@ PlateletTemplate make_hexagonal_platelet(const TemplateParams& p) {
   return t;
 }
 
+namespace {
+// Below these the file's frame is taken as already centred (um) and principal (rad): the residue of writing a
+// re-framed template with 17 digits, far below anything physical, so a re-import changes nothing.
+constexpr double kKeepOriginUm = 1e-12;
+constexpr double kKeepAxesRad = 1e-12;
+// In-plane moments closer than this (relative to the largest) are treated as equal: any in-plane axes are
+// principal, and the file's x projected into the plane is taken.
+constexpr double kDegenerateMoments = 1e-9;
+}  // namespace
+
 void finalize_external_template(PlateletTemplate& t, double mass) {
   if (t.count() == 0) throw std::invalid_argument("template has no spheres");
   if (t.offset.size() != t.radius.size()) throw std::invalid_argument("external template: one variant only");
   t.variants = 1;
   double vol = 0;
-  Vec3 c{0, 0, 0};
+  Eigen::Vector3d c = Eigen::Vector3d::Zero();
   for (int i = 0; i < t.count(); ++i) {
     const double v = 4.0 / 3.0 * M_PI * std::pow(t.radius[i], 3);
     vol += v;
-    c += v * t.offset[i];
+    c += v * Eigen::Vector3d(t.offset[i].x, t.offset[i].y, t.offset[i].z);
   }
-  c = (1.0 / vol) * c;
+  c /= vol;
+  if (c.norm() <= kKeepOriginUm) c.setZero();
+  // Inertia about the centre of mass, in the file's axes.
   Eigen::Matrix3d I = Eigen::Matrix3d::Zero();
   for (int i = 0; i < t.count(); ++i) {
-    t.offset[i] -= c;
     const double v = 4.0 / 3.0 * M_PI * std::pow(t.radius[i], 3);
     const double mi = mass * v / vol;
-    Eigen::Vector3d r(t.offset[i].x, t.offset[i].y, t.offset[i].z);
+    const Eigen::Vector3d r = Eigen::Vector3d(t.offset[i].x, t.offset[i].y, t.offset[i].z) - c;
     I += mi * (r.squaredNorm() * Eigen::Matrix3d::Identity() - r * r.transpose());
     I += Eigen::Matrix3d::Identity() * (0.4 * mi * t.radius[i] * t.radius[i]);
   }
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(I);
-  Eigen::Matrix3d axes = es.eigenvectors();
-  if (axes.determinant() < 0) axes.col(0) *= -1;
+  const Eigen::Vector3d lam = es.eigenvalues();  // ascending
+  const Eigen::Matrix3d e = es.eigenvectors();
+  // Body z: the axis of the largest moment (the platelet normal), signed towards the file's z. In-plane: the
+  // two other eigenvectors, in whichever order and signs lie nearest the file's x and y; when their moments
+  // are equal any in-plane pair is principal and the file's x projected into the plane is taken.
+  Eigen::Vector3d z = e.col(2);
+  if (z.z() < 0 || (z.z() == 0 && (z.x() < 0 || (z.x() == 0 && z.y() < 0)))) z = -z;
+  Eigen::Vector3d x = e.col(0);
+  if (lam(1) - lam(0) <= kDegenerateMoments * lam(2)) {
+    Eigen::Vector3d ux = Eigen::Vector3d::UnitX() - z.x() * z;
+    if (ux.norm() < 0.5) ux = Eigen::Vector3d::UnitY() - z.y() * z;
+    x = ux.normalized();
+  } else {
+    const Eigen::Vector3d a = e.col(0), b = e.col(1);
+    // Of +-a, +-b as x (y = z cross x), the one giving the largest trace, i.e. the smallest rotation.
+    double best = -1e300;
+    for (const Eigen::Vector3d& cand : {a, Eigen::Vector3d(-a), b, Eigen::Vector3d(-b)}) {
+      const Eigen::Vector3d y = z.cross(cand);
+      const double tr = cand.x() + y.y() + z.z();
+      if (tr > best + 1e-15) {
+        best = tr;
+        x = cand;
+      }
+    }
+  }
+  Eigen::Matrix3d axes;  // columns: the body axes in the file's frame
+  axes.col(0) = x;
+  axes.col(2) = z;
+  axes.col(1) = z.cross(x);
+  const Eigen::AngleAxisd turn(axes);
+  if (std::fabs(turn.angle()) <= kKeepAxesRad) axes.setIdentity();
+  const Eigen::Matrix3d Ib = axes.transpose() * I * axes;
   double tmin = 1e300, tmax = -1e300, rface = 0;
   for (int i = 0; i < t.count(); ++i) {
     Eigen::Vector3d r(t.offset[i].x, t.offset[i].y, t.offset[i].z);
-    Eigen::Vector3d b = axes.transpose() * r;
+    const Eigen::Vector3d b = axes.isIdentity(0.0) ? Eigen::Vector3d(r - c) : Eigen::Vector3d(axes.transpose() * (r - c));
     t.offset[i] = {b.x(), b.y(), b.z()};
     if (t.kind[i] == kFace) {
       tmin = std::min(tmin, b.z() - t.radius[i]);
@@ -143,10 +184,13 @@ void finalize_external_template(PlateletTemplate& t, double mass) {
       rface = std::max(rface, t.radius[i]);
     }
   }
+  const Eigen::Quaterniond qa(axes);
+  t.file_com = {c.x(), c.y(), c.z()};
+  t.file_axes = axes.isIdentity(0.0) ? Quat{1, 0, 0, 0} : normalized(Quat{qa.w(), qa.x(), qa.y(), qa.z()});
   t.unjittered = t.offset;
   t.perimeter.assign(t.count(), 0);
   t.mass = mass;
-  t.inertia = {es.eigenvalues()(0), es.eigenvalues()(1), es.eigenvalues()(2)};
+  t.inertia = {Ib(0, 0), Ib(1, 1), Ib(2, 2)};
   t.inertia_source = "spheres";
   t.thickness = tmax > tmin ? tmax - tmin : 2 * rface;
   t.bounding_radius = t.max_radius = 0;

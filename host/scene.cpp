@@ -212,6 +212,9 @@ void generate_stacks(const Case& c, const PlateletTemplate& t, Scene& sc) {
   // Columns of parallel platelets, FF separation stack_gap, each rotated randomly about the normal,
   // on a square grid in a periodic box sized to the column count.
   const SceneConfig& s = c.scene;
+  if (s.periodic.enabled)
+    throw SceneError(c.file + ": scene.periodic: source = \"stacks\" sizes its own periodic box to the columns; "
+                     "remove [scene.periodic] (the box used is recorded in case.resolved.toml)");
   const int h = s.stack_height;
   const int columns = (s.platelets + h - 1) / h;
   const int nx = static_cast<int>(std::ceil(std::sqrt(static_cast<double>(columns))));
@@ -225,6 +228,7 @@ void generate_stacks(const Case& c, const PlateletTemplate& t, Scene& sc) {
   sc.box.lo = {0, 0, 0};
   sc.box.hi = {nx * pitch, ny * pitch, h * pitch_z};
   for (int a = 0; a < 3; ++a) sc.box.periodic[a] = true;
+  sc.box_source = "scene.source = \"stacks\" (sized to the columns)";
   std::mt19937_64 rng(c.seed);
   std::uniform_real_distribution<double> uni(0.0, 1.0);
   int placed = 0;
@@ -238,10 +242,43 @@ void generate_stacks(const Case& c, const PlateletTemplate& t, Scene& sc) {
 
 }  // namespace
 
+std::string check_poses_box(const Case& c, const Box& file_box) {
+  const SceneConfig& s = c.scene;
+  auto describe = [](Vec3 lo, Vec3 hi, const bool per[3]) {
+    std::ostringstream o;
+    o.precision(17);
+    o << "lo (" << lo.x << ", " << lo.y << ", " << lo.z << ") hi (" << hi.x << ", " << hi.y << ", " << hi.z
+      << ") periodic " << (per[0] ? "x" : "") << (per[1] ? "y" : "") << (per[2] ? "z" : "");
+    return o.str();
+  };
+  const std::string file_text = describe(file_box.lo, file_box.hi, file_box.periodic);
+  if (s.periodic.enabled) {
+    const bool axes[3] = {s.periodic.axes[0], s.periodic.axes[1], s.periodic.axes[2]};
+    bool same = true;
+    for (int a = 0; a < 3; ++a) {
+      const double L = (&file_box.hi.x)[a] - (&file_box.lo.x)[a];
+      same = same && axes[a] == file_box.periodic[a] &&
+             std::fabs((&s.periodic.lo.x)[a] - (&file_box.lo.x)[a]) <= 1e-12 * L &&
+             std::fabs((&s.periodic.hi.x)[a] - (&file_box.hi.x)[a]) <= 1e-12 * L;
+    }
+    if (!same)
+      throw SceneError(c.file + ": scene.periodic (" + describe(s.periodic.lo, s.periodic.hi, axes) +
+                       ") disagrees with the box line of scene.poses_file " + s.poses_file + " (" + file_text +
+                       "); make them equal, or remove one of them");
+    return "scene.periodic, equal to the box line of " + s.poses_file;
+  }
+  if (s.container.type != "none")
+    throw SceneError(c.file + ": scene.container.type = \"" + s.container.type + "\" but scene.poses_file " +
+                     s.poses_file + " declares a periodic box (" + file_text +
+                     "); a container takes no periodic box: remove the file's box line or use a periodic scene");
+  return "the box line of scene.poses_file " + s.poses_file;
+}
+
 Scene build_scene(const Case& c, const PlateletTemplate& t) {
   Scene sc;
   const SceneConfig& s = c.scene;
   if (s.periodic.enabled) {
+    sc.box_source = "scene.periodic";
     sc.box.lo = s.periodic.lo;
     sc.box.hi = s.periodic.hi;
     for (int a = 0; a < 3; ++a) sc.box.periodic[a] = s.periodic.axes[a];
@@ -254,14 +291,25 @@ Scene build_scene(const Case& c, const PlateletTemplate& t) {
   } else if (s.source == "file") {
     PosesFile f = read_poses_csv(s.poses_file);
     sc.state = f.state;
-    if (f.box) sc.box = *f.box;
+    // The poses are written for the frame of the template file (or of claydem's template.csv): carried into
+    // the template's body frame so that every sphere lies where the two files put it.
+    poses_from_file_frame(t, sc.state);
+    if (f.box) {
+      sc.box_source = check_poses_box(c, *f.box);
+      sc.box = *f.box;
+    }
     sc.requested = sc.state.count();
   } else {
     for (size_t i = 0; i < s.explicit_pos.size(); ++i) {
-      sc.state.add(s.explicit_pos[i], s.explicit_quat[i]);
-      sc.state.vel.back() = s.explicit_vel[i];
+      // Listed poses are, like a poses file, in the template file's frame; the listed velocity is that of the
+      // file frame's origin, so the centre of mass moves at v + omega x (R c).
+      Vec3 x = s.explicit_pos[i];
+      Quat q = s.explicit_quat[i];
+      pose_from_file_frame(t, x, q);
+      sc.state.add(x, q);
+      sc.state.vel.back() = s.explicit_vel[i] + cross(s.explicit_omega[i], x - s.explicit_pos[i]);
       // World angular velocity to body angular momentum.
-      const Vec3 wb = transpose_mul(rotation_matrix(s.explicit_quat[i]), s.explicit_omega[i]);
+      const Vec3 wb = transpose_mul(rotation_matrix(q), s.explicit_omega[i]);
       sc.state.angmom.back() = {t.inertia.x * wb.x, t.inertia.y * wb.y, t.inertia.z * wb.z};
     }
     sc.requested = sc.state.count();
@@ -282,7 +330,15 @@ Scene build_scene(const Case& c, const PlateletTemplate& t) {
   std::ostringstream os;
   os << sc.state.count() << " platelets (" << sc.state.count() * static_cast<long long>(t.count()) << " spheres)";
   if (vol > 0) os << ", solid fraction " << sc.solid_fraction;
-  os << ", " << sc.walls.size() << " walls" << (sc.box.any_periodic() ? ", periodic box" : "");
+  os << ", " << sc.walls.size() << " walls";
+  if (sc.box.any_periodic()) {
+    os << ", periodic box x [" << sc.box.lo.x << ", " << sc.box.hi.x << "] y [" << sc.box.lo.y << ", " << sc.box.hi.y
+       << "] z [" << sc.box.lo.z << ", " << sc.box.hi.z << "] um (periodic " << (sc.box.periodic[0] ? "x" : "")
+       << (sc.box.periodic[1] ? "y" : "") << (sc.box.periodic[2] ? "z" : "") << ") from " << sc.box_source;
+  }
+  sc.template_note = template_frame_note(t, c.template_file);
+  // The summary goes into the header of case.resolved.toml after "# scene: ", so further lines are comments.
+  os << "\n# template frame: " << sc.template_note;
   sc.summary = os.str();
   return sc;
 }

@@ -18,7 +18,9 @@ struct Scene {
   Box box;
   int requested = 0;           // platelets asked for
   double solid_fraction = 0;   // achieved, of the container or box volume
-  std::string summary;
+  std::string summary;        // one line for the run output; further lines start with "# " (resolved case)
+  std::string box_source;     // where the periodic box came from (scene.periodic, the poses file's box line)
+  std::string template_note;  // the template's frame and what was done to the poses (template_frame_note)
 };
 
 class SceneError : public std::runtime_error {
@@ -27,6 +29,10 @@ class SceneError : public std::runtime_error {
 };
 
 Scene build_scene(const Case& c, const PlateletTemplate& t);
+
+// A poses file's "# box" line against the case: equal to [scene.periodic] (or no [scene.periodic] and no
+// container) is accepted and the source is returned for the record; anything else is a SceneError naming both.
+std::string check_poses_box(const Case& c, const Box& file_box);
 
 // What a backend is initialised with for this case and scene (threads: CPU only, 0 = OpenMP default).
 BackendSetup backend_setup(const Case& c, const PlateletTemplate& t, const LawTable& law, const Scene& s,

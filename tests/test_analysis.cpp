@@ -8,6 +8,7 @@
 #include <fstream>
 #include <queue>
 #include <random>
+#include <sstream>
 
 #include "analysis/analysis.hpp"
 #include "analysis/analysis_io.hpp"
@@ -196,9 +197,43 @@ TEST(Analysis, FractalFitRecoversDimensionOfASyntheticPowerLaw) {
     EXPECT_EQ(f.fit_lo, 1);
     EXPECT_EQ(f.count_ge[0], 200000);
   }
-  // Too few sizes: no fit.
-  EXPECT_EQ(fit_stack_sizes({1, 1, 1}, 1, 1).points, 1);
-  EXPECT_EQ(fit_stack_sizes({1, 1, 1}, 1, 1).D, 0);
+  // Too few sizes: no fit, reported as absent (NaN), never D = 0.
+  const FractalFit none = fit_stack_sizes({1, 1, 1}, 1, 1);
+  EXPECT_EQ(none.points, 1);
+  EXPECT_FALSE(none.has_fit());
+  EXPECT_TRUE(std::isnan(none.D));
+  EXPECT_NE(describe_fit(none).find("no fit"), std::string::npos) << describe_fit(none);
+}
+
+// The default fit range keeps every size, the largest stack included (its N(>=L) is 1); the range is
+// selectable at both ends and stated.
+TEST(Analysis, FractalFitKeepsTheLargestStackAndItsRangeIsSelectable) {
+  // Exactly N(>=L) = 16 L^-1 at L = 1, 2, 4, 8, 16: sizes 1 x8, 2 x4, 4 x2, 8 x1, 16 x1.
+  std::vector<int> sizes;
+  for (auto [L, n] : {std::pair{1, 8}, {2, 4}, {4, 2}, {8, 1}, {16, 1}})
+    sizes.insert(sizes.end(), n, L);
+  const FractalFit all = fit_stack_sizes(sizes, 1, 1);
+  EXPECT_EQ(all.points, 5);
+  EXPECT_EQ(all.fit_lo, 1);
+  EXPECT_EQ(all.fit_hi, 16);  // the lone largest stack is in the fit
+  EXPECT_NEAR(all.D, 1.0, 1e-12);
+  EXPECT_NEAR(all.intercept, std::log10(16.0), 1e-12);
+  EXPECT_NEAR(all.r2, 1.0, 1e-12);
+  // Selected range 2..8: three points of the same line.
+  const FractalFit mid = fit_stack_sizes(sizes, 2, 1, 8);
+  EXPECT_EQ(mid.points, 3);
+  EXPECT_EQ(mid.fit_lo, 2);
+  EXPECT_EQ(mid.fit_hi, 8);
+  EXPECT_NEAR(mid.D, 1.0, 1e-12);
+  EXPECT_NE(describe_fit(mid).find("sizes 2..8"), std::string::npos) << describe_fit(mid);
+  // The former default (sizes with N(>=L) >= 2) leaves out the lone largest stack, L = 16.
+  const FractalFit two = fit_stack_sizes(sizes, 1, 2);
+  EXPECT_EQ(two.fit_hi, 8);
+  // Two points: a slope but no error.
+  const FractalFit pair = fit_stack_sizes({1, 1, 3}, 1, 1);
+  EXPECT_TRUE(pair.has_fit());
+  EXPECT_NEAR(pair.D, 1.0, 1e-12);  // N(>=1) = 3, N(>=3) = 1
+  EXPECT_TRUE(std::isnan(pair.D_stderr));
 }
 
 TEST(Analysis, StackGroupingMatchesBruteForceOnRandomGraphs) {
@@ -339,13 +374,99 @@ TEST(Analysis, RunHookAppendsContactCountsPerClass) {
   std::remove(path.c_str());
 }
 
-TEST(Analysis, FaceToFaceSeparationIsSymmetricForTiltedPlatelets) {
-  const Quat qa{1, 0, 0, 0}, qb = quat_from_axis_angle({0, 1, 0}, 1.5 * M_PI / 180);
+TEST(Analysis, FaceToFaceSeparationPaperAndMeanDefinitions) {
+  const double tilt = 1.5 * M_PI / 180;
+  const Quat qa{1, 0, 0, 0}, qb = quat_from_axis_angle({0, 1, 0}, tilt);
   const Vec3 d{0.4, 0.1, 0.043};
   const double th = tmpl().thickness;
-  EXPECT_NEAR(ff_separation(d, qa, qb, th), ff_separation(-d, qb, qa, th), 1e-15);
-  // Halfway between the centres (x = 0.2) b's mid-plane is at z = 0.043 + 0.2 tan(1.5 deg) (to first order).
-  EXPECT_NEAR(ff_separation(d, qa, qb, th), 0.043 + 0.2 * std::tan(1.5 * M_PI / 180) - th, 2e-4);
-  // Parallel: exactly the COM-to-plane distance less the thickness.
-  EXPECT_NEAR(ff_separation(d, qa, qa, th), 0.003, 1e-12);
+  // By hand: a's mid-plane is z = 0, so b's centre is 0.043 from it; b's normal is (sin t, 0, cos t), so a's
+  // centre is |d . n_b| = 0.4 sin t + 0.043 cos t from b's mid-plane.
+  const double da = 0.043, db = 0.4 * std::sin(tilt) + 0.043 * std::cos(tilt);
+  EXPECT_NEAR(ff_separation(d, qa, qb, th, FFSeparation::kPaper), std::min(da, db) - th, 1e-15);
+  EXPECT_NEAR(ff_separation(d, qa, qb, th, FFSeparation::kMean), 0.5 * (da + db) - th, 1e-15);
+  EXPECT_NEAR(ff_separation(d, qa, qb, th), std::min(da, db) - th, 1e-15);  // the paper's is the default
+  for (auto how : {FFSeparation::kPaper, FFSeparation::kMean})
+    EXPECT_NEAR(ff_separation(d, qa, qb, th, how), ff_separation(-d, qb, qa, th, how), 1e-15);
+  // Parallel: both are exactly the COM-to-plane distance less the thickness.
+  EXPECT_NEAR(ff_separation(d, qa, qa, th, FFSeparation::kPaper), 0.003, 1e-12);
+  EXPECT_NEAR(ff_separation(d, qa, qa, th, FFSeparation::kMean), 0.003, 1e-12);
+  // In a contact: b tilted 1.5 degrees, its centre 0.0015 um above a's mid-plane (less t) and 0.6 um to the
+  // side, its overhanging part rising away from a (no overlap): cohesive by the paper's measure (the shorter
+  // distance, 0.0015 um) and not by the mean (~0.009 um).
+  PlateletState s;
+  s.add({0, 0, 0}, qa);
+  s.add({0.6, 0, th + 0.0015}, qb);
+  AnalysisOptions paper, mean;
+  mean.ff_separation = FFSeparation::kMean;
+  const AnalysisResult rp = analyze(tmpl(), paper, s, {}, Box{}), rm = analyze(tmpl(), mean, s, {}, Box{});
+  ASSERT_EQ(rp.contacts.size(), 1u);
+  ASSERT_EQ(rm.contacts.size(), 1u);
+  ASSERT_EQ(rp.contacts[0].cls, kContactFF);
+  const Vec3 dd{0.6, 0, th + 0.0015};
+  EXPECT_GT(rp.contacts[0].min_gap, 0.0);
+  const double pa = std::fabs(dot(dd, body_normal(qa))), pb = std::fabs(dot(dd, body_normal(qb)));
+  EXPECT_NEAR(rp.contacts[0].ff_separation, std::min(pa, pb) - th, 1e-15);
+  EXPECT_NEAR(rm.contacts[0].ff_separation, 0.5 * (pa + pb) - th, 1e-15);
+  EXPECT_EQ(rp.cohesive_ff, 1);
+  EXPECT_EQ(rm.cohesive_ff, 0);
+}
+
+TEST(Analysis, FitAndSeparationKeysAreReadAndChecked) {
+  const std::string base = demo_case_text();
+  const Case c = read_case_string(base + "\n[analysis]\nff_separation = \"mean\"\nfit_min_size = 2\nfit_max_size = 9\n"
+                                         "fit_min_count = 3\n", "t.toml");
+  EXPECT_EQ(c.analysis.ff_separation, FFSeparation::kMean);
+  const AnalysisOptions o = analysis_options(c.analysis, c.law_shape.cutoff);
+  EXPECT_EQ(o.ff_separation, FFSeparation::kMean);
+  EXPECT_EQ(o.fit_min_size, 2);
+  EXPECT_EQ(o.fit_max_size, 9);
+  EXPECT_EQ(o.fit_min_count, 3);
+  const Case d = read_case_string(base, "t.toml");
+  EXPECT_EQ(d.analysis.ff_separation, FFSeparation::kPaper);
+  EXPECT_EQ(d.analysis.fit_min_count, 1);
+  EXPECT_EQ(d.analysis.fit_max_size, 0);
+  auto message = [&](const std::string& extra) {
+    try {
+      read_case_string(base + "\n[analysis]\n" + extra, "t.toml");
+    } catch (const CaseError& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  const std::string bad = message("ff_separation = \"shortest\"\n");
+  EXPECT_NE(bad.find("analysis.ff_separation"), std::string::npos) << bad;
+  EXPECT_NE(bad.find("paper"), std::string::npos) << bad;
+  const std::string range = message("fit_min_size = 4\nfit_max_size = 3\n");
+  EXPECT_NE(range.find("analysis.fit_max_size"), std::string::npos) << range;
+}
+
+// No fit: empty in the CSV, null in the JSON, "no fit" in the JSON's text; the definition is named.
+TEST(Analysis, NoFitIsWrittenAsAbsent) {
+  PlateletState s;
+  s.add({0, 0, 0}, {1, 0, 0, 0});
+  s.add({5, 0, 0}, {1, 0, 0, 0});
+  const AnalysisOptions o;
+  const AnalysisResult r = analyze(tmpl(), o, s, {}, Box{});
+  ASSERT_FALSE(r.fractal.has_fit());
+  Snapshot snap;
+  snap.state = s;
+  snap.stage = "t";
+  const std::string dir = ::testing::TempDir() + "claydem_nofit";
+  WriteOptions w;
+  w.spheres = false;
+  write_analysis_files(dir, "s", snap, tmpl(), o, r, w);
+  std::ifstream in(dir + "/s.json");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  const std::string j = ss.str();
+  EXPECT_NE(j.find("\"D\": null"), std::string::npos) << j;
+  EXPECT_NE(j.find("\"L_lo\": null"), std::string::npos) << j;
+  EXPECT_NE(j.find("no fit"), std::string::npos) << j;
+  EXPECT_NE(j.find("\"ff_separation\": \"paper\""), std::string::npos) << j;
+  RunInputs ri;
+  const auto cols = summary_columns();
+  const auto row = summary_row("s", snap, r, ri);
+  ASSERT_EQ(cols.size(), row.size());
+  for (size_t k = 0; k < cols.size(); ++k)
+    if (cols[k] == "fractal_D" || cols[k] == "fit_L_lo" || cols[k] == "fractal_D_stderr") EXPECT_EQ(row[k], "") << cols[k];
 }

@@ -238,7 +238,8 @@ TEST(Template, CsvRoundTripThroughFinalize) {
   }
   finalize_external_template(u, t.mass);
   EXPECT_EQ(u.mass, t.mass);
-  EXPECT_LE(u.inertia.x, u.inertia.y);
+  // The normal (largest moment) is z; the in-plane axes are the principal ones nearest the file's x and y.
+  EXPECT_LE(u.inertia.x, u.inertia.z);
   EXPECT_LE(u.inertia.y, u.inertia.z);
   // The normal is the axis of the largest moment; in-plane moments nearly equal (hexagonal symmetry, broken only
   // by the jitter), and a thin plate obeys I_z ~ I_x + I_y.
@@ -268,6 +269,11 @@ TEST(Template, CsvRoundTripThroughFinalize) {
   for (int i = 0; i < t.count(); i += 37)
     for (int j = i + 1; j < t.count(); j += 53)
       EXPECT_NEAR(norm(u.offset[i] - u.offset[j]), norm(t.offset[i] - t.offset[j]), 1e-13);
+  // The recorded move takes the body frame back to the file's: r_file = file_com + R(file_axes) b, exactly the
+  // spheres as written (the generated template's sphere centroid is off its origin by the jitter, < 1e-3 um).
+  EXPECT_TRUE(u.reframed());
+  EXPECT_LT(norm(u.file_com), 1e-3);
+  for (int i = 0; i < t.count(); ++i) EXPECT_LT(norm(u.file_com + rotate(u.file_axes, u.offset[i]) - t.offset[i]), 1e-15);
   // The VTK export writes one point per sphere.
   write_template_vtk(dir.file("template.vtk"), t);
   const std::string vtk = read_text(dir.file("template.vtk"));

@@ -10,6 +10,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cstdio>
 #include <cmath>
 #include <numeric>
 
@@ -126,7 +127,7 @@ bool pair_contact_grid(const PairScratch& ps, Vec3 d, Quat qa, Quat qb, int va, 
 void finish_contact(PlateletContact& c, const AnalysisOptions& o, Vec3 d, Quat qa, Quat qb, double thickness) {
   c.cls = classify_contact(c, o.parallel_tolerance_deg);
   if (c.cls == kContactFF) {
-    c.ff_separation = ff_separation(d, qa, qb, thickness);
+    c.ff_separation = ff_separation(d, qa, qb, thickness, o.ff_separation);
     c.cohesive = c.ff_separation <= o.cohesive_separation;
   }
 }
@@ -275,14 +276,17 @@ int classify_contact(const PlateletContact& c, double tol_deg) {
   return c.angle_deg <= tol_deg ? kContactFF : kContactEF;  // a mix: by relative orientation
 }
 
-double ff_separation(Vec3 d, Quat qa, Quat qb, double thickness) {
-  // Distance from the centre of mass of one platelet to the mid-plane of the other, less the thickness (the
-  // paper's measure). For parallel platelets both directions agree; for platelets tilted by a small angle
-  // (a mixed contact within the tolerance) they differ by ~ lateral offset x angle, and taking the shorter
-  // would bias separations low (even below zero for an offset pair). The mean of the two directions is the
-  // separation of the mid-planes halfway between the centres, symmetric in a and b.
+const char* ff_separation_name(FFSeparation d) { return d == FFSeparation::kMean ? "mean" : "paper"; }
+
+double ff_separation(Vec3 d, Quat qa, Quat qb, double thickness, FFSeparation how) {
+  // The paper (section 3.5): "the shortest distance from the centre of mass of one platelet to the central
+  // plane of the other, less the platelet thickness". For parallel platelets both directions agree. For
+  // platelets tilted by a small angle (a mixed contact within the tolerance) they differ by about lateral
+  // offset x angle (0.5 um x 2 deg = 0.017 um), and the shorter is biased low (below zero for an offset pair);
+  // the mean of the two, the mid-planes' separation halfway between the centres, is symmetric and unbiased
+  // but is not the paper's number.
   const double da = std::fabs(dot(d, body_normal(qa))), db = std::fabs(dot(d, body_normal(qb)));
-  return 0.5 * (da + db) - thickness;
+  return (how == FFSeparation::kMean ? 0.5 * (da + db) : std::min(da, db)) - thickness;
 }
 
 std::vector<int> group_components(int n, const std::vector<std::pair<int, int>>& edges, std::vector<int>& sizes) {
@@ -304,8 +308,11 @@ std::vector<int> group_components(int n, const std::vector<std::pair<int, int>>&
   return id;
 }
 
-FractalFit fit_stack_sizes(const std::vector<int>& body_sizes, int fit_min_size, int fit_min_count) {
+FractalFit fit_stack_sizes(const std::vector<int>& body_sizes, int fit_min_size, int fit_min_count, int fit_max_size) {
   FractalFit f;
+  f.range_lo = fit_min_size;
+  f.range_hi = fit_max_size;
+  f.min_count = fit_min_count;
   std::vector<int> s(body_sizes);
   std::sort(s.begin(), s.end());
   const long long n = static_cast<long long>(s.size());
@@ -320,7 +327,8 @@ FractalFit fit_stack_sizes(const std::vector<int>& body_sizes, int fit_min_size,
   double sx = 0, sy = 0, sxx = 0, sxy = 0, syy = 0;
   int m = 0;
   for (size_t k = 0; k < f.sizes.size(); ++k) {
-    if (f.sizes[k] < fit_min_size || f.count_ge[k] < fit_min_count) continue;
+    if (f.sizes[k] < fit_min_size || (fit_max_size > 0 && f.sizes[k] > fit_max_size) || f.count_ge[k] < fit_min_count)
+      continue;
     const double x = std::log10(static_cast<double>(f.sizes[k])), y = std::log10(static_cast<double>(f.count_ge[k]));
     sx += x; sy += y; sxx += x * x; sxy += x * y; syy += y * y;
     if (m == 0) f.fit_lo = f.sizes[k];
@@ -336,8 +344,24 @@ FractalFit fit_stack_sizes(const std::vector<int>& body_sizes, int fit_min_size,
   f.intercept = (sy - slope * sx) / m;
   const double sse = std::max(0.0, vyy - slope * vxy);
   f.r2 = vyy > 0 ? 1 - sse / vyy : 1.0;
-  f.D_stderr = m > 2 ? std::sqrt(sse / (m - 2) / vxx) : 0.0;
+  f.D_stderr = m > 2 ? std::sqrt(sse / (m - 2) / vxx) : NAN;
   return f;
+}
+
+std::string describe_fit(const FractalFit& f) {
+  const std::string range = "sizes " + std::to_string(f.range_lo) + ".." +
+                            (f.range_hi > 0 ? std::to_string(f.range_hi) : std::string("largest")) +
+                            (f.min_count > 1 ? " with N(>=L) >= " + std::to_string(f.min_count) : std::string());
+  if (!f.has_fit())
+    return "D: no fit (" + std::to_string(f.points) + " size" + (f.points == 1 ? "" : "s") + " in the range " + range + ")";
+  char buf[256];
+  if (std::isfinite(f.D_stderr))
+    std::snprintf(buf, sizeof buf, "D = %.3f +- %.3f (fit L %d..%d, %d points; range %s)", f.D, f.D_stderr, f.fit_lo,
+                  f.fit_hi, f.points, range.c_str());
+  else
+    std::snprintf(buf, sizeof buf, "D = %.3f (fit L %d..%d, %d points, no error from 2; range %s)", f.D, f.fit_lo,
+                  f.fit_hi, f.points, range.c_str());
+  return buf;
 }
 
 AnalysisResult analyze(const PlateletTemplate& t, const AnalysisOptions& o, const PlateletState& s,
@@ -463,7 +487,7 @@ AnalysisResult analyze(const PlateletTemplate& t, const AnalysisOptions& o, cons
   if (res.bodies > 0) res.body_coordination = 2.0 * res.body_contacts / res.bodies;
   std::vector<int> sizes(res.stack_size);
   sizes.insert(sizes.end(), res.free_platelets, 1);
-  res.fractal = fit_stack_sizes(sizes, o.fit_min_size, o.fit_min_count);
+  res.fractal = fit_stack_sizes(sizes, o.fit_min_size, o.fit_min_count, o.fit_max_size);
   res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return res;
 }

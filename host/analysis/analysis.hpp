@@ -7,6 +7,7 @@
 // the backend's neighbour lists, so the result does not depend on the backend or on list skins.
 #pragma once
 #include <array>
+#include <cmath>
 #include <string>
 #include <vector>
 
@@ -16,12 +17,21 @@
 
 namespace claydem {
 
+// How the FF separation of two platelets is measured (PlateletContact::ff_separation, ff_separation()).
+enum class FFSeparation {
+  kPaper,  // the paper's: the shorter of the two distances centre of mass -> the other's mid-plane, less t
+  kMean,   // the mean of the two: symmetric, the mid-planes' separation halfway between the centres
+};
+const char* ff_separation_name(FFSeparation d);
+
 struct AnalysisOptions {
   double cutoff = 0.010;               // um, a sphere pair interacts below this surface separation (law.cutoff)
   double parallel_tolerance_deg = 2.0; // a mixed contact is FF when the normals are within this angle
   double cohesive_separation = 0.002;  // um, r0: FF contacts at or below this separation are cohesive
-  int fit_min_size = 1;                // fractal fit range: stack sizes L >= fit_min_size ...
-  int fit_min_count = 1;               // ... with at least this many bodies of size >= L
+  FFSeparation ff_separation = FFSeparation::kPaper;
+  int fit_min_size = 1;                // fractal fit range: stack sizes fit_min_size <= L ...
+  int fit_max_size = 0;                // ... <= fit_max_size (0: no upper limit) ...
+  int fit_min_count = 1;               // ... with at least this many bodies of size >= L (1: every size)
   int threads = 0;                     // OpenMP threads (0: default)
 };
 
@@ -37,7 +47,7 @@ struct PlateletContact {
   double angle_deg = 0;   // angle between the platelet normals, 0..90
   double min_gap = 0;     // um, smallest sphere surface separation
   double ff_separation = 0;  // um, FF only: COM of one to the mid-plane of the other, less the thickness
-                             // (mean of both directions; see ff_separation())
+                             // (the shorter direction, or the mean of both: AnalysisOptions::ff_separation)
   bool cohesive = false;  // FF and ff_separation <= r0
 };
 
@@ -49,17 +59,22 @@ struct WallContact {
   double min_gap = 0;
 };
 
-// N(>=L) and its power-law fit N ~ L^-D by least squares in log-log over the fit range.
+// N(>=L) and its power-law fit N ~ L^-D by least squares in log-log over the fit range. Without a fit (fewer
+// than 2 distinct sizes in the range) D and the fit's statistics are NaN: written empty (CSV), null (JSON),
+// "no fit" (text), never 0.
 struct FractalFit {
   std::vector<int> sizes;          // distinct body sizes L, ascending
   std::vector<long long> count_ge; // N(>=L) for each
   std::vector<long long> count_eq; // N(=L) for each
-  double D = 0;                    // fractal dimension (minus the slope)
-  double D_stderr = 0;             // standard error of the slope
-  double intercept = 0;            // log10 N(>=1) of the fitted line
-  double r2 = 0;                   // coefficient of determination
-  int fit_lo = 0, fit_hi = 0;      // sizes actually used
-  int points = 0;                  // number of (L, N) points in the fit (< 2: no fit, D = 0)
+  double D = NAN;                  // fractal dimension (minus the slope)
+  double D_stderr = NAN;           // standard error of the slope (needs >= 3 points)
+  double intercept = NAN;          // log10 N(>=1) of the fitted line
+  double r2 = NAN;                 // coefficient of determination
+  int range_lo = 1, range_hi = 0;  // the fit range asked for: sizes range_lo..range_hi (0: no upper limit)
+  int min_count = 1;               // ... where N(>=L) >= min_count
+  int fit_lo = 0, fit_hi = 0;      // sizes actually used (0: none)
+  int points = 0;                  // number of (L, N) points in the fit
+  bool has_fit() const { return points >= 2 && std::isfinite(D); }
 };
 
 struct AnalysisResult {
@@ -88,14 +103,17 @@ AnalysisResult analyze(const PlateletTemplate& t, const AnalysisOptions& o, cons
 // --- building blocks, exposed for tests ---------------------------------------------------------------------
 
 int classify_contact(const PlateletContact& c, double parallel_tolerance_deg);
-// Face-to-face separation measure (see PlateletContact::ff_separation).
-double ff_separation(Vec3 d, Quat qa, Quat qb, double thickness);
+// Face-to-face separation of platelets at displacement d = x_b - x_a (see PlateletContact::ff_separation).
+double ff_separation(Vec3 d, Quat qa, Quat qb, double thickness, FFSeparation how = FFSeparation::kPaper);
 
 // Connected components of the graph (n nodes, edges) with at least two nodes: component index per node
 // (-1 for isolated nodes), numbered by their smallest node; `sizes` receives each component's size.
 std::vector<int> group_components(int n, const std::vector<std::pair<int, int>>& edges, std::vector<int>& sizes);
 // N(>=L) of the body sizes (a free platelet is a body of size 1) and the fit.
-FractalFit fit_stack_sizes(const std::vector<int>& body_sizes, int fit_min_size, int fit_min_count);
+FractalFit fit_stack_sizes(const std::vector<int>& body_sizes, int fit_min_size, int fit_min_count,
+                           int fit_max_size = 0);
+// "D = 2.43 +- 0.12 (L 1..9, 5 points)" or "D: no fit (...)".
+std::string describe_fit(const FractalFit& f);
 
 const char* contact_class_name(int cls);
 

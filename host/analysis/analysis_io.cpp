@@ -227,9 +227,11 @@ void write_analysis_files(const std::string& out_dir, const std::string& stem, c
     j += fmt::format("  \"snapshot\": \"{}\",\n  \"step\": {},\n  \"time_us\": {},\n  \"stage\": \"{}\",\n", stem, snap.step,
                      json_num(snap.time), snap.stage);
     j += fmt::format("  \"platelets\": {},\n  \"options\": {{\"cutoff_um\": {}, \"parallel_tolerance_deg\": {}, "
-                     "\"cohesive_separation_um\": {}, \"fit_min_size\": {}, \"fit_min_count\": {}}},\n",
+                     "\"cohesive_separation_um\": {}, \"ff_separation\": \"{}\", \"fit_min_size\": {}, "
+                     "\"fit_max_size\": {}, \"fit_min_count\": {}}},\n",
                      n, json_num(o.cutoff), json_num(o.parallel_tolerance_deg), json_num(o.cohesive_separation),
-                     o.fit_min_size, o.fit_min_count);
+                     ff_separation_name(o.ff_separation), o.fit_min_size,
+                     o.fit_max_size > 0 ? std::to_string(o.fit_max_size) : std::string("null"), o.fit_min_count);
     j += "  \"contacts\": {";
     for (int k = 0; k < kNumLawClasses; ++k) j += fmt::format("{}\"{}\": {}", k ? ", " : "", kLawClassNames[k], r.count[k]);
     j += fmt::format(", \"platelet_platelet\": {}, \"platelet_wall\": {}, \"cohesive_FF\": {}}},\n", r.contacts.size(),
@@ -242,10 +244,14 @@ void write_analysis_files(const std::string& out_dir, const std::string& stem, c
                      json_num(r.body_coordination));
     j += fmt::format("  \"stack_size_distribution\": {{\"L\": {}, \"N_eq\": {}, \"N_ge\": {}}},\n", json_array(f.sizes),
                      json_array(f.count_eq), json_array(f.count_ge));
+    // No fit: D and its statistics null, never 0. range_*: the range asked for; L_lo/L_hi: the sizes used.
+    auto size_or_null = [&](int v) { return f.has_fit() ? std::to_string(v) : std::string("null"); };
     j += fmt::format("  \"fractal_fit\": {{\"D\": {}, \"D_stderr\": {}, \"log10_N1\": {}, \"r2\": {}, \"L_lo\": {}, "
-                     "\"L_hi\": {}, \"points\": {}}},\n",
-                     json_num(f.D), json_num(f.D_stderr), json_num(f.intercept), json_num(f.r2), f.fit_lo, f.fit_hi,
-                     f.points);
+                     "\"L_hi\": {}, \"points\": {}, \"range_L_min\": {}, \"range_L_max\": {}, "
+                     "\"range_min_count\": {}, \"text\": \"{}\"}},\n",
+                     json_num(f.D), json_num(f.D_stderr), json_num(f.intercept), json_num(f.r2), size_or_null(f.fit_lo),
+                     size_or_null(f.fit_hi), f.points, f.range_lo,
+                     f.range_hi > 0 ? std::to_string(f.range_hi) : std::string("null"), f.min_count, describe_fit(f));
     j += fmt::format("  \"ff_separation_histogram\": {{\"bin_um\": {}, \"counts\": {}, \"below_zero\": {}}},\n",
                      json_num(w.histogram_bin), json_array(hist), below);
     j += fmt::format("  \"analysis_seconds\": {}\n}}\n", json_num(r.seconds));
@@ -338,7 +344,7 @@ std::vector<std::string> summary_columns() {
           "void_ratio", "void_ratio_source", "FF", "EF", "EE", "FW", "EW", "platelet_contacts", "wall_contacts",
           "cohesive_FF", "stacks", "free_platelets", "bodies", "largest_stack", "coordination",
           "coordination_with_walls", "body_coordination", "fractal_D", "fractal_D_stderr", "fit_L_lo", "fit_L_hi",
-          "mean_ff_separation_um", "analysis_seconds"};
+          "mean_ff_separation_um", "analysis_seconds", "ff_separation_definition"};
 }
 
 std::vector<std::string> summary_row(const std::string& stem, const Snapshot& snap, const AnalysisResult& r,
@@ -376,8 +382,10 @@ std::vector<std::string> summary_row(const std::string& stem, const Snapshot& sn
           std::to_string(r.count[4]), std::to_string(r.contacts.size()), std::to_string(r.wall_contacts.size()),
           std::to_string(r.cohesive_ff), std::to_string(r.stacks), std::to_string(r.free_platelets),
           std::to_string(r.bodies), std::to_string(largest), g(r.coordination), g(r.coordination_with_walls),
-          g(r.body_coordination), g(r.fractal.D), g(r.fractal.D_stderr), std::to_string(r.fractal.fit_lo),
-          std::to_string(r.fractal.fit_hi), g(mean_sep), g(r.seconds)};
+          g(r.body_coordination), g(r.fractal.D), g(r.fractal.D_stderr),
+          r.fractal.has_fit() ? std::to_string(r.fractal.fit_lo) : std::string(),
+          r.fractal.has_fit() ? std::to_string(r.fractal.fit_hi) : std::string(), g(mean_sep), g(r.seconds),
+          ff_separation_name(in.options.ff_separation)};
 }
 
 void append_contacts_row(const std::string& csv_path, const Case& c, const PlateletTemplate& t,
@@ -391,10 +399,12 @@ void append_contacts_row(const std::string& csv_path, const Case& c, const Plate
   if (fresh)
     out << "step,time_us,stage,FF,EF,EE,FW,EW,platelet_contacts,wall_contacts,cohesive_FF,stacks,free_platelets,bodies,"
            "coordination,body_coordination,fractal_D,analysis_seconds\n";
-  out << fmt::format("{},{:.8g},{},{},{},{},{},{},{},{},{},{},{},{},{:.6g},{:.6g},{:.6g},{:.4g}\n", step, time, stage_index,
+  // No fractal fit: an empty field, never 0.
+  out << fmt::format("{},{:.8g},{},{},{},{},{},{},{},{},{},{},{},{},{:.6g},{:.6g},{},{:.4g}\n", step, time, stage_index,
                      r.count[0], r.count[1], r.count[2], r.count[3], r.count[4], r.contacts.size(),
                      r.wall_contacts.size(), r.cohesive_ff, r.stacks, r.free_platelets, r.bodies, r.coordination,
-                     r.body_coordination, r.fractal.D, r.seconds);
+                     r.body_coordination, r.fractal.has_fit() ? fmt::format("{:.6g}", r.fractal.D) : std::string(),
+                     r.seconds);
   out.flush();
 }
 

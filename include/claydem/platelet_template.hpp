@@ -54,6 +54,17 @@ struct PlateletTemplate {
   double bounding_radius = 0;   // max |offset| + radius
   double max_radius = 0;        // largest sphere radius
   std::string inertia_source;   // "prism" or "spheres"
+  // A template read from a file (finalize_external_template) is moved into this frame: the file's sphere at r
+  // lies at b = R(file_axes)^T (r - file_com) here. A pose written for the file's frame, (x, q), is the pose
+  // (x + R(q) file_com, q * file_axes) in this frame (pose_from_file_frame in host/config_io.hpp), so every
+  // sphere stays where the file puts it. Identity for the generator, and for a file already centred and in
+  // principal axes with the normal along z.
+  Vec3 file_com{0, 0, 0};      // um, the centre of mass in the file's frame
+  Quat file_axes{1, 0, 0, 0};  // rotation from this body frame to the file's axes
+  bool reframed() const {
+    return file_com.x != 0 || file_com.y != 0 || file_com.z != 0 || file_axes.w != 1 || file_axes.x != 0 ||
+           file_axes.y != 0 || file_axes.z != 0;
+  }
 
   int count() const { return static_cast<int>(radius.size()); }
   // First offset of a variant, and of the variant a platelet of stable id `id` uses.
@@ -73,8 +84,11 @@ PlateletTemplate make_hexagonal_platelet(const TemplateParams& p);
 // Solid hexagonal prism: area * thickness.
 double hexagon_prism_volume(double diameter, double thickness);
 
-// Finishes a template read from outside (CSV): recentres on the sphere centroid, takes the mass given and
-// the inertia of that mass spread over the sphere volumes, rotates into principal axes.
+// Finishes a template read from outside (CSV): takes the mass given spread over the sphere volumes, and moves
+// the spheres into the body frame the integrator needs (origin at the centre of mass, principal axes, the
+// largest moment along z = the platelet normal): of the principal frames, the one nearest the file's axes.
+// The move is recorded in file_com / file_axes so that poses written for the file's frame can be carried
+// over exactly. A file already in such a frame (to 1e-12 um and 1e-12 rad) is kept as it is, bit for bit.
 void finalize_external_template(PlateletTemplate& t, double mass);
 
 }  // namespace claydem
