@@ -286,10 +286,12 @@ def fig_stack_sizes(runs, out):
         L, N = np.array(d["L"], float), np.array(d["N_ge"], float)
         (line,) = ax.loglog(L, N, "o", label=f"{r.label} ({j['snapshot']})")
         f = j["fractal_fit"]
-        if f["points"] >= 2:
+        # No fit is written as D = null (never 0); a 2-point fit has no error (D_stderr null).
+        if f.get("D") is not None and f["points"] >= 2:
             Lf = np.array([f["L_lo"], f["L_hi"]], float)
+            err = f" ± {f['D_stderr']:.2f}" if f.get("D_stderr") is not None else " (2 points, no error)"
             ax.loglog(Lf, 10 ** f["log10_N1"] * Lf ** (-f["D"]), "-", color=line.get_color(),
-                      label=f"fit L={f['L_lo']}..{f['L_hi']}: D = {f['D']:.2f} ± {f['D_stderr']:.2f}")
+                      label=f"fit L={f['L_lo']}..{f['L_hi']}: D = {f['D']:.2f}{err}")
         else:
             note(ax, f"{r.label}: fewer than 2 sizes in the fit range, no fit")
     # The paper's tentative D = 2.5 for reference.
@@ -329,7 +331,15 @@ def fig_ff_separation(runs, out):
                     label=f"{r.label} {stem}: {len(sep)} FF contacts")
     ax.axvline(0.002, color="0.5", ls="--", lw=1)
     ax.text(0.002, 1.0, r" $r_0$", transform=ax.get_xaxis_transform(), va="top", fontsize=8)
-    ax.set_xlabel("FF separation (µm): COM to the other's mid-plane, less the thickness")
+    # The definition the analysis used (analysis.ff_separation): "paper" = the shorter of the two
+    # centre-to-mid-plane distances, "mean" = their mean; both less the thickness.
+    defs = set()
+    for r in runs:
+        jpath = r.analysis_file(".json")
+        if jpath:
+            defs.add(json.load(open(jpath)).get("options", {}).get("ff_separation", "mean (before issue 16)"))
+    how = ", ".join(sorted(defs)) if defs else "?"
+    ax.set_xlabel(f"FF separation (µm): COM to the other's mid-plane, less the thickness [{how}]")
     ax.set_ylabel("FF contacts")
     ax.set_title("face-to-face separations (Fig 13)", fontsize=9)
     ax.legend(fontsize=7)
