@@ -307,4 +307,21 @@ TEST(Exchange, AnalyzeCommandTakesPosesAndATemplate) {
                            dir.file("t.csv") + "' --box 0 5 0 6 0 6 --out '" + out + "3' > '" + dir.file("log3") + "' 2>&1";
   EXPECT_NE(std::system(cmd3.c_str()), 0);
   EXPECT_THAT(read_text(dir.file("log3")), AllOf(HasSubstr("--box 0 5 0 6 0 6"), HasSubstr("0 6 0 6 0 6")));
+  // --case: the case's template (the same CSV), its [analysis] section and its geometry.
+  write_text(dir.file("c.toml"), file_case(dir.file("t.csv"), dir.file("p.csv"), "") +
+                                     "[analysis]\nff_separation = \"mean\"\nfit_min_size = 2\n");
+  const std::string cmd4 = std::string("'") + CLAYDEM_BINARY + "' analyze --poses '" + dir.file("p.csv") + "' --case '" +
+                           dir.file("c.toml") + "' --out '" + out + "4' > '" + dir.file("log4") + "' 2>&1";
+  ASSERT_EQ(std::system(cmd4.c_str()), 0) << read_text(dir.file("log4"));
+  EXPECT_THAT(read_text(out + "4/p.json"), AllOf(HasSubstr("\"ff_separation\": \"mean\""), HasSubstr("\"FF\": 3"),
+                                                HasSubstr("\"cohesive_FF\": 2"), HasSubstr("\"range_L_min\": 2")));
+  // Only size 3 is in the range 2..: one point, no fit, and the line says so.
+  EXPECT_THAT(read_text(dir.file("log4")), HasSubstr("D: no fit"));
+  // A case whose [scene.periodic] disagrees with the poses file's box line: refused, naming both.
+  write_text(dir.file("c5.toml"), file_case(dir.file("t.csv"), dir.file("pb.csv"),
+                                            "[scene.periodic]\nlo = [0.0, 0.0, 0.0]\nhi = [6.0, 6.0, 7.0]\n"));
+  const std::string cmd5 = std::string("'") + CLAYDEM_BINARY + "' analyze --poses '" + dir.file("pb.csv") + "' --case '" +
+                           dir.file("c5.toml") + "' --out '" + out + "5' > '" + dir.file("log5") + "' 2>&1";
+  EXPECT_NE(std::system(cmd5.c_str()), 0);
+  EXPECT_THAT(read_text(dir.file("log5")), AllOf(HasSubstr("hi (6, 6, 7)"), HasSubstr("hi (6, 6, 6)")));
 }
