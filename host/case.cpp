@@ -5,6 +5,7 @@
 #include <sstream>
 
 #include "case_reader.hpp"
+#include "analysis/analysis_io.hpp"
 #include "config_io.hpp"
 #include "stages/stage_config.hpp"
 
@@ -305,7 +306,17 @@ LawTable make_law_table(const Case& c) {
 
 PlateletTemplate make_template(const Case& c) {
   PlateletTemplate t;
-  if (!c.template_file.empty()) {
+  if (!c.template_file.empty() && std::filesystem::path(c.template_file).extension() == ".h5") {
+    // claydem's own template.h5: every variant, in its body frame, with the mass and principal moments the
+    // run had; kept exactly as written, so it and that run's poses read back are the same bodies.
+    t = read_template_h5(c.template_file);
+    if (!(t.mass > 0) || !(t.inertia.x > 0 && t.inertia.y > 0 && t.inertia.z > 0))
+      throw CaseError(c.file + ": platelet.template_file: " + c.template_file + " holds no positive mass_pg and inertia");
+    if (c.template_mass > 0) {
+      t.inertia = (c.template_mass / t.mass) * t.inertia;
+      t.mass = c.template_mass;
+    }
+  } else if (!c.template_file.empty()) {
     t = read_template_csv(c.template_file);
     const double mass = c.template_mass > 0 ? c.template_mass
                                             : c.platelet.density * hexagon_prism_volume(c.platelet.diameter, c.platelet.thickness);

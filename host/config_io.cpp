@@ -180,6 +180,9 @@ void poses_from_file_frame(const PlateletTemplate& t, PlateletState& s) {
 
 std::string template_frame_note(const PlateletTemplate& t, const std::string& file) {
   if (file.empty()) return "generated template: body frame = centre of mass, principal axes, z the normal";
+  if (file.size() > 3 && file.compare(file.size() - 3, 3, ".h5") == 0)
+    return "template_file " + file + " (claydem template.h5: " + std::to_string(t.variants) +
+           " variant(s), body frame, mass and inertia as written) kept as it is; poses used as written";
   if (!t.reframed())
     return "template_file " + file + " kept in its own frame (already centred and in principal axes, z the normal)";
   const double w = std::min(1.0, std::fabs(t.file_axes.w));

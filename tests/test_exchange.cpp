@@ -13,6 +13,7 @@
 #include "analysis/analysis.hpp"
 #include "case.hpp"
 #include "config_io.hpp"
+#include "output.hpp"
 #include "scene.hpp"
 #include "test_helpers.hpp"
 
@@ -211,6 +212,46 @@ TEST(Exchange, ExportThenReimportIsTheIdentity) {
   write_template_csv(dir.file("template3.csv"), t2);
   auto rows = [](const std::string& text) { return text.substr(text.find("x,y,z,radius,kind")); };
   EXPECT_TRUE(rows(read_text(dir.file("template3.csv"))) == rows(read_text(dir.file("template.csv"))));
+}
+
+// The generated template has 16 jittered variants and the prism's inertia, which one CSV variant cannot carry:
+// its template.h5 as a case's template_file, with the run's poses, is the same rigid bodies exactly.
+TEST(Exchange, TemplateH5AndPosesReadBackAreTheIdentityForEveryVariant) {
+  TempDir dir("exchange_h5");
+  const PlateletTemplate& g = default_template();
+  ASSERT_EQ(g.variants, 16);
+  PlateletState s = random_poses(40, 11);
+  const Box box = cube6();
+  write_template_h5(dir.file("template.h5"), g);
+  write_poses_csv(dir.file("final_poses.csv"), s, &box);
+  const std::string text = "[run]\nname = \"h5\"\n[platelet]\ntemplate_file = \"" + dir.file("template.h5") + "\"\n" +
+                           std::string(kSmallCaseLaw) + "[scene]\nsource = \"file\"\nposes_file = \"" +
+                           dir.file("final_poses.csv") + "\"\n[time]\ndt = 1e-4\n";
+  const Case c = read_case_string(text, "h5.toml");
+  const PlateletTemplate t = make_template(c);
+  const Scene sc = build_scene(c, t);
+  EXPECT_FALSE(t.reframed());
+  ASSERT_EQ(t.variants, g.variants);
+  ASSERT_EQ(t.offset.size(), g.offset.size());
+  for (size_t k = 0; k < g.offset.size(); ++k) {
+    EXPECT_EQ(t.offset[k].x, g.offset[k].x);
+    EXPECT_EQ(t.offset[k].y, g.offset[k].y);
+    EXPECT_EQ(t.offset[k].z, g.offset[k].z);
+  }
+  EXPECT_EQ(t.kind, g.kind);
+  EXPECT_EQ(t.mass, g.mass);
+  EXPECT_EQ(t.inertia.x, g.inertia.x);
+  EXPECT_EQ(t.inertia.z, g.inertia.z);
+  EXPECT_EQ(t.thickness, g.thickness);
+  for (int k = 0; k < s.count(); ++k) {
+    EXPECT_EQ(sc.state.id[k], s.id[k]);
+    EXPECT_EQ(sc.state.pos[k].x, s.pos[k].x);
+    EXPECT_EQ(sc.state.pos[k].z, s.pos[k].z);
+  }
+  const double err = max_distance(world_spheres(t, sc.state), world_spheres(g, s));
+  std::printf("template.h5 + poses re-import: largest sphere displacement %.3g um\n", err);
+  EXPECT_LE(err, 1e-12);
+  EXPECT_THAT(sc.summary, HasSubstr("16 variant(s), body frame, mass and inertia as written"));
 }
 
 TEST(Exchange, KindIsReadAsFaceEdgeOrZeroOne) {

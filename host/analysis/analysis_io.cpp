@@ -108,6 +108,20 @@ PlateletTemplate read_template_h5(const std::string& path) {
     H5 a(H5Aopen(file, "thickness_um", H5P_DEFAULT), H5Aclose);
     h5check(H5Aread(a, H5T_NATIVE_DOUBLE, &t.thickness), "thickness_um");
   }
+  // Mass and principal moments as the run had them (speed.density_scale included), so that a template.h5
+  // read back as a case's template_file is the same rigid body.
+  if (H5Aexists(file, "mass_pg") > 0) {
+    H5 a(H5Aopen(file, "mass_pg", H5P_DEFAULT), H5Aclose);
+    h5check(H5Aread(a, H5T_NATIVE_DOUBLE, &t.mass), "mass_pg");
+  }
+  if (H5Lexists(file, "inertia", H5P_DEFAULT) > 0) {
+    const auto I = h5read<double>(file, "inertia", H5T_NATIVE_DOUBLE);
+    if (I.size() != 3) throw std::runtime_error(path + ": inertia must hold 3 principal moments");
+    t.inertia = {I[0], I[1], I[2]};
+  }
+  t.inertia_source = "template.h5";
+  t.unjittered.assign(t.offset.begin(), t.offset.begin() + static_cast<long>(nt));
+  t.perimeter.assign(nt, 0);
   return t;
 }
 
