@@ -337,8 +337,9 @@ Scene build_scene(const Case& c, const PlateletTemplate& t) {
        << (sc.box.periodic[1] ? "y" : "") << (sc.box.periodic[2] ? "z" : "") << ") from " << sc.box_source;
   }
   sc.template_note = template_frame_note(t, c.template_file);
-  // The summary goes into the header of case.resolved.toml after "# scene: ", so further lines are comments.
-  os << "\n# template frame: " << sc.template_note;
+  // One line (it goes into the run's first output line and the header of case.resolved.toml). A template file's
+  // frame, and what was done to the poses, is part of what the scene is; the generator's needs no word.
+  if (!c.template_file.empty()) os << "; " << sc.template_note;
   sc.summary = os.str();
   return sc;
 }

@@ -18,7 +18,7 @@ struct Scene {
   Box box;
   int requested = 0;           // platelets asked for
   double solid_fraction = 0;   // achieved, of the container or box volume
-  std::string summary;        // one line for the run output; further lines start with "# " (resolved case)
+  std::string summary;        // one line for the run output and the header of case.resolved.toml
   std::string box_source;     // where the periodic box came from (scene.periodic, the poses file's box line)
   std::string template_note;  // the template's frame and what was done to the poses (template_frame_note)
 };
