@@ -111,6 +111,7 @@ std::unique_ptr<Backend> gpu(int mode) {
   cuda::CudaOptions o;
   o.precision = (mode & 1) ? cuda::Precision::Mixed : cuda::Precision::Double;
   o.reduction = (mode & 2) ? cuda::Reduction::Atomic : cuda::Reduction::Fixed;
+  o.rigid = true;  // the rigid path in double precision; mixed precision runs the sphere path
   return cuda::make_cuda_backend(o);
 #else
   (void)mode;
