@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 
 namespace claydem::cpu {
@@ -18,11 +19,20 @@ void CpuBackend::initialize(const BackendSetup& setup, const PlateletState& stat
   steps_ = rebuilds_ = 0;
   times_ = PhaseTimes{};
   const PlateletTemplate& t = setup_.tmpl;
+  if (t.count() > std::numeric_limits<std::uint16_t>::max())
+    throw std::invalid_argument("CPU backend: the template has more than 65535 spheres");
   tmpl_zc_ = tmpl_rhoc_ = 0;
   for (const Vec3& o : t.offset) {  // all variants
     tmpl_zc_ = std::max(tmpl_zc_, std::fabs(o.z));
     tmpl_rhoc_ = std::max(tmpl_rhoc_, std::hypot(o.x, o.y));
   }
+  const int nt = t.count();
+  tmpl4_.resize(t.offset.size());
+  for (size_t k = 0; k < t.offset.size(); ++k) {
+    const int s = static_cast<int>(k % nt);
+    tmpl4_[k] = {t.offset[k].x, t.offset[k].y, t.offset[k].z, t.kind[s] == kEdge ? -t.radius[s] : t.radius[s]};
+  }
+  build_template_grids();
   upload(state);
 }
 
@@ -36,6 +46,7 @@ void CpuBackend::upload(const PlateletState& s) {
   torque_.assign(n, {0, 0, 0});
   contact_sum_.assign(n, 0);
   rot_.resize(n);
+  for (int p = 0; p < n; ++p) rot_[p] = rotation_matrix(quat_[p]);
   wall_force_.assign(walls_.size(), {0, 0, 0});
   wall_force_sum_.assign(walls_.size(), {0, 0, 0});
   wall_normal_.assign(walls_.size(), 0.0);
@@ -59,7 +70,15 @@ void CpuBackend::set_walls(const std::vector<Wall>& walls) {
   forces_valid_ = false;
 }
 
-void CpuBackend::compute_forces() { evaluate(false, nullptr); }
+void CpuBackend::reset_guards() {
+  guard_clamped_ = 0;
+  guard_nonfinite_ = false;
+}
+
+void CpuBackend::compute_forces() {
+  reset_guards();
+  evaluate(false, nullptr);
+}
 
 double CpuBackend::potential_energy() {
   double e = 0;
@@ -72,13 +91,45 @@ void CpuBackend::scale_velocities(double factor) {
   for (auto& l : angmom_) l = factor * l;
 }
 
+long long CpuBackend::pairs_with_entries() const {
+  long long n = 0;
+  for (const auto& pp : pairs_) n += pp.n_outer > 0;
+  return n;
+}
+
+long long CpuBackend::pruned_pairs() const {
+  long long n = 0;
+  for (const auto& pp : pairs_) n += pruning_ ? pp.n_pruned : pp.n_outer;
+  return n;
+}
+
+long long CpuBackend::prunes() const {
+  long long n = 0;
+  for (const auto& pp : pairs_) n += pp.prunes;
+  return n;
+}
+
 std::size_t CpuBackend::memory_bytes() const {
   auto b = [](const auto& v) { return v.capacity() * sizeof(v[0]); };
-  return b(pos_) + b(vel_) + b(angmom_) + b(force_) + b(torque_) + b(quat_) + b(rot_) + b(id_) + b(offset_base_) + b(contact_sum_) +
-         b(ref_pos_) + b(ref_quat_) + b(s_plate_) + b(s_tmpl_) + b(s_kind_) + b(s_lev_) + b(img_) +
-         b(img_table_) + b(nbr_start_) + b(nbr_) + b(nbr_img_) + b(outer_start_) + b(outer_nbr_) + b(outer_img_) + b(prune_pos_) +
-         b(prune_quat_) + b(owner_) + b(scratch_) + b(wall_items_) + b(plate_active_) +
-         b(acc_) + b(wall_acc_);
+  std::size_t grids = 0;
+  for (const auto& g : grid_) grids += b(g.start) + b(g.sphere);
+  return b(pos_) + b(vel_) + b(angmom_) + b(force_) + b(torque_) + b(quat_) + b(rot_) + b(id_) + b(offset_base_) +
+         b(contact_sum_) + b(ref_pos_) + b(ref_quat_) + b(tmpl4_) + grids + b(pairs_) + b(pose_) + b(rel_q_) +
+         b(ent_a_) + b(ent_b_) + b(prn_a_) + b(prn_b_) + b(pair_split_) + b(wall_items_) + b(wall_threshold_) +
+         b(plate_active_) + b(acc_) + b(wall_acc_);
+}
+
+std::size_t CpuBackend::step_bytes() const {
+  const std::size_t nP = pos_.size();
+  // Platelet state read and written by the kicks and drifts, rotation matrices, reference poses of the checks.
+  std::size_t bytes = nP * (4 * sizeof(Vec3) + sizeof(Quat) + sizeof(Mat3) + sizeof(Vec3) + sizeof(Quat) + sizeof(int));
+  bytes += pairs_.size() * (sizeof(PlatePair) + sizeof(RelPose) + sizeof(Quat));
+  bytes += static_cast<std::size_t>(pruned_pairs()) * 2 * sizeof(std::uint16_t);
+  bytes += acc_.size() * sizeof(double) + wall_items_.size() * sizeof(WallItem) + wall_threshold_.size() * sizeof(double);
+  // Template records of the variants in use (read once from memory, then from cache).
+  const int variants = std::min<int>(setup_.tmpl.variants, static_cast<int>(std::max<std::size_t>(nP, 1)));
+  bytes += static_cast<std::size_t>(variants) * setup_.tmpl.count() * sizeof(Sphere4);
+  return bytes;
 }
 
 StepReport CpuBackend::report() {
@@ -91,10 +142,11 @@ StepReport CpuBackend::report() {
     r.max_speed = std::max(r.max_speed, norm(vel_[p]));
     r.sum_net_force += norm(force_[p] + t.mass * last_gravity_);
     r.sum_contact_force += contact_sum_[p];
+    r.max_contact_sum = std::max(r.max_contact_sum, contact_sum_[p]);
   }
   r.interacting_pairs = interacting_;
   r.wall_pairs = wall_pairs_;
-  r.list_pairs = static_cast<long long>(outer_nbr_.size());
+  r.list_pairs = static_cast<long long>(ent_a_.size());
   for (auto a : plate_active_) r.active_platelets += a;
   r.rebuilds = rebuilds_;
   r.wall_force = wall_force_;
@@ -105,6 +157,11 @@ StepReport CpuBackend::report() {
     r.wall_force_mean[w] = wall_force_samples_ ? (1.0 / wall_force_samples_) * wall_force_sum_[w] : wall_force_[w];
     r.wall_normal_mean[w] = wall_force_samples_ ? wall_normal_sum_[w] / wall_force_samples_ : wall_normal_[w];
   }
+  // Guards. The CPU accumulates in double precision, with no fixed-point range to leave: sum_out_of_range stays
+  // false (a sum that overflows double is a non-finite force and sets nonfinite).
+  r.clamped_pairs = guard_clamped_;
+  r.nonfinite = guard_nonfinite_;
+  r.sum_out_of_range = false;
   return r;
 }
 

@@ -1,44 +1,53 @@
 // OpenMP CPU backend.
 //
-// Data. Platelet states in small arrays (a few thousand). At each neighbour-list rebuild (neighbours.cpp):
-//  - a platelet broad phase: pairs whose bounding spheres come within reach (cell index over centres), then a
-//    slab test (each platelet is a thin disc: the other's extent along its normal must reach its slab);
-//  - candidate spheres: those of a candidate pair that lie inside the partner's slab and rim, within reach;
-//  - candidate spheres binned into cells sorted by Morton code (CellIndex) for the search; a half Verlet list
-//    (CSR, b > a) between spheres of different platelets, rows sorted by the platelet of b, each entry with
-//    its periodic shift;
-//  - the listed spheres (those with at least one list entry) compacted, platelet by platelet in template
-//    order, into the per-sphere buffers the force loop reads; spheres with nothing nearby cost nothing;
+// Data. Platelet states in small arrays (a few thousand); the template (all variants) once, as 32-byte records
+// (body-frame offset, radius with the sign of the kind). Nothing per sphere is stored or updated per step. At
+// each rebuild (neighbours.cpp):
+//  - a platelet broad phase: pairs (i < j, and every periodic image of j within reach) whose bounding spheres
+//    come within 2 R_b + cutoff + skin (cell index over the centres);
+//  - per such platelet pair a lower bound on the separation of any of its sphere pairs (bounding spheres and
+//    the slab of each thin disc); where it is below cutoff + skin, a narrow phase in i's body frame: the spheres
+//    b of j that lie in i's slab and rim, each looked up in an in-plane cell grid of i's template variant
+//    (built once per variant), give the template index pairs (a, b) within r_a + r_b + cutoff + skin;
+//  - every platelet pair is kept, also with no entries (its relative motion is checked every step), with its
+//    periodic shift, its relative pose at the rebuild and the relative motion that forces the next rebuild;
 //  - per wall, the (platelet, sphere) items within reach of the wall.
-// Per step (pair_forces.cpp): rotation matrices and lever arms of the listed spheres, the list pruned to
-// cutoff + skin/5 when due (two-level Verlet list), the pair loop, the wall loop, the reduction;
-// integrate.cpp: kicks and drifts.
+// Per step (pair_forces.cpp): rotation matrices, then per platelet pair the relative pose (R, t) of j in i's
+// frame once (rigid_pairs.hpp), the pair's entries pruned to cutoff + skin/5 when its own relative motion since
+// the last prune calls for it (two-level list, per pair), and the sum over its entries of the template-pair
+// force, from the template offsets directly: d = o_a - (R o_b + t). The pair's force and torque on i are summed
+// in i's frame, j's torque follows from partner_torque(), both turn to world frame with R_i. Then the wall loop
+// and the reduction; integrate.cpp: kicks and drifts. The step's cost follows the listed sphere pairs and the
+// platelet pairs, not the sphere count.
 //
-// Thread mapping: the pair loop splits list rows over threads in equal shares of list entries, the wall loop
-// splits wall items likewise; each thread reduces into its own per-platelet force/torque accumulator, and the
-// accumulators are summed in thread order, so results are bitwise reproducible for a fixed thread count (no
-// atomics anywhere). Loops over platelets, and all of a step's force work below a threshold, run on one thread.
+// Thread mapping: platelet pairs are split over threads in equal shares of list entries (fixed at the
+// rebuild), wall items in equal contiguous shares; each thread reduces into its own per-platelet force/torque
+// accumulator, and the accumulators are summed in thread order, so results are bitwise reproducible for a fixed
+// thread count (no atomics anywhere). Loops over platelets, and all of a step's force work below a threshold,
+// run on one thread.
 #pragma once
 #include <cstddef>
+#include <cstdint>
 #include <vector>
 
 #include "cell_index.hpp"
 #include "claydem/backend.hpp"
+#include "claydem/rigid_pairs.hpp"
 
 namespace claydem::cpu {
 
-// A 32-byte sphere record of the per-step buffers (position and radius, or lever arm).
+// A 32-byte template sphere record: body-frame offset and w = radius (face sphere) or -radius (edge sphere).
 struct alignas(32) Sphere4 {
   double x, y, z, w;
 };
 
 // Wall-clock seconds spent in each phase since initialize() (for bench/bench_cpu; omp_get_wtime per phase).
 struct PhaseTimes {
-  double check = 0;      // needs_rebuild()
-  double rebuild = 0;    // broad phase, sorting, neighbour and wall lists
-  double positions = 0;  // rotation matrices, sphere positions and lever arms
-  double prune = 0;      // dynamic pruning of the list (prune check included in check)
-  double pairs = 0;      // sphere-sphere forces
+  double check = 0;      // rebuild decision (relative motion of the platelet pairs, centres, walls)
+  double rebuild = 0;    // broad phase, narrow phase, wall lists
+  double positions = 0;  // rotation matrices and the relative poses of the platelet pairs
+  double prune = 0;      // not timed separately: per-pair pruning runs inside the pair loop (counted in pairs)
+  double pairs = 0;      // sphere-sphere forces (and the per-pair prunes)
   double walls = 0;      // sphere-wall forces
   double reduce = 0;     // per-thread accumulators to platelet forces
   double integrate = 0;  // kicks and drifts
@@ -62,85 +71,97 @@ class CpuBackend final : public Backend {
   void reset_phase_times() { times_ = PhaseTimes{}; }
   // Bytes held by the backend's buffers (capacity, not size).
   std::size_t memory_bytes() const;
-  // Spheres in the per-step buffers (those with a list entry) and platelet pairs passing the broad phase.
-  int listed_spheres() const { return static_cast<int>(s_plate_.size()); }
-  long long candidate_pairs() const { return candidate_pairs_; }
-  // Entries of the pruned list the pair loop reads, and prunes so far.
-  long long pruned_pairs() const { return static_cast<long long>(nbr_.size()); }
-  long long prunes() const { return prunes_; }
+  // Bytes of the buffers a force step reads or writes, each counted once (platelet state, rotation matrices,
+  // platelet-pair records and poses, the pruned entries the pair loop reads, accumulators, wall items, and the
+  // template records of the variants in use). A count from the data structures, not a measured traffic.
+  std::size_t step_bytes() const;
+  // Platelet pairs in the list (broad phase), and those of them with sphere entries.
+  long long candidate_pairs() const { return static_cast<long long>(pairs_.size()); }
+  long long pairs_with_entries() const;
+  // Entries of the pruned lists the pair loop reads now, and per-pair prunes so far.
+  long long pruned_pairs() const;
+  long long prunes() const;
+  // Switch the per-pair pruning off (the pair loop then reads the full list; for measuring whether it pays).
+  void set_pruning(bool on) { pruning_ = on; }
 
  private:
   // neighbours.cpp
-  bool needs_rebuild() const;
+  bool needs_rebuild();
   void rebuild();
-  void broad_phase(std::vector<std::pair<int, int>>& pairs) const;
+  void build_template_grids();
+  void narrow_phase(int pair, std::vector<std::uint16_t>& ea, std::vector<std::uint16_t>& eb) const;
   void build_wall_lists();
-  double inner_skin() const;
-  bool needs_prune() const;
-  void prune();
+  void prune_pair(int pair, const RelPose& P);
   // pair_forces.cpp
   void evaluate(bool want_energy, double* energy);
-  void update_sphere_positions();
-  template <bool Periodic, bool Energy>
-  void pair_loop(int tid, double* acc, long long& inter, double& energy) const;
-  template <bool Periodic, int Law>
-  void pair_loop_chunked(int tid, double* acc, long long& inter);
+  bool update_poses();
+  template <int Law>
+  void pair_loop(int tid, double* acc, long long& inter, long long& clamped);
+  void pair_loop_energy(int tid, double* acc, long long& inter, double& energy) const;
   template <bool Energy>
-  void wall_loop(int tid, double* acc, double* wall_acc, long long& pairs, double& energy) const;
+  void wall_loop(int tid, double* acc, double* wall_acc, long long& pairs, long long& clamped, double& energy) const;
+  void reset_guards();
 
   BackendSetup setup_;
   LawTable law_;
   std::vector<Wall> walls_;
   int threads_ = 1;
+  bool pruning_ = true;
   // Template constants for the slab tests: largest |z| and in-plane radius of the sphere centres.
   double tmpl_zc_ = 0, tmpl_rhoc_ = 0;
+  // The template, all variants: tmpl4_[v * count + s].
+  std::vector<Sphere4> tmpl4_;
+  // In-plane cell grid of each variant's sphere centres (body frame, cells of 2 max_radius + cutoff + skin):
+  // the narrow phase looks up the 3 x 3 cells around a partner sphere.
+  struct TemplateGrid {
+    double x0 = 0, y0 = 0, h = 1;
+    int nx = 1, ny = 1;
+    std::vector<int> start;               // nx * ny + 1
+    std::vector<std::uint16_t> sphere;    // template indices, cell by cell
+  };
+  std::vector<TemplateGrid> grid_;
 
   // Platelets.
   std::vector<Vec3> pos_, vel_, angmom_, force_, torque_;
   std::vector<Quat> quat_;
   std::vector<Mat3> rot_;            // rotation matrices of the current poses
   std::vector<int> id_;
-  std::vector<int> offset_base_;     // index of the platelet's template variant in tmpl.offset
+  std::vector<int> offset_base_;     // index of the platelet's template variant in tmpl4_ / tmpl.offset
   std::vector<double> contact_sum_;  // sum |f| per platelet
   std::vector<Vec3> ref_pos_;        // poses at the last rebuild
   std::vector<Quat> ref_quat_;
   std::vector<Wall> ref_walls_;      // walls at the last rebuild
+  std::vector<double> disp_;         // displacement bound of each platelet since the last rebuild (needs_rebuild)
 
-  // Listed spheres, platelet by platelet (see rebuild()). Per sphere one 32-byte record of lever arm and radius,
-  // so the pair loop's gather of sphere b touches one cache line; its position is its platelet's centre (pos_)
-  // plus the lever arm, and separations are formed from centre and lever differences (pair_forces.cpp).
-  std::vector<Sphere4> s_lev_;  // lever arm (world offset from the platelet centre) and radius
-  std::vector<int> s_plate_, s_tmpl_;
-  std::vector<unsigned char> s_kind_;
-  // Periodic boxes: at a rebuild every platelet centre is shifted by whole periods into the box (img_) for the
-  // cell search, and each list entry records the whole-period shift of b's unwrapped position that is its
-  // minimum image (an index into img_table_). Between rebuilds no pair moves by half a period, so it stays right.
-  std::vector<Vec3> img_;
-  std::vector<double> img_table_;  // 3 per shift
-  // Half neighbour list (pruned, see prune()): for sorted sphere a, entries nbr_[nbr_start_[a] .. nbr_start_[a+1]) are b > a, sorted
-  // by the platelet of b, then b; nbr_img_ is the shift of each entry.
-  std::vector<long long> nbr_start_;
-  std::vector<int> nbr_;
-  std::vector<unsigned char> nbr_img_;
-  // The outer list (cutoff + skin at the rebuild), same layout; nbr_* above is its pruned copy.
-  std::vector<long long> outer_start_;
-  std::vector<int> outer_nbr_;
-  std::vector<unsigned char> outer_img_;
-  std::vector<Vec3> prune_pos_;  // poses at the last prune
-  std::vector<Quat> prune_quat_;
-  bool prune_due_ = true;
-  long long prunes_ = 0;
-  std::vector<int> owner_;       // row (sphere a) of each list entry
-  long long chunk_cap_ = 0;      // list entries per chunk of the pair loop (>= the longest row)
-  std::vector<double> scratch_;  // threads x chunk_cap_ x 5: per-entry results of the pair loop's first pass
-  std::vector<int> row_split_;  // thread th takes rows [row_split_[th], row_split_[th+1]): equal list entries
+  // Platelet pairs (i < j, one record per periodic image of j within reach), sorted by (i, j, shift).
+  struct PlatePair {
+    int i, j;
+    Vec3 shift;           // whole periods added to x_j (its image)
+    long long start;      // first entry in ent_a_/ent_b_ (outer list) and in prn_a_/prn_b_ (pruned copy)
+    int n_outer, n_pruned;
+    double threshold;     // relative motion of j in i's frame that forces a rebuild (>= skin)
+    Quat ref_q;           // relative orientation conj(q_i) q_j and position t at the rebuild
+    Vec3 ref_t;
+    Quat prune_q;         // the same at the pair's last prune
+    Vec3 prune_t;
+    long long prunes;
+  };
+  std::vector<PlatePair> pairs_;
+  // Per step, per pair: the relative pose (R, t) and the relative orientation.
+  std::vector<RelPose> pose_;
+  std::vector<Quat> rel_q_;
+  // Outer list: template index pairs (a of i, b of j) within cutoff + skin at the rebuild, per pair sorted by
+  // (b, a); and its pruned copy (entries within cutoff + inner skin at the pair's last prune, same order).
+  std::vector<std::uint16_t> ent_a_, ent_b_, prn_a_, prn_b_;
+  std::vector<int> pair_split_;  // thread th takes pairs [pair_split_[th], pair_split_[th+1]): equal entries
   // Wall items: (wall, platelet, template sphere) within reach of the wall, sorted by wall then platelet.
   struct WallItem {
     int wall, plate, sphere;
   };
   std::vector<WallItem> wall_items_;
-  std::vector<unsigned char> plate_active_;  // platelets with sphere-level work (list or wall items)
-  long long candidate_pairs_ = 0;
+  // Per platelet and wall: the displacement of the platelet plus the motion of the wall that forces a rebuild.
+  std::vector<double> wall_threshold_;
+  std::vector<unsigned char> plate_active_;  // platelets with sphere-level work (list entries or wall items)
 
   std::vector<double> acc_;       // threads x platelets x 7
   std::vector<double> wall_acc_;  // threads x walls x 4
@@ -148,6 +169,9 @@ class CpuBackend final : public Backend {
   std::vector<double> wall_normal_, wall_normal_sum_;
   int wall_force_samples_ = 0;
   long long steps_ = 0, rebuilds_ = 0, interacting_ = 0, wall_pairs_ = 0;
+  // Guards (StepReport), accumulated since reset_guards().
+  long long guard_clamped_ = 0;
+  bool guard_nonfinite_ = false;
   bool forces_valid_ = false;
   Vec3 last_gravity_{0, 0, 0};
   PhaseTimes times_;

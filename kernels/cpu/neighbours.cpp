@@ -1,14 +1,21 @@
-// Neighbour lists of the CPU backend: when to rebuild, the platelet broad phase, the sphere-level half Verlet
-// list and the wall lists. See cpu_backend.hpp for the data model.
+// Pair lists of the CPU backend: when to rebuild, the platelet broad phase, the per-platelet-pair narrow phase
+// in the body frame (template index pairs), the per-pair pruning and the wall lists. See cpu_backend.hpp for the
+// data model and include/claydem/rigid_pairs.hpp for the relative pose.
 //
-// Reach. A list holds every sphere pair whose surface separation is below cutoff + skin at the rebuild; the
-// lists are rebuilt as soon as some sphere may have moved skin/2 (displacement_bound of its platelet) or a wall
-// may have moved skin/2, so no pair can come within the cutoff unseen. Every filter below is conservative
-// with respect to that reach.
+// Reach and validity. A platelet pair's list holds every template pair (a, b) whose surface separation is below
+// cutoff + skin at the rebuild. In i's body frame only j's spheres move, each by at most
+// relative_motion_bound(pose at the rebuild, pose now, R_b), so the list stays complete while that bound is
+// below the skin (the full skin: nothing moves on i's side); the sum of the two platelets' own displacement
+// bounds (rigid_body.hpp) bounds the same change, and the smaller of the two is used. A pair whose spheres were all further apart than a
+// lower bound s (bounding spheres, slabs) may take more: threshold = max(skin, s - cutoff). Platelet pairs not
+// in the list had bounding spheres more than 2 R_b + cutoff + skin apart: they can only interact once some
+// centre has moved skin/2 (rotation does not move a bounding sphere). Wall items: a sphere of p approaches a
+// wall by at most p's displacement bound plus the wall's motion; the threshold per (platelet, wall) is
+// max(skin, lower bound of the separation at the rebuild - cutoff). Every filter below is conservative with
+// respect to these reaches.
 //
-// Thread mapping: candidate spheres are marked per platelet (one platelet per iteration, so each thread writes
-// only its own platelet's flags); the list rows are built over contiguous ranges of sorted spheres, one range
-// per thread, and concatenated in thread order, so the lists do not depend on the thread count.
+// Thread mapping: the narrow phase runs one platelet pair per iteration into that pair's own buffers, which are
+// concatenated in pair order, so the lists do not depend on the thread count.
 #include <omp.h>
 
 #include <algorithm>
@@ -23,6 +30,8 @@ namespace claydem::cpu {
 namespace {
 
 constexpr int kParallelPlatelets = 1024;
+// Per-pair cost of the pair loop in list entries (relative pose, prune check, reduction): for the thread split.
+constexpr long long kPairOverheadEntries = 24;
 
 // How far a wall has moved between two states of it (infinite if it changed shape or orientation).
 double wall_motion(const Wall& ref, const Wall& now) {
@@ -34,340 +43,317 @@ double wall_motion(const Wall& ref, const Wall& now) {
   return std::fabs(now.radius - ref.radius) + std::hypot(now.point.x - ref.point.x, now.point.y - ref.point.y);
 }
 
-struct MinImage {
-  Box box;
-  Vec3 L;
-  explicit MinImage(const Box& b) : box(b), L(b.length()) {}
-  Vec3 operator()(Vec3 d) const {
-    return {min_image(d.x, box.periodic[0], L.x), min_image(d.y, box.periodic[1], L.y),
-            min_image(d.z, box.periodic[2], L.z)};
-  }
-};
+bool finite_pose(Vec3 x, Quat q) {
+  return std::isfinite(x.x) && std::isfinite(x.y) && std::isfinite(x.z) && std::isfinite(q.w) && std::isfinite(q.x) &&
+         std::isfinite(q.y) && std::isfinite(q.z);
+}
 
 }  // namespace
 
-bool CpuBackend::needs_rebuild() const {
-  const double half_skin = 0.5 * setup_.neighbours.skin;
-  for (size_t w = 0; w < walls_.size(); ++w)
-    if (wall_motion(ref_walls_[w], walls_[w]) > half_skin) return true;
+// The in-plane cell grid of each variant's sphere centres. Cells are 2 max_radius + cutoff + skin wide, so
+// every sphere within reach of a point lies in the 3 x 3 cells around the point's cell.
+void CpuBackend::build_template_grids() {
+  const PlateletTemplate& t = setup_.tmpl;
+  const int nt = t.count();
+  const double h = 2 * t.max_radius + law_.shape.cutoff + setup_.neighbours.skin;
+  grid_.assign(t.variants, TemplateGrid{});
+  for (int v = 0; v < t.variants; ++v) {
+    TemplateGrid& g = grid_[v];
+    const Sphere4* s = tmpl4_.data() + static_cast<size_t>(v) * nt;
+    double x0 = INFINITY, y0 = INFINITY, x1 = -INFINITY, y1 = -INFINITY;
+    for (int i = 0; i < nt; ++i) {
+      x0 = std::min(x0, s[i].x); x1 = std::max(x1, s[i].x);
+      y0 = std::min(y0, s[i].y); y1 = std::max(y1, s[i].y);
+    }
+    g.h = h;
+    g.x0 = x0;
+    g.y0 = y0;
+    g.nx = static_cast<int>(std::floor((x1 - x0) / h)) + 1;
+    g.ny = static_cast<int>(std::floor((y1 - y0) / h)) + 1;
+    std::vector<int> cell(nt);
+    g.start.assign(static_cast<size_t>(g.nx) * g.ny + 1, 0);
+    for (int i = 0; i < nt; ++i) {
+      const int cx = std::min(g.nx - 1, static_cast<int>(std::floor((s[i].x - x0) / h)));
+      const int cy = std::min(g.ny - 1, static_cast<int>(std::floor((s[i].y - y0) / h)));
+      cell[i] = cy * g.nx + cx;
+      ++g.start[cell[i] + 1];
+    }
+    for (size_t c = 0; c + 1 < g.start.size(); ++c) g.start[c + 1] += g.start[c];
+    g.sphere.resize(nt);
+    std::vector<int> fill(g.start.begin(), g.start.end() - 1);
+    for (int i = 0; i < nt; ++i) g.sphere[fill[cell[i]]++] = static_cast<std::uint16_t>(i);  // ascending per cell
+  }
+}
+
+// Rotation matrices and, per platelet pair, the relative pose of j in i's frame and the relative orientation.
+// Returns false if some platelet pose is not finite.
+bool CpuBackend::update_poses() {
+  const int nP = static_cast<int>(pos_.size());
+  bool ok = true;
+#pragma omp parallel for num_threads(threads_) schedule(static) reduction(&& : ok) if (nP >= kParallelPlatelets)
+  for (int p = 0; p < nP; ++p) {
+    rot_[p] = rotation_matrix(quat_[p]);
+    ok = ok && finite_pose(pos_[p], quat_[p]);
+  }
+  const long long nPairs = static_cast<long long>(pairs_.size());
+  pose_.resize(nPairs);
+  rel_q_.resize(nPairs);
+#pragma omp parallel for num_threads(threads_) schedule(static) if (nPairs >= 4 * kParallelPlatelets)
+  for (long long k = 0; k < nPairs; ++k) {
+    const PlatePair& pp = pairs_[k];
+    pose_[k] = relative_pose(rot_[pp.i], rot_[pp.j], (pos_[pp.j] + pp.shift) - pos_[pp.i]);
+    rel_q_[k] = relative_quat(quat_[pp.i], quat_[pp.j]);
+  }
+  return ok;
+}
+
+// Needs update_poses() of the current state.
+bool CpuBackend::needs_rebuild() {
+  const double skin = setup_.neighbours.skin, half_skin = 0.5 * skin;
   const double R = setup_.tmpl.bounding_radius;
-  const int n = static_cast<int>(pos_.size());
+  const int nP = static_cast<int>(pos_.size()), nW = static_cast<int>(walls_.size());
+  std::vector<double> wm(nW);
+  for (int w = 0; w < nW; ++w) wm[w] = wall_motion(ref_walls_[w], walls_[w]);
+  disp_.resize(nP);
   bool over = false;
-#pragma omp parallel for num_threads(threads_) reduction(|| : over) schedule(static) if (n >= kParallelPlatelets)
-  for (int p = 0; p < n; ++p)
-    over = over || displacement_bound(ref_pos_[p], ref_quat_[p], pos_[p], quat_[p], R) > half_skin;
+  // New platelet pairs: a centre moved skin/2. Walls: displacement bound plus wall motion past the threshold.
+#pragma omp parallel for num_threads(threads_) reduction(|| : over) schedule(static) if (nP >= kParallelPlatelets)
+  for (int p = 0; p < nP; ++p) {
+    disp_[p] = displacement_bound(ref_pos_[p], ref_quat_[p], pos_[p], quat_[p], R);
+    bool o = norm(pos_[p] - ref_pos_[p]) >= half_skin;
+    for (int w = 0; w < nW; ++w) o = o || disp_[p] + wm[w] >= wall_threshold_[static_cast<size_t>(p) * nW + w];
+    over = over || o;
+  }
+  if (over) return true;
+  // Listed platelet pairs: a sphere pair's separation has changed by at most the motion of j in i's frame, and
+  // by at most the sum of the two platelets' own displacement bounds; the smaller one counts. (The first is
+  // the smaller for a stack moving together; the second for far-apart pairs turning independently, where i's
+  // rotation swings j's whole lever arm.)
+  const long long nPairs = static_cast<long long>(pairs_.size());
+#pragma omp parallel for num_threads(threads_) reduction(|| : over) schedule(static) if (nPairs >= 4 * kParallelPlatelets)
+  for (long long k = 0; k < nPairs; ++k) {
+    const PlatePair& pp = pairs_[k];
+    const double moved = std::min(disp_[pp.i] + disp_[pp.j],
+                                  relative_motion_bound(pp.ref_q, pp.ref_t, rel_q_[k], pose_[k].t, R));
+    over = over || moved >= pp.threshold;
+  }
   return over;
 }
 
-// Platelet pairs (p < q) that may hold a sphere pair within reach: bounding spheres within reach (cell index over
-// the centres), then the slab test both ways: the other platelet's extent along this one's normal must reach
-// this one's slab. With zc, rhoc the largest |z| and in-plane radius of the sphere centres (body frame) and
-// c = |n_p . n_q|, the centres of q's spheres lie within rhoc sqrt(1 - c^2) + zc c of q's centre along n_p.
-void CpuBackend::broad_phase(std::vector<std::pair<int, int>>& pairs) const {
+// Narrow phase of one platelet pair at its current pose: the spheres b of j inside i's slab and rim (within
+// the reach of b), each looked up in the 3 x 3 cells of i's template grid around it. Entries come out sorted
+// by (b, a).
+void CpuBackend::narrow_phase(int k, std::vector<std::uint16_t>& ea, std::vector<std::uint16_t>& eb) const {
   const PlateletTemplate& t = setup_.tmpl;
-  const int nP = static_cast<int>(pos_.size());
-  const double skin = setup_.neighbours.skin, cut = law_.shape.cutoff;
-  const double plate_reach = 2 * t.bounding_radius + cut + skin;
-  const double slab_reach = tmpl_zc_ + 2 * t.max_radius + cut + skin;
-  const MinImage mi(setup_.box);
-  std::vector<Vec3> normal(nP);
-  for (int p = 0; p < nP; ++p) normal[p] = body_normal(quat_[p]);
-  CellIndex plates;
-  plates.build(pos_, plate_reach, setup_.box);
-  pairs.clear();
-  for (int p = 0; p < nP; ++p) {
-    plates.for_each_near(pos_[p], [&](int q) {
-      if (q <= p) return;
-      const Vec3 d = mi(pos_[q] - pos_[p]);
-      if (dot(d, d) >= plate_reach * plate_reach) return;
-      const double c = std::min(1.0, std::fabs(dot(normal[p], normal[q])));
-      const double ext = tmpl_rhoc_ * std::sqrt(std::max(0.0, 1.0 - c * c)) + tmpl_zc_ * c;
-      if (std::fabs(dot(d, normal[p])) >= ext + slab_reach) return;
-      if (std::fabs(dot(d, normal[q])) >= ext + slab_reach) return;
-      pairs.emplace_back(p, q);
-    });
+  const PlatePair& pp = pairs_[k];
+  const RelPose& P = pose_[k];
+  const int nt = t.count();
+  const double cut = law_.shape.cutoff, skin = setup_.neighbours.skin;
+  const Sphere4* A = tmpl4_.data() + offset_base_[pp.i];
+  const Sphere4* B = tmpl4_.data() + offset_base_[pp.j];
+  const TemplateGrid& g = grid_[offset_base_[pp.i] / nt];
+  std::vector<std::uint16_t> row;
+  for (int b = 0; b < nt; ++b) {
+    const Sphere4 ob = B[b];
+    const double rb = std::fabs(ob.w);
+    Vec3 lever;
+    const Vec3 u = pair_separation(P, Vec3{0, 0, 0}, Vec3{ob.x, ob.y, ob.z}, lever);  // -(R o_b + t)
+    const double ux = -u.x, uy = -u.y, uz = -u.z;
+    const double reach = rb + t.max_radius + cut + skin;
+    if (std::fabs(uz) >= tmpl_zc_ + reach) continue;
+    if (ux * ux + uy * uy >= (tmpl_rhoc_ + reach) * (tmpl_rhoc_ + reach)) continue;
+    const int cx = static_cast<int>(std::floor((ux - g.x0) / g.h));
+    const int cy = static_cast<int>(std::floor((uy - g.y0) / g.h));
+    row.clear();
+    for (int y = std::max(cy - 1, 0); y <= std::min(cy + 1, g.ny - 1); ++y)
+      for (int x = std::max(cx - 1, 0); x <= std::min(cx + 1, g.nx - 1); ++x) {
+        const int c = y * g.nx + x;
+        for (int s = g.start[c]; s < g.start[c + 1]; ++s) {
+          const int a = g.sphere[s];
+          const Sphere4 oa = A[a];
+          const Vec3 d = Vec3{oa.x, oa.y, oa.z} + u;  // o_a - (R o_b + t)
+          const double lim = std::fabs(oa.w) + rb + cut + skin;
+          if (dot(d, d) < lim * lim) row.push_back(static_cast<std::uint16_t>(a));
+        }
+      }
+    std::sort(row.begin(), row.end());
+    for (auto a : row) {
+      ea.push_back(a);
+      eb.push_back(static_cast<std::uint16_t>(b));
+    }
   }
-  std::sort(pairs.begin(), pairs.end());
 }
 
 void CpuBackend::rebuild() {
   ++rebuilds_;
   const PlateletTemplate& t = setup_.tmpl;
-  const int nP = static_cast<int>(pos_.size()), nt = t.count();
+  const int nP = static_cast<int>(pos_.size());
   const double skin = setup_.neighbours.skin, cut = law_.shape.cutoff;
   ref_pos_ = pos_;
   ref_quat_ = quat_;
   ref_walls_ = walls_;
   for (int p = 0; p < nP; ++p) rot_[p] = rotation_matrix(quat_[p]);
-  const MinImage mi(setup_.box);
 
-  std::vector<std::pair<int, int>> pairs;
-  broad_phase(pairs);
-  candidate_pairs_ = static_cast<long long>(pairs.size());
-
-  // Partners of each platelet (CSR, both directions).
-  std::vector<int> part_start(nP + 1, 0), part(2 * pairs.size());
-  for (const auto& pq : pairs) ++part_start[pq.first + 1], ++part_start[pq.second + 1];
-  for (int p = 0; p < nP; ++p) part_start[p + 1] += part_start[p];
-  {
-    std::vector<int> fill(part_start.begin(), part_start.end() - 1);
-    for (const auto& pq : pairs) part[fill[pq.first]++] = pq.second, part[fill[pq.second]++] = pq.first;
-  }
-
-  // Candidate spheres: a sphere of p is kept if, in the body frame of some partner q, its centre lies within
-  // reach of q's slab |z| <= zc and rim rho <= rhoc (reach = its radius + the largest radius + cutoff + skin).
-  std::vector<unsigned char> cand(static_cast<size_t>(nP) * nt, 0);
-#pragma omp parallel for num_threads(threads_) schedule(dynamic, 4)
-  for (int p = 0; p < nP; ++p) {
-    unsigned char* flag = cand.data() + static_cast<size_t>(p) * nt;
-    for (int k = part_start[p]; k < part_start[p + 1]; ++k) {
-      const int q = part[k];
-      // u = R_q^T (d + R_p t_i), d = x_p - x_q (minimum image).
-      const Vec3 v = transpose_mul(rot_[q], mi(pos_[p] - pos_[q]));
-      Mat3 M;  // R_q^T R_p
-      for (int i = 0; i < 3; ++i)
-        for (int j = 0; j < 3; ++j)
-          M.m[3 * i + j] = rot_[q].m[i] * rot_[p].m[j] + rot_[q].m[3 + i] * rot_[p].m[3 + j] +
-                           rot_[q].m[6 + i] * rot_[p].m[6 + j];
-      for (int i = 0; i < nt; ++i) {
-        if (flag[i]) continue;
-        const Vec3 u = v + M * t.offset[offset_base_[p] + i];
-        const double reach = t.radius[i] + t.max_radius + cut + skin;
-        if (std::fabs(u.z) < tmpl_zc_ + reach && u.x * u.x + u.y * u.y < (tmpl_rhoc_ + reach) * (tmpl_rhoc_ + reach))
-          flag[i] = 1;
-      }
+  // Broad phase over the platelets with a finite pose (a non-finite one interacts with nothing; the guards
+  // report it).
+  const double plate_reach = 2 * t.bounding_radius + cut + skin;
+  std::vector<int> live;
+  std::vector<Vec3> live_pos;
+  for (int p = 0; p < nP; ++p)
+    if (finite_pose(pos_[p], quat_[p])) {
+      live.push_back(p);
+      live_pos.push_back(pos_[p]);
+    } else {
+      guard_nonfinite_ = true;
     }
-  }
-
-  // Platelet centres shifted by whole periods into the box, for the cell index; the list entries record the
-  // shift relative to the unwrapped centres pos_.
+  CellIndex plates;
+  plates.build(live_pos, plate_reach, setup_.box);
   const Box& box = setup_.box;
   const Vec3 L = box.length();
-  const double Ls[3] = {L.x, L.y, L.z}, los[3] = {box.lo.x, box.lo.y, box.lo.z};
-  const double half_L[3] = {0.5 * L.x, 0.5 * L.y, 0.5 * L.z};
-  img_.assign(nP, {0, 0, 0});
-  std::vector<int> wraps(3 * static_cast<size_t>(nP), 0);  // whole periods between pos_ and its image in the box
-  for (int p = 0; p < nP; ++p) {
-    double* im = &img_[p].x;
-    const double* x = &pos_[p].x;
-    for (int ax = 0; ax < 3; ++ax)
-      if (box.periodic[ax]) {
-        wraps[3 * p + ax] = static_cast<int>(std::floor((x[ax] - los[ax]) / Ls[ax]));
-        im[ax] = -Ls[ax] * wraps[3 * p + ax];
-      }
+  const double Ls[3] = {L.x, L.y, L.z};
+  std::vector<PlatePair> cand;
+  for (size_t li = 0; li < live.size(); ++li) {
+    const int p = live[li];
+    plates.for_each_near(pos_[p], [&](int lq) {
+      const int q = live[lq];
+      if (q <= p) return;
+      // The minimum image of q, then every image next to it within reach (several only in boxes shorter than
+      // two reaches).
+      const Vec3 raw = pos_[q] - pos_[p];
+      const double* rv = &raw.x;
+      int k0[3] = {0, 0, 0};
+      for (int ax = 0; ax < 3; ++ax)
+        if (box.periodic[ax]) k0[ax] = -static_cast<int>(std::nearbyint(rv[ax] / Ls[ax]));
+      const int span[3] = {box.periodic[0] ? 1 : 0, box.periodic[1] ? 1 : 0, box.periodic[2] ? 1 : 0};
+      for (int mx = -span[0]; mx <= span[0]; ++mx)
+        for (int my = -span[1]; my <= span[1]; ++my)
+          for (int mz = -span[2]; mz <= span[2]; ++mz) {
+            const Vec3 shift{Ls[0] * (k0[0] + mx) * span[0], Ls[1] * (k0[1] + my) * span[1],
+                             Ls[2] * (k0[2] + mz) * span[2]};
+            const Vec3 d = (pos_[q] + shift) - pos_[p];
+            if (dot(d, d) >= plate_reach * plate_reach) continue;
+            PlatePair pp{};
+            pp.i = p;
+            pp.j = q;
+            pp.shift = shift;
+            cand.push_back(pp);
+          }
+    });
   }
+  std::sort(cand.begin(), cand.end(), [](const PlatePair& a, const PlatePair& b) {
+    if (a.i != b.i) return a.i < b.i;
+    if (a.j != b.j) return a.j < b.j;
+    if (a.shift.x != b.shift.x) return a.shift.x < b.shift.x;
+    if (a.shift.y != b.shift.y) return a.shift.y < b.shift.y;
+    return a.shift.z < b.shift.z;
+  });
+  pairs_.swap(cand);
+  const int nPairs = static_cast<int>(pairs_.size());
+  update_poses();
 
-  // Candidate spheres, platelet by platelet in template order: the order of the per-step buffers. A sphere's
-  // list partners then lie in the few platelets next to its own, each a contiguous block of ~50 KB, so the
-  // pair loop's gathers stay in L2 (a global Morton order interleaves all platelets of a stack and measured
-  // ~1.5x slower on the dense benchmark). The cell index, sorted by Morton code, serves the search.
-  std::vector<Vec3> pts;
-  std::vector<int> plate, tmpl;
-  for (int p = 0; p < nP; ++p)
-    for (int i = 0; i < nt; ++i)
-      if (cand[static_cast<size_t>(p) * nt + i]) {
-        pts.push_back(pos_[p] + img_[p] + rot_[p] * t.offset[offset_base_[p] + i]);
-        plate.push_back(p);
-        tmpl.push_back(i);
-      }
-  const int nC = static_cast<int>(pts.size());
-  CellIndex cells;
-  cells.build(pts, 2 * t.max_radius + cut + skin, setup_.box);
-  const auto& order = cells.order();
-  std::vector<std::uint64_t> key_of(nC);
-  for (int j = 0; j < nC; ++j) key_of[order[j]] = cells.keys()[j];
+  // Per pair: the lower bound of its sphere separations (bounding spheres; slabs: i's sphere centres lie in
+  // |z| <= zc of i's frame, j's within rhoc sqrt(1 - c^2) + zc c of t_z along i's normal, c = |n_i . n_j|, and
+  // the same in j's frame), the rebuild threshold, and the narrow phase where the bound is within reach.
+  std::vector<std::vector<std::uint16_t>> pa(nPairs), pb(nPairs);
+#pragma omp parallel for num_threads(threads_) schedule(dynamic, 4)
+  for (int k = 0; k < nPairs; ++k) {
+    PlatePair& pp = pairs_[k];
+    const RelPose& P = pose_[k];
+    const double c = std::min(1.0, std::fabs(P.R.m[8]));
+    const double ext = tmpl_rhoc_ * std::sqrt(std::max(0.0, 1.0 - c * c)) + tmpl_zc_ * c;
+    const double tzj = P.R.m[2] * P.t.x + P.R.m[5] * P.t.y + P.R.m[8] * P.t.z;  // (R^T t).z: -x_i along n_j
+    const double slab_i = std::fabs(P.t.z) - ext - tmpl_zc_ - 2 * t.max_radius;
+    const double slab_j = std::fabs(tzj) - ext - tmpl_zc_ - 2 * t.max_radius;
+    const double sep_lb = std::max({norm(P.t) - 2 * t.bounding_radius, slab_i, slab_j});
+    pp.threshold = std::max(skin, sep_lb - cut);
+    pp.ref_q = pp.prune_q = rel_q_[k];
+    pp.ref_t = pp.prune_t = P.t;
+    pp.prunes = 0;
+    if (sep_lb < cut + skin) narrow_phase(k, pa[k], pb[k]);
+  }
+  long long total = 0;
+  for (int k = 0; k < nPairs; ++k) {
+    pairs_[k].start = total;
+    pairs_[k].n_outer = static_cast<int>(pa[k].size());
+    total += pairs_[k].n_outer;
+  }
+  ent_a_.resize(total);
+  ent_b_.resize(total);
+  for (int k = 0; k < nPairs; ++k) {
+    std::copy(pa[k].begin(), pa[k].end(), ent_a_.begin() + pairs_[k].start);
+    std::copy(pb[k].begin(), pb[k].end(), ent_b_.begin() + pairs_[k].start);
+  }
+  prn_a_.resize(total);
+  prn_b_.resize(total);
+  for (int k = 0; k < nPairs; ++k) prune_pair(k, pose_[k]);
+  for (auto& pp : pairs_) pp.prunes = 0;
 
-  // Half list: b > a, other platelet, within reach; rows sorted by (platelet of b, b). Each entry keeps the
-  // whole-period shift m (per axis) of its minimum image, packed as (mx+128) | (my+128) << 8 | (mz+128) << 16.
-  struct Entry {
-    int plate, b, shift;
-    bool operator<(const Entry& o) const { return plate != o.plate ? plate < o.plate : b < o.b; }
-  };
-  std::vector<std::vector<Entry>> part_nbr(threads_);
-  std::vector<int> row_len(nC, 0);
-#pragma omp parallel num_threads(threads_)
+  // Pairs split over threads in equal shares of list entries (plus a per-pair overhead).
+  pair_split_.assign(threads_ + 1, nPairs);
+  pair_split_[0] = 0;
   {
-    const int tid = omp_get_thread_num(), nth = omp_get_num_threads();
-    const int a0 = static_cast<int>(static_cast<long long>(nC) * tid / nth);
-    const int a1 = static_cast<int>(static_cast<long long>(nC) * (tid + 1) / nth);
-    std::vector<Entry>& out = part_nbr[tid];
-    std::vector<Entry> row;
-    CellIndex::Range rg[27];
-    int n = 0;
-    for (int a = a0; a < a1; ++a) {
-      if (a == a0 || key_of[a] != key_of[a - 1]) n = cells.ranges_near(pts[a], rg);  // neighbours in the template
-      row.clear();                                                                    // often share a cell
-      const double ra = t.radius[tmpl[a]];
-      for (int k = 0; k < n; ++k)
-        for (int j = rg[k].first; j < rg[k].last; ++j) {
-          const int b = order[j];
-          if (b <= a || plate[b] == plate[a]) continue;
-          const double lim = ra + t.radius[tmpl[b]] + cut + skin;
-          const Vec3 d = pts[a] - pts[b];
-          const double* dv = &d.x;
-          double dm[3];
-          int kk[3] = {0, 0, 0};
-          for (int ax = 0; ax < 3; ++ax) {
-            if (box.periodic[ax] && std::fabs(dv[ax]) > half_L[ax])  // (nearbyint is a libm call: rarely needed)
-              kk[ax] = static_cast<int>(std::nearbyint(dv[ax] / Ls[ax]));
-            dm[ax] = dv[ax] - Ls[ax] * kk[ax];
-          }
-          if (dm[0] * dm[0] + dm[1] * dm[1] + dm[2] * dm[2] < lim * lim) {
-            // The shift for the unwrapped centres pos_ the pair loop uses: k + wraps(a) - wraps(b) periods.
-            int m[3];
-            for (int ax = 0; ax < 3; ++ax) m[ax] = kk[ax] + wraps[3 * plate[a] + ax] - wraps[3 * plate[b] + ax];
-            if (std::abs(m[0]) > 127 || std::abs(m[1]) > 127 || std::abs(m[2]) > 127)
-              throw std::runtime_error("CPU backend: two platelets drifted more than 127 periodic boxes apart");
-            row.push_back({plate[b], b, (m[0] + 128) | (m[1] + 128) << 8 | (m[2] + 128) << 16});
-          }
-        }
-      std::sort(row.begin(), row.end());
-      out.insert(out.end(), row.begin(), row.end());
-      row_len[a] = static_cast<int>(row.size());
+    std::vector<long long> cum(nPairs + 1, 0);
+    for (int k = 0; k < nPairs; ++k) cum[k + 1] = cum[k] + pairs_[k].n_outer + kPairOverheadEntries;
+    for (int th = 1; th < threads_; ++th) {
+      const long long target = cum[nPairs] * th / threads_;
+      pair_split_[th] = static_cast<int>(std::lower_bound(cum.begin(), cum.end(), target) - cum.begin());
+      pair_split_[th] = std::min(std::max(pair_split_[th], pair_split_[th - 1]), nPairs);
     }
   }
-
-  // The distinct shifts, numbered.
-  std::vector<int> shifts;
-  for (const auto& part_list : part_nbr)
-    for (const auto& e : part_list) shifts.push_back(e.shift);
-  std::sort(shifts.begin(), shifts.end());
-  shifts.erase(std::unique(shifts.begin(), shifts.end()), shifts.end());
-  if (shifts.size() > 256)
-    throw std::runtime_error("CPU backend: more than 256 distinct periodic images in the neighbour list; the periodic box is "
-                             "too small for the platelets (make it at least one platelet diameter along each axis)");
-  img_table_.assign(3 * std::max<size_t>(shifts.size(), 1), 0.0);
-  for (size_t i = 0; i < shifts.size(); ++i)
-    for (int ax = 0; ax < 3; ++ax) img_table_[3 * i + ax] = Ls[ax] * (((shifts[i] >> (8 * ax)) & 0xff) - 128);
-
-  // Compaction: keep the candidates that have a list entry (as a or as b), in the same (sorted) order.
-  std::vector<int> new_index(nC, -1);
-  {
-    std::vector<unsigned char> used(nC, 0);
-    for (int a = 0; a < nC; ++a) used[a] = row_len[a] > 0;
-    for (const auto& part_list : part_nbr)
-      for (const auto& e : part_list) used[e.b] = 1;
-    int n = 0;
-    for (int a = 0; a < nC; ++a)
-      if (used[a]) new_index[a] = n++;
-    s_plate_.resize(n); s_tmpl_.resize(n); s_kind_.resize(n); s_lev_.resize(n);
-    nbr_start_.assign(n + 1, 0);
-    for (int a = 0; a < nC; ++a) {
-      const int i = new_index[a];
-      if (i < 0) continue;
-      s_plate_[i] = plate[a];
-      s_tmpl_[i] = tmpl[a];
-      s_kind_[i] = t.kind[tmpl[a]];
-      s_lev_[i].w = t.radius[tmpl[a]];
-      nbr_start_[i + 1] = row_len[a];
-    }
-    for (int i = 0; i < n; ++i) nbr_start_[i + 1] += nbr_start_[i];
-    nbr_.resize(nbr_start_[n]);
-    nbr_img_.resize(nbr_start_[n]);
-    long long off = 0;
-    for (const auto& part_list : part_nbr)
-      for (const auto& e : part_list) {
-        nbr_[off] = new_index[e.b];
-        nbr_img_[off] = static_cast<unsigned char>(std::lower_bound(shifts.begin(), shifts.end(), e.shift) - shifts.begin());
-        ++off;
-      }
-  }
-
-  // That is the outer list; the pair loop reads the pruned list that prune() derives from it.
-  outer_start_.swap(nbr_start_);
-  outer_nbr_.swap(nbr_);
-  outer_img_.swap(nbr_img_);
-  prune_due_ = true;
-  const int nS = static_cast<int>(s_plate_.size());
 
   build_wall_lists();
   plate_active_.assign(nP, 0);
-  for (int i = 0; i < nS; ++i) plate_active_[s_plate_[i]] = 1;
+  for (const auto& pp : pairs_)
+    if (pp.n_outer > 0) plate_active_[pp.i] = plate_active_[pp.j] = 1;
   for (const auto& w : wall_items_) plate_active_[w.plate] = 1;
 }
 
-// Dynamic pruning (two-level Verlet list). The outer list holds pairs within cutoff + skin at the rebuild;
-// the list the pair loop reads holds those of its entries within cutoff + inner skin at the last prune
-// (inner skin = kInnerSkinFraction x skin), re-pruned once some platelet may have moved half the inner skin
-// since. A pruned entry cannot come within the cutoff before that, by the same argument as for the skin. On
-// the dense benchmark this drops ~40% of the entries from every step for a filter pass every few tens of steps.
-double CpuBackend::inner_skin() const { return kInnerSkinFraction * setup_.neighbours.skin; }
-
-bool CpuBackend::needs_prune() const {
-  if (prune_due_) return true;
-  const double half = 0.5 * inner_skin();
-  const double R = setup_.tmpl.bounding_radius;
-  const int n = static_cast<int>(pos_.size());
-  bool over = false;
-#pragma omp parallel for num_threads(threads_) reduction(|| : over) schedule(static) if (n >= kParallelPlatelets)
-  for (int p = 0; p < n; ++p)
-    over = over || displacement_bound(prune_pos_[p], prune_quat_[p], pos_[p], quat_[p], R) > half;
-  return over;
-}
-
-// Needs current sphere positions (update_sphere_positions). Keeps the order of the outer list.
-void CpuBackend::prune() {
-  ++prunes_;
-  prune_due_ = false;
-  prune_pos_ = pos_;
-  prune_quat_ = quat_;
-  const double reach = law_.shape.cutoff + inner_skin();
-  const int nS = static_cast<int>(s_plate_.size());
-  const Sphere4* lv = s_lev_.data();
-  const Vec3* cen = pos_.data();
-  const double* shift = img_table_.data();
-  nbr_start_.assign(nS + 1, 0);
-  nbr_.clear();
-  nbr_img_.clear();
-  for (int a = 0; a < nS; ++a) {
-    for (long long e = outer_start_[a]; e < outer_start_[a + 1]; ++e) {
-      const int b = outer_nbr_[e];
-      const double* sh = shift + 3 * outer_img_[e];
-      const Vec3 ca = cen[s_plate_[a]], cb = cen[s_plate_[b]];
-      const double dx = ((ca.x - cb.x) - sh[0]) + (lv[a].x - lv[b].x);
-      const double dy = ((ca.y - cb.y) - sh[1]) + (lv[a].y - lv[b].y);
-      const double dz = ((ca.z - cb.z) - sh[2]) + (lv[a].z - lv[b].z);
-      const double lim = lv[a].w + lv[b].w + reach;
-      if (dx * dx + dy * dy + dz * dz < lim * lim) {
-        nbr_.push_back(b);
-        nbr_img_.push_back(outer_img_[e]);
-      }
+// Per-pair dynamic pruning (two-level list): the pair loop reads the pair's entries within cutoff + inner skin
+// (inner skin = kInnerSkinFraction x skin) at its last prune, and the pair is re-pruned once j may have moved the
+// inner skin in i's frame since then. A pruned entry cannot come within the cutoff before that. Keeps the order
+// of the outer list.
+void CpuBackend::prune_pair(int k, const RelPose& P) {
+  PlatePair& pp = pairs_[k];
+  ++pp.prunes;
+  pp.prune_q = rel_q_[k];
+  pp.prune_t = P.t;
+  const double reach = law_.shape.cutoff + kInnerSkinFraction * setup_.neighbours.skin;
+  const Sphere4* A = tmpl4_.data() + offset_base_[pp.i];
+  const Sphere4* B = tmpl4_.data() + offset_base_[pp.j];
+  const std::uint16_t* ea = ent_a_.data() + pp.start;
+  const std::uint16_t* eb = ent_b_.data() + pp.start;
+  std::uint16_t* oa = prn_a_.data() + pp.start;
+  std::uint16_t* ob = prn_b_.data() + pp.start;
+  int n = 0;
+  for (int e = 0; e < pp.n_outer; ++e) {
+    const Sphere4 sa = A[ea[e]], sb = B[eb[e]];
+    Vec3 lever;
+    const Vec3 d = pair_separation(P, Vec3{sa.x, sa.y, sa.z}, Vec3{sb.x, sb.y, sb.z}, lever);
+    const double lim = std::fabs(sa.w) + std::fabs(sb.w) + reach;
+    if (dot(d, d) < lim * lim) {
+      oa[n] = ea[e];
+      ob[n] = eb[e];
+      ++n;
     }
-    nbr_start_[a + 1] = static_cast<long long>(nbr_.size());
   }
-
-  owner_.resize(nbr_.size());
-  long long longest = 0;
-  for (int i = 0; i < nS; ++i) {
-    std::fill(owner_.begin() + nbr_start_[i], owner_.begin() + nbr_start_[i + 1], i);
-    longest = std::max(longest, nbr_start_[i + 1] - nbr_start_[i]);
-  }
-  chunk_cap_ = std::max<long long>(256, longest);
-  scratch_.resize(static_cast<size_t>(threads_) * 5 * chunk_cap_);
-
-  // Rows split over threads by list entries, so each thread gets an equal share of the pair loop.
-  row_split_.assign(threads_ + 1, nS);
-  row_split_[0] = 0;
-  for (int th = 1; th < threads_; ++th) {
-    const long long target = static_cast<long long>(nbr_.size()) * th / threads_;
-    row_split_[th] = static_cast<int>(std::lower_bound(nbr_start_.begin(), nbr_start_.end(), target) - nbr_start_.begin());
-    row_split_[th] = std::min(std::max(row_split_[th], row_split_[th - 1]), nS);
-  }
+  pp.n_pruned = n;
 }
 
 // Wall items: spheres whose separation from the wall is below cutoff + skin. A platelet is tested sphere by
 // sphere only if its extent reaches that far: for a plane with normal N, the sphere centres lie within
 // rhoc sqrt(1 - c^2) + zc c of the platelet centre along N (c = |n . N|); for the cylinder, within the bounding
-// radius of the axis distance.
+// radius of the axis distance. The same lower bound of the separation gives the rebuild threshold.
 void CpuBackend::build_wall_lists() {
   const PlateletTemplate& t = setup_.tmpl;
-  const int nP = static_cast<int>(pos_.size()), nt = t.count();
-  const double reach = law_.shape.cutoff + setup_.neighbours.skin;
+  const int nP = static_cast<int>(pos_.size()), nt = t.count(), nW = static_cast<int>(walls_.size());
+  const double skin = setup_.neighbours.skin, reach = law_.shape.cutoff + skin;
   wall_items_.clear();
-  for (int w = 0; w < static_cast<int>(walls_.size()); ++w) {
+  wall_threshold_.assign(static_cast<size_t>(nP) * nW, skin);
+  for (int w = 0; w < nW; ++w) {
     const Wall& wl = walls_[w];
     const int type = static_cast<int>(wl.type);
     for (int p = 0; p < nP; ++p) {
+      if (!finite_pose(pos_[p], quat_[p])) continue;
       Vec3 dir;
       const double centre_sep = wall_separation(type, wl.point, wl.normal, wl.radius, pos_[p], 0.0, dir);
       double ext = t.bounding_radius;
@@ -375,6 +361,7 @@ void CpuBackend::build_wall_lists() {
         const double c = std::min(1.0, std::fabs(dot(body_normal(quat_[p]), wl.normal)));
         ext = tmpl_rhoc_ * std::sqrt(std::max(0.0, 1.0 - c * c)) + tmpl_zc_ * c + t.max_radius;
       }
+      wall_threshold_[static_cast<size_t>(p) * nW + w] = std::max(skin, centre_sep - ext - law_.shape.cutoff);
       if (centre_sep - ext >= reach) continue;
       for (int i = 0; i < nt; ++i) {
         const double sep = wall_separation(type, wl.point, wl.normal, wl.radius, pos_[p] + rot_[p] * t.offset[offset_base_[p] + i],

@@ -1,19 +1,18 @@
-// Forces of the CPU backend: sphere positions from the platelet poses, the sphere-sphere pair loop over the half
-// Verlet list, the sphere-wall loop over the wall items, and the reduction into platelet forces and torques.
+// Forces of the CPU backend: per platelet pair the sum over its template pairs in i's body frame
+// (rigid_pairs.hpp), the sphere-wall loop over the wall items, and the reduction into platelet forces and
+// torques.
 //
-// Thread mapping: thread th takes list rows [row_split_[th], row_split_[th+1]) (equal shares of list entries,
-// fixed at the rebuild) and an equal contiguous share of the wall items. Each thread accumulates into its own
-// per-platelet slice of acc_ (fx fy fz tx ty tz sum|f|); the slices are summed in thread order. No atomics;
-// bitwise reproducible for a fixed thread count.
+// Thread mapping: thread th takes platelet pairs [pair_split_[th], pair_split_[th+1]) (equal shares of list
+// entries, fixed at the rebuild) and an equal contiguous share of the wall items. Each thread accumulates into
+// its own per-platelet slice of acc_ (fx fy fz tx ty tz sum|f|); the slices are summed in thread order. No
+// atomics; bitwise reproducible for a fixed thread count. A pair's own sum does not depend on the thread count
+// at all, and its pruning decisions depend only on its relative pose.
 //
-// In a row (sphere a) the entries are sorted by the platelet of b, so the reaction on b's platelet is summed in
-// registers over each run of equal platelets and written once per run. Periodic boxes: each entry carries its
-// whole-period shift (fixed at the rebuild), so no rounding is done per pair.
-//
-// Precision: a separation is formed as ((centre difference - whole-period shift) + lever arm of a) - lever arm
-// of b, from the unwrapped platelet centres, as the brute-force oracle forms it, never as a difference of world
-// sphere positions: neighbouring centres subtract almost exactly, so the ~0.002 um gaps keep their digits
-// whatever the coordinates (world positions of ~20 um would lose ~1e-15 um per pair).
+// Per pair: R, t once; per entry d = o_a - (R o_b + t) from the two template records, the law, and the sums
+// F += g, tau += o_a x g in registers; at the end F and tau turn to world frame with R_i, and j receives -F and
+// R_i partner_torque(tau, F, t). Nothing per sphere is formed in world coordinates, and the separation carries
+// no large coordinates (t is the centre difference, formed from the unwrapped centres and the pair's whole
+// periodic shift), so the ~0.002 um gaps keep their digits whatever the position of the sample.
 #include <omp.h>
 
 // Square roots here are of sums of squares: errno is never set, so let sqrt be one instruction with no errno branch.
@@ -35,126 +34,9 @@ constexpr int kAcc = 7;
 constexpr int kParallelPlatelets = 1024;
 constexpr long long kParallelEntries = 20000;
 
-// Law kernels of the pair loop (law_form()). pair_loop calls law_force() behind the cutoff test (any
-// exponents; also the energy path); the chunked loop evaluates law_force_65 for every list entry and masks the
-// force by the cutoff test, which costs some arithmetic on the ~40% of entries beyond the cutoff but no
-// mispredicted branches.
+constexpr int kGeneral = static_cast<int>(LawForm::General);
 constexpr int kFixed65 = static_cast<int>(LawForm::Fixed65);
 constexpr int kFixed65Logistic = static_cast<int>(LawForm::Fixed65Logistic);
-
-// Sums of one sphere's list row: the force on the row's own sphere, and the reaction on the platelet of the
-// current run of partners (rows are sorted by the partner's platelet), added to the thread's accumulator A
-// once per run.
-struct RowSums {
-  double fx = 0, fy = 0, fz = 0, fs = 0;
-  int cur = -1;
-  double b[7] = {0, 0, 0, 0, 0, 0, 0};
-  void flush_run(double* A) {
-    if (cur < 0) return;
-    double* B = A + static_cast<size_t>(cur) * kAcc;
-    for (int k = 0; k < 7; ++k) B[k] += b[k];
-  }
-  // Pair force g (on the row's sphere) with partner platelet pb, partner lever arm ob, |f| = af.
-  void add(double* A, int pb, const Sphere4& ob, double gx, double gy, double gz, double af) {
-    fx += gx; fy += gy; fz += gz; fs += af;
-    if (pb != cur) {
-      flush_run(A);
-      cur = pb;
-      for (double& v : b) v = 0;
-    }
-    b[0] -= gx; b[1] -= gy; b[2] -= gz;
-    b[3] -= ob.y * gz - ob.z * gy;
-    b[4] -= ob.z * gx - ob.x * gz;
-    b[5] -= ob.x * gy - ob.y * gx;
-    b[6] += af;
-  }
-  // End of the row: the last run, then the own sphere's force and torque (lever arm la) on its platelet.
-  void finish(double* A, int plate_a, const Sphere4& la) {
-    flush_run(A);
-    if (fs == 0.0) return;
-    double* P = A + static_cast<size_t>(plate_a) * kAcc;
-    P[0] += fx; P[1] += fy; P[2] += fz;
-    P[3] += la.y * fz - la.z * fy;
-    P[4] += la.z * fx - la.x * fz;
-    P[5] += la.x * fy - la.y * fx;
-    P[6] += fs;
-  }
-};
-
-}  // namespace
-
-void CpuBackend::update_sphere_positions() {
-  const PlateletTemplate& t = setup_.tmpl;
-  const int nP = static_cast<int>(pos_.size());
-  const int nS = static_cast<int>(s_plate_.size());
-#pragma omp parallel for num_threads(threads_) schedule(static) if (nP >= kParallelPlatelets)
-  for (int p = 0; p < nP; ++p) rot_[p] = rotation_matrix(quat_[p]);
-  const Mat3* __restrict rot = rot_.data();
-  const Vec3* __restrict off = t.offset.data();
-  const int* __restrict plate = s_plate_.data();
-  const int* __restrict tm = s_tmpl_.data();
-  const int* __restrict base = offset_base_.data();
-  Sphere4* __restrict lv = s_lev_.data();
-#pragma omp parallel for num_threads(threads_) schedule(static) if (nS >= 8192)
-  for (int a = 0; a < nS; ++a) {
-    const Vec3 o = rot[plate[a]] * off[base[plate[a]] + tm[a]];
-    lv[a].x = o.x; lv[a].y = o.y; lv[a].z = o.z;
-  }
-}
-
-template <bool Periodic, bool Energy>
-void CpuBackend::pair_loop(int tid, double* A, long long& inter_out, double& energy_out) const {
-  const LawShape shape = law_.shape;
-  const LawCoeffs coef[3] = {law_.cls[0], law_.cls[1], law_.cls[2]};
-  const double cut = shape.cutoff;
-  const Vec3* __restrict cen = pos_.data();
-  const Sphere4* __restrict lv = s_lev_.data();
-  const unsigned char* __restrict kind = s_kind_.data();
-  const int* __restrict plate = s_plate_.data();
-  const int* __restrict nbr = nbr_.data();
-  const unsigned char* __restrict nimg = nbr_img_.data();
-  const double* __restrict shift = img_table_.data();
-  const long long* __restrict start = nbr_start_.data();
-  long long inter = 0;
-  double energy = 0;
-  const int a0 = row_split_[tid], a1 = row_split_[tid + 1];
-  for (int a = a0; a < a1; ++a) {
-    const Sphere4 la = lv[a];
-    const Vec3 ca = cen[plate[a]];
-    const double ra = la.w;
-    const int ka = kind[a];
-    RowSums row;
-    const long long e1 = start[a + 1];
-    for (long long e = start[a]; e < e1; ++e) {
-      const int b = nbr[e];
-      const Sphere4 ob = lv[b];
-      const Vec3 cb = cen[plate[b]];
-      double dx = ca.x - cb.x, dy = ca.y - cb.y, dz = ca.z - cb.z;
-      if (Periodic) {
-        const double* sh = shift + 3 * nimg[e];
-        dx -= sh[0]; dy -= sh[1]; dz -= sh[2];
-      }
-      dx = (dx + la.x) - ob.x; dy = (dy + la.y) - ob.y; dz = (dz + la.z) - ob.z;
-      const double d2 = dx * dx + dy * dy + dz * dz;
-      const double rb = ob.w;
-      const double lim = ra + rb + cut;
-      if (d2 >= lim * lim) continue;
-      const int cls = pair_class(ka, kind[b]);
-      const double dist = std::sqrt(d2);
-      const double r = dist - ra - rb;
-      const double f = law_force(coef[cls], shape, r);
-      if (Energy) energy += law_energy(coef[cls], shape, r);
-      ++inter;
-      const double s = f / dist;
-      row.add(A, plate[b], ob, s * dx, s * dy, s * dz, std::fabs(f));
-    }
-    row.finish(A, plate[a], la);
-  }
-  inter_out += inter;
-  energy_out += energy;
-}
-
-namespace {
 
 struct LawParams {
   double aa0, aa1, aa2, ab0, ab1, ab2, bb0, bb1, bb2, cut, r_min, k, r_logistic;
@@ -163,87 +45,80 @@ LawParams law_params(const LawTable& l) {
   return {l.cls[0].a_alpha, l.cls[1].a_alpha, l.cls[2].a_alpha, l.cls[0].a_beta, l.cls[1].a_beta, l.cls[2].a_beta,
           l.cls[0].B, l.cls[1].B, l.cls[2].B, l.shape.cutoff, l.shape.r_min, l.shape.k, l.shape.r_logistic};
 }
-struct Pass1In {
-  const int* owner;
-  const int* nbr;
-  const int* plate;
-  const Vec3* cen;
-  const Sphere4* lev;
-  const unsigned char* kind;
-  const unsigned char* nimg;
-  const double* shift;
-};
-struct Pass1Out {
-  double *s, *af, *dx, *dy, *dz;  // F/dist, |F|, separation vector; per entry of the chunk
+
+// Sums of one platelet pair, in i's frame.
+struct PairSums {
+  double fx = 0, fy = 0, fz = 0, tx = 0, ty = 0, tz = 0, fs = 0;
+  long long inter = 0, clamped = 0;
 };
 
-// Pass 1 of the chunked kernel over entries [e0, e0 + n): independent iterations, written so that the
-// compiler vectorises them (gathers of the 32-byte sphere records). Returns the number inside the cutoff.
-template <bool Periodic, int Law>
-inline __attribute__((always_inline)) long long pass1_body(int n, long long e0, const Pass1In& in,
-                                                           const LawParams& lp, const Pass1Out& out) {
-  const int* __restrict owner = in.owner + e0;
-  const int* __restrict nbr = in.nbr + e0;
-  const unsigned char* __restrict nimg = in.nimg + e0;
-  const int* __restrict plate = in.plate;
-  const Vec3* __restrict cen = in.cen;
-  const Sphere4* __restrict lev = in.lev;
-  const unsigned char* __restrict kind = in.kind;
-  const double* __restrict shift = in.shift;
-  double* __restrict os = out.s;
-  double* __restrict oaf = out.af;
-  double* __restrict odx = out.dx;
-  double* __restrict ody = out.dy;
-  double* __restrict odz = out.dz;
-  long long inter = 0;
+// The entries [0, n) of one pair with the law of exponents 6 and 5 (law_force_65), free of data-dependent
+// branches so that the compiler vectorises it (gathers of the 32-byte template records): the force is masked
+// by the cutoff test, which costs some arithmetic on entries beyond the cutoff but no mispredicted branches.
+template <int Law>
+inline __attribute__((always_inline)) void pair_body(int n, const std::uint16_t* __restrict ea,
+                                                     const std::uint16_t* __restrict eb, const Sphere4* __restrict A,
+                                                     const Sphere4* __restrict B, const RelPose& P,
+                                                     const LawParams& lp, PairSums& out) {
+  const double R0 = P.R.m[0], R1 = P.R.m[1], R2 = P.R.m[2], R3 = P.R.m[3], R4 = P.R.m[4], R5 = P.R.m[5],
+               R6 = P.R.m[6], R7 = P.R.m[7], R8 = P.R.m[8];
+  const double t0 = P.t.x, t1 = P.t.y, t2 = P.t.z;
   LawShape shape;
   shape.r_min = lp.r_min;
   shape.k = lp.k;
   shape.r_logistic = lp.r_logistic;
-#pragma omp simd reduction(+ : inter)
-  for (int i = 0; i < n; ++i) {
-    const int ia = owner[i], b = nbr[i];
-    const int pa = plate[ia], pb = plate[b];
-    double dx = cen[pa].x - cen[pb].x, dy = cen[pa].y - cen[pb].y, dz = cen[pa].z - cen[pb].z;
-    if (Periodic) {
-      const int c = 3 * nimg[i];
-      dx -= shift[c]; dy -= shift[c + 1]; dz -= shift[c + 2];
-    }
-    dx = (dx + lev[ia].x) - lev[b].x; dy = (dy + lev[ia].y) - lev[b].y; dz = (dz + lev[ia].z) - lev[b].z;
-    const double ra = lev[ia].w, rb = lev[b].w;
+  double fx = 0, fy = 0, fz = 0, tx = 0, ty = 0, tz = 0, fs = 0;
+  long long inter = 0, clamped = 0;
+#pragma omp simd reduction(+ : fx, fy, fz, tx, ty, tz, fs, inter, clamped)
+  for (int e = 0; e < n; ++e) {
+    const Sphere4 sa = A[ea[e]], sb = B[eb[e]];
+    const double dx = sa.x - (((R0 * sb.x + R1 * sb.y) + R2 * sb.z) + t0);
+    const double dy = sa.y - (((R3 * sb.x + R4 * sb.y) + R5 * sb.z) + t1);
+    const double dz = sa.z - (((R6 * sb.x + R7 * sb.y) + R8 * sb.z) + t2);
+    const double ra = std::fabs(sa.w), rb = std::fabs(sb.w);
+    const int cls = (sa.w < 0 ? 1 : 0) + (sb.w < 0 ? 1 : 0);  // = pair_class() of the kinds (edge: w < 0)
     const double d2 = dx * dx + dy * dy + dz * dz;
     const double lim = ra + rb + lp.cut;
-    const int cls = kind[ia] + kind[b];  // = pair_class() for kinds 0 (face) and 1 (edge)
     const bool inside = d2 < lim * lim;
     const double dist = std::sqrt(d2);
+    const double r = dist - ra - rb;
     const double ca = cls == 0 ? lp.aa0 : (cls == 1 ? lp.aa1 : lp.aa2);
     const double cb = cls == 0 ? lp.ab0 : (cls == 1 ? lp.ab1 : lp.ab2);
     const double cB = cls == 0 ? lp.bb0 : (cls == 1 ? lp.bb1 : lp.bb2);
-    double f = law_force_65<Law == kFixed65Logistic>(ca, cb, cB, shape, dist - ra - rb);
+    double f = law_force_65<Law == kFixed65Logistic>(ca, cb, cB, shape, r);
     f = inside ? f : 0.0;
     inter += inside ? 1 : 0;
-    os[i] = f / dist;
-    oaf[i] = std::fabs(f);
-    odx[i] = dx;
-    ody[i] = dy;
-    odz[i] = dz;
+    clamped += (inside && r < lp.r_min) ? 1 : 0;
+    const double s = f / dist;
+    const double gx = s * dx, gy = s * dy, gz = s * dz;
+    fx += gx; fy += gy; fz += gz;
+    tx += sa.y * gz - sa.z * gy;
+    ty += sa.z * gx - sa.x * gz;
+    tz += sa.x * gy - sa.y * gx;
+    fs += std::fabs(f);
   }
-  return inter;
+  out.fx += fx; out.fy += fy; out.fz += fz;
+  out.tx += tx; out.ty += ty; out.tz += tz;
+  out.fs += fs;
+  out.inter += inter;
+  out.clamped += clamped;
 }
 
-// The same pass compiled twice: for the baseline x86-64 ISA and, chosen at run time where the CPU has them,
-// for AVX2 + FMA (4-wide double vectors with hardware gathers). FMA rounds differently from separate multiply
-// and add, so the two differ in the last bits (far below the 1e-12 of the oracle tests); a given machine
-// always takes the same one, so runs stay bitwise reproducible for a fixed thread count.
-template <bool Periodic, int Law>
-long long pass1_plain(int n, long long e0, const Pass1In& in, const LawParams& lp, const Pass1Out& out) {
-  return pass1_body<Periodic, Law>(n, e0, in, lp, out);
+// The same body compiled twice: for the baseline x86-64 ISA and, chosen at run time where the CPU has them, for
+// AVX2 + FMA (4-wide double vectors with hardware gathers). FMA rounds differently from separate multiply and
+// add, so the two differ in the last bits (far below the 1e-12 of the oracle tests); a given machine always
+// takes the same one, so runs stay bitwise reproducible for a fixed thread count.
+template <int Law>
+void pair_plain(int n, const std::uint16_t* ea, const std::uint16_t* eb, const Sphere4* A, const Sphere4* B,
+                const RelPose& P, const LawParams& lp, PairSums& out) {
+  pair_body<Law>(n, ea, eb, A, B, P, lp, out);
 }
 #if defined(__GNUC__) && defined(__x86_64__)
-template <bool Periodic, int Law>
-__attribute__((target("avx2,fma"))) long long pass1_avx2(int n, long long e0, const Pass1In& in, const LawParams& lp,
-                                                         const Pass1Out& out) {
-  return pass1_body<Periodic, Law>(n, e0, in, lp, out);
+template <int Law>
+__attribute__((target("avx2,fma"))) void pair_avx2(int n, const std::uint16_t* ea, const std::uint16_t* eb,
+                                                   const Sphere4* A, const Sphere4* B, const RelPose& P,
+                                                   const LawParams& lp, PairSums& out) {
+  pair_body<Law>(n, ea, eb, A, B, P, lp, out);
 }
 bool have_avx2() {
   static const bool yes = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma") &&
@@ -251,66 +126,115 @@ bool have_avx2() {
   return yes;
 }
 #else
-template <bool Periodic, int Law>
-long long pass1_avx2(int n, long long e0, const Pass1In& in, const LawParams& lp, const Pass1Out& out) {
-  return pass1_body<Periodic, Law>(n, e0, in, lp, out);
+template <int Law>
+void pair_avx2(int n, const std::uint16_t* ea, const std::uint16_t* eb, const Sphere4* A, const Sphere4* B,
+               const RelPose& P, const LawParams& lp, PairSums& out) {
+  pair_body<Law>(n, ea, eb, A, B, P, lp, out);
 }
 bool have_avx2() { return false; }
 #endif
 
+// Any exponents (law_force behind the cutoff test; the shared sphere_pair_force of rigid_pairs.hpp), and the
+// energy path (law_energy as well).
+template <bool Energy>
+void pair_general(int n, const std::uint16_t* ea, const std::uint16_t* eb, const Sphere4* A, const Sphere4* B,
+                  const RelPose& P, const LawTable& law, PairSums& out, double& energy) {
+  for (int e = 0; e < n; ++e) {
+    const Sphere4 sa = A[ea[e]], sb = B[eb[e]];
+    const Vec3 oa{sa.x, sa.y, sa.z};
+    Vec3 lever;
+    const Vec3 d = pair_separation(P, oa, Vec3{sb.x, sb.y, sb.z}, lever);
+    const double ra = std::fabs(sa.w), rb = std::fabs(sb.w);
+    const LawCoeffs& c = law.cls[pair_class(sa.w < 0 ? kEdge : kFace, sb.w < 0 ? kEdge : kFace)];
+    Vec3 g;
+    double f_abs;
+    bool clamped = false;
+    if (!sphere_pair_force<kGeneral>(d, ra, rb, c, law.shape, g, f_abs, clamped)) continue;
+    if (Energy) energy += law_energy(c, law.shape, std::sqrt(dot(d, d)) - ra - rb);
+    ++out.inter;
+    out.clamped += clamped;
+    out.fx += g.x; out.fy += g.y; out.fz += g.z;
+    const Vec3 tq = cross(oa, g);
+    out.tx += tq.x; out.ty += tq.y; out.tz += tq.z;
+    out.fs += f_abs;
+  }
+}
+
+// A pair's sums in i's frame to the thread's accumulator: world frame by R_i; j gets the reaction.
+inline void add_pair(double* acc, const Mat3& Ri, int i, int j, const Vec3& t, const PairSums& s) {
+  if (s.fs == 0.0) return;
+  const Vec3 F{s.fx, s.fy, s.fz}, T{s.tx, s.ty, s.tz};
+  const Vec3 Fw = Ri * F, Tiw = Ri * T, Tjw = Ri * partner_torque(T, F, t);
+  double* I = acc + static_cast<size_t>(i) * kAcc;
+  double* J = acc + static_cast<size_t>(j) * kAcc;
+  I[0] += Fw.x; I[1] += Fw.y; I[2] += Fw.z;
+  I[3] += Tiw.x; I[4] += Tiw.y; I[5] += Tiw.z;
+  I[6] += s.fs;
+  J[0] -= Fw.x; J[1] -= Fw.y; J[2] -= Fw.z;
+  J[3] += Tjw.x; J[4] += Tjw.y; J[5] += Tjw.z;
+  J[6] += s.fs;
+}
+
 }  // namespace
 
-// The branch-free kernels in two passes over chunks of whole rows. Rows are short (a few entries) and of
-// varying length, so a loop per row mispredicts its exit about once per row and the CPU cannot overlap the
-// square root and divisions of one row with the next. Pass 1 runs over all entries of the chunk, free of
-// data-dependent branches, and leaves per entry the separation vector, F/dist and |F| (0 beyond the cutoff);
-// pass 2 walks the rows and does the cheap sums: a's force, and b's force and torque summed over each run of
-// equal platelets in registers.
-template <bool Periodic, int Law>
-void CpuBackend::pair_loop_chunked(int tid, double* A, long long& inter_out) {
+template <int Law>
+void CpuBackend::pair_loop(int tid, double* acc, long long& inter_out, long long& clamped_out) {
   const LawParams lp = law_params(law_);
-  const Sphere4* __restrict lv = s_lev_.data();
-  const int* __restrict plate = s_plate_.data();
-  const int* __restrict nbr = nbr_.data();
-  const long long* __restrict start = nbr_start_.data();
-  const Pass1In in1{owner_.data(), nbr_.data(), s_plate_.data(), pos_.data(), s_lev_.data(), s_kind_.data(),
-                    nbr_img_.data(), img_table_.data()};
-  const long long cap = chunk_cap_;
-  double* base = scratch_.data() + static_cast<size_t>(tid) * 5 * cap;
-  const Pass1Out buf{base, base + cap, base + 2 * cap, base + 3 * cap, base + 4 * cap};
-  long long inter = 0;
-  int a = row_split_[tid];
-  const int a1 = row_split_[tid + 1];
-  while (a < a1) {
-    const long long e0 = start[a];
-    int a_end = a + 1;  // rows [a, a_end): at least one; cap >= the longest row
-    while (a_end < a1 && start[a_end + 1] - e0 <= cap) ++a_end;
-    const int n = static_cast<int>(start[a_end] - e0);
-    // Pass 1.
-    inter += have_avx2() ? pass1_avx2<Periodic, Law>(n, e0, in1, lp, buf) : pass1_plain<Periodic, Law>(n, e0, in1, lp, buf);
-    // Pass 2.
-    for (; a < a_end; ++a) {
-      RowSums row;
-      const int i1 = static_cast<int>(start[a + 1] - e0);
-      for (int i = static_cast<int>(start[a] - e0); i < i1; ++i) {
-        const int b = nbr[e0 + i];
-        const double sc = buf.s[i];
-        row.add(A, plate[b], lv[b], sc * buf.dx[i], sc * buf.dy[i], sc * buf.dz[i], buf.af[i]);
-      }
-      row.finish(A, plate[a], lv[a]);
-    }
+  const double inner = kInnerSkinFraction * setup_.neighbours.skin;
+  const double R = setup_.tmpl.bounding_radius;
+  const bool avx2 = have_avx2();
+  long long inter = 0, clamped = 0;
+  double unused_energy = 0;
+  for (int k = pair_split_[tid]; k < pair_split_[tid + 1]; ++k) {
+    const PlatePair& pp = pairs_[k];
+    if (pp.n_outer == 0) continue;
+    const RelPose& P = pose_[k];
+    if (pruning_ && relative_motion_bound(pp.prune_q, pp.prune_t, rel_q_[k], P.t, R) >= inner) prune_pair(k, P);
+    const std::uint16_t* ea = (pruning_ ? prn_a_.data() : ent_a_.data()) + pp.start;
+    const std::uint16_t* eb = (pruning_ ? prn_b_.data() : ent_b_.data()) + pp.start;
+    const int n = pruning_ ? pp.n_pruned : pp.n_outer;
+    const Sphere4* A = tmpl4_.data() + offset_base_[pp.i];
+    const Sphere4* B = tmpl4_.data() + offset_base_[pp.j];
+    PairSums s;
+    if (Law == kGeneral) pair_general<false>(n, ea, eb, A, B, P, law_, s, unused_energy);
+    else if (avx2) pair_avx2<Law>(n, ea, eb, A, B, P, lp, s);
+    else pair_plain<Law>(n, ea, eb, A, B, P, lp, s);
+    add_pair(acc, rot_[pp.i], pp.i, pp.j, P.t, s);
+    inter += s.inter;
+    clamped += s.clamped;
   }
   inter_out += inter;
+  clamped_out += clamped;
+}
+
+// The energy path: the outer lists (no pruning, so an energy evaluation never changes what later steps read),
+// law_force and law_energy of any exponents.
+void CpuBackend::pair_loop_energy(int tid, double* acc, long long& inter_out, double& energy_out) const {
+  long long inter = 0;
+  double energy = 0;
+  for (int k = pair_split_[tid]; k < pair_split_[tid + 1]; ++k) {
+    const PlatePair& pp = pairs_[k];
+    if (pp.n_outer == 0) continue;
+    PairSums s;
+    pair_general<true>(pp.n_outer, ent_a_.data() + pp.start, ent_b_.data() + pp.start,
+                       tmpl4_.data() + offset_base_[pp.i], tmpl4_.data() + offset_base_[pp.j], pose_[k], law_, s,
+                       energy);
+    add_pair(acc, rot_[pp.i], pp.i, pp.j, pose_[k].t, s);
+    inter += s.inter;
+  }
+  inter_out += inter;
+  energy_out += energy;
 }
 
 template <bool Energy>
-void CpuBackend::wall_loop(int tid, double* A, double* WA, long long& pairs_out, double& energy_out) const {
+void CpuBackend::wall_loop(int tid, double* A, double* WA, long long& pairs_out, long long& clamped_out,
+                           double& energy_out) const {
   const PlateletTemplate& t = setup_.tmpl;
   const LawShape shape = law_.shape;
   const double cut = shape.cutoff;
   const long long n = static_cast<long long>(wall_items_.size());
   const long long i0 = n * tid / threads_, i1 = n * (tid + 1) / threads_;
-  long long pairs = 0;
+  long long pairs = 0, clamped = 0;
   double energy = 0;
   for (long long i = i0; i < i1; ++i) {
     const WallItem it = wall_items_[i];
@@ -324,6 +248,7 @@ void CpuBackend::wall_loop(int tid, double* A, double* WA, long long& pairs_out,
     const double f = law_force(c, shape, r);
     if (Energy) energy += law_energy(c, shape, r);
     ++pairs;
+    clamped += r < shape.r_min;
     const Vec3 g = f * dir;
     double* P = A + static_cast<size_t>(it.plate) * kAcc;
     P[0] += g.x; P[1] += g.y; P[2] += g.z;
@@ -334,41 +259,35 @@ void CpuBackend::wall_loop(int tid, double* A, double* WA, long long& pairs_out,
     W[0] -= g.x; W[1] -= g.y; W[2] -= g.z; W[3] += f;
   }
   pairs_out += pairs;
+  clamped_out += clamped;
   energy_out += energy;
 }
 
 void CpuBackend::evaluate(bool want_energy, double* energy_out) {
   double t0 = omp_get_wtime();
-  const bool rb = needs_rebuild();
+  const bool poses_finite = update_poses();
   double t1 = omp_get_wtime();
-  times_.check += t1 - t0;
-  if (rb) {
-    rebuild();
-    t0 = t1;
-    t1 = omp_get_wtime();
-    times_.rebuild += t1 - t0;
-  }
-  update_sphere_positions();
+  times_.positions += t1 - t0;
+  const bool rb = needs_rebuild();
   double t2 = omp_get_wtime();
-  times_.positions += t2 - t1;
-  if (needs_prune()) {
-    prune();
+  times_.check += t2 - t1;
+  if (rb) {
+    rebuild();  // leaves the poses of the new pairs
     const double t = omp_get_wtime();
-    times_.prune += t - t2;
+    times_.rebuild += t - t2;
     t2 = t;
   }
 
   const int nP = static_cast<int>(pos_.size());
   const int nW = static_cast<int>(walls_.size());
   const int nWs = std::max(nW, 1);
-  const bool periodic = setup_.box.any_periodic();
   const LawForm law = std::getenv("CLAYDEM_CPU_GENERAL_LAW") ? LawForm::General : law_form(law_);
-  long long inter = 0, wpairs = 0;
+  long long inter = 0, wpairs = 0, clamped = 0;
   double energy = 0, t_pairs_end = t2;
   // Below kParallelEntries list entries and wall items (dilute states) a fork/join costs more than the loops:
   // one thread then takes every share, with the same result.
-  const bool parallel = static_cast<long long>(nbr_.size() + wall_items_.size()) >= kParallelEntries;
-#pragma omp parallel num_threads(threads_) reduction(+ : inter, wpairs, energy) if (parallel)
+  const bool parallel = static_cast<long long>(ent_a_.size() + wall_items_.size()) >= kParallelEntries;
+#pragma omp parallel num_threads(threads_) reduction(+ : inter, wpairs, clamped, energy) if (parallel)
   {
     // Work is cut into threads_ shares; should the runtime give fewer threads, each takes several shares.
     const int nth = omp_get_num_threads();
@@ -377,19 +296,10 @@ void CpuBackend::evaluate(bool want_energy, double* energy_out) {
       std::fill(A, A + static_cast<size_t>(nP) * kAcc, 0.0);
       std::fill(wall_acc_.data() + static_cast<size_t>(tid) * nWs * 4,
                 wall_acc_.data() + static_cast<size_t>(tid + 1) * nWs * 4, 0.0);
-      if (want_energy) {
-        if (periodic) pair_loop<true, true>(tid, A, inter, energy);
-        else pair_loop<false, true>(tid, A, inter, energy);
-      } else if (law == LawForm::General) {
-        if (periodic) pair_loop<true, false>(tid, A, inter, energy);
-        else pair_loop<false, false>(tid, A, inter, energy);
-      } else if (law == LawForm::Fixed65) {
-        if (periodic) pair_loop_chunked<true, kFixed65>(tid, A, inter);
-        else pair_loop_chunked<false, kFixed65>(tid, A, inter);
-      } else {
-        if (periodic) pair_loop_chunked<true, kFixed65Logistic>(tid, A, inter);
-        else pair_loop_chunked<false, kFixed65Logistic>(tid, A, inter);
-      }
+      if (want_energy) pair_loop_energy(tid, A, inter, energy);
+      else if (law == LawForm::General) pair_loop<kGeneral>(tid, A, inter, clamped);
+      else if (law == LawForm::Fixed65) pair_loop<kFixed65>(tid, A, inter, clamped);
+      else pair_loop<kFixed65Logistic>(tid, A, inter, clamped);
     }
     if (!wall_items_.empty()) {
 #pragma omp barrier
@@ -398,8 +308,8 @@ void CpuBackend::evaluate(bool want_energy, double* energy_out) {
       for (int tid = omp_get_thread_num(); tid < threads_; tid += nth) {
         double* A = acc_.data() + static_cast<size_t>(tid) * nP * kAcc;
         double* WA = wall_acc_.data() + static_cast<size_t>(tid) * nWs * 4;
-        if (want_energy) wall_loop<true>(tid, A, WA, wpairs, energy);
-        else wall_loop<false>(tid, A, WA, wpairs, energy);
+        if (want_energy) wall_loop<true>(tid, A, WA, wpairs, clamped, energy);
+        else wall_loop<false>(tid, A, WA, wpairs, clamped, energy);
       }
     }
   }
@@ -409,7 +319,8 @@ void CpuBackend::evaluate(bool want_energy, double* energy_out) {
   times_.walls += t3 - t_pairs_end;
 
   // Sum the per-thread accumulators in thread order: deterministic for a fixed thread count.
-#pragma omp parallel for num_threads(threads_) schedule(static) if (nP >= kParallelPlatelets)
+  bool bad = false;
+#pragma omp parallel for num_threads(threads_) schedule(static) reduction(|| : bad) if (nP >= kParallelPlatelets)
   for (int p = 0; p < nP; ++p) {
     double v[kAcc] = {0, 0, 0, 0, 0, 0, 0};
     for (int th = 0; th < threads_; ++th) {
@@ -419,6 +330,8 @@ void CpuBackend::evaluate(bool want_energy, double* energy_out) {
     force_[p] = {v[0], v[1], v[2]};
     torque_[p] = {v[3], v[4], v[5]};
     contact_sum_[p] = v[6];
+    bad = bad || !(std::isfinite(v[0]) && std::isfinite(v[1]) && std::isfinite(v[2]) && std::isfinite(v[3]) &&
+                   std::isfinite(v[4]) && std::isfinite(v[5]));
   }
   for (int w = 0; w < nW; ++w) {
     Vec3 f{0, 0, 0};
@@ -434,6 +347,10 @@ void CpuBackend::evaluate(bool want_energy, double* energy_out) {
   times_.reduce += omp_get_wtime() - t3;
   interacting_ = inter;
   wall_pairs_ = wpairs;
+  if (!want_energy) {
+    guard_clamped_ += clamped;
+    guard_nonfinite_ = guard_nonfinite_ || bad || !poses_finite;
+  }
   if (energy_out) *energy_out = energy;
   forces_valid_ = true;
 }
