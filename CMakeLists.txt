@@ -41,6 +41,10 @@ add_library(claydem_kernels_cpu STATIC ${CLAYDEM_CPU_SOURCES})
 target_include_directories(claydem_kernels_cpu PUBLIC ${PROJECT_SOURCE_DIR}/include)
 target_link_libraries(claydem_kernels_cpu PUBLIC OpenMP::OpenMP_CXX)
 target_compile_options(claydem_kernels_cpu PRIVATE ${CLAYDEM_CXX_FLAGS} -O3)
+# The pair loop's branch-free kernel vectorises only if sqrt sets no errno and a masked division may be
+# evaluated for every lane (no FP traps are enabled anywhere): neither flag changes a computed value.
+set_source_files_properties(${PROJECT_SOURCE_DIR}/kernels/cpu/pair_forces.cpp PROPERTIES
+                            COMPILE_OPTIONS "-fno-math-errno;-fno-trapping-math")
 
 if(CLAYDEM_ENABLE_CUDA)
   # Before enable_language: afterwards CMake has filled in nvcc's own default (sm_75 for CUDA 13).

@@ -15,7 +15,9 @@
 // periodic shift), so the ~0.002 um gaps keep their digits whatever the position of the sample.
 #include <omp.h>
 
-// Square roots here are of sums of squares: errno is never set, so let sqrt be one instruction with no errno branch.
+// Square roots here are of sums of squares: errno is never set, so let sqrt be one instruction with no errno
+// branch. (CMakeLists.txt also compiles this file with -fno-math-errno -fno-trapping-math: without them the
+// masked kernel below is not if-converted, so not vectorised.)
 #if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC optimize("no-math-errno", "simd-cost-model=unlimited")
 #endif
@@ -67,34 +69,39 @@ inline __attribute__((always_inline)) void pair_body(int n, const std::uint16_t*
   shape.r_min = lp.r_min;
   shape.k = lp.k;
   shape.r_logistic = lp.r_logistic;
+  // Coefficients in locals: selected per entry without loads under a condition (if-conversion).
+  const double aa0 = lp.aa0, aa1 = lp.aa1, aa2 = lp.aa2, ab0 = lp.ab0, ab1 = lp.ab1, ab2 = lp.ab2, bb0 = lp.bb0,
+               bb1 = lp.bb1, bb2 = lp.bb2, cut = lp.cut, r_min = lp.r_min;
   double fx = 0, fy = 0, fz = 0, tx = 0, ty = 0, tz = 0, fs = 0;
   long long inter = 0, clamped = 0;
 #pragma omp simd reduction(+ : fx, fy, fz, tx, ty, tz, fs, inter, clamped)
   for (int e = 0; e < n; ++e) {
-    const Sphere4 sa = A[ea[e]], sb = B[eb[e]];
-    const double dx = sa.x - (((R0 * sb.x + R1 * sb.y) + R2 * sb.z) + t0);
-    const double dy = sa.y - (((R3 * sb.x + R4 * sb.y) + R5 * sb.z) + t1);
-    const double dz = sa.z - (((R6 * sb.x + R7 * sb.y) + R8 * sb.z) + t2);
-    const double ra = std::fabs(sa.w), rb = std::fabs(sb.w);
-    const int cls = (sa.w < 0 ? 1 : 0) + (sb.w < 0 ? 1 : 0);  // = pair_class() of the kinds (edge: w < 0)
+    const int ia = ea[e], ib = eb[e];
+    const double ax = A[ia].x, ay = A[ia].y, az = A[ia].z, aw = A[ia].w;
+    const double bx = B[ib].x, by = B[ib].y, bz = B[ib].z, bw = B[ib].w;
+    const double dx = ax - (((R0 * bx + R1 * by) + R2 * bz) + t0);
+    const double dy = ay - (((R3 * bx + R4 * by) + R5 * bz) + t1);
+    const double dz = az - (((R6 * bx + R7 * by) + R8 * bz) + t2);
+    const double ra = std::fabs(aw), rb = std::fabs(bw);
+    const int cls = (aw < 0 ? 1 : 0) + (bw < 0 ? 1 : 0);  // = pair_class() of the kinds (edge: w < 0)
     const double d2 = dx * dx + dy * dy + dz * dz;
-    const double lim = ra + rb + lp.cut;
+    const double lim = ra + rb + cut;
     const bool inside = d2 < lim * lim;
     const double dist = std::sqrt(d2);
     const double r = dist - ra - rb;
-    const double ca = cls == 0 ? lp.aa0 : (cls == 1 ? lp.aa1 : lp.aa2);
-    const double cb = cls == 0 ? lp.ab0 : (cls == 1 ? lp.ab1 : lp.ab2);
-    const double cB = cls == 0 ? lp.bb0 : (cls == 1 ? lp.bb1 : lp.bb2);
+    const double ca = cls == 0 ? aa0 : (cls == 1 ? aa1 : aa2);
+    const double cb = cls == 0 ? ab0 : (cls == 1 ? ab1 : ab2);
+    const double cB = cls == 0 ? bb0 : (cls == 1 ? bb1 : bb2);
     double f = law_force_65<Law == kFixed65Logistic>(ca, cb, cB, shape, r);
     f = inside ? f : 0.0;
     inter += inside ? 1 : 0;
-    clamped += (inside && r < lp.r_min) ? 1 : 0;
+    clamped += (inside & (r < r_min)) ? 1 : 0;
     const double s = f / dist;
     const double gx = s * dx, gy = s * dy, gz = s * dz;
     fx += gx; fy += gy; fz += gz;
-    tx += sa.y * gz - sa.z * gy;
-    ty += sa.z * gx - sa.x * gz;
-    tz += sa.x * gy - sa.y * gx;
+    tx += ay * gz - az * gy;
+    ty += az * gx - ax * gz;
+    tz += ax * gy - ay * gx;
     fs += std::fabs(f);
   }
   out.fx += fx; out.fy += fy; out.fz += fz;
