@@ -94,7 +94,7 @@ class CpuBackend final : public Backend {
   void prune_pair(int pair, const RelPose& P);
   // pair_forces.cpp
   void evaluate(bool want_energy, double* energy);
-  bool update_poses();
+  bool update_poses(bool all_pairs);
   template <int Law>
   void pair_loop(int tid, double* acc, long long& inter, long long& clamped);
   void pair_loop_energy(int tid, double* acc, long long& inter, double& energy) const;
@@ -118,6 +118,12 @@ class CpuBackend final : public Backend {
     int nx = 1, ny = 1;
     std::vector<int> start;               // nx * ny + 1
     std::vector<std::uint16_t> sphere;    // template indices, cell by cell
+    // Coarse clusters of the same spheres (squares of kClusterSize): centre and radius (largest centre distance
+    // plus sphere radius) in bound, members in cluster_sphere[cluster_start[c] .. cluster_start[c+1]). The
+    // narrow phase drops a whole cluster of j that cannot reach i's slab and rim.
+    std::vector<Sphere4> bound;
+    std::vector<int> cluster_start;
+    std::vector<std::uint16_t> cluster_sphere;
   };
   std::vector<TemplateGrid> grid_;
 

@@ -32,6 +32,8 @@ namespace {
 constexpr int kParallelPlatelets = 1024;
 // Per-pair cost of the pair loop in list entries (relative pose, prune check, reduction): for the thread split.
 constexpr long long kPairOverheadEntries = 24;
+// Side of the square sphere clusters of the narrow phase (um): ~25 clusters of ~40 spheres on the 1 um platelet.
+constexpr double kClusterSize = 0.2;
 
 // How far a wall has moved between two states of it (infinite if it changed shape or orientation).
 double wall_motion(const Wall& ref, const Wall& now) {
@@ -82,12 +84,38 @@ void CpuBackend::build_template_grids() {
     g.sphere.resize(nt);
     std::vector<int> fill(g.start.begin(), g.start.end() - 1);
     for (int i = 0; i < nt; ++i) g.sphere[fill[cell[i]]++] = static_cast<std::uint16_t>(i);  // ascending per cell
+
+    // Clusters.
+    const int mx = static_cast<int>(std::floor((x1 - x0) / kClusterSize)) + 1;
+    const int my = static_cast<int>(std::floor((y1 - y0) / kClusterSize)) + 1;
+    std::vector<std::vector<std::uint16_t>> members(static_cast<size_t>(mx) * my);
+    for (int i = 0; i < nt; ++i) {
+      const int cx = std::min(mx - 1, static_cast<int>(std::floor((s[i].x - x0) / kClusterSize)));
+      const int cy = std::min(my - 1, static_cast<int>(std::floor((s[i].y - y0) / kClusterSize)));
+      members[static_cast<size_t>(cy) * mx + cx].push_back(static_cast<std::uint16_t>(i));
+    }
+    g.bound.clear();
+    g.cluster_start.assign(1, 0);
+    g.cluster_sphere.clear();
+    for (const auto& m : members) {
+      if (m.empty()) continue;
+      Vec3 c{0, 0, 0};
+      for (auto i : m) c += Vec3{s[i].x, s[i].y, s[i].z};
+      c = (1.0 / m.size()) * c;
+      double rad = 0;
+      for (auto i : m) rad = std::max(rad, norm(Vec3{s[i].x, s[i].y, s[i].z} - c) + std::fabs(s[i].w));
+      g.bound.push_back({c.x, c.y, c.z, rad});
+      g.cluster_sphere.insert(g.cluster_sphere.end(), m.begin(), m.end());
+      g.cluster_start.push_back(static_cast<int>(g.cluster_sphere.size()));
+    }
   }
 }
 
-// Rotation matrices and, per platelet pair, the relative pose of j in i's frame and the relative orientation.
+// Rotation matrices and, per platelet pair, the relative pose of j in i's frame and the relative orientation:
+// for every pair (all_pairs, at a rebuild) or for the pairs with list entries (per step; needs_rebuild()
+// forms the others' only when their platelets' own displacement bounds do not already clear them).
 // Returns false if some platelet pose is not finite.
-bool CpuBackend::update_poses() {
+bool CpuBackend::update_poses(bool all_pairs) {
   const int nP = static_cast<int>(pos_.size());
   bool ok = true;
 #pragma omp parallel for num_threads(threads_) schedule(static) reduction(&& : ok) if (nP >= kParallelPlatelets)
@@ -101,6 +129,7 @@ bool CpuBackend::update_poses() {
 #pragma omp parallel for num_threads(threads_) schedule(static) if (nPairs >= 4 * kParallelPlatelets)
   for (long long k = 0; k < nPairs; ++k) {
     const PlatePair& pp = pairs_[k];
+    if (!all_pairs && pp.n_outer == 0) continue;
     pose_[k] = relative_pose(rot_[pp.i], rot_[pp.j], (pos_[pp.j] + pp.shift) - pos_[pp.i]);
     rel_q_[k] = relative_quat(quat_[pp.i], quat_[pp.j]);
   }
@@ -133,16 +162,21 @@ bool CpuBackend::needs_rebuild() {
 #pragma omp parallel for num_threads(threads_) reduction(|| : over) schedule(static) if (nPairs >= 4 * kParallelPlatelets)
   for (long long k = 0; k < nPairs; ++k) {
     const PlatePair& pp = pairs_[k];
-    const double moved = std::min(disp_[pp.i] + disp_[pp.j],
-                                  relative_motion_bound(pp.ref_q, pp.ref_t, rel_q_[k], pose_[k].t, R));
-    over = over || moved >= pp.threshold;
+    if (over || disp_[pp.i] + disp_[pp.j] < pp.threshold) continue;
+    Quat q = rel_q_[k];
+    Vec3 t = pose_[k].t;
+    if (pp.n_outer == 0) {  // pose not formed by update_poses()
+      q = relative_quat(quat_[pp.i], quat_[pp.j]);
+      t = transpose_mul(rot_[pp.i], (pos_[pp.j] + pp.shift) - pos_[pp.i]);
+    }
+    over = relative_motion_bound(pp.ref_q, pp.ref_t, q, t, R) >= pp.threshold;
   }
   return over;
 }
 
-// Narrow phase of one platelet pair at its current pose: the spheres b of j inside i's slab and rim (within
-// the reach of b), each looked up in the 3 x 3 cells of i's template grid around it. Entries come out sorted
-// by (b, a).
+// Narrow phase of one platelet pair at its current pose: the clusters of j that reach i's slab and rim, in them
+// the spheres b of j inside i's slab and rim (within the reach of b), each looked up in the 3 x 3 cells of i's
+// template grid around it. Entries come out sorted by (b, a).
 void CpuBackend::narrow_phase(int k, std::vector<std::uint16_t>& ea, std::vector<std::uint16_t>& eb) const {
   const PlateletTemplate& t = setup_.tmpl;
   const PlatePair& pp = pairs_[k];
@@ -152,35 +186,41 @@ void CpuBackend::narrow_phase(int k, std::vector<std::uint16_t>& ea, std::vector
   const Sphere4* A = tmpl4_.data() + offset_base_[pp.i];
   const Sphere4* B = tmpl4_.data() + offset_base_[pp.j];
   const TemplateGrid& g = grid_[offset_base_[pp.i] / nt];
-  std::vector<std::uint16_t> row;
-  for (int b = 0; b < nt; ++b) {
-    const Sphere4 ob = B[b];
-    const double rb = std::fabs(ob.w);
-    Vec3 lever;
-    const Vec3 u = pair_separation(P, Vec3{0, 0, 0}, Vec3{ob.x, ob.y, ob.z}, lever);  // -(R o_b + t)
-    const double ux = -u.x, uy = -u.y, uz = -u.z;
-    const double reach = rb + t.max_radius + cut + skin;
-    if (std::fabs(uz) >= tmpl_zc_ + reach) continue;
-    if (ux * ux + uy * uy >= (tmpl_rhoc_ + reach) * (tmpl_rhoc_ + reach)) continue;
-    const int cx = static_cast<int>(std::floor((ux - g.x0) / g.h));
-    const int cy = static_cast<int>(std::floor((uy - g.y0) / g.h));
-    row.clear();
-    for (int y = std::max(cy - 1, 0); y <= std::min(cy + 1, g.ny - 1); ++y)
-      for (int x = std::max(cx - 1, 0); x <= std::min(cx + 1, g.nx - 1); ++x) {
-        const int c = y * g.nx + x;
-        for (int s = g.start[c]; s < g.start[c + 1]; ++s) {
-          const int a = g.sphere[s];
-          const Sphere4 oa = A[a];
-          const Vec3 d = Vec3{oa.x, oa.y, oa.z} + u;  // o_a - (R o_b + t)
-          const double lim = std::fabs(oa.w) + rb + cut + skin;
-          if (dot(d, d) < lim * lim) row.push_back(static_cast<std::uint16_t>(a));
+  const TemplateGrid& gj = grid_[offset_base_[pp.j] / nt];
+  // u: position of a point of j in i's frame; inside(): within `reach` of i's slab and rim.
+  auto place = [&](const Sphere4& o) { return P.R * Vec3{o.x, o.y, o.z} + P.t; };
+  auto inside = [&](Vec3 u, double reach) {
+    return std::fabs(u.z) < tmpl_zc_ + reach && u.x * u.x + u.y * u.y < (tmpl_rhoc_ + reach) * (tmpl_rhoc_ + reach);
+  };
+  std::vector<std::uint32_t> found;  // b << 16 | a
+  const int nClusters = static_cast<int>(gj.bound.size());
+  for (int c = 0; c < nClusters; ++c) {
+    if (!inside(place(gj.bound[c]), gj.bound[c].w + t.max_radius + cut + skin)) continue;
+    for (int m = gj.cluster_start[c]; m < gj.cluster_start[c + 1]; ++m) {
+      const int b = gj.cluster_sphere[m];
+      const Sphere4 ob = B[b];
+      const double rb = std::fabs(ob.w);
+      const Vec3 u = place(ob);
+      if (!inside(u, rb + t.max_radius + cut + skin)) continue;
+      const int cx = static_cast<int>(std::floor((u.x - g.x0) / g.h));
+      const int cy = static_cast<int>(std::floor((u.y - g.y0) / g.h));
+      for (int y = std::max(cy - 1, 0); y <= std::min(cy + 1, g.ny - 1); ++y)
+        for (int x = std::max(cx - 1, 0); x <= std::min(cx + 1, g.nx - 1); ++x) {
+          const int cell = y * g.nx + x;
+          for (int s = g.start[cell]; s < g.start[cell + 1]; ++s) {
+            const int a = g.sphere[s];
+            const Sphere4 oa = A[a];
+            const Vec3 d = Vec3{oa.x, oa.y, oa.z} - u;  // o_a - (R o_b + t)
+            const double lim = std::fabs(oa.w) + rb + cut + skin;
+            if (dot(d, d) < lim * lim) found.push_back(static_cast<std::uint32_t>(b) << 16 | static_cast<std::uint32_t>(a));
+          }
         }
-      }
-    std::sort(row.begin(), row.end());
-    for (auto a : row) {
-      ea.push_back(a);
-      eb.push_back(static_cast<std::uint16_t>(b));
     }
+  }
+  std::sort(found.begin(), found.end());
+  for (auto v : found) {
+    ea.push_back(static_cast<std::uint16_t>(v & 0xffff));
+    eb.push_back(static_cast<std::uint16_t>(v >> 16));
   }
 }
 
@@ -249,7 +289,7 @@ void CpuBackend::rebuild() {
   });
   pairs_.swap(cand);
   const int nPairs = static_cast<int>(pairs_.size());
-  update_poses();
+  update_poses(true);
 
   // Per pair: the lower bound of its sphere separations (bounding spheres; slabs: i's sphere centres lie in
   // |z| <= zc of i's frame, j's within rhoc sqrt(1 - c^2) + zc c of t_z along i's normal, c = |n_i . n_j|, and

@@ -132,7 +132,25 @@ bool have_avx2() {
                           !std::getenv("CLAYDEM_CPU_NO_AVX2");
   return yes;
 }
+// And for AVX-512 (8-wide vectors, masked gathers) where the CPU has it.
+template <int Law>
+__attribute__((target("avx512f,avx512dq,avx512vl,avx2,fma,prefer-vector-width=512"))) void pair_avx512(
+    int n, const std::uint16_t* ea, const std::uint16_t* eb, const Sphere4* A, const Sphere4* B, const RelPose& P,
+    const LawParams& lp, PairSums& out) {
+  pair_body<Law>(n, ea, eb, A, B, P, lp, out);
+}
+bool have_avx512() {
+  static const bool yes = have_avx2() && __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq") &&
+                          __builtin_cpu_supports("avx512vl") && !std::getenv("CLAYDEM_CPU_NO_AVX512");
+  return yes;
+}
 #else
+template <int Law>
+void pair_avx512(int n, const std::uint16_t* ea, const std::uint16_t* eb, const Sphere4* A, const Sphere4* B,
+                 const RelPose& P, const LawParams& lp, PairSums& out) {
+  pair_body<Law>(n, ea, eb, A, B, P, lp, out);
+}
+bool have_avx512() { return false; }
 template <int Law>
 void pair_avx2(int n, const std::uint16_t* ea, const std::uint16_t* eb, const Sphere4* A, const Sphere4* B,
                const RelPose& P, const LawParams& lp, PairSums& out) {
@@ -189,7 +207,7 @@ void CpuBackend::pair_loop(int tid, double* acc, long long& inter_out, long long
   const LawParams lp = law_params(law_);
   const double inner = kInnerSkinFraction * setup_.neighbours.skin;
   const double R = setup_.tmpl.bounding_radius;
-  const bool avx2 = have_avx2();
+  const bool avx2 = have_avx2(), avx512 = have_avx512();
   long long inter = 0, clamped = 0;
   double unused_energy = 0;
   for (int k = pair_split_[tid]; k < pair_split_[tid + 1]; ++k) {
@@ -204,6 +222,7 @@ void CpuBackend::pair_loop(int tid, double* acc, long long& inter_out, long long
     const Sphere4* B = tmpl4_.data() + offset_base_[pp.j];
     PairSums s;
     if (Law == kGeneral) pair_general<false>(n, ea, eb, A, B, P, law_, s, unused_energy);
+    else if (avx512) pair_avx512<Law>(n, ea, eb, A, B, P, lp, s);
     else if (avx2) pair_avx2<Law>(n, ea, eb, A, B, P, lp, s);
     else pair_plain<Law>(n, ea, eb, A, B, P, lp, s);
     add_pair(acc, rot_[pp.i], pp.i, pp.j, P.t, s);
@@ -272,7 +291,7 @@ void CpuBackend::wall_loop(int tid, double* A, double* WA, long long& pairs_out,
 
 void CpuBackend::evaluate(bool want_energy, double* energy_out) {
   double t0 = omp_get_wtime();
-  const bool poses_finite = update_poses();
+  const bool poses_finite = update_poses(false);
   double t1 = omp_get_wtime();
   times_.positions += t1 - t0;
   const bool rb = needs_rebuild();
