@@ -2,9 +2,11 @@
 // periodic box) and a dense one (stacks of parallel platelets 0.002 um apart, random rotation about the
 // normal, solid fraction 0.4, periodic), each >= 125 platelets, run for N steps with 1 and 2 threads.
 //
-// Reports sphere-steps/s (all spheres of all platelets x steps / wall time), pair evaluations/s (neighbour-list
-// entries and interacting pairs per step), neighbours per sphere, the share of time in list rebuilds, the
-// backend's buffer bytes and the process RSS, and the per-phase time split. The same configurations can be
+// Reports sphere-steps/s (all spheres of all platelets x steps / wall time), platelet-steps/s, pair
+// evaluations/s (list entries, pruned entries the pair loop reads, and interacting pairs per step), neighbours
+// per sphere, the platelet pairs of the list, the share of time in list rebuilds, the bytes of the buffers a
+// step touches (CpuBackend::step_bytes), the backend's buffer bytes and the process RSS, and the per-phase time
+// split. The same configurations can be
 // written as poses CSV + template CSV (--write-config DIR) and read back (--poses/--template), so other codes
 // can run the same work. See bench/README.md for how to read the table.
 #include <omp.h>
@@ -234,13 +236,14 @@ struct Result {
   double seconds = 0, cpu = 0;
   StepReport report;
   cpu::PhaseTimes times;
-  double memory_mb = 0, rss = 0;
-  long long rebuilds = 0, prunes = 0, loop_entries = 0;
+  double memory_mb = 0, rss = 0, step_bytes = 0;
+  long long rebuilds = 0, prunes = 0, loop_entries = 0, plate_pairs = 0, plate_pairs_touching = 0;
 };
 
-Result run_once(const Config& k, int threads, int steps) {
+Result run_once(const Config& k, int threads, int steps, bool prune) {
   cpu::CpuBackend b;
   b.initialize(setup_of(k, threads), k.scene.state);
+  if (!prune) b.set_pruning(false);
   Dynamics dyn;
   dyn.dt = k.dt;
   b.advance(5, dyn);  // warm-up: first forces, page faults
@@ -264,6 +267,9 @@ Result run_once(const Config& k, int threads, int steps) {
   r.rebuilds = r.report.rebuilds - rb0;
   r.prunes = b.prunes() - pr0;
   r.loop_entries = b.pruned_pairs();
+  r.plate_pairs = b.candidate_pairs();
+  r.plate_pairs_touching = b.pairs_with_entries();
+  r.step_bytes = static_cast<double>(b.step_bytes());
   r.memory_mb = b.memory_bytes() / 1048576.0;
   r.rss = rss_mb();
   if (!std::isfinite(r.report.kinetic_energy)) throw std::runtime_error(k.name + ": the run diverged");
@@ -281,7 +287,7 @@ int main(int argc, char** argv) {
   int steps = 1000, repeat = 3, drift_steps = 500, dilute_n = 125, dense_columns = 9, dense_height = 14;
   double ff_B = 0.0, dilute_fraction = 0.06, dense_fraction = 0.4;
   std::string poses, tmpl, write_dir;
-  bool check = false, no_run = false;
+  bool check = false, no_run = false, no_prune = false;
   app.add_option("--config", configs, "configurations to run: dense, dilute (default both)");
   app.add_option("--poses", poses, "run a configuration from a poses CSV instead (needs --template)");
   app.add_option("--template", tmpl, "template CSV for --poses");
@@ -301,6 +307,7 @@ int main(int argc, char** argv) {
                  "<DIR>/lammps_table.txt (the law as a LAMMPS pair table)");
   app.add_flag("--check", check, "compare forces and torques against the brute-force oracle before and after the runs");
   app.add_flag("--no-run", no_run, "only build (and write / check) the configurations");
+  app.add_flag("--no-prune", no_prune, "switch the per-pair pruning off (the pair loop reads the full list)");
   CLI11_PARSE(app, argc, argv);
 
   std::vector<Config> cfgs;
@@ -360,37 +367,39 @@ int main(int argc, char** argv) {
     for (int th : threads) {
       Result b;
       for (int i = 0; i < repeat; ++i) {
-        Result r = run_once(k, th, steps);
+        Result r = run_once(k, th, steps, !no_prune);
         if (i == 0 || r.seconds < b.seconds) b = r;
       }
       best.push_back(b);
       std::cerr << fmt::format("{} threads {}: {:.3f} s wall, {:.3f} s CPU (best run)\n", k.name, th, b.seconds, b.cpu);
     }
 
-  std::cout << "| config | platelets | spheres | threads | steps/s | sphere-steps/s | list pairs/step | interacting "
-               "pairs/step | pair-loop entries/step (pruned list) | list pair evals/s | interacting evals/s | neighbours/sphere (list, interacting) | "
-               "active platelets | rebuilds, prunes | rebuild share | backend MB | RSS MB | CPU s / wall s |\n"
-               "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+  std::cout << "| config | platelets | spheres | threads | steps/s | sphere-steps/s | platelet-steps/s | list pairs/step | "
+               "interacting pairs/step | pair-loop entries/step (pruned list) | list pair evals/s | interacting evals/s | "
+               "pair-loop evals/s | neighbours/sphere (list, interacting) | platelet pairs (with entries) | active platelets | "
+               "rebuilds, prunes | rebuild share | bytes/step | backend MB | RSS MB | CPU s / wall s |\n"
+               "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
   for (const auto& r : best) {
     const double sps = r.steps / r.seconds;
     const double lp = static_cast<double>(r.report.list_pairs), ip = static_cast<double>(r.report.interacting_pairs);
-    std::cout << fmt::format("| {} | {} | {} | {} | {:.0f} | {} | {} | {} | {} | {} | {} | {:.2f}, {:.2f} | {} | {}, {} | {:.1f}% | {:.1f} | {:.0f} | {:.2f} |\n",
-                             r.config, r.platelets, r.spheres, r.threads, sps, sci(sps * r.spheres), sci(lp), sci(ip),
-                             sci(static_cast<double>(r.loop_entries)), sci(lp * sps), sci(ip * sps), 2 * lp / r.spheres,
-                             2 * ip / r.spheres, r.report.active_platelets, r.rebuilds, r.prunes,
-                             100 * r.times.rebuild / r.seconds, r.memory_mb,
+    const double le = static_cast<double>(r.loop_entries);
+    std::cout << fmt::format("| {} | {} | {} | {} | {:.0f} | {} | {} | {} | {} | {} | {} | {} | {} | {:.2f}, {:.2f} | {} ({}) | {} | {}, {} | {:.1f}% | {} | {:.1f} | {:.0f} | {:.2f} |\n",
+                             r.config, r.platelets, r.spheres, r.threads, sps, sci(sps * r.spheres), sci(sps * r.platelets),
+                             sci(lp), sci(ip), sci(le), sci(lp * sps), sci(ip * sps), sci(le * sps), 2 * lp / r.spheres,
+                             2 * ip / r.spheres, r.plate_pairs, r.plate_pairs_touching, r.report.active_platelets,
+                             r.rebuilds, r.prunes, 100 * r.times.rebuild / r.seconds, sci(r.step_bytes), r.memory_mb,
                              r.rss, r.cpu / r.seconds);
   }
   std::cout << "\nTime per phase (share of the timed run):\n\n"
-               "| config | threads | check | rebuild | positions | prune | pairs | walls | reduce | integrate | other |\n"
-               "|---|---|---|---|---|---|---|---|---|---|---|\n";
+               "| config | threads | check | rebuild | poses | pairs (and per-pair prunes) | walls | reduce | integrate | other |\n"
+               "|---|---|---|---|---|---|---|---|---|---|\n";
   for (const auto& r : best) {
     const auto& t = r.times;
     const double other =
         r.seconds - (t.check + t.rebuild + t.positions + t.prune + t.pairs + t.walls + t.reduce + t.integrate);
     auto pc = [&](double v) { return fmt::format("{:.1f}%", 100 * v / r.seconds); };
-    std::cout << fmt::format("| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n", r.config, r.threads,
-                             pc(t.check), pc(t.rebuild), pc(t.positions), pc(t.prune), pc(t.pairs), pc(t.walls),
+    std::cout << fmt::format("| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n", r.config, r.threads,
+                             pc(t.check), pc(t.rebuild), pc(t.positions), pc(t.pairs), pc(t.walls),
                              pc(t.reduce), pc(t.integrate), pc(other));
   }
 

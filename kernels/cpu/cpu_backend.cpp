@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <limits>
 #include <stdexcept>
 
@@ -16,7 +17,9 @@ void CpuBackend::initialize(const BackendSetup& setup, const PlateletState& stat
   law_ = setup.law;
   walls_ = setup.walls;
   threads_ = setup.threads > 0 ? setup.threads : omp_get_max_threads();
-  steps_ = rebuilds_ = 0;
+  steps_ = rebuilds_ = prunes_done_ = 0;
+  pairs_.clear();
+  pruning_ = !std::getenv("CLAYDEM_CPU_NO_PRUNE");
   times_ = PhaseTimes{};
   const PlateletTemplate& t = setup_.tmpl;
   if (t.count() > std::numeric_limits<std::uint16_t>::max())
@@ -104,7 +107,7 @@ long long CpuBackend::pruned_pairs() const {
 }
 
 long long CpuBackend::prunes() const {
-  long long n = 0;
+  long long n = prunes_done_;
   for (const auto& pp : pairs_) n += pp.prunes;
   return n;
 }

@@ -78,10 +78,11 @@ class CpuBackend final : public Backend {
   // Platelet pairs in the list (broad phase), and those of them with sphere entries.
   long long candidate_pairs() const { return static_cast<long long>(pairs_.size()); }
   long long pairs_with_entries() const;
-  // Entries of the pruned lists the pair loop reads now, and per-pair prunes so far.
+  // Entries of the pruned lists the pair loop reads now, and per-pair prunes since initialize().
   long long pruned_pairs() const;
   long long prunes() const;
-  // Switch the per-pair pruning off (the pair loop then reads the full list; for measuring whether it pays).
+  // Switch the per-pair pruning off (the pair loop then reads the full list; for measuring whether it pays;
+  // also by the environment variable CLAYDEM_CPU_NO_PRUNE).
   void set_pruning(bool on) { pruning_ = on; }
 
  private:
@@ -153,6 +154,7 @@ class CpuBackend final : public Backend {
     long long prunes;
   };
   std::vector<PlatePair> pairs_;
+  long long prunes_done_ = 0;  // per-pair prunes of the pairs of earlier rebuilds
   // Per step, per pair: the relative pose (R, t) and the relative orientation.
   std::vector<RelPose> pose_;
   std::vector<Quat> rel_q_;

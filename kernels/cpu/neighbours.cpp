@@ -175,8 +175,8 @@ bool CpuBackend::needs_rebuild() {
 }
 
 // Narrow phase of one platelet pair at its current pose: the clusters of j that reach i's slab and rim, in them
-// the spheres b of j inside i's slab and rim (within the reach of b), each looked up in the 3 x 3 cells of i's
-// template grid around it. Entries come out sorted by (b, a).
+// the spheres b of j inside i's slab and rim (within the reach of b), each looked up in the cells of i's
+// template grid within its in-plane reach (at most 3 x 3). Entries come out sorted by (b, a).
 void CpuBackend::narrow_phase(int k, std::vector<std::uint16_t>& ea, std::vector<std::uint16_t>& eb) const {
   const PlateletTemplate& t = setup_.tmpl;
   const PlatePair& pp = pairs_[k];
@@ -202,10 +202,16 @@ void CpuBackend::narrow_phase(int k, std::vector<std::uint16_t>& ea, std::vector
       const double rb = std::fabs(ob.w);
       const Vec3 u = place(ob);
       if (!inside(u, rb + t.max_radius + cut + skin)) continue;
-      const int cx = static_cast<int>(std::floor((u.x - g.x0) / g.h));
-      const int cy = static_cast<int>(std::floor((u.y - g.y0) / g.h));
-      for (int y = std::max(cy - 1, 0); y <= std::min(cy + 1, g.ny - 1); ++y)
-        for (int x = std::max(cx - 1, 0); x <= std::min(cx + 1, g.nx - 1); ++x) {
+      // In-plane reach: the largest reach less what the height above i's slab already uses (a face-to-face
+      // neighbour 0.04 um above needs ~1-4 cells instead of 3 x 3).
+      const double lim_max = rb + t.max_radius + cut + skin, dz = std::max(0.0, std::fabs(u.z) - tmpl_zc_);
+      const double reach_xy = std::sqrt(std::max(0.0, lim_max * lim_max - dz * dz));
+      const int x_lo = std::max(0, static_cast<int>(std::floor((u.x - reach_xy - g.x0) / g.h)));
+      const int x_hi = std::min(g.nx - 1, static_cast<int>(std::floor((u.x + reach_xy - g.x0) / g.h)));
+      const int y_lo = std::max(0, static_cast<int>(std::floor((u.y - reach_xy - g.y0) / g.h)));
+      const int y_hi = std::min(g.ny - 1, static_cast<int>(std::floor((u.y + reach_xy - g.y0) / g.h)));
+      for (int y = y_lo; y <= y_hi; ++y)
+        for (int x = x_lo; x <= x_hi; ++x) {
           const int cell = y * g.nx + x;
           for (int s = g.start[cell]; s < g.start[cell + 1]; ++s) {
             const int a = g.sphere[s];
@@ -280,6 +286,7 @@ void CpuBackend::rebuild() {
           }
     });
   }
+  for (const auto& pp : pairs_) prunes_done_ += pp.prunes;
   std::sort(cand.begin(), cand.end(), [](const PlatePair& a, const PlatePair& b) {
     if (a.i != b.i) return a.i < b.i;
     if (a.j != b.j) return a.j < b.j;
