@@ -42,6 +42,9 @@ def main():
     ap.add_argument("dir", help="directory written by bench_cpu --write-config")
     ap.add_argument("--config", default="dense", help="configuration name (default dense)")
     ap.add_argument("--steps", type=int, default=200, help="steps to run (default 200)")
+    ap.add_argument("--fix", choices=["rigid/small", "rigid"], default="rigid/small",
+                    help="LAMMPS rigid-body fix: rigid/small (default; needs the body extent as ghost cutoff) or the "
+                         "global rigid (bodies reduced over all ranks, no ghost requirement)")
     args = ap.parse_args()
     d = args.dir
 
@@ -87,6 +90,7 @@ def main():
     # fix rigid/small needs every atom of a body within the ghost cutoff of its owner: the body's extent.
     extent = max(math.sqrt(s[0] ** 2 + s[1] ** 2 + s[2] ** 2) + s[3] for s in spheres)
     comm_cut = round(extent + 0.05, 3)
+    comm_line = f"comm_modify cutoff {comm_cut!r}\n" if args.fix == "rigid/small" else ""
     inp = f"""# LAMMPS input written by claydem scripts/lammps_inputs.py: the '{args.config}' configuration of bench_cpu
 units lj
 atom_style molecular
@@ -98,8 +102,7 @@ pair_coeff 1 2 lammps_table.txt EF {rad['face'] + rad['edge'] + cut!r}
 pair_coeff 2 2 lammps_table.txt EE {2 * rad['edge'] + cut!r}
 neighbor {skin!r} bin
 neigh_modify exclude molecule/intra all delay 0 every 1 check yes
-comm_modify cutoff {comm_cut!r}
-fix rigid all rigid/small molecule
+{comm_line}fix rigid all {args.fix} molecule
 timestep {dt!r}
 thermo {args.steps}
 run {args.steps}
