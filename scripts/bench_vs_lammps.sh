@@ -58,10 +58,12 @@ echo
 echo "- machine: $(lscpu | sed -n 's/^Model name: *//p'), $(nproc) CPUs; load average at the end $(cut -d' ' -f1-3 /proc/loadavg)"
 echo "- LAMMPS: $(lmp -h | sed -n 2p | sed 's/^ *//'), fix $fix, pair_style table, MPI ranks; claydem: OpenMP threads"
 echo
-echo "| cores | claydem steps/s (rounds) | LAMMPS steps/s (rounds) | ratio (best / best) |"
-echo "|---|---|---|---|"
+echo "| cores | claydem steps/s (rounds) | LAMMPS steps/s (rounds) | ratio (best / best) | ratio per round (median) |"
+echo "|---|---|---|---|---|"
 for n in 1 2; do
   # shellcheck disable=SC2086
   c=$(best ${runs[c$n]}); l=$(best ${runs[l$n]})
-  echo "| $n | $c (${runs[c$n]% }) | $(printf '%.1f' "$l") (${runs[l$n]% }) | $(awk -v c="$c" -v l="$l" 'BEGIN {printf "%.2f", c / l}') |"
+  per_round=$(paste -d' ' <(printf '%s\n' ${runs[c$n]}) <(printf '%s\n' ${runs[l$n]}) | awk '{printf "%.2f\n", $1 / $2}')
+  median=$(printf '%s\n' $per_round | sort -g | awk '{v[NR] = $1} END {print (NR % 2) ? v[(NR + 1) / 2] : (v[NR / 2] + v[NR / 2 + 1]) / 2}')
+  echo "| $n | $c (${runs[c$n]% }) | $(printf '%.1f' "$l") (${runs[l$n]% }) | $(awk -v c="$c" -v l="$l" 'BEGIN {printf "%.2f", c / l}') | $(echo $per_round) ($median) |"
 done

@@ -4,7 +4,8 @@
 // (body-frame offset, radius with the sign of the kind). Nothing per sphere is stored or updated per step. At
 // each rebuild (neighbours.cpp):
 //  - a platelet broad phase: pairs (i < j, and every periodic image of j within reach) whose bounding spheres
-//    come within 2 R_b + cutoff + skin (cell index over the centres);
+//    come within 2 R_b + cutoff + skin + a margin of 10 skins (cell index over the centres; the margin makes new
+//    pairs rare, so rebuilds follow the relative motion of the close pairs);
 //  - per such platelet pair a lower bound on the separation of any of its sphere pairs (bounding spheres and
 //    the slab of each thin disc); where it is below cutoff + skin, a narrow phase in i's body frame: the spheres
 //    b of j that lie in i's slab and rim, each looked up in an in-plane cell grid of i's template variant

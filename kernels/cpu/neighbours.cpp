@@ -8,8 +8,9 @@
 // below the skin (the full skin: nothing moves on i's side); the sum of the two platelets' own displacement
 // bounds (rigid_body.hpp) bounds the same change, and the smaller of the two is used. A pair whose spheres were all further apart than a
 // lower bound s (bounding spheres, slabs) may take more: threshold = max(skin, s - cutoff). Platelet pairs not
-// in the list had bounding spheres more than 2 R_b + cutoff + skin apart: they can only interact once some
-// centre has moved skin/2 (rotation does not move a bounding sphere). Wall items: a sphere of p approaches a
+// in the list had bounding spheres more than 2 R_b + cutoff + skin + margin apart (margin: kBroadMarginSkins
+// skins): they can only interact once some centre has moved (skin + margin)/2 (rotation does not move a
+// bounding sphere). Wall items: a sphere of p approaches a
 // wall by at most p's displacement bound plus the wall's motion; the threshold per (platelet, wall) is
 // max(skin, lower bound of the separation at the rebuild - cutoff). Every filter below is conservative with
 // respect to these reaches.
@@ -32,6 +33,12 @@ namespace {
 constexpr int kParallelPlatelets = 1024;
 // Per-pair cost of the pair loop in list entries (relative pose, prune check, reduction): for the thread split.
 constexpr long long kPairOverheadEntries = 24;
+// The broad phase lists platelet pairs whose bounding spheres come within cutoff + skin + this many skins: a pair
+// that is not listed then needs its centres to close in by skin + margin before it can interact, so new pairs
+// force a rebuild only once some centre has moved (skin + margin)/2, and the rebuilds follow the relative
+// motion of the pairs that are close. Listed pairs far apart cost their rebuild check alone (a sum of two
+// displacement bounds against their threshold).
+constexpr double kBroadMarginSkins = 10;
 // Side of the square sphere clusters of the narrow phase (um): ~25 clusters of ~40 spheres on the 1 um platelet.
 constexpr double kClusterSize = 0.2;
 
@@ -138,18 +145,18 @@ bool CpuBackend::update_poses(bool all_pairs) {
 
 // Needs update_poses() of the current state.
 bool CpuBackend::needs_rebuild() {
-  const double skin = setup_.neighbours.skin, half_skin = 0.5 * skin;
+  const double skin = setup_.neighbours.skin, centre_limit = 0.5 * (skin + kBroadMarginSkins * skin);
   const double R = setup_.tmpl.bounding_radius;
   const int nP = static_cast<int>(pos_.size()), nW = static_cast<int>(walls_.size());
   std::vector<double> wm(nW);
   for (int w = 0; w < nW; ++w) wm[w] = wall_motion(ref_walls_[w], walls_[w]);
   disp_.resize(nP);
   bool over = false;
-  // New platelet pairs: a centre moved skin/2. Walls: displacement bound plus wall motion past the threshold.
+  // New platelet pairs: a centre moved (skin + margin)/2. Walls: displacement bound plus wall motion past the threshold.
 #pragma omp parallel for num_threads(threads_) reduction(|| : over) schedule(static) if (nP >= kParallelPlatelets)
   for (int p = 0; p < nP; ++p) {
     disp_[p] = displacement_bound(ref_pos_[p], ref_quat_[p], pos_[p], quat_[p], R);
-    bool o = norm(pos_[p] - ref_pos_[p]) >= half_skin;
+    bool o = norm(pos_[p] - ref_pos_[p]) >= centre_limit;
     for (int w = 0; w < nW; ++w) o = o || disp_[p] + wm[w] >= wall_threshold_[static_cast<size_t>(p) * nW + w];
     over = over || o;
   }
@@ -242,7 +249,7 @@ void CpuBackend::rebuild() {
 
   // Broad phase over the platelets with a finite pose (a non-finite one interacts with nothing; the guards
   // report it).
-  const double plate_reach = 2 * t.bounding_radius + cut + skin;
+  const double plate_reach = 2 * t.bounding_radius + cut + skin + kBroadMarginSkins * skin;
   std::vector<int> live;
   std::vector<Vec3> live_pos;
   for (int p = 0; p < nP; ++p)
