@@ -367,3 +367,42 @@ TEST(Guards, MaxContactSumIsTheLargestPlateletLoad) {
   EXPECT_NEAR(b->report().max_contact_sum, want, 1e-12 * want);
   EXPECT_FALSE(b->report().sum_out_of_range) << "the CPU accumulates in double: no fixed-point range";
 }
+
+// A platelet falling onto a floor from 0.05 um: the wall list is rebuilt in time (the sphere-wall pair count
+// and the forces follow the oracle at every check), and because the platelet's threshold for that wall starts
+// at its distance, not at the skin, it needs far fewer rebuilds than one per skin/2 of fall.
+TEST(RigidPairs, FallOntoAWallIsSeenInTime) {
+  const PlateletTemplate& t = default_template();
+  const LawTable law = test_law();
+  const Quat tilt = quat_from_axis_angle({0.6, 0.8, 0.0}, 0.03);
+  PlateletState s;
+  s.add({0, 0, 0}, tilt);
+  double zmin = INFINITY;
+  const Mat3 R = rotation_matrix(tilt);
+  for (int i = 0; i < t.count(); ++i) zmin = std::min(zmin, (R * t.offset[i]).z - t.radius[i]);
+  Wall floor;
+  floor.name = "floor";
+  floor.point = {0, 0, zmin - 0.05};
+  const std::vector<Wall> walls{floor};
+  const double dt = 2e-5, v = 2.0;  // 4e-5 um per step: the gap closes in ~1250 steps
+  s.vel[0] = {0, 0, -v};
+  auto b = cpu_backend(s, Box{}, walls, 1);
+  Dynamics dyn;
+  dyn.dt = dt;
+  long long seen = 0;
+  for (int check = 0; check < 14; ++check) {
+    b->advance(100, dyn);
+    PlateletState o;
+    b->download(o);
+    const ReferenceForces ref = reference_forces(t, law, o, Box{}, walls);
+    const long long oracle_pairs = ref.class_pairs[3] + ref.class_pairs[4];
+    EXPECT_EQ(b->report().wall_pairs, oracle_pairs) << "after " << 100 * (check + 1) << " steps";
+    const BruteSums bs = brute_sums(t, law, o, Box{}, walls);
+    EXPECT_LE(norm(o.force[0] - ref.force[0]), 1e-12 * bs.contact_sum[0] + 1e-300);
+    seen = std::max(seen, oracle_pairs);
+  }
+  EXPECT_GT(seen, 0) << "the platelet reached the floor";
+  // One rebuild per skin/2 of fall would be 20 before contact alone.
+  EXPECT_LT(b->report().rebuilds, 12) << "rebuilds follow the distance to the wall";
+  std::cout << "  fall onto a wall: " << seen << " sphere-wall pairs at most, " << b->report().rebuilds << " rebuilds\n";
+}
