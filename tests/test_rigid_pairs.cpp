@@ -406,3 +406,34 @@ TEST(RigidPairs, FallOntoAWallIsSeenInTime) {
   EXPECT_LT(b->report().rebuilds, 12) << "rebuilds follow the distance to the wall";
   std::cout << "  fall onto a wall: " << seen << " sphere-wall pairs at most, " << b->report().rebuilds << " rebuilds\n";
 }
+
+// Two parallel, twisted platelets closing in face to face from a gap of 0.02 um (beyond cutoff + skin) at
+// 2e-4 um per step: while they approach, the template pairs entering the cutoff must be in the list, so the
+// interacting-pair count and the forces follow the oracle at every check (every 5 steps, a quarter of a skin).
+// A rebuild threshold larger than the skin lets pairs enter the cutoff unlisted and fails this.
+TEST(RigidPairs, ApproachSeenInTime) {
+  const PlateletTemplate& t = default_template();
+  const LawTable law = test_law();
+  const Quat qa = quat_from_axis_angle({0, 0, 1}, 0.1), qb = quat_from_axis_angle({0, 0, 1}, 0.47);
+  PlateletState s;
+  s.add({0, 0, 0}, qa);
+  s.add(place_at_separation(t, {0, 0, 0}, qa, qb, {0.02, -0.01, 1.0}, 0.02), qb);
+  const double dt = 2e-5;
+  s.vel[1] = {0, 0, -2e-4 / dt};
+  auto b = cpu_backend(s, Box{}, {}, 1);
+  Dynamics dyn;
+  dyn.dt = dt;
+  int touching_checks = 0;
+  for (int check = 0; check < 18; ++check) {
+    b->advance(5, dyn);
+    PlateletState o;
+    b->download(o);
+    const ReferenceForces ref = reference_forces(t, law, o, Box{}, {});
+    EXPECT_EQ(b->report().interacting_pairs, ref.pairs) << "after " << 5 * (check + 1) << " steps";
+    const BruteSums bs = brute_sums(t, law, o, Box{}, {});
+    for (int p = 0; p < 2; ++p) EXPECT_LE(norm(o.force[p] - ref.force[p]), 1e-11 * bs.contact_sum[p] + 1e-300);
+    touching_checks += ref.pairs > 0;
+  }
+  EXPECT_GE(touching_checks, 8) << "the platelets came into contact during the checks";
+  std::cout << "  approach: " << touching_checks << " of 18 checks in contact, " << b->report().rebuilds << " rebuilds\n";
+}
