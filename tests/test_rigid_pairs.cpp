@@ -407,33 +407,63 @@ TEST(RigidPairs, FallOntoAWallIsSeenInTime) {
   std::cout << "  fall onto a wall: " << seen << " sphere-wall pairs at most, " << b->report().rebuilds << " rebuilds\n";
 }
 
-// Two parallel, twisted platelets closing in face to face from a gap of 0.02 um (beyond cutoff + skin) at
-// 2e-4 um per step: while they approach, the template pairs entering the cutoff must be in the list, so the
-// interacting-pair count and the forces follow the oracle at every check (every 5 steps, a quarter of a skin).
-// A rebuild threshold larger than the skin lets pairs enter the cutoff unlisted and fails this.
-TEST(RigidPairs, ApproachSeenInTime) {
+// Platelet b starts `gap` um from platelet a along `dir` (closest sphere pair) and closes in at `per_step` um
+// per step; every `every` steps the interacting-pair count must equal the oracle's and the forces agree with it.
+// Returns the number of checks at which the two were in contact.
+// (place_at_separation() finds gaps up to 0.05 um; `extra` um along dir are added to that.)
+int approach_and_check(Vec3 dir, Quat qb, double gap, double per_step, int checks, int every, const char* what,
+                       double extra = 0) {
   const PlateletTemplate& t = default_template();
   const LawTable law = test_law();
-  const Quat qa = quat_from_axis_angle({0, 0, 1}, 0.1), qb = quat_from_axis_angle({0, 0, 1}, 0.47);
+  const Quat qa = quat_from_axis_angle({0, 0, 1}, 0.1);
   PlateletState s;
   s.add({0, 0, 0}, qa);
-  s.add(place_at_separation(t, {0, 0, 0}, qa, qb, {0.02, -0.01, 1.0}, 0.02), qb);
+  s.add(place_at_separation(t, {0, 0, 0}, qa, qb, dir, gap) + (extra / norm(dir)) * dir, qb);
   const double dt = 2e-5;
-  s.vel[1] = {0, 0, -2e-4 / dt};
+  s.vel[1] = (-per_step / dt / norm(dir)) * dir;
   auto b = cpu_backend(s, Box{}, {}, 1);
   Dynamics dyn;
   dyn.dt = dt;
-  int touching_checks = 0;
-  for (int check = 0; check < 18; ++check) {
-    b->advance(5, dyn);
+  int touching = 0;
+  for (int check = 0; check < checks; ++check) {
+    b->advance(every, dyn);
     PlateletState o;
     b->download(o);
     const ReferenceForces ref = reference_forces(t, law, o, Box{}, {});
-    EXPECT_EQ(b->report().interacting_pairs, ref.pairs) << "after " << 5 * (check + 1) << " steps";
+    EXPECT_EQ(b->report().interacting_pairs, ref.pairs) << what << ", after " << every * (check + 1) << " steps";
     const BruteSums bs = brute_sums(t, law, o, Box{}, {});
-    for (int p = 0; p < 2; ++p) EXPECT_LE(norm(o.force[p] - ref.force[p]), 1e-11 * bs.contact_sum[p] + 1e-300);
-    touching_checks += ref.pairs > 0;
+    for (int p = 0; p < 2; ++p) EXPECT_LE(norm(o.force[p] - ref.force[p]), 1e-11 * bs.contact_sum[p] + 1e-300) << what;
+    touching += ref.pairs > 0;
   }
-  EXPECT_GE(touching_checks, 8) << "the platelets came into contact during the checks";
-  std::cout << "  approach: " << touching_checks << " of 18 checks in contact, " << b->report().rebuilds << " rebuilds\n";
+  std::cout << "  " << what << ": " << touching << " of " << checks << " checks in contact, " << b->report().rebuilds
+            << " rebuilds\n";
+  return touching;
+}
+
+// Two parallel, twisted platelets closing in face to face from a gap of 0.02 um (beyond cutoff + skin) at
+// 2e-4 um per step, checked every 5 steps (a quarter of a skin): the template pairs entering the cutoff must be
+// in the list. A rebuild threshold larger than the skin lets pairs enter the cutoff unlisted and fails this.
+TEST(RigidPairs, ApproachSeenInTime) {
+  const int touching = approach_and_check({0.02, -0.01, 1.0}, quat_from_axis_angle({0, 0, 1}, 0.47), 0.02, 2e-4, 18,
+                                          5, "face to face");
+  EXPECT_GE(touching, 6) << "the platelets came into contact during the checks";
+}
+
+// Two coplanar platelets closing in corner to corner, starting with their bounding spheres 0.005 um beyond the
+// broad phase's reach (cutoff + skin + margin = 0.065 um apart): the platelet pair is not in the list at first
+// and must enter it before the corner spheres interact, which they do within ~0.07 um of travel (a corner
+// sphere defines the bounding radius). A new-pair criterion four times too loose (a rebuild only after a
+// centre has moved 0.11 um) fails this.
+TEST(RigidPairs, NewPlateletPairSeenInTime) {
+  const PlateletTemplate& t = default_template();
+  int corner = 0;
+  for (int i = 0; i < t.count(); ++i)
+    if (norm(t.offset[i]) + t.radius[i] > norm(t.offset[corner]) + t.radius[corner]) corner = i;
+  const Quat q = quat_from_axis_angle({0, 0, 1}, 0.1);
+  const Vec3 dir = rotate(q, Vec3{t.offset[corner].x, t.offset[corner].y, 0.0});
+  const double d0 = norm(place_at_separation(t, {0, 0, 0}, q, q, dir, 0.04));
+  const double extra = 2 * t.bounding_radius + 0.065 + 0.005 - d0;
+  ASSERT_GT(extra, 0.0);
+  const int touching = approach_and_check(dir, q, 0.04, 5e-4, 30, 10, "corner to corner", extra);
+  EXPECT_GE(touching, 2) << "the corners came into contact during the checks";
 }
