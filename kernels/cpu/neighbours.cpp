@@ -183,7 +183,8 @@ bool CpuBackend::needs_rebuild() {
 
 // Narrow phase of one platelet pair at its current pose: the clusters of j that reach i's slab and rim, in them
 // the spheres b of j inside i's slab and rim (within the reach of b), each looked up in the cells of i's
-// template grid within its in-plane reach (at most 3 x 3). Entries come out sorted by (b, a).
+// template grid within its in-plane reach (at most 3 x 3). Entries come out cluster by cluster of j (spheres
+// of j near each other stay together in the list), then cell by cell of i.
 void CpuBackend::narrow_phase(int k, std::vector<std::uint16_t>& ea, std::vector<std::uint16_t>& eb) const {
   const PlateletTemplate& t = setup_.tmpl;
   const PlatePair& pp = pairs_[k];
@@ -199,7 +200,8 @@ void CpuBackend::narrow_phase(int k, std::vector<std::uint16_t>& ea, std::vector
   auto inside = [&](Vec3 u, double reach) {
     return std::fabs(u.z) < tmpl_zc_ + reach && u.x * u.x + u.y * u.y < (tmpl_rhoc_ + reach) * (tmpl_rhoc_ + reach);
   };
-  std::vector<std::uint32_t> found;  // b << 16 | a
+  ea.reserve(4 * nt);
+  eb.reserve(4 * nt);
   const int nClusters = static_cast<int>(gj.bound.size());
   for (int c = 0; c < nClusters; ++c) {
     if (!inside(place(gj.bound[c]), gj.bound[c].w + t.max_radius + cut + skin)) continue;
@@ -225,15 +227,13 @@ void CpuBackend::narrow_phase(int k, std::vector<std::uint16_t>& ea, std::vector
             const Sphere4 oa = A[a];
             const Vec3 d = Vec3{oa.x, oa.y, oa.z} - u;  // o_a - (R o_b + t)
             const double lim = std::fabs(oa.w) + rb + cut + skin;
-            if (dot(d, d) < lim * lim) found.push_back(static_cast<std::uint32_t>(b) << 16 | static_cast<std::uint32_t>(a));
+            if (dot(d, d) < lim * lim) {
+              ea.push_back(static_cast<std::uint16_t>(a));
+              eb.push_back(static_cast<std::uint16_t>(b));
+            }
           }
         }
     }
-  }
-  std::sort(found.begin(), found.end());
-  for (auto v : found) {
-    ea.push_back(static_cast<std::uint16_t>(v & 0xffff));
-    eb.push_back(static_cast<std::uint16_t>(v >> 16));
   }
 }
 
@@ -339,8 +339,11 @@ void CpuBackend::rebuild() {
   }
   prn_a_.resize(total);
   prn_b_.resize(total);
-  for (int k = 0; k < nPairs; ++k) prune_pair(k, pose_[k]);
-  for (auto& pp : pairs_) pp.prunes = 0;
+#pragma omp parallel for num_threads(threads_) schedule(dynamic, 16)
+  for (int k = 0; k < nPairs; ++k) {
+    prune_pair(k, pose_[k]);
+    pairs_[k].prunes = 0;  // the list's own first prune, not counted
+  }
 
   // Pairs split over threads in equal shares of list entries (plus a per-pair overhead).
   pair_split_.assign(threads_ + 1, nPairs);
@@ -378,17 +381,28 @@ void CpuBackend::prune_pair(int k, const RelPose& P) {
   const std::uint16_t* eb = ent_b_.data() + pp.start;
   std::uint16_t* oa = prn_a_.data() + pp.start;
   std::uint16_t* ob = prn_b_.data() + pp.start;
+  // Two passes: the distance test over all entries (vectorised), then a branch-free compaction (each entry is
+  // written at the next free slot, which advances only for the kept ones; slot <= entry, so in bounds).
+  thread_local std::vector<unsigned char> keep;
+  keep.resize(pp.n_outer);
+  unsigned char* __restrict kp = keep.data();
+  const double R0 = P.R.m[0], R1 = P.R.m[1], R2 = P.R.m[2], R3 = P.R.m[3], R4 = P.R.m[4], R5 = P.R.m[5],
+               R6 = P.R.m[6], R7 = P.R.m[7], R8 = P.R.m[8], t0 = P.t.x, t1 = P.t.y, t2 = P.t.z;
+#pragma omp simd
+  for (int e = 0; e < pp.n_outer; ++e) {
+    const int ia = ea[e], ib = eb[e];
+    const double bx = B[ib].x, by = B[ib].y, bz = B[ib].z;
+    const double dx = A[ia].x - (((R0 * bx + R1 * by) + R2 * bz) + t0);
+    const double dy = A[ia].y - (((R3 * bx + R4 * by) + R5 * bz) + t1);
+    const double dz = A[ia].z - (((R6 * bx + R7 * by) + R8 * bz) + t2);
+    const double lim = std::fabs(A[ia].w) + std::fabs(B[ib].w) + reach;
+    kp[e] = dx * dx + dy * dy + dz * dz < lim * lim ? 1 : 0;
+  }
   int n = 0;
   for (int e = 0; e < pp.n_outer; ++e) {
-    const Sphere4 sa = A[ea[e]], sb = B[eb[e]];
-    Vec3 lever;
-    const Vec3 d = pair_separation(P, Vec3{sa.x, sa.y, sa.z}, Vec3{sb.x, sb.y, sb.z}, lever);
-    const double lim = std::fabs(sa.w) + std::fabs(sb.w) + reach;
-    if (dot(d, d) < lim * lim) {
-      oa[n] = ea[e];
-      ob[n] = eb[e];
-      ++n;
-    }
+    oa[n] = ea[e];
+    ob[n] = eb[e];
+    n += kp[e];
   }
   pp.n_pruned = n;
 }
