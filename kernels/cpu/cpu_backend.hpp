@@ -159,8 +159,9 @@ class CpuBackend final : public Backend {
   // Per step, per pair: the relative pose (R, t) and the relative orientation.
   std::vector<RelPose> pose_;
   std::vector<Quat> rel_q_;
-  // Outer list: template index pairs (a of i, b of j) within cutoff + skin at the rebuild, per pair sorted by
-  // (b, a); and its pruned copy (entries within cutoff + inner skin at the pair's last prune, same order).
+  // Outer list: template index pairs (a of i, b of j) within cutoff + skin at the rebuild, per pair in the
+  // narrow phase's order (cluster by cluster of j's template); and its pruned copy (entries within cutoff +
+  // inner skin at the pair's last prune, same order).
   std::vector<std::uint16_t> ent_a_, ent_b_, prn_a_, prn_b_;
   std::vector<int> pair_split_;  // thread th takes pairs [pair_split_[th], pair_split_[th+1]): equal entries
   // Wall items: (wall, platelet, template sphere) within reach of the wall, sorted by wall then platelet.

@@ -271,7 +271,9 @@ void CpuBackend::rebuild() {
       const int q = live[lq];
       if (q <= p) return;
       // The minimum image of q, then every image next to it within reach (several only in boxes shorter than
-      // two reaches).
+      // two reaches). That finds all of them for periodic lengths down to 2/3 of the reach (~0.72 um); a
+      // platelet's own images are not evaluated (as in reference_forces()): with lengths below 2 R_b + cutoff
+      // a platelet would touch itself.
       const Vec3 raw = pos_[q] - pos_[p];
       const double* rv = &raw.x;
       int k0[3] = {0, 0, 0};
