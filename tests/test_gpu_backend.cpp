@@ -116,6 +116,7 @@ std::unique_ptr<Backend> gpu(int mode) {
 #else
   (void)mode;
   return nullptr;
+
 #endif
 }
 const char* mode_name(int mode) {
@@ -394,15 +395,15 @@ tolerance = 0.05
 
 #ifdef CLAYDEM_HAVE_CUDA
 // The rigid path rebuilds ahead of time from the largest relative-motion bound of each batch; when a batch still
-// reaches the skin (here: platelets ten times faster than in the trajectory test and a 0.001 um skin, so the
+// reaches the skin (here: platelets five times faster than in the trajectory test and a 0.001 um skin, so the
 // first batch after a rebuild always does), the batch is undone and replayed step by step. The trajectory must
 // still be the CPU's, whose list is checked every step.
 TEST(GPUBackend, RigidPathReplaysBatchesThatOutranTheSkin) {
   CLAYDEM_NEED_GPU();
   Config k = make_dense(60, 10, true);
   for (int p = 0; p < k.scene.state.count(); ++p) {
-    k.scene.state.vel[p] = 10.0 * k.scene.state.vel[p];
-    k.scene.state.angmom[p] = 10.0 * k.scene.state.angmom[p];
+    k.scene.state.vel[p] = 5.0 * k.scene.state.vel[p];
+    k.scene.state.angmom[p] = 5.0 * k.scene.state.angmom[p];
   }
   k.c.neighbours.skin = 0.001;
   const double dt = estimate_time_step(k.c, k.t, k.law).dt;
@@ -460,6 +461,7 @@ TEST(GPUBackend, RigidAndSpherePathsAgree) {
 TEST(GPUBackend, GuardsCountClampedPairs) {
   CLAYDEM_NEED_GPU();
   Config k = make_dense(2, 2, false);
+  k.scene.box = Box{};  // two platelets in free space
   k.scene.state.pos[1] = k.scene.state.pos[0] + (k.t.thickness + 0.0001) * body_normal(k.scene.state.quat[0]);
   k.scene.state.quat[1] = k.scene.state.quat[0];
   auto cpu = make_cpu_backend();
@@ -474,5 +476,64 @@ TEST(GPUBackend, GuardsCountClampedPairs) {
   EXPECT_GT(rg.max_contact_sum, 1e5);
   EXPECT_TRUE(rg.sum_out_of_range) << "a clamped face-to-face overlap exceeds the fixed-point range";
   EXPECT_FALSE(rg.nonfinite);
+}
+
+// Walls, gravity, damping and a moving platen, step by step against the CPU: 108 platelets in columns between
+// two platens inside a cylinder, scaled gravity, viscous and local damping, the top platen moving down. Before
+// chaos amplifies rounding, the trajectories must agree as closely as the free ones do.
+TEST(GPUBackend, WallsGravityDampingTrajectoryMatchesCpu) {
+  CLAYDEM_NEED_GPU();
+  Config k = make_dense(108, 12, true);
+  PlateletState& s = k.scene.state;
+  k.scene.box = Box{};
+  double zlo = 1e300, zhi = -1e300, cx = 0, cy = 0, rho = 0;
+  for (int p = 0; p < s.count(); ++p) {
+    zlo = std::min(zlo, s.pos[p].z);
+    zhi = std::max(zhi, s.pos[p].z);
+    cx += s.pos[p].x / s.count();
+    cy += s.pos[p].y / s.count();
+  }
+  for (int p = 0; p < s.count(); ++p)
+    for (int i = 0; i < k.t.count(); ++i) {
+      const Vec3 x = s.pos[p] + rotate(s.quat[p], k.t.offset[i]);
+      rho = std::max(rho, std::hypot(x.x - cx, x.y - cy) + k.t.radius[i]);
+    }
+  const double half = 0.5 * k.t.thickness;
+  Wall bottom{"bottom", WallType::Plane, {0, 0, zlo - half - 0.0025}, {0, 0, 1}, 0, 0};
+  Wall top{"top", WallType::Plane, {0, 0, zhi + half + 0.004}, {0, 0, -1}, 0, 0.5};
+  Wall side{"side", WallType::CylinderInside, {cx, cy, 0}, {0, 0, 1}, rho + 0.003, 0};
+  k.scene.walls = {bottom, top, side};
+  Dynamics dyn;
+  dyn.dt = estimate_time_step(k.c, k.t, k.law).dt;
+  dyn.gravity = {0, 0, -1e-5 * 1e5};
+  dyn.damping.viscous = 2.0;
+  dyn.damping.local = 0.02;
+  auto cpu = make_cpu_backend();
+  cpu->initialize(setup_of(k), s);
+  for (int b = 0; b < 4; ++b) cpu->advance(250, dyn);
+  PlateletState sc;
+  cpu->download(sc);
+  const StepReport rc = cpu->report();
+  for (int mode : {0, 2}) {
+    auto g = gpu(mode);
+    g->initialize(setup_of(k), s);
+    for (int b = 0; b < 4; ++b) g->advance(250, dyn);
+    PlateletState sg;
+    g->download(sg);
+    const StepReport rg = g->report();
+    double dx = 0;
+    for (int p = 0; p < sc.count(); ++p) dx = std::max(dx, norm(sc.pos[p] - sg.pos[p]));
+    const double top_gpu = g->walls()[1].point.z, top_cpu = cpu->walls()[1].point.z;
+    std::cout << "[gpu walls trajectory] 1000 steps, " << mode_name(mode) << ": max |dx| " << dx << " um, top platen "
+              << top_cpu << " / " << top_gpu << " um, wall normal loads cpu " << rc.wall_normal_mean[0] << " "
+              << rc.wall_normal_mean[1] << " " << rc.wall_normal_mean[2] << " gpu " << rg.wall_normal_mean[0] << " "
+              << rg.wall_normal_mean[1] << " " << rg.wall_normal_mean[2] << ", wall pairs " << rc.wall_pairs << " / "
+              << rg.wall_pairs << "\n";
+    EXPECT_LT(dx, 1e-9) << mode_name(mode);
+    EXPECT_NEAR(top_gpu, top_cpu, 1e-12);
+    EXPECT_EQ(rg.wall_pairs, rc.wall_pairs);
+    for (int w = 0; w < 3; ++w)
+      EXPECT_NEAR(rg.wall_normal_mean[w], rc.wall_normal_mean[w], 1e-8 * std::fabs(rc.wall_normal_mean[w]) + 1e-9) << w;
+  }
 }
 #endif

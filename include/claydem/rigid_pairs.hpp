@@ -70,7 +70,11 @@ CLAYDEM_HD bool sphere_pair_force(Vec3 d, double ra, double rb, const LawCoeffs&
     clamped = r < s.r_min;
     f = law_force(c, s, r);
   } else {
+#if defined(__CUDA_ARCH__)
+    inv_d = rsqrt(d2);  // one instruction sequence for distance and direction (as the sphere path)
+#else
     inv_d = 1.0 / sqrt(d2);
+#endif
     const double r = d2 * inv_d - ra - rb;
     clamped = r < s.r_min;
     f = law_force_65<Law == static_cast<int>(LawForm::Fixed65Logistic)>(c.a_alpha, c.a_beta, c.B, s, r);

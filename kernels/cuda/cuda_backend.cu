@@ -173,7 +173,8 @@ class CudaBackend final : public Backend {
   TemplateGridView tgrid_{};
   int n_pairs_ = 0, pair_cap_ = 0, n_rows_ = 0, row_cap_ = 0;
   long long entries_ = 0;
-  DeviceArray<int2> pair_ij_tmp_, pair_ij_, rows_;
+  DeviceArray<int2> pair_ij_tmp_, pair_ij_;
+  DeviceArray<int4> rows_;
   DeviceArray<Vec3> pair_shift_tmp_, pair_shift_, pair_ref_t_;
   DeviceArray<unsigned long long> pair_keys_, pair_keys_sorted_, narrow_counters_;
   DeviceArray<int> pair_vals_, pair_vals_sorted_, pair_rows_, row_offset_;
@@ -698,16 +699,24 @@ void CudaBackend::run_rigid_batch(int m, const Dynamics& dyn) {
   };
   if (m == kBatch) {
     if (!graph_valid_ || !same(dyn, graph_dyn_)) {
-      if (graph_) {
-        CLAYDEM_CUDA(cudaGraphExecDestroy(graph_));
-        graph_ = nullptr;
-      }
       cudaGraph_t g;
       CLAYDEM_CUDA(cudaStreamBeginCapture(stream_, cudaStreamCaptureModeThreadLocal));
       launch_batch_begin(plate_view(), snapshot_view(), walls_dev_.get(), wall_sum_.get(), status_.get(), stream_);
       for (int k = 0; k < kBatch; ++k) enqueue_rigid_step(dyn);
       CLAYDEM_CUDA(cudaStreamEndCapture(stream_, &g));
-      CLAYDEM_CUDA(cudaGraphInstantiate(&graph_, g, 0));
+      // After a rebuild only the kernels' arguments change: update the executable graph in place, which costs far
+      // less than instantiating it again; instantiate when the topology changed (e.g. rows appeared).
+      bool updated = false;
+      if (graph_) {
+        cudaGraphExecUpdateResultInfo info;
+        updated = cudaGraphExecUpdate(graph_, g, &info) == cudaSuccess;
+        if (!updated) {
+          (void)cudaGetLastError();
+          CLAYDEM_CUDA(cudaGraphExecDestroy(graph_));
+          graph_ = nullptr;
+        }
+      }
+      if (!updated) CLAYDEM_CUDA(cudaGraphInstantiate(&graph_, g, 0));
       CLAYDEM_CUDA(cudaGraphDestroy(g));
       graph_valid_ = true;
       graph_dyn_ = dyn;
@@ -736,7 +745,7 @@ int CudaBackend::steps_before_wall_rebuild(double dt) const {
 // Batches of up to kBatch steps with one synchronisation each. After a batch the host reads the largest
 // relative-motion and centre bounds: it rebuilds when, growing as in the last batch, they would reach their
 // limits within two more batches. A batch in which a limit was reached (a force may have missed a pair) is
-// undone from its snapshot and replayed one step at a time with a rebuild as soon as a bound passes 70% of its
+// undone from its snapshot and replayed one step at a time with a rebuild as soon as a bound passes 50% of its
 // limit, so every step is computed from a valid list: the trajectory is the one of a per-step check.
 void CudaBackend::advance_rigid(int n_steps, const Dynamics& dyn) {
   if (!forces_valid_) compute_forces();
@@ -781,11 +790,11 @@ void CudaBackend::advance_rigid(int n_steps, const Dynamics& dyn) {
         enqueue_rigid_step(dyn);
         st = read_status();
         if (st.violation)
-          throw std::runtime_error("cuda backend (rigid path): in one step a platelet moved more than 30% of the "
+          throw std::runtime_error("cuda backend (rigid path): in one step a platelet pair moved more than half the "
                                    "neighbour skin: the time step is far too large for the velocities (or the run "
                                    "has diverged); reduce time.factor or time.dt");
         bounds(st, pb, cb);
-        if (pb >= 0.7 * skin || cb >= 0.7 * half_skin) rebuild_rigid();
+        if (pb >= 0.5 * skin || cb >= 0.5 * half_skin) rebuild_rigid();
       }
     } else {
       const double gp = std::max(0.0, pb - last_pair_bound_), gc = std::max(0.0, cb - last_centre_bound_);
@@ -940,14 +949,14 @@ CudaStats CudaBackend::stats() const {
   s.device_name = device_name_;
   s.path = rigid_ ? "rigid" : "sphere";
   if (rigid_) {
-    // Rigid path, per step (bench/NOTES.md v4): rows read their header (8 B), their partners (2 B each) and a's
+    // Rigid path, per step (bench/NOTES.md v4): rows read their header (16 B), their partners (2 B each) and a's
     // template record (32 B); pairs write and read their pose (96 B) and accumulators (64 B), and scatter reads
     // the poses of both platelets again; the platelets ~1 KB each as before. Partner template records (32 B per
     // entry) are not counted: they come from the 400 KB template, which stays in L2.
     s.platelet_pairs = n_pairs_;
     s.rows = n_rows_;
     s.inner_entries = entries_;
-    s.step_bytes = static_cast<size_t>(n_rows_) * (8 + 32) + static_cast<size_t>(entries_) * 2 +
+    s.step_bytes = static_cast<size_t>(n_rows_) * (16 + 32) + static_cast<size_t>(entries_) * 2 +
                    static_cast<size_t>(n_pairs_) * (96 * 2 + 64 * 2 + 24) + static_cast<size_t>(n_) * 1024 +
                    static_cast<size_t>(n_wall_items_) * 64;
     // Per entry: R o_b + t and the distance test (~18 FP64 operations); per interacting entry another ~40 (the

@@ -33,7 +33,7 @@ struct RigidPairsView {
 
 struct RigidRowsView {
   int n;                      // rows
-  int2* row;                  // (pair, a | count << 16)
+  int4* row;                  // (pair, template record of a, first record of j's variant, partners)
   unsigned short* nbr;        // column-major partners b of j
 };
 

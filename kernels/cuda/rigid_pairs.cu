@@ -163,7 +163,7 @@ __global__ void k_narrow(RigidPairsView pv, PlateletsView p, TemplateView t, Tem
     const unsigned has = __ballot_sync(kFull, cnt > 0);
     if (Fill && cnt > 0) {
       const int r = running + __popc(has & ((1u << lane) - 1u));
-      out.row[r] = make_int2(pair, a | cnt << 16);
+      out.row[r] = make_int4(pair, p.offset_base[i] + a, p.offset_base[j], cnt);
       for (int e = 0; e < cnt; ++e) out.nbr[static_cast<size_t>(e) * out.n + r] = list[e];
     }
     running += __popc(has);
@@ -231,7 +231,12 @@ __global__ void k_rigid_pose(RigidPairsView pv, PlateletsView p, double radius, 
     const int2 ij = pv.ij[k];
     const RelPose P = relative_pose(p.rot[ij.x], p.rot[ij.y], p.pos[ij.y] + pv.shift[k] - p.pos[ij.x]);
     pv.pose[k] = P;
-    bound = relative_motion_bound(pv.ref_q[k], pv.ref_t[k], relative_quat(p.quat[ij.x], p.quat[ij.y]), P.t, radius);
+    // The relative bound, or (for far pairs, where i's rotation swings t) the two platelets' own bounds.
+    const double rel = relative_motion_bound(pv.ref_q[k], pv.ref_t[k], relative_quat(p.quat[ij.x], p.quat[ij.y]), P.t,
+                                             radius);
+    const double own = displacement_bound(p.ref_pos[ij.x], p.ref_quat[ij.x], p.pos[ij.x], p.quat[ij.x], radius) +
+                       displacement_bound(p.ref_pos[ij.y], p.ref_quat[ij.y], p.pos[ij.y], p.quat[ij.y], radius);
+    bound = fmin(rel, own);
     if (!(bound < 1e300)) bound = 1e300;
     unsigned long long* a = static_cast<unsigned long long*>(pv.acc) + static_cast<size_t>(k) * kPairStride;
 #pragma unroll
@@ -250,7 +255,7 @@ __device__ __forceinline__ LawCoeffs coeffs_of(const LawTable& law, int c) {
 }
 
 template <bool Fixed, bool Energy, int Law>
-__global__ void __launch_bounds__(256) k_rigid_rows(RigidRowsView rv, RigidPairsView pv, PlateletsView p,
+__global__ void __launch_bounds__(256, 3) k_rigid_rows(RigidRowsView rv, RigidPairsView pv, PlateletsView p,
                                                     TemplateView t, LawTable law, AccView acc) {
   const int r = blockIdx.x * blockDim.x + threadIdx.x;
   using Acc = typename std::conditional<Fixed, long long, double>::type;
@@ -259,16 +264,15 @@ __global__ void __launch_bounds__(256) k_rigid_rows(RigidRowsView rv, RigidPairs
   double energy = 0;
   int key = -1;
   if (r < rv.n) {
-    const int2 h = rv.row[r];
-    const int pair = h.x, a = h.y & 0xffff, cnt = h.y >> 16;
+    const int4 h = rv.row[r];  // pair, template record of a, first record of j's variant, partners
+    const int pair = h.x, cnt = h.w;
     key = pair;
-    const int2 ij = pv.ij[pair];
     const RelPose P = pv.pose[pair];
-    const double4_32a A = t.off4[p.offset_base[ij.x] + a];
+    const double4_32a A = t.off4[h.y];
     const Vec3 oa = xyz(A);
     const double ra = fabs(A.w);
     const int ka = A.w < 0 ? kEdge : kFace;
-    const double4_32a* oj = t.off4 + p.offset_base[ij.y];
+    const double4_32a* oj = t.off4 + h.z;
     Vec3 G{0, 0, 0};
     double fs = 0;
     for (int e = 0; e < cnt; ++e) {
