@@ -34,7 +34,13 @@ void add_run_command(CLI::App& app) {
     Simulation sim(std::move(c), o);
     sim.open_output();
     install_stop_handlers();
-    sim.run();
+    try {
+      sim.run();
+    } catch (const DivergenceError& e) {
+      std::cout << std::flush;
+      std::cerr << "claydem: error: " << e.what() << "\n";
+      std::exit(kExitDiverged);
+    }
     if (sim.stopped()) {
       std::cout << "claydem: stopped cleanly with a checkpoint; continue with: claydem run "
                 << (case_file.empty() ? std::string() : case_file + " ") << "--resume " << sim.out_dir() << "\n";

@@ -17,6 +17,7 @@
 #include "output.hpp"
 #include "scene.hpp"
 #include "stages/fidelity.hpp"
+#include "stages/guards.hpp"
 #include "timestep.hpp"
 
 namespace claydem {
@@ -96,6 +97,12 @@ class Simulation {
   void restore_checkpoint();
   void progress_line(const StageConfig& st, const StepReport& r, double eta_seconds);
   void fidelity_warnings_for_settle(double ke);
+  // Divergence guards (host/stages/guards.hpp): advance() then the cheap report checks; the state and energy
+  // checks at a check; on a trip, the diagnosis (throws DivergenceError, writes no checkpoint).
+  StepReport advance_guarded(int n_steps, const StageConfig& st, const Dynamics& dyn);
+  void guard_at_check(const StageConfig& st, const Dynamics& dyn, const StepReport& r);
+  [[noreturn]] void diverge(const StageConfig& st, const Dynamics& dyn, std::vector<GuardFinding> findings);
+  GuardLimits guard_limits(const Dynamics& dyn) const;
 
   void record_row(int stage_index, const StepReport& r, bool stage_end = false);
   void write_snapshot(const std::string& tag);
@@ -122,6 +129,8 @@ class Simulation {
   double current_target_ = 0;       // kPa, the compression target being run (0 while settling)
   bool stopped_ = false;
   std::vector<std::string> warnings_;
+  EnergyLedger energy_;
+  long long last_checkpoint_step_ = -1;  // step of the last checkpoint on disk (-1: none yet)
 };
 
 std::vector<std::string> series_columns();

@@ -60,6 +60,7 @@ void Simulation::save_checkpoint(const std::string& why) {
   if (series_) series_->flush_h5();
   write_checkpoint(out_dir_ + "/checkpoint.bin", c);
   last_checkpoint_wall_ = wall_now();
+  last_checkpoint_step_ = progress_.step;
   if (!opt_.quiet && why != "interval" && why != "target end" && why != "stage end")
     std::cout << fmt::format("claydem: checkpoint written ({}) at step {}, t {:.6g} us -> {}/checkpoint.bin\n", why,
                              progress_.step, progress_.time, out_dir_)
@@ -102,6 +103,7 @@ void Simulation::restore_checkpoint() {
   backend_->set_walls(c.walls);
   backend_->upload(c.state);
   progress_ = c.progress;
+  last_checkpoint_step_ = progress_.step;
   rebuild_offset_ = progress_.rebuilds - backend_->report().rebuilds;
   // Drop series rows written after the checkpoint (they will be written again).
   std::string keep;
@@ -191,6 +193,7 @@ void Simulation::begin_stage(const StageConfig& st, int index) {
   progress_.target_step0 = -1;
   progress_.servo_ks = -1;
   progress_.servo_z_prev = 0;
+  energy_.reset();
   backend_->advance(0, dyn);  // sets the dynamics the reports refer to (gravity in the net force)
   if (st.type == "compress" && st.approach_gap > 0) {
     auto walls = backend_->walls();
@@ -265,15 +268,13 @@ bool Simulation::run_settle(const StageConfig& st, int index) {
     const long long done = progress_.step - progress_.stage_step0;
     if (done >= max_steps) break;
     const long long next = std::min({(done / check_steps + 1) * check_steps, (done / scale_steps + 1) * scale_steps, max_steps});
-    backend_->advance(static_cast<int>(next - done), dyn);
+    r = advance_guarded(static_cast<int>(next - done), st, dyn);
     progress_.step = progress_.stage_step0 + next;
     progress_.time = progress_.stage_time0 + next * dyn.dt;
     if (next % scale_steps == 0) backend_->scale_velocities(st.scale_factor);
     if (next % check_steps != 0 && next != max_steps) continue;
-    r = backend_->report();
-    if (!std::isfinite(r.kinetic_energy))
-      throw std::runtime_error(fmt::format("[{}] step {}: kinetic energy is not finite; the run diverged. Reduce time.factor "
-                                           "or dt_scale, or set a smaller time.dt", st.name, progress_.step));
+    r = backend_->report();  // after the velocity scaling
+    guard_at_check(st, dyn, r);
     // Largest platelet kinetic energy (translation + rotation), for the fidelity report.
     {
       PlateletState s;
@@ -356,15 +357,12 @@ bool Simulation::run_compress(const StageConfig& st, int index) {
       const long long done = progress_.step - progress_.target_step0;
       if (done >= max_steps) break;
       const long long next = std::min({(done / check_steps + 1) * check_steps, (done / servo_steps + 1) * servo_steps, max_steps});
-      backend_->advance(static_cast<int>(next - done), dyn);
+      r = advance_guarded(static_cast<int>(next - done), st, dyn);
       progress_.step = progress_.target_step0 + next;
       progress_.time = progress_.target_time0 + next * dyn.dt;
       const bool check = next % check_steps == 0 || next == max_steps;
       if (next % servo_steps != 0 && !check) continue;
-      r = backend_->report();
-      if (!std::isfinite(r.kinetic_energy))
-        throw std::runtime_error(fmt::format("[{}] step {}: kinetic energy is not finite; the run diverged. Reduce time.factor, "
-                                             "dt_scale or servo.speed_fraction", st.name, progress_.step));
+      if (check) guard_at_check(st, dyn, r);
       // Servo update.
       const double sigma = sigma_top(r);
       progress_.last_sigma = sigma;

@@ -6,7 +6,10 @@
 // evaluated as a_alpha r^-alpha - a_beta r^-beta with a_alpha = A l^alpha, a_beta = A l^beta, which needs no
 // pow() for integer exponents. Beyond the cutoff there is no force. Below r_min the separation is clamped:
 // the law is singular at r = 0 and a pair that gets that close has already diverged; clamping keeps the
-// force finite (and huge) so the run's divergence check can report it instead of producing NaN.
+// force finite (and huge) instead of producing NaN. A clamped force alone trips no check: the backends count
+// clamped evaluations in StepReport::clamped_pairs and the run driver stops on any (host/stages/guards.hpp);
+// until a backend fills that count, the driver catches a clamp only through what it causes (a platelet moving
+// more than half the FF equilibrium gap per step, energy growth without work, a platelet leaving the container).
 #pragma once
 #include <cmath>
 
