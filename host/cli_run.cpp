@@ -1,5 +1,6 @@
 #include <iostream>
 
+#include "case_reader.hpp"
 #include "checkpoint.hpp"
 #include "commands.hpp"
 #include "simulation.hpp"
@@ -25,6 +26,9 @@ void add_run_command(CLI::App& app) {
   cmd->callback([] {
     Case c = case_file.empty() ? read_case_string(demo_case_text(), "<embedded demo case>", sets)
                                : read_case_file(case_file, sets);
+    // A case may declare no stages (calibration, analysis); a run of one would do nothing and say nothing.
+    if (c.stages.empty())
+      throw CaseError(c.file + ": declares no [[stages]], so `claydem run` has nothing to run (docs/EXPERIMENT.md)");
     RunOptions o;
     o.out_dir = out;
     o.threads = threads;

@@ -92,11 +92,24 @@ PosesFile read_poses_csv(const std::string& path) {
     }
     if (c.size() != 8) throw std::runtime_error(where + ": expected 8 columns id,x,y,z,qw,qx,qy,qz, got " + std::to_string(c.size()));
     double v[8];
-    for (int i = 0; i < 8; ++i) v[i] = to_double(c[i], where);
+    static const char* const column[8] = {"id", "x", "y", "z", "qw", "qx", "qy", "qz"};
+    for (int i = 0; i < 8; ++i) {
+      v[i] = to_double(c[i], where);
+      // stod accepts "nan" and "inf": a pose must be finite.
+      if (!std::isfinite(v[i])) throw std::runtime_error(where + ": " + column[i] + " = '" + c[i] + "' is not a finite number");
+    }
+    if (v[0] < 0 || v[0] > 2147483647.0 || v[0] != std::floor(v[0]))
+      throw std::runtime_error(where + ": id = '" + c[0] + "' must be a whole number in [0, 2147483647]");
     const double qn = std::sqrt(v[4] * v[4] + v[5] * v[5] + v[6] * v[6] + v[7] * v[7]);
-    if (std::fabs(qn - 1.0) > 1e-3) throw std::runtime_error(where + ": quaternion is not unit length (|q| = " + std::to_string(qn) + ")");
+    if (!(std::fabs(qn - 1.0) <= 1e-3))
+      throw std::runtime_error(where + ": quaternion qw,qx,qy,qz is not unit length (|q| = " + std::to_string(qn) +
+                               ", allowed 1 +- 1e-3)");
     f.state.add({v[1], v[2], v[3]}, normalized(Quat{v[4], v[5], v[6], v[7]}));
     f.state.id.back() = static_cast<int>(v[0]);
+    f.line.push_back(lineno);
+    for (size_t k = 0; k + 1 < f.line.size(); ++k)
+      if (f.state.id[k] == f.state.id.back())
+        throw std::runtime_error(where + ": id " + c[0] + " repeats the id of line " + std::to_string(f.line[k]));
   }
   if (f.state.count() == 0) throw std::runtime_error(path + ": no platelets");
   return f;
@@ -130,12 +143,14 @@ PlateletTemplate read_template_csv(const std::string& path) {
     if (c.size() == 5 && c[0] == "x") continue;
     if (c.size() != 5) throw std::runtime_error(where + ": expected x,y,z,radius,kind");
     const double r = to_double(c[3], where);
-    if (!(r > 0)) throw std::runtime_error(where + ": radius must be positive");
+    if (!(r > 0) || !std::isfinite(r)) throw std::runtime_error(where + ": radius must be positive and finite");
     unsigned char k;
     if (c[4] == "face") k = kFace;
     else if (c[4] == "edge") k = kEdge;
     else throw std::runtime_error(where + ": kind must be face or edge, got '" + c[4] + "'");
     const Vec3 p{to_double(c[0], where), to_double(c[1], where), to_double(c[2], where)};
+    if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z))
+      throw std::runtime_error(where + ": x,y,z must be finite numbers");
     t.offset.push_back(p);
     t.unjittered.push_back(p);
     t.radius.push_back(r);

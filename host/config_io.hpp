@@ -6,6 +6,7 @@
 #pragma once
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "claydem/platelet_template.hpp"
 #include "claydem/system.hpp"
@@ -15,6 +16,7 @@ namespace claydem {
 struct PosesFile {
   PlateletState state;
   std::optional<Box> box;
+  std::vector<int> line;  // the file line of each platelet (for messages about it)
 };
 
 PosesFile read_poses_csv(const std::string& path);

@@ -1,5 +1,6 @@
 #include "scene.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 #include <sstream>
@@ -236,10 +237,47 @@ void generate_stacks(const Case& c, const PlateletTemplate& t, Scene& sc) {
   sc.requested = s.platelets;
 }
 
+// A platelet given by the user (poses file or [[scene.platelet]]) must lie inside its container: every
+// sphere of its template variant at least law r_min from every wall (closer, the force is clamped; beyond,
+// the platelet is outside). Planes across a periodic axis bound nothing and are skipped.
+void check_inside_container(const Case& c, const PlateletTemplate& t, const Scene& sc, const std::vector<int>& lines) {
+  const double gap = c.law_shape.r_min;
+  for (int p = 0; p < sc.state.count(); ++p) {
+    const Mat3 R = rotation_matrix(sc.state.quat[p]);
+    const Vec3* off = t.offsets(template_variant(sc.state.id[p], t.variants));
+    for (const auto& w : sc.walls) {
+      if (w.type == WallType::Plane) {
+        bool across_periodic = false;
+        for (int a = 0; a < 3; ++a) across_periodic = across_periodic || (sc.box.periodic[a] && (&w.normal.x)[a] != 0);
+        if (across_periodic) continue;
+      }
+      double worst = INFINITY;
+      for (int i = 0; i < t.count(); ++i) {
+        Vec3 dir;
+        worst = std::min(worst, wall_separation(static_cast<int>(w.type), w.point, w.normal, w.radius,
+                                                sc.state.pos[p] + R * off[i], t.radius[i], dir));
+      }
+      if (worst < gap) {
+        const std::string where =
+            c.scene.source == "file"
+                ? c.scene.poses_file + ":" + std::to_string(p < static_cast<int>(lines.size()) ? lines[p] : 0)
+                : c.file + " [[scene.platelet]] #" + std::to_string(p + 1) + " pos";
+        std::ostringstream o;
+        o << where << ": platelet id " << sc.state.id[p] << " at (" << sc.state.pos[p].x << ", " << sc.state.pos[p].y
+          << ", " << sc.state.pos[p].z << ") um is not inside its container: a sphere lies " << worst
+          << " um from the wall '" << w.name << "' (negative: beyond it); every sphere must be at least law r_min = "
+          << gap << " um inside (container " << c.scene.container.type << ")";
+        throw SceneError(o.str());
+      }
+    }
+  }
+}
+
 }  // namespace
 
 Scene build_scene(const Case& c, const PlateletTemplate& t) {
   Scene sc;
+  std::vector<int> file_lines;
   const SceneConfig& s = c.scene;
   if (s.periodic.enabled) {
     sc.box.lo = s.periodic.lo;
@@ -252,7 +290,15 @@ Scene build_scene(const Case& c, const PlateletTemplate& t) {
   } else if (s.source == "stacks") {
     generate_stacks(c, t, sc);
   } else if (s.source == "file") {
-    PosesFile f = read_poses_csv(s.poses_file);
+    PosesFile f;
+    try {
+      f = read_poses_csv(s.poses_file);
+    } catch (const SceneError&) {
+      throw;
+    } catch (const std::runtime_error& e) {
+      throw SceneError(e.what());  // bad input: `claydem run` exits 2
+    }
+    file_lines = f.line;
     sc.state = f.state;
     if (f.box) sc.box = *f.box;
     sc.requested = sc.state.count();
@@ -266,6 +312,7 @@ Scene build_scene(const Case& c, const PlateletTemplate& t) {
     }
     sc.requested = sc.state.count();
   }
+  if (s.source == "file" || s.source == "explicit") check_inside_container(c, t, sc, file_lines);
   // Periodic boxes must hold the sphere-level reach three times so the minimum image is unique.
   const double sphere_reach = 2 * t.max_radius + c.law_shape.cutoff + c.neighbours.skin;
   for (int a = 0; a < 3; ++a)
