@@ -3,7 +3,9 @@
 #include <fcntl.h>
 #include <unistd.h>
 
+#include <cerrno>
 #include <cmath>
+#include <cstring>
 #include <cstdio>
 #include <fstream>
 #include <sstream>
@@ -36,20 +38,42 @@ double to_double(const std::string& s, const std::string& where) {
 }  // namespace
 
 void write_file_atomic(const std::string& path, const std::string& content) {
+  // Every failure (a full disk shows as ENOSPC in write, fsync or close) leaves the previous file as it was
+  // and removes the temporary.
   const std::string tmp = path + ".tmp." + std::to_string(::getpid());
+  auto fail = [&](const char* what, int err) {
+    ::unlink(tmp.c_str());
+    throw std::runtime_error(path + ": " + what + " failed (" + std::strerror(err) + "); the previous " + path +
+                             ", if any, is unchanged");
+  };
   int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-  if (fd < 0) throw std::runtime_error(path + ": cannot write (" + tmp + ")");
+  if (fd < 0)
+    throw std::runtime_error(path + ": cannot write (" + tmp + ": " + std::strerror(errno) + ")");
   size_t done = 0;
   while (done < content.size()) {
     ssize_t w = ::write(fd, content.data() + done, content.size() - done);
-    if (w <= 0) { ::close(fd); ::unlink(tmp.c_str()); throw std::runtime_error(path + ": write failed"); }
+    if (w < 0 && errno == EINTR) continue;
+    if (w <= 0) {
+      const int err = w < 0 ? errno : ENOSPC;
+      ::close(fd);
+      fail("write", err);
+    }
     done += static_cast<size_t>(w);
   }
-  ::fsync(fd);
-  ::close(fd);
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    ::unlink(tmp.c_str());
-    throw std::runtime_error(path + ": rename failed");
+  if (::fsync(fd) != 0) {
+    const int err = errno;
+    ::close(fd);
+    fail("fsync", err);
+  }
+  if (::close(fd) != 0) fail("close", errno);
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) fail("rename", errno);
+  // Make the rename itself durable (best effort: not every file system lets a directory be fsynced).
+  const auto slash = path.find_last_of('/');
+  const std::string folder = slash == std::string::npos ? "." : (slash == 0 ? "/" : path.substr(0, slash));
+  const int dfd = ::open(folder.c_str(), O_RDONLY | O_DIRECTORY);
+  if (dfd >= 0) {
+    (void)::fsync(dfd);
+    ::close(dfd);
   }
 }
 

@@ -4,6 +4,8 @@
 #include <unistd.h>
 
 #include <cstdio>
+#include <cerrno>
+#include <cstring>
 #include <fstream>
 #include <stdexcept>
 
@@ -286,6 +288,10 @@ SeriesWriter::SeriesWriter(std::string csv_path, std::string h5_path, std::vecto
   std::ofstream out(csv_, std::ios::trunc);
   for (size_t i = 0; i < columns_.size(); ++i) out << (i ? "," : "") << columns_[i];
   out << "\n";
+  out.flush();
+  // A full disk must stop the run, not drop rows silently.
+  if (!out)
+    throw std::runtime_error(csv_ + ": cannot append a series row (" + std::strerror(errno ? errno : EIO) + ")");
 }
 
 void SeriesWriter::add_row(const std::vector<double>& values) {
@@ -297,6 +303,10 @@ void SeriesWriter::add_row(const std::vector<double>& values) {
     data_[i].push_back(values[i]);
   }
   out << "\n";
+  out.flush();
+  // A full disk must stop the run, not drop rows silently.
+  if (!out)
+    throw std::runtime_error(csv_ + ": cannot append a series row (" + std::strerror(errno ? errno : EIO) + ")");
 }
 
 void SeriesWriter::flush_h5() const {

@@ -225,7 +225,11 @@ std::vector<double> Simulation::series_row(int stage_index, const StepReport& r,
 
 void Simulation::record_row(int stage_index, const StepReport& r, bool stage_end) {
   if (!series_) return;
-  series_->add_row(series_row(stage_index, r, stage_end));
+  try {
+    series_->add_row(series_row(stage_index, r, stage_end));
+  } catch (const std::runtime_error& e) {
+    output_failed(fmt::format("cannot write the series row of step {}", progress_.step), e);
+  }
   progress_.series_rows = static_cast<long long>(series_->rows());
   progress_.last_series_time = progress_.time;
   // Contact counts per class, only when the case asks for analysis, every interval_rows-th series row.
@@ -247,8 +251,12 @@ void Simulation::write_snapshot(const std::string& tag) {
   snap.time = progress_.time;
   snap.stage = tag;
   snap.case_name = case_.name;
-  write_snapshot_h5(fmt::format("{}/snapshot_{:04d}_{}.h5", out_dir_, progress_.snapshot_count++, tag), snap);
-  if (series_) series_->flush_h5();
+  try {
+    write_snapshot_h5(fmt::format("{}/snapshot_{:04d}_{}.h5", out_dir_, progress_.snapshot_count++, tag), snap);
+    if (series_) series_->flush_h5();
+  } catch (const std::runtime_error& e) {
+    output_failed(fmt::format("cannot write the snapshot of step {}", progress_.step), e);
+  }
 }
 
 std::string Simulation::fidelity_report() const {
@@ -347,15 +355,19 @@ void Simulation::run() {
       break;
     }
   }
-  if (series_) series_->flush_h5();
-  write_stage_table();
-  if (opt_.write_outputs) {
-    write_file_atomic(out_dir_ + "/fidelity.txt", fidelity_report());
-    if (finished()) {
-      PlateletState s;
-      backend_->download(s);
-      write_poses_csv(out_dir_ + "/final_poses.csv", s, scene_.box.any_periodic() ? &scene_.box : nullptr);
+  try {
+    if (series_) series_->flush_h5();
+    write_stage_table();
+    if (opt_.write_outputs) {
+      write_file_atomic(out_dir_ + "/fidelity.txt", fidelity_report());
+      if (finished()) {
+        PlateletState s;
+        backend_->download(s);
+        write_poses_csv(out_dir_ + "/final_poses.csv", s, scene_.box.any_periodic() ? &scene_.box : nullptr);
+      }
     }
+  } catch (const std::runtime_error& e) {
+    output_failed("cannot write the run's final outputs", e);
   }
   if (!opt_.quiet) {
     std::cout << "claydem: stage times (this machine):\n";

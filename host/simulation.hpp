@@ -103,6 +103,9 @@ class Simulation {
   void guard_at_check(const StageConfig& st, const Dynamics& dyn, const StepReport& r);
   [[noreturn]] void diverge(const StageConfig& st, const Dynamics& dyn, std::vector<GuardFinding> findings);
   GuardLimits guard_limits(const Dynamics& dyn) const;
+  // A write of the run directory failed (full disk, directory gone): throws with what failed, the last
+  // checkpoint that is intact and how to continue.
+  [[noreturn]] void output_failed(const std::string& what, const std::exception& e) const;
 
   void record_row(int stage_index, const StepReport& r, bool stage_end = false);
   void write_snapshot(const std::string& tag);

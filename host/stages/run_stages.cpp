@@ -57,14 +57,26 @@ void Simulation::save_checkpoint(const std::string& why) {
   c.progress.rebuilds = backend_->report().rebuilds + rebuild_offset_;
   backend_->download(c.state);
   c.walls = backend_->walls();
-  if (series_) series_->flush_h5();
-  write_checkpoint(out_dir_ + "/checkpoint.bin", c);
+  try {
+    if (series_) series_->flush_h5();
+    write_checkpoint(out_dir_ + "/checkpoint.bin", c);
+  } catch (const std::exception& e) {
+    output_failed(fmt::format("cannot write the checkpoint at step {}", progress_.step), e);
+  }
   last_checkpoint_wall_ = wall_now();
   last_checkpoint_step_ = progress_.step;
   if (!opt_.quiet && why != "interval" && why != "target end" && why != "stage end")
     std::cout << fmt::format("claydem: checkpoint written ({}) at step {}, t {:.6g} us -> {}/checkpoint.bin\n", why,
                              progress_.step, progress_.time, out_dir_)
               << std::flush;
+}
+
+void Simulation::output_failed(const std::string& what, const std::exception& e) const {
+  throw std::runtime_error(fmt::format(
+      "{}: {}. {}; free space (or fix the directory) and continue with --resume {}", what, e.what(),
+      last_checkpoint_step_ >= 0 ? fmt::format("The last checkpoint, of step {}, is intact", last_checkpoint_step_)
+                                 : std::string("No checkpoint had been written yet"),
+      out_dir_));
 }
 
 void Simulation::restore_checkpoint() {
@@ -99,7 +111,11 @@ void Simulation::restore_checkpoint() {
   if (c.threads != opt_.threads)
     warnings_.push_back(fmt::format("resumed with --threads {} (checkpoint written with {}): the continuation is exact "
                                     "physics but not bitwise identical to an uninterrupted run", opt_.threads, c.threads));
-  // Accepted: from here on the run directory is ours to continue.
+  // Accepted: from here on the run directory is ours to continue. Temporaries of atomic writes that a kill
+  // interrupted (NAME.tmp.PID) are debris: the files they were to replace are intact.
+  for (const auto& e : std::filesystem::directory_iterator(out_dir_))
+    if (e.is_regular_file() && e.path().filename().string().find(".tmp.") != std::string::npos)
+      std::filesystem::remove(e.path());
   backend_->set_walls(c.walls);
   backend_->upload(c.state);
   progress_ = c.progress;

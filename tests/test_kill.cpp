@@ -1,0 +1,244 @@
+// Faults a week-long run must survive (issue 13): the claydem binary killed with SIGKILL at random moments
+// (checkpoint writes included) resumes from its last complete checkpoint and ends bitwise identical to an
+// uninterrupted run; a full disk stops the run clearly and leaves the previous checkpoint intact; SIGTERM
+// ends the run with a checkpoint at the next check.
+//
+// The case: three platelets stacked on the bottom platen (test_experiment.cpp), a short settle and two load
+// targets, a check every 200 steps and a checkpoint at every check (interval_seconds = 0.001), one thread.
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/mount.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <chrono>
+#include <cstring>
+#include <filesystem>
+#include <random>
+#include <thread>
+
+#include "checkpoint.hpp"
+#include "test_helpers.hpp"
+
+extern char** environ;
+
+using ::testing::AllOf;
+using ::testing::HasSubstr;
+
+namespace claydem::test {
+
+std::string experiment_stack_case(const std::string& stages, const std::string& extra);  // test_experiment.cpp
+
+namespace {
+
+const char* kKillStages = R"(
+[[stages]]
+type = "settle"
+name = "rest"
+max_time = 0.06
+check_interval = 0.01
+scale_factor = 0.5
+scale_interval = 0.01
+ke_per_platelet = 1e-12
+max_speed = 1e-9
+window = 2
+
+[[stages]]
+type = "compress"
+name = "load"
+targets = [10.0, 20.0]
+max_time = 0.08
+check_interval = 0.01
+local_damping = 0.2
+tolerance = 0.05
+unbalanced = 0.05
+consecutive = 3
+approach_gap = 0.01
+servo = { alpha = 0.5, speed_fraction = 0.1, interval = 20 }
+)";
+
+std::string kill_case_text() {
+  std::string s = experiment_stack_case(kKillStages, "");
+  const std::string from = "interval_seconds = 0\n";
+  s.replace(s.find(from), from.size(), "interval_seconds = 0.001\n");
+  return s;
+}
+
+double seconds_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+// Starts `claydem run CASE --out DIR [extra]` with stdout and stderr to DIR.log; returns the pid.
+pid_t spawn_run(const std::string& case_file, const std::string& dir, const std::string& extra = "") {
+  const std::string cmd = std::string("exec '") + CLAYDEM_BINARY + "' run '" + case_file + "' --out '" + dir +
+                          "' --threads 1 --backend cpu " + extra + " > '" + dir + ".log' 2>&1";
+  const char* argv[] = {"/bin/sh", "-c", cmd.c_str(), nullptr};
+  pid_t pid = -1;
+  EXPECT_EQ(posix_spawn(&pid, "/bin/sh", nullptr, nullptr, const_cast<char**>(argv), environ), 0);
+  return pid;
+}
+
+int wait_exit(pid_t pid, int* signal_number = nullptr) {
+  int status = 0;
+  waitpid(pid, &status, 0);
+  if (signal_number) *signal_number = WIFSIGNALED(status) ? WTERMSIG(status) : 0;
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
+int run_cli(const std::string& args, const std::string& log) {
+  const int status =
+      std::system((std::string("'") + CLAYDEM_BINARY + "' " + args + " > '" + log + "' 2>&1").c_str());
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
+bool has_temporaries(const std::string& dir) {
+  if (!std::filesystem::exists(dir)) return false;
+  for (const auto& e : std::filesystem::directory_iterator(dir))
+    if (e.path().filename().string().find(".tmp.") != std::string::npos) return true;
+  return false;
+}
+
+}  // namespace
+
+TEST(Kill, SigkillAtRandomMomentsResumesWithNothingLost) {
+  TempDir dir("kill");
+  const std::string case_file = dir.file("kill.toml");
+  write_text(case_file, kill_case_text());
+  // The uninterrupted reference.
+  const auto t0 = std::chrono::steady_clock::now();
+  ASSERT_EQ(run_cli("run '" + case_file + "' --out '" + dir.file("ref") + "' --threads 1 --backend cpu", dir.file("ref.log")), 0)
+      << read_text(dir.file("ref.log"));
+  const double run_seconds = seconds_since(t0);
+  const std::string ref_series = read_text(dir.file("ref/series.csv"));
+  const std::string ref_final = read_text(dir.file("ref/final_poses.csv"));
+  ASSERT_FALSE(ref_final.empty());
+
+  std::mt19937 rng(20261215);
+  std::uniform_real_distribution<double> when(0.02, 0.9);
+  const int kills = 20;
+  int with_checkpoint = 0, during_write = 0, before_first = 0, finished_first = 0;
+  for (int k = 0; k < kills; ++k) {
+    const std::string run = dir.file("run" + std::to_string(k));
+    const double delay = when(rng) * run_seconds;
+    const pid_t pid = spawn_run(case_file, run);
+    std::this_thread::sleep_for(std::chrono::duration<double>(delay));
+    kill(pid, SIGKILL);
+    int sig = 0;
+    const int code = wait_exit(pid, &sig);
+    if (sig != SIGKILL) {  // it had finished: nothing to resume
+      EXPECT_EQ(code, 0);
+      ++finished_first;
+      continue;
+    }
+    const bool tmp = has_temporaries(run);
+    const bool ckpt = std::filesystem::exists(run + "/checkpoint.bin");
+    const std::string log = run + ".resume.log";
+    const int rc = run_cli("run '" + case_file + "' --resume '" + run + "' --threads 1 --backend cpu", log);
+    if (!ckpt) {
+      // Killed before the first checkpoint: the resume is refused with a clear message, nothing changed.
+      ++before_first;
+      EXPECT_NE(rc, 0);
+      if (std::filesystem::exists(run)) EXPECT_THAT(read_text(log), HasSubstr("no checkpoint to resume from")) << read_text(log);
+      continue;
+    }
+    ++with_checkpoint;
+    during_write += tmp ? 1 : 0;
+    ASSERT_EQ(rc, 0) << "kill " << k << " after " << delay << " s:\n" << read_text(log);
+    EXPECT_EQ(read_text(run + "/series.csv"), ref_series) << "kill " << k << " after " << delay << " s";
+    EXPECT_EQ(read_text(run + "/final_poses.csv"), ref_final) << "kill " << k << " after " << delay << " s";
+    EXPECT_FALSE(has_temporaries(run)) << "the resume leaves no debris of the interrupted write";
+    std::filesystem::remove_all(run);
+  }
+  RecordProperty("run_seconds", std::to_string(run_seconds));
+  RecordProperty("kills", kills);
+  RecordProperty("resumed_from_a_checkpoint", with_checkpoint);
+  RecordProperty("killed_during_an_atomic_write", during_write);
+  RecordProperty("killed_before_the_first_checkpoint", before_first);
+  RecordProperty("finished_before_the_kill", finished_first);
+  std::cout << "[kill] " << kills << " kills over a " << run_seconds << " s run: " << with_checkpoint
+            << " resumed from a checkpoint (" << during_write << " killed while a temporary existed), " << before_first
+            << " before the first checkpoint, " << finished_first << " finished first\n";
+  // Most kills must land in the run with a checkpoint behind them, or the test tests little.
+  EXPECT_GE(with_checkpoint, kills / 2);
+}
+
+TEST(Kill, SigtermWritesItsCheckpointAtTheNextCheck) {
+  TempDir dir("sigterm");
+  const std::string case_file = dir.file("kill.toml");
+  write_text(case_file, kill_case_text());
+  ASSERT_EQ(run_cli("run '" + case_file + "' --out '" + dir.file("ref") + "' --threads 1 --backend cpu", dir.file("ref.log")), 0);
+  const std::string run = dir.file("run");
+  const pid_t pid = spawn_run(case_file, run);
+  // Once the first checkpoint exists the handlers are installed and the run is in its stages.
+  for (int i = 0; i < 600 && !std::filesystem::exists(run + "/checkpoint.bin"); ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  ASSERT_TRUE(std::filesystem::exists(run + "/checkpoint.bin"));
+  const auto t0 = std::chrono::steady_clock::now();
+  kill(pid, SIGTERM);
+  const int code = wait_exit(pid);
+  const double latency = seconds_since(t0);
+  RecordProperty("sigterm_to_exit_seconds", std::to_string(latency));
+  std::cout << "[sigterm] exit " << latency << " s after the signal\n";
+  const std::string log = read_text(run + ".log");
+  ASSERT_EQ(code, 75) << log;  // stopped, resumable
+  EXPECT_THAT(log, HasSubstr("stopped on signal 15"));
+  // The checkpoint is complete and lies on a check: a whole number of 200-step checks into its stage or
+  // target.
+  const Checkpoint c = read_checkpoint(run + "/checkpoint.bin");
+  const long long origin = c.progress.target_step0 >= 0 && c.progress.stage == 1 ? c.progress.target_step0 : c.progress.stage_step0;
+  EXPECT_EQ((c.progress.step - origin) % 200, 0) << c.progress.step << " " << origin;
+  ASSERT_EQ(run_cli("run '" + case_file + "' --resume '" + run + "' --threads 1 --backend cpu", run + ".resume.log"), 0);
+  EXPECT_EQ(read_text(run + "/final_poses.csv"), read_text(dir.file("ref/final_poses.csv")));
+  EXPECT_EQ(read_text(run + "/series.csv"), read_text(dir.file("ref/series.csv")));
+}
+
+// A full disk: the run directory on its own 4 MiB tmpfs, filled by another file once the run has written its
+// first checkpoint, so the next write of the run (a series row or a checkpoint) finds no space. Needs the
+// right to mount (root in a container that allows it); skipped otherwise.
+TEST(Kill, FullDiskStopsTheRunClearlyAndKeepsThePreviousCheckpoint) {
+  TempDir dir("fulldisk");
+  const std::string case_file = dir.file("kill.toml");
+  write_text(case_file, kill_case_text());
+  const std::string mnt = dir.file("mnt");
+  std::filesystem::create_directories(mnt);
+  if (mount("tmpfs", mnt.c_str(), "tmpfs", 0, "size=4m") != 0) GTEST_SKIP() << "cannot mount a tmpfs here: " << std::strerror(errno);
+  struct Unmount {
+    std::string m;
+    ~Unmount() { umount2(m.c_str(), MNT_DETACH); }
+  } unmount{mnt};
+  const std::string run = mnt + "/run";
+  const pid_t pid = spawn_run(case_file, run);
+  for (int i = 0; i < 1000 && !std::filesystem::exists(run + "/checkpoint.bin"); ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  ASSERT_TRUE(std::filesystem::exists(run + "/checkpoint.bin"));
+  {
+    // Fill the file system.
+    FILE* f = std::fopen((mnt + "/filler").c_str(), "wb");
+    ASSERT_NE(f, nullptr);
+    std::vector<char> block(4096, 'x');
+    while (std::fwrite(block.data(), 1, block.size(), f) == block.size() && std::fflush(f) == 0) {
+    }
+    std::fclose(f);
+  }
+  const int rc = wait_exit(pid);
+  const std::string log = read_text(run + ".log");
+  const auto err = log.rfind("claydem: error");
+  RecordProperty("message", err == std::string::npos ? log : log.substr(err));
+  ASSERT_EQ(rc, 1) << log;
+  EXPECT_THAT(log, AllOf(HasSubstr("claydem: error"), HasSubstr("No space left on device"), HasSubstr("--resume")));
+  // The previous checkpoint is complete and the message names its step.
+  const Checkpoint c = read_checkpoint(run + "/checkpoint.bin");
+  EXPECT_THAT(log, HasSubstr("The last checkpoint, of step " + std::to_string(c.progress.step) + ", is intact"));
+  // Room made, the run resumes and ends as an uninterrupted one.
+  std::filesystem::remove(mnt + "/filler");
+  ASSERT_EQ(run_cli("run '" + case_file + "' --resume '" + run + "' --threads 1 --backend cpu", dir.file("resume.log")), 0)
+      << read_text(dir.file("resume.log"));
+  ASSERT_EQ(run_cli("run '" + case_file + "' --out '" + dir.file("ref") + "' --threads 1 --backend cpu", dir.file("ref.log")), 0);
+  EXPECT_EQ(read_text(run + "/final_poses.csv"), read_text(dir.file("ref/final_poses.csv")));
+  EXPECT_EQ(read_text(run + "/series.csv"), read_text(dir.file("ref/series.csv")));
+}
+
+}  // namespace claydem::test
