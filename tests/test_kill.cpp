@@ -38,7 +38,7 @@ const char* kKillStages = R"(
 [[stages]]
 type = "settle"
 name = "rest"
-max_time = 0.06
+max_time = 0.04
 check_interval = 0.01
 scale_factor = 0.5
 scale_interval = 0.01
@@ -50,7 +50,7 @@ window = 2
 type = "compress"
 name = "load"
 targets = [10.0, 20.0]
-max_time = 0.08
+max_time = 0.05
 check_interval = 0.01
 local_damping = 0.2
 tolerance = 0.05
@@ -165,7 +165,7 @@ TEST(Kill, SigkillAtRandomMomentsResumesWithNothingLost) {
   EXPECT_GE(with_checkpoint, kills / 2);
 }
 
-TEST(Kill, SigtermWritesItsCheckpointAtTheNextCheck) {
+TEST(Kill, SigtermWritesItsCheckpointAtTheNextCheckAndDebrisIsIgnored) {
   TempDir dir("sigterm");
   const std::string case_file = dir.file("kill.toml");
   write_text(case_file, kill_case_text());
@@ -190,9 +190,14 @@ TEST(Kill, SigtermWritesItsCheckpointAtTheNextCheck) {
   const Checkpoint c = read_checkpoint(run + "/checkpoint.bin");
   const long long origin = c.progress.target_step0 >= 0 && c.progress.stage == 1 ? c.progress.target_step0 : c.progress.stage_step0;
   EXPECT_EQ((c.progress.step - origin) % 200, 0) << c.progress.step << " " << origin;
+  // Plant what a kill during the next checkpoint write would leave: a half-written temporary. The resume
+  // must take the complete checkpoint, ignore the temporary and remove it.
+  const std::string whole = read_text(run + "/checkpoint.bin");
+  write_text(run + "/checkpoint.bin.tmp.99999", whole.substr(0, whole.size() / 2));
   ASSERT_EQ(run_cli("run '" + case_file + "' --resume '" + run + "' --threads 1 --backend cpu", run + ".resume.log"), 0);
   EXPECT_EQ(read_text(run + "/final_poses.csv"), read_text(dir.file("ref/final_poses.csv")));
   EXPECT_EQ(read_text(run + "/series.csv"), read_text(dir.file("ref/series.csv")));
+  EXPECT_FALSE(has_temporaries(run));
 }
 
 // A full disk: the run directory on its own 4 MiB tmpfs, filled by another file once the run has written its
