@@ -246,4 +246,18 @@ TEST(Kill, FullDiskStopsTheRunClearlyAndKeepsThePreviousCheckpoint) {
   EXPECT_EQ(read_text(run + "/series.csv"), read_text(dir.file("ref/series.csv")));
 }
 
+// docs/REPRODUCIBILITY.md: two runs of the same binary, backend (cpu) and thread count write the same final
+// state bit for bit (final_poses.csv holds 17 significant digits) and the same series.
+TEST(Reproducibility, SameBinaryBackendAndThreadsGiveIdenticalRuns) {
+  TempDir dir("repro");
+  const std::string case_file = dir.file("kill.toml");
+  write_text(case_file, kill_case_text());
+  for (const char* name : {"a", "b"})
+    ASSERT_EQ(run_cli("run '" + case_file + "' --out '" + dir.file(name) + "' --threads 2 --backend cpu", dir.file("log")), 0)
+        << read_text(dir.file("log"));
+  EXPECT_EQ(read_text(dir.file("a/final_poses.csv")), read_text(dir.file("b/final_poses.csv")));
+  EXPECT_EQ(read_text(dir.file("a/series.csv")), read_text(dir.file("b/series.csv")));
+  EXPECT_FALSE(read_text(dir.file("a/final_poses.csv")).empty());
+}
+
 }  // namespace claydem::test
