@@ -144,8 +144,16 @@ void Simulation::diverge(const StageConfig& st, const Dynamics& dyn, std::vector
   const std::string law_cause =
       "the law: its short-range repulsion did not keep the platelets apart at this load (the force is clamped below "
       "r_min), or, in fixed-point mode, the forces exceed the accumulator range (use the double reduction)";
+  // Under load the contacts are pressed below the FF equilibrium and stiffen: the critical step shrinks with
+  // the target while the estimate above is taken at 0.75 s0.
+  const std::string load_cause = fmt::format(
+      "time step too large for this load: at the target {:.4g} kPa the contacts are pressed far below the FF "
+      "equilibrium and are stiffer than the {:.3e} nN/um the critical step {:.3e} us was estimated with; lower the "
+      "stage's dt_scale or time.dt (the step is {:.3e} us)",
+      current_target_, dt_.stiffness, dt_.critical, dyn.dt);
   std::vector<std::string> causes;
   if (ratio > 1) causes = {step_cause, speed_cause, law_cause};
+  else if (st.type == "compress" && !((clamped || range) && !motion)) causes = {load_cause, speed_cause, law_cause};
   else if ((clamped || range) && !motion) causes = {law_cause, step_cause, speed_cause};
   else causes = {speed_cause, step_cause, law_cause};
   msg += "  likely cause: " + causes[0] + "\n  otherwise: " + causes[1] + "\n  or: " + causes[2] + "\n";
