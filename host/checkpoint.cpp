@@ -3,6 +3,7 @@
 #include <cstring>
 #include <fstream>
 #include <sstream>
+#include <type_traits>
 
 #include "config_io.hpp"
 
@@ -70,18 +71,24 @@ class Reader {
     return v;
   }
   bool done() const { return p_ == end_; }
+  size_t remaining() const { return end_ - p_; }
   template <class T>
   void io(T& v) { v = pod<T>(); }
   void io(std::string& v) { v = str(); }
   template <class S, class T>
-  void as(T& v) { v = static_cast<T>(pod<S>()); }
+  void as(T& v) {
+    const S raw = pod<S>();
+    if constexpr (std::is_same<T, bool>::value)
+      if (raw != 0 && raw != 1) fail("a flag is neither 0 nor 1");
+    v = static_cast<T>(raw);
+  }
 
  private:
   void need(size_t n) const {
     if (n > end_ - p_) fail();
   }
-  [[noreturn]] void fail() const {
-    throw CheckpointError(where_ + ": checkpoint is damaged (a record runs past the end of its payload)");
+  [[noreturn]] void fail(const char* why = "a record runs past the end of its payload") const {
+    throw CheckpointError(where_ + ": checkpoint is damaged (" + why + ")");
   }
   const std::string& b_;
   size_t p_, end_;
@@ -225,8 +232,11 @@ Checkpoint decode_checkpoint(const std::string& b, const std::string& where) {
   c.backend = r.str();
   RunProgress& p = c.progress;
   progress_fields(r, p);
+  // Counts are checked against the bytes left (a record's smallest size) before anything is allocated, so a
+  // damaged count cannot make the reader allocate more than the file holds (found by fuzz/fuzz_checkpoint).
+  constexpr size_t kMinResultBytes = 2 * 8 + 8 + 1 + 8 + 4 * 8, kMinWallBytes = 8 + 4 + 2 * 24 + 2 * 8;
   const auto nr = r.pod<std::uint64_t>();
-  if (nr > 1000000) throw CheckpointError(where + ": checkpoint is damaged (stage result count)");
+  if (nr > r.remaining() / kMinResultBytes) throw CheckpointError(where + ": checkpoint is damaged (stage result count)");
   p.results.resize(nr);
   for (auto& res : p.results) result_fields(r, res);
   PlateletState& s = c.state;
@@ -241,9 +251,13 @@ Checkpoint decode_checkpoint(const std::string& b, const std::string& where) {
   s.force.assign(np, {0, 0, 0});
   s.torque.assign(np, {0, 0, 0});
   const auto nw = r.pod<std::uint64_t>();
-  if (nw > 10000) throw CheckpointError(where + ": checkpoint is damaged (wall count)");
+  if (nw > r.remaining() / kMinWallBytes) throw CheckpointError(where + ": checkpoint is damaged (wall count)");
   c.walls.resize(nw);
-  for (auto& w : c.walls) wall_fields(r, w);
+  for (auto& w : c.walls) {
+    wall_fields(r, w);
+    if (w.type != WallType::Plane && w.type != WallType::CylinderInside)
+      throw CheckpointError(where + ": checkpoint is damaged (wall type)");
+  }
   if (!r.done()) throw CheckpointError(where + ": checkpoint is damaged (trailing bytes in the payload)");
   return c;
 }
