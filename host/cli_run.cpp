@@ -8,7 +8,9 @@
 namespace claydem {
 
 void add_run_command(CLI::App& app) {
-  auto* cmd = app.add_subcommand("run", "Run a case (no CASE: the embedded demo, a few dozen platelets settling)");
+  auto* cmd = app.add_subcommand("run", "Run a case (no CASE: the embedded demo, a few dozen platelets settling). Exit "
+                                        "codes: 0 done, 1 error (I/O, refused checkpoint), 2 bad input, 3 the run "
+                                        "diverged (no checkpoint of it written), 75 stopped cleanly, resumable");
   static std::string case_file, out, backend = "auto", resume;
   static int threads = 0;
   static double max_hours = 0;

@@ -38,7 +38,7 @@ const char* kKillStages = R"(
 [[stages]]
 type = "settle"
 name = "rest"
-max_time = 0.04
+max_time = 0.03
 check_interval = 0.01
 scale_factor = 0.5
 scale_interval = 0.01
@@ -50,7 +50,7 @@ window = 2
 type = "compress"
 name = "load"
 targets = [10.0, 20.0]
-max_time = 0.05
+max_time = 0.04
 check_interval = 0.01
 local_damping = 0.2
 tolerance = 0.05
