@@ -1,5 +1,6 @@
 #include <iostream>
 
+#include "case_reader.hpp"
 #include "checkpoint.hpp"
 #include "commands.hpp"
 #include "simulation.hpp"
@@ -7,7 +8,9 @@
 namespace claydem {
 
 void add_run_command(CLI::App& app) {
-  auto* cmd = app.add_subcommand("run", "Run a case (no CASE: the embedded demo, a few dozen platelets settling)");
+  auto* cmd = app.add_subcommand("run", "Run a case (no CASE: the embedded demo, a few dozen platelets settling). Exit "
+                                        "codes: 0 done, 1 error (I/O, refused checkpoint), 2 bad input, 3 the run "
+                                        "diverged (no checkpoint of it written), 75 stopped cleanly, resumable");
   static std::string case_file, out, backend = "auto", resume;
   static int threads = 0;
   static double max_hours = 0;
@@ -25,6 +28,9 @@ void add_run_command(CLI::App& app) {
   cmd->callback([] {
     Case c = case_file.empty() ? read_case_string(demo_case_text(), "<embedded demo case>", sets)
                                : read_case_file(case_file, sets);
+    // A case may declare no stages (calibration, analysis); a run of one would do nothing and say nothing.
+    if (c.stages.empty())
+      throw CaseError(c.file + ": declares no [[stages]], so `claydem run` has nothing to run (docs/EXPERIMENT.md)");
     RunOptions o;
     o.out_dir = out;
     o.threads = threads;
@@ -34,7 +40,13 @@ void add_run_command(CLI::App& app) {
     Simulation sim(std::move(c), o);
     sim.open_output();
     install_stop_handlers();
-    sim.run();
+    try {
+      sim.run();
+    } catch (const DivergenceError& e) {
+      std::cout << std::flush;
+      std::cerr << "claydem: error: " << e.what() << "\n";
+      std::exit(kExitDiverged);
+    }
     if (sim.stopped()) {
       std::cout << "claydem: stopped cleanly with a checkpoint; continue with: claydem run "
                 << (case_file.empty() ? std::string() : case_file + " ") << "--resume " << sim.out_dir() << "\n";
