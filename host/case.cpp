@@ -6,6 +6,7 @@
 
 #include "case_reader.hpp"
 #include "config_io.hpp"
+#include "stages/presets.hpp"
 #include "stages/stage_config.hpp"
 
 namespace claydem {
@@ -149,7 +150,10 @@ void read_stages(const CaseReader& r, Case& c) {
                         "\" is used by stage #" + std::to_string(j + 1) + "; stage names must be unique");
 }
 
-Case read_root(const toml::table& root, const std::string& file) {
+Case read_root(const toml::table& given, const std::string& file) {
+  // A speed preset fills in the speed keys the case leaves out, before anything is read or checked.
+  toml::table root = given;
+  apply_speed_preset(root, file);
   CaseReader r(root, file);
   Case c;
   c.file = file;
@@ -165,6 +169,7 @@ Case read_root(const toml::table& root, const std::string& file) {
   r.section("speed");
   c.speed.density_scale = r.number("speed.density_scale", 1.0, 1e-3, 1e9, "(mass multiplier)", true);
   c.speed.gravity_factor = r.number("speed.gravity_factor", 1.0, 0.0, 1e9, "(gravity multiplier)");
+  c.speed.preset = r.string("speed.preset", std::string(), speed_preset_names());
   r.section("time");
   if (r.has("time.dt")) c.time.dt = r.number("time.dt", std::nullopt, 0.0, 10.0, "us", true);
   c.time.factor = r.number("time.factor", 0.2, 0.0, 2.0, "(fraction of the critical step)", true);

@@ -55,6 +55,9 @@ struct TimeStepConfig {
 struct SpeedOptions {
   double density_scale = 1.0;  // multiplies mass and inertia
   double gravity_factor = 1.0; // multiplies g
+  // speed.preset: "" (none), "reference", "production" or "quick" (host/stages/presets.cpp). A preset fills
+  // in the speed keys a case leaves out; keys the case gives win.
+  std::string preset;
 };
 
 struct StageConfig {
@@ -68,11 +71,16 @@ struct StageConfig {
   double local_damping = 0.0;
   double viscous_damping = 0.0;
   bool gravity = true;
-  // Settled when the kinetic energy per platelet and the largest platelet speed are both below these for
-  // `window` consecutive checks.
+  // Settled (host/stages/settle_criterion.hpp) when, for `window` consecutive checks: the kinetic energy per
+  // platelet and the largest platelet speed are below these, the unbalanced-force ratio is below
+  // `unbalanced` (the field shared with compress), every platelet is supported (connected through contacts to
+  // a wall; only while gravity acts and there are walls), and at least `min_time` has passed (< 0: derived,
+  // the time a lone platelet needs to fall the mean platelet spacing under the stage's gravity and drag).
   double ke_per_platelet = 1e-9;  // fJ
   double max_speed = 1e-4;        // um/us
   int window = 3;
+  bool supported = true;
+  double min_time = -1;           // us; < 0: derived from the geometry (settle_min_time)
   double dt_scale = 1.0;          // speed option: this stage's step = dt_scale x the case's dt
   // Compression ("compress"): the servo drives the top platen to each target of `programme` in turn. A target
   // is in equilibrium when |sigma_top - target| <= tolerance * target and the unbalanced-force ratio is below

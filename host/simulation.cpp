@@ -16,6 +16,7 @@
 #include "analysis/analysis_io.hpp"
 #include "case_reader.hpp"
 #include "config_io.hpp"
+#include "stages/presets.hpp"
 
 namespace claydem {
 
@@ -254,6 +255,8 @@ void Simulation::write_snapshot(const std::string& tag) {
 std::string Simulation::fidelity_report() const {
   std::ostringstream o;
   o << "claydem fidelity report: case '" << case_.name << "'\n"
+    << fmt::format("speed preset: {}\n", case_.speed.preset.empty() ? "none (every option from the case)"
+                                                                     : case_.speed.preset + " (keys the case gives win)")
     << fmt::format("speed options: density_scale {}, gravity_factor {}, time.factor {}, time.contacts {}, dt {:.4e} us ({})\n",
                    case_.speed.density_scale, case_.speed.gravity_factor, case_.time.factor, case_.time.contacts, dt_.dt,
                    dt_.automatic ? "automatic" : "explicit");
@@ -271,6 +274,11 @@ std::string Simulation::fidelity_report() const {
                        st.programme.size(), st.tolerance, st.unbalanced, st.consecutive, st.check_interval, st.servo_alpha,
                        st.servo_speed_fraction, st.servo_inertial_cap, st.servo_interval);
   }
+  o << settle_criterion_report(case_, scene_.state.count(), static_cast<int>(scene_.walls.size()), progress_.results);
+  const auto unvalidated = unvalidated_options(case_);
+  o << fmt::format("speed options outside the range the speed-accuracy study validated: {}\n",
+                   unvalidated.empty() ? std::string("none") : std::to_string(unvalidated.size()));
+  for (const auto& w : unvalidated) o << "  WARNING: " << w << "\n";
   bool any_settle = false, any_compress = false;
   for (const auto& st : case_.stages) (st.type == "settle" ? any_settle : any_compress) = true;
   if (any_settle) {

@@ -17,9 +17,11 @@
 
 #include <fmt/format.h>
 
+#include "analysis/analysis.hpp"
 #include "config_io.hpp"
 #include "simulation.hpp"
 #include "stages/servo.hpp"
+#include "stages/settle_criterion.hpp"
 
 namespace claydem {
 
@@ -212,9 +214,15 @@ void Simulation::begin_stage(const StageConfig& st, int index) {
   if (!opt_.quiet) {
     if (st.type == "settle")
       std::cout << fmt::format("[{}] settle: dt {:.3e} us, up to {} us; velocities x{} every {} us; settled when KE/platelet "
-                               "< {:.1e} fJ and max speed < {:.1e} um/us for {} checks of {} us\n",
+                               "< {:.1e} fJ, max speed < {:.1e} um/us, unbalanced < {}{} for {} checks of {} us, after "
+                               "at least {:.4g} us ({})\n",
                                st.name, dyn.dt, st.max_time, st.scale_factor, st.scale_interval, st.ke_per_platelet,
-                               st.max_speed, st.window, st.check_interval);
+                               st.max_speed, st.unbalanced,
+                               support_required(case_, st, static_cast<int>(backend_->walls().size()))
+                                   ? " and every platelet supported (contact chain to a wall)"
+                                   : "",
+                               st.window, st.check_interval, settle_min_time(case_, st, scene_.state.count()),
+                               st.min_time >= 0 ? "min_time" : "fall time over the mean platelet spacing");
     else
       std::cout << fmt::format("[{}] compress: dt {:.3e} us, {} targets {:.4g} .. {:.4g} kPa, local damping {}; equilibrium "
                                "when |sigma - target| <= {} target and unbalanced < {} for {} checks of {} us; up to {} us "
@@ -258,6 +266,8 @@ bool Simulation::run_settle(const StageConfig& st, int index) {
   const long long scale_steps = steps_for(st.scale_interval, dyn.dt);
   const long long max_steps = steps_for(st.max_time, dyn.dt);
   const int nP = scene_.state.count();
+  const double min_time = settle_min_time(case_, st, nP);
+  const bool need_support = support_required(case_, st, static_cast<int>(backend_->walls().size()));
   last_check_wall_ = wall_now();
   StepReport r = backend_->report();
   bool met = false;
@@ -275,9 +285,9 @@ bool Simulation::run_settle(const StageConfig& st, int index) {
       throw std::runtime_error(fmt::format("[{}] step {}: kinetic energy is not finite; the run diverged. Reduce time.factor "
                                            "or dt_scale, or set a smaller time.dt", st.name, progress_.step));
     // Largest platelet kinetic energy (translation + rotation), for the fidelity report.
+    PlateletState s;
+    backend_->download(s);
     {
-      PlateletState s;
-      backend_->download(s);
       double kmax = 0;
       for (int p = 0; p < nP; ++p) kmax = std::max(kmax, kinetic_energy(s.vel[p], s.angmom[p], tmpl_.mass, tmpl_.inertia));
       if (kmax > progress_.max_settle_ke) {
@@ -293,7 +303,15 @@ bool Simulation::run_settle(const StageConfig& st, int index) {
         progress_.max_settle_ke = kmax;
       }
     }
-    const bool calm = r.kinetic_energy / std::max(nP, 1) < st.ke_per_platelet && r.max_speed < st.max_speed;
+    // Settled = slow, in mechanical equilibrium, supported, and after the fall (stages/settle_criterion.hpp).
+    bool calm = r.kinetic_energy / std::max(nP, 1) < st.ke_per_platelet && r.max_speed < st.max_speed &&
+                r.unbalanced_ratio() < st.unbalanced && progress_.time - progress_.stage_time0 >= min_time * (1 - 1e-12);
+    if (calm && need_support) {
+      AnalysisOptions ao;
+      ao.cutoff = law_.shape.cutoff;
+      ao.threads = opt_.threads;
+      calm = unsupported_platelets(analyze(tmpl_, ao, s, backend_->walls(), scene_.box)) == 0;
+    }
     progress_.calm_checks = calm ? progress_.calm_checks + 1 : 0;
     if (progress_.calm_checks >= st.window) {
       met = true;

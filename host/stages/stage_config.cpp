@@ -44,6 +44,11 @@ StageConfig read_stage(const toml::table& t, const std::string& file, size_t i) 
     st.ke_per_platelet = r.number("ke_per_platelet", 1e-9, 0.0, 1e12, "fJ");
     st.max_speed = r.number("max_speed", 1e-4, 0.0, 1e6, "um/us");
     st.window = static_cast<int>(r.integer("window", 3, 1, 1000000));
+    // Mechanical equilibrium, not only slowness (issue 11): at rest before the fall, a sample is slow too.
+    st.unbalanced = r.number("unbalanced", 0.01, 0.0, 10.0, "(unbalanced-force ratio)", true);
+    st.supported = r.boolean("supported", true);
+    if (r.has("min_time"))
+      st.min_time = r.number("min_time", std::nullopt, 0.0, 1e12, "us (absent: the fall time over the mean spacing)");
   } else {
     // Per target: the hard limit on simulated time.
     st.max_time = r.number("max_time", std::nullopt, 0.0, 1e12, "us (per target of the programme)", true);

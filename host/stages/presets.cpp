@@ -1,0 +1,166 @@
+#include "stages/presets.hpp"
+
+#include <cmath>
+#include <cstdlib>
+#include <map>
+
+#include <fmt/format.h>
+
+#include "case_reader.hpp"
+#include "stages/settle_criterion.hpp"
+
+namespace claydem {
+
+namespace {
+
+using Keys = std::vector<std::pair<std::string, double>>;
+
+struct Preset {
+  Keys speed;     // [speed]
+  Keys settle;    // every settle stage
+  Keys compress;  // every compress stage (servo.* go into the stage's servo table)
+};
+
+// The values and what they rest on: docs/speed-accuracy.md.
+const std::map<std::string, Preset>& presets() {
+  static const std::map<std::string, Preset> p = {
+      // The paper's protocol as written: real gravity, 1 % velocity reduction every 100 us, the case's step
+      // (no settling multiplier), the paper's loading damping 0.02, quasi-static loading (inertial number
+      // capped at the fidelity threshold 1e-3), tight equilibrium tolerances.
+      {"reference",
+       {{{"gravity_factor", 1.0}, {"density_scale", 1.0}},
+        {{"dt_scale", 1.0}, {"scale_factor", 0.99}, {"scale_interval", 100.0}, {"local_damping", 0.0},
+         {"viscous_damping", 0.0}, {"ke_per_platelet", 1e-9}, {"max_speed", 1e-4}, {"unbalanced", 0.01}, {"window", 3}},
+        {{"dt_scale", 1.0}, {"local_damping", 0.02}, {"tolerance", 0.02}, {"unbalanced", 0.01}, {"consecutive", 5},
+         {"servo.speed_fraction", 0.1}, {"servo.inertial_cap", 1e-3}}}},
+      // Not yet measured against the reference (docs/speed-accuracy.md): a candidate between the two.
+      {"production",
+       {{{"gravity_factor", 100.0}, {"density_scale", 1.0}},
+        {{"dt_scale", 4.0}, {"scale_factor", 0.99}, {"scale_interval", 1.0}, {"local_damping", 0.0},
+         {"viscous_damping", 0.0}, {"ke_per_platelet", 1e-8}, {"max_speed", 1e-3}, {"unbalanced", 0.02}, {"window", 3}},
+        {{"dt_scale", 3.0}, {"local_damping", 0.05}, {"tolerance", 0.03}, {"unbalanced", 0.02}, {"consecutive", 4},
+         {"servo.speed_fraction", 0.1}, {"servo.inertial_cap", 0.02}}}},
+      // The options the CI cases ran with before presets existed (cases/ci/common.toml, measured there).
+      {"quick",
+       {{{"gravity_factor", 4000.0}, {"density_scale", 1.0}},
+        {{"dt_scale", 8.0}, {"scale_factor", 0.95}, {"scale_interval", 0.04}, {"local_damping", 0.0},
+         {"viscous_damping", 0.0}, {"ke_per_platelet", 2e-7}, {"max_speed", 3e-3}, {"unbalanced", 0.05}, {"window", 3}},
+        {{"dt_scale", 3.0}, {"local_damping", 0.1}, {"tolerance", 0.05}, {"unbalanced", 0.05}, {"consecutive", 3},
+         {"servo.speed_fraction", 0.1}, {"servo.inertial_cap", 0.2}}}},
+  };
+  return p;
+}
+
+bool integer_key(const std::string& k) { return k == "window" || k == "consecutive"; }
+
+void fill(toml::table& t, const Keys& keys) {
+  for (const auto& [path, v] : keys) {
+    toml::table* into = &t;
+    std::string key = path;
+    if (const auto dot = path.find('.'); dot != std::string::npos) {
+      const std::string sub = path.substr(0, dot);
+      key = path.substr(dot + 1);
+      if (!t.contains(sub)) t.insert(sub, toml::table{});
+      into = t[sub].as_table();
+      if (!into) continue;  // not a table: the stage reader reports it
+    }
+    if (into->contains(key)) continue;  // the case's own key wins
+    if (integer_key(key))
+      into->insert(key, static_cast<int64_t>(std::llround(v)));
+    else
+      into->insert(key, v);
+  }
+}
+
+}  // namespace
+
+const std::vector<std::string>& speed_preset_names() {
+  static const std::vector<std::string> n = {"reference", "production", "quick"};
+  return n;
+}
+
+void apply_speed_preset(toml::table& root, const std::string& file) {
+  const toml::table* speed = root["speed"].as_table();
+  if (!speed || !speed->contains("preset")) return;
+  CaseReader r(root, file);
+  const std::string name = r.string("speed.preset", std::nullopt, speed_preset_names());
+  const Preset& p = presets().at(name);
+  fill(*root["speed"].as_table(), p.speed);
+  if (toml::array* stages = root["stages"].as_array())
+    for (auto& n : *stages) {
+      toml::table* st = n.as_table();
+      if (!st) continue;
+      const auto type = (*st)["type"].value<std::string>();
+      if (type == "settle") fill(*st, p.settle);
+      if (type == "compress") fill(*st, p.compress);
+    }
+}
+
+const std::vector<ValidatedRange>& validated_ranges() {
+  // Validated = measured to change what users read by less than the tolerance of the study against the
+  // reference protocol. No option has been measured against the reference yet (docs/speed-accuracy.md), so
+  // each range is the reference protocol's own value (or, for options that cannot change the physics,
+  // every allowed value, with the test that shows it).
+  static const std::vector<ValidatedRange> v = {
+      {"speed.gravity_factor", 1.0, 1.0, "reference protocol (real gravity); no other value measured against it"},
+      {"speed.density_scale", 1.0, 1.0, "reference protocol; no other value measured against it"},
+      {"time.factor", 0.0, 0.2, "the automatic step's default safety factor; larger not measured"},
+      {"settle.dt_scale", 0.0, 1.0, "reference protocol (settling step no larger than stability needs)"},
+      {"settle.drag", 0.0, 1.0050335853501e-4, "reference protocol: velocities x0.99 every 100 us = 1.005e-4 /us"},
+      {"settle.local_damping", 0.0, 0.0, "the paper names only its velocity scaling while settling"},
+      {"settle.ke_per_platelet", 0.0, 1e-9, "reference tolerance (fJ)"},
+      {"settle.max_speed", 0.0, 1e-4, "reference tolerance (um/us)"},
+      {"settle.unbalanced", 0.0, 0.01, "reference tolerance"},
+      {"compress.dt_scale", 0.0, 1.0, "reference protocol"},
+      {"compress.local_damping", 0.02, 0.02, "the paper loads with local damping 0.02"},
+      {"compress.tolerance", 0.0, 0.02, "reference tolerance"},
+      {"compress.unbalanced", 0.0, 0.01, "reference tolerance"},
+      {"compress.consecutive", 5, 1e9, "reference tolerance (checks in a row)"},
+      {"compress.servo.speed_fraction", 0.0, 0.1, "the servo's default speed limit"},
+      {"compress.servo.inertial_cap", 0.0, 1e-3, "quasi-static loading (inertial number <= 1e-3)"},
+      // Skin only decides how often lists are rebuilt; the rebuild bound keeps every pair inside the cutoff
+      // in the list (tests/test_neighbours.cpp compares with brute force), so any allowed skin is exact.
+      {"neighbours.skin", 0.0, 0.5, "exact for any skin: the list rebuild bound (tests/test_neighbours.cpp)"},
+  };
+  return v;
+}
+
+std::vector<std::string> unvalidated_options(const Case& c) {
+  std::vector<std::string> out;
+  auto check = [&](const std::string& option, const std::string& where, double value) {
+    for (const auto& r : validated_ranges())
+      if (r.option == option && !(value >= r.lo * (1 - 1e-9) && value <= r.hi * (1 + 1e-9)))
+        out.push_back(fmt::format("{}{} = {:.6g} is outside the validated range [{:.6g}, {:.6g}] ({}): its effect on the "
+                                  "answer has not been measured (docs/speed-accuracy.md)",
+                                  option, where, value, r.lo, r.hi, r.basis));
+  };
+  check("speed.gravity_factor", "", c.speed.gravity_factor);
+  check("speed.density_scale", "", c.speed.density_scale);
+  if (!c.time.dt) check("time.factor", "", c.time.factor);
+  check("neighbours.skin", "", c.neighbours.skin);
+  for (const auto& st : c.stages) {
+    const std::string where = " (stage " + st.name + ")";
+    const std::string k = st.type + ".";
+    check(k + "dt_scale", where, st.dt_scale);
+    check(k + "local_damping", where, st.local_damping);
+    check(k + "unbalanced", where, st.unbalanced);
+    if (st.type == "settle") {
+      check(k + "drag", where, settle_drag(st));
+      check(k + "ke_per_platelet", where, st.ke_per_platelet);
+      check(k + "max_speed", where, st.max_speed);
+    } else {
+      check(k + "tolerance", where, st.tolerance);
+      check(k + "consecutive", where, st.consecutive);
+      check(k + "servo.speed_fraction", where, st.servo_speed_fraction);
+      // inertial_cap 0 means no cap at all: unbounded inertial number.
+      check(k + "servo.inertial_cap", where, st.servo_inertial_cap > 0 ? st.servo_inertial_cap : 1e300);
+    }
+  }
+  if (const char* p = std::getenv("CLAYDEM_GPU_PRECISION"))
+    if (std::string(p) != "double")
+      out.push_back(fmt::format("CLAYDEM_GPU_PRECISION = {} (CUDA backend): only double precision is validated; mixed "
+                                "precision has not been measured against it", p));
+  return out;
+}
+
+}  // namespace claydem
