@@ -4,6 +4,8 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <filesystem>
+#include <fstream>
 #include <sstream>
 
 #include "analysis/analysis.hpp"
@@ -279,6 +281,26 @@ TEST(SpeedPresets, FidelityWarnsOnEveryOptionOutsideTheValidatedRange) {
   const auto q = unvalidated_options(read_case_file(ci));
   EXPECT_GE(q.size(), 8u);
   EXPECT_THAT(q[0], HasSubstr("speed.gravity_factor = 4000"));
+}
+
+TEST(SpeedPresets, CommittedCasesSelectAPresetOrSayWhatWasMeasured) {
+  // Every committed experiment case reads; the CI cases select the quick preset, the paper and reduced cases
+  // (explicit options) say in their comments that the options are not measured against the reference.
+  int n = 0;
+  for (const char* dir : {"ci", "reduced", "paper"})
+    for (const auto& e : std::filesystem::directory_iterator(std::string(CLAYDEM_SOURCE_DIR) + "/cases/" + dir)) {
+      if (e.path().extension() != ".toml" || e.path().filename() == "common.toml") continue;
+      SCOPED_TRACE(e.path().string());
+      const Case c = read_case_file(e.path().string());
+      std::ifstream in(e.path());
+      const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+      if (std::string(dir) == "ci")
+        EXPECT_EQ(c.speed.preset, "quick");
+      else
+        EXPECT_THAT(text, HasSubstr("NOT measured"));
+      ++n;
+    }
+  EXPECT_EQ(n, 18);
 }
 
 }  // namespace claydem::test

@@ -1,0 +1,333 @@
+#!/usr/bin/env python3
+"""The speed-accuracy study (issue 11): what each speed option does to the answer.
+
+Runs cases A and B under a base protocol and under each speed option changed alone (and the presets), for
+several seeds, reads each run's outputs (stages.csv, series.csv, fidelity.txt, contacts.csv) and writes a
+table per option and a plot of speed against error into docs/ (docs/speed-accuracy.md between its study
+markers, and a png).
+
+Full study (the base is the reference: the paper's protocol, speed.preset = "reference"):
+    /usr/bin/python3 bench/speed_accuracy.py --size ci --backend cpu          # CI size (31 platelets) on the CPU
+    /usr/bin/python3 bench/speed_accuracy.py --size reduced --backend cuda    # 453 platelets on a GPU
+Quick study (fits a shared 2-core machine in ~10 minutes: ~15 platelets, short loading; the base is the
+"quick" preset, NOT the reference, so its errors are against that base only):
+    /usr/bin/python3 bench/speed_accuracy.py --quick
+
+Runs go to --runs DIR/<label>/<case>_<variant>_s<seed>; a run already finished is read, not rerun; one that
+was stopped (its checkpoint.bin is there, no done.json) is continued with `claydem run --resume`. With
+--max-hours H each claydem call stops cleanly before H hours and the study can be restarted later.
+"""
+import argparse
+import concurrent.futures as cf
+import csv
+import json
+import math
+import os
+import re
+import subprocess
+import sys
+import time
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+# Each option changed alone against the base, and the combinations users pick (the presets). Every entry is
+# a list of `--set` overrides applied on top of the base's. Options that the base already has at that value
+# are dropped by the caller.
+FULL_VARIANTS = {
+    "gravity x100": ["speed.gravity_factor=100.0"],
+    "gravity x4000": ["speed.gravity_factor=4000.0"],
+    "drag x0.99/1us": ["stages.0.scale_interval=1.0"],
+    "drag x0.95/0.04us": ["stages.0.scale_factor=0.95", "stages.0.scale_interval=0.04"],
+    "settle damping 0.1": ["stages.0.local_damping=0.1"],
+    "settle dt_scale 4": ["stages.0.dt_scale=4.0"],
+    "settle dt_scale 8": ["stages.0.dt_scale=8.0"],
+    "time.dt x2": ["time.dt=1e-4"],
+    "density x10": ["speed.density_scale=10.0"],
+    "skin 0.002": ["neighbours.skin=0.002"],
+    "skin 0.01": ["neighbours.skin=0.01"],
+    "servo speed 0.3": ["stages.1.servo.speed_fraction=0.3", "stages.2.servo.speed_fraction=0.3"],
+    "inertial cap 0.2": ["stages.1.servo.inertial_cap=0.2", "stages.2.servo.inertial_cap=0.2"],
+    "loose equilibrium": [f"stages.{k}.{key}" for k in (1, 2)
+                          for key in ("tolerance=0.05", "unbalanced=0.05", "consecutive=3")],
+    "load damping 0.1": ["stages.1.local_damping=0.1", "stages.2.local_damping=0.1"],
+    "preset production": ["speed.preset=\"production\""],
+    "preset quick": ["speed.preset=\"quick\""],
+}
+# The quick study varies around the quick preset: the options that dominate its cost.
+QUICK_VARIANTS = {
+    "settle dt_scale 4": ["stages.0.dt_scale=4.0"],
+    "gravity x1000": ["speed.gravity_factor=1000.0"],
+    "drag x0.95/0.08us": ["stages.0.scale_interval=0.08"],
+    "preset production": ["speed.preset=\"production\""],
+}
+# CUDA only: the precision mode is an environment variable of the backend.
+CUDA_ENV_VARIANTS = {"mixed precision": {"CLAYDEM_GPU_PRECISION": "mixed"}}
+
+NOT_IN_STUDY = {
+    "platelet template resolution": "needs a coarser template recalibrated to the same platelet-level targets; "
+                                    "no such template exists yet",
+    "energy drift": "a run writes kinetic energy only (series.csv), not the potential energy, so the drift of "
+                    "the total cannot be read from its outputs",
+}
+
+
+def base_sets(args):
+    """The base protocol and the sample size."""
+    s = [f"speed.preset=\"{'quick' if args.quick else 'reference'}\"", "analysis.enabled=true",
+         "analysis.interval_rows=1", "checkpoint.interval_seconds=300"]
+    if args.quick:
+        # ~15 platelets (half the CI cylinder's height at the same solid fraction), loading to 0.8 kPa and
+        # unloading to 0.4 kPa, 10 us per target at most.
+        s += ["scene.container.height=1.5", "stages.1.sigma_end=0.8", "stages.2.targets=[0.4]",
+              "stages.1.max_time=10.0", "stages.2.max_time=10.0"]
+    else:
+        # The reference settles under real gravity: the fall over the mean spacing alone is ~390 us at CI
+        # size; allow 10x.
+        s += [f"stages.0.max_time={args.settle_max_time}"]
+    return s
+
+
+def case_file(args, name):
+    return os.path.join(ROOT, "cases", args.size, f"{name}.toml")
+
+
+def run_one(args, job):
+    """Runs (or resumes, or just reads) one run; returns its directory."""
+    out = job["dir"]
+    done = os.path.join(out, "done.json")
+    if os.path.exists(done):
+        return out
+    cmd = ["nice", "-n", str(args.nice), args.claydem, "run", case_file(args, job["case"]), "--backend", args.backend,
+           "--threads", str(args.threads)]
+    for s in job["sets"]:
+        cmd += ["--set", s]
+    resumed = os.path.exists(os.path.join(out, "checkpoint.bin"))
+    cmd += ["--resume", out] if resumed else ["--out", out]
+    if args.max_hours > 0:
+        cmd += ["--max-hours", str(args.max_hours)]
+    env = dict(os.environ, OMP_NUM_THREADS=str(args.threads), **job.get("env", {}))
+    os.makedirs(os.path.dirname(out), exist_ok=True)
+    t0 = time.time()
+    log = out + ".log"
+    with open(log, "a") as f:
+        f.write("$ " + " ".join(cmd) + "\n")
+        f.flush()
+        rc = subprocess.call(cmd, stdout=f, stderr=subprocess.STDOUT, env=env)
+    wall = time.time() - t0
+    walls_path = out + ".walls.json"
+    walls = json.load(open(walls_path)) if os.path.exists(walls_path) else []
+    walls.append(wall)
+    json.dump(walls, open(walls_path, "w"))
+    if rc == 0:
+        json.dump({"rc": rc, "wall_seconds": sum(walls), "attempts": len(walls), "command": cmd}, open(done, "w"))
+    elif rc != 75:
+        print(f"speed_accuracy: run failed (exit {rc}): {log}", file=sys.stderr)
+    return out
+
+
+def read_csv(path):
+    if not os.path.exists(path):
+        return []
+    with open(path) as f:
+        return list(csv.DictReader(row for row in f if not row.startswith("#")))
+
+
+def metrics(run_dir):
+    """What users read, from one run's outputs."""
+    m = {"dir": run_dir, "finished": os.path.exists(os.path.join(run_dir, "done.json"))}
+    if m["finished"]:
+        m["wall"] = json.load(open(os.path.join(run_dir, "done.json")))["wall_seconds"]
+    stages = read_csv(os.path.join(run_dir, "stages.csv"))
+    m["stage_wall"] = sum(float(r["wall_seconds"]) for r in stages)
+    m["steps"] = sum(int(r["steps"]) for r in stages)
+    for r in stages:
+        if r["type"] == "settle":
+            m["e_settled"] = float(r["void_ratio"])
+            m["settled"] = r["criterion_met"] == "1"
+            m["settle_time"] = float(r["sim_time_us"])
+    m["e_load"] = [(r["stage"], float(r["target_kPa"]), float(r["void_ratio"]), r["criterion_met"] == "1")
+                   for r in stages if r["type"] == "compress"]
+    # K0 at each target end (series rows flagged stage_end with a target).
+    series = read_csv(os.path.join(run_dir, "series.csv"))
+    m["K0"] = [(float(r["target_kPa"]), float(r["K0"])) for r in series
+               if r.get("stage_end") == "1" and float(r.get("target_kPa") or 0) > 0]
+    # Contacts by class at the end of each stage (the last contacts.csv row of each stage index).
+    last = {}
+    for r in read_csv(os.path.join(run_dir, "contacts.csv")):
+        last[int(r["stage"])] = r
+    m["contacts"] = {k: (int(v["FF"]), int(v["EF"]), int(v["EE"])) for k, v in sorted(last.items())}
+    fid = os.path.join(run_dir, "fidelity.txt")
+    text = open(fid).read() if os.path.exists(fid) else ""
+    k = re.search(r"largest platelet kinetic energy (\S+) fJ = (\S+) x the smallest barrier", text)
+    if k:
+        m["impact_fJ"], m["impact_barrier_ratio"] = float(k.group(1)), float(k.group(2))
+    m["fidelity_errors"] = len(re.findall(r"ERROR", text))
+    m["unvalidated"] = len(re.findall(r"WARNING: .* outside the validated range", text))
+    return m
+
+
+def mean(xs):
+    xs = [x for x in xs if x is not None and not (isinstance(x, float) and math.isnan(x))]
+    return sum(xs) / len(xs) if xs else float("nan")
+
+
+def spread(xs):
+    xs = [x for x in xs if x is not None]
+    if len(xs) < 2:
+        return float("nan")
+    mu = mean(xs)
+    return math.sqrt(sum((x - mu) ** 2 for x in xs) / (len(xs) - 1))
+
+
+def summarize(runs):
+    """Mean over seeds of one variant of one case."""
+    fin = [r for r in runs if r.get("finished")]
+    s = {"n": len(runs), "finished": len(fin)}
+    s["wall"] = mean([r.get("wall") for r in fin])
+    s["e_settled"] = mean([r.get("e_settled") for r in fin])
+    s["e_settled_sd"] = spread([r.get("e_settled") for r in fin])
+    s["settled"] = sum(1 for r in fin if r.get("settled"))
+    loads = {}
+    for r in fin:
+        for stage, target, e, met in r["e_load"]:
+            loads.setdefault(stage, []).append(e)
+    s["e_load"] = {k: mean(v) for k, v in loads.items()}
+    k0 = {}
+    for r in fin:
+        for target, v in r["K0"]:
+            k0.setdefault(target, []).append(v)
+    s["K0_last"] = mean(k0[max(k0)]) if k0 else float("nan")
+    cont = [r["contacts"].get(0) for r in fin if r["contacts"].get(0)]
+    s["contacts_settled"] = tuple(mean([c[i] for c in cont]) for i in range(3)) if cont else None
+    s["impact_ratio"] = mean([r.get("impact_barrier_ratio") for r in fin])
+    s["errors"] = sum(r["fidelity_errors"] for r in fin)
+    return s
+
+
+def fmt(x, f="{:.3g}"):
+    return "–" if x is None or (isinstance(x, float) and math.isnan(x)) else f.format(x)
+
+
+def write_outputs(args, label, table, base_name, png, md):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    lines = []
+    base_desc = "the \"quick\" preset (NOT the reference)" if args.quick else "the reference (speed.preset = \"reference\")"
+    lines.append(f"Study `{label}`: cases {', '.join(args.cases)} at size `{args.size}`"
+                 f"{' reduced to ~15 platelets (scene.container.height = 1.5)' if args.quick else ''}, backend "
+                 f"{args.backend}, {args.threads} thread(s) per run, seeds {', '.join(map(str, args.seeds))}; base: "
+                 f"{base_desc}. Command: `{' '.join(['/usr/bin/python3', 'bench/speed_accuracy.py'] + sys.argv[1:])}`. "
+                 "Wall times are on the machine that ran it, niced, with other jobs running: read ratios, not seconds.")
+    lines.append("")
+    fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    for case in args.cases:
+        base = table[case][base_name]
+        lines.append(f"**Case {case}** (base: {base['finished']}/{base['n']} runs finished; settled e "
+                     f"{fmt(base['e_settled'], '{:.3f}')} ± {fmt(base['e_settled_sd'], '{:.3f}')} over seeds)")
+        lines.append("")
+        lines.append("| variant | runs done | wall s | speed-up | settled (of done) | settled e | Δe settled | "
+                     "e per load/unload step | max |Δe| load | K0 last | FF/EF/EE settled | impact/barrier | "
+                     "fidelity errors |")
+        lines.append("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+        for name, s in table[case].items():
+            speed = base["wall"] / s["wall"] if s["wall"] and s["wall"] > 0 else float("nan")
+            de = (s["e_settled"] - base["e_settled"]) / base["e_settled"] if base["e_settled"] else float("nan")
+            dl = [abs(v - base["e_load"][k]) / base["e_load"][k] for k, v in s["e_load"].items()
+                  if k in base["e_load"] and base["e_load"][k]]
+            dload = max(dl) if dl else float("nan")
+            loads = " ".join(f"{v:.3f}" for v in s["e_load"].values()) or "–"
+            c = s["contacts_settled"]
+            cs = "/".join(f"{x:.1f}" for x in c) if c else "–"
+            lines.append(f"| {name} | {s['finished']}/{s['n']} | {fmt(s['wall'], '{:.0f}')} | {fmt(speed, '{:.2f}')} | "
+                         f"{s['settled']} | {fmt(s['e_settled'], '{:.3f}')} | {fmt(100 * de, '{:+.1f}%')} | {loads} | "
+                         f"{fmt(100 * dload, '{:.1f}%')} | {fmt(s['K0_last'])} | {cs} | {fmt(s['impact_ratio'])} | "
+                         f"{s['errors']} |")
+            if name != base_name and not math.isnan(speed) and not math.isnan(de):
+                ax.scatter(speed, 100 * abs(de), marker="o" if case == "A" else "s", color="C0" if case == "A" else "C1")
+                ax.annotate(f"{case}: {name}", (speed, 100 * abs(de)), fontsize=7, xytext=(3, 3),
+                            textcoords="offset points")
+        if not math.isnan(base["e_settled_sd"]) and base["e_settled"]:
+            ax.axhline(100 * base["e_settled_sd"] / base["e_settled"], ls=":", color="C0" if case == "A" else "C1",
+                       lw=1, label=f"{case}: seed spread of the base")
+        lines.append("")
+    lines.append("Not in this study: " + "; ".join(f"{k} ({v})" for k, v in NOT_IN_STUDY.items()) + ".")
+    ax.set_xscale("log")
+    ax.set_xlabel("speed-up against the base (wall time ratio)")
+    ax.set_ylabel("|Δ settled e| against the base (%)")
+    ax.set_title(f"speed against error ({label}; base: {'quick preset' if args.quick else 'reference'})", fontsize=9)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(png, dpi=120)
+    block = "\n".join(lines) + f"\n\n![speed against error]({os.path.basename(png)})\n"
+    begin, end = f"<!-- study:{label}:begin -->", f"<!-- study:{label}:end -->"
+    text = open(md).read() if os.path.exists(md) else "# Speed and accuracy\n"
+    if begin in text and end in text:
+        text = text[:text.index(begin) + len(begin)] + "\n" + block + text[text.index(end):]
+    else:
+        text += f"\n{begin}\n{block}{end}\n"
+    open(md, "w").write(text)
+    json.dump(table, open(os.path.join(args.runs, label, "summary.json"), "w"), indent=1, default=str)
+    print(block)
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--claydem", default=os.path.join(ROOT, "build", "claydem"))
+    p.add_argument("--backend", default="cpu", choices=["cpu", "cuda"])
+    p.add_argument("--size", default="ci", choices=["ci", "reduced"])
+    p.add_argument("--cases", nargs="+", default=["A", "B"])
+    p.add_argument("--seeds", nargs="+", type=int, default=None, help="run.seed values (default 11 12 13; quick: 11 12)")
+    p.add_argument("--quick", action="store_true", help="~15 platelets around the quick preset (see the docstring)")
+    p.add_argument("--variants", nargs="*", default=None, help="only these variant names (default: all)")
+    p.add_argument("--jobs", type=int, default=2, help="runs at once")
+    p.add_argument("--threads", type=int, default=1, help="threads per run")
+    p.add_argument("--nice", type=int, default=10)
+    p.add_argument("--max-hours", type=float, default=0.0, help="passed to claydem run (stop cleanly; rerun to resume)")
+    p.add_argument("--settle-max-time", type=float, default=4000.0, help="us, settle limit of the full study")
+    p.add_argument("--runs", default=os.path.join(ROOT, "runs", "speed_accuracy"))
+    p.add_argument("--doc", default=os.path.join(ROOT, "docs", "speed-accuracy.md"))
+    p.add_argument("--base-seeds-only-variants", type=int, default=1,
+                   help="seeds for each variant (the base runs all --seeds; variants the first N)")
+    args = p.parse_args()
+    if args.seeds is None:
+        args.seeds = [11, 12] if args.quick else [11, 12, 13]
+    label = ("quick" if args.quick else "full") + f"-{args.size}-{args.backend}"
+    variants = dict(QUICK_VARIANTS if args.quick else FULL_VARIANTS)
+    if not args.quick and args.backend == "cuda":
+        variants.update({k: [] for k in CUDA_ENV_VARIANTS})
+    if args.variants is not None:
+        variants = {k: v for k, v in variants.items() if k in args.variants}
+    base_name = "base (quick preset)" if args.quick else "reference"
+    jobs = []
+    for case in args.cases:
+        for name, sets in [(base_name, [])] + list(variants.items()):
+            seeds = args.seeds if name == base_name else args.seeds[:args.base_seeds_only_variants]
+            for seed in seeds:
+                tag = re.sub(r"[^A-Za-z0-9]+", "_", name).strip("_")
+                jobs.append({"case": case, "variant": name, "seed": seed,
+                             "sets": base_sets(args) + [f"run.seed={seed}"] + sets,
+                             "env": CUDA_ENV_VARIANTS.get(name, {}),
+                             "dir": os.path.join(args.runs, label, f"{case}_{tag}_s{seed}")})
+    print(f"speed_accuracy: {len(jobs)} runs, {args.jobs} at once, {args.threads} thread(s) each -> {args.runs}/{label}")
+    with cf.ThreadPoolExecutor(max_workers=args.jobs) as ex:
+        futures = {ex.submit(run_one, args, j): j for j in jobs}
+        for f in cf.as_completed(futures):
+            j = futures[f]
+            m = metrics(f.result())
+            print(f"  {j['case']} {j['variant']} seed {j['seed']}: finished {m['finished']}, wall "
+                  f"{fmt(m.get('wall'), '{:.0f}')} s, settled e {fmt(m.get('e_settled'), '{:.3f}')}", flush=True)
+    table = {}
+    for case in args.cases:
+        table[case] = {}
+        for name in [base_name] + list(variants):
+            runs = [metrics(j["dir"]) for j in jobs if j["case"] == case and j["variant"] == name]
+            table[case][name] = summarize(runs)
+    png = os.path.join(os.path.dirname(args.doc), f"speed-accuracy-{label}.png")
+    write_outputs(args, label, table, base_name, png, args.doc)
+
+
+if __name__ == "__main__":
+    main()
