@@ -112,14 +112,23 @@ def run_one(args, job):
     with open(log, "a") as f:
         f.write("$ " + " ".join(cmd) + "\n")
         f.flush()
-        rc = subprocess.call(cmd, stdout=f, stderr=subprocess.STDOUT, env=env)
+        proc = subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, env=env)
+        # CPU seconds of this run alone (nice execs claydem, so the pid is claydem's): on a shared machine
+        # the wall time measures the other jobs as much as the run.
+        _, status, usage = os.wait4(proc.pid, 0)
+        rc = os.waitstatus_to_exitcode(status)
     wall = time.time() - t0
+    cpu = usage.ru_utime + usage.ru_stime
     walls_path = out + ".walls.json"
-    walls = json.load(open(walls_path)) if os.path.exists(walls_path) else []
-    walls.append(wall)
-    json.dump(walls, open(walls_path, "w"))
+    attempts = json.load(open(walls_path)) if os.path.exists(walls_path) else []
+    attempts = [a if isinstance(a, dict) else {"wall": a, "cpu": None, "rc": None} for a in attempts]  # older format
+    attempts.append({"wall": wall, "cpu": cpu, "rc": rc})
+    json.dump(attempts, open(walls_path, "w"))
     if rc == 0:
-        json.dump({"rc": rc, "wall_seconds": sum(walls), "attempts": len(walls), "command": cmd}, open(done, "w"))
+        json.dump({"rc": rc, "wall_seconds": sum(a["wall"] for a in attempts),
+                   "cpu_seconds": (sum(a["cpu"] for a in attempts) if all(a["cpu"] is not None for a in attempts)
+                                   else None), "attempts": len(attempts), "command": cmd},
+                  open(done, "w"))
     elif rc != 75:
         print(f"speed_accuracy: run failed (exit {rc}): {log}", file=sys.stderr)
     return out
@@ -136,7 +145,9 @@ def metrics(run_dir):
     """What users read, from one run's outputs."""
     m = {"dir": run_dir, "finished": os.path.exists(os.path.join(run_dir, "done.json"))}
     if m["finished"]:
-        m["wall"] = json.load(open(os.path.join(run_dir, "done.json")))["wall_seconds"]
+        d = json.load(open(os.path.join(run_dir, "done.json")))
+        m["wall"] = d["wall_seconds"]
+        m["cpu"] = d.get("cpu_seconds")  # absent in runs recorded before the script measured it
     stages = read_csv(os.path.join(run_dir, "stages.csv"))
     m["stage_wall"] = sum(float(r["wall_seconds"]) for r in stages)
     m["steps"] = sum(int(r["steps"]) for r in stages)
@@ -184,6 +195,10 @@ def summarize(runs):
     fin = [r for r in runs if r.get("finished")]
     s = {"n": len(runs), "finished": len(fin)}
     s["wall"] = mean([r.get("wall") for r in fin])
+    s["cpu"] = mean([r.get("cpu") for r in fin])
+    s["steps"] = mean([r.get("steps") for r in fin])
+    # Speed is measured by CPU seconds where every run has them, else by wall seconds (noisier).
+    s["cost"], s["cost_kind"] = (s["cpu"], "cpu") if fin and all(r.get("cpu") for r in fin) else (s["wall"], "wall")
     s["e_settled"] = mean([r.get("e_settled") for r in fin])
     s["e_settled_sd"] = spread([r.get("e_settled") for r in fin])
     s["settled"] = sum(1 for r in fin if r.get("settled"))
@@ -227,12 +242,13 @@ def write_outputs(args, label, table, base_name, png, md):
         lines.append(f"**Case {case}** (base: {base['finished']}/{base['n']} runs finished; settled e "
                      f"{fmt(base['e_settled'], '{:.3f}')} ± {fmt(base['e_settled_sd'], '{:.3f}')} over seeds)")
         lines.append("")
-        lines.append("| variant | runs done | wall s | speed-up | settled (of done) | settled e | Δe settled | "
-                     "e per load/unload step | max |Δe| load | K0 last | FF/EF/EE settled | impact/barrier | "
-                     "fidelity errors |")
-        lines.append("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+        lines.append("| variant | runs done | wall s | CPU s | steps | speed-up | settled (of done) | settled e | "
+                     "Δe settled | e per load/unload step | max \\|Δe\\| load | K0 last | FF/EF/EE settled | "
+                     "impact/barrier | fidelity errors |")
+        lines.append("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
         for name, s in table[case].items():
-            speed = base["wall"] / s["wall"] if s["wall"] and s["wall"] > 0 else float("nan")
+            same = s["cost_kind"] == base["cost_kind"]
+            speed = base["cost"] / s["cost"] if same and s["cost"] and s["cost"] > 0 else float("nan")
             de = (s["e_settled"] - base["e_settled"]) / base["e_settled"] if base["e_settled"] else float("nan")
             dl = [abs(v - base["e_load"][k]) / base["e_load"][k] for k, v in s["e_load"].items()
                   if k in base["e_load"] and base["e_load"][k]]
@@ -240,7 +256,8 @@ def write_outputs(args, label, table, base_name, png, md):
             loads = " ".join(f"{v:.3f}" for v in s["e_load"].values()) or "–"
             c = s["contacts_settled"]
             cs = "/".join(f"{x:.1f}" for x in c) if c else "–"
-            lines.append(f"| {name} | {s['finished']}/{s['n']} | {fmt(s['wall'], '{:.0f}')} | {fmt(speed, '{:.2f}')} | "
+            lines.append(f"| {name} | {s['finished']}/{s['n']} | {fmt(s['wall'], '{:.0f}')} | {fmt(s['cpu'], '{:.0f}')} | "
+                         f"{fmt(s['steps'], '{:.3g}')} | {fmt(speed, '{:.2f}')} ({s['cost_kind']}) | "
                          f"{s['settled']} | {fmt(s['e_settled'], '{:.3f}')} | {fmt(100 * de, '{:+.1f}%')} | {loads} | "
                          f"{fmt(100 * dload, '{:.1f}%')} | {fmt(s['K0_last'])} | {cs} | {fmt(s['impact_ratio'])} | "
                          f"{s['errors']} |")
@@ -254,7 +271,7 @@ def write_outputs(args, label, table, base_name, png, md):
         lines.append("")
     lines.append("Not in this study: " + "; ".join(f"{k} ({v})" for k, v in NOT_IN_STUDY.items()) + ".")
     ax.set_xscale("log")
-    ax.set_xlabel("speed-up against the base (wall time ratio)")
+    ax.set_xlabel("speed-up against the base (CPU or wall time ratio, see the table)")
     ax.set_ylabel("|Δ settled e| against the base (%)")
     ax.set_title(f"speed against error ({label}; base: {'quick preset' if args.quick else 'reference'})", fontsize=9)
     if ax.get_legend_handles_labels()[0]:

@@ -264,10 +264,8 @@ std::string Simulation::fidelity_report() const {
     o << fmt::format("  stage {} ({}): dt_scale {}, local_damping {}, viscous_damping {} 1/us, gravity {}", st.name, st.type,
                      st.dt_scale, st.local_damping, st.viscous_damping, st.gravity ? "on" : "off");
     if (st.type == "settle")
-      o << fmt::format(", velocity scaling {} every {} us (= drag {:.4g} 1/us); settled when KE/platelet < {:.3g} fJ and "
-                       "vmax < {:.3g} um/us for {} checks of {} us\n",
-                       st.scale_factor, st.scale_interval, -std::log(st.scale_factor) / st.scale_interval, st.ke_per_platelet,
-                       st.max_speed, st.window, st.check_interval);
+      o << fmt::format(", velocity scaling {} every {} us (= drag {:.4g} 1/us); checks every {} us (criterion below)\n",
+                       st.scale_factor, st.scale_interval, -std::log(st.scale_factor) / st.scale_interval, st.check_interval);
     else
       o << fmt::format(", {} targets; equilibrium: |sigma - target| <= {} target and unbalanced < {} for {} checks of {} us; "
                        "servo alpha {}, speed_fraction {}, inertial_cap {}, every {} steps\n",
@@ -314,7 +312,8 @@ std::string Simulation::fidelity_report() const {
 void Simulation::write_stage_table() const {
   if (!opt_.write_outputs) return;
   std::ostringstream o;
-  o << "# speed options: density_scale " << case_.speed.density_scale << ", gravity_factor " << case_.speed.gravity_factor
+  o << "# speed preset: " << (case_.speed.preset.empty() ? std::string("none") : case_.speed.preset)
+    << "; speed options: density_scale " << case_.speed.density_scale << ", gravity_factor " << case_.speed.gravity_factor
     << ", time.factor " << case_.time.factor << ", dt " << dt_.dt << " us; wall seconds on this machine\n";
   o << "stage,type,target_kPa,criterion_met,steps,sim_time_us,wall_seconds,sigma_top_kPa,void_ratio\n";
   for (const auto& r : progress_.results)
