@@ -207,6 +207,8 @@ def summarize(runs):
         for stage, target, e, met in r["e_load"]:
             loads.setdefault(stage, []).append(e)
     s["e_load"] = {k: mean(v) for k, v in loads.items()}
+    s["load_met"] = sum(1 for r in fin for t in r["e_load"] if t[3])
+    s["load_all"] = sum(len(r["e_load"]) for r in fin)
     k0 = {}
     for r in fin:
         for target, v in r["K0"]:
@@ -253,7 +255,8 @@ def write_outputs(args, label, table, base_name, png, md):
             dl = [abs(v - base["e_load"][k]) / base["e_load"][k] for k, v in s["e_load"].items()
                   if k in base["e_load"] and base["e_load"][k]]
             dload = max(dl) if dl else float("nan")
-            loads = " ".join(f"{v:.3f}" for v in s["e_load"].values()) or "–"
+            loads = (" ".join(f"{v:.3f}" for v in s["e_load"].values()) + f" ({s['load_met']}/{s['load_all']} in "
+                     "equilibrium)") if s["e_load"] else "–"
             c = s["contacts_settled"]
             cs = "/".join(f"{x:.1f}" for x in c) if c else "–"
             lines.append(f"| {name} | {s['finished']}/{s['n']} | {fmt(s['wall'], '{:.0f}')} | {fmt(s['cpu'], '{:.0f}')} | "

@@ -223,6 +223,9 @@ void Simulation::begin_stage(const StageConfig& st, int index) {
                                    : "",
                                st.window, st.check_interval, settle_min_time(case_, st, scene_.state.count()),
                                st.min_time >= 0 ? "min_time" : "fall time over the mean platelet spacing");
+    if (st.type == "settle" && st.max_time < settle_min_time(case_, st, scene_.state.count()))
+      std::cout << fmt::format("[{}] WARNING: max_time {} us is below the minimum time: this stage cannot settle (the "
+                               "fidelity report names it)\n", st.name, st.max_time);
     else
       std::cout << fmt::format("[{}] compress: dt {:.3e} us, {} targets {:.4g} .. {:.4g} kPa, local damping {}; equilibrium "
                                "when |sigma - target| <= {} target and unbalanced < {} for {} checks of {} us; up to {} us "
