@@ -203,14 +203,19 @@ min_time = 0.0
   text.replace(text.find("height = 0.3"), 12, "height = 0.2");
   text.replace(text.find("gravity_factor = 0.0"), 20, "gravity_factor = 1e5");
   RunOptions o;
-  o.quiet = true;
+  o.quiet = false;  // the console lines too: the stage's criterion is printed at its start
   o.write_outputs = false;
   o.threads = 2;
   Simulation sim(experiment_case_from_text(text, "stack_early.toml"), o);
+  testing::internal::CaptureStdout();
   sim.run();
+  const std::string console = testing::internal::GetCapturedStdout();
   ASSERT_EQ(sim.results().size(), 1u);
   EXPECT_TRUE(sim.results()[0].criterion_met);
   EXPECT_THAT(sim.fidelity_report(), HasSubstr("before the physics of settling happened"));
+  EXPECT_THAT(console, AllOf(HasSubstr("[rest] settle: dt"), HasSubstr("unbalanced < 0.1 and every platelet supported"),
+                             HasSubstr("after at least 0 us (min_time)"), HasSubstr("[rest] settled after"),
+                             Not(HasSubstr("compress:"))));
 }
 
 TEST(SpeedPresets, PresetFillsMissingKeysAndExplicitKeysWin) {

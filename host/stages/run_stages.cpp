@@ -212,7 +212,7 @@ void Simulation::begin_stage(const StageConfig& st, int index) {
   refresh_lists();
   backend_->advance(0, dyn);
   if (!opt_.quiet) {
-    if (st.type == "settle")
+    if (st.type == "settle") {
       std::cout << fmt::format("[{}] settle: dt {:.3e} us, up to {} us; velocities x{} every {} us; settled when KE/platelet "
                                "< {:.1e} fJ, max speed < {:.1e} um/us, unbalanced < {}{} for {} checks of {} us, after "
                                "at least {:.4g} us ({})\n",
@@ -223,15 +223,16 @@ void Simulation::begin_stage(const StageConfig& st, int index) {
                                    : "",
                                st.window, st.check_interval, settle_min_time(case_, st, scene_.state.count()),
                                st.min_time >= 0 ? "min_time" : "fall time over the mean platelet spacing");
-    if (st.type == "settle" && st.max_time < settle_min_time(case_, st, scene_.state.count()))
-      std::cout << fmt::format("[{}] WARNING: max_time {} us is below the minimum time: this stage cannot settle (the "
-                               "fidelity report names it)\n", st.name, st.max_time);
-    else
+      if (st.max_time < settle_min_time(case_, st, scene_.state.count()))
+        std::cout << fmt::format("[{}] WARNING: max_time {} us is below the minimum time: this stage cannot settle (the "
+                                 "fidelity report names it)\n", st.name, st.max_time);
+    } else {
       std::cout << fmt::format("[{}] compress: dt {:.3e} us, {} targets {:.4g} .. {:.4g} kPa, local damping {}; equilibrium "
                                "when |sigma - target| <= {} target and unbalanced < {} for {} checks of {} us; up to {} us "
                                "per target\n",
                                st.name, dyn.dt, st.programme.size(), st.programme.front(), st.programme.back(),
                                st.local_damping, st.tolerance, st.unbalanced, st.consecutive, st.check_interval, st.max_time);
+    }
     std::cout << std::flush;
   }
   record_row(index, backend_->report());
