@@ -146,10 +146,11 @@ TEST(SettleCriterion, RealGravityCiCaseDoesNotSettleBeforeItFalls) {
 
 TEST(SettleCriterion, AStackOnThePlatenUnderGravitySettles) {
   // A genuinely settled sample: three platelets stacked at the FF equilibrium on the bottom platen, gravity
-  // x1e5 (1 um/us^2), drag 1 /us. The stack rings in its wells with ~1e-3 fJ for microseconds at this drag,
-  // so the slowness bounds are loose here; what is tested is equilibrium (unbalanced ratio, measured 0.007 to
-  // 0.058 while it rings), support, and the derived minimum time: the fall over the mean spacing
-  // (V / 3)^(1/3) of the 1.3 x 0.2 um cylinder. The stack settles right after it, with no fidelity error.
+  // x4e5 (4 um/us^2: weight 0.27 nN against the FF well of 9.9 nN), drag 1 /us. The stack rings in its wells
+  // with ~1e-3 fJ for microseconds at this drag, so the slowness bounds are loose here; what is tested is
+  // equilibrium (unbalanced ratio, measured 0.007 to 0.058 while it rings at x1e4), support, and the derived
+  // minimum time: the fall over the mean spacing (V / 3)^(1/3) of the 1.3 x 0.2 um cylinder. The stack
+  // settles right after it, with no fidelity error.
   const char* stages = R"(
 [[stages]]
 type = "settle"
@@ -165,10 +166,10 @@ window = 2
 )";
   std::string text = experiment_stack_case(stages, "");
   text.replace(text.find("height = 0.3"), 12, "height = 0.2");
-  text.replace(text.find("gravity_factor = 0.0"), 20, "gravity_factor = 1e5");
+  text.replace(text.find("gravity_factor = 0.0"), 20, "gravity_factor = 4e5");
   Case c = experiment_case_from_text(text, "stack_gravity.toml");
   const double fall = derived_settle_min_time(c, c.stages[0], 3);
-  EXPECT_NEAR(fall, fall_time(std::cbrt(M_PI * 0.65 * 0.65 * 0.2 / 3), 1.0, -std::log(0.99) / 0.01), 1e-9);
+  EXPECT_NEAR(fall, fall_time(std::cbrt(M_PI * 0.65 * 0.65 * 0.2 / 3), 4.0, -std::log(0.99) / 0.01), 1e-9);
   RunOptions o;
   o.quiet = true;
   o.write_outputs = false;
@@ -201,7 +202,7 @@ min_time = 0.0
 )";
   std::string text = experiment_stack_case(stages, "");
   text.replace(text.find("height = 0.3"), 12, "height = 0.2");
-  text.replace(text.find("gravity_factor = 0.0"), 20, "gravity_factor = 1e5");
+  text.replace(text.find("gravity_factor = 0.0"), 20, "gravity_factor = 4e5");
   RunOptions o;
   o.quiet = false;  // the console lines too: the stage's criterion is printed at its start
   o.write_outputs = false;
