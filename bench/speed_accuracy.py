@@ -249,8 +249,9 @@ def write_outputs(args, label, table, base_name, png, md):
                      "impact/barrier | fidelity errors |")
         lines.append("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
         for name, s in table[case].items():
-            same = s["cost_kind"] == base["cost_kind"]
-            speed = base["cost"] / s["cost"] if same and s["cost"] and s["cost"] > 0 else float("nan")
+            # CPU seconds when both sides have them for every run, else wall seconds on both sides.
+            kind = "cpu" if s["cost_kind"] == base["cost_kind"] == "cpu" else "wall"
+            speed = base[kind] / s[kind] if s[kind] and s[kind] > 0 else float("nan")
             de = (s["e_settled"] - base["e_settled"]) / base["e_settled"] if base["e_settled"] else float("nan")
             dl = [abs(v - base["e_load"][k]) / base["e_load"][k] for k, v in s["e_load"].items()
                   if k in base["e_load"] and base["e_load"][k]]
@@ -260,7 +261,7 @@ def write_outputs(args, label, table, base_name, png, md):
             c = s["contacts_settled"]
             cs = "/".join(f"{x:.1f}" for x in c) if c else "–"
             lines.append(f"| {name} | {s['finished']}/{s['n']} | {fmt(s['wall'], '{:.0f}')} | {fmt(s['cpu'], '{:.0f}')} | "
-                         f"{fmt(s['steps'], '{:.3g}')} | {fmt(speed, '{:.2f}')} ({s['cost_kind']}) | "
+                         f"{fmt(s['steps'], '{:.3g}')} | {fmt(speed, '{:.2f}')} ({kind}) | "
                          f"{s['settled']} | {fmt(s['e_settled'], '{:.3f}')} | {fmt(100 * de, '{:+.1f}%')} | {loads} | "
                          f"{fmt(100 * dload, '{:.1f}%')} | {fmt(s['K0_last'])} | {cs} | {fmt(s['impact_ratio'])} | "
                          f"{s['errors']} |")
