@@ -9,8 +9,10 @@ markers, and a png).
 Full study (the base is the reference: the paper's protocol, speed.preset = "reference"):
     /usr/bin/python3 bench/speed_accuracy.py --size ci --backend cpu          # CI size (31 platelets) on the CPU
     /usr/bin/python3 bench/speed_accuracy.py --size reduced --backend cuda    # 453 platelets on a GPU
-Quick study (fits a shared 2-core machine in ~10 minutes: ~15 platelets, short loading; the base is the
-"quick" preset, NOT the reference, so its errors are against that base only):
+Quick study (~15 platelets, short loading; the base is the "quick" preset, NOT the reference, so its errors are
+against that base only). Measured on the project's shared 2-core machine (load average ~7 from other jobs), 2
+runs at once: 12 runs in about 40 minutes of wall time; B's runs used 31-144 CPU seconds each, the production
+variant the most (`--variants` picks a subset):
     /usr/bin/python3 bench/speed_accuracy.py --quick
 
 Runs go to --runs DIR/<label>/<case>_<variant>_s<seed>; a run already finished is read, not rerun; one that
