@@ -17,11 +17,12 @@ struct CudaOptions {
   Precision precision = Precision::Double;
   Reduction reduction = Reduction::Fixed;
   bool prune = true;  // sphere path: force kernel reads the pruned (two-level) list; CLAYDEM_GPU_PRUNE=0 turns it off
-  // Rigid path (default): platelet-pair lists of template sphere pairs evaluated from relative poses, batches of
-  // steps as one CUDA graph with the host synchronised once a batch. The sphere path (per-sphere world positions,
-  // Morton-sorted sphere list; CLAYDEM_GPU_PATH=sphere) is kept for comparison and for what the rigid path does
-  // not cover: mixed precision and periodic boxes shorter than two platelet reaches.
-  bool rigid = true;
+  // Rigid path (CLAYDEM_GPU_PATH=rigid): platelet-pair lists of template sphere pairs evaluated from relative
+  // poses, batches of steps as one CUDA graph with the host synchronised once a batch. Not the default yet: its
+  // last GPU run (bench/NOTES.md v4) was 4.5x faster dilute but slower dense and in the run loop, and one GPU
+  // test failed; the changes since have not run on a GPU. The sphere path (per-sphere world positions,
+  // Morton-sorted sphere list) is the default and covers mixed precision.
+  bool rigid = false;
   int device = 0;
 };
 
