@@ -24,6 +24,8 @@ find_package(OpenMP REQUIRED)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(HDF5 REQUIRED COMPONENTS C)
 find_package(fmt REQUIRED)
+find_package(spdlog REQUIRED)
+find_package(nlohmann_json 3.2 REQUIRED)
 find_package(CLI11 CONFIG QUIET)
 find_path(TOMLPP_INCLUDE_DIR toml++/toml.h REQUIRED)
 if(NOT CLI11_FOUND)
@@ -68,13 +70,32 @@ list(FILTER CLAYDEM_HOST_SOURCES EXCLUDE REGEX ".*/host/main\\.cpp$")
 if(NOT CLAYDEM_ENABLE_CUDA)
   list(APPEND CLAYDEM_HOST_SOURCES ${PROJECT_SOURCE_DIR}/kernels/no_cuda.cpp)
 endif()
+# The build's commit, for `claydem --version` and every run's provenance (configure time; "unknown" outside git,
+# "-dirty" with uncommitted changes).
+find_package(Git QUIET)
+set(CLAYDEM_GIT_COMMIT "unknown")
+if(GIT_FOUND)
+  execute_process(COMMAND ${GIT_EXECUTABLE} describe --always --dirty WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
+                  OUTPUT_VARIABLE _claydem_describe OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET RESULT_VARIABLE _claydem_git_rc)
+  if(_claydem_git_rc EQUAL 0 AND NOT _claydem_describe STREQUAL "")
+    set(CLAYDEM_GIT_COMMIT "${_claydem_describe}")
+  endif()
+endif()
+if(CLAYDEM_ENABLE_CUDA)
+  set(CLAYDEM_CUDA_BOOL true)
+else()
+  set(CLAYDEM_CUDA_BOOL false)
+endif()
+configure_file(${PROJECT_SOURCE_DIR}/host/build_info.cpp.in ${PROJECT_BINARY_DIR}/generated/build_info.cpp @ONLY)
+list(APPEND CLAYDEM_HOST_SOURCES ${PROJECT_BINARY_DIR}/generated/build_info.cpp)
 add_library(claydem_core STATIC ${CLAYDEM_HOST_SOURCES})
 target_include_directories(claydem_core PUBLIC ${PROJECT_SOURCE_DIR}/include ${PROJECT_SOURCE_DIR}/host
                            ${TOMLPP_INCLUDE_DIR} ${HDF5_C_INCLUDE_DIRS} ${HDF5_INCLUDE_DIRS})
 if(CLI11_INCLUDE_DIR)
   target_include_directories(claydem_core PUBLIC ${CLI11_INCLUDE_DIR})
 endif()
-target_link_libraries(claydem_core PUBLIC claydem_kernels_cpu Eigen3::Eigen fmt::fmt ${HDF5_C_LIBRARIES}
+target_link_libraries(claydem_core PUBLIC claydem_kernels_cpu Eigen3::Eigen fmt::fmt spdlog::spdlog
+                      nlohmann_json::nlohmann_json ${HDF5_C_LIBRARIES}
                       OpenMP::OpenMP_CXX)
 target_compile_definitions(claydem_core PUBLIC CLAYDEM_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
                            TOML_EXCEPTIONS=1)

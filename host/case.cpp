@@ -132,7 +132,7 @@ void read_scene(const CaseReader& r, Case& c) {
   }
 }
 
-void read_stages(const CaseReader& r, Case& c) {
+void read_stages(const CaseReader& r, Case& c, toml::array& resolved) {
   r.accept("stages");
   const toml::node* n = r.root().get("stages");
   if (!n) return;  // a case may declare no stages (calibration, analysis, benchmark)
@@ -141,7 +141,9 @@ void read_stages(const CaseReader& r, Case& c) {
   for (size_t i = 0; i < arr->size(); ++i) {
     const toml::table* t = (*arr)[i].as_table();
     if (!t) throw CaseError(r.file() + " [[stages]] #" + std::to_string(i + 1) + ": must be a table");
-    c.stages.push_back(read_stage(*t, r.file(), i));  // host/stages/stage_config.cpp
+    toml::table rs;
+    c.stages.push_back(read_stage(*t, r.file(), i, &rs));  // host/stages/stage_config.cpp
+    resolved.push_back(std::move(rs));
   }
   for (size_t i = 0; i < c.stages.size(); ++i)
     for (size_t j = 0; j < i; ++j)
@@ -172,7 +174,8 @@ Case read_root(const toml::table& root, const std::string& file) {
   c.time.contacts = r.number("time.contacts", 6.0, 1.0, 100.0, "(contacts per platelet)");
   r.section("neighbours");
   c.neighbours.skin = r.number("neighbours.skin", 0.005, 1e-5, 0.5, "um", true);
-  read_stages(r, c);
+  toml::array resolved_stages;
+  read_stages(r, c, resolved_stages);
   r.section("output");
   c.output.series_interval = r.number("output.series_interval", 10.0, 0.0, 1e12, "us", true);
   c.output.snapshot_interval = r.number("output.snapshot_interval", 0.0, 0.0, 1e12, "us");
@@ -183,8 +186,11 @@ Case read_root(const toml::table& root, const std::string& file) {
   r.reject_unknown();
   if (c.scene.source == "random" && c.scene.container.type == "none" && !c.scene.periodic.enabled)
     r.fail("scene.container.type", "a random scene needs a container or a periodic box to fill");
+  // The case as understood: every key with its resolved value, defaults included, so that a default that
+  // changes between versions shows in a diff of two runs' case.resolved.toml.
+  if (!resolved_stages.empty()) r.record("stages", std::move(resolved_stages));
   std::ostringstream os;
-  os << root;
+  os << r.resolved();
   c.resolved_toml = os.str();
   return c;
 }

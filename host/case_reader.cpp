@@ -34,6 +34,27 @@ const toml::table* CaseReader::section(const std::string& path) const {
   return n->as_table();
 }
 
+void CaseReader::record(const std::string& path, toml::node&& value) const {
+  toml::table* t = &resolved_;
+  size_t start = 0;
+  for (size_t dot; (dot = path.find('.', start)) != std::string::npos; start = dot + 1) {
+    const std::string part = path.substr(start, dot - start);
+    if (!t->contains(part) || !(*t)[part].is_table()) t->insert_or_assign(part, toml::table{});
+    t = (*t)[part].as_table();
+  }
+  t->insert_or_assign(path.substr(start), std::move(value));
+}
+
+void CaseReader::accept(const std::string& path) const {
+  seen_.insert(path);
+  if (const toml::node* n = find(path)) {
+    n->visit([&](const auto& v) {
+      auto copy = v;
+      record(path, std::move(copy));
+    });
+  }
+}
+
 bool CaseReader::has(const std::string& path) const { return find(path) != nullptr; }
 
 void CaseReader::fail(const std::string& path, const std::string& what) const {
@@ -47,7 +68,10 @@ double CaseReader::number(const std::string& path, std::optional<double> fallbac
   const std::string range = std::string(lo_open ? "(" : "[") + fmt_num(lo) + ", " + fmt_num(hi) +
                             (hi_open ? ")" : "]") + (unit.empty() ? "" : " " + unit);
   if (!n) {
-    if (fallback) return *fallback;
+    if (fallback) {
+      record(path, toml::value<double>(*fallback));
+      return *fallback;
+    }
     fail(path, "missing; give a number in " + range);
   }
   double v;
@@ -58,6 +82,7 @@ double CaseReader::number(const std::string& path, std::optional<double> fallbac
   }
   if (!std::isfinite(v) || v < lo || v > hi || (lo_open && v == lo) || (hi_open && v == hi))
     fail(path, "= " + fmt_num(v) + " is outside the allowed range " + range);
+  record(path, toml::value<double>(v));
   return v;
 }
 
@@ -67,12 +92,16 @@ long long CaseReader::integer(const std::string& path, std::optional<long long> 
   const toml::node* n = find(path);
   const std::string range = "[" + std::to_string(lo) + ", " + std::to_string(hi) + "]";
   if (!n) {
-    if (fallback) return *fallback;
+    if (fallback) {
+      record(path, toml::value<int64_t>(*fallback));
+      return *fallback;
+    }
     fail(path, "missing; give an integer in " + range);
   }
   if (!n->is_integer()) fail(path, "must be an integer in " + range);
   const long long v = *n->value<long long>();
   if (v < lo || v > hi) fail(path, "= " + std::to_string(v) + " is outside the allowed range " + range);
+  record(path, toml::value<int64_t>(v));
   return v;
 }
 
@@ -80,10 +109,14 @@ bool CaseReader::boolean(const std::string& path, std::optional<bool> fallback) 
   seen_.insert(path);
   const toml::node* n = find(path);
   if (!n) {
-    if (fallback) return *fallback;
+    if (fallback) {
+      record(path, toml::value<bool>(*fallback));
+      return *fallback;
+    }
     fail(path, "missing; give true or false");
   }
   if (!n->is_boolean()) fail(path, "must be true or false");
+  record(path, toml::value<bool>(*n->value<bool>()));
   return *n->value<bool>();
 }
 
@@ -94,7 +127,10 @@ std::string CaseReader::string(const std::string& path, std::optional<std::strin
   std::string choices;
   for (size_t i = 0; i < allowed.size(); ++i) choices += (i ? ", \"" : "\"") + allowed[i] + "\"";
   if (!n) {
-    if (fallback) return *fallback;
+    if (fallback) {
+      record(path, toml::value<std::string>(*fallback));
+      return *fallback;
+    }
     fail(path, allowed.empty() ? "missing; give a string" : "missing; give one of " + choices);
   }
   if (!n->is_string()) fail(path, allowed.empty() ? "must be a string" : "must be one of " + choices);
@@ -104,6 +140,7 @@ std::string CaseReader::string(const std::string& path, std::optional<std::strin
     for (const auto& a : allowed) ok |= (a == v);
     if (!ok) fail(path, "= \"" + v + "\" is not one of " + choices);
   }
+  record(path, toml::value<std::string>(v));
   return v;
 }
 
@@ -126,6 +163,9 @@ std::vector<double> CaseReader::numbers(const std::string& path, size_t count_lo
       fail(path + "[" + std::to_string(i) + "]", "= " + fmt_num(*d) + " is outside the allowed range " + range);
     out.push_back(*d);
   }
+  toml::array rec;
+  for (double d : out) rec.push_back(d);
+  record(path, std::move(rec));
   return out;
 }
 

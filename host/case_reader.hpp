@@ -36,8 +36,14 @@ class CaseReader {
   std::vector<double> numbers(const std::string& path, size_t count_lo, size_t count_hi, double lo, double hi,
                               const std::string& unit) const;
 
-  // Marks a key as known without reading it (for keys another module reads).
-  void accept(const std::string& path) const { seen_.insert(path); }
+  // Marks a key as known without reading it (for keys another module reads or that are read as a whole); its
+  // value, if present, goes into resolved() as written.
+  void accept(const std::string& path) const;
+  // Every key read so far with the value it resolved to (the file's value or the default), as a table: the
+  // case as understood. Keys absent from the file without a default (optional keys) are absent here too.
+  const toml::table& resolved() const { return resolved_; }
+  // Puts a value into resolved() at a dotted path (for values read by another reader, e.g. [[stages]]).
+  void record(const std::string& path, toml::node&& value) const;
   // Throws CaseError listing every key of the file that nothing read.
   void reject_unknown() const;
 
@@ -50,6 +56,7 @@ class CaseReader {
   const toml::table& root_;
   std::string file_;
   mutable std::set<std::string> seen_;
+  mutable toml::table resolved_;
 };
 
 // Formats a number the way a user would write it.

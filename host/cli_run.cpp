@@ -1,7 +1,9 @@
 #include <iostream>
 
+#include "build_info.hpp"
 #include "checkpoint.hpp"
 #include "commands.hpp"
+#include "run_log.hpp"
 #include "simulation.hpp"
 
 namespace claydem {
@@ -31,17 +33,23 @@ void add_run_command(CLI::App& app) {
     o.backend = backend;
     o.resume_dir = resume;
     o.max_hours = max_hours;
+    capture_stdout();  // every line from here on also goes into RUN_DIR/run.log
     Simulation sim(std::move(c), o);
     sim.open_output();
+    open_run_log(sim.out_dir() + "/run.log");
+    std::cout << "claydem: build and backend: " << run_provenance(sim.backend(), threads) << "\n";
     install_stop_handlers();
     sim.run();
     if (sim.stopped()) {
       std::cout << "claydem: stopped cleanly with a checkpoint; continue with: claydem run "
                 << (case_file.empty() ? std::string() : case_file + " ") << "--resume " << sim.out_dir() << "\n";
+      close_run_log();
       std::exit(75);  // EX_TEMPFAIL: not finished, resumable
     }
     std::cout << "claydem: outputs in " << sim.out_dir()
-              << "/ (series.csv, series.h5, stages.csv, fidelity.txt, checkpoint.bin, snapshot_*.h5, case.resolved.toml)\n";
+              << "/ (series.csv, series.h5, stages.csv, fidelity.txt, checkpoint.bin, snapshot_*.h5, run.xdmf, "
+                 "case.resolved.toml, run.log)\n";
+    close_run_log();
   });
 }
 

@@ -1,12 +1,15 @@
 // claydem: GPU-accelerated DEM of clay platelets. See README.md.
 #include <iostream>
 
+#include "build_info.hpp"
 #include "case_reader.hpp"
 #include "commands.hpp"
+#include "run_log.hpp"
 #include "scene.hpp"
 
 int main(int argc, char** argv) {
   CLI::App app{"claydem: discrete element simulation of kaolinite platelets (rigid sphere clumps)"};
+  app.set_version_flag("--version", claydem::build_summary());
   app.require_subcommand(1);
   claydem::add_run_command(app);
   claydem::add_platelet_command(app);
@@ -17,13 +20,13 @@ int main(int argc, char** argv) {
   } catch (const CLI::ParseError& e) {
     return app.exit(e);
   } catch (const claydem::CaseError& e) {
-    std::cerr << "claydem: error: " << e.what() << "\n";
+    claydem::log_error(std::string("claydem: error: ") + e.what());  // also into run.log when a run had opened it
     return 2;
   } catch (const claydem::SceneError& e) {
-    std::cerr << "claydem: error: " << e.what() << "\n";
+    claydem::log_error(std::string("claydem: error: ") + e.what());
     return 2;
   } catch (const std::exception& e) {
-    std::cerr << "claydem: error: " << e.what() << "\n";
+    claydem::log_error(std::string("claydem: error: ") + e.what());
     return 1;
   }
   return 0;

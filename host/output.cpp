@@ -265,7 +265,8 @@ void write_template_h5(const std::string& path, const PlateletTemplate& t) {
   f.commit();
 }
 
-SeriesWriter::SeriesWriter(std::string csv_path, std::string h5_path, std::vector<std::string> columns, bool append)
+SeriesWriter::SeriesWriter(std::string csv_path, std::string h5_path, std::vector<std::string> columns, bool append,
+                           const std::string& comment)
     : csv_(std::move(csv_path)), h5_(std::move(h5_path)), columns_(std::move(columns)), data_(columns_.size()) {
   if (append) {
     // Resume: reload the rows already written so the HDF5 copy stays complete.
@@ -273,6 +274,7 @@ SeriesWriter::SeriesWriter(std::string csv_path, std::string h5_path, std::vecto
     std::string line;
     bool header = true;
     while (std::getline(in, line)) {
+      if (!line.empty() && line[0] == '#') continue;
       if (header) { header = false; continue; }
       size_t start = 0;
       for (size_t c = 0; c < columns_.size(); ++c) {
@@ -284,6 +286,7 @@ SeriesWriter::SeriesWriter(std::string csv_path, std::string h5_path, std::vecto
     return;
   }
   std::ofstream out(csv_, std::ios::trunc);
+  if (!comment.empty()) out << comment << (comment.back() == '\n' ? "" : "\n");
   for (size_t i = 0; i < columns_.size(); ++i) out << (i ? "," : "") << columns_[i];
   out << "\n";
 }

@@ -30,7 +30,9 @@ void write_template_h5(const std::string& path, const PlateletTemplate& t);
 class SeriesWriter {
  public:
   SeriesWriter() = default;
-  SeriesWriter(std::string csv_path, std::string h5_path, std::vector<std::string> columns, bool append = false);
+  // `comment`: lines written above the CSV's header row (each starting with '#'); readers skip '#' lines.
+  SeriesWriter(std::string csv_path, std::string h5_path, std::vector<std::string> columns, bool append = false,
+               const std::string& comment = "");
   void add_row(const std::vector<double>& values);
   // Rewrites the HDF5 copy (atomic); the CSV is flushed on every row.
   void flush_h5() const;

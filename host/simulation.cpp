@@ -14,6 +14,7 @@
 #include <fmt/format.h>
 
 #include "analysis/analysis_io.hpp"
+#include "build_info.hpp"
 #include "case_reader.hpp"
 #include "config_io.hpp"
 
@@ -123,6 +124,7 @@ void Simulation::open_output() {
   fs::create_directories(out_dir_);
   std::ostringstream head;
   head << "# claydem resolved case: " << case_.file << "\n"
+       << "# produced by: " << run_provenance(*backend_, opt_.threads) << "\n"
        << "# units: um, pg, us, nN, kPa, fJ\n"
        << "# derived: spheres per platelet " << tmpl_.count() << " (face " << tmpl_.count_kind(kFace) << ", edge "
        << tmpl_.count_kind(kEdge) << "), mass " << tmpl_.mass << " pg (density_scale " << case_.speed.density_scale
@@ -144,7 +146,8 @@ void Simulation::open_output() {
   if (case_.output.hdf5) write_template_h5(out_dir_ + "/template.h5", tmpl_);
   write_poses_csv(out_dir_ + "/initial_poses.csv", scene_.state, scene_.box.any_periodic() ? &scene_.box : nullptr);
   series_ = std::make_unique<SeriesWriter>(out_dir_ + "/series.csv", case_.output.hdf5 ? out_dir_ + "/series.h5" : "",
-                                           series_columns());
+                                           series_columns(), false,
+                                           "# produced by: " + run_provenance(*backend_, opt_.threads));
 }
 
 double Simulation::sediment_height(const PlateletState& s) const {
@@ -254,6 +257,7 @@ void Simulation::write_snapshot(const std::string& tag) {
 std::string Simulation::fidelity_report() const {
   std::ostringstream o;
   o << "claydem fidelity report: case '" << case_.name << "'\n"
+    << "produced by: " << run_provenance(*backend_, opt_.threads) << "\n"
     << fmt::format("speed options: density_scale {}, gravity_factor {}, time.factor {}, time.contacts {}, dt {:.4e} us ({})\n",
                    case_.speed.density_scale, case_.speed.gravity_factor, case_.time.factor, case_.time.contacts, dt_.dt,
                    dt_.automatic ? "automatic" : "explicit");
@@ -306,6 +310,7 @@ std::string Simulation::fidelity_report() const {
 void Simulation::write_stage_table() const {
   if (!opt_.write_outputs) return;
   std::ostringstream o;
+  o << "# produced by: " << run_provenance(*backend_, opt_.threads) << "\n";
   o << "# speed options: density_scale " << case_.speed.density_scale << ", gravity_factor " << case_.speed.gravity_factor
     << ", time.factor " << case_.time.factor << ", dt " << dt_.dt << " us; wall seconds on this machine\n";
   o << "stage,type,target_kPa,criterion_met,steps,sim_time_us,wall_seconds,sigma_top_kPa,void_ratio\n";

@@ -92,9 +92,12 @@ void Simulation::restore_checkpoint() {
     if (!in) throw CheckpointError(csv + ": missing; cannot resume the series of this run");
     for (std::string l; std::getline(in, l);) lines.push_back(l);
   }
-  if (static_cast<long long>(lines.size()) < c.progress.series_rows + 1)
+  // Comment lines (the provenance) stand above the header row.
+  long long comments = 0;
+  while (comments < static_cast<long long>(lines.size()) && !lines[comments].empty() && lines[comments][0] == '#') ++comments;
+  if (static_cast<long long>(lines.size()) < comments + c.progress.series_rows + 1)
     throw CheckpointError(fmt::format("{}: has {} rows but the checkpoint counted {}; the run directory is inconsistent",
-                                      csv, lines.size() ? lines.size() - 1 : 0, c.progress.series_rows));
+                                      csv, static_cast<long long>(lines.size()) > comments ? static_cast<long long>(lines.size()) - comments - 1 : 0, c.progress.series_rows));
   if (c.threads != opt_.threads)
     warnings_.push_back(fmt::format("resumed with --threads {} (checkpoint written with {}): the continuation is exact "
                                     "physics but not bitwise identical to an uninterrupted run", opt_.threads, c.threads));
@@ -105,7 +108,7 @@ void Simulation::restore_checkpoint() {
   rebuild_offset_ = progress_.rebuilds - backend_->report().rebuilds;
   // Drop series rows written after the checkpoint (they will be written again).
   std::string keep;
-  for (long long i = 0; i <= progress_.series_rows; ++i) keep += lines[i] + "\n";
+  for (long long i = 0; i <= comments + progress_.series_rows; ++i) keep += lines[i] + "\n";
   write_file_atomic(csv, keep);
   series_ = std::make_unique<SeriesWriter>(csv, case_.output.hdf5 ? out_dir_ + "/series.h5" : "", series_columns(), true);
   if (!opt_.quiet)

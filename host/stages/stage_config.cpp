@@ -21,7 +21,7 @@ std::vector<double> geometric_programme(double start, double end, double ratio) 
   return p;
 }
 
-StageConfig read_stage(const toml::table& t, const std::string& file, size_t i) {
+StageConfig read_stage(const toml::table& t, const std::string& file, size_t i, toml::table* resolved) {
   std::string where = file + " [[stages]] #" + std::to_string(i + 1);
   CaseReader sr(t, where);
   StageConfig st;
@@ -80,6 +80,11 @@ StageConfig read_stage(const toml::table& t, const std::string& file, size_t i) 
     st.approach_gap = r.number("approach_gap", 0.02, 0.0, 1e4, "um (0: no approach)");
   }
   r.reject_unknown();
+  if (resolved) {
+    *resolved = r.resolved();
+    resolved->insert_or_assign("type", st.type);
+    resolved->insert_or_assign("name", st.name);
+  }
   return st;
 }
 

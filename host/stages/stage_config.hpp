@@ -11,7 +11,8 @@
 namespace claydem {
 
 // One [[stages]] table (index counts from 0; messages count from 1).
-StageConfig read_stage(const toml::table& t, const std::string& file, size_t index);
+// `resolved` (optional) receives the stage's keys with their resolved values (defaults filled in).
+StageConfig read_stage(const toml::table& t, const std::string& file, size_t index, toml::table* resolved = nullptr);
 // [fidelity] and [checkpoint].
 void read_run_control_sections(const CaseReader& r, Case& c);
 

@@ -8,9 +8,9 @@ DEPS=$ROOT/.deps
 mkdir -p "$DEPS/debs"
 cd "$DEPS/debs"
 # Build-time: headers, CMake configs, static GoogleTest. Run-time: libhdf5 and what it links (curl and
-# its TLS/LDAP/SSH stack), libfmt.
+# its TLS/LDAP/SSH stack), libfmt, libspdlog (nlohmann-json is header-only).
 apt-get download libhdf5-dev libhdf5-103-1 libsz2 libaec0 libaec-dev libtomlplusplus-dev libtomlplusplus3 \
-  libcli11-dev libfmt-dev libfmt9 libeigen3-dev libgtest-dev libgmock-dev googletest libcurl4 \
+  libcli11-dev libfmt-dev libfmt9 libspdlog-dev libspdlog1.10 nlohmann-json3-dev libeigen3-dev libgtest-dev libgmock-dev googletest libcurl4 \
   libnghttp2-14 librtmp1 libssh2-1 libpsl5 libldap-2.5-0 libbrotli1 libgssapi-krb5-2 libkrb5-3 libk5crypto3 \
   libkrb5support0 libkeyutils1 libsasl2-2 libidn2-0 libunistring2 libgnutls30 libhogweed6 libnettle8 libgmp10 \
   libp11-kit0 libtasn1-6 libffi8 libssl3 libzstd1 zlib1g libcom-err2

@@ -1,0 +1,166 @@
+// The user's workflow: a run says what produced it (--version with the build's commit, run.log, provenance in
+// every output's header, every default in case.resolved.toml).
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <sstream>
+
+#include <toml++/toml.h>
+
+#include "build_info.hpp"
+#include "case.hpp"
+#include "test_helpers.hpp"
+
+using namespace claydem;
+using namespace claydem::test;
+using ::testing::AllOf;
+using ::testing::HasSubstr;
+using ::testing::StartsWith;
+
+namespace {
+
+struct Cli {
+  int exit_code = -1;
+  std::string output;
+};
+
+Cli claydem_cli(const std::string& args, const TempDir& dir) {
+  const std::string log = dir.file("cli_out.txt");
+  const std::string cmd = std::string("'") + CLAYDEM_BINARY + "' " + args + " > '" + log + "' 2>&1";
+  const int status = std::system(cmd.c_str());
+  Cli r;
+  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  r.output = read_text(log);
+  return r;
+}
+
+// Two platelets in free space, 20 steps.
+const std::string kTwoPlatelets = R"([run]
+name = "two"
+)" + std::string(kSmallCaseLaw) + R"(
+[scene]
+source = "explicit"
+[[scene.platelet]]
+pos = [0.0, 0.0, 0.0]
+[[scene.platelet]]
+pos = [0.0, 0.0, 0.046]
+vel = [0.0, 0.0, -0.01]
+[time]
+dt = 1e-4
+[[stages]]
+type = "settle"
+name = "short"
+max_time = 0.002
+gravity = false
+[output]
+series_interval = 0.001
+[fidelity]
+barriers = false
+)";
+
+std::string first_line(const std::string& text) { return text.substr(0, text.find('\n')); }
+
+}  // namespace
+
+TEST(Workflow, ResolvedCaseHoldsEveryDefault) {
+  const Case c = read_case_string(kTwoPlatelets, "two.toml");
+  const toml::table t = toml::parse(c.resolved_toml);
+  // Keys the file does not mention, with the defaults the reader applied.
+  EXPECT_EQ(t.at_path("neighbours.skin").value<double>(), 0.005);
+  EXPECT_EQ(t.at_path("output.progress_seconds").value<double>(), c.output.progress_seconds);
+  EXPECT_EQ(t.at_path("platelet.variants").value<int64_t>(), 16);
+  EXPECT_EQ(t.at_path("checkpoint.exact_resume").value<bool>(), true);
+  EXPECT_EQ(t.at_path("scene.container.type").value<std::string>(), "none");
+  EXPECT_EQ(t.at_path("law.FF.B").value<double>(), 0.0);
+  EXPECT_EQ(t.at_path("analysis.ff_separation").value<std::string>(), "paper");
+  // A stage's defaults, its name and type.
+  EXPECT_EQ(t.at_path("stages[0].window").value<int64_t>(), 3);
+  EXPECT_EQ(t.at_path("stages[0].ke_per_platelet").value<double>(), 1e-9);
+  EXPECT_EQ(t.at_path("stages[0].name").value<std::string>(), "short");
+  EXPECT_EQ(t.at_path("stages[0].scale_factor").value<double>(), 0.99);
+  // Keys given in the file keep their values; the explicit platelets are kept as written.
+  EXPECT_EQ(t.at_path("time.dt").value<double>(), 1e-4);
+  EXPECT_EQ(t.at_path("scene.platelet[1].vel[2]").value<double>(), -0.01);
+  // An optional key without a default that the file omits stays absent (no value to write).
+  EXPECT_FALSE(read_case_string("[scene]\nsource = \"explicit\"\n[[scene.platelet]]\npos = [0.0, 0.0, 0.0]\n" +
+                                    std::string(kSmallCaseLaw), "x.toml")
+                   .resolved_toml.find("dt =") != std::string::npos);
+  // The resolved case reads back as the same case: reading it again resolves to the identical text.
+  const Case again = read_case_string(c.resolved_toml, "resolved.toml");
+  EXPECT_EQ(again.resolved_toml, c.resolved_toml);
+  // A compress stage given by a series records the ratio default; the series and the explicit list do not mix.
+  const Case k = read_case_string(R"([scene]
+source = "random"
+platelets = 4
+[scene.container]
+type = "cylinder"
+[[stages]]
+type = "compress"
+max_time = 1.0
+sigma_start = 1.0
+sigma_end = 4.0
+)" + std::string(kSmallCaseLaw), "k.toml");
+  const toml::table kt = toml::parse(k.resolved_toml);
+  EXPECT_EQ(kt.at_path("stages[0].ratio").value<double>(), 2.0);
+  EXPECT_EQ(kt.at_path("stages[0].servo.interval").value<int64_t>(), 20);
+  EXPECT_FALSE(kt.at_path("stages[0].targets"));
+  EXPECT_EQ(read_case_string(k.resolved_toml, "k2.toml").resolved_toml, k.resolved_toml);
+}
+
+TEST(Workflow, VersionNamesTheBuildCommit) {
+  TempDir dir("wf_version");
+  const Cli r = claydem_cli("--version", dir);
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  const BuildInfo& b = build_info();
+  EXPECT_FALSE(std::string(b.commit).empty());
+  EXPECT_THAT(r.output, AllOf(HasSubstr(std::string("claydem ") + b.version), HasSubstr(std::string("commit ") + b.commit),
+                              HasSubstr(b.build_type), HasSubstr(b.cuda ? "CUDA on" : "CUDA off")));
+}
+
+TEST(Workflow, RunLogAndHeadersSayWhatRan) {
+  TempDir dir("wf_run");
+  const std::string out = dir.file("run");
+  write_text(dir.file("two.toml"), kTwoPlatelets);
+  const Cli r = claydem_cli("run '" + dir.file("two.toml") + "' --out '" + out + "' --threads 1 --backend cpu", dir);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const std::string provenance = "backend cpu; GPU none; threads 1";
+  EXPECT_THAT(r.output, AllOf(HasSubstr(build_summary()), HasSubstr(provenance)));
+  // run.log holds every line the run printed, each with a time stamp and a level.
+  ASSERT_TRUE(std::filesystem::exists(out + "/run.log"));
+  const std::string log = read_text(out + "/run.log");
+  std::istringstream printed(r.output);
+  int lines = 0;
+  for (std::string line; std::getline(printed, line);) {
+    if (line.empty()) continue;
+    EXPECT_THAT(log, HasSubstr("] " + line)) << "not in run.log: " << line;
+    ++lines;
+  }
+  EXPECT_GT(lines, 5);
+  EXPECT_THAT(log, AllOf(HasSubstr("[info] claydem: build and backend: " + build_summary()), HasSubstr(provenance)));
+  // Every output's header names the build, the backend, the GPU and the threads.
+  const std::string series = read_text(out + "/series.csv");
+  EXPECT_THAT(first_line(series), AllOf(StartsWith("# produced by: " + build_summary()), HasSubstr(provenance)));
+  EXPECT_THAT(series.substr(series.find('\n') + 1), StartsWith("step,time_us,"));
+  EXPECT_THAT(first_line(read_text(out + "/stages.csv")), AllOf(StartsWith("# produced by: "), HasSubstr(provenance)));
+  EXPECT_THAT(read_text(out + "/fidelity.txt"), HasSubstr("produced by: " + build_summary() + "; " + provenance));
+  const std::string resolved = read_text(out + "/case.resolved.toml");
+  EXPECT_THAT(resolved, AllOf(HasSubstr("# produced by: " + build_summary()), HasSubstr(provenance),
+                              HasSubstr("progress_seconds = ")));
+}
+
+TEST(Workflow, RefusedSecondRunLeavesTheFirstRunsLogAlone) {
+  // A second run into the same directory fails; the failure reaches the screen, and the first run's log keeps
+  // only that run (the second never owned the directory).
+  TempDir dir("wf_err");
+  const std::string out = dir.file("run");
+  write_text(dir.file("two.toml"), kTwoPlatelets);
+  ASSERT_EQ(claydem_cli("run '" + dir.file("two.toml") + "' --out '" + out + "' --threads 1 --backend cpu", dir).exit_code, 0);
+  const std::string before = read_text(out + "/run.log");
+  const Cli again = claydem_cli("run '" + dir.file("two.toml") + "' --out '" + out + "' --threads 1 --backend cpu", dir);
+  EXPECT_NE(again.exit_code, 0);
+  EXPECT_THAT(again.output, HasSubstr("claydem: error:"));
+  EXPECT_EQ(read_text(out + "/run.log"), before);
+}
