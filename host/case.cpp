@@ -181,6 +181,7 @@ Case read_root(const toml::table& root, const std::string& file) {
   c.output.snapshot_interval = r.number("output.snapshot_interval", 0.0, 0.0, 1e12, "us");
   c.output.progress_seconds = r.number("output.progress_seconds", 5.0, 0.0, 1e6, "s");
   c.output.hdf5 = r.boolean("output.hdf5", true);
+  c.output.xdmf_spheres = r.boolean("output.xdmf_spheres", false);
   read_run_control_sections(r, c);  // [fidelity], [checkpoint]: host/stages/stage_config.cpp
   read_analysis_section(r, c.analysis);
   r.reject_unknown();

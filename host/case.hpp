@@ -112,6 +112,7 @@ struct OutputConfig {
   double snapshot_interval = 0;      // us; 0: snapshots at stage ends only
   double progress_seconds = 5.0;     // wall-clock seconds between progress lines
   bool hdf5 = true;
+  bool xdmf_spheres = false;         // snapshots (and run.xdmf) also hold every sphere (781 per platelet)
 };
 
 struct Case {

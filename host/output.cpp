@@ -3,9 +3,17 @@
 #include <hdf5.h>
 #include <unistd.h>
 
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <stdexcept>
+
+#include <fmt/format.h>
+
+#include "claydem/rigid_body.hpp"
+#include "config_io.hpp"
 
 namespace claydem {
 
@@ -136,9 +144,142 @@ struct AtomicH5 {
   }
 };
 
+void write_ints2(hid_t loc, const std::string& name, const std::vector<int>& v, hsize_t cols) {
+  hsize_t dims[2] = {v.size() / cols, cols};
+  H5Handle space(H5Screate_simple(2, dims, nullptr), H5Sclose);
+  H5Handle ds(H5Dcreate2(loc, name.c_str(), H5T_NATIVE_INT, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Dclose);
+  check(ds.id, "create " + name);
+  if (!v.empty()) check(H5Dwrite(ds, H5T_NATIVE_INT, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data()), "write " + name);
+}
+
+void write_floats(hid_t loc, const std::string& name, const std::vector<float>& v, hsize_t cols) {
+  hsize_t dims[2] = {v.size() / cols, cols};
+  H5Handle space(H5Screate_simple(cols == 1 ? 1 : 2, dims, nullptr), H5Sclose);
+  H5Handle ds(H5Dcreate2(loc, name.c_str(), H5T_NATIVE_FLOAT, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Dclose);
+  check(ds.id, "create " + name);
+  if (!v.empty()) check(H5Dwrite(ds, H5T_NATIVE_FLOAT, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data()), "write " + name);
+}
+
+// The region the walls are drawn over: the cylinder's radius and the side planes bound x and y, the bottom and
+// top platens bound z; the platelets' extent fills in what no wall bounds.
+void scene_bounds(const Snapshot& s, Vec3& lo, Vec3& hi) {
+  lo = {1e300, 1e300, 1e300};
+  hi = {-1e300, -1e300, -1e300};
+  for (const auto& p : s.state.pos)
+    for (int a = 0; a < 3; ++a) {
+      (&lo.x)[a] = std::min((&lo.x)[a], (&p.x)[a]);
+      (&hi.x)[a] = std::max((&hi.x)[a], (&p.x)[a]);
+    }
+  bool bounded_lo[3] = {false, false, false}, bounded_hi[3] = {false, false, false};
+  for (const auto& w : s.walls) {
+    if (w.type == WallType::CylinderInside) {
+      lo.x = w.point.x - w.radius; hi.x = w.point.x + w.radius;
+      lo.y = w.point.y - w.radius; hi.y = w.point.y + w.radius;
+      bounded_lo[0] = bounded_lo[1] = bounded_hi[0] = bounded_hi[1] = true;
+      continue;
+    }
+    for (int a = 0; a < 3; ++a) {
+      const double n = (&w.normal.x)[a];
+      if (std::fabs(n) < 0.999) continue;
+      // Inward normal +axis: the wall is the lower bound on that axis.
+      if (n > 0) { (&lo.x)[a] = (&w.point.x)[a]; bounded_lo[a] = true; }
+      else { (&hi.x)[a] = (&w.point.x)[a]; bounded_hi[a] = true; }
+    }
+  }
+  for (int a = 0; a < 3; ++a) {
+    if ((&lo.x)[a] > (&hi.x)[a]) { (&lo.x)[a] = -1; (&hi.x)[a] = 1; }
+    if (!bounded_lo[a] && !bounded_hi[a]) { (&lo.x)[a] -= 0.5; (&hi.x)[a] += 0.5; }
+  }
+}
+
+void write_wall_meshes(hid_t render, const Snapshot& s) {
+  H5Handle g(H5Gcreate2(render, "walls", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose);
+  Vec3 lo, hi;
+  scene_bounds(s, lo, hi);
+  for (size_t k = 0; k < s.walls.size(); ++k) {
+    const Wall& w = s.walls[k];
+    std::vector<Vec3> pts;
+    std::vector<int> quads;
+    if (w.type == WallType::CylinderInside) {
+      constexpr int kSegments = 48;
+      for (int i = 0; i < kSegments; ++i) {
+        const double phi = 2 * M_PI * i / kSegments;
+        const double x = w.point.x + w.radius * std::cos(phi), y = w.point.y + w.radius * std::sin(phi);
+        pts.push_back({x, y, lo.z});
+        pts.push_back({x, y, hi.z});
+        const int j = (i + 1) % kSegments;
+        quads.insert(quads.end(), {2 * i, 2 * j, 2 * j + 1, 2 * i + 1});
+      }
+    } else {
+      // A plane: the rectangle of the scene bounds on it (axis-aligned), else a square about the bounds' centre.
+      const Vec3 n = w.normal;
+      int axis = -1;
+      for (int a = 0; a < 3; ++a) if (std::fabs((&n.x)[a]) >= 0.999) axis = a;
+      if (axis >= 0) {
+        const int u = (axis + 1) % 3, v = (axis + 2) % 3;
+        const double c[4][2] = {{(&lo.x)[u], (&lo.x)[v]}, {(&hi.x)[u], (&lo.x)[v]}, {(&hi.x)[u], (&hi.x)[v]}, {(&lo.x)[u], (&hi.x)[v]}};
+        for (const auto& cc : c) {
+          Vec3 p = w.point;
+          (&p.x)[u] = cc[0];
+          (&p.x)[v] = cc[1];
+          pts.push_back(p);
+        }
+      } else {
+        const Vec3 mid = 0.5 * (lo + hi);
+        const Vec3 centre = mid - dot(mid - w.point, n) * n;
+        const Vec3 t0 = std::fabs(n.x) < 0.9 ? cross(n, Vec3{1, 0, 0}) : cross(n, Vec3{0, 1, 0});
+        const Vec3 t1 = (1.0 / norm(t0)) * t0;
+        const Vec3 t2 = cross(n, t1);
+        const double half = 0.5 * norm(hi - lo);
+        for (const auto& [a, b] : {std::pair{-1, -1}, std::pair{1, -1}, std::pair{1, 1}, std::pair{-1, 1}})
+          pts.push_back(centre + (a * half) * t1 + (b * half) * t2);
+      }
+      quads = {0, 1, 2, 3};
+    }
+    const std::string name = w.name.empty() ? fmt::format("wall{}", k) : w.name;
+    H5Handle wg(H5Gcreate2(g, name.c_str(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose);
+    write_array(wg, "points", flatten<Vec3, 3>(pts).data(), pts.size(), 3);
+    write_ints2(wg, "quads", quads, 4);
+  }
+}
+
+void write_render_group(hid_t file, const Snapshot& s, const PlateletTemplate* t) {
+  H5Handle render(H5Gcreate2(file, "render", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose);
+  const int n = s.state.count();
+  {
+    H5Handle g(H5Gcreate2(render, "platelets", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose);
+    std::vector<Vec3> normal(n);
+    for (int i = 0; i < n; ++i) normal[i] = body_normal(s.state.quat[i]);
+    write_array(g, "normal", flatten<Vec3, 3>(normal).data(), n, 3);
+  }
+  write_wall_meshes(render, s);
+  if (t) {
+    H5Handle g(H5Gcreate2(render, "spheres", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose);
+    const size_t ns = static_cast<size_t>(n) * t->count();
+    std::vector<float> pos(3 * ns), radius(ns);
+    std::vector<int> kind(ns), platelet(ns);
+    for (int i = 0; i < n; ++i) {
+      const Mat3 rm = rotation_matrix(s.state.quat[i]);
+      const Vec3* off = t->offsets_of_platelet(s.state.id[i]);
+      for (int k = 0; k < t->count(); ++k) {
+        const size_t q = static_cast<size_t>(i) * t->count() + k;
+        const Vec3 x = s.state.pos[i] + rm * off[k];
+        pos[3 * q] = static_cast<float>(x.x); pos[3 * q + 1] = static_cast<float>(x.y); pos[3 * q + 2] = static_cast<float>(x.z);
+        radius[q] = static_cast<float>(t->radius[k]);
+        kind[q] = t->kind[k];
+        platelet[q] = s.state.id[i];
+      }
+    }
+    write_floats(g, "pos", pos, 3);
+    write_floats(g, "radius", radius, 1);
+    write_ints(g, "kind", kind);
+    write_ints(g, "platelet", platelet);
+  }
+}
+
 }  // namespace
 
-void write_snapshot_h5(const std::string& path, const Snapshot& s) {
+void write_snapshot_h5(const std::string& path, const Snapshot& s, const PlateletTemplate* spheres) {
   AtomicH5 f(path);
   attr_double(f.file, "step", static_cast<double>(s.step));
   attr_double(f.file, "time_us", s.time);
@@ -184,6 +325,7 @@ void write_snapshot_h5(const std::string& path, const Snapshot& s) {
     write_array(g, "hi", hi, 3, 1);
     write_ints(g, "periodic", {s.box.periodic[0], s.box.periodic[1], s.box.periodic[2]});
   }
+  write_render_group(f.file, s, spheres);
   f.commit();
 }
 
@@ -313,6 +455,136 @@ const std::vector<double>& SeriesWriter::column(const std::string& name) const {
   for (size_t c = 0; c < columns_.size(); ++c)
     if (columns_[c] == name) return data_[c];
   throw std::out_of_range("no series column " + name);
+}
+
+}  // namespace claydem
+
+namespace claydem {
+
+namespace {
+
+std::string xml_escape(const std::string& s) {
+  std::string o;
+  for (char c : s) {
+    switch (c) {
+      case '&': o += "&amp;"; break;
+      case '<': o += "&lt;"; break;
+      case '>': o += "&gt;"; break;
+      case '"': o += "&quot;"; break;
+      case '\'': o += "&apos;"; break;
+      default: o += c;
+    }
+  }
+  return o;
+}
+
+bool h5_exists(hid_t loc, const std::string& path) {
+  // Each component must exist before the next is asked for (H5Lexists does not walk missing groups).
+  size_t start = 0;
+  while (start < path.size()) {
+    size_t slash = path.find('/', start);
+    const std::string prefix = path.substr(0, slash);
+    if (!prefix.empty() && H5Lexists(loc, prefix.c_str(), H5P_DEFAULT) <= 0) return false;
+    if (slash == std::string::npos) break;
+    start = slash + 1;
+  }
+  return true;
+}
+
+std::vector<hsize_t> h5_dims(hid_t loc, const std::string& path) {
+  H5Handle ds(H5Dopen2(loc, path.c_str(), H5P_DEFAULT), H5Dclose);
+  check(ds.id, "open " + path);
+  H5Handle space(H5Dget_space(ds), H5Sclose);
+  hsize_t dims[4] = {0, 0, 0, 0};
+  const int nd = H5Sget_simple_extent_dims(space, dims, nullptr);
+  return std::vector<hsize_t>(dims, dims + std::max(nd, 0));
+}
+
+std::string dims_text(const std::vector<hsize_t>& d) {
+  std::string o;
+  for (size_t i = 0; i < d.size(); ++i) o += (i ? " " : "") + std::to_string(d[i]);
+  return o;
+}
+
+struct XdmfItem {
+  std::string file;  // the HDF5 file, relative to run.xdmf
+  hid_t h5;
+  std::string item(const std::string& path, const std::string& number_type, int precision) const {
+    return fmt::format("<DataItem Dimensions=\"{}\" NumberType=\"{}\" Precision=\"{}\" Format=\"HDF\">{}:{}</DataItem>",
+                       dims_text(h5_dims(h5, path)), number_type, precision, xml_escape(file), xml_escape(path));
+  }
+  std::string attribute(const std::string& name, const std::string& path, const std::string& number_type,
+                        int precision) const {
+    const bool vector = h5_dims(h5, path).size() == 2;
+    return fmt::format("          <Attribute Name=\"{}\" AttributeType=\"{}\" Center=\"Node\">\n            {}\n"
+                       "          </Attribute>\n",
+                       name, vector ? "Vector" : "Scalar", item(path, number_type, precision));
+  }
+};
+
+}  // namespace
+
+void write_run_xdmf(const std::string& run_dir) {
+  namespace fs = std::filesystem;
+  std::vector<std::string> files;
+  for (const auto& e : fs::directory_iterator(run_dir)) {
+    const std::string name = e.path().filename().string();
+    if (name.rfind("snapshot_", 0) == 0 && e.path().extension() == ".h5") files.push_back(name);
+  }
+  std::sort(files.begin(), files.end());
+  std::string x = "<?xml version=\"1.0\" ?>\n<!DOCTYPE Xdmf SYSTEM \"Xdmf.dtd\" []>\n<Xdmf Version=\"3.0\">\n  <Domain>\n"
+                  "    <Grid Name=\"run\" GridType=\"Collection\" CollectionType=\"Temporal\">\n";
+  for (const auto& name : files) {
+    H5Handle file(H5Fopen((run_dir + "/" + name).c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
+    if (file.id < 0) throw std::runtime_error(run_dir + "/" + name + ": cannot open snapshot for run.xdmf");
+    const XdmfItem d{name, file.id};
+    const double time = read_attr_double(file, "time_us");
+    const std::string stem = name.substr(0, name.size() - 3);
+    x += fmt::format("      <Grid Name=\"{}\" GridType=\"Collection\" CollectionType=\"Spatial\">\n"
+                     "        <Time Value=\"{:.17g}\"/>\n", xml_escape(stem), time);
+    const hsize_t n = h5_dims(file, "/platelets/pos").at(0);
+    const bool render = h5_exists(file, "render");
+    if (n > 0) {
+      x += fmt::format("        <Grid Name=\"platelets\" GridType=\"Uniform\">\n"
+                       "          <Topology TopologyType=\"Polyvertex\" NumberOfElements=\"{}\" NodesPerElement=\"1\"/>\n"
+                       "          <Geometry GeometryType=\"XYZ\">\n            {}\n          </Geometry>\n",
+                       n, d.item("/platelets/pos", "Float", 8));
+      x += d.attribute("id", "/platelets/id", "Int", 4);
+      x += d.attribute("velocity", "/platelets/vel", "Float", 8);
+      x += d.attribute("force", "/platelets/force", "Float", 8);
+      if (render && h5_exists(file, "render/platelets/normal")) x += d.attribute("normal", "/render/platelets/normal", "Float", 8);
+      x += "        </Grid>\n";
+    }
+    if (render && h5_exists(file, "render/walls")) {
+      H5Handle g(H5Gopen2(file, "render/walls", H5P_DEFAULT), H5Gclose);
+      H5G_info_t info;
+      check(H5Gget_info(g, &info), "render/walls");
+      for (hsize_t k = 0; k < info.nlinks; ++k) {
+        char wall[256] = {0};
+        H5Lget_name_by_idx(g, ".", H5_INDEX_NAME, H5_ITER_INC, k, wall, sizeof(wall) - 1, H5P_DEFAULT);
+        const std::string base = std::string("/render/walls/") + wall;
+        x += fmt::format("        <Grid Name=\"wall_{}\" GridType=\"Uniform\">\n"
+                         "          <Topology TopologyType=\"Quadrilateral\" NumberOfElements=\"{}\">\n            {}\n"
+                         "          </Topology>\n"
+                         "          <Geometry GeometryType=\"XYZ\">\n            {}\n          </Geometry>\n        </Grid>\n",
+                         xml_escape(wall), h5_dims(file, base + "/quads").at(0), d.item(base + "/quads", "Int", 4),
+                         d.item(base + "/points", "Float", 8));
+      }
+    }
+    if (render && h5_exists(file, "render/spheres/pos")) {
+      x += fmt::format("        <Grid Name=\"spheres\" GridType=\"Uniform\">\n"
+                       "          <Topology TopologyType=\"Polyvertex\" NumberOfElements=\"{}\" NodesPerElement=\"1\"/>\n"
+                       "          <Geometry GeometryType=\"XYZ\">\n            {}\n          </Geometry>\n",
+                       h5_dims(file, "/render/spheres/pos").at(0), d.item("/render/spheres/pos", "Float", 4));
+      x += d.attribute("radius", "/render/spheres/radius", "Float", 4);
+      x += d.attribute("kind", "/render/spheres/kind", "Int", 4);
+      x += d.attribute("platelet", "/render/spheres/platelet", "Int", 4);
+      x += "        </Grid>\n";
+    }
+    x += "      </Grid>\n";
+  }
+  x += "    </Grid>\n  </Domain>\n</Xdmf>\n";
+  write_file_atomic(run_dir + "/run.xdmf", x);
 }
 
 }  // namespace claydem

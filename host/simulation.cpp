@@ -250,7 +250,9 @@ void Simulation::write_snapshot(const std::string& tag) {
   snap.time = progress_.time;
   snap.stage = tag;
   snap.case_name = case_.name;
-  write_snapshot_h5(fmt::format("{}/snapshot_{:04d}_{}.h5", out_dir_, progress_.snapshot_count++, tag), snap);
+  write_snapshot_h5(fmt::format("{}/snapshot_{:04d}_{}.h5", out_dir_, progress_.snapshot_count++, tag), snap,
+                    case_.output.xdmf_spheres ? &tmpl_ : nullptr);
+  write_run_xdmf(out_dir_);  // the ParaView time series over every snapshot so far
   if (series_) series_->flush_h5();
 }
 

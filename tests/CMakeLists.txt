@@ -9,3 +9,20 @@ include(GoogleTest)
 # GPU they skip, and CLAYDEM_REQUIRE_GPU=1 turns that skip into a failure.
 gtest_discover_tests(claydem_tests DISCOVERY_TIMEOUT 60 TEST_FILTER "-GPU*" PROPERTIES LABELS cpu)
 gtest_discover_tests(claydem_tests DISCOVERY_TIMEOUT 60 TEST_FILTER "GPU*" PROPERTIES LABELS gpu)
+
+# Python checks run by ctest with Debian's python3 (where python3-h5py, python3-paraview and pybind11 modules
+# install), not a python3 that PATH may put first.
+find_program(CLAYDEM_PYTHON NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
+if(NOT CLAYDEM_PYTHON)
+  find_package(Python3 COMPONENTS Interpreter)
+  set(CLAYDEM_PYTHON ${Python3_EXECUTABLE})
+endif()
+if(CLAYDEM_PYTHON)
+  # run.xdmf against the XDMF schema and the HDF5 datasets it names; then through ParaView's reader (skipped,
+  # exit 77, without python3-paraview).
+  add_test(NAME XdmfSeries.Schema COMMAND ${CLAYDEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/python/check_run_xdmf.py
+           $<TARGET_FILE:claydem> ${CMAKE_CURRENT_BINARY_DIR}/xdmf_schema)
+  add_test(NAME XdmfSeries.ParaView COMMAND ${CLAYDEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/python/check_run_xdmf.py
+           $<TARGET_FILE:claydem> ${CMAKE_CURRENT_BINARY_DIR}/xdmf_paraview --paraview)
+  set_tests_properties(XdmfSeries.Schema XdmfSeries.ParaView PROPERTIES LABELS cpu SKIP_RETURN_CODE 77)
+endif()
