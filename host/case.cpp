@@ -180,6 +180,7 @@ Case read_root(const toml::table& root, const std::string& file) {
   c.output.series_interval = r.number("output.series_interval", 10.0, 0.0, 1e12, "us", true);
   c.output.snapshot_interval = r.number("output.snapshot_interval", 0.0, 0.0, 1e12, "us");
   c.output.progress_seconds = r.number("output.progress_seconds", 5.0, 0.0, 1e6, "s");
+  c.output.heartbeat_steps = r.integer("output.heartbeat_steps", 500, 0, 1000000000);
   c.output.hdf5 = r.boolean("output.hdf5", true);
   c.output.xdmf_spheres = r.boolean("output.xdmf_spheres", false);
   read_run_control_sections(r, c);  // [fidelity], [checkpoint]: host/stages/stage_config.cpp

@@ -110,7 +110,8 @@ struct CheckpointConfig {
 struct OutputConfig {
   double series_interval = 10.0;     // us of simulated time between series rows
   double snapshot_interval = 0;      // us; 0: snapshots at stage ends only
-  double progress_seconds = 5.0;     // wall-clock seconds between progress lines
+  double progress_seconds = 5.0;     // wall-clock seconds between progress lines (and heartbeats between checks)
+  long long heartbeat_steps = 500;   // settle: chunks end at least every this many steps, for the heartbeat (0: off)
   bool hdf5 = true;
   bool xdmf_spheres = false;         // snapshots (and run.xdmf) also hold every sphere (781 per platelet)
 };

@@ -95,6 +95,7 @@ class Simulation {
   void save_checkpoint(const std::string& why);
   void restore_checkpoint();
   void progress_line(const StageConfig& st, const StepReport& r, double eta_seconds);
+  void heartbeat(const StageConfig& st);
   void fidelity_warnings_for_settle(double ke);
 
   void record_row(int stage_index, const StepReport& r, bool stage_end = false);

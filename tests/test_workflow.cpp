@@ -6,12 +6,14 @@
 
 #include <cstdlib>
 #include <filesystem>
+#include <iostream>
 #include <sstream>
 
 #include <toml++/toml.h>
 
 #include "build_info.hpp"
 #include "case.hpp"
+#include "simulation.hpp"
 #include "test_helpers.hpp"
 
 using namespace claydem;
@@ -163,4 +165,77 @@ TEST(Workflow, RefusedSecondRunLeavesTheFirstRunsLogAlone) {
   EXPECT_NE(again.exit_code, 0);
   EXPECT_THAT(again.output, HasSubstr("claydem: error:"));
   EXPECT_EQ(read_text(out + "/run.log"), before);
+}
+
+namespace claydem::test {
+std::string experiment_stack_case(const std::string& stages, const std::string& extra);
+Case experiment_case_from_text(const std::string& text, const std::string& name);
+extern const char* kStackStages;
+}  // namespace claydem::test
+
+namespace {
+
+// Runs the three-platelet stack (settle, load 10 -> 20 kPa, unload 5 kPa) and returns what it printed and
+// the final state.
+std::string run_stack(const std::string& output_keys, PlateletState& final_state, bool quiet) {
+  std::string text = experiment_stack_case(kStackStages, "");
+  const std::string from = "progress_seconds = 1000\n";
+  text.replace(text.find(from), from.size(), output_keys);
+  Case c = experiment_case_from_text(text, "progress.toml");
+  RunOptions o;
+  o.backend = "cpu";
+  o.quiet = quiet;
+  o.write_outputs = false;
+  o.threads = 1;
+  std::ostringstream captured;
+  std::streambuf* saved = std::cout.rdbuf(captured.rdbuf());
+  Simulation sim(std::move(c), o);
+  sim.run();
+  std::cout.rdbuf(saved);
+  EXPECT_TRUE(sim.finished());
+  sim.backend().download(final_state);
+  return captured.str();
+}
+
+std::vector<std::string> lines_with(const std::string& text, const std::string& needle) {
+  std::vector<std::string> out;
+  std::istringstream in(text);
+  for (std::string l; std::getline(in, l);)
+    if (l.find(needle) != std::string::npos) out.push_back(l);
+  return out;
+}
+
+}  // namespace
+
+TEST(Workflow, ProgressLinesShowTheCriterionAgainstItsThresholds) {
+  PlateletState with_heartbeat, without;
+  const std::string out = run_stack("progress_seconds = 0\nheartbeat_steps = 7\n", with_heartbeat, false);
+  // Settling: KE per platelet against ke_per_platelet, largest speed against max_speed, calm checks of the window.
+  const auto settle = lines_with(out, "[rest] step");
+  ASSERT_FALSE(settle.empty()) << out;
+  const auto settle_checks = lines_with(out, "| KE/platelet");
+  ASSERT_FALSE(settle_checks.empty()) << out;
+  EXPECT_THAT(settle_checks.front(), AllOf(HasSubstr("(< 1.0e-06)"), HasSubstr("(< 5.0e-03)"), HasSubstr("/2 |"),
+                                           HasSubstr("us/h")));
+  // Loading: sigma against target +- tolerance * target, unbalanced against its bound, checks in the band.
+  const auto load = lines_with(out, "(target 10 +- 0.5)");
+  ASSERT_FALSE(load.empty()) << out;
+  EXPECT_THAT(load.back(), AllOf(HasSubstr("[load]"), HasSubstr("target 1/2"), HasSubstr("(< 0.05)"), HasSubstr("in band "),
+                                 HasSubstr("/3 |")));
+  // A real ETA once a target of the stage is done (the second target), never the stage's time cap.
+  EXPECT_FALSE(lines_with(out, "(target 20 +- 1)").empty());
+  for (const auto& l : lines_with(out, "(target 20 +- 1)")) EXPECT_THAT(l, HasSubstr("(1 targets done)")) << l;
+  for (const auto& l : lines_with(out, "(target 10 +- 0.5)")) EXPECT_THAT(l, HasSubstr("ETA unknown")) << l;
+  EXPECT_TRUE(lines_with(out, "ETA <=").empty());
+  // Heartbeats between checks (chunks of 7 steps, checks every 400 steps while settling).
+  EXPECT_FALSE(lines_with(out, "between checks").empty()) << out;
+  // The heartbeat's chunks do not change the trajectory: bitwise the same final state without them.
+  const std::string quiet = run_stack("progress_seconds = 1000\nheartbeat_steps = 0\n", without, true);
+  EXPECT_TRUE(quiet.empty());
+  ASSERT_EQ(with_heartbeat.count(), without.count());
+  for (int i = 0; i < without.count(); ++i) {
+    EXPECT_EQ(with_heartbeat.pos[i].x, without.pos[i].x);
+    EXPECT_EQ(with_heartbeat.pos[i].z, without.pos[i].z);
+    EXPECT_EQ(with_heartbeat.vel[i].z, without.vel[i].z);
+  }
 }

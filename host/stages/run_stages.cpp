@@ -121,28 +121,113 @@ void Simulation::restore_checkpoint() {
               << std::flush;
 }
 
-void Simulation::progress_line(const StageConfig& st, const StepReport& r, double eta) {
+namespace {
+
+// What the progress lines compare between two of them: the rate (simulated us per wall hour) and, for a
+// settle stage, the trend of its criterion quantities.
+struct ProgressMemo {
+  const void* run = nullptr;
+  long long step = -1;
+  double sim_time = 0, wall = 0;
+  double ke = 0, vmax = 0, trend_time = 0;  // at the last check line (settle)
+};
+ProgressMemo& progress_memo(const void* run) {
+  static thread_local ProgressMemo m;
+  if (m.run != run) m = ProgressMemo{run};
+  return m;
+}
+
+std::string fmt_seconds(double s) {
+  if (s < 120) return fmt::format("{:.0f} s", s);
+  if (s < 7200) return fmt::format("{:.1f} min", s / 60);
+  return fmt::format("{:.1f} h", s / 3600);
+}
+
+// Simulated us per wall hour since the last line; 0 when there is no earlier line.
+double sim_rate(ProgressMemo& m, long long step, double sim_time, double now) {
+  const double rate = m.step >= 0 && now > m.wall && step > m.step ? (sim_time - m.sim_time) / (now - m.wall) * 3600 : 0;
+  m.step = step;
+  m.sim_time = sim_time;
+  m.wall = now;
+  return rate;
+}
+
+}  // namespace
+
+// At checks: the stage criterion's quantities against their thresholds, the rate in simulated us per wall
+// hour, and an ETA only where one can be estimated: settling, from the exponential trend of both criterion
+// quantities since the last line (while both fall) plus the calm checks still needed; loading, from the wall
+// time of this stage's completed targets. Never the stage's time cap (that is stated in the stage's first line).
+void Simulation::progress_line(const StageConfig& st, const StepReport& r, double /*eta_steps*/) {
   if (opt_.quiet) return;
   const double now = wall_now();
   if (now - last_progress_wall_ < case_.output.progress_seconds) return;
-  static thread_local long long last_step = 0;
-  static thread_local double last_wall = 0;
-  const double rate = last_wall > 0 && now > last_wall && progress_.step > last_step ? (progress_.step - last_step) / (now - last_wall) : 0;
-  last_step = progress_.step;
-  last_wall = now;
   last_progress_wall_ = now;
-  const double gap = platen_gap();
-  PlateletState s;
-  backend_->download(s);
-  const double e = st.type == "settle" ? void_ratio(sediment_height(s)) : (gap > 0 ? void_ratio(gap) : 0.0);
-  std::string extra;
-  if (st.type == "compress")
-    extra = fmt::format("  target {}/{} {:.4g} kPa  v {:+.3e} um/us", progress_.target + 1, st.programme.size(),
-                        current_target_, progress_.servo_speed);
-  std::cout << fmt::format("[{}] step {} t {:.5g} us  sigma {:.4g} kPa  e {:.3f}  KE {:.3e} fJ  unbal {:.3f}{}  {:.0f} steps/s  "
-                           "ETA {}\n",
-                           st.name, progress_.step, progress_.time, sigma_top(r), e, r.kinetic_energy, r.unbalanced_ratio(),
-                           extra, rate, eta >= 0 && rate > 0 ? fmt::format("<= {:.0f} s", eta / std::max(rate, 1e-9)) : "?")
+  ProgressMemo& m = progress_memo(this);
+  const double rate = sim_rate(m, progress_.step, progress_.time, now);
+  const std::string rate_text = rate > 0 ? fmt::format("{:.4g} us/h", rate) : "- us/h";
+  std::string eta = "ETA unknown";
+  std::string line;
+  if (st.type == "settle") {
+    PlateletState state;
+    backend_->download(state);
+    const int nP = std::max(scene_.state.count(), 1);
+    const double ke = r.kinetic_energy / nP, vmax = r.max_speed;
+    const long long check_steps = std::max<long long>(1, std::llround(st.check_interval / (dt_.dt * st.dt_scale)));
+    const double check_sim = check_steps * dt_.dt * st.dt_scale;
+    const int checks_left = std::max(0, st.window - progress_.calm_checks);
+    // Time (simulated us) for a quantity decaying exponentially from `prev` to `cur` over dt to reach `limit`.
+    auto reach = [](double prev, double cur, double limit, double dt) {
+      if (cur < limit) return 0.0;
+      if (!(prev > cur) || !(cur > 0) || !(limit > 0) || !(dt > 0)) return -1.0;
+      return std::log(cur / limit) / (std::log(prev / cur) / dt);
+    };
+    const double dt_trend = progress_.time - m.trend_time;
+    const double t_ke = m.trend_time > 0 || m.ke > 0 ? reach(m.ke, ke, st.ke_per_platelet, dt_trend) : -1;
+    const double t_v = m.trend_time > 0 || m.vmax > 0 ? reach(m.vmax, vmax, st.max_speed, dt_trend) : -1;
+    if (t_ke >= 0 && t_v >= 0 && rate > 0) {
+      const double sim_left = std::max(t_ke, t_v) + checks_left * check_sim;
+      eta = fmt::format("ETA ~{} (trend)", fmt_seconds(sim_left / rate * 3600));
+    }
+    m.ke = ke;
+    m.vmax = vmax;
+    m.trend_time = progress_.time;
+    line = fmt::format("[{}] step {} t {:.5g} us | KE/platelet {:.3e} fJ (< {:.1e}) | vmax {:.3e} um/us (< {:.1e}) | "
+                       "calm {}/{} | unbal {:.3f} | e {:.3f}",
+                       st.name, progress_.step, progress_.time, ke, st.ke_per_platelet, vmax, st.max_speed,
+                       progress_.calm_checks, st.window, r.unbalanced_ratio(), void_ratio(sediment_height(state)));
+  } else {
+    const double target = current_target_, sigma = sigma_top(r);
+    const double gap = platen_gap();
+    long long n_done = 0;
+    double wall_done = 0;
+    for (const auto& res : progress_.results)
+      if (res.type == "compress" && res.name.rfind(st.name + "@", 0) == 0) { ++n_done; wall_done += res.wall_seconds; }
+    if (n_done > 0) {
+      const double left = wall_done / n_done * (st.programme.size() - progress_.target) - progress_.target_wall;
+      eta = fmt::format("ETA ~{} ({} targets done)", fmt_seconds(std::max(0.0, left)), n_done);
+    }
+    line = fmt::format("[{}] step {} t {:.5g} us | target {}/{} | sigma {:.4g} kPa (target {:.4g} +- {:.3g}) | "
+                       "unbal {:.3f} (< {:.3g}) | in band {}/{} | v {:+.3e} um/us | e {:.3f}",
+                       st.name, progress_.step, progress_.time, progress_.target + 1, st.programme.size(), sigma, target,
+                       st.tolerance * target, r.unbalanced_ratio(), st.unbalanced, progress_.calm_checks, st.consecutive,
+                       progress_.servo_speed, gap > 0 ? void_ratio(gap) : 0.0);
+  }
+  std::cout << line << " | " << rate_text << " | " << eta << "\n" << std::flush;
+}
+
+// Between chunks (servo updates, velocity scalings, heartbeat chunk ends): one short line every
+// output.progress_seconds of wall time, so a run whose checks are minutes apart still shows it is moving.
+void Simulation::heartbeat(const StageConfig& st) {
+  if (opt_.quiet) return;
+  const double now = wall_now();
+  // Only while the checks (which print their own lines) are further apart than that.
+  if (now - last_progress_wall_ < case_.output.progress_seconds || now - last_check_wall_ < case_.output.progress_seconds)
+    return;
+  last_progress_wall_ = now;
+  const double rate = sim_rate(progress_memo(this), progress_.step, progress_.time, now);
+  std::cout << fmt::format("[{}] step {} t {:.6g} us | {} | between checks (every {} us)\n", st.name, progress_.step,
+                           progress_.time, rate > 0 ? fmt::format("{:.4g} us/h", rate) : "- us/h", st.check_interval)
             << std::flush;
 }
 
@@ -260,6 +345,8 @@ bool Simulation::run_settle(const StageConfig& st, int index) {
   const long long check_steps = steps_for(st.check_interval, dyn.dt);
   const long long scale_steps = steps_for(st.scale_interval, dyn.dt);
   const long long max_steps = steps_for(st.max_time, dyn.dt);
+  // Chunks also end every output.heartbeat_steps (fixed, so a resumed run takes the same chunks) for the heartbeat.
+  const long long heartbeat_steps = case_.output.heartbeat_steps > 0 ? case_.output.heartbeat_steps : max_steps;
   const int nP = scene_.state.count();
   last_check_wall_ = wall_now();
   StepReport r = backend_->report();
@@ -267,12 +354,16 @@ bool Simulation::run_settle(const StageConfig& st, int index) {
   for (;;) {
     const long long done = progress_.step - progress_.stage_step0;
     if (done >= max_steps) break;
-    const long long next = std::min({(done / check_steps + 1) * check_steps, (done / scale_steps + 1) * scale_steps, max_steps});
+    const long long next = std::min({(done / check_steps + 1) * check_steps, (done / scale_steps + 1) * scale_steps, max_steps,
+                                     (done / heartbeat_steps + 1) * heartbeat_steps});
     backend_->advance(static_cast<int>(next - done), dyn);
     progress_.step = progress_.stage_step0 + next;
     progress_.time = progress_.stage_time0 + next * dyn.dt;
     if (next % scale_steps == 0) backend_->scale_velocities(st.scale_factor);
-    if (next % check_steps != 0 && next != max_steps) continue;
+    if (next % check_steps != 0 && next != max_steps) {
+      heartbeat(st);
+      continue;
+    }
     r = backend_->report();
     if (!std::isfinite(r.kinetic_energy))
       throw std::runtime_error(fmt::format("[{}] step {}: kinetic energy is not finite; the run diverged. Reduce time.factor "
@@ -400,7 +491,10 @@ bool Simulation::run_compress(const StageConfig& st, int index) {
         walls[top].speed = progress_.servo_speed;
         backend_->set_walls(walls);
       }
-      if (!check) continue;
+      if (!check) {
+        heartbeat(st);
+        continue;
+      }
       // The equilibrium test uses the platen stress averaged over the servo periods since the last check,
       // which filters the ringing of a dynamic sample (reset at every check, so checkpoints need not hold it).
       const double sigma_check = sig_n > 0 ? sig_acc / sig_n : sigma;
