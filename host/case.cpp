@@ -1,5 +1,6 @@
 #include "case.hpp"
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -152,7 +153,11 @@ void read_stages(const CaseReader& r, Case& c, toml::array& resolved) {
                         "\" is used by stage #" + std::to_string(j + 1) + "; stage names must be unique");
 }
 
-Case read_root(const toml::table& root, const std::string& file) {
+// `base_dir`: where relative platelet.template_file and scene.poses_file paths are taken from (the case file's
+// folder, as for include); empty: as written (relative to the working directory).
+// `kept`: keys given with --set, which stay relative to the working directory (where the user typed them).
+Case read_root(const toml::table& root, const std::string& file, const std::string& base_dir = "",
+               const std::vector<std::string>& kept = {}) {
   CaseReader r(root, file);
   Case c;
   c.file = file;
@@ -188,6 +193,16 @@ Case read_root(const toml::table& root, const std::string& file) {
   r.reject_unknown();
   if (c.scene.source == "random" && c.scene.container.type == "none" && !c.scene.periodic.enabled)
     r.fail("scene.container.type", "a random scene needs a container or a periodic box to fill");
+  if (!base_dir.empty()) {
+    auto resolve = [&](std::string& p, const char* key) {
+      if (p.empty() || std::filesystem::path(p).is_absolute()) return;
+      if (std::find(kept.begin(), kept.end(), key) != kept.end()) return;
+      p = (std::filesystem::path(base_dir) / p).lexically_normal().string();
+      r.record(key, toml::value<std::string>(p));
+    };
+    resolve(c.template_file, "platelet.template_file");
+    resolve(c.scene.poses_file, "scene.poses_file");
+  }
   // The case as understood: every key with its resolved value, defaults included, so that a default that
   // changes between versions shows in a diff of two runs' case.resolved.toml.
   if (!resolved_stages.empty()) r.record("stages", std::move(resolved_stages));
@@ -300,8 +315,13 @@ Case read_case_file(const std::string& path, const std::vector<std::string>& ove
   toml::table root = load_with_includes(path, 0);
   std::ostringstream os;
   os << root;
-  // Overrides apply to the merged case.
-  return read_root(parse_with_overrides(os.str(), path, overrides), path);
+  // Overrides apply to the merged case. Relative file paths in the case are taken from the case file's folder;
+  // one given with --set stays relative to the working directory (where the user typed it).
+  std::vector<std::string> kept;
+  for (const auto& o : overrides) kept.push_back(o.substr(0, o.find('=')));
+  std::string base = std::filesystem::path(path).parent_path().string();
+  if (base.empty()) base = ".";
+  return read_root(parse_with_overrides(os.str(), path, overrides), path, base, kept);
 }
 Case read_case_file(const std::string& path) { return read_case_file(path, {}); }
 

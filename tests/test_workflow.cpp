@@ -13,6 +13,7 @@
 
 #include "build_info.hpp"
 #include "case.hpp"
+#include "case_reader.hpp"
 #include "simulation.hpp"
 #include "test_helpers.hpp"
 
@@ -238,4 +239,35 @@ TEST(Workflow, ProgressLinesShowTheCriterionAgainstItsThresholds) {
     EXPECT_EQ(with_heartbeat.pos[i].z, without.pos[i].z);
     EXPECT_EQ(with_heartbeat.vel[i].z, without.vel[i].z);
   }
+}
+
+TEST(Workflow, DataFilesResolveAgainstTheCaseFilesFolder) {
+  TempDir dir("wf_paths");
+  std::filesystem::create_directories(dir.file("cases/data"));
+  write_text(dir.file("cases/data/p.csv"), "id,x,y,z,qw,qx,qy,qz\n0,0,0,0,1,0,0,0\n1,0,0,0.046,1,0,0,0\n");
+  const std::string text = "[scene]\nsource = \"file\"\nposes_file = \"data/p.csv\"\n" + std::string(kSmallCaseLaw);
+  write_text(dir.file("cases/c.toml"), text);
+  const Case c = read_case_file(dir.file("cases/c.toml"));
+  EXPECT_EQ(std::filesystem::path(c.scene.poses_file), std::filesystem::path(dir.file("cases/data/p.csv")).lexically_normal());
+  EXPECT_THAT(c.resolved_toml, HasSubstr(dir.file("cases/data/p.csv")));
+  // An absolute path is kept; a path given with --set stays relative to the working directory.
+  EXPECT_EQ(read_case_file(dir.file("cases/c.toml"), {"scene.poses_file=\"" + dir.file("x.csv") + "\""}).scene.poses_file,
+            dir.file("x.csv"));
+  EXPECT_EQ(read_case_file(dir.file("cases/c.toml"), {"scene.poses_file=rel/p.csv"}).scene.poses_file, "rel/p.csv");
+}
+
+TEST(Workflow, StageNamesMustBeSafeInFilesCsvAndJson) {
+  const std::string base = "[scene]\nsource = \"explicit\"\n[[scene.platelet]]\npos = [0.0, 0.0, 0.0]\n" +
+                           std::string(kSmallCaseLaw) + "[[stages]]\ntype = \"settle\"\nmax_time = 1.0\nname = ";
+  for (const char* bad : {"\"a,b\"", "\"x/y\"", "\"with space\"", "\"q\\\"uote\"", "\"\"", "\".hidden\""}) {
+    try {
+      read_case_string(base + bad + "\n", "names.toml");
+      ADD_FAILURE() << bad << " accepted";
+    } catch (const CaseError& e) {
+      EXPECT_THAT(e.what(), AllOf(HasSubstr("names.toml"), HasSubstr("[[stages]] #1"), HasSubstr("name"),
+                                  HasSubstr("letters, digits")))
+          << bad;
+    }
+  }
+  EXPECT_EQ(read_case_string(base + "\"load-2_b.1\"\n", "names.toml").stages[0].name, "load-2_b.1");
 }

@@ -1,5 +1,7 @@
 #include "stages/stage_config.hpp"
 
+#include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <stdexcept>
 
@@ -27,6 +29,14 @@ StageConfig read_stage(const toml::table& t, const std::string& file, size_t i, 
   StageConfig st;
   st.type = sr.string("type", std::nullopt, {"settle", "compress"});
   st.name = sr.string("name", st.type + "_" + std::to_string(i + 1));
+  // A stage name goes into CSV fields, JSON strings, snapshot file names and ParaView grid names unquoted.
+  const bool safe_name = !st.name.empty() && st.name.size() <= 64 && st.name[0] != '.' && st.name[0] != '-' &&
+                         std::all_of(st.name.begin(), st.name.end(), [](char ch) {
+                           return std::isalnum(static_cast<unsigned char>(ch)) || ch == '_' || ch == '-' || ch == '.';
+                         });
+  if (!safe_name)
+    sr.fail("name", "= \"" + st.name + "\": a stage name may use only letters, digits, '_', '-' and '.' (not first), "
+                    "at most 64 characters: it names files and goes into CSV and JSON fields");
   where += " (\"" + st.name + "\")";
   CaseReader r(t, where);
   r.accept("type");
