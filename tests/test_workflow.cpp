@@ -9,8 +9,11 @@
 #include <iostream>
 #include <sstream>
 
+#include <nlohmann/json.hpp>
 #include <toml++/toml.h>
 
+#include "analysis/analysis.hpp"
+#include "analysis/analysis_io.hpp"
 #include "build_info.hpp"
 #include "case.hpp"
 #include "case_reader.hpp"
@@ -270,4 +273,26 @@ TEST(Workflow, StageNamesMustBeSafeInFilesCsvAndJson) {
     }
   }
   EXPECT_EQ(read_case_string(base + "\"load-2_b.1\"\n", "names.toml").stages[0].name, "load-2_b.1");
+}
+
+TEST(Workflow, AnalysisJsonIsValidWhateverTheStageName) {
+  // A snapshot from elsewhere may carry any stage text; the JSON stays valid and holds it exactly.
+  PlateletState s;
+  s.add({0, 0, 0}, {1, 0, 0, 0});
+  s.add({5, 0, 0}, {1, 0, 0, 0});
+  const AnalysisOptions o;
+  const AnalysisResult r = analyze(default_template(), o, s, {}, Box{});
+  Snapshot snap;
+  snap.state = s;
+  snap.time = 1.5;
+  snap.stage = "load \"a\", b\\c\n";
+  TempDir dir("wf_json");
+  WriteOptions w;
+  w.spheres = false;
+  write_analysis_files(dir.file("a"), "s", snap, default_template(), o, r, w);
+  const nlohmann::json j = nlohmann::json::parse(read_text(dir.file("a/s.json")));
+  EXPECT_EQ(j.at("stage").get<std::string>(), snap.stage);
+  EXPECT_EQ(j.at("time_us").get<double>(), 1.5);
+  EXPECT_EQ(j.at("platelets").get<int>(), 2);
+  EXPECT_TRUE(j.at("fractal_fit").at("D").is_null());  // no fit: null, never 0
 }

@@ -10,6 +10,7 @@
 #include <stdexcept>
 
 #include <fmt/format.h>
+#include <nlohmann/json.hpp>
 #include <toml++/toml.h>
 
 #include "case.hpp"
@@ -62,12 +63,6 @@ std::string json_num(double v) {
   return fmt::format("{:.10g}", v);
 }
 
-template <class T>
-std::string json_array(const std::vector<T>& v) {
-  std::string s = "[";
-  for (size_t i = 0; i < v.size(); ++i) s += (i ? ", " : "") + json_num(static_cast<double>(v[i]));
-  return s + "]";
-}
 
 
 double series_value(const RunInputs& in, size_t row, const std::string& col) {
@@ -237,39 +232,58 @@ void write_analysis_files(const std::string& out_dir, const std::string& stem, c
     const FractalFit& f = r.fractal;
     int largest = 0;
     for (int v : r.stack_size) largest = std::max(largest, v);
-    std::string j = "{\n";
-    j += fmt::format("  \"snapshot\": \"{}\",\n  \"step\": {},\n  \"time_us\": {},\n  \"stage\": \"{}\",\n", stem, snap.step,
-                     json_num(snap.time), snap.stage);
-    j += fmt::format("  \"platelets\": {},\n  \"options\": {{\"cutoff_um\": {}, \"parallel_tolerance_deg\": {}, "
-                     "\"cohesive_separation_um\": {}, \"ff_separation\": \"{}\", \"fit_min_size\": {}, "
-                     "\"fit_max_size\": {}, \"fit_min_count\": {}}},\n",
-                     n, json_num(o.cutoff), json_num(o.parallel_tolerance_deg), json_num(o.cohesive_separation),
-                     ff_separation_name(o.ff_separation), o.fit_min_size,
-                     o.fit_max_size > 0 ? std::to_string(o.fit_max_size) : std::string("null"), o.fit_min_count);
-    j += "  \"contacts\": {";
-    for (int k = 0; k < kNumLawClasses; ++k) j += fmt::format("{}\"{}\": {}", k ? ", " : "", kLawClassNames[k], r.count[k]);
-    j += fmt::format(", \"platelet_platelet\": {}, \"platelet_wall\": {}, \"cohesive_FF\": {}}},\n", r.contacts.size(),
-                     r.wall_contacts.size(), r.cohesive_ff);
-    j += fmt::format("  \"stacks\": {},\n  \"free_platelets\": {},\n  \"bodies\": {},\n  \"largest_stack\": {},\n",
-                     r.stacks, r.free_platelets, r.bodies, largest);
-    j += fmt::format("  \"coordination\": {},\n  \"coordination_with_walls\": {},\n  \"body_contacts\": {},\n"
-                     "  \"body_coordination\": {},\n",
-                     json_num(r.coordination), json_num(r.coordination_with_walls), r.body_contacts,
-                     json_num(r.body_coordination));
-    j += fmt::format("  \"stack_size_distribution\": {{\"L\": {}, \"N_eq\": {}, \"N_ge\": {}}},\n", json_array(f.sizes),
-                     json_array(f.count_eq), json_array(f.count_ge));
+    // Built with nlohmann::json (strings escaped, non-finite numbers written as null, never 0).
+    using json = nlohmann::ordered_json;
+    auto num = [](double v) { return std::isfinite(v) ? json(v) : json(nullptr); };
+    auto nums = [&](const auto& v) {
+      json a = json::array();
+      for (const auto& x : v) a.push_back(num(static_cast<double>(x)));
+      return a;
+    };
+    json j;
+    j["snapshot"] = stem;
+    j["step"] = snap.step;
+    j["time_us"] = num(snap.time);
+    j["stage"] = snap.stage;
+    j["platelets"] = n;
+    j["options"] = {{"cutoff_um", num(o.cutoff)},
+                    {"parallel_tolerance_deg", num(o.parallel_tolerance_deg)},
+                    {"cohesive_separation_um", num(o.cohesive_separation)},
+                    {"ff_separation", ff_separation_name(o.ff_separation)},
+                    {"fit_min_size", o.fit_min_size},
+                    {"fit_max_size", o.fit_max_size > 0 ? json(o.fit_max_size) : json(nullptr)},
+                    {"fit_min_count", o.fit_min_count}};
+    json contacts;
+    for (int k = 0; k < kNumLawClasses; ++k) contacts[kLawClassNames[k]] = r.count[k];
+    contacts["platelet_platelet"] = r.contacts.size();
+    contacts["platelet_wall"] = r.wall_contacts.size();
+    contacts["cohesive_FF"] = r.cohesive_ff;
+    j["contacts"] = contacts;
+    j["stacks"] = r.stacks;
+    j["free_platelets"] = r.free_platelets;
+    j["bodies"] = r.bodies;
+    j["largest_stack"] = largest;
+    j["coordination"] = num(r.coordination);
+    j["coordination_with_walls"] = num(r.coordination_with_walls);
+    j["body_contacts"] = r.body_contacts;
+    j["body_coordination"] = num(r.body_coordination);
+    j["stack_size_distribution"] = {{"L", nums(f.sizes)}, {"N_eq", nums(f.count_eq)}, {"N_ge", nums(f.count_ge)}};
     // No fit: D and its statistics null, never 0. range_*: the range asked for; L_lo/L_hi: the sizes used.
-    auto size_or_null = [&](int v) { return f.has_fit() ? std::to_string(v) : std::string("null"); };
-    j += fmt::format("  \"fractal_fit\": {{\"D\": {}, \"D_stderr\": {}, \"log10_N1\": {}, \"r2\": {}, \"L_lo\": {}, "
-                     "\"L_hi\": {}, \"points\": {}, \"range_L_min\": {}, \"range_L_max\": {}, "
-                     "\"range_min_count\": {}, \"text\": \"{}\"}},\n",
-                     json_num(f.D), json_num(f.D_stderr), json_num(f.intercept), json_num(f.r2), size_or_null(f.fit_lo),
-                     size_or_null(f.fit_hi), f.points, f.range_lo,
-                     f.range_hi > 0 ? std::to_string(f.range_hi) : std::string("null"), f.min_count, describe_fit(f));
-    j += fmt::format("  \"ff_separation_histogram\": {{\"bin_um\": {}, \"counts\": {}, \"below_zero\": {}}},\n",
-                     json_num(w.histogram_bin), json_array(hist), below);
-    j += fmt::format("  \"analysis_seconds\": {}\n}}\n", json_num(r.seconds));
-    write_file_atomic(base + ".json", j);
+    auto size_or_null = [&](int v) { return f.has_fit() ? json(v) : json(nullptr); };
+    j["fractal_fit"] = {{"D", num(f.D)},
+                        {"D_stderr", num(f.D_stderr)},
+                        {"log10_N1", num(f.intercept)},
+                        {"r2", num(f.r2)},
+                        {"L_lo", size_or_null(f.fit_lo)},
+                        {"L_hi", size_or_null(f.fit_hi)},
+                        {"points", f.points},
+                        {"range_L_min", f.range_lo},
+                        {"range_L_max", f.range_hi > 0 ? json(f.range_hi) : json(nullptr)},
+                        {"range_min_count", f.min_count},
+                        {"text", describe_fit(f)}};
+    j["ff_separation_histogram"] = {{"bin_um", num(w.histogram_bin)}, {"counts", nums(hist)}, {"below_zero", below}};
+    j["analysis_seconds"] = num(r.seconds);
+    write_file_atomic(base + ".json", j.dump(2) + "\n");
   }
   // ParaView: HDF5 + XDMF. Platelets as points (normal vector, stack id); spheres optional.
   const std::string h5path = base + ".h5";
