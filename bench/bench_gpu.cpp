@@ -18,6 +18,8 @@
 #include <string>
 #include <vector>
 
+#include <CLI/CLI.hpp>
+
 #include "case.hpp"
 #include "claydem/backend.hpp"
 #include "scene.hpp"
@@ -120,26 +122,17 @@ int main(int argc, char** argv) {
   std::string backend = "both", configs = "dense,dilute", csv;
   int platelets = 3628, steps = 200, warmup = 20, cpu_steps = 3;
   double skin = 0;  // um; 0: the case default (neighbours.skin)
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    auto next = [&]() -> std::string {
-      if (i + 1 >= argc) throw std::invalid_argument(a + " needs a value");
-      return argv[++i];
-    };
-    if (a == "--backend") backend = next();
-    else if (a == "--platelets") platelets = std::stoi(next());
-    else if (a == "--steps") steps = std::stoi(next());
-    else if (a == "--warmup") warmup = std::stoi(next());
-    else if (a == "--cpu-steps") cpu_steps = std::stoi(next());
-    else if (a == "--configs") configs = next();
-    else if (a == "--csv") csv = next();
-    else if (a == "--skin") skin = std::stod(next());
-    else {
-      std::cerr << "usage: bench_gpu [--backend cuda|cpu|both] [--platelets N] [--steps N] [--warmup N] "
-                   "[--cpu-steps N] [--configs dense,dilute] [--skin UM] [--csv FILE]\n";
-      return 2;
-    }
-  }
+  // CLI11, as the claydem command line: a bad value is a clear error (exit 105 in CLI11's codes), not an abort.
+  CLI::App app{"bench_gpu: throughput of the CUDA backend (and optionally the CPU backend) at the paper's size"};
+  app.add_option("--backend", backend, "cuda, cpu or both")->check(CLI::IsMember({"cuda", "cpu", "both"}));
+  app.add_option("--platelets", platelets, "platelets per configuration")->check(CLI::PositiveNumber);
+  app.add_option("--steps", steps, "timed steps per mode")->check(CLI::PositiveNumber);
+  app.add_option("--warmup", warmup, "untimed steps before timing")->check(CLI::NonNegativeNumber);
+  app.add_option("--cpu-steps", cpu_steps, "timed steps of the CPU backend")->check(CLI::NonNegativeNumber);
+  app.add_option("--configs", configs, "comma-separated configurations: dense, dilute");
+  app.add_option("--skin", skin, "neighbour skin in um (0: the case default)")->check(CLI::NonNegativeNumber);
+  app.add_option("--csv", csv, "also write the table to this CSV file");
+  CLI11_PARSE(app, argc, argv);
   const bool want_gpu = backend != "cpu", want_cpu = backend != "cuda";
   std::vector<Row> rows;
   double bw = 0;
