@@ -18,6 +18,7 @@ endif()
 option(CLAYDEM_ENABLE_CUDA "Build the CUDA backend (on when nvcc is found)" ${_claydem_cuda_default})
 option(CLAYDEM_ENABLE_TESTS "Build the GoogleTest suite" ON)
 option(CLAYDEM_ENABLE_BENCH "Build the benchmarks" ON)
+option(CLAYDEM_ENABLE_PYTHON "Build the Python module (python/, needs pybind11)" ON)
 option(CLAYDEM_NATIVE "Optimise for the build machine's CPU (-march=native)" OFF)
 
 find_package(OpenMP REQUIRED)
@@ -108,6 +109,24 @@ endif()
 add_executable(claydem host/main.cpp)
 target_link_libraries(claydem PRIVATE claydem_core)
 target_compile_options(claydem PRIVATE ${CLAYDEM_CXX_FLAGS})
+
+# --- Python module (python/claydem_py.cpp): Debian's pybind11 and python3-dev --------------------------------
+if(CLAYDEM_ENABLE_PYTHON)
+  find_program(CLAYDEM_SYSTEM_PYTHON NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
+  if(CLAYDEM_SYSTEM_PYTHON)
+    set(Python_EXECUTABLE ${CLAYDEM_SYSTEM_PYTHON})
+    set(PYTHON_EXECUTABLE ${CLAYDEM_SYSTEM_PYTHON})
+  endif()
+  find_package(pybind11 CONFIG QUIET)
+endif()
+if(CLAYDEM_ENABLE_PYTHON AND pybind11_FOUND)
+  # The module links the static core, so the core is position independent.
+  set_target_properties(claydem_core claydem_kernels_cpu PROPERTIES POSITION_INDEPENDENT_CODE ON)
+  pybind11_add_module(claydem_python MODULE python/claydem_py.cpp)
+  set_target_properties(claydem_python PROPERTIES OUTPUT_NAME claydem LIBRARY_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/python)
+  target_link_libraries(claydem_python PRIVATE claydem_core)
+  set(CLAYDEM_PYTHON_MODULE_DIR ${PROJECT_BINARY_DIR}/python)
+endif()
 
 # --- tests and benchmarks -----------------------------------------------------------------------------
 if(CLAYDEM_ENABLE_TESTS)

@@ -26,3 +26,10 @@ if(CLAYDEM_PYTHON)
            $<TARGET_FILE:claydem> ${CMAKE_CURRENT_BINARY_DIR}/xdmf_paraview --paraview)
   set_tests_properties(XdmfSeries.Schema XdmfSeries.ParaView PROPERTIES LABELS cpu SKIP_RETURN_CODE 77)
 endif()
+if(CLAYDEM_PYTHON AND CLAYDEM_PYTHON_MODULE_DIR)
+  # The Python module end to end: case, template, scene, run, snapshots, series, analysis.
+  add_test(NAME PythonModule.EndToEnd COMMAND ${CLAYDEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/python/check_python_module.py
+           ${CLAYDEM_PYTHON_MODULE_DIR} $<TARGET_FILE:claydem> ${CMAKE_CURRENT_BINARY_DIR}/python_module)
+  set_tests_properties(PythonModule.EndToEnd PROPERTIES LABELS cpu)
+  add_dependencies(claydem_tests claydem_python)
+endif()
