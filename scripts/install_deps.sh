@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Installs what claydem builds and runs with on Debian 12 (bookworm). Idempotent; needs root (or sudo).
+# Optional, not installed here: python3-paraview (the ctest XdmfSeries.ParaView check skips without it).
 set -euo pipefail
 pkgs=(cmake ninja-build g++ libeigen3-dev libhdf5-dev libtomlplusplus-dev libcli11-dev libfmt-dev
-      libspdlog-dev nlohmann-json3-dev
+      libspdlog-dev nlohmann-json3-dev pybind11-dev python3-dev
       libgtest-dev libbenchmark-dev python3-numpy python3-matplotlib python3-h5py)
 missing=()
 for p in "${pkgs[@]}"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done
