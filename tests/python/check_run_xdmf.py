@@ -15,8 +15,12 @@ import subprocess
 import sys
 import xml.etree.ElementTree as ET
 
-import h5py
-import numpy as np
+try:
+    import h5py
+    import numpy as np
+except ImportError as e:  # a bare machine (the GPU one) may lack python3-h5py: a skip, not a failure
+    print(f"SKIP: {e}")
+    sys.exit(77)
 
 CASE = """[run]
 name = "xdmf"
