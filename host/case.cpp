@@ -8,6 +8,7 @@
 #include "case_reader.hpp"
 #include "analysis/analysis_io.hpp"
 #include "config_io.hpp"
+#include "stages/presets.hpp"
 #include "stages/stage_config.hpp"
 
 namespace claydem {
@@ -156,8 +157,11 @@ void read_stages(const CaseReader& r, Case& c, toml::array& resolved) {
 // `base_dir`: where relative platelet.template_file and scene.poses_file paths are taken from (the case file's
 // folder, as for include); empty: as written (relative to the working directory).
 // `kept`: keys given with --set, which stay relative to the working directory (where the user typed them).
-Case read_root(const toml::table& root, const std::string& file, const std::string& base_dir = "",
+Case read_root(const toml::table& given, const std::string& file, const std::string& base_dir = "",
                const std::vector<std::string>& kept = {}) {
+  // A speed preset fills in the speed keys the case leaves out, before anything is read or checked.
+  toml::table root = given;
+  apply_speed_preset(root, file);
   CaseReader r(root, file);
   Case c;
   c.file = file;
@@ -173,6 +177,7 @@ Case read_root(const toml::table& root, const std::string& file, const std::stri
   r.section("speed");
   c.speed.density_scale = r.number("speed.density_scale", 1.0, 1e-3, 1e9, "(mass multiplier)", true);
   c.speed.gravity_factor = r.number("speed.gravity_factor", 1.0, 0.0, 1e9, "(gravity multiplier)");
+  c.speed.preset = r.string("speed.preset", std::string(), speed_preset_names());
   r.section("time");
   if (r.has("time.dt")) c.time.dt = r.number("time.dt", std::nullopt, 0.0, 10.0, "us", true);
   c.time.factor = r.number("time.factor", 0.2, 0.0, 2.0, "(fraction of the critical step)", true);

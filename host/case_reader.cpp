@@ -1,5 +1,6 @@
 #include "case_reader.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <sstream>
 
@@ -128,7 +129,10 @@ std::string CaseReader::string(const std::string& path, std::optional<std::strin
   for (size_t i = 0; i < allowed.size(); ++i) choices += (i ? ", \"" : "\"") + allowed[i] + "\"";
   if (!n) {
     if (fallback) {
-      record(path, toml::value<std::string>(*fallback));
+      // A default outside the allowed values means "not given" (e.g. no speed preset): nothing to record, so
+      // the resolved case reads back as itself.
+      if (allowed.empty() || std::find(allowed.begin(), allowed.end(), *fallback) != allowed.end())
+        record(path, toml::value<std::string>(*fallback));
       return *fallback;
     }
     fail(path, allowed.empty() ? "missing; give a string" : "missing; give one of " + choices);

@@ -1,6 +1,7 @@
 #include <iostream>
 
 #include "build_info.hpp"
+#include "case_reader.hpp"
 #include "checkpoint.hpp"
 #include "commands.hpp"
 #include "run_log.hpp"
@@ -9,7 +10,9 @@
 namespace claydem {
 
 void add_run_command(CLI::App& app) {
-  auto* cmd = app.add_subcommand("run", "Run a case (no CASE: the embedded demo, a few dozen platelets settling)");
+  auto* cmd = app.add_subcommand("run", "Run a case (no CASE: the embedded demo, a few dozen platelets settling). Exit "
+                                        "codes: 0 done, 1 error (I/O, refused checkpoint), 2 bad input, 3 the run "
+                                        "diverged (no checkpoint of it written), 75 stopped cleanly, resumable");
   static std::string case_file, out, backend = "auto", resume;
   static int threads = 0;
   static double max_hours = 0;
@@ -27,6 +30,9 @@ void add_run_command(CLI::App& app) {
   cmd->callback([] {
     Case c = case_file.empty() ? read_case_string(demo_case_text(), "<embedded demo case>", sets)
                                : read_case_file(case_file, sets);
+    // A case may declare no stages (calibration, analysis); a run of one would do nothing and say nothing.
+    if (c.stages.empty())
+      throw CaseError(c.file + ": declares no [[stages]], so `claydem run` has nothing to run (docs/EXPERIMENT.md)");
     RunOptions o;
     o.out_dir = out;
     o.threads = threads;
@@ -39,7 +45,14 @@ void add_run_command(CLI::App& app) {
     open_run_log(sim.out_dir() + "/run.log");
     std::cout << "claydem: build and backend: " << run_provenance(sim.backend(), threads) << "\n";
     install_stop_handlers();
-    sim.run();
+    try {
+      sim.run();
+    } catch (const DivergenceError& e) {
+      std::cout << std::flush;
+      log_error(std::string("claydem: error: ") + e.what());  // screen (stderr) and run.log
+      close_run_log();
+      std::exit(kExitDiverged);
+    }
     if (sim.stopped()) {
       std::cout << "claydem: stopped cleanly with a checkpoint; continue with: claydem run "
                 << (case_file.empty() ? std::string() : case_file + " ") << "--resume " << sim.out_dir() << "\n";

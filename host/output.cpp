@@ -6,6 +6,8 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cerrno>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <stdexcept>
@@ -431,6 +433,10 @@ SeriesWriter::SeriesWriter(std::string csv_path, std::string h5_path, std::vecto
   if (!comment.empty()) out << comment << (comment.back() == '\n' ? "" : "\n");
   for (size_t i = 0; i < columns_.size(); ++i) out << (i ? "," : "") << columns_[i];
   out << "\n";
+  out.flush();
+  // A full disk must stop the run, not drop rows silently.
+  if (!out)
+    throw std::runtime_error(csv_ + ": cannot append a series row (" + std::strerror(errno ? errno : EIO) + ")");
 }
 
 void SeriesWriter::add_row(const std::vector<double>& values) {
@@ -442,6 +448,10 @@ void SeriesWriter::add_row(const std::vector<double>& values) {
     data_[i].push_back(values[i]);
   }
   out << "\n";
+  out.flush();
+  // A full disk must stop the run, not drop rows silently.
+  if (!out)
+    throw std::runtime_error(csv_ + ": cannot append a series row (" + std::strerror(errno ? errno : EIO) + ")");
 }
 
 void SeriesWriter::flush_h5() const {

@@ -17,6 +17,7 @@
 #include "build_info.hpp"
 #include "case_reader.hpp"
 #include "config_io.hpp"
+#include "stages/presets.hpp"
 
 namespace claydem {
 
@@ -228,7 +229,11 @@ std::vector<double> Simulation::series_row(int stage_index, const StepReport& r,
 
 void Simulation::record_row(int stage_index, const StepReport& r, bool stage_end) {
   if (!series_) return;
-  series_->add_row(series_row(stage_index, r, stage_end));
+  try {
+    series_->add_row(series_row(stage_index, r, stage_end));
+  } catch (const std::runtime_error& e) {
+    output_failed(fmt::format("cannot write the series row of step {}", progress_.step), e);
+  }
   progress_.series_rows = static_cast<long long>(series_->rows());
   progress_.last_series_time = progress_.time;
   // Contact counts per class, only when the case asks for analysis, every interval_rows-th series row.
@@ -250,16 +255,22 @@ void Simulation::write_snapshot(const std::string& tag) {
   snap.time = progress_.time;
   snap.stage = tag;
   snap.case_name = case_.name;
-  write_snapshot_h5(fmt::format("{}/snapshot_{:04d}_{}.h5", out_dir_, progress_.snapshot_count++, tag), snap,
-                    case_.output.xdmf_spheres ? &tmpl_ : nullptr);
-  write_run_xdmf(out_dir_);  // the ParaView time series over every snapshot so far
-  if (series_) series_->flush_h5();
+  try {
+    write_snapshot_h5(fmt::format("{}/snapshot_{:04d}_{}.h5", out_dir_, progress_.snapshot_count++, tag), snap,
+                      case_.output.xdmf_spheres ? &tmpl_ : nullptr);
+    write_run_xdmf(out_dir_);  // the ParaView time series over every snapshot so far
+    if (series_) series_->flush_h5();
+  } catch (const std::runtime_error& e) {
+    output_failed(fmt::format("cannot write the snapshot of step {}", progress_.step), e);
+  }
 }
 
 std::string Simulation::fidelity_report() const {
   std::ostringstream o;
   o << "claydem fidelity report: case '" << case_.name << "'\n"
     << "produced by: " << run_provenance(*backend_, opt_.threads) << "\n"
+    << fmt::format("speed preset: {}\n", case_.speed.preset.empty() ? "none (every option from the case)"
+                                                                     : case_.speed.preset + " (keys the case gives win)")
     << fmt::format("speed options: density_scale {}, gravity_factor {}, time.factor {}, time.contacts {}, dt {:.4e} us ({})\n",
                    case_.speed.density_scale, case_.speed.gravity_factor, case_.time.factor, case_.time.contacts, dt_.dt,
                    dt_.automatic ? "automatic" : "explicit");
@@ -267,16 +278,19 @@ std::string Simulation::fidelity_report() const {
     o << fmt::format("  stage {} ({}): dt_scale {}, local_damping {}, viscous_damping {} 1/us, gravity {}", st.name, st.type,
                      st.dt_scale, st.local_damping, st.viscous_damping, st.gravity ? "on" : "off");
     if (st.type == "settle")
-      o << fmt::format(", velocity scaling {} every {} us (= drag {:.4g} 1/us); settled when KE/platelet < {:.3g} fJ and "
-                       "vmax < {:.3g} um/us for {} checks of {} us\n",
-                       st.scale_factor, st.scale_interval, -std::log(st.scale_factor) / st.scale_interval, st.ke_per_platelet,
-                       st.max_speed, st.window, st.check_interval);
+      o << fmt::format(", velocity scaling {} every {} us (= drag {:.4g} 1/us); checks every {} us (criterion below)\n",
+                       st.scale_factor, st.scale_interval, -std::log(st.scale_factor) / st.scale_interval, st.check_interval);
     else
       o << fmt::format(", {} targets; equilibrium: |sigma - target| <= {} target and unbalanced < {} for {} checks of {} us; "
                        "servo alpha {}, speed_fraction {}, inertial_cap {}, every {} steps\n",
                        st.programme.size(), st.tolerance, st.unbalanced, st.consecutive, st.check_interval, st.servo_alpha,
                        st.servo_speed_fraction, st.servo_inertial_cap, st.servo_interval);
   }
+  o << settle_criterion_report(case_, scene_.state.count(), static_cast<int>(scene_.walls.size()), progress_.results);
+  const auto unvalidated = unvalidated_options(case_);
+  o << fmt::format("speed options outside the range the speed-accuracy study validated: {}\n",
+                   unvalidated.empty() ? std::string("none") : std::to_string(unvalidated.size()));
+  for (const auto& w : unvalidated) o << "  WARNING: " << w << "\n";
   bool any_settle = false, any_compress = false;
   for (const auto& st : case_.stages) (st.type == "settle" ? any_settle : any_compress) = true;
   if (any_settle) {
@@ -313,7 +327,8 @@ void Simulation::write_stage_table() const {
   if (!opt_.write_outputs) return;
   std::ostringstream o;
   o << "# produced by: " << run_provenance(*backend_, opt_.threads) << "\n";
-  o << "# speed options: density_scale " << case_.speed.density_scale << ", gravity_factor " << case_.speed.gravity_factor
+  o << "# speed preset: " << (case_.speed.preset.empty() ? std::string("none") : case_.speed.preset)
+    << "; speed options: density_scale " << case_.speed.density_scale << ", gravity_factor " << case_.speed.gravity_factor
     << ", time.factor " << case_.time.factor << ", dt " << dt_.dt << " us; wall seconds on this machine\n";
   o << "stage,type,target_kPa,criterion_met,steps,sim_time_us,wall_seconds,sigma_top_kPa,void_ratio\n";
   for (const auto& r : progress_.results)
@@ -354,15 +369,19 @@ void Simulation::run() {
       break;
     }
   }
-  if (series_) series_->flush_h5();
-  write_stage_table();
-  if (opt_.write_outputs) {
-    write_file_atomic(out_dir_ + "/fidelity.txt", fidelity_report());
-    if (finished()) {
-      PlateletState s;
-      backend_->download(s);
-      write_poses_csv(out_dir_ + "/final_poses.csv", s, scene_.box.any_periodic() ? &scene_.box : nullptr);
+  try {
+    if (series_) series_->flush_h5();
+    write_stage_table();
+    if (opt_.write_outputs) {
+      write_file_atomic(out_dir_ + "/fidelity.txt", fidelity_report());
+      if (finished()) {
+        PlateletState s;
+        backend_->download(s);
+        write_poses_csv(out_dir_ + "/final_poses.csv", s, scene_.box.any_periodic() ? &scene_.box : nullptr);
+      }
     }
+  } catch (const std::runtime_error& e) {
+    output_failed("cannot write the run's final outputs", e);
   }
   if (!opt_.quiet) {
     std::cout << "claydem: stage times (this machine):\n";

@@ -17,9 +17,11 @@
 
 #include <fmt/format.h>
 
+#include "analysis/analysis.hpp"
 #include "config_io.hpp"
 #include "simulation.hpp"
 #include "stages/servo.hpp"
+#include "stages/settle_criterion.hpp"
 
 namespace claydem {
 
@@ -57,13 +59,26 @@ void Simulation::save_checkpoint(const std::string& why) {
   c.progress.rebuilds = backend_->report().rebuilds + rebuild_offset_;
   backend_->download(c.state);
   c.walls = backend_->walls();
-  if (series_) series_->flush_h5();
-  write_checkpoint(out_dir_ + "/checkpoint.bin", c);
+  try {
+    if (series_) series_->flush_h5();
+    write_checkpoint(out_dir_ + "/checkpoint.bin", c);
+  } catch (const std::exception& e) {
+    output_failed(fmt::format("cannot write the checkpoint at step {}", progress_.step), e);
+  }
   last_checkpoint_wall_ = wall_now();
+  last_checkpoint_step_ = progress_.step;
   if (!opt_.quiet && why != "interval" && why != "target end" && why != "stage end")
     std::cout << fmt::format("claydem: checkpoint written ({}) at step {}, t {:.6g} us -> {}/checkpoint.bin\n", why,
                              progress_.step, progress_.time, out_dir_)
               << std::flush;
+}
+
+void Simulation::output_failed(const std::string& what, const std::exception& e) const {
+  throw std::runtime_error(fmt::format(
+      "{}: {}. {}; free space (or fix the directory) and continue with --resume {}", what, e.what(),
+      last_checkpoint_step_ >= 0 ? fmt::format("The last checkpoint, of step {}, is intact", last_checkpoint_step_)
+                                 : std::string("No checkpoint had been written yet"),
+      out_dir_));
 }
 
 void Simulation::restore_checkpoint() {
@@ -101,10 +116,15 @@ void Simulation::restore_checkpoint() {
   if (c.threads != opt_.threads)
     warnings_.push_back(fmt::format("resumed with --threads {} (checkpoint written with {}): the continuation is exact "
                                     "physics but not bitwise identical to an uninterrupted run", opt_.threads, c.threads));
-  // Accepted: from here on the run directory is ours to continue.
+  // Accepted: from here on the run directory is ours to continue. Temporaries of atomic writes that a kill
+  // interrupted (NAME.tmp.PID) are debris: the files they were to replace are intact.
+  for (const auto& e : std::filesystem::directory_iterator(out_dir_))
+    if (e.is_regular_file() && e.path().filename().string().find(".tmp.") != std::string::npos)
+      std::filesystem::remove(e.path());
   backend_->set_walls(c.walls);
   backend_->upload(c.state);
   progress_ = c.progress;
+  last_checkpoint_step_ = progress_.step;
   rebuild_offset_ = progress_.rebuilds - backend_->report().rebuilds;
   // Drop series rows written after the checkpoint (they will be written again).
   std::string keep;
@@ -279,6 +299,7 @@ void Simulation::begin_stage(const StageConfig& st, int index) {
   progress_.target_step0 = -1;
   progress_.servo_ks = -1;
   progress_.servo_z_prev = 0;
+  energy_.reset();
   backend_->advance(0, dyn);  // sets the dynamics the reports refer to (gravity in the net force)
   if (st.type == "compress" && st.approach_gap > 0) {
     auto walls = backend_->walls();
@@ -298,17 +319,27 @@ void Simulation::begin_stage(const StageConfig& st, int index) {
   refresh_lists();
   backend_->advance(0, dyn);
   if (!opt_.quiet) {
-    if (st.type == "settle")
+    if (st.type == "settle") {
       std::cout << fmt::format("[{}] settle: dt {:.3e} us, up to {} us; velocities x{} every {} us; settled when KE/platelet "
-                               "< {:.1e} fJ and max speed < {:.1e} um/us for {} checks of {} us\n",
+                               "< {:.1e} fJ, max speed < {:.1e} um/us, unbalanced < {}{} for {} checks of {} us, after "
+                               "at least {:.4g} us ({})\n",
                                st.name, dyn.dt, st.max_time, st.scale_factor, st.scale_interval, st.ke_per_platelet,
-                               st.max_speed, st.window, st.check_interval);
-    else
+                               st.max_speed, st.unbalanced,
+                               support_required(case_, st, static_cast<int>(backend_->walls().size()))
+                                   ? " and every platelet supported (contact chain to a wall)"
+                                   : "",
+                               st.window, st.check_interval, settle_min_time(case_, st, scene_.state.count()),
+                               st.min_time >= 0 ? "min_time" : "fall time over the mean platelet spacing");
+      if (st.max_time < settle_min_time(case_, st, scene_.state.count()))
+        std::cout << fmt::format("[{}] WARNING: max_time {} us is below the minimum time: this stage cannot settle (the "
+                                 "fidelity report names it)\n", st.name, st.max_time);
+    } else {
       std::cout << fmt::format("[{}] compress: dt {:.3e} us, {} targets {:.4g} .. {:.4g} kPa, local damping {}; equilibrium "
                                "when |sigma - target| <= {} target and unbalanced < {} for {} checks of {} us; up to {} us "
                                "per target\n",
                                st.name, dyn.dt, st.programme.size(), st.programme.front(), st.programme.back(),
                                st.local_damping, st.tolerance, st.unbalanced, st.consecutive, st.check_interval, st.max_time);
+    }
     std::cout << std::flush;
   }
   record_row(index, backend_->report());
@@ -348,6 +379,8 @@ bool Simulation::run_settle(const StageConfig& st, int index) {
   // Chunks also end every output.heartbeat_steps (fixed, so a resumed run takes the same chunks) for the heartbeat.
   const long long heartbeat_steps = case_.output.heartbeat_steps > 0 ? case_.output.heartbeat_steps : max_steps;
   const int nP = scene_.state.count();
+  const double min_time = settle_min_time(case_, st, nP);
+  const bool need_support = support_required(case_, st, static_cast<int>(backend_->walls().size()));
   last_check_wall_ = wall_now();
   StepReport r = backend_->report();
   bool met = false;
@@ -356,7 +389,7 @@ bool Simulation::run_settle(const StageConfig& st, int index) {
     if (done >= max_steps) break;
     const long long next = std::min({(done / check_steps + 1) * check_steps, (done / scale_steps + 1) * scale_steps, max_steps,
                                      (done / heartbeat_steps + 1) * heartbeat_steps});
-    backend_->advance(static_cast<int>(next - done), dyn);
+    r = advance_guarded(static_cast<int>(next - done), st, dyn);
     progress_.step = progress_.stage_step0 + next;
     progress_.time = progress_.stage_time0 + next * dyn.dt;
     if (next % scale_steps == 0) backend_->scale_velocities(st.scale_factor);
@@ -364,14 +397,12 @@ bool Simulation::run_settle(const StageConfig& st, int index) {
       heartbeat(st);
       continue;
     }
-    r = backend_->report();
-    if (!std::isfinite(r.kinetic_energy))
-      throw std::runtime_error(fmt::format("[{}] step {}: kinetic energy is not finite; the run diverged. Reduce time.factor "
-                                           "or dt_scale, or set a smaller time.dt", st.name, progress_.step));
+    r = backend_->report();  // after the velocity scaling
+    guard_at_check(st, dyn, r);
     // Largest platelet kinetic energy (translation + rotation), for the fidelity report.
+    PlateletState s;
+    backend_->download(s);
     {
-      PlateletState s;
-      backend_->download(s);
       double kmax = 0;
       for (int p = 0; p < nP; ++p) kmax = std::max(kmax, kinetic_energy(s.vel[p], s.angmom[p], tmpl_.mass, tmpl_.inertia));
       if (kmax > progress_.max_settle_ke) {
@@ -387,7 +418,15 @@ bool Simulation::run_settle(const StageConfig& st, int index) {
         progress_.max_settle_ke = kmax;
       }
     }
-    const bool calm = r.kinetic_energy / std::max(nP, 1) < st.ke_per_platelet && r.max_speed < st.max_speed;
+    // Settled = slow, in mechanical equilibrium, supported, and after the fall (stages/settle_criterion.hpp).
+    bool calm = r.kinetic_energy / std::max(nP, 1) < st.ke_per_platelet && r.max_speed < st.max_speed &&
+                r.unbalanced_ratio() < st.unbalanced && progress_.time - progress_.stage_time0 >= min_time * (1 - 1e-12);
+    if (calm && need_support) {
+      AnalysisOptions ao;
+      ao.cutoff = law_.shape.cutoff;
+      ao.threads = opt_.threads;
+      calm = unsupported_platelets(analyze(tmpl_, ao, s, backend_->walls(), scene_.box)) == 0;
+    }
     progress_.calm_checks = calm ? progress_.calm_checks + 1 : 0;
     if (progress_.calm_checks >= st.window) {
       met = true;
@@ -450,15 +489,12 @@ bool Simulation::run_compress(const StageConfig& st, int index) {
       const long long done = progress_.step - progress_.target_step0;
       if (done >= max_steps) break;
       const long long next = std::min({(done / check_steps + 1) * check_steps, (done / servo_steps + 1) * servo_steps, max_steps});
-      backend_->advance(static_cast<int>(next - done), dyn);
+      r = advance_guarded(static_cast<int>(next - done), st, dyn);
       progress_.step = progress_.target_step0 + next;
       progress_.time = progress_.target_time0 + next * dyn.dt;
       const bool check = next % check_steps == 0 || next == max_steps;
       if (next % servo_steps != 0 && !check) continue;
-      r = backend_->report();
-      if (!std::isfinite(r.kinetic_energy))
-        throw std::runtime_error(fmt::format("[{}] step {}: kinetic energy is not finite; the run diverged. Reduce time.factor, "
-                                             "dt_scale or servo.speed_fraction", st.name, progress_.step));
+      if (check) guard_at_check(st, dyn, r);
       // Servo update.
       const double sigma = sigma_top(r);
       progress_.last_sigma = sigma;
