@@ -1,5 +1,6 @@
 #include "case.hpp"
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -133,7 +134,7 @@ void read_scene(const CaseReader& r, Case& c) {
   }
 }
 
-void read_stages(const CaseReader& r, Case& c) {
+void read_stages(const CaseReader& r, Case& c, toml::array& resolved) {
   r.accept("stages");
   const toml::node* n = r.root().get("stages");
   if (!n) return;  // a case may declare no stages (calibration, analysis, benchmark)
@@ -142,7 +143,9 @@ void read_stages(const CaseReader& r, Case& c) {
   for (size_t i = 0; i < arr->size(); ++i) {
     const toml::table* t = (*arr)[i].as_table();
     if (!t) throw CaseError(r.file() + " [[stages]] #" + std::to_string(i + 1) + ": must be a table");
-    c.stages.push_back(read_stage(*t, r.file(), i));  // host/stages/stage_config.cpp
+    toml::table rs;
+    c.stages.push_back(read_stage(*t, r.file(), i, &rs));  // host/stages/stage_config.cpp
+    resolved.push_back(std::move(rs));
   }
   for (size_t i = 0; i < c.stages.size(); ++i)
     for (size_t j = 0; j < i; ++j)
@@ -151,7 +154,11 @@ void read_stages(const CaseReader& r, Case& c) {
                         "\" is used by stage #" + std::to_string(j + 1) + "; stage names must be unique");
 }
 
-Case read_root(const toml::table& given, const std::string& file) {
+// `base_dir`: where relative platelet.template_file and scene.poses_file paths are taken from (the case file's
+// folder, as for include); empty: as written (relative to the working directory).
+// `kept`: keys given with --set, which stay relative to the working directory (where the user typed them).
+Case read_root(const toml::table& given, const std::string& file, const std::string& base_dir = "",
+               const std::vector<std::string>& kept = {}) {
   // A speed preset fills in the speed keys the case leaves out, before anything is read or checked.
   toml::table root = given;
   apply_speed_preset(root, file);
@@ -177,19 +184,35 @@ Case read_root(const toml::table& given, const std::string& file) {
   c.time.contacts = r.number("time.contacts", 6.0, 1.0, 100.0, "(contacts per platelet)");
   r.section("neighbours");
   c.neighbours.skin = r.number("neighbours.skin", 0.005, 1e-5, 0.5, "um", true);
-  read_stages(r, c);
+  toml::array resolved_stages;
+  read_stages(r, c, resolved_stages);
   r.section("output");
   c.output.series_interval = r.number("output.series_interval", 10.0, 0.0, 1e12, "us", true);
   c.output.snapshot_interval = r.number("output.snapshot_interval", 0.0, 0.0, 1e12, "us");
   c.output.progress_seconds = r.number("output.progress_seconds", 5.0, 0.0, 1e6, "s");
+  c.output.heartbeat_steps = r.integer("output.heartbeat_steps", 500, 0, 1000000000);
   c.output.hdf5 = r.boolean("output.hdf5", true);
+  c.output.xdmf_spheres = r.boolean("output.xdmf_spheres", false);
   read_run_control_sections(r, c);  // [fidelity], [checkpoint]: host/stages/stage_config.cpp
   read_analysis_section(r, c.analysis);
   r.reject_unknown();
   if (c.scene.source == "random" && c.scene.container.type == "none" && !c.scene.periodic.enabled)
     r.fail("scene.container.type", "a random scene needs a container or a periodic box to fill");
+  if (!base_dir.empty()) {
+    auto resolve = [&](std::string& p, const char* key) {
+      if (p.empty() || std::filesystem::path(p).is_absolute()) return;
+      if (std::find(kept.begin(), kept.end(), key) != kept.end()) return;
+      p = (std::filesystem::path(base_dir) / p).lexically_normal().string();
+      r.record(key, toml::value<std::string>(p));
+    };
+    resolve(c.template_file, "platelet.template_file");
+    resolve(c.scene.poses_file, "scene.poses_file");
+  }
+  // The case as understood: every key with its resolved value, defaults included, so that a default that
+  // changes between versions shows in a diff of two runs' case.resolved.toml.
+  if (!resolved_stages.empty()) r.record("stages", std::move(resolved_stages));
   std::ostringstream os;
-  os << root;
+  os << r.resolved();
   c.resolved_toml = os.str();
   return c;
 }
@@ -297,8 +320,13 @@ Case read_case_file(const std::string& path, const std::vector<std::string>& ove
   toml::table root = load_with_includes(path, 0);
   std::ostringstream os;
   os << root;
-  // Overrides apply to the merged case.
-  return read_root(parse_with_overrides(os.str(), path, overrides), path);
+  // Overrides apply to the merged case. Relative file paths in the case are taken from the case file's folder;
+  // one given with --set stays relative to the working directory (where the user typed it).
+  std::vector<std::string> kept;
+  for (const auto& o : overrides) kept.push_back(o.substr(0, o.find('=')));
+  std::string base = std::filesystem::path(path).parent_path().string();
+  if (base.empty()) base = ".";
+  return read_root(parse_with_overrides(os.str(), path, overrides), path, base, kept);
 }
 Case read_case_file(const std::string& path) { return read_case_file(path, {}); }
 

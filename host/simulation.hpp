@@ -96,6 +96,7 @@ class Simulation {
   void save_checkpoint(const std::string& why);
   void restore_checkpoint();
   void progress_line(const StageConfig& st, const StepReport& r, double eta_seconds);
+  void heartbeat(const StageConfig& st);
   void fidelity_warnings_for_settle(double ke);
   // Divergence guards (host/stages/guards.hpp): advance() then the cheap report checks; the state and energy
   // checks at a check; on a trip, the diagnosis (throws DivergenceError, writes no checkpoint).
