@@ -106,6 +106,31 @@ Config make_dense(int platelets, int stack_height, bool moving) {
 
 BackendSetup setup_of(const Config& k) { return backend_setup(k.c, k.t, k.law, k.scene); }
 
+// Takes the columns out of their periodic box and puts them between two platens (0.0025 um below the lowest
+// platelet, top_gap above the highest, the top one moving down at top_speed) inside a cylinder that just
+// touches the outermost spheres.
+void enclose(Config& k, double top_gap, double top_speed) {
+  const PlateletState& s = k.scene.state;
+  k.scene.box = Box{};
+  double zlo = 1e300, zhi = -1e300, cx = 0, cy = 0, rho = 0;
+  for (int p = 0; p < s.count(); ++p) {
+    zlo = std::min(zlo, s.pos[p].z);
+    zhi = std::max(zhi, s.pos[p].z);
+    cx += s.pos[p].x / s.count();
+    cy += s.pos[p].y / s.count();
+  }
+  for (int p = 0; p < s.count(); ++p)
+    for (int i = 0; i < k.t.count(); ++i) {
+      const Vec3 x = s.pos[p] + rotate(s.quat[p], k.t.offset[i]);
+      rho = std::max(rho, std::hypot(x.x - cx, x.y - cy) + k.t.radius[i]);
+    }
+  const double half = 0.5 * k.t.thickness;
+  Wall bottom{"bottom", WallType::Plane, {0, 0, zlo - half - 0.0025}, {0, 0, 1}, 0, 0};
+  Wall top{"top", WallType::Plane, {0, 0, zhi + half + top_gap}, {0, 0, -1}, 0, top_speed};
+  Wall side{"side", WallType::CylinderInside, {cx, cy, 0}, {0, 0, 1}, rho + 0.003, 0};
+  k.scene.walls = {bottom, top, side};
+}
+
 std::unique_ptr<Backend> gpu(int mode) {
 #ifdef CLAYDEM_HAVE_CUDA
   cuda::CudaOptions o;
@@ -180,25 +205,8 @@ TEST(GPUBackend, WallForcesMatchCpu) {
   CLAYDEM_NEED_GPU();
   // 3 x 3 columns of 12 between two platens and inside a cylinder that just touches the outermost spheres.
   Config k = make_dense(108, 12, false);
-  PlateletState& s = k.scene.state;
-  k.scene.box = Box{};
-  double zlo = 1e300, zhi = -1e300, cx = 0, cy = 0, rho = 0;
-  for (int p = 0; p < s.count(); ++p) {
-    zlo = std::min(zlo, s.pos[p].z);
-    zhi = std::max(zhi, s.pos[p].z);
-    cx += s.pos[p].x / s.count();
-    cy += s.pos[p].y / s.count();
-  }
-  for (int p = 0; p < s.count(); ++p)
-    for (int i = 0; i < k.t.count(); ++i) {
-      const Vec3 x = s.pos[p] + rotate(s.quat[p], k.t.offset[i]);
-      rho = std::max(rho, std::hypot(x.x - cx, x.y - cy) + k.t.radius[i]);
-    }
-  const double half = 0.5 * k.t.thickness;
-  Wall bottom{"bottom", WallType::Plane, {0, 0, zlo - half - 0.0025}, {0, 0, 1}, 0, 0};
-  Wall top{"top", WallType::Plane, {0, 0, zhi + half + 0.0025}, {0, 0, -1}, 0, 0};
-  Wall side{"side", WallType::CylinderInside, {cx, cy, 0}, {0, 0, 1}, rho + 0.003, 0};
-  k.scene.walls = {bottom, top, side};
+  const PlateletState& s = k.scene.state;
+  enclose(k, 0.0025, 0.0);
   auto cpu = make_cpu_backend();
   cpu->initialize(setup_of(k), s);
   PlateletState sc;
@@ -484,25 +492,8 @@ TEST(GPUBackend, GuardsCountClampedPairs) {
 TEST(GPUBackend, WallsGravityDampingTrajectoryMatchesCpu) {
   CLAYDEM_NEED_GPU();
   Config k = make_dense(108, 12, true);
-  PlateletState& s = k.scene.state;
-  k.scene.box = Box{};
-  double zlo = 1e300, zhi = -1e300, cx = 0, cy = 0, rho = 0;
-  for (int p = 0; p < s.count(); ++p) {
-    zlo = std::min(zlo, s.pos[p].z);
-    zhi = std::max(zhi, s.pos[p].z);
-    cx += s.pos[p].x / s.count();
-    cy += s.pos[p].y / s.count();
-  }
-  for (int p = 0; p < s.count(); ++p)
-    for (int i = 0; i < k.t.count(); ++i) {
-      const Vec3 x = s.pos[p] + rotate(s.quat[p], k.t.offset[i]);
-      rho = std::max(rho, std::hypot(x.x - cx, x.y - cy) + k.t.radius[i]);
-    }
-  const double half = 0.5 * k.t.thickness;
-  Wall bottom{"bottom", WallType::Plane, {0, 0, zlo - half - 0.0025}, {0, 0, 1}, 0, 0};
-  Wall top{"top", WallType::Plane, {0, 0, zhi + half + 0.004}, {0, 0, -1}, 0, 0.5};
-  Wall side{"side", WallType::CylinderInside, {cx, cy, 0}, {0, 0, 1}, rho + 0.003, 0};
-  k.scene.walls = {bottom, top, side};
+  const PlateletState& s = k.scene.state;
+  enclose(k, 0.004, 0.5);  // the top platen 0.004 um above the top platelets, moving down at 0.5 um/us
   Dynamics dyn;
   dyn.dt = estimate_time_step(k.c, k.t, k.law).dt;
   dyn.gravity = {0, 0, -1e-5 * 1e5};

@@ -339,16 +339,11 @@ bool CudaBackend::walls_need_rebuild() const {
   return false;
 }
 
+// Both paths: the reference poses and wall positions the displacement bounds are measured from.
 void CudaBackend::rebuild() {
-  if (rigid_) {
-    rebuild_rigid();
-    return;
-  }
   const auto t0 = Clock::now();
   ++rebuilds_;
   ++stat_rebuilds_;
-  const PlateletTemplate& t = setup_.tmpl;
-  const double skin = setup_.neighbours.skin, cut = setup_.law.shape.cutoff;
   const size_t nW = walls_.size();
   ref_wall_pos_.resize(nW);
   for (size_t w = 0; w < nW; ++w) ref_wall_pos_[w] = dot(walls_[w].point, walls_[w].normal);
@@ -356,6 +351,13 @@ void CudaBackend::rebuild() {
     CLAYDEM_CUDA(cudaMemcpyAsync(ref_pos_.get(), pos_.get(), sizeof(Vec3) * n_, cudaMemcpyDeviceToDevice, stream_));
     CLAYDEM_CUDA(cudaMemcpyAsync(ref_quat_.get(), quat_.get(), sizeof(Quat) * n_, cudaMemcpyDeviceToDevice, stream_));
   }
+  if (rigid_) {
+    rebuild_rigid();
+    stat_rebuild_s_ += std::chrono::duration<double>(Clock::now() - t0).count();
+    return;
+  }
+  const PlateletTemplate& t = setup_.tmpl;
+  const double skin = setup_.neighbours.skin, cut = setup_.law.shape.cutoff;
 
   // Broad phase on the device; the flags (a few KB) come back to build the active list and wall items.
   active_flag_.reserve(std::max(n_, 1));
@@ -545,19 +547,11 @@ void CudaBackend::build_template_grid() {
   tgrid_ = g;
 }
 
+// Called by rebuild() after it has set the reference poses.
 void CudaBackend::rebuild_rigid() {
-  const auto t0 = Clock::now();
-  ++rebuilds_;
-  ++stat_rebuilds_;
   const PlateletTemplate& t = setup_.tmpl;
   const double skin = setup_.neighbours.skin, cut = setup_.law.shape.cutoff;
   const size_t nW = walls_.size();
-  ref_wall_pos_.resize(nW);
-  for (size_t w = 0; w < nW; ++w) ref_wall_pos_[w] = dot(walls_[w].point, walls_[w].normal);
-  if (n_ > 0) {
-    CLAYDEM_CUDA(cudaMemcpyAsync(ref_pos_.get(), pos_.get(), sizeof(Vec3) * n_, cudaMemcpyDeviceToDevice, stream_));
-    CLAYDEM_CUDA(cudaMemcpyAsync(ref_quat_.get(), quat_.get(), sizeof(Quat) * n_, cudaMemcpyDeviceToDevice, stream_));
-  }
   const PlateletsView pv = plate_view();
   const TemplateView tv = tmpl_view();
 
@@ -657,11 +651,10 @@ void CudaBackend::rebuild_rigid() {
   last_pair_bound_ = last_centre_bound_ = 0;
   graph_valid_ = false;
   sync();
-  stat_rebuild_s_ += std::chrono::duration<double>(Clock::now() - t0).count();
 }
 
 void CudaBackend::evaluate_rigid(bool energy) {
-  if (walls_need_rebuild()) rebuild_rigid();
+  if (walls_need_rebuild()) rebuild();
   upload_walls();
   CLAYDEM_CUDA(cudaMemsetAsync(acc_.get(), 0, sizeof(double) * acc_words(), stream_));
   const PlateletsView pv = plate_view();
@@ -771,7 +764,7 @@ void CudaBackend::advance_rigid(int n_steps, const Dynamics& dyn) {
   while (done < n_steps) {
     int m = std::min({kBatch, n_steps - done, steps_before_wall_rebuild(dyn.dt)});
     if (m <= 0) {
-      rebuild_rigid();
+      rebuild();
       m = std::min({kBatch, n_steps - done, steps_before_wall_rebuild(dyn.dt)});
       if (m <= 0) m = 1;  // a platen faster than half the skin per step: rebuild every step
     }
@@ -784,7 +777,7 @@ void CudaBackend::advance_rigid(int n_steps, const Dynamics& dyn) {
       ++replays_;
       launch_batch_restore(plate_view(), snapshot_view(), walls_dev_.get(), wall_sum_.get(), stream_);
       walls_ = walls_before;
-      rebuild_rigid();
+      rebuild();
       for (int k = 0; k < m; ++k) {
         launch_batch_begin(plate_view(), snapshot_view(), walls_dev_.get(), wall_sum_.get(), status_.get(), stream_);
         enqueue_rigid_step(dyn);
@@ -794,13 +787,13 @@ void CudaBackend::advance_rigid(int n_steps, const Dynamics& dyn) {
                                    "neighbour skin: the time step is far too large for the velocities (or the run "
                                    "has diverged); reduce time.factor or time.dt");
         bounds(st, pb, cb);
-        if (pb >= 0.5 * skin || cb >= 0.5 * half_skin) rebuild_rigid();
+        if (pb >= 0.5 * skin || cb >= 0.5 * half_skin) rebuild();
       }
     } else {
       const double gp = std::max(0.0, pb - last_pair_bound_), gc = std::max(0.0, cb - last_centre_bound_);
       last_pair_bound_ = pb;
       last_centre_bound_ = cb;
-      if (pb + 2 * gp >= 0.9 * skin || cb + 2 * gc >= 0.9 * half_skin) rebuild_rigid();
+      if (pb + 2 * gp >= 0.9 * skin || cb + 2 * gc >= 0.9 * half_skin) rebuild();
     }
     status_nonfinite_ = status_nonfinite_ || st.nonfinite;
     status_range_ = status_range_ || st.out_of_range;

@@ -147,32 +147,7 @@ __global__ void __launch_bounds__(256) k_pair_forces(SpheresView sp, PlateletsVi
     }
   }
   // A sphere with no hit contributes zeros; it still takes part in its group's reduction.
-  bool leader;
-  peer_reduce(key, v, leader);
-  if (leader && key >= 0) {
-    if (Fixed) {
-      unsigned long long* a = static_cast<unsigned long long*>(acc.plate) + static_cast<size_t>(key) * kAccStride;
-#pragma unroll
-      for (int k = 0; k < 7; ++k)
-        if (v[k] != 0) atomicAdd(a + k, static_cast<unsigned long long>(v[k]));
-    } else {
-      double* a = static_cast<double*>(acc.plate) + static_cast<size_t>(key) * kAccStride;
-#pragma unroll
-      for (int k = 0; k < 7; ++k)
-        if (v[k] != 0) atomicAdd(a + k, static_cast<double>(v[k]));
-    }
-  }
-  hits = __reduce_add_sync(kFull, hits);
-  clamped = __reduce_add_sync(kFull, clamped);
-  if (Energy) {
-#pragma unroll
-    for (int o = 16; o > 0; o >>= 1) energy += __shfl_down_sync(kFull, energy, o);
-  }
-  if ((threadIdx.x & 31) == 0) {
-    if (hits) atomicAdd(&acc.counters[0], static_cast<unsigned long long>(hits));
-    if (clamped) atomicAdd(&acc.counters[2], static_cast<unsigned long long>(clamped));
-    if (Energy && energy != 0) atomicAdd(acc.energy, energy);
-  }
+  commit_warp_sums<Fixed, Energy>(key, v, acc.plate, kAccStride, hits, clamped, energy, acc);
 }
 
 template <bool Fixed, bool Energy>

@@ -304,32 +304,7 @@ __global__ void __launch_bounds__(256, 3) k_rigid_rows(RigidRowsView rv, RigidPa
       v[0] = G.x; v[1] = G.y; v[2] = G.z; v[3] = tq.x; v[4] = tq.y; v[5] = tq.z; v[6] = fs;
     }
   }
-  bool leader;
-  peer_reduce(key, v, leader);
-  if (leader && key >= 0) {
-    if (Fixed) {
-      unsigned long long* a = static_cast<unsigned long long*>(pv.acc) + static_cast<size_t>(key) * kPairStride;
-#pragma unroll
-      for (int k = 0; k < 7; ++k)
-        if (v[k] != 0) atomicAdd(a + k, static_cast<unsigned long long>(v[k]));
-    } else {
-      double* a = static_cast<double*>(pv.acc) + static_cast<size_t>(key) * kPairStride;
-#pragma unroll
-      for (int k = 0; k < 7; ++k)
-        if (v[k] != 0) atomicAdd(a + k, static_cast<double>(v[k]));
-    }
-  }
-  hits = __reduce_add_sync(kFull, hits);
-  clamped = __reduce_add_sync(kFull, clamped);
-  if (Energy) {
-#pragma unroll
-    for (int o = 16; o > 0; o >>= 1) energy += __shfl_down_sync(kFull, energy, o);
-  }
-  if ((threadIdx.x & 31) == 0) {
-    if (hits) atomicAdd(&acc.counters[0], static_cast<unsigned long long>(hits));
-    if (clamped) atomicAdd(&acc.counters[2], static_cast<unsigned long long>(clamped));
-    if (Energy && energy != 0) atomicAdd(acc.energy, energy);
-  }
+  commit_warp_sums<Fixed, Energy>(key, v, pv.acc, kPairStride, hits, clamped, energy, acc);
 }
 
 template <bool Fixed>
