@@ -1,0 +1,91 @@
+// Long undamped runs (issue 13): velocity Verlet with the DLM rotation splitting is symplectic, so the total
+// energy of a bound system fluctuates by O((w dt)^2) around its start and does not drift. Two platelets bound in
+// the face-to-face well (sliding and spinning, so sphere pairs keep crossing the cutoff), 1e5 steps with the
+// automatic step, energy sampled every 200 steps, then the same span at half the step. The hard cutoff adds an
+// O(F(cutoff) v dt) error per crossing (test_dynamics.cpp), a first-order part: measured, the fluctuation shrank
+// 2.6-2.9x at dt/2 (between first and second order), the fitted drift 7.7x.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <iostream>
+#include <random>
+#include <vector>
+
+#include "case.hpp"
+#include "test_helpers.hpp"
+#include "timestep.hpp"
+
+using namespace claydem;
+using namespace claydem::test;
+
+namespace {
+
+struct Drift {
+  double e0 = 0, max_dev = 0, slope_per_run = 0, peak_ke = 0;
+  long long peak_pairs = 0;
+};
+
+// Energy every `every` steps over `steps`; slope_per_run is the least-squares slope of E(t) times the run time.
+Drift run_undamped(const PlateletState& s, double dt, long long steps, long long every) {
+  const PlateletTemplate& t = default_template();
+  auto b = make_cpu_backend();
+  b->initialize(make_setup(t, test_law(), Box{}, {}, 2), s);
+  Dynamics dyn;
+  dyn.dt = dt;
+  Drift d;
+  d.e0 = b->report().kinetic_energy + b->potential_energy();
+  std::vector<double> ts, es;
+  for (long long i = 0; i < steps; i += every) {
+    b->advance(static_cast<int>(every), dyn);
+    const StepReport r = b->report();
+    const double e = r.kinetic_energy + b->potential_energy();
+    ts.push_back((i + every) * dt);
+    es.push_back(e);
+    d.max_dev = std::max(d.max_dev, std::fabs(e - d.e0));
+    d.peak_ke = std::max(d.peak_ke, r.kinetic_energy);
+    d.peak_pairs = std::max(d.peak_pairs, r.interacting_pairs);
+  }
+  double mt = 0, me = 0;
+  for (size_t k = 0; k < ts.size(); ++k) mt += ts[k] / ts.size(), me += es[k] / ts.size();
+  double sxy = 0, sxx = 0;
+  for (size_t k = 0; k < ts.size(); ++k) sxy += (ts[k] - mt) * (es[k] - me), sxx += (ts[k] - mt) * (ts[k] - mt);
+  d.slope_per_run = sxx > 0 ? sxy / sxx * (steps * dt) : 0;
+  return d;
+}
+
+double automatic_dt() {
+  Case c;
+  return estimate_time_step(c, default_template(), test_law()).dt;
+}
+
+void check(const char* what, const PlateletState& s, long long steps) {
+  const double dt = automatic_dt();
+  const Drift a = run_undamped(s, dt, steps, 200);
+  const Drift h = run_undamped(s, 0.5 * dt, 2 * steps, 400);  // the same span and sample times at half the step
+  std::cout << "[energy drift] " << what << ": dt " << dt << " us, " << steps << " steps, peak KE " << a.peak_ke
+            << " fJ, peak pairs " << a.peak_pairs << ", max |E - E0|/KEpeak " << a.max_dev / a.peak_ke
+            << " (dt/2: " << h.max_dev / h.peak_ke << "), fitted drift over the run/KEpeak "
+            << a.slope_per_run / a.peak_ke << " (dt/2: " << h.slope_per_run / h.peak_ke << ")\n";
+  ASSERT_GT(a.peak_pairs, 100) << what << ": the platelets must interact throughout";
+  // Stated bounds (measured 2e-4 and 2e-4): fluctuation below 1% of the peak kinetic energy and secular drift
+  // over the whole run below 0.2% of it; the fluctuation at dt/2 at least 2x smaller (no worse than first order)
+  // and not more than 6x (nothing better than second order can be right).
+  EXPECT_LT(a.max_dev, 1e-2 * a.peak_ke) << what;
+  EXPECT_LT(std::fabs(a.slope_per_run), 2e-3 * a.peak_ke) << what;
+  const double ratio = (a.max_dev / a.peak_ke) / (h.max_dev / h.peak_ke);
+  EXPECT_GT(ratio, 2.0) << what << ": at least first order";
+  EXPECT_LT(ratio, 6.0) << what << ": at most second order";
+}
+
+}  // namespace
+
+TEST(EnergyDrift, TwoPlateletsBoundInTheWell) {
+  const PlateletTemplate& t = default_template();
+  PlateletState s;
+  const Quat qb = quat_from_axis_angle({0, 0, 1}, 0.41);
+  s.add({0, 0, 0}, {1, 0, 0, 0});
+  s.add(place_at_separation(t, {0, 0, 0}, {1, 0, 0, 0}, qb, {0.03, -0.02, 1.0}, 0.0022), qb);
+  s.vel[1] = {0.004, 0.0, -0.02};  // bound: far below the well's depth
+  s.angmom[1] = {0.0, 0.0, t.inertia.z * 0.05};
+  check("two platelets in the FF well", s, 100000);
+}
