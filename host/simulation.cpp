@@ -390,6 +390,8 @@ void Simulation::run() {
                                r.steps, r.sim_time, r.wall_seconds, r.criterion_met ? "criterion met" : "max_time reached",
                                r.void_ratio, r.sigma_top);
     std::cout << fidelity_report() << std::flush;
+    const std::string ledger = backend_->time_ledger();
+    if (!ledger.empty()) std::cout << "claydem: backend host time (this process):\n" << ledger << std::flush;
   }
 }
 

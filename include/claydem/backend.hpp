@@ -64,6 +64,9 @@ class Backend {
   virtual StepReport report() = 0;
   // Total interaction energy (pairs + walls), fJ, of the current configuration; for tests and output.
   virtual double potential_energy() = 0;
+  // Where the backend's host wall time went since it was created (one line per category, for run.log); empty
+  // when the backend keeps no such ledger.
+  virtual std::string time_ledger() const { return {}; }
 };
 
 std::unique_ptr<Backend> make_cpu_backend();

@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <stdexcept>
@@ -26,6 +27,14 @@ namespace claydem::cuda {
 namespace {
 
 using Clock = std::chrono::steady_clock;
+
+// Adds the wall time of its scope to a ledger entry.
+struct ScopeTimer {
+  double& total;
+  Clock::time_point t0 = Clock::now();
+  explicit ScopeTimer(double& t) : total(t) {}
+  ~ScopeTimer() { total += std::chrono::duration<double>(Clock::now() - t0).count(); }
+};
 
 class CudaBackend final : public Backend {
  public:
@@ -58,6 +67,7 @@ class CudaBackend final : public Backend {
   void scale_velocities(double factor) override;
   StepReport report() override;
   double potential_energy() override;
+  std::string time_ledger() const override;
 
   CudaStats stats() const;
   void reset_stats() {
@@ -193,6 +203,13 @@ class CudaBackend final : public Backend {
   Dynamics graph_dyn_{};
   double last_pair_bound_ = 0, last_centre_bound_ = 0;
   long long replays_ = 0, batches_ = 0;
+  // Host wall-time ledger (time_ledger()): seconds and counts per category since creation.
+  struct Ledger {
+    double advance = 0, batches = 0, replay = 0, rebuild = 0, capture = 0, report = 0, transfer = 0, scale = 0;
+    long long graph_launches = 0, plain_batches = 0, captures = 0, updates_failed = 0, rebuilds = 0,
+              advance_calls = 0, reports = 0, transfers = 0, scales = 0, lookahead_rebuilds = 0,
+              wall_rebuilds = 0, replay_rebuilds = 0;
+  } ledger_;
   bool status_nonfinite_ = false, status_range_ = false;
 };
 
@@ -311,6 +328,8 @@ void CudaBackend::upload(const PlateletState& s) {
 }
 
 void CudaBackend::download(PlateletState& s) {
+  ScopeTimer timer(ledger_.transfer);
+  ++ledger_.transfers;
   if (!forces_valid_) compute_forces();
   s.resize(n_);
   s.id = id_;
@@ -342,6 +361,8 @@ bool CudaBackend::walls_need_rebuild() const {
 // Both paths: the reference poses and wall positions the displacement bounds are measured from.
 void CudaBackend::rebuild() {
   const auto t0 = Clock::now();
+  ScopeTimer timer(ledger_.rebuild);
+  ++ledger_.rebuilds;
   ++rebuilds_;
   ++stat_rebuilds_;
   const size_t nW = walls_.size();
@@ -692,6 +713,8 @@ void CudaBackend::run_rigid_batch(int m, const Dynamics& dyn) {
   };
   if (m == kBatch) {
     if (!graph_valid_ || !same(dyn, graph_dyn_)) {
+      ScopeTimer timer(ledger_.capture);
+      ++ledger_.captures;
       cudaGraph_t g;
       CLAYDEM_CUDA(cudaStreamBeginCapture(stream_, cudaStreamCaptureModeThreadLocal));
       launch_batch_begin(plate_view(), snapshot_view(), walls_dev_.get(), wall_sum_.get(), status_.get(), stream_);
@@ -704,6 +727,7 @@ void CudaBackend::run_rigid_batch(int m, const Dynamics& dyn) {
         cudaGraphExecUpdateResultInfo info;
         updated = cudaGraphExecUpdate(graph_, g, &info) == cudaSuccess;
         if (!updated) {
+          ++ledger_.updates_failed;
           (void)cudaGetLastError();
           CLAYDEM_CUDA(cudaGraphExecDestroy(graph_));
           graph_ = nullptr;
@@ -715,7 +739,9 @@ void CudaBackend::run_rigid_batch(int m, const Dynamics& dyn) {
       graph_dyn_ = dyn;
     }
     CLAYDEM_CUDA(cudaGraphLaunch(graph_, stream_));
+    ++ledger_.graph_launches;
   } else {
+    ++ledger_.plain_batches;
     launch_batch_begin(plate_view(), snapshot_view(), walls_dev_.get(), wall_sum_.get(), status_.get(), stream_);
     for (int k = 0; k < m; ++k) enqueue_rigid_step(dyn);
   }
@@ -741,6 +767,8 @@ int CudaBackend::steps_before_wall_rebuild(double dt) const {
 // undone from its snapshot and replayed one step at a time with a rebuild as soon as a bound passes 50% of its
 // limit, so every step is computed from a valid list: the trajectory is the one of a per-step check.
 void CudaBackend::advance_rigid(int n_steps, const Dynamics& dyn) {
+  ScopeTimer advance_timer(ledger_.advance);
+  ++ledger_.advance_calls;
   if (!forces_valid_) compute_forces();
   const double skin = setup_.neighbours.skin, half_skin = 0.5 * skin;
   CLAYDEM_CUDA(cudaMemsetAsync(wall_sum_.get(), 0, sizeof(double) * kMaxWalls * kWallStride, stream_));
@@ -764,16 +792,20 @@ void CudaBackend::advance_rigid(int n_steps, const Dynamics& dyn) {
   while (done < n_steps) {
     int m = std::min({kBatch, n_steps - done, steps_before_wall_rebuild(dyn.dt)});
     if (m <= 0) {
+      ++ledger_.wall_rebuilds;
       rebuild();
       m = std::min({kBatch, n_steps - done, steps_before_wall_rebuild(dyn.dt)});
       if (m <= 0) m = 1;  // a platen faster than half the skin per step: rebuild every step
     }
     const std::vector<Wall> walls_before = walls_;
+    auto tb = Clock::now();
     run_rigid_batch(m, dyn);
     RigidStatus st = read_status();
+    ledger_.batches += std::chrono::duration<double>(Clock::now() - tb).count();
     double pb, cb;
     bounds(st, pb, cb);
     if (st.violation) {
+      ScopeTimer replay_timer(ledger_.replay);
       ++replays_;
       launch_batch_restore(plate_view(), snapshot_view(), walls_dev_.get(), wall_sum_.get(), stream_);
       walls_ = walls_before;
@@ -787,13 +819,13 @@ void CudaBackend::advance_rigid(int n_steps, const Dynamics& dyn) {
                                    "neighbour skin: the time step is far too large for the velocities (or the run "
                                    "has diverged); reduce time.factor or time.dt");
         bounds(st, pb, cb);
-        if (pb >= 0.5 * skin || cb >= 0.5 * half_skin) rebuild();
+        if (pb >= 0.5 * skin || cb >= 0.5 * half_skin) ++ledger_.replay_rebuilds, rebuild();
       }
     } else {
       const double gp = std::max(0.0, pb - last_pair_bound_), gc = std::max(0.0, cb - last_centre_bound_);
       last_pair_bound_ = pb;
       last_centre_bound_ = cb;
-      if (pb + 2 * gp >= 0.9 * skin || cb + 2 * gc >= 0.9 * half_skin) rebuild();
+      if (pb + 2 * gp >= 0.9 * skin || cb + 2 * gc >= 0.9 * half_skin) ++ledger_.lookahead_rebuilds, rebuild();
     }
     status_nonfinite_ = status_nonfinite_ || st.nonfinite;
     status_range_ = status_range_ || st.out_of_range;
@@ -831,6 +863,8 @@ void CudaBackend::advance(int n_steps, const Dynamics& dyn) {
     advance_rigid(n_steps, dyn);
     return;
   }
+  ScopeTimer advance_timer(ledger_.advance);
+  ++ledger_.advance_calls;
   if (!forces_valid_) compute_forces();
   const double half_skin = 0.5 * setup_.neighbours.skin;
   const double half_inner = prune_enabled_ ? 0.5 * kInnerSkinFraction * setup_.neighbours.skin : 1e300;
@@ -860,6 +894,8 @@ void CudaBackend::advance(int n_steps, const Dynamics& dyn) {
 }
 
 void CudaBackend::scale_velocities(double factor) {
+  ScopeTimer timer(ledger_.scale);
+  ++ledger_.scales;
   std::vector<Vec3> v(n_), l(n_);
   vel_.download(v.data(), n_, stream_);
   angmom_.download(l.data(), n_, stream_);
@@ -872,6 +908,8 @@ void CudaBackend::scale_velocities(double factor) {
 }
 
 StepReport CudaBackend::report() {
+  ScopeTimer timer(ledger_.report);
+  ++ledger_.reports;
   if (!forces_valid_) compute_forces();
   const PlateletTemplate& t = setup_.tmpl;
   std::vector<Vec3> v(n_), l(n_), f(n_);
@@ -919,6 +957,36 @@ StepReport CudaBackend::report() {
     r.wall_normal_mean[w] = wall_samples_ ? k * b[3] : a[3];
   }
   return r;
+}
+
+std::string CudaBackend::time_ledger() const {
+  const Ledger& l = ledger_;
+  const long long batches = l.graph_launches + l.plain_batches;
+  std::string out;
+  auto line = [&](const char* what, double sec, long long n, const char* unit) {
+    char buf[200];
+    std::snprintf(buf, sizeof buf, "  %-30s %10.3f s  %10lld %-10s %9.3f ms each\n", what, sec, n, unit,
+                  n ? 1e3 * sec / n : 0.0);
+    out += buf;
+  };
+  line("advance (all)", l.advance, stat_steps_, "steps");
+  if (rigid_) {
+    line("  batches (launch + status)", l.batches, batches, "batches");
+    line("    of them graph launches", 0.0, l.graph_launches, "launches");
+    line("    captures (+ exec update)", l.capture, l.captures, "captures");
+    line("  replays (step by step)", l.replay, replays_, "replays");
+  }
+  line("rebuilds (all callers)", l.rebuild, l.rebuilds, "rebuilds");
+  if (rigid_) {
+    char buf[200];
+    std::snprintf(buf, sizeof buf, "    look-ahead %lld, platen %lld, in replays %lld; failed graph updates %lld\n",
+                  l.lookahead_rebuilds, l.wall_rebuilds, l.replay_rebuilds, l.updates_failed);
+    out += buf;
+  }
+  line("report()", l.report, l.reports, "calls");
+  line("download()", l.transfer, l.transfers, "calls");
+  line("scale_velocities()", l.scale, l.scales, "calls");
+  return out;
 }
 
 CudaStats CudaBackend::stats() const {

@@ -17,8 +17,23 @@ for stage in $STAGES; do
       CLAYDEM_REQUIRE_GPU=1 "$BIN/claydem_tests" --gtest_filter="${GTEST_FILTER:-GPU*}" 2>&1 | tee "$LOGS/gpu_tests.log" | grep -E "^\[|OK|FAILED|gpu" ;;
     bench)
       "$BIN/bench_gpu" --csv "$LOGS/bench.csv" ${BENCH_ARGS:---cpu-steps 0} 2>&1 | tee "$LOGS/bench.log" ;;
+    kernels)  # every kernel of one rigid-path dense step: duration and limiter (after the warm-up launches)
+      CLAYDEM_BENCH_VARIANTS=1 ncu --clock-control none --kernel-name regex:'k_' --launch-skip ${NCU_SKIP:-400} --launch-count ${NCU_COUNT:-12} \
+        --section SpeedOfLight "$BIN/bench_gpu" --configs ${NCU_CONFIG:-dense} --steps 40 --warmup 2 --cpu-steps 0 > "$LOGS/kernels.log" 2>&1
+      python3 - "$LOGS/kernels.log" <<'PY'
+import re, sys
+name = None
+for line in open(sys.argv[1]):
+    m = re.match(r"\s+(k_\w+)", line)
+    if m: name = m.group(1)
+    m = re.search(r"Duration\s+(\S+)\s+([\d.,]+)", line)
+    if m and name: print(f"{name:32s} {m.group(2):>10s} {m.group(1)}")
+    m = re.search(r"(Memory Throughput|Compute \(SM\) Throughput)\s+%\s+([\d.]+)", line)
+    if m and name: print(f"    {m.group(1)} {m.group(2)} %")
+PY
+      ;;
     ncu)  # the limiter of the rigid rows kernel on the dense configuration (one launch)
-      CLAYDEM_BENCH_VARIANTS=1 ncu --kernel-name regex:${NCU_KERNEL:-k_rigid_rows} --launch-skip 5 --launch-count 1 \
+      CLAYDEM_BENCH_VARIANTS=1 ncu --clock-control none --kernel-name regex:${NCU_KERNEL:-k_rigid_rows} --launch-skip 5 --launch-count 1 \
         --section SpeedOfLight --section MemoryWorkloadAnalysis --section ComputeWorkloadAnalysis --section Occupancy \
         "$BIN/bench_gpu" --configs dense --steps 20 --warmup 2 --cpu-steps 0 > "$LOGS/ncu.log" 2>&1
       grep -E "Duration|Throughput|Busy|Pipe|Hit Rate|Achieved Occupancy|Registers|Warp Cycles|Issue Slots|Executed Ipc" "$LOGS/ncu.log" | head -40 ;;
@@ -28,7 +43,7 @@ for stage in $STAGES; do
         CLAYDEM_GPU_PATH=$path timeout $(( ${RUN_SECONDS:-60} + 60 )) "$BIN/claydem" run "$ROOT/cases/reduced/${CASE:-B}.toml" \
           --out "/tmp/red_$path" --backend cuda --max-hours "$(python3 -c "print(${RUN_SECONDS:-60}/3600)")" \
           > "$LOGS/reduced_$path.log" 2>&1
-        echo "reduced ${CASE:-B} $path: exit $?"; tail -4 "$LOGS/reduced_$path.log"
+        echo "reduced ${CASE:-B} $path: exit $?"; grep -E "stage times|^  [a-z]|steps/s|generat" "$LOGS/reduced_$path.log" | tail -30
         python3 - "/tmp/red_$path" "$path" <<'PY'
 import csv, sys
 rows = list(csv.DictReader(l for l in open(sys.argv[1] + "/series.csv") if not l.startswith("#")))
