@@ -163,16 +163,19 @@ int main(int argc, char** argv) {
     PlateletState reference;
 #ifdef CLAYDEM_HAVE_CUDA
     if (want_gpu && cuda_backend_available()) {
-      // Rigid path (default) in both reductions, then the sphere path (the previous design, same run: the
-      // baseline) in double/fixed and mixed/fixed. CLAYDEM_BENCH_VARIANTS=N keeps the first N.
+      // Rigid path double/fixed (plain and prefetching rows kernel), the sphere path double/fixed (the previous
+      // design, same run: the baseline), then the atomic reductions and mixed precision.
+      // CLAYDEM_BENCH_VARIANTS=N keeps the first N.
       struct Variant {
         bool rigid;
         cuda::Precision prec;
         cuda::Reduction red;
+        bool prefetch = false;
       };
       std::vector<Variant> variants = {{true, cuda::Precision::Double, cuda::Reduction::Fixed},
-                                       {true, cuda::Precision::Double, cuda::Reduction::Atomic},
+                                       {true, cuda::Precision::Double, cuda::Reduction::Fixed, true},
                                        {false, cuda::Precision::Double, cuda::Reduction::Fixed},
+                                       {true, cuda::Precision::Double, cuda::Reduction::Atomic},
                                        {false, cuda::Precision::Double, cuda::Reduction::Atomic},
                                        {false, cuda::Precision::Mixed, cuda::Reduction::Fixed}};
       if (const char* e = std::getenv("CLAYDEM_BENCH_VARIANTS")) variants.resize(std::min<size_t>(variants.size(), std::stoul(e)));
@@ -184,6 +187,7 @@ int main(int argc, char** argv) {
           o.precision = prec;
           o.reduction = red;
           o.rigid = var.rigid;
+          o.rows_prefetch = var.prefetch;
           size_t free0 = 0, total = 0;
           cuda::memory_info(free0, total);
           auto g = cuda::make_cuda_backend(o);
@@ -199,7 +203,8 @@ int main(int argc, char** argv) {
           if (reference.count() == 0) reference = s0;
           Row r;
           r.config = which;
-          r.mode = std::string(var.rigid ? "rigid " : "sphere ") + cuda::to_string(prec) + "/" + cuda::to_string(red);
+          r.mode = std::string(var.rigid ? (var.prefetch ? "rigid+prefetch " : "rigid ") : "sphere ") + cuda::to_string(prec) +
+                   "/" + cuda::to_string(red);
           r.card = card;
           r.err = max_rel_diff(reference, s0);
           r.spread = max_rel_diff(s0, s1);

@@ -23,11 +23,14 @@ struct CudaOptions {
   // test failed; the changes since have not run on a GPU. The sphere path (per-sphere world positions,
   // Morton-sorted sphere list) is the default and covers mixed precision.
   bool rigid = false;
+  // Rigid path: the rows kernel prefetches the next partner's record (CLAYDEM_GPU_ROWS=prefetch|plain); same
+  // sums in the same order, a different latency/occupancy trade. Plain until a GPU run has compared them.
+  bool rows_prefetch = false;
   int device = 0;
 };
 
 // Reads CLAYDEM_GPU_PRECISION (double|mixed), CLAYDEM_GPU_REDUCTION (fixed|atomic), CLAYDEM_GPU_PRUNE (1|0)
-// and CLAYDEM_GPU_PATH (rigid|sphere); defaults otherwise.
+// CLAYDEM_GPU_PATH (rigid|sphere) and CLAYDEM_GPU_ROWS (prefetch|plain); defaults otherwise.
 CudaOptions options_from_environment();
 std::string to_string(Precision p);
 std::string to_string(Reduction r);

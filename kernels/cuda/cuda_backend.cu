@@ -54,8 +54,8 @@ class CudaBackend final : public Backend {
   }
 
   std::string name() const override {
-    return "cuda (" + to_string(opt_.precision) + ", " + to_string(opt_.reduction) + (rigid_ ? ", rigid" : ", sphere") +
-           ")";
+    return "cuda (" + to_string(opt_.precision) + ", " + to_string(opt_.reduction) +
+           (rigid_ ? (opt_.rows_prefetch ? ", rigid, prefetch" : ", rigid") : ", sphere") + ")";
   }
   void initialize(const BackendSetup& setup, const PlateletState& state) override;
   void upload(const PlateletState& state) override;
@@ -202,13 +202,20 @@ class CudaBackend final : public Backend {
   bool graph_valid_ = false;
   Dynamics graph_dyn_{};
   double last_pair_bound_ = 0, last_centre_bound_ = 0;
+  // The rigid path's skin adapts to the motion (adapt_rigid_skin): the lists of a larger skin hold more
+  // far-apart template pairs, which the rows kernel skips without a contribution, so the forces and the
+  // trajectory do not depend on it (fixed mode: bitwise); only the cost does.
+  double rigid_skin_ = 0, max_rigid_skin_ = 1e300;
+  long long steps_since_rebuild_ = 0;
+  void adapt_rigid_skin();
+  double skin() const { return rigid_ ? rigid_skin_ : setup_.neighbours.skin; }
   long long replays_ = 0, batches_ = 0;
   // Host wall-time ledger (time_ledger()): seconds and counts per category since creation.
   struct Ledger {
     double advance = 0, batches = 0, replay = 0, rebuild = 0, capture = 0, report = 0, transfer = 0, scale = 0;
     long long graph_launches = 0, plain_batches = 0, captures = 0, updates_failed = 0, rebuilds = 0,
               advance_calls = 0, reports = 0, transfers = 0, scales = 0, lookahead_rebuilds = 0,
-              wall_rebuilds = 0, replay_rebuilds = 0;
+              wall_rebuilds = 0, replay_rebuilds = 0, skin_changes = 0;
   } ledger_;
   bool status_nonfinite_ = false, status_range_ = false;
 };
@@ -281,6 +288,12 @@ void CudaBackend::initialize(const BackendSetup& setup, const PlateletState& sta
       if (id < 0 || id >= (1 << 24)) ok = false;
     rigid_ = ok;
   }
+  rigid_skin_ = setup.neighbours.skin;
+  // The pair sort key holds 5 bits of periodic image per axis: the adapted skin keeps the reach within 14 periods.
+  max_rigid_skin_ = 1e300;
+  for (int a = 0; a < 3; ++a)
+    if (box_.periodic[a])
+      max_rigid_skin_ = std::min(max_rigid_skin_, 14 * box_.len[a] - 2 * t.bounding_radius - setup.law.shape.cutoff);
   if (rigid_) build_template_grid();
   status_.reserve(1);
   CLAYDEM_CUDA(cudaMemsetAsync(status_.get(), 0, sizeof(RigidStatus), stream_));
@@ -350,7 +363,7 @@ void CudaBackend::set_walls(const std::vector<Wall>& walls) {
 }
 
 bool CudaBackend::walls_need_rebuild() const {
-  const double half_skin = 0.5 * setup_.neighbours.skin;
+  const double half_skin = 0.5 * skin();
   for (size_t w = 0; w < walls_.size(); ++w)
     if (walls_[w].type == WallType::Plane &&
         std::fabs(dot(walls_[w].point, walls_[w].normal) - ref_wall_pos_[w]) > half_skin)
@@ -363,6 +376,7 @@ void CudaBackend::rebuild() {
   const auto t0 = Clock::now();
   ScopeTimer timer(ledger_.rebuild);
   ++ledger_.rebuilds;
+  steps_since_rebuild_ = 0;
   ++rebuilds_;
   ++stat_rebuilds_;
   const size_t nW = walls_.size();
@@ -528,7 +542,7 @@ void CudaBackend::evaluate(bool energy) {
 void CudaBackend::build_template_grid() {
   const PlateletTemplate& t = setup_.tmpl;
   const int n = t.count(), nv = t.variants;
-  const double cell = 2 * t.max_radius + setup_.law.shape.cutoff + setup_.neighbours.skin;
+  const double cell = 2 * t.max_radius + setup_.law.shape.cutoff + skin();
   double lo[2] = {1e300, 1e300}, hi[2] = {-1e300, -1e300}, zc = 0;
   for (const Vec3& o : t.offset) {
     lo[0] = std::min(lo[0], o.x); hi[0] = std::max(hi[0], o.x);
@@ -571,7 +585,7 @@ void CudaBackend::build_template_grid() {
 // Called by rebuild() after it has set the reference poses.
 void CudaBackend::rebuild_rigid() {
   const PlateletTemplate& t = setup_.tmpl;
-  const double skin = setup_.neighbours.skin, cut = setup_.law.shape.cutoff;
+  const double skin = rigid_skin_, cut = setup_.law.shape.cutoff;
   const size_t nW = walls_.size();
   const PlateletsView pv = plate_view();
   const TemplateView tv = tmpl_view();
@@ -640,6 +654,12 @@ void CudaBackend::rebuild_rigid() {
   pair_ij_.download(pij.data(), nP, stream_);
   narrow_counters_.download(&pinned_[48], 3, stream_);
   sync();
+  if (pinned_[50] > 0 && rigid_skin_ > setup_.neighbours.skin) {  // an adapted skin too large for the packing
+    rigid_skin_ = setup_.neighbours.skin;
+    build_template_grid();
+    rebuild_rigid();
+    return;
+  }
   if (pinned_[50] > 0)
     throw std::runtime_error("cuda backend (rigid path): a sphere has more than 48 partners within cutoff + skin, so "
                              "two platelets overlap: the run has diverged (time step too large, or a speed option); "
@@ -681,8 +701,9 @@ void CudaBackend::evaluate_rigid(bool energy) {
   const PlateletsView pv = plate_view();
   const TemplateView tv = tmpl_view();
   const AccView av = acc_view();
-  launch_rigid_pose(pairs_view(), pv, setup_.tmpl.bounding_radius, setup_.neighbours.skin, status_.get(), stream_);
-  launch_rigid_rows(rows_view(), pairs_view(), pv, tv, setup_.law, av, fixed(), energy, law_form(setup_.law), stream_);
+  launch_rigid_pose(pairs_view(), pv, setup_.tmpl.bounding_radius, rigid_skin_, status_.get(), stream_);
+  launch_rigid_rows(rows_view(), pairs_view(), pv, tv, setup_.law, av, fixed(), energy, law_form(setup_.law),
+                    opt_.rows_prefetch, stream_);
   launch_rigid_scatter(pairs_view(), pv, av, fixed(), status_.get(), stream_);
   launch_wall_forces(wall_items_.get(), n_wall_items_, pv, tv, walls_dev_.get(), setup_.law, av, fixed(), energy,
                      stream_);
@@ -695,9 +716,10 @@ void CudaBackend::enqueue_rigid_step(const Dynamics& dyn) {
   const TemplateView tv = tmpl_view();
   const AccView av = acc_view();
   const RigidPairsView rp = pairs_view();
-  launch_rigid_kick_drift(pv, tv, dyn, 0.5 * setup_.neighbours.skin, walls_dev_.get(), av, status_.get(), stream_);
-  launch_rigid_pose(rp, pv, setup_.tmpl.bounding_radius, setup_.neighbours.skin, status_.get(), stream_);
-  launch_rigid_rows(rows_view(), rp, pv, tv, setup_.law, av, fixed(), false, law_form(setup_.law), stream_);
+  launch_rigid_kick_drift(pv, tv, dyn, 0.5 * rigid_skin_, walls_dev_.get(), av, status_.get(), stream_);
+  launch_rigid_pose(rp, pv, setup_.tmpl.bounding_radius, rigid_skin_, status_.get(), stream_);
+  launch_rigid_rows(rows_view(), rp, pv, tv, setup_.law, av, fixed(), false, law_form(setup_.law), opt_.rows_prefetch,
+                    stream_);
   launch_rigid_scatter(rp, pv, av, fixed(), status_.get(), stream_);
   launch_wall_forces(wall_items_.get(), n_wall_items_, pv, tv, walls_dev_.get(), setup_.law, av, fixed(), false,
                      stream_);
@@ -751,7 +773,7 @@ void CudaBackend::run_rigid_batch(int m, const Dynamics& dyn) {
 // Steps the platens may still move before one of them has moved half the skin since the rebuild.
 int CudaBackend::steps_before_wall_rebuild(double dt) const {
   long long best = kBatch;
-  const double half_skin = 0.5 * setup_.neighbours.skin;
+  const double half_skin = 0.5 * skin();
   for (size_t w = 0; w < walls_.size(); ++w) {
     if (walls_[w].type != WallType::Plane || walls_[w].speed == 0.0) continue;
     const double moved = std::fabs(dot(walls_[w].point, walls_[w].normal) - ref_wall_pos_[w]);
@@ -759,6 +781,21 @@ int CudaBackend::steps_before_wall_rebuild(double dt) const {
     best = std::min<long long>(best, static_cast<long long>(std::floor((half_skin - moved) / per_step)) - 1);
   }
   return static_cast<int>(std::max<long long>(best, 0));
+}
+
+// Before a rebuild the motion forced: a skin that lasted fewer than 8 batches grows by 1.5 (up to 8x the case's
+// skin), one that lasted more than 32 shrinks back towards the case's skin (a larger skin lists more template
+// pairs that the rows kernel must skip).
+void CudaBackend::adapt_rigid_skin() {
+  const double lo = setup_.neighbours.skin, hi = std::max(lo, std::min(8 * lo, max_rigid_skin_));
+  double s = rigid_skin_;
+  if (steps_since_rebuild_ < 8 * kBatch) s = std::min(hi, 1.5 * s);
+  else if (steps_since_rebuild_ > 32 * kBatch) s = std::max(lo, s / 1.5);
+  if (s == rigid_skin_) return;
+  rigid_skin_ = s;
+  ++ledger_.skin_changes;
+  build_template_grid();
+  graph_valid_ = false;  // the kernels' skin arguments changed
 }
 
 // Batches of up to kBatch steps with one synchronisation each. After a batch the host reads the largest
@@ -770,7 +807,6 @@ void CudaBackend::advance_rigid(int n_steps, const Dynamics& dyn) {
   ScopeTimer advance_timer(ledger_.advance);
   ++ledger_.advance_calls;
   if (!forces_valid_) compute_forces();
-  const double skin = setup_.neighbours.skin, half_skin = 0.5 * skin;
   CLAYDEM_CUDA(cudaMemsetAsync(wall_sum_.get(), 0, sizeof(double) * kMaxWalls * kWallStride, stream_));
   CLAYDEM_CUDA(cudaMemsetAsync(acc_view().counters + 2, 0, sizeof(unsigned long long), stream_));
   CLAYDEM_CUDA(cudaMemsetAsync(&status_.get()->nonfinite, 0, 3 * sizeof(int), stream_));
@@ -790,6 +826,7 @@ void CudaBackend::advance_rigid(int n_steps, const Dynamics& dyn) {
   };
   int done = 0;
   while (done < n_steps) {
+    const double skin = rigid_skin_, half_skin = 0.5 * skin;  // as the batch's kernels were given it
     int m = std::min({kBatch, n_steps - done, steps_before_wall_rebuild(dyn.dt)});
     if (m <= 0) {
       ++ledger_.wall_rebuilds;
@@ -819,13 +856,16 @@ void CudaBackend::advance_rigid(int n_steps, const Dynamics& dyn) {
                                    "neighbour skin: the time step is far too large for the velocities (or the run "
                                    "has diverged); reduce time.factor or time.dt");
         bounds(st, pb, cb);
-        if (pb >= 0.5 * skin || cb >= 0.5 * half_skin) ++ledger_.replay_rebuilds, rebuild();
+        ++steps_since_rebuild_;
+        if (pb >= 0.5 * rigid_skin_ || cb >= 0.25 * rigid_skin_) ++ledger_.replay_rebuilds, adapt_rigid_skin(), rebuild();
       }
     } else {
       const double gp = std::max(0.0, pb - last_pair_bound_), gc = std::max(0.0, cb - last_centre_bound_);
       last_pair_bound_ = pb;
       last_centre_bound_ = cb;
-      if (pb + 2 * gp >= 0.9 * skin || cb + 2 * gc >= 0.9 * half_skin) ++ledger_.lookahead_rebuilds, rebuild();
+      steps_since_rebuild_ += m;
+      if (pb + 2 * gp >= 0.9 * skin || cb + 2 * gc >= 0.9 * half_skin)
+        ++ledger_.lookahead_rebuilds, adapt_rigid_skin(), rebuild();
     }
     status_nonfinite_ = status_nonfinite_ || st.nonfinite;
     status_range_ = status_range_ || st.out_of_range;
@@ -979,8 +1019,11 @@ std::string CudaBackend::time_ledger() const {
   line("rebuilds (all callers)", l.rebuild, l.rebuilds, "rebuilds");
   if (rigid_) {
     char buf[200];
-    std::snprintf(buf, sizeof buf, "    look-ahead %lld, platen %lld, in replays %lld; failed graph updates %lld\n",
-                  l.lookahead_rebuilds, l.wall_rebuilds, l.replay_rebuilds, l.updates_failed);
+    std::snprintf(buf, sizeof buf,
+                  "    look-ahead %lld, platen %lld, in replays %lld; failed graph updates %lld; skin %.4g um "
+                  "(case %.4g, %lld changes)\n",
+                  l.lookahead_rebuilds, l.wall_rebuilds, l.replay_rebuilds, l.updates_failed, rigid_skin_,
+                  setup_.neighbours.skin, l.skin_changes);
     out += buf;
   }
   line("report()", l.report, l.reports, "calls");
@@ -1059,6 +1102,12 @@ CudaOptions options_from_environment() {
     if (v == "1") o.prune = true;
     else if (v == "0") o.prune = false;
     else throw std::invalid_argument("CLAYDEM_GPU_PRUNE must be 1 or 0, got '" + v + "'");
+  }
+  if (const char* q = std::getenv("CLAYDEM_GPU_ROWS")) {
+    const std::string v = q;
+    if (v == "prefetch") o.rows_prefetch = true;
+    else if (v == "plain") o.rows_prefetch = false;
+    else throw std::invalid_argument("CLAYDEM_GPU_ROWS must be prefetch or plain, got '" + v + "'");
   }
   return o;
 }

@@ -69,7 +69,7 @@ void launch_rigid_pose(const RigidPairsView& pv, const PlateletsView& p, double 
                        RigidStatus* st, cudaStream_t s);
 void launch_rigid_rows(const RigidRowsView& rv, const RigidPairsView& pv, const PlateletsView& p,
                        const TemplateView& t, const LawTable& law, const AccView& acc, bool fixed, bool energy,
-                       LawForm form, cudaStream_t s);
+                       LawForm form, bool prefetch, cudaStream_t s);
 void launch_rigid_scatter(const RigidPairsView& pv, const PlateletsView& p, const AccView& acc, bool fixed,
                           RigidStatus* st, cudaStream_t s);
 void launch_batch_begin(const PlateletsView& p, const Snapshot& snap, const WallsView* walls, const double* wall_sum,

@@ -254,9 +254,34 @@ __device__ __forceinline__ LawCoeffs coeffs_of(const LawTable& law, int c) {
   return c == 0 ? law.cls[0] : (c == 1 ? law.cls[1] : law.cls[2]);
 }
 
-template <bool Fixed, bool Energy, int Law>
-__global__ void __launch_bounds__(256, 3) k_rigid_rows(RigidRowsView rv, RigidPairsView pv, PlateletsView p,
-                                                    TemplateView t, LawTable law, AccView acc) {
+// One row's partner contribution (template pair a-b), added to the row sums in the caller's order.
+template <bool Energy, int Law>
+__device__ __forceinline__ void add_partner(const RelPose& P, const Vec3& oa, double ra, int ka, const double4_32a& B,
+                                            const LawTable& law, Vec3& G, double& fs, unsigned& hits,
+                                            unsigned& clamped, double& energy) {
+  Vec3 lever;
+  const Vec3 d = pair_separation(P, oa, xyz(B), lever);
+  const double rb = fabs(B.w);
+  const int cls = pair_class(ka, B.w < 0 ? kEdge : kFace);
+  const LawCoeffs c = coeffs_of(law, cls);
+  Vec3 g;
+  double fa;
+  bool cl;
+  if (!sphere_pair_force<Law>(d, ra, rb, c, law.shape, g, fa, cl)) return;
+  ++hits;
+  clamped += cl;
+  G += g;
+  fs += fa;
+  if (Energy) energy += law_energy(c, law.shape, sqrt(dot(d, d)) - ra - rb);
+}
+
+// Prefetch: the partner loop loads the next partner's template record (and the index after it) before it
+// evaluates the current one, so a row's memory latency overlaps its arithmetic; the sums are the same, in the
+// same order. More registers per thread, hence fewer resident blocks.
+template <bool Fixed, bool Energy, int Law, bool Prefetch>
+__global__ void __launch_bounds__(256, Prefetch ? 2 : 3) k_rigid_rows(RigidRowsView rv, RigidPairsView pv,
+                                                                   PlateletsView p, TemplateView t, LawTable law,
+                                                                   AccView acc) {
   const int r = blockIdx.x * blockDim.x + threadIdx.x;
   using Acc = typename std::conditional<Fixed, long long, double>::type;
   Acc v[7] = {0, 0, 0, 0, 0, 0, 0};
@@ -275,23 +300,20 @@ __global__ void __launch_bounds__(256, 3) k_rigid_rows(RigidRowsView rv, RigidPa
     const double4_32a* oj = t.off4 + h.z;
     Vec3 G{0, 0, 0};
     double fs = 0;
-    for (int e = 0; e < cnt; ++e) {
-      const int b = rv.nbr[static_cast<size_t>(e) * rv.n + r];
-      const double4_32a B = oj[b];
-      Vec3 lever;
-      const Vec3 d = pair_separation(P, oa, xyz(B), lever);
-      const double rb = fabs(B.w);
-      const int cls = pair_class(ka, B.w < 0 ? kEdge : kFace);
-      const LawCoeffs c = coeffs_of(law, cls);
-      Vec3 g;
-      double fa;
-      bool cl;
-      if (!sphere_pair_force<Law>(d, ra, rb, c, law.shape, g, fa, cl)) continue;
-      ++hits;
-      clamped += cl;
-      G += g;
-      fs += fa;
-      if (Energy) energy += law_energy(c, law.shape, sqrt(dot(d, d)) - ra - rb);
+    const unsigned short* nbr = rv.nbr + r;
+    const size_t stride = static_cast<size_t>(rv.n);
+    if (Prefetch) {
+      double4_32a next = oj[cnt > 0 ? nbr[0] : 0];
+      int after = cnt > 1 ? nbr[stride] : 0;
+      for (int e = 0; e < cnt; ++e) {
+        const double4_32a B = next;
+        if (e + 1 < cnt) next = oj[after];
+        if (e + 2 < cnt) after = nbr[(e + 2) * stride];
+        add_partner<Energy, Law>(P, oa, ra, ka, B, law, G, fs, hits, clamped, energy);
+      }
+    } else {
+      for (int e = 0; e < cnt; ++e)
+        add_partner<Energy, Law>(P, oa, ra, ka, oj[nbr[e * stride]], law, G, fs, hits, clamped, energy);
     }
     if (Fixed) {
       v[0] = to_fixed(G.x); v[1] = to_fixed(G.y); v[2] = to_fixed(G.z);
@@ -371,19 +393,21 @@ __global__ void k_batch_restore(PlateletsView p, Snapshot snap, WallsView* walls
   p.rot[i] = rotation_matrix(snap.quat[i]);
 }
 
-template <bool Fixed, bool Energy>
+template <bool Fixed, bool Energy, bool Prefetch>
 void rows_dispatch_law(LawForm form, const RigidRowsView& rv, const RigidPairsView& pv, const PlateletsView& p,
                        const TemplateView& t, const LawTable& law, const AccView& acc, cudaStream_t s) {
   const int nb = blocks(rv.n, 256);
+  constexpr int kLogistic = static_cast<int>(LawForm::Fixed65Logistic), k65 = static_cast<int>(LawForm::Fixed65),
+                kGeneral = static_cast<int>(LawForm::General);
   switch (form) {
     case LawForm::Fixed65Logistic:
-      k_rigid_rows<Fixed, Energy, static_cast<int>(LawForm::Fixed65Logistic)><<<nb, 256, 0, s>>>(rv, pv, p, t, law, acc);
+      k_rigid_rows<Fixed, Energy, kLogistic, Prefetch><<<nb, 256, 0, s>>>(rv, pv, p, t, law, acc);
       break;
     case LawForm::Fixed65:
-      k_rigid_rows<Fixed, Energy, static_cast<int>(LawForm::Fixed65)><<<nb, 256, 0, s>>>(rv, pv, p, t, law, acc);
+      k_rigid_rows<Fixed, Energy, k65, Prefetch><<<nb, 256, 0, s>>>(rv, pv, p, t, law, acc);
       break;
     default:
-      k_rigid_rows<Fixed, Energy, static_cast<int>(LawForm::General)><<<nb, 256, 0, s>>>(rv, pv, p, t, law, acc);
+      k_rigid_rows<Fixed, Energy, kGeneral, Prefetch><<<nb, 256, 0, s>>>(rv, pv, p, t, law, acc);
   }
 }
 
@@ -428,12 +452,18 @@ void launch_rigid_pose(const RigidPairsView& pv, const PlateletsView& p, double 
 
 void launch_rigid_rows(const RigidRowsView& rv, const RigidPairsView& pv, const PlateletsView& p,
                        const TemplateView& t, const LawTable& law, const AccView& acc, bool fixed, bool energy,
-                       LawForm form, cudaStream_t s) {
+                       LawForm form, bool prefetch, cudaStream_t s) {
   if (rv.n == 0) return;
-  if (fixed) energy ? rows_dispatch_law<true, true>(form, rv, pv, p, t, law, acc, s)
-                    : rows_dispatch_law<true, false>(form, rv, pv, p, t, law, acc, s);
-  else energy ? rows_dispatch_law<false, true>(form, rv, pv, p, t, law, acc, s)
-              : rows_dispatch_law<false, false>(form, rv, pv, p, t, law, acc, s);
+  // Energy evaluations are rare (outputs, tests): only the plain loop is compiled for them.
+  if (fixed) {
+    if (energy) rows_dispatch_law<true, true, false>(form, rv, pv, p, t, law, acc, s);
+    else if (prefetch) rows_dispatch_law<true, false, true>(form, rv, pv, p, t, law, acc, s);
+    else rows_dispatch_law<true, false, false>(form, rv, pv, p, t, law, acc, s);
+  } else {
+    if (energy) rows_dispatch_law<false, true, false>(form, rv, pv, p, t, law, acc, s);
+    else if (prefetch) rows_dispatch_law<false, false, true>(form, rv, pv, p, t, law, acc, s);
+    else rows_dispatch_law<false, false, false>(form, rv, pv, p, t, law, acc, s);
+  }
   CLAYDEM_CUDA_LAUNCH("k_rigid_rows");
 }
 
