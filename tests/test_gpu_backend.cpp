@@ -363,12 +363,14 @@ tolerance = 0.05
     int active;
     std::vector<StageResult> stages;
   };
-  auto run = [&](const std::string& backend) {
+  auto run = [&](const std::string& backend, double time_factor = 0.0) {
     RunOptions o;
     o.backend = backend;
     o.quiet = true;
     o.write_outputs = false;
-    Simulation sim(read_case_string(text, "<gpu settle case>"), o);
+    Case c = read_case_string(text, "<gpu settle case>");
+    if (time_factor > 0) c.time.factor = time_factor;
+    Simulation sim(std::move(c), o);
     sim.run();
     PlateletState s;
     sim.backend().download(s);
@@ -379,13 +381,19 @@ tolerance = 0.05
   };
   const Out a = run("cpu");
   const Out b = run("cuda");
+  // The outcome of this settling is chaotic: on the CPU alone, time.factor 0.2 against 0.2 (1 + 5e-10) and
+  // 0.2 (1 + 1e-9) gave e 6.94, 5.88 and 5.91 after the load (claydem run, 1 thread, session 4). So the CPU is
+  // also run with a step 1e-9 larger, and the GPU may differ from the CPU by 10 % plus twice that spread.
+  const Out a2 = run("cpu", 0.2 * (1 + 1e-9));
+  ASSERT_EQ(a2.stages.size(), a.stages.size());
   std::cout << "[gpu settle] 16 platelets, " << a.steps << " steps: cpu h " << a.h << " um, e " << a.e << ", pairs "
             << a.pairs << ", wall pairs " << a.wall_pairs << ", active " << a.active << "; gpu h " << b.h << " um, e "
             << b.e << ", pairs " << b.pairs << ", wall pairs " << b.wall_pairs << ", active " << b.active << "\n";
   // Stated tolerances: settling is chaotic, so only the outcome is compared: sediment height (hence void
   // ratio) within 10 %, sphere contacts with platelets and walls within 30 % (+ 20), same number of steps.
+  std::cout << "[gpu settle] cpu with dt x (1 + 1e-9): h " << a2.h << " um, e " << a2.e << "\n";
   EXPECT_EQ(b.steps, a.steps);
-  EXPECT_NEAR(b.h, a.h, 0.10 * a.h);
+  EXPECT_NEAR(b.h, a.h, 0.10 * a.h + 2 * std::fabs(a2.h - a.h));
   EXPECT_NEAR(static_cast<double>(b.pairs), static_cast<double>(a.pairs), 0.30 * a.pairs + 20);
   EXPECT_NEAR(static_cast<double>(b.wall_pairs), static_cast<double>(a.wall_pairs), 0.30 * a.wall_pairs + 20);
   // Two load steps (2 and 4 kPa on the top platen, servo on the host): the same programme, and the void
@@ -397,7 +405,8 @@ tolerance = 0.05
               << a.stages[k].sigma_top << " kPa (" << a.stages[k].steps << " steps); gpu e " << b.stages[k].void_ratio
               << " sigma " << b.stages[k].sigma_top << " kPa (" << b.stages[k].steps << " steps)\n";
     EXPECT_EQ(b.stages[k].target, a.stages[k].target);
-    EXPECT_NEAR(b.stages[k].void_ratio, a.stages[k].void_ratio, 0.10 * a.stages[k].void_ratio);
+    EXPECT_NEAR(b.stages[k].void_ratio, a.stages[k].void_ratio,
+                0.10 * a.stages[k].void_ratio + 2 * std::fabs(a2.stages[k].void_ratio - a.stages[k].void_ratio));
   }
 }
 
