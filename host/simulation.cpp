@@ -391,7 +391,7 @@ void Simulation::run() {
                                r.void_ratio, r.sigma_top);
     std::cout << fidelity_report() << std::flush;
     const std::string ledger = backend_->time_ledger();
-    if (!ledger.empty()) std::cout << "claydem: backend host time (this process):\n" << ledger << std::flush;
+    if (!ledger.empty()) std::cout << "claydem: where the backend's wall time went (this process):\n" << ledger << std::flush;
   }
 }
 

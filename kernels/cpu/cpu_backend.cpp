@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <limits>
 #include <stdexcept>
@@ -166,6 +167,29 @@ StepReport CpuBackend::report() {
   r.nonfinite = guard_nonfinite_;
   r.sum_out_of_range = false;
   return r;
+}
+
+std::string CpuBackend::time_ledger() const {
+  const PhaseTimes& t = times_;
+  const double total = t.check + t.rebuild + t.positions + t.pairs + t.walls + t.reduce + t.integrate;
+  std::string out;
+  auto line = [&](const char* what, double sec) {
+    char buf[160];
+    std::snprintf(buf, sizeof buf, "  %-34s %10.3f s  %5.1f%%\n", what, sec, total > 0 ? 100 * sec / total : 0.0);
+    out += buf;
+  };
+  char head[160];
+  std::snprintf(head, sizeof head, "  %lld steps, %lld rebuilds (one per %.0f steps), %lld per-pair prunes\n", steps_,
+                rebuilds_, rebuilds_ ? static_cast<double>(steps_) / rebuilds_ : 0.0, prunes());
+  out += head;
+  line("rebuild decision", t.check);
+  line("rebuilds (broad + narrow phase)", t.rebuild);
+  line("poses", t.positions);
+  line("pair forces (with prunes)", t.pairs);
+  line("wall forces", t.walls);
+  line("reduction", t.reduce);
+  line("integration", t.integrate);
+  return out;
 }
 
 }  // namespace claydem::cpu

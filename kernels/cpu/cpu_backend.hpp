@@ -67,6 +67,7 @@ class CpuBackend final : public Backend {
   void scale_velocities(double factor) override;
   StepReport report() override;
   double potential_energy() override;
+  std::string time_ledger() const override;
 
   const PhaseTimes& phase_times() const { return times_; }
   void reset_phase_times() { times_ = PhaseTimes{}; }
