@@ -477,8 +477,9 @@ TEST(GPUBackend, RigidAndSpherePathsAgree) {
 // fixed mode the clamped force (beyond the per-pair fixed-point limit) is reported as out of range.
 TEST(GPUBackend, GuardsCountClampedPairs) {
   CLAYDEM_NEED_GPU();
-  Config k = make_dense(2, 2, false);
-  k.scene.box = Box{};  // two platelets in free space
+  Config k = make_dense(8, 4, false);  // (a periodic column of 2 would be shorter than 3 sphere reaches)
+  k.scene.box = Box{};                  // two of its platelets in free space
+  k.scene.state.resize(2);
   k.scene.state.pos[1] = k.scene.state.pos[0] + (k.t.thickness + 0.0001) * body_normal(k.scene.state.quat[0]);
   k.scene.state.quat[1] = k.scene.state.quat[0];
   auto cpu = make_cpu_backend();

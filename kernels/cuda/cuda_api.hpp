@@ -26,11 +26,15 @@ struct CudaOptions {
   // Rigid path: the rows kernel prefetches the next partner's record (CLAYDEM_GPU_ROWS=prefetch|plain); same
   // sums in the same order, a different latency/occupancy trade. Plain until a GPU run has compared them.
   bool rows_prefetch = false;
+  // Rigid path: the skin follows the measured cost per step (CLAYDEM_GPU_SKIN=adapt|case; case: the case's
+  // neighbours.skin throughout). Forces and trajectory do not depend on it.
+  bool adaptive_skin = true;
   int device = 0;
 };
 
 // Reads CLAYDEM_GPU_PRECISION (double|mixed), CLAYDEM_GPU_REDUCTION (fixed|atomic), CLAYDEM_GPU_PRUNE (1|0)
-// CLAYDEM_GPU_PATH (rigid|sphere) and CLAYDEM_GPU_ROWS (prefetch|plain); defaults otherwise.
+// CLAYDEM_GPU_PATH (rigid|sphere), CLAYDEM_GPU_ROWS (prefetch|plain) and CLAYDEM_GPU_SKIN (adapt|case);
+// defaults otherwise.
 CudaOptions options_from_environment();
 std::string to_string(Precision p);
 std::string to_string(Reduction r);

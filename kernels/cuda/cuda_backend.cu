@@ -206,8 +206,12 @@ class CudaBackend final : public Backend {
   // far-apart template pairs, which the rows kernel skips without a contribution, so the forces and the
   // trajectory do not depend on it (fixed mode: bitwise); only the cost does.
   double rigid_skin_ = 0, max_rigid_skin_ = 1e300;
+  double batches_at_rebuild_ = 0, last_rebuild_s_ = 0, last_list_cost_ = 0;  // adapt_rigid_skin's cost measure
+  int skin_direction_ = 1;
   long long steps_since_rebuild_ = 0;
   void adapt_rigid_skin();
+  void set_rigid_skin(double s);
+  double rigid_skin_limit() const;
   double skin() const { return rigid_ ? rigid_skin_ : setup_.neighbours.skin; }
   long long replays_ = 0, batches_ = 0;
   // Host wall-time ledger (time_ledger()): seconds and counts per category since creation.
@@ -374,6 +378,12 @@ bool CudaBackend::walls_need_rebuild() const {
 // Both paths: the reference poses and wall positions the displacement bounds are measured from.
 void CudaBackend::rebuild() {
   const auto t0 = Clock::now();
+  struct RecordDuration {  // the rebuild's own duration, for adapt_rigid_skin
+    double& out;
+    Clock::time_point t0 = Clock::now();
+    ~RecordDuration() { out = std::chrono::duration<double>(Clock::now() - t0).count(); }
+  } record{last_rebuild_s_};
+  batches_at_rebuild_ = ledger_.batches;
   ScopeTimer timer(ledger_.rebuild);
   ++ledger_.rebuilds;
   steps_since_rebuild_ = 0;
@@ -786,16 +796,37 @@ int CudaBackend::steps_before_wall_rebuild(double dt) const {
 // Before a rebuild the motion forced: a skin that lasted fewer than 8 batches grows by 1.5 (up to 8x the case's
 // skin), one that lasted more than 32 shrinks back towards the case's skin (a larger skin lists more template
 // pairs that the rows kernel must skip).
-void CudaBackend::adapt_rigid_skin() {
-  const double lo = setup_.neighbours.skin, hi = std::max(lo, std::min(8 * lo, max_rigid_skin_));
-  double s = rigid_skin_;
-  if (steps_since_rebuild_ < 8 * kBatch) s = std::min(hi, 1.5 * s);
-  else if (steps_since_rebuild_ > 32 * kBatch) s = std::max(lo, s / 1.5);
+double CudaBackend::rigid_skin_limit() const {
+  const double lo = setup_.neighbours.skin;
+  return std::max(lo, std::min(8 * lo, max_rigid_skin_));
+}
+
+void CudaBackend::set_rigid_skin(double s) {
   if (s == rigid_skin_) return;
   rigid_skin_ = s;
   ++ledger_.skin_changes;
   build_template_grid();
   graph_valid_ = false;  // the kernels' skin arguments changed
+}
+
+// Before a rebuild the motion forced. A larger skin makes lists last longer but steps dearer (more template
+// pairs to skip), so the skin follows the measured cost: the host time per step of the list that ends here
+// (its batches and the rebuild that made it) is compared with that of the previous list, and the skin keeps
+// moving by x1.25 in the direction that lowered it (turning when it rose). A list that lasted less than two
+// batches always grows it. Limits: the case's skin and rigid_skin_limit(). The forces do not depend on the
+// skin, so neither does the trajectory (fixed mode: bitwise), only the cost.
+void CudaBackend::adapt_rigid_skin() {
+  if (!opt_.adaptive_skin) return;
+  const double lo = setup_.neighbours.skin, hi = rigid_skin_limit();
+  const double spent = (ledger_.batches - batches_at_rebuild_) + last_rebuild_s_;
+  const double cost = steps_since_rebuild_ > 0 ? spent / static_cast<double>(steps_since_rebuild_) : 0.0;
+  if (steps_since_rebuild_ < 2 * kBatch) skin_direction_ = 1;
+  else if (last_list_cost_ > 0 && cost > 1.02 * last_list_cost_) skin_direction_ = -skin_direction_;
+  last_list_cost_ = cost;
+  double s = skin_direction_ > 0 ? 1.25 * rigid_skin_ : rigid_skin_ / 1.25;
+  s = std::min(hi, std::max(lo, s));
+  if (s == lo || s == hi) skin_direction_ = s == lo ? 1 : -1;  // at a limit: the next move leaves it
+  set_rigid_skin(s);
 }
 
 // Batches of up to kBatch steps with one synchronisation each. After a batch the host reads the largest
@@ -848,13 +879,24 @@ void CudaBackend::advance_rigid(int n_steps, const Dynamics& dyn) {
       walls_ = walls_before;
       rebuild();
       for (int k = 0; k < m; ++k) {
-        launch_batch_begin(plate_view(), snapshot_view(), walls_dev_.get(), wall_sum_.get(), status_.get(), stream_);
-        enqueue_rigid_step(dyn);
-        st = read_status();
-        if (st.violation)
-          throw std::runtime_error("cuda backend (rigid path): in one step a platelet pair moved more than half the "
-                                   "neighbour skin: the time step is far too large for the velocities (or the run "
-                                   "has diverged); reduce time.factor or time.dt");
+        // One step from a fresh list; a step that still outruns the skin is undone and retried with a skin twice
+        // as large (up to the adaptive limit): a platen or a collision faster than the case's skin per step.
+        for (;;) {
+          const std::vector<Wall> walls_step = walls_;
+          launch_batch_begin(plate_view(), snapshot_view(), walls_dev_.get(), wall_sum_.get(), status_.get(), stream_);
+          enqueue_rigid_step(dyn);
+          st = read_status();
+          if (!st.violation) break;
+          if (rigid_skin_ >= rigid_skin_limit())
+            throw std::runtime_error("cuda backend (rigid path): in one step a platelet pair moved more than half the "
+                                     "largest neighbour skin the path adapts to: the time step is far too large for "
+                                     "the velocities (or the run has diverged); reduce time.factor or time.dt");
+          launch_batch_restore(plate_view(), snapshot_view(), walls_dev_.get(), wall_sum_.get(), stream_);
+          walls_ = walls_step;
+          set_rigid_skin(std::min(rigid_skin_limit(), 2 * rigid_skin_));
+          ++ledger_.replay_rebuilds;
+          rebuild();
+        }
         bounds(st, pb, cb);
         ++steps_since_rebuild_;
         if (pb >= 0.5 * rigid_skin_ || cb >= 0.25 * rigid_skin_) ++ledger_.replay_rebuilds, adapt_rigid_skin(), rebuild();
@@ -1108,6 +1150,12 @@ CudaOptions options_from_environment() {
     if (v == "prefetch") o.rows_prefetch = true;
     else if (v == "plain") o.rows_prefetch = false;
     else throw std::invalid_argument("CLAYDEM_GPU_ROWS must be prefetch or plain, got '" + v + "'");
+  }
+  if (const char* q = std::getenv("CLAYDEM_GPU_SKIN")) {
+    const std::string v = q;
+    if (v == "adapt") o.adaptive_skin = true;
+    else if (v == "case") o.adaptive_skin = false;
+    else throw std::invalid_argument("CLAYDEM_GPU_SKIN must be adapt or case, got '" + v + "'");
   }
   return o;
 }
