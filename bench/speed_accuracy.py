@@ -54,6 +54,13 @@ FULL_VARIANTS = {
     "load damping 0.1": ["stages.1.local_damping=0.1", "stages.2.local_damping=0.1"],
     "preset production": ["speed.preset=\"production\""],
     "preset quick": ["speed.preset=\"quick\""],
+    # Combinations on top of the stability-bound settling step (dt_scale 8), which is cheap enough to be run
+    # to the end on the CPU at CI size when the dt_scale 1 reference is not (docs/speed-accuracy.md).
+    "dt8 + gravity x100": ["stages.0.dt_scale=8.0", "speed.gravity_factor=100.0"],
+    "dt8 + drag x0.99/1us": ["stages.0.dt_scale=8.0", "stages.0.scale_interval=1.0"],
+    "dt8 + settle damping 0.1": ["stages.0.dt_scale=8.0", "stages.0.local_damping=0.1"],
+    "dt8 + gravity x100 + drag x0.99/1us": ["stages.0.dt_scale=8.0", "speed.gravity_factor=100.0",
+                                             "stages.0.scale_interval=1.0"],
 }
 # The quick study varies around the quick preset: the options that dominate its cost.
 QUICK_VARIANTS = {
@@ -175,6 +182,29 @@ def metrics(run_dir):
     if k:
         m["impact_fJ"], m["impact_barrier_ratio"] = float(k.group(1)), float(k.group(2))
     m["fidelity_errors"] = len(re.findall(r"ERROR", text))
+    # How far the run got (also for a run that was stopped and not finished): the settle stage's rows.
+    n = 31
+    log = os.path.join(run_dir, "run.log")
+    if os.path.exists(log):
+        g = re.search(r"backend \S+, (\d+) platelets", open(log).read())
+        n = int(g.group(1)) if g else n
+    m["platelets"] = n
+    settle_rows = [r for r in series if r["stage"] == "0"]
+    m["settle_traj"] = [(float(r["time_us"]), float(r["void_ratio_sediment"])) for r in settle_rows]
+    if settle_rows:
+        last_row = settle_rows[-1]
+        m["settle_reached_us"] = float(last_row["time_us"])
+        m["settle_last_e"] = float(last_row["void_ratio_sediment"])
+        m["settle_last_ke"] = float(last_row["kinetic_energy_fJ"]) / n
+        m["settle_last_unbalanced"] = float(last_row["unbalanced_ratio"])
+    cont = [r for r in read_csv(os.path.join(run_dir, "contacts.csv")) if r["stage"] == "0"]
+    if cont:
+        m["settle_last_contacts"] = (int(cont[-1]["FF"]), int(cont[-1]["EF"]), int(cont[-1]["EE"]))
+    if not m["finished"]:
+        walls_path = run_dir + ".walls.json"
+        attempts = json.load(open(walls_path)) if os.path.exists(walls_path) else []
+        m["wall_so_far"] = sum(a["wall"] for a in attempts if isinstance(a, dict) and a.get("rc") in (0, 75))
+        m["cpu_so_far"] = sum(a["cpu"] or 0 for a in attempts if isinstance(a, dict) and a.get("rc") in (0, 75))
     m["unvalidated"] = len(re.findall(r"WARNING: .* outside the validated range", text))
     return m
 
@@ -220,6 +250,15 @@ def summarize(runs):
     s["contacts_settled"] = tuple(mean([c[i] for c in cont]) for i in range(3)) if cont else None
     s["impact_ratio"] = mean([r.get("impact_barrier_ratio") for r in fin])
     s["errors"] = sum(r["fidelity_errors"] for r in fin)
+    s["settle_time"] = mean([r.get("settle_time") for r in fin])
+    s["settle_cpu"] = mean([r["cpu"] * sum(float(x["wall_seconds"]) for x in read_csv(os.path.join(r["dir"], "stages.csv"))
+                                           if x["type"] == "settle") / max(r["stage_wall"], 1e-9)
+                            for r in fin if r.get("cpu")])
+    s["settle_wall"] = mean([sum(float(x["wall_seconds"]) for x in read_csv(os.path.join(r["dir"], "stages.csv"))
+                              if x["type"] == "settle") for r in fin])
+    # A run that did not finish (stopped, resumable): how far its settling got, and what it cost so far.
+    s["unfinished"] = [r for r in runs if not r.get("finished")]
+    s["runs"] = runs
     return s
 
 
@@ -296,6 +335,109 @@ def write_outputs(args, label, table, base_name, png, md):
     print(block)
 
 
+def max_traj_error(run, ref):
+    """Largest |e_run(t) - e_ref(t)| / e_ref(t) of the settle stage over the times both reached (series rows
+    of the run, the reference interpolated), and that common time."""
+    a, b = run.get("settle_traj") or [], ref.get("settle_traj") or []
+    if len(a) < 2 or len(b) < 2:
+        return float("nan"), 0.0
+    t_end = min(a[-1][0], b[-1][0])
+    worst = 0.0
+    for t, e in a:
+        if t > t_end:
+            break
+        k = next((i for i, (tb, _) in enumerate(b) if tb >= t), len(b) - 1)
+        (t0, e0), (t1, e1) = b[max(k - 1, 0)], b[k]
+        er = e0 + (e1 - e0) * ((t - t0) / (t1 - t0) if t1 > t0 else 0.0)
+        worst = max(worst, abs(e - er) / er)
+    return worst, t_end
+
+
+def write_full_outputs(args, label, table, base_name, png, md):
+    """The full study: errors and speed-ups against --compare-base (the reference when it finished), the
+    unfinished reference's progress, and the trajectory error against the reference where gravity is real."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cmp_name = args.compare_base or base_name
+    lines = [f"Study `{label}`: cases {', '.join(args.cases)} at size `{args.size}`, backend {args.backend}, "
+             f"{args.threads} thread(s) per run, niced, seeds {', '.join(map(str, args.seeds))}; errors and speed-ups "
+             f"against **{cmp_name}**. Command: `{' '.join(['/usr/bin/python3', 'bench/speed_accuracy.py'] + sys.argv[1:])}`. "
+             "CPU seconds are this run's own (getrusage), on a shared 2-core machine.", ""]
+    fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    for case in args.cases:
+        rows = table[case]
+        ref = rows[base_name]
+        cmp = rows.get(cmp_name, ref)
+        ref_run = (ref["runs"] or [{}])[0]
+        lines.append(f"**Case {case}**")
+        lines.append("")
+        for u in ref["unfinished"]:
+            lines.append(f"The reference (seed {os.path.basename(u['dir']).rsplit('_s', 1)[-1]}) did **not finish**: "
+                         f"its settling reached {fmt(u.get('settle_reached_us'), '{:.4g}')} µs simulated in "
+                         f"{fmt(u.get('cpu_so_far'), '{:.0f}')} CPU s (settle max_time {args.settle_max_time:g} µs); there "
+                         f"e (sediment) = {fmt(u.get('settle_last_e'), '{:.3f}')}, KE/platelet "
+                         f"{fmt(u.get('settle_last_ke'))} fJ (criterion < 1e-9), unbalanced ratio "
+                         f"{fmt(u.get('settle_last_unbalanced'))} (< 0.01), FF/EF/EE "
+                         f"{'/'.join(map(str, u.get('settle_last_contacts', ('–',) * 3)))}.")
+            lines.append("")
+        lines.append("| variant | finished | settled (criterion met) | time to settle µs | settle CPU s | total CPU s | "
+                     "speed-up (CPU) | settled e | Δe settled | max \\|Δe(t)\\| vs reference (window µs) | "
+                     "FF/EF/EE settled | e per load/unload target (in equilibrium) | max \\|Δe\\| load | K0 last | "
+                     "impact/barrier | fidelity errors |")
+        lines.append("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+        for name, s in rows.items():
+            r0 = (s["runs"] or [{}])[0]
+            if s["finished"]:
+                speed = cmp["cpu"] / s["cpu"] if cmp.get("finished") and s["cpu"] else float("nan")
+                de = (s["e_settled"] - cmp["e_settled"]) / cmp["e_settled"] if cmp.get("finished") else float("nan")
+                dl = [abs(v - cmp["e_load"][k]) / cmp["e_load"][k] for k, v in s["e_load"].items()
+                      if k in cmp.get("e_load", {}) and cmp["e_load"][k]]
+                dload = max(dl) if dl else float("nan")
+                loads = (" ".join(f"{v:.3f}" for v in s["e_load"].values()) +
+                         f" ({s['load_met']}/{s['load_all']})") if s["e_load"] else "–"
+            else:
+                speed = de = dload = float("nan")
+                loads = "–"
+            tr, tw = max_traj_error(r0, ref_run) if name != base_name else (float("nan"), 0.0)
+            c = s["contacts_settled"] or r0.get("settle_last_contacts")
+            cs = "/".join(f"{x:.0f}" for x in c) if c else "–"
+            lines.append(
+                f"| {name} | {s['finished']}/{s['n']} | {s['settled']} | {fmt(s['settle_time'], '{:.4g}')} | "
+                f"{fmt(s['settle_wall'], '{:.0f}') if False else fmt(s.get('settle_cpu'), '{:.0f}')} | "
+                f"{fmt(s['cpu'], '{:.0f}') if s['finished'] else '≥ ' + fmt(r0.get('cpu_so_far'), '{:.0f}') + ' (stopped)'} | "
+                f"{fmt(speed, '{:.2f}')} | {fmt(s['e_settled'], '{:.3f}') if s['finished'] else '(' + fmt(r0.get('settle_last_e'), '{:.3f}') + ' at ' + fmt(r0.get('settle_reached_us'), '{:.4g}') + ' µs)'} | "
+                f"{fmt(100 * de, '{:+.1f}%')} | {fmt(100 * tr, '{:.1f}%')} ({tw:.4g}) | {cs} | {loads} | "
+                f"{fmt(100 * dload, '{:.1f}%')} | {fmt(s['K0_last'])} | {fmt(s['impact_ratio'])} | {s['errors']} |")
+            if name != cmp_name and not math.isnan(speed) and not math.isnan(de):
+                ax.scatter(speed, 100 * abs(de), marker="o" if case == "A" else "s", color="C0" if case == "A" else "C1")
+                ax.annotate(f"{case}: {name}", (speed, 100 * abs(de)), fontsize=6, xytext=(3, 3),
+                            textcoords="offset points")
+        lines.append("")
+    lines.append("Not in this study: " + "; ".join(f"{k} ({v})" for k, v in NOT_IN_STUDY.items()) + ".")
+    ax.axhline(2.0, ls=":", color="0.5", lw=1, label="2 % (the issue's tolerance)")
+    ax.set_xscale("log")
+    ax.set_xlabel(f"speed-up against {cmp_name} (CPU seconds of the whole run)")
+    ax.set_ylabel(f"|Δ settled e| against {cmp_name} (%)")
+    ax.set_title(f"speed against error ({label})", fontsize=9)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(png, dpi=120)
+    block = "\n".join(lines) + f"\n\n![speed against error]({os.path.basename(png)})\n"
+    begin, end = f"<!-- study:{label}:begin -->", f"<!-- study:{label}:end -->"
+    text = open(md).read() if os.path.exists(md) else "# Speed and accuracy\n"
+    if begin in text and end in text:
+        text = text[:text.index(begin) + len(begin)] + "\n" + block + text[text.index(end):]
+    else:
+        text += f"\n{begin}\n{block}{end}\n"
+    open(md, "w").write(text)
+    json.dump({c: {k: {kk: vv for kk, vv in v.items() if kk not in ("runs", "unfinished")} for k, v in t.items()}
+               for c, t in table.items()}, open(os.path.join(args.runs, label, "summary.json"), "w"), indent=1,
+              default=str)
+    print(block)
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--claydem", default=os.path.join(ROOT, "build", "claydem"))
@@ -309,11 +451,17 @@ def main():
     p.add_argument("--threads", type=int, default=1, help="threads per run")
     p.add_argument("--nice", type=int, default=10)
     p.add_argument("--max-hours", type=float, default=0.0, help="passed to claydem run (stop cleanly; rerun to resume)")
-    p.add_argument("--settle-max-time", type=float, default=4000.0, help="us, settle limit of the full study")
+    p.add_argument("--settle-max-time", type=float, default=2000.0, help="us, settle limit of the full study")
     p.add_argument("--runs", default=os.path.join(ROOT, "runs", "speed_accuracy"))
     p.add_argument("--doc", default=os.path.join(ROOT, "docs", "speed-accuracy.md"))
     p.add_argument("--base-seeds-only-variants", type=int, default=1,
                    help="seeds for each variant (the base runs all --seeds; variants the first N)")
+    p.add_argument("--compare-base", default=None,
+                   help="variant the errors and speed-ups are measured against (default: the base); for a reference "
+                        "that did not finish, a finished variant shown to follow it (docs/speed-accuracy.md)")
+    p.add_argument("--no-run", action="store_true", help="only read the runs already there and write the tables")
+    p.add_argument("--skip-base", action="store_true",
+                   help="do not run the base here (another invocation runs it); still read it for the tables")
     args = p.parse_args()
     if args.seeds is None:
         args.seeds = [11, 12] if args.quick else [11, 12, 13]
@@ -335,8 +483,12 @@ def main():
                              "env": CUDA_ENV_VARIANTS.get(name, {}),
                              "dir": os.path.join(args.runs, label, f"{case}_{tag}_s{seed}")})
     print(f"speed_accuracy: {len(jobs)} runs, {args.jobs} at once, {args.threads} thread(s) each -> {args.runs}/{label}")
+    if args.no_run:
+        jobs_to_run = []
+    else:
+        jobs_to_run = [j for j in jobs if not (args.skip_base and j["variant"] == base_name)]
     with cf.ThreadPoolExecutor(max_workers=args.jobs) as ex:
-        futures = {ex.submit(run_one, args, j): j for j in jobs}
+        futures = {ex.submit(run_one, args, j): j for j in jobs_to_run}
         for f in cf.as_completed(futures):
             j = futures[f]
             m = metrics(f.result())
@@ -349,7 +501,7 @@ def main():
             runs = [metrics(j["dir"]) for j in jobs if j["case"] == case and j["variant"] == name]
             table[case][name] = summarize(runs)
     png = os.path.join(os.path.dirname(args.doc), f"speed-accuracy-{label}.png")
-    write_outputs(args, label, table, base_name, png, args.doc)
+    (write_outputs if args.quick else write_full_outputs)(args, label, table, base_name, png, args.doc)
 
 
 if __name__ == "__main__":

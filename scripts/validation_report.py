@@ -1,0 +1,476 @@
+#!/usr/bin/python3
+"""The validation report (issue 12): one row per claim of the paper, from claydem run directories.
+
+    /usr/bin/python3 scripts/validation_report.py RUN_DIR [RUN_DIR ...] --out docs/validation [--md docs/validation.md]
+                     [--analyze] [--claydem build/claydem]
+
+Each RUN_DIR is a finished (or stopped) `claydem run` directory of one of the paper's cases A-F at one size. The
+case letter and the size come from case.resolved.toml (run.name "ci_B", "reduced_D", "paper_D"; or the
+directory name), the preset from its speed.preset. With --analyze, `claydem analyze RUN_DIR` is run first where
+RUN_DIR/analysis/summary.csv is missing (FF separations, stacks, fractal dimension come from it).
+
+Writes docs/validation.md (the claims table: paper's value, claydem's value, the run and preset, agree or not
+and why) and the pictures into --out (scripts/plots/make_figures.py: e-log sigma of all runs on one plot,
+contacts by class against sigma, FF separation histograms, stack sizes, a cross-section). Claims of a size for
+which no run directory is given are rows "not run". Needs numpy and matplotlib (/usr/bin/python3).
+
+Each test of agreement is stated in its row (a tolerance chosen here, not the paper's: the paper gives its
+numbers as "around" or "approximately").
+"""
+import argparse
+import glob
+import json
+import math
+import os
+import re
+import subprocess
+import sys
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+sys.path.insert(0, os.path.join(HERE, "plots"))
+import make_figures as mf  # noqa: E402
+import numpy as np  # noqa: E402
+
+SIZES = {"ci": "CI size (~31 platelets)", "reduced": "reduced size (453 platelets)",
+         "paper": "full size (3628 platelets)"}
+FORCE_FACTOR = {"C": 0.1, "B": 1.0, "D": 10.0}  # paper Table 1: C, D = B's forces x 0.1, x 10
+
+
+def resolved_case(path):
+    """(run name, preset, dict of a few keys) from case.resolved.toml, parsed by hand (no toml module here)."""
+    f = os.path.join(path, "case.resolved.toml")
+    text = open(f).read() if os.path.exists(f) else ""
+    name = re.search(r'^\s*name\s*=\s*"([^"]+)"', text, re.M)
+    preset = re.search(r'^\s*preset\s*=\s*"([^"]+)"', text, re.M)
+    return (name.group(1) if name else os.path.basename(path.rstrip("/"))), (preset.group(1) if preset else "none")
+
+
+class CaseRun(mf.Run):
+    def __init__(self, path):
+        name, preset = resolved_case(path)
+        m = re.match(r"(ci|reduced|paper)_([A-F])", name) or re.search(r"(ci|reduced|paper)[_/-]?([A-F])\b", path)
+        if not m:
+            raise SystemExit(f"{path}: cannot tell the case and size (run.name '{name}' is not like ci_B)")
+        self.size, self.case, self.preset = m.group(1), m.group(2), preset
+        super().__init__(path, label=f"{self.case} ({self.size}, {preset})")
+        self.where = f"`{os.path.relpath(path, ROOT)}` ({preset})"
+        self.n_platelets = int(np.nanmax(self.series["active_platelets"])) if "active_platelets" in self.series else None
+
+    # -- what the stages table says --
+    def settle(self):
+        st = self.stages
+        if st is None or "type" not in st:
+            return None
+        m = np.where(st["type"] == "settle")[0]
+        if not len(m):
+            return None
+        k = m[-1]
+        return {"e": float(st["void_ratio"][k]), "met": bool(st["criterion_met"][k] > 0),
+                "t": float(st["sim_time_us"][k])}
+
+    def targets(self, kind):
+        """[(sigma target, e, criterion met)] of the load ("load") or unload ("unload") targets, in order."""
+        st = self.stages
+        out = []
+        if st is None or "type" not in st:
+            return out
+        for k in range(st["_rows"]):
+            if st["type"][k] != "compress":
+                continue
+            stage = str(st["stage"][k]).split("@")[0]
+            if (kind == "unload") != ("unload" in stage):
+                continue
+            out.append((float(st["target_kPa"][k]), float(st["void_ratio"][k]), bool(st["criterion_met"][k] > 0)))
+        return out
+
+    def contacts_at_targets(self):
+        """Contact counts at the end of each compress target: the contacts.csv row nearest the stage-end
+        series row of that target. [(target, kind, {class: count})]"""
+        s, c = self.series, self.contacts
+        if c is None or c["_rows"] == 0 or "stage_end" not in s:
+            return []
+        out = []
+        for k in np.where((s["stage_end"] > 0) & (s["target_kPa"] > 0))[0]:
+            j = int(np.argmin(np.abs(c["step"] - s["step"][k])))
+            out.append((float(s["target_kPa"][k]), int(s["stage"][k]),
+                        {cls: float(c[cls][j]) for cls in ("FF", "EF", "EE", "cohesive_FF") if cls in c}))
+        return out
+
+    def settled_contacts(self):
+        c = self.contacts
+        if c is None or c["_rows"] == 0:
+            return None
+        m = np.where(c["stage"] == 0)[0]
+        if not len(m):
+            return None
+        j = m[-1]
+        return {cls: float(c[cls][j]) for cls in ("FF", "EF", "EE", "cohesive_FF") if cls in c}
+
+    def k0_loading(self):
+        """K0 at the end of each load target (virgin loading), from series.csv."""
+        s = self.series
+        if "stage_end" not in s or "K0" not in s:
+            return []
+        load_stage = None
+        st = self.stages
+        out = []
+        for k in np.where((s["stage_end"] > 0) & (s["target_kPa"] > 0))[0]:
+            out.append((float(s["target_kPa"][k]), int(s["stage"][k]), float(s["K0"][k])))
+        if not out:
+            return []
+        load_stage = out[0][1]  # the first compress stage is the loading one
+        return [(t, k0) for t, stg, k0 in out if stg == load_stage]
+
+    def analysis_json(self, which):
+        p = self.analysis_file(".json", which)
+        return (json.load(open(p)), os.path.basename(p)) if p else (None, None)
+
+    def ff_separations(self, which):
+        p = self.analysis_file(".contacts.csv", which)
+        c = mf.read_csv(p) if p else None
+        if c is None or c["_rows"] == 0:
+            return None, None
+        v = c["ff_separation_um"]
+        return v[np.isfinite(v)], os.path.basename(p)
+
+    def min_gap(self):
+        """Smallest sphere surface gap over every analysed snapshot's contacts (um)."""
+        g = []
+        for p in glob.glob(os.path.join(self.path, "analysis", "snapshot_*.contacts.csv")):
+            c = mf.read_csv(p)
+            if c is not None and c["_rows"] > 0:
+                g.append(float(np.nanmin(c["min_gap_um"])))
+        return (min(g), len(g)) if g else (None, 0)
+
+    def fidelity(self):
+        p = os.path.join(self.path, "fidelity.txt")
+        return open(p).read() if os.path.exists(p) else ""
+
+
+def f3(x):
+    return "–" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.3g}"
+
+
+def log_sigma_shift(a, b):
+    """Mean of log10 sigma_b(e) - log10 sigma_a(e) over the e range both loading curves cover (linear
+    interpolation of log sigma against e between equilibria, criterion met or not). None without overlap."""
+    def curve(r):
+        pts = [(t, e) for t, e, met in r.targets("load")]
+        if len(pts) < 2:
+            return None
+        s = np.log10([p[0] for p in pts])
+        e = np.array([p[1] for p in pts])
+        order = np.argsort(e)
+        return e[order], s[order]
+    ca, cb = curve(a), curve(b)
+    if ca is None or cb is None:
+        return None, "fewer than 2 load targets"
+    lo, hi = max(ca[0][0], cb[0][0]), min(ca[0][-1], cb[0][-1])
+    if not hi > lo:
+        return None, (f"the loading curves do not overlap in e ({a.case}: {ca[0][0]:.3g}–{ca[0][-1]:.3g}, "
+                      f"{b.case}: {cb[0][0]:.3g}–{cb[0][-1]:.3g})")
+    grid = np.linspace(lo, hi, 20)
+    d = np.interp(grid, *cb) - np.interp(grid, *ca)
+    return float(np.mean(d)), f"over e {lo:.3g}–{hi:.3g}"
+
+
+def rows_for_size(size, runs):
+    """The claims table rows for one size from its runs {case: CaseRun}."""
+    R = []
+
+    def row(claim, paper, value, where, verdict, why):
+        R.append((claim, paper, value, where, verdict, why))
+
+    def missing(claim, paper, cases):
+        row(claim, paper, "–", "–", "not run",
+            f"no {SIZES[size]} run of {', '.join(cases)} given" + (" (needs the GPU)" if size != "ci" else ""))
+
+    # 1-2 settled e
+    for case, target in (("A", 3.0), ("B", 15.0)):
+        claim = f"settled e of {case}" + (" (fills the cylinder)" if case == "B" else "")
+        if case not in runs or runs[case].settle() is None:
+            missing(claim, f"≈ {target:g}", [case])
+            continue
+        r = runs[case]
+        s = r.settle()
+        e0 = float(r.void_ratio()[0][0]) if r.series["_rows"] else float("nan")
+        ok = abs(s["e"] - target) <= 0.2 * target
+        why = (f"tolerance ±20 %; {'criterion met' if s['met'] else 'criterion NOT met (stopped at max_time)'} after "
+               f"{s['t']:.4g} µs; e at generation {e0:.3g}")
+        row(claim, f"≈ {target:g}", f"{s['e']:.3g}", r.where, "agrees" if ok and s["met"] else "disagrees", why)
+    # 3 A and B merge above ~10 kPa
+    claim = "A and B lines merge above ~10 kPa"
+    if "A" in runs and "B" in runs and runs["A"].targets("load") and runs["B"].targets("load"):
+        a, b = dict((t, e) for t, e, _ in runs["A"].targets("load")), dict((t, e) for t, e, _ in runs["B"].targets("load"))
+        common = sorted(set(a) & set(b))
+        if common:
+            top, low = common[-1], common[0]
+            d_top = abs(a[top] - b[top]) / (0.5 * (a[top] + b[top]))
+            d_low = abs(a[low] - b[low]) / (0.5 * (a[low] + b[low]))
+            ok = top >= 10 and d_top <= 0.1
+            row(claim, "merge (Fig 7a)", f"|e_A − e_B| / mean: {100 * d_low:.0f} % at {low:g} kPa, {100 * d_top:.0f} % "
+                f"at {top:g} kPa", f"{runs['A'].where}, {runs['B'].where}", "agrees" if ok else "disagrees",
+                "merged = within 10 % at the highest common target ≥ 10 kPa")
+        else:
+            missing(claim, "merge (Fig 7a)", ["A", "B (common targets)"])
+    else:
+        missing(claim, "merge (Fig 7a)", ["A", "B"])
+    # 4 C, B, D shifted by the force factor
+    for case in ("C", "D"):
+        claim = f"{case} shifted from B along log σ by the force factor ×{FORCE_FACTOR[case]:g}"
+        paper = f"{math.log10(FORCE_FACTOR[case]):+.0f} decade (Fig 9)"
+        if case in runs and "B" in runs:
+            shift, how = log_sigma_shift(runs["B"], runs[case])
+            if shift is None:
+                row(claim, paper, "not measurable", f"{runs['B'].where}, {runs[case].where}", "not measured", how)
+            else:
+                ok = abs(shift - math.log10(FORCE_FACTOR[case])) <= 0.3
+                row(claim, paper, f"{shift:+.2f} decade", f"{runs['B'].where}, {runs[case].where}",
+                    "agrees" if ok else "disagrees", f"mean log10 σ_{case}(e) − log10 σ_B(e) {how}; tolerance ±0.3 decade")
+        else:
+            missing(claim, paper, ["B", case])
+    # 5 E shifted to higher stress than D
+    claim = "E (attraction ×2) shifted to higher stress than D"
+    if "E" in runs and "D" in runs:
+        shift, how = log_sigma_shift(runs["D"], runs["E"])
+        if shift is None:
+            row(claim, "shifted right (Fig 10b)", "not measurable", f"{runs['D'].where}, {runs['E'].where}",
+                "not measured", how)
+        else:
+            row(claim, "shifted right (Fig 10b)", f"{shift:+.2f} decade", f"{runs['D'].where}, {runs['E'].where}",
+                "agrees" if shift > 0.05 else "disagrees", f"mean log10 σ_E(e) − log10 σ_D(e) {how}; agrees if > +0.05")
+    else:
+        missing(claim, "shifted right (Fig 10b)", ["D", "E"])
+    # 6 F slightly higher e than D at high stress
+    claim = "F (repulsion ×5) at slightly higher e than D at high stress"
+    if "F" in runs and "D" in runs and runs["F"].targets("load") and runs["D"].targets("load"):
+        d, f = dict((t, e) for t, e, _ in runs["D"].targets("load")), dict((t, e) for t, e, _ in runs["F"].targets("load"))
+        common = sorted(set(d) & set(f))
+        top = common[-1] if common else None
+        if top is not None:
+            rel = (f[top] - d[top]) / d[top]
+            row(claim, "slightly higher e (Fig 10b)", f"e_F − e_D = {f[top] - d[top]:+.3g} ({100 * rel:+.1f} %) at {top:g} kPa",
+                f"{runs['D'].where}, {runs['F'].where}", "agrees" if 0 < rel <= 0.15 else "disagrees",
+                "agrees if 0 < (e_F − e_D)/e_D ≤ 15 % at the highest common target")
+        else:
+            missing(claim, "slightly higher e", ["D", "F (common targets)"])
+    else:
+        missing(claim, "slightly higher e (Fig 10b)", ["D", "F"])
+    # 7-8 contacts during loading: EF rises most; biting point
+    for case in ("B", "D"):
+        claim = f"{case}: EF contacts rise most on loading; 'biting point' where EF growth stalls while FF grows fastest"
+        if case not in runs:
+            missing(claim, "Fig 8, 11", [case])
+            continue
+        r = runs[case]
+        ct = r.contacts_at_targets()
+        load = [(t, c) for t, stg, c in ct if stg == (ct[0][1] if ct else -1)]
+        s0 = r.settled_contacts()
+        if s0 is None or len(load) < 2:
+            row(claim, "Fig 8, 11", "–", r.where, "not measured", "no contacts.csv rows at ≥ 2 load targets")
+            continue
+        pts = [(None, s0)] + load
+        rise = {cls: load[-1][1][cls] - s0[cls] for cls in ("FF", "EF", "EE")}
+        most = max(rise, key=rise.get)
+        # rates per interval between targets (per decade of sigma), from the first load target on
+        rates = []
+        for (t1, c1), (t2, c2) in zip(load[:-1], load[1:]):
+            dl = math.log10(t2 / t1)
+            rates.append((t1, t2, (c2["EF"] - c1["EF"]) / dl, (c2["FF"] - c1["FF"]) / dl))
+        kff = int(np.argmax([x[3] for x in rates]))
+        stall = kff > 0 and rates[kff][2] < rates[kff - 1][2]
+        seq = "; ".join(f"{t1:g}→{t2:g} kPa: dEF {ef:+.1f}, dFF {ff:+.1f} /decade" for t1, t2, ef, ff in rates)
+        value = (f"settled→{load[-1][0]:g} kPa: ΔFF {rise['FF']:+.0f}, ΔEF {rise['EF']:+.0f}, ΔEE {rise['EE']:+.0f}; {seq}")
+        ok = most == "EF" and stall
+        row(claim, "EF rises most; biting point", value, r.where, "agrees" if ok else "disagrees",
+            f"largest rise: {most}; FF grows fastest in {rates[kff][0]:g}→{rates[kff][1]:g} kPa, where EF growth "
+            f"{'slows' if stall else 'does not slow (or it is the first interval)'} against the interval before")
+    # 9 stiff unloading, FF unchanged
+    for case in ("B", "D"):
+        claim = f"{case}: stiff unloading, FF contacts unchanged"
+        if case not in runs or not runs[case].targets("unload") or not runs[case].targets("load"):
+            missing(claim, "Fig 12", [case + " (with unloading)"])
+            continue
+        r = runs[case]
+        load, unload = r.targets("load"), r.targets("unload")
+        top_t, top_e = load[-1][0], load[-1][1]
+        end_t, end_e = unload[-1][0], unload[-1][1]
+        # loading e at the unloading's final stress (interpolated in log sigma) for comparison
+        ls = np.log10([t for t, _, _ in load])
+        le = np.array([e for _, e, _ in load])
+        e_load_at_end = float(np.interp(math.log10(end_t), ls, le)) if ls[0] <= math.log10(end_t) else float("nan")
+        de_unload = end_e - top_e
+        de_load = e_load_at_end - top_e
+        ct = r.contacts_at_targets()
+        ff_top = [c["FF"] for t, stg, c in ct if t == top_t]
+        ff_end = [c["FF"] for t, stg, c in ct if t == end_t and stg != ct[0][1]] if ct else []
+        dff = (ff_end[-1] - ff_top[-1]) / ff_top[-1] if ff_top and ff_end and ff_top[-1] else float("nan")
+        ok = math.isfinite(de_load) and de_load > 0 and de_unload < 0.2 * de_load and math.isfinite(dff) and abs(dff) <= 0.1
+        row(claim, "stiff; FF unchanged", f"Δe unloading {top_t:g}→{end_t:g} kPa: {de_unload:+.3g} (loading over the same "
+            f"range: {de_load:+.3g}); FF {ff_top[-1] if ff_top else '–'}→{ff_end[-1] if ff_end else '–'}",
+            r.where, "agrees" if ok else "disagrees",
+            "stiff = unloading Δe < 20 % of loading Δe over the same stress range; unchanged = |ΔFF| ≤ 10 %")
+    # 10-11 FF separations
+    for which, paper, when in (("peak", "≈ 0.0015 µm at 1280 kPa", "at the highest stress"),
+                               ("last", "≈ 0.002 µm after unloading", "after unloading")):
+        claim = f"most common FF separation {when}"
+        case = "D" if "D" in runs else ("B" if "B" in runs else None)
+        if case is None:
+            missing(claim, paper, ["D"])
+            continue
+        r = runs[case]
+        sep, snap = r.ff_separations(which)
+        if sep is None or not len(sep):
+            row(claim, paper, "–", r.where, "not measured", "no analysed snapshot with FF contacts (run with --analyze)")
+            continue
+        hist, edges = np.histogram(sep, bins=np.arange(min(0.0, sep.min()), sep.max() + 0.0004, 0.0002))
+        mode = 0.5 * (edges[np.argmax(hist)] + edges[np.argmax(hist) + 1])
+        top = max(t for t, _, _ in r.targets("load")) if r.targets("load") else float("nan")
+        comparable = which == "last" or top >= 1000
+        ok = abs(mode - (0.0015 if which == "peak" else 0.002)) <= 0.00025
+        row(claim, paper, f"{mode:.4f} µm (mode of {len(sep)}, bins 0.0002 µm; median {np.median(sep):.4f})",
+            f"{r.where}, {snap}", ("agrees" if ok else "disagrees") + ("" if comparable else " (not comparable)"),
+            f"agrees if the mode is within 0.00025 µm; {'' if comparable else f'highest stress here {top:g} kPa, not 1280; '}"
+            "separation: the paper's definition (analysis.ff_separation)")
+    # 12 K0
+    claim = "K0 = σh/σv during virgin loading"
+    vals = []
+    for case, r in sorted(runs.items()):
+        k = [(t, v) for t, v in r.k0_loading() if math.isfinite(v)]
+        if k:
+            vals.append((case, k))
+    if vals:
+        value = "; ".join(f"{c}: " + ", ".join(f"{v:.2f}@{t:g}" for t, v in k) for c, k in vals)
+        last = [k[-1][1] for _, k in vals]
+        ok = all(abs(v - 0.85) <= 0.15 for v in last)
+        row(claim, "0.85", value, ", ".join(runs[c].where for c, _ in vals), "agrees" if ok else "disagrees",
+            "K0 at the end of each load target (series.csv); agrees if every case's K0 at its highest target is within "
+            "±0.15 of 0.85")
+    else:
+        missing(claim, "0.85", ["A–F"])
+    # 13 fractal dimension
+    claim = "stack-size distribution approaches fractal dimension 2.5"
+    vals = []
+    for case, r in sorted(runs.items()):
+        j, snap = r.analysis_json("peak")
+        if j:
+            fit = j.get("fractal", j.get("fractal_fit", {})) or {}
+            d = fit.get("D")
+            vals.append((case, d, fit.get("points"), snap))
+    if vals:
+        value = "; ".join(f"{c}: {'no fit' if d is None else f'{d:.2f}'} ({n} sizes)" for c, d, n, _ in vals)
+        ok = all(d is not None and abs(d - 2.5) <= 0.5 for _, d, _, _ in vals)
+        row(claim, "≈ 2.5 (Fig 16)", value, ", ".join(f"{runs[c].where} {s}" for c, _, _, s in vals),
+            "agrees" if ok else "disagrees", "D at the highest stress's snapshot (claydem analyze); agrees if within ±0.5")
+    else:
+        missing(claim, "≈ 2.5", ["A–F (analysed)"])
+    # 15 no overlaps
+    claim = "no overlaps ever (no sphere pair below the law's r_min; sphere surfaces never touch)"
+    vals = []
+    for case, r in sorted(runs.items()):
+        g, n = r.min_gap()
+        fid = r.fidelity()
+        guard = "below r_min" in fid and "0 below r_min" not in fid
+        vals.append((case, g, n, guard))
+    if vals:
+        value = "; ".join(f"{c}: smallest gap {f3(g)} µm over {n} snapshots" for c, g, n, _ in vals)
+        ok = all(g is not None and g > 0 for _, g, _, _ in vals)
+        row(claim, "none", value, "all runs above", "agrees" if ok else "disagrees",
+            "smallest sphere surface gap (analysis min_gap_um) over every analysed snapshot > 0; a pair below r_min "
+            "during the run trips the divergence guard and stops the run (host/stages/guards.hpp), so a run that finished "
+            "had none")
+    return R
+
+
+def friction_row():
+    """The friction claim: from the calibration's shear scene log, not from a run."""
+    p = os.path.join(ROOT, "cases", "paper", "laws", "shear_B.txt")
+    text = open(p).read() if os.path.exists(p) else ""
+    m = re.search(r"load 10 nN.*mu mean (\S+), mu peak (\S+)", text)
+    if not m:
+        return ("platelet sliding friction", "0.03–0.05", "–", "–", "not measured", f"{p} missing")
+    peak = float(m.group(2).rstrip(","))
+    return ("platelet sliding friction (peak F_t/N at N = |F_A| = 10 nN, FF, case B law)", "0.03–0.05",
+            f"{peak:.3g} (mean over the path {m.group(1).rstrip(',')})",
+            "`cases/paper/laws/shear_B.txt` (`claydem calibrate --targets B --shear --shear-loads 1 2 5 10`)",
+            "agrees" if 0.03 <= peak <= 0.05 else "disagrees",
+            "the paper states no load or definition; 0.07–0.30 at 1–5 nN (docs/CALIBRATION.md)")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("runs", nargs="+")
+    ap.add_argument("--out", default=os.path.join(ROOT, "docs", "validation"), help="folder for the pictures")
+    ap.add_argument("--md", default=os.path.join(ROOT, "docs", "validation.md"))
+    ap.add_argument("--analyze", action="store_true", help="run `claydem analyze` where analysis/ is missing")
+    ap.add_argument("--claydem", default=os.path.join(ROOT, "build", "claydem"))
+    ap.add_argument("--command", default=None, help="the command line to print in the report (default: this one)")
+    a = ap.parse_args(argv)
+    if a.analyze:
+        for p in a.runs:
+            if not os.path.exists(os.path.join(p, "analysis", "summary.csv")):
+                subprocess.run([a.claydem, "analyze", p, "--threads", "1"], check=True, stdout=subprocess.DEVNULL)
+    runs = [CaseRun(p) for p in a.runs]
+    by_size = {}
+    for r in runs:
+        if r.case in by_size.setdefault(r.size, {}):
+            raise SystemExit(f"two runs of case {r.case} at size {r.size}: {by_size[r.size][r.case].path}, {r.path}")
+        by_size[r.size][r.case] = r
+    os.makedirs(a.out, exist_ok=True)
+    pics = {}
+    for size, rs in by_size.items():
+        order = [rs[c] for c in sorted(rs)]
+        for name, fn in [("e_log_sigma", mf.fig_e_log_sigma), ("contacts", mf.fig_contacts),
+                         ("ff_separation", mf.fig_ff_separation), ("stack_sizes", mf.fig_stack_sizes),
+                         ("stacks", mf.fig_stacks)]:
+            path = os.path.join(a.out, f"{size}_{name}.png")
+            fn(order if name != "contacts" else [r for r in order if r.case in ("B", "D")] or order, path)
+            pics.setdefault(size, []).append(path)
+        cs = [r for r in order if r.case in ("D", "B")]
+        if cs:
+            path = os.path.join(a.out, f"{size}_cross_section.png")
+            if mf.fig_cross_section(cs[0], path):
+                pics[size].append(path)
+    cmd = a.command or " ".join(["/usr/bin/python3", "scripts/validation_report.py"] +
+                                [os.path.relpath(x, ROOT) if os.path.isabs(x) else x for x in sys.argv[1:]])
+    L = ["# Validation against de Bono & McDowell (issue 12)", "",
+         "Generated by `scripts/validation_report.py` from run directories; do not edit the tables by hand, re-run:", "",
+         f"    {cmd}", "",
+         "One row per claim of the paper: the paper's value, claydem's value, the run (directory and speed preset) it "
+         "came from, whether it agrees by the test stated in the row, and why. The tolerances are this script's "
+         "choice; the paper gives its numbers as 'around' or 'approximately'.", ""]
+    for size in ("ci", "reduced", "paper"):
+        rs = by_size.get(size, {})
+        L.append(f"## {SIZES[size]}")
+        L.append("")
+        if size == "ci" and rs:
+            L.append("**CI size is far too small for the paper's numbers to mean much**: ~31 platelets in a 2.4 µm × 3 µm "
+                     "cylinder (the paper: 3628 in 10 µm × 20 µm), loading only to 12.8 kPa (the paper: 1280 kPa), "
+                     "one seed. These rows test the pipeline and show trends at best; read them so.")
+            L.append("")
+        if rs:
+            L.append("Runs: " + "; ".join(f"{c}: {r.where}, {r.n_platelets} platelets" for c, r in sorted(rs.items())))
+            L.append("")
+        L.append("| claim | paper | claydem | run (preset) | verdict | why / test |")
+        L.append("| --- | --- | --- | --- | --- | --- |")
+        for claim, paper, value, where, verdict, why in rows_for_size(size, rs):
+            L.append(f"| {claim} | {paper} | {value} | {where} | **{verdict}** | {why} |")
+        if size == "ci":
+            claim, paper, value, where, verdict, why = friction_row()
+            L.append(f"| {claim} | {paper} | {value} | {where} | **{verdict}** | {why} (a property of the law and the "
+                     "template: the same at every size) |")
+        L.append("")
+        for p in pics.get(size, []):
+            L.append(f"![{os.path.basename(p)}]({os.path.relpath(p, os.path.dirname(os.path.abspath(a.md)))})")
+        L.append("")
+    extra = os.path.join(os.path.dirname(os.path.abspath(a.md)), "validation-notes.md")
+    open(a.md, "w").write("\n".join(L) + "\n")
+    print(a.md)
+    for ps in pics.values():
+        for p in ps:
+            print(p)
+
+
+if __name__ == "__main__":
+    main()
