@@ -69,6 +69,16 @@ QUICK_VARIANTS = {
     "drag x0.95/0.08us": ["stages.0.scale_interval=0.08"],
     "preset production": ["speed.preset=\"production\""],
 }
+# Around the quick preset at full CI size, settling only (--base-preset quick --settle-only): the options that
+# decide the settling's cost, moved towards the reference one at a time. With the paper's weak drag the
+# settling does not finish on the CPU at CI size (docs/speed-accuracy.md), so this is what can be measured.
+AROUND_QUICK_VARIANTS = {
+    "tight settle tolerances": ["stages.0.ke_per_platelet=1e-9", "stages.0.max_speed=1e-4", "stages.0.unbalanced=0.01"],
+    "drag x0.95/0.16us": ["stages.0.scale_interval=0.16"],
+    "drag x0.95/0.64us": ["stages.0.scale_interval=0.64"],
+    "settle dt_scale 4": ["stages.0.dt_scale=4.0"],
+    "gravity x1000 + drag x0.95/0.16us": ["speed.gravity_factor=1000.0", "stages.0.scale_interval=0.16"],
+}
 # CUDA only: the precision mode is an environment variable of the backend.
 CUDA_ENV_VARIANTS = {"mixed precision": {"CLAYDEM_GPU_PRECISION": "mixed"}}
 
@@ -82,7 +92,7 @@ NOT_IN_STUDY = {
 
 def base_sets(args):
     """The base protocol and the sample size."""
-    s = [f"speed.preset=\"{'quick' if args.quick else 'reference'}\"", "analysis.enabled=true",
+    s = [f"speed.preset=\"{'quick' if args.quick else args.base_preset}\"", "analysis.enabled=true",
          "analysis.interval_rows=1", "checkpoint.interval_seconds=300"]
     if args.quick:
         # ~15 platelets (half the CI cylinder's height at the same solid fraction), loading to 0.8 kPa and
@@ -93,6 +103,9 @@ def base_sets(args):
         # The reference settles under real gravity: the fall over the mean spacing alone is ~390 us at CI
         # size; allow 10x.
         s += [f"stages.0.max_time={args.settle_max_time}"]
+    if args.settle_only:
+        # The loading is not part of this study: 1 us per target (and the run's cost is its settling's).
+        s += ["stages.1.max_time=1.0", "stages.2.max_time=1.0"]
     return s
 
 
@@ -203,8 +216,16 @@ def metrics(run_dir):
     if not m["finished"]:
         walls_path = run_dir + ".walls.json"
         attempts = json.load(open(walls_path)) if os.path.exists(walls_path) else []
-        m["wall_so_far"] = sum(a["wall"] for a in attempts if isinstance(a, dict) and a.get("rc") in (0, 75))
-        m["cpu_so_far"] = sum(a["cpu"] or 0 for a in attempts if isinstance(a, dict) and a.get("rc") in (0, 75))
+        # Attempts that ran (stopped: 75, diverged: 3); not the ones refused at the start (1, 2).
+        ran = [a for a in attempts if isinstance(a, dict) and a.get("rc") in (0, 3, 75)]
+        m["wall_so_far"] = sum(a["wall"] for a in ran)
+        m["cpu_so_far"] = sum(a["cpu"] or 0 for a in ran)
+        m["status"] = "diverged" if ran and ran[-1]["rc"] == 3 else "stopped (resumable)"
+        logp = run_dir + ".log"
+        g = re.findall(r"error: \[(\S+)\] step \d+ \(t (\S+) us\): the run diverged", open(logp).read()) \
+            if os.path.exists(logp) else []
+        if g:
+            m["status"] = f"diverged at {g[-1][1]} µs ({g[-1][0]})"
     m["unvalidated"] = len(re.findall(r"WARNING: .* outside the validated range", text))
     return m
 
@@ -353,6 +374,20 @@ def max_traj_error(run, ref):
     return worst, t_end
 
 
+def agreement_time(run, ref, rel=1e-3):
+    """Simulated time (us) up to which the run's settling e(t) stays within rel of the reference's at every
+    common series row (both runs write rows at the same times)."""
+    b = dict(ref.get("settle_traj") or [])
+    t_ok = 0.0
+    for t, e in run.get("settle_traj") or []:
+        if t not in b:
+            continue
+        if abs(e - b[t]) > rel * b[t]:
+            break
+        t_ok = t
+    return t_ok
+
+
 def write_full_outputs(args, label, table, base_name, png, md):
     """The full study: errors and speed-ups against --compare-base (the reference when it finished), the
     unfinished reference's progress, and the trajectory error against the reference where gravity is real."""
@@ -383,7 +418,7 @@ def write_full_outputs(args, label, table, base_name, png, md):
                          f"{'/'.join(map(str, u.get('settle_last_contacts', ('–',) * 3)))}.")
             lines.append("")
         lines.append("| variant | finished | settled (criterion met) | time to settle µs | settle CPU s | total CPU s | "
-                     "speed-up (CPU) | settled e | Δe settled | max \\|Δe(t)\\| vs reference (window µs) | "
+                     "speed-up (CPU) | settled e | Δe settled | e(t) as the reference's (within 0.1 %) until µs | "
                      "FF/EF/EE settled | e per load/unload target (in equilibrium) | max \\|Δe\\| load | K0 last | "
                      "impact/barrier | fidelity errors |")
         lines.append("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
@@ -400,15 +435,15 @@ def write_full_outputs(args, label, table, base_name, png, md):
             else:
                 speed = de = dload = float("nan")
                 loads = "–"
-            tr, tw = max_traj_error(r0, ref_run) if name != base_name else (float("nan"), 0.0)
+            t_agree = agreement_time(r0, ref_run) if name != base_name else float("nan")
             c = s["contacts_settled"] or r0.get("settle_last_contacts")
             cs = "/".join(f"{x:.0f}" for x in c) if c else "–"
             lines.append(
-                f"| {name} | {s['finished']}/{s['n']} | {s['settled']} | {fmt(s['settle_time'], '{:.4g}')} | "
+                f"| {name} | {s['finished']}/{s['n']}{'' if s['finished'] else ', ' + r0.get('status', '')} | {s['settled']} | {fmt(s['settle_time'], '{:.4g}')} | "
                 f"{fmt(s['settle_wall'], '{:.0f}') if False else fmt(s.get('settle_cpu'), '{:.0f}')} | "
-                f"{fmt(s['cpu'], '{:.0f}') if s['finished'] else '≥ ' + fmt(r0.get('cpu_so_far'), '{:.0f}') + ' (stopped)'} | "
+                f"{fmt(s['cpu'], '{:.0f}') if s['finished'] else '≥ ' + fmt(r0.get('cpu_so_far'), '{:.0f}')} | "
                 f"{fmt(speed, '{:.2f}')} | {fmt(s['e_settled'], '{:.3f}') if s['finished'] else '(' + fmt(r0.get('settle_last_e'), '{:.3f}') + ' at ' + fmt(r0.get('settle_reached_us'), '{:.4g}') + ' µs)'} | "
-                f"{fmt(100 * de, '{:+.1f}%')} | {fmt(100 * tr, '{:.1f}%')} ({tw:.4g}) | {cs} | {loads} | "
+                f"{fmt(100 * de, '{:+.1f}%')} | {fmt(t_agree, '{:.4g}')} | {cs} | {loads} | "
                 f"{fmt(100 * dload, '{:.1f}%')} | {fmt(s['K0_last'])} | {fmt(s['impact_ratio'])} | {s['errors']} |")
             if name != cmp_name and not math.isnan(speed) and not math.isnan(de):
                 ax.scatter(speed, 100 * abs(de), marker="o" if case == "A" else "s", color="C0" if case == "A" else "C1")
@@ -459,6 +494,9 @@ def main():
     p.add_argument("--compare-base", default=None,
                    help="variant the errors and speed-ups are measured against (default: the base); for a reference "
                         "that did not finish, a finished variant shown to follow it (docs/speed-accuracy.md)")
+    p.add_argument("--base-preset", default="reference", choices=["reference", "production", "quick"],
+                   help="the base protocol of the full study (default: the reference)")
+    p.add_argument("--settle-only", action="store_true", help="measure the settling only (loading 1 us per target)")
     p.add_argument("--no-run", action="store_true", help="only read the runs already there and write the tables")
     p.add_argument("--skip-base", action="store_true",
                    help="do not run the base here (another invocation runs it); still read it for the tables")
@@ -467,11 +505,15 @@ def main():
         args.seeds = [11, 12] if args.quick else [11, 12, 13]
     label = ("quick" if args.quick else "full") + f"-{args.size}-{args.backend}"
     variants = dict(QUICK_VARIANTS if args.quick else FULL_VARIANTS)
+    if not args.quick and args.base_preset != "reference":
+        label += f"-around-{args.base_preset}" + ("-settle" if args.settle_only else "")
+        variants = dict(AROUND_QUICK_VARIANTS) if args.base_preset == "quick" else {}
     if not args.quick and args.backend == "cuda":
         variants.update({k: [] for k in CUDA_ENV_VARIANTS})
     if args.variants is not None:
         variants = {k: v for k, v in variants.items() if k in args.variants}
-    base_name = "base (quick preset)" if args.quick else "reference"
+    base_name = ("base (quick preset)" if args.quick else
+                 "reference" if args.base_preset == "reference" else f"base ({args.base_preset} preset)")
     jobs = []
     for case in args.cases:
         for name, sets in [(base_name, [])] + list(variants.items()):

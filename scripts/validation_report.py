@@ -41,8 +41,8 @@ def resolved_case(path):
     """(run name, preset, dict of a few keys) from case.resolved.toml, parsed by hand (no toml module here)."""
     f = os.path.join(path, "case.resolved.toml")
     text = open(f).read() if os.path.exists(f) else ""
-    name = re.search(r'^\s*name\s*=\s*"([^"]+)"', text, re.M)
-    preset = re.search(r'^\s*preset\s*=\s*"([^"]+)"', text, re.M)
+    name = re.search(r"""^\s*name\s*=\s*['"]([^'"]+)['"]""", text, re.M)
+    preset = re.search(r"""^\s*preset\s*=\s*['"]([^'"]+)['"]""", text, re.M)
     return (name.group(1) if name else os.path.basename(path.rstrip("/"))), (preset.group(1) if preset else "none")
 
 
@@ -55,7 +55,9 @@ class CaseRun(mf.Run):
         self.size, self.case, self.preset = m.group(1), m.group(2), preset
         super().__init__(path, label=f"{self.case} ({self.size}, {preset})")
         self.where = f"`{os.path.relpath(path, ROOT)}` ({preset})"
-        self.n_platelets = int(np.nanmax(self.series["active_platelets"])) if "active_platelets" in self.series else None
+        log = os.path.join(self.path, "run.log")
+        g = re.search(r"backend \S+, (\d+) platelets", open(log).read()) if os.path.exists(log) else None
+        self.n_platelets = int(g.group(1)) if g else None
 
     # -- what the stages table says --
     def settle(self):
@@ -148,6 +150,31 @@ class CaseRun(mf.Run):
         return open(p).read() if os.path.exists(p) else ""
 
 
+def run_facts(r):
+    """One row of the runs table: what ran, on what, for how long."""
+    head = open(os.path.join(r.path, "series.csv")).readline().strip()
+    produced = head.split("produced by:", 1)[1].strip() if "produced by:" in head else "?"
+    produced = re.sub(r"^claydem \S+ \(commit (\w+)[^)]*\)", r"commit \1", produced)
+    text = open(os.path.join(r.path, "case.resolved.toml")).read() if os.path.exists(
+        os.path.join(r.path, "case.resolved.toml")) else ""
+    mt = re.findall(r"^max_time\s*=\s*(\S+)", text, re.M)
+    st = r.settle()
+    loads = r.targets("load") + r.targets("unload")
+    wall = float(np.nansum(r.stages["wall_seconds"])) if r.stages is not None and "wall_seconds" in r.stages else float("nan")
+    tpath = r.path.rstrip("/") + ".time"  # /usr/bin/time -v output beside the run directory, when there
+    cpu = "–"
+    if os.path.exists(tpath):
+        t = open(tpath).read()
+        u = re.search(r"User time \(seconds\): (\S+)", t)
+        sy = re.search(r"System time \(seconds\): (\S+)", t)
+        if u and sy:
+            cpu = f"{float(u.group(1)) + float(sy.group(1)):.0f}"
+    settle = (f"{st['e']:.3g}, {'met' if st['met'] else 'NOT met'}, {st['t']:.4g}" if st else "not finished")
+    return [r.where, r.case, str(r.n_platelets), r.preset, produced, settle,
+            f"{sum(1 for x in loads if x[2])}/{len(loads)}, {'/'.join(dict.fromkeys(mt[1:])) if len(mt) > 1 else '?'}",
+            f"{wall:.0f}", cpu]
+
+
 def f3(x):
     return "–" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.3g}"
 
@@ -172,7 +199,9 @@ def log_sigma_shift(a, b):
                       f"{b.case}: {cb[0][0]:.3g}–{cb[0][-1]:.3g})")
     grid = np.linspace(lo, hi, 20)
     d = np.interp(grid, *cb) - np.interp(grid, *ca)
-    return float(np.mean(d)), f"over e {lo:.3g}–{hi:.3g}"
+    met = lambda r: f"{sum(1 for x in r.targets('load') if x[2])}/{len(r.targets('load'))}"
+    return float(np.mean(d)), (f"over e {lo:.3g}–{hi:.3g} (targets σ against their e; load targets in equilibrium: "
+                               f"{a.case} {met(a)}, {b.case} {met(b)})")
 
 
 def rows_for_size(size, runs):
@@ -194,7 +223,7 @@ def rows_for_size(size, runs):
             continue
         r = runs[case]
         s = r.settle()
-        e0 = float(r.void_ratio()[0][0]) if r.series["_rows"] else float("nan")
+        e0 = float(r.series["void_ratio_sediment"][0]) if r.series["_rows"] else float("nan")
         ok = abs(s["e"] - target) <= 0.2 * target
         why = (f"tolerance ±20 %; {'criterion met' if s['met'] else 'criterion NOT met (stopped at max_time)'} after "
                f"{s['t']:.4g} µs; e at generation {e0:.3g}")
@@ -405,6 +434,7 @@ def main(argv=None):
     ap.add_argument("--md", default=os.path.join(ROOT, "docs", "validation.md"))
     ap.add_argument("--analyze", action="store_true", help="run `claydem analyze` where analysis/ is missing")
     ap.add_argument("--claydem", default=os.path.join(ROOT, "build", "claydem"))
+    ap.add_argument("--preamble", default=None, help="a markdown file put after the introduction (how the runs were made)")
     ap.add_argument("--command", default=None, help="the command line to print in the report (default: this one)")
     a = ap.parse_args(argv)
     if a.analyze:
@@ -440,6 +470,8 @@ def main(argv=None):
          "One row per claim of the paper: the paper's value, claydem's value, the run (directory and speed preset) it "
          "came from, whether it agrees by the test stated in the row, and why. The tolerances are this script's "
          "choice; the paper gives its numbers as 'around' or 'approximately'.", ""]
+    if a.preamble:
+        L += [open(a.preamble).read().rstrip(), ""]
     for size in ("ci", "reduced", "paper"):
         rs = by_size.get(size, {})
         L.append(f"## {SIZES[size]}")
@@ -450,7 +482,11 @@ def main(argv=None):
                      "one seed. These rows test the pipeline and show trends at best; read them so.")
             L.append("")
         if rs:
-            L.append("Runs: " + "; ".join(f"{c}: {r.where}, {r.n_platelets} platelets" for c, r in sorted(rs.items())))
+            L.append("| run | case | platelets | preset | produced by | settle: e, criterion, µs simulated | load/unload "
+                     "targets reached (criterion met / all), max_time per target µs | wall s (stages.csv) | CPU s |")
+            L.append("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+            for c, r in sorted(rs.items()):
+                L.append("| " + " | ".join(run_facts(r)) + " |")
             L.append("")
         L.append("| claim | paper | claydem | run (preset) | verdict | why / test |")
         L.append("| --- | --- | --- | --- | --- | --- |")
@@ -464,7 +500,6 @@ def main(argv=None):
         for p in pics.get(size, []):
             L.append(f"![{os.path.basename(p)}]({os.path.relpath(p, os.path.dirname(os.path.abspath(a.md)))})")
         L.append("")
-    extra = os.path.join(os.path.dirname(os.path.abspath(a.md)), "validation-notes.md")
     open(a.md, "w").write("\n".join(L) + "\n")
     print(a.md)
     for ps in pics.values():

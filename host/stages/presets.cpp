@@ -33,11 +33,15 @@ const std::map<std::string, Preset>& presets() {
          {"viscous_damping", 0.0}, {"ke_per_platelet", 1e-9}, {"max_speed", 1e-4}, {"unbalanced", 0.01}, {"window", 3}},
         {{"dt_scale", 1.0}, {"local_damping", 0.02}, {"tolerance", 0.02}, {"unbalanced", 0.01}, {"consecutive", 5},
          {"servo.speed_fraction", 0.1}, {"servo.inertial_cap", 1e-3}}}},
-      // Not yet measured against the reference (docs/speed-accuracy.md): a candidate between the two.
+      // NOT validated against the reference, which did not finish at CI size (docs/speed-accuracy.md). Settling:
+      // the quick preset's dynamics (the only ones measured to finish on the CPU at CI size; with weaker drag,
+      // dt_scale 8 diverged and the previous candidate's gravity x100, dt_scale 4, x0.99 every 1 us did not
+      // settle) with the reference's tolerances (measured: case B seed 11 settles after 78 us instead of 60,
+      // e 10.604 against 10.607). Loading: the previous candidate's values, not measured.
       {"production",
-       {{{"gravity_factor", 100.0}, {"density_scale", 1.0}},
-        {{"dt_scale", 4.0}, {"scale_factor", 0.99}, {"scale_interval", 1.0}, {"local_damping", 0.0},
-         {"viscous_damping", 0.0}, {"ke_per_platelet", 1e-8}, {"max_speed", 1e-3}, {"unbalanced", 0.02}, {"window", 3}},
+       {{{"gravity_factor", 4000.0}, {"density_scale", 1.0}},
+        {{"dt_scale", 8.0}, {"scale_factor", 0.95}, {"scale_interval", 0.04}, {"local_damping", 0.0},
+         {"viscous_damping", 0.0}, {"ke_per_platelet", 1e-9}, {"max_speed", 1e-4}, {"unbalanced", 0.01}, {"window", 3}},
         {{"dt_scale", 3.0}, {"local_damping", 0.05}, {"tolerance", 0.03}, {"unbalanced", 0.02}, {"consecutive", 4},
          {"servo.speed_fraction", 0.1}, {"servo.inertial_cap", 0.02}}}},
       // The options the CI cases ran with before presets existed (cases/ci/common.toml, measured there).
