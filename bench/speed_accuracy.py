@@ -399,8 +399,10 @@ def write_full_outputs(args, label, table, base_name, png, md):
     lines = [f"Study `{label}`: cases {', '.join(args.cases)} at size `{args.size}`, backend {args.backend}, "
              f"{args.threads} thread(s) per run, niced, seeds {', '.join(map(str, args.seeds))}; errors and speed-ups "
              f"against **{cmp_name}**. Command: `{' '.join(['/usr/bin/python3', 'bench/speed_accuracy.py'] + sys.argv[1:])}`. "
-             "CPU seconds are this run's own (getrusage), on a shared 2-core machine.", ""]
+             "CPU seconds are this run's own (getrusage), on a shared 2-core machine. Δe and speed-up: against the "
+             f"mean over the seeds of {cmp_name}; variants ran the first seed only.", ""]
     fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    points = 0
     for case in args.cases:
         rows = table[case]
         ref = rows[base_name]
@@ -418,7 +420,7 @@ def write_full_outputs(args, label, table, base_name, png, md):
                          f"{'/'.join(map(str, u.get('settle_last_contacts', ('–',) * 3)))}.")
             lines.append("")
         lines.append("| variant | finished | settled (criterion met) | time to settle µs | settle CPU s | total CPU s | "
-                     "speed-up (CPU) | settled e | Δe settled | e(t) as the reference's (within 0.1 %) until µs | "
+                     "speed-up (CPU) | settled e | Δe settled | e(t) as the base's first seed (within 0.1 %) until µs | "
                      "FF/EF/EE settled | e per load/unload target (in equilibrium) | max \\|Δe\\| load | K0 last | "
                      "impact/barrier | fidelity errors |")
         lines.append("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
@@ -449,6 +451,7 @@ def write_full_outputs(args, label, table, base_name, png, md):
                 ax.scatter(speed, 100 * abs(de), marker="o" if case == "A" else "s", color="C0" if case == "A" else "C1")
                 ax.annotate(f"{case}: {name}", (speed, 100 * abs(de)), fontsize=6, xytext=(3, 3),
                             textcoords="offset points")
+                points += 1
         lines.append("")
     lines.append("Not in this study: " + "; ".join(f"{k} ({v})" for k, v in NOT_IN_STUDY.items()) + ".")
     ax.axhline(2.0, ls=":", color="0.5", lw=1, label="2 % (the issue's tolerance)")
@@ -459,7 +462,41 @@ def write_full_outputs(args, label, table, base_name, png, md):
     ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(png, dpi=120)
-    block = "\n".join(lines) + f"\n\n![speed against error]({os.path.basename(png)})\n"
+    plt.close(fig)
+    # The settling of every run against simulated time: e (sediment) and kinetic energy per platelet.
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
+    for case in args.cases:
+        for k, (name, s) in enumerate(table[case].items()):
+            for j, r in enumerate(s["runs"]):
+                series = [x for x in read_csv(os.path.join(r["dir"], "series.csv")) if x["stage"] == "0"]
+                if not series:
+                    continue
+                t = [float(x["time_us"]) for x in series]
+                seed = os.path.basename(r["dir"]).rsplit("_s", 1)[-1]
+                lab = f"{case} {name} s{seed}" + ("" if r.get("finished") else f" ({r.get('status', 'not finished')})")
+                ax1.plot(t, [float(x["void_ratio_sediment"]) for x in series], color=f"C{k}", lw=1,
+                         ls=["-", "--", ":"][j % 3], label=lab)
+                ax2.semilogy(t, [max(float(x["kinetic_energy_fJ"]) / r.get("platelets", 31), 1e-14) for x in series],
+                             color=f"C{k}", lw=1, ls=["-", "--", ":"][j % 3])
+    ax1.set_xscale("log")
+    ax2.set_xscale("log")
+    ax1.set_xlabel("simulated time in the settle stage (µs)")
+    ax2.set_xlabel("simulated time in the settle stage (µs)")
+    ax1.set_ylabel("e (from the sediment height)")
+    ax2.set_ylabel("kinetic energy per platelet (fJ)")
+    ax2.axhline(1e-9, color="0.5", ls=":", lw=1)
+    ax2.text(1.0, 1e-9, "reference criterion 1e-9 fJ", fontsize=7, va="bottom")
+    ax1.legend(fontsize=6)
+    ax1.set_title(f"settling ({label})", fontsize=9)
+    fig.tight_layout()
+    png2 = png[:-4] + "-settling.png"
+    fig.savefig(png2, dpi=110)
+    plt.close(fig)
+    speed_png = (f"![speed against error]({os.path.basename(png)})\n\n" if points else
+                 "(No speed-against-error plot: no variant finished against a finished base.)\n\n")
+    if not points and os.path.exists(png):
+        os.remove(png)
+    block = "\n".join(lines) + "\n\n" + speed_png + f"![settling against time]({os.path.basename(png2)})\n"
     begin, end = f"<!-- study:{label}:begin -->", f"<!-- study:{label}:end -->"
     text = open(md).read() if os.path.exists(md) else "# Speed and accuracy\n"
     if begin in text and end in text:
