@@ -452,6 +452,9 @@ def write_full_outputs(args, label, table, base_name, png, md):
                 ax.annotate(f"{case}: {name}", (speed, 100 * abs(de)), fontsize=6, xytext=(3, 3),
                             textcoords="offset points")
                 points += 1
+        if cmp.get("finished", 0) >= 2 and cmp["e_settled"] and not math.isnan(cmp["e_settled_sd"]):
+            ax.axhline(100 * cmp["e_settled_sd"] / cmp["e_settled"], ls="--", lw=1, color="C3",
+                       label=f"{case}: seed spread of {cmp_name} (sd, {cmp['finished']} seeds)")
         lines.append("")
     lines.append("Not in this study: " + "; ".join(f"{k} ({v})" for k, v in NOT_IN_STUDY.items()) + ".")
     ax.axhline(2.0, ls=":", color="0.5", lw=1, label="2 % (the issue's tolerance)")

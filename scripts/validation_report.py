@@ -283,7 +283,11 @@ def rows_for_size(size, runs):
                 f"{runs['D'].where}, {runs['F'].where}", "agrees" if 0 < rel <= 0.15 else "disagrees",
                 "agrees if 0 < (e_F − e_D)/e_D ≤ 15 % at the highest common target")
         else:
-            missing(claim, "slightly higher e", ["D", "F (common targets)"])
+            row(claim, "slightly higher e (Fig 10b)", "not measurable", f"{runs['D'].where}, {runs['F'].where}",
+                "not measured", "no load target reached by both")
+    elif "F" in runs and "D" in runs:
+        row(claim, "slightly higher e (Fig 10b)", "not measurable", f"{runs['D'].where}, {runs['F'].where}",
+            "not measured", "D or F reached no load target")
     else:
         missing(claim, "slightly higher e (Fig 10b)", ["D", "F"])
     # 7-8 contacts during loading: EF rises most; biting point
@@ -344,38 +348,45 @@ def rows_for_size(size, runs):
     for which, paper, when in (("peak", "≈ 0.0015 µm at 1280 kPa", "at the highest stress"),
                                ("last", "≈ 0.002 µm after unloading", "after unloading")):
         claim = f"most common FF separation {when}"
-        case = "D" if "D" in runs else ("B" if "B" in runs else None)
-        if case is None:
-            missing(claim, paper, ["D"])
+        # The paper's case D; else B. The run must have reached a load target (peak) or unloaded (last).
+        cands = [c for c in ("D", "B") if c in runs and runs[c].targets("unload" if which == "last" else "load")]
+        if not cands:
+            missing(claim, paper, ["D or B " + ("with unloading" if which == "last" else "with a load target")])
             continue
+        case = cands[0]
         r = runs[case]
         sep, snap = r.ff_separations(which)
+        if which == "last" and snap and "unload" not in snap:
+            sep = None
         if sep is None or not len(sep):
             row(claim, paper, "–", r.where, "not measured", "no analysed snapshot with FF contacts (run with --analyze)")
             continue
         hist, edges = np.histogram(sep, bins=np.arange(min(0.0, sep.min()), sep.max() + 0.0004, 0.0002))
         mode = 0.5 * (edges[np.argmax(hist)] + edges[np.argmax(hist) + 1])
-        top = max(t for t, _, _ in r.targets("load")) if r.targets("load") else float("nan")
+        m = re.search(r"_([0-9.eE+-]+)kPa", snap or "")
+        top = float(m.group(1)) if m else float("nan")
         comparable = which == "last" or top >= 1000
         ok = abs(mode - (0.0015 if which == "peak" else 0.002)) <= 0.00025
         row(claim, paper, f"{mode:.4f} µm (mode of {len(sep)}, bins 0.0002 µm; median {np.median(sep):.4f})",
-            f"{r.where}, {snap}", ("agrees" if ok else "disagrees") + ("" if comparable else " (not comparable)"),
-            f"agrees if the mode is within 0.00025 µm; {'' if comparable else f'highest stress here {top:g} kPa, not 1280; '}"
+            f"{r.where}, {snap}", ("agrees" if ok else "disagrees") if comparable else "not comparable",
+            f"agrees if the mode is within 0.00025 µm; {'' if comparable else f'stress of this snapshot {top:g} kPa, not 1280; '}"
             "separation: the paper's definition (analysis.ff_separation)")
     # 12 K0
     claim = "K0 = σh/σv during virgin loading"
     vals = []
     for case, r in sorted(runs.items()):
-        k = [(t, v) for t, v in r.k0_loading() if math.isfinite(v)]
+        met = {t: m for t, _, m in r.targets("load")}
+        k = [(t, v, met.get(t, False)) for t, v in r.k0_loading() if math.isfinite(v)]
         if k:
             vals.append((case, k))
     if vals:
-        value = "; ".join(f"{c}: " + ", ".join(f"{v:.2f}@{t:g}" for t, v in k) for c, k in vals)
-        last = [k[-1][1] for _, k in vals]
-        ok = all(abs(v - 0.85) <= 0.15 for v in last)
+        value = "; ".join(f"{c}: " + ", ".join(f"{v:.2f}@{t:g}{'' if m else '*'}" for t, v, m in k) for c, k in vals)
+        eq = [[v for _, v, m in k if m] for _, k in vals]
+        last = [e[-1] for e in eq if e]
+        ok = bool(last) and all(abs(v - 0.85) <= 0.15 for v in last)
         row(claim, "0.85", value, ", ".join(runs[c].where for c, _ in vals), "agrees" if ok else "disagrees",
-            "K0 at the end of each load target (series.csv); agrees if every case's K0 at its highest target is within "
-            "±0.15 of 0.85")
+            "K0 at the end of each load target (series.csv; * = target not in equilibrium); agrees if every case's K0 at "
+            f"its highest target in equilibrium is within ±0.15 of 0.85 ({len(last)} cases have one)")
     else:
         missing(claim, "0.85", ["A–F"])
     # 13 fractal dimension
