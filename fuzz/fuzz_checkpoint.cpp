@@ -15,7 +15,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   if (size < 1) return 0;
   std::string bytes(reinterpret_cast<const char*>(data + 1), size - 1);
   if (data[0] & 1) {
-    const std::uint32_t version = 1;
+    const std::uint32_t version = claydem::kCheckpointFormatVersion;
     const std::uint64_t n = bytes.size();
     const std::uint64_t sum = claydem::fnv1a64(bytes.data(), bytes.size());
     std::string file = "CLAYCKP1";

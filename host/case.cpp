@@ -62,13 +62,19 @@ void read_law(const CaseReader& r, Case& c) {
 void read_scene(const CaseReader& r, Case& c) {
   r.section("scene");
   SceneConfig& s = c.scene;
-  s.source = r.string("scene.source", std::string("random"), {"random", "stacks", "file", "explicit"});
+  s.source = r.string("scene.source", std::string("random"), {"random", "stacks", "file", "explicit", "run"});
   s.platelets = static_cast<int>(r.integer("scene.platelets", 0, 0, 10000000));
   s.solid_fraction = r.number("scene.solid_fraction", 0.0, 0.0, 0.7, "(volume fraction)");
   s.min_separation = r.number("scene.min_separation", 0.004, 0.0, 1.0, "um");
   s.stack_gap = r.number("scene.stack_gap", 0.002, 1e-4, 0.1, "um");
   s.stack_height = static_cast<int>(r.integer("scene.stack_height", 0, 0, 100000));
   s.poses_file = r.string("scene.poses_file", std::string());
+  if (s.source == "run" || r.has("scene.from")) {
+    s.from = r.string("scene.from", std::string());
+    s.from_point = r.string("scene.from_point", std::string("checkpoint"));
+    if (s.source != "run") r.fail("scene.from", "is read only with scene.source = \"run\"");
+    if (s.from.empty()) r.fail("scene.from", "missing; source = \"run\" needs a run directory, a restart point (.ckp) or a snapshot (.h5)");
+  }
   if (s.source == "random" && s.platelets == 0 && s.solid_fraction == 0)
     r.fail("scene.platelets", "give scene.platelets (> 0) or scene.solid_fraction (> 0) for a random scene");
   if (s.source == "file" && s.poses_file.empty()) r.fail("scene.poses_file", "missing; source = \"file\" needs a poses CSV");
@@ -207,6 +213,7 @@ Case read_root(const toml::table& given, const std::string& file, const std::str
     };
     resolve(c.template_file, "platelet.template_file");
     resolve(c.scene.poses_file, "scene.poses_file");
+    resolve(c.scene.from, "scene.from");
   }
   // The case as understood: every key with its resolved value, defaults included, so that a default that
   // changes between versions shows in a diff of two runs' case.resolved.toml.

@@ -29,7 +29,8 @@ struct PeriodicConfig {
 
 struct SceneConfig {
   // "random": generate in the container (or periodic box); "stacks": columns of parallel platelets in a
-  // periodic box; "file": poses CSV; "explicit": platelets listed in the case.
+  // periodic box; "file": poses CSV; "explicit": platelets listed in the case; "run": the state of
+  // another run (host/branch.hpp).
   std::string source = "random";
   int platelets = 0;                 // target count (0: use solid_fraction)
   double solid_fraction = 0;         // target (0: use platelets)
@@ -37,6 +38,8 @@ struct SceneConfig {
   double stack_gap = 0.002;          // um, "stacks": FF separation
   int stack_height = 0;              // "stacks": platelets per column
   std::string poses_file;            // "file"
+  std::string from;                  // "run": a run directory, restart point or snapshot (host/branch.hpp)
+  std::string from_point;            // "run" with a run directory: "checkpoint" or a stage/target end name
   std::vector<Vec3> explicit_pos;    // "explicit"
   std::vector<Quat> explicit_quat;
   std::vector<Vec3> explicit_vel;

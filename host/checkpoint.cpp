@@ -1,9 +1,15 @@
 #include "checkpoint.hpp"
 
+#include <algorithm>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
+#include <limits>
+#include <map>
 #include <sstream>
 #include <type_traits>
+
+#include <toml++/toml.h>
 
 #include "config_io.hpp"
 
@@ -12,7 +18,7 @@ namespace claydem {
 namespace {
 
 constexpr char kMagic[8] = {'C', 'L', 'A', 'Y', 'C', 'K', 'P', '1'};
-constexpr std::uint32_t kVersion = 1;
+constexpr std::uint32_t kVersion = kCheckpointFormatVersion;
 
 class Writer {
  public:
@@ -191,6 +197,10 @@ std::string encode_checkpoint(const Checkpoint& c) {
   w.vec(s.angmom);
   w.pod<std::uint64_t>(c.walls.size());
   for (Wall wl : c.walls) wall_fields(w, wl);
+  for (int a = 0; a < 3; ++a) w.pod<std::uint8_t>(c.box.periodic[a] ? 1 : 0);
+  w.pod(c.box.lo);
+  w.pod(c.box.hi);
+  w.str(c.case_text);
   const std::string payload = std::move(w.bytes());
   std::string out(kMagic, sizeof(kMagic));
   Writer h;
@@ -258,6 +268,10 @@ Checkpoint decode_checkpoint(const std::string& b, const std::string& where) {
     if (w.type != WallType::Plane && w.type != WallType::CylinderInside)
       throw CheckpointError(where + ": checkpoint is damaged (wall type)");
   }
+  for (int a = 0; a < 3; ++a) r.as<std::uint8_t>(c.box.periodic[a]);
+  c.box.lo = r.pod<Vec3>();
+  c.box.hi = r.pod<Vec3>();
+  c.case_text = r.str();
   if (!r.done()) throw CheckpointError(where + ": checkpoint is damaged (trailing bytes in the payload)");
   return c;
 }
@@ -270,6 +284,111 @@ Checkpoint read_checkpoint(const std::string& path) {
   std::stringstream ss;
   ss << in.rdbuf();
   return decode_checkpoint(ss.str(), path);
+}
+
+int started_stages(const RunProgress& p) { return p.stage + (p.stage_started ? 1 : 0); }
+
+namespace {
+
+// Keys that shape only what is written (cadences, warnings, the default run directory), not the trajectory.
+bool output_only(const std::string& key) {
+  static const char* const exact[] = {"run.name", "output.series_interval", "output.snapshot_interval",
+                                      "output.progress_seconds", "output.xdmf_spheres", "checkpoint.interval_seconds",
+                                      "fidelity.impact_barrier_ratio", "fidelity.inertial_number", "fidelity.barriers"};
+  for (const char* e : exact)
+    if (key == e) return true;
+  return key == "analysis" || key.rfind("analysis.", 0) == 0;
+}
+
+// Leaves of a resolved case as dotted key -> value text; arrays of tables by index (stages.1.tolerance).
+void flatten(const toml::node& n, const std::string& path, std::map<std::string, std::string>& out) {
+  if (const toml::table* t = n.as_table()) {
+    for (const auto& [k, v] : *t) flatten(v, path.empty() ? std::string(k.str()) : path + "." + std::string(k.str()), out);
+    return;
+  }
+  if (const toml::array* a = n.as_array(); a && !a->empty() && a->is_array_of_tables()) {
+    for (size_t i = 0; i < a->size(); ++i) flatten((*a)[i], path + "." + std::to_string(i), out);
+    return;
+  }
+  if (const auto* str = n.as_string()) {
+    out[path] = "\"" + str->get() + "\"";
+    return;
+  }
+  std::ostringstream os;
+  n.visit([&](const auto& v) { os << v; });
+  out[path] = os.str();
+}
+
+std::map<std::string, std::string> flat_case(const std::string& text, const char* which) {
+  toml::table t;
+  try {
+    t = toml::parse(text);
+  } catch (const toml::parse_error& e) {
+    throw CheckpointError(std::string("the ") + which + " resolved case does not parse: " + std::string(e.description()));
+  }
+  std::map<std::string, std::string> out;
+  flatten(t, "", out);
+  return out;
+}
+
+// -1 for keys outside [[stages]], else the stage index of "stages.<i>...".
+int stage_of(const std::string& key) {
+  if (key.rfind("stages.", 0) != 0) return -1;
+  return std::atoi(key.c_str() + 7);
+}
+
+size_t stage_count(const std::map<std::string, std::string>& flat) {
+  size_t n = 0;
+  for (const auto& [k, v] : flat)
+    if (const int s = stage_of(k); s >= 0) n = std::max(n, static_cast<size_t>(s) + 1);
+  return n;
+}
+
+// "key: old -> new" for every leaf that differs, outside output-only keys unless `outputs`, and in the stages
+// below `fixed_stages` only.
+std::vector<std::string> differences(const std::map<std::string, std::string>& a, const std::map<std::string, std::string>& b,
+                                     int fixed_stages, bool outputs) {
+  std::map<std::string, std::pair<std::string, std::string>> diff;
+  auto consider = [&](const std::string& key) {
+    if (!outputs && output_only(key)) return;
+    if (stage_of(key) >= fixed_stages) return;
+    const auto ia = a.find(key), ib = b.find(key);
+    const std::string va = ia == a.end() ? "(absent)" : ia->second, vb = ib == b.end() ? "(absent)" : ib->second;
+    if (va != vb) diff[key] = {va, vb};
+  };
+  for (const auto& [k, v] : a) consider(k);
+  for (const auto& [k, v] : b) consider(k);
+  std::vector<std::string> out;
+  for (const auto& [k, v] : diff) {
+    std::string line = k + ": " + v.first + " -> " + v.second;
+    if (const int s = stage_of(k); s >= 0) {
+      const auto name = a.find("stages." + std::to_string(s) + ".name");
+      if (name != a.end()) line += " (stage #" + std::to_string(s + 1) + " " + name->second.substr(1, name->second.size() - 2) + ")";
+    }
+    out.push_back(line);
+  }
+  return out;
+}
+
+}  // namespace
+
+std::vector<std::string> resume_conflicts(const std::string& written, const std::string& given, int fixed_stages) {
+  const auto a = flat_case(written, "checkpoint's"), b = flat_case(given, "given");
+  std::vector<std::string> out;
+  const size_t nb = stage_count(b);
+  if (nb < static_cast<size_t>(fixed_stages))
+    out.push_back("stages: the case declares " + std::to_string(nb) + " stage(s); the run has started " +
+                  std::to_string(fixed_stages));
+  for (auto& d : differences(a, b, fixed_stages, false)) out.push_back(std::move(d));
+  return out;
+}
+
+std::vector<std::string> case_changes(const std::string& written, const std::string& given) {
+  return differences(flat_case(written, "checkpoint's"), flat_case(given, "given"), std::numeric_limits<int>::max(), true);
+}
+
+std::string stage_end_path(const std::string& run_dir, const std::string& result_name) {
+  return (std::filesystem::path(run_dir) / "stage_ends" / (result_name + ".ckp")).string();
 }
 
 }  // namespace claydem

@@ -2,11 +2,17 @@
 //
 // One binary file, DIR/checkpoint.bin, replaced atomically (write to a temporary in DIR, fsync, rename):
 //   "CLAYCKP1" | u32 format version | u64 payload bytes | payload | u64 FNV-1a checksum of the payload
-// The payload holds, in full double precision: the hashes of the resolved case text and of the template
-// (a checkpoint of another case or template is refused), the thread count, the run loop's progress
-// (RunProgress: step, time, stage index and progress inside it, servo state, fidelity extremes, series row
-// count, stage results so far) and every platelet state and wall (with its speed). There is no random number
-// generator to save: generation happens before the first step and is rebuilt from the case's seed.
+// The payload holds, in full double precision: the hashes of the resolved case text and of the template,
+// the thread count, the run loop's progress (RunProgress: step, time, stage index and progress inside it,
+// servo state, fidelity extremes, series row count, stage results so far), every platelet state and wall
+// (with its speed), and (format 2) the periodic box and the resolved case text itself. There is no random
+// number generator to save: generation happens before the first step and is rebuilt from the case's seed.
+//
+// A resume compares the checkpoint's resolved case with the case given (resume_conflicts): what the stages
+// already run (completed, or the one running) depended on must be unchanged; later stages and output-only keys
+// may change. Every stage end (and every target end of a compression programme) also keeps its own copy,
+// RUN_DIR/stage_ends/<result name>.ckp, from which another case can start (scene.source = "run",
+// host/branch.hpp).
 #pragma once
 #include <cstdint>
 #include <stdexcept>
@@ -61,14 +67,18 @@ struct RunProgress {
   std::vector<StageResult> results;
 };
 
+constexpr std::uint32_t kCheckpointFormatVersion = 2;
+
 struct Checkpoint {
-  std::uint64_t case_hash = 0, template_hash = 0;
+  std::uint64_t case_hash = 0, template_hash = 0;  // case_hash: of case_text
   std::string case_name;
   int threads = 0;
   std::string backend;
   RunProgress progress;
   PlateletState state;
   std::vector<Wall> walls;
+  Box box;                  // format 2
+  std::string case_text;    // format 2: the resolved case (case.resolved.toml without its header)
 };
 
 std::uint64_t fnv1a64(const void* data, size_t n, std::uint64_t h = 1469598103934665603ULL);
@@ -81,5 +91,23 @@ Checkpoint decode_checkpoint(const std::string& bytes, const std::string& where)
 
 void write_checkpoint(const std::string& path, const Checkpoint& c);  // atomic
 Checkpoint read_checkpoint(const std::string& path);
+
+// The stages a checkpoint has started: those completed and the one running (its start-of-stage work done).
+int started_stages(const RunProgress& p);
+
+// What changed between the resolved case a checkpoint was written with (`written`) and the one given
+// (`given`) that the first `fixed_stages` stages depended on: one "key: old -> new" line per difference
+// (dotted keys, stages as stages.<index from 0>.key). Everything outside [[stages]] counts except the keys
+// that only shape outputs (run.name, output.series_interval, output.snapshot_interval,
+// output.progress_seconds, output.xdmf_spheres, checkpoint.interval_seconds, [fidelity] thresholds and the
+// barrier scan, [analysis]); stages from index fixed_stages on may change, be added or removed. Empty: the
+// checkpoint may be resumed with `given`.
+std::vector<std::string> resume_conflicts(const std::string& written, const std::string& given, int fixed_stages);
+
+// Every key that differs between the two resolved cases (output-only keys and every stage included).
+std::vector<std::string> case_changes(const std::string& written, const std::string& given);
+
+// The restart point a stage or target end keeps: RUN_DIR/stage_ends/<result name>.ckp.
+std::string stage_end_path(const std::string& run_dir, const std::string& result_name);
 
 }  // namespace claydem

@@ -13,7 +13,7 @@ void add_run_command(CLI::App& app) {
   auto* cmd = app.add_subcommand("run", "Run a case (no CASE: the embedded demo, a few dozen platelets settling). Exit "
                                         "codes: 0 done, 1 error (I/O, refused checkpoint), 2 bad input, 3 the run "
                                         "diverged (no checkpoint of it written), 75 stopped cleanly, resumable");
-  static std::string case_file, out, backend = "auto", resume;
+  static std::string case_file, out, backend = "auto", resume, from;
   static int threads = 0;
   static double max_hours = 0;
   static std::vector<std::string> sets;
@@ -21,6 +21,10 @@ void add_run_command(CLI::App& app) {
   cmd->add_option("--out", out, "Run directory (default runs/<case name>)");
   cmd->add_option("--resume", resume,
                   "Continue the run in this directory from its checkpoint (give the same CASE and --set options)");
+  cmd->add_option("--from", from,
+                  "Start from a state of another run: RUN_DIR[:POINT] (POINT: a stage or target end as named in its "
+                  "stages.csv, e.g. settle or load@0.8kPa; default: its checkpoint), or a .ckp restart point or "
+                  "snapshot .h5 file. Same as --set scene.source=run --set scene.from=... --set scene.from_point=...");
   cmd->add_option("--max-hours", max_hours,
                   "Stop cleanly (checkpoint, exit code 75) before this many hours of wall-clock time")
       ->check(CLI::NonNegativeNumber);
@@ -28,6 +32,23 @@ void add_run_command(CLI::App& app) {
   cmd->add_option("--backend", backend, "cpu, cuda or auto")->check(CLI::IsMember({"cpu", "cuda", "auto"}));
   cmd->add_option("--set", sets, "Override a case key, e.g. --set scene.platelets=20 (repeatable)");
   cmd->callback([] {
+    if (!from.empty()) {
+      // RUN_DIR:POINT, split at the last ':' when what follows names no path.
+      std::string dir = from, point;
+      const auto colon = from.rfind(':');
+      if (colon != std::string::npos && from.find('/', colon) == std::string::npos) {
+        dir = from.substr(0, colon);
+        point = from.substr(colon + 1);
+      }
+      auto quoted = [](const std::string& v) {
+        std::string q = "\"";
+        for (char ch : v) q += ch == '"' || ch == '\\' ? std::string("\\") + ch : std::string(1, ch);
+        return q + "\"";
+      };
+      sets.push_back("scene.source=\"run\"");
+      sets.push_back("scene.from=" + quoted(dir));
+      if (!point.empty()) sets.push_back("scene.from_point=" + quoted(point));
+    }
     Case c = case_file.empty() ? read_case_string(demo_case_text(), "<embedded demo case>", sets)
                                : read_case_file(case_file, sets);
     // A case may declare no stages (calibration, analysis); a run of one would do nothing and say nothing.

@@ -345,6 +345,8 @@ Scene build_scene(const Case& c, const PlateletTemplate& t) {
       sc.box = *f.box;
     }
     sc.requested = sc.state.count();
+  } else if (s.source == "run") {
+    sc.branch = load_branch_scene(c, hash_template(t), sc);  // host/branch.cpp
   } else {
     for (size_t i = 0; i < s.explicit_pos.size(); ++i) {
       // Listed poses are, like a poses file, in the template file's frame; the listed velocity is that of the
@@ -387,6 +389,7 @@ Scene build_scene(const Case& c, const PlateletTemplate& t) {
   // One line (it goes into the run's first output line and the header of case.resolved.toml). A template file's
   // frame, and what was done to the poses, is part of what the scene is; the generator's needs no word.
   if (!c.template_file.empty()) os << "; " << sc.template_note;
+  if (sc.branch) os << "; from " << sc.branch->description;
   sc.summary = os.str();
   return sc;
 }

@@ -1,10 +1,12 @@
 // Builds what a case's scene declares, and nothing else: platelets (generated, stacked, from a file or
-// listed), the container walls if there is a container, the periodic box if there is one.
+// listed, or taken from another run: host/branch.hpp), the container walls if there is a container, the periodic box if there is one.
 #pragma once
+#include <optional>
 #include <stdexcept>
 #include <string>
 #include <vector>
 
+#include "branch.hpp"
 #include "case.hpp"
 #include "claydem/backend.hpp"
 #include "claydem/platelet_template.hpp"
@@ -21,6 +23,7 @@ struct Scene {
   std::string summary;        // one line for the run output and the header of case.resolved.toml
   std::string box_source;     // where the periodic box came from (scene.periodic, the poses file's box line)
   std::string template_note;  // the template's frame and what was done to the poses (template_frame_note)
+  std::optional<BranchStart> branch;  // scene.source = "run": where the state came from (host/branch.hpp)
 };
 
 class SceneError : public std::runtime_error {

@@ -99,6 +99,17 @@ Simulation::Simulation(Case c, RunOptions o) : case_(std::move(c)), opt_(std::mo
   }
   case_hash_ = hash_text(case_.resolved_toml);
   template_hash_ = hash_template(tmpl_);
+  if (scene_.branch) {
+    // A branch continues the source run's clock and servo memory (host/branch.hpp), so that it computes what
+    // the source run would have for the same following stages.
+    const BranchStart& b = *scene_.branch;
+    progress_.step = b.step;
+    progress_.time = b.time;
+    progress_.servo_ks = b.servo_ks;
+    progress_.servo_z_prev = b.servo_z_prev;
+    progress_.servo_sigma_prev = b.servo_sigma_prev;
+    progress_.last_sigma = b.last_sigma;
+  }
   bool any_settle = false;
   for (const auto& st : case_.stages) any_settle = any_settle || st.type == "settle";
   if (any_settle && case_.fidelity.barriers) barriers_ = law_barriers(tmpl_, law_);
@@ -123,6 +134,16 @@ void Simulation::open_output() {
     throw std::runtime_error(out_dir_ + ": holds a run already (series.csv); resume it with --resume " + out_dir_ +
                              ", or choose another --out");
   fs::create_directories(out_dir_);
+  write_file_atomic(out_dir_ + "/case.resolved.toml", resolved_case_header() + case_.resolved_toml + "\n");
+  write_template_csv(out_dir_ + "/template.csv", tmpl_);
+  if (case_.output.hdf5) write_template_h5(out_dir_ + "/template.h5", tmpl_);
+  write_poses_csv(out_dir_ + "/initial_poses.csv", scene_.state, scene_.box.any_periodic() ? &scene_.box : nullptr);
+  series_ = std::make_unique<SeriesWriter>(out_dir_ + "/series.csv", case_.output.hdf5 ? out_dir_ + "/series.h5" : "",
+                                           series_columns(), false,
+                                           "# produced by: " + run_provenance(*backend_, opt_.threads));
+}
+
+std::string Simulation::resolved_case_header() const {
   std::ostringstream head;
   head << "# claydem resolved case: " << case_.file << "\n"
        << "# produced by: " << run_provenance(*backend_, opt_.threads) << "\n"
@@ -141,14 +162,10 @@ void Simulation::open_output() {
     else head << ", tolerance " << st.tolerance << ", unbalanced " << st.unbalanced << " x" << st.consecutive;
   }
   head << "\n# case hash " << fmt::format("{:016x}", case_hash_) << ", template hash " << fmt::format("{:016x}", template_hash_)
-       << "\n# scene: " << scene_.summary << "\n\n";
-  write_file_atomic(out_dir_ + "/case.resolved.toml", head.str() + case_.resolved_toml + "\n");
-  write_template_csv(out_dir_ + "/template.csv", tmpl_);
-  if (case_.output.hdf5) write_template_h5(out_dir_ + "/template.h5", tmpl_);
-  write_poses_csv(out_dir_ + "/initial_poses.csv", scene_.state, scene_.box.any_periodic() ? &scene_.box : nullptr);
-  series_ = std::make_unique<SeriesWriter>(out_dir_ + "/series.csv", case_.output.hdf5 ? out_dir_ + "/series.h5" : "",
-                                           series_columns(), false,
-                                           "# produced by: " + run_provenance(*backend_, opt_.threads));
+       << "\n# scene: " << scene_.summary << "\n";
+  if (!resume_note_.empty()) head << "# " << resume_note_ << "\n";
+  head << "\n";
+  return head.str();
 }
 
 double Simulation::sediment_height(const PlateletState& s) const {

@@ -24,6 +24,24 @@ namespace claydem {
 
 class Simulation;
 
+// What a check saw: the stage's criterion quantities against their thresholds (given to
+// RunOptions::check_callback at every check that does not end its stage).
+struct CheckInfo {
+  int stage_index = 0;           // from 0
+  std::string stage, type;       // name, "settle" or "compress"
+  long long step = 0;
+  double time = 0;               // us
+  int target_index = -1;         // compress: index of the target in the programme (-1 while settling)
+  double target = 0;             // kPa (compress)
+  double kinetic_energy = 0;     // fJ, all platelets
+  double ke_per_platelet = 0, ke_limit = 0;   // fJ (settle criterion)
+  double max_speed = 0, speed_limit = 0;      // um/us (settle criterion)
+  double unbalanced = 0, unbalanced_limit = 0;
+  double sigma_top = 0;          // kPa: compress, the mean over the servo periods since the last check
+  double tolerance = 0;          // compress: relative stress tolerance
+  int calm_checks = 0, calm_needed = 0;       // consecutive checks meeting the criterion, and how many it takes
+};
+
 struct RunOptions {
   std::string out_dir;          // empty: runs/<case name>
   int threads = 0;              // CPU threads (0: OpenMP default)
@@ -34,6 +52,10 @@ struct RunOptions {
   double max_hours = 0;         // > 0: stop cleanly (checkpoint) before this much wall-clock time has passed
   // Called at every check (tests use it to raise a signal at a chosen step).
   std::function<void(const Simulation&)> on_check;
+  // Called at every check that does not end its stage, after on_check, with what the check saw; returning
+  // false stops the run as a signal does (checkpoint written; stopped() true; resumable). The Python module's
+  // run(on_check=...) goes through it.
+  std::function<bool(const Simulation&, const CheckInfo&)> check_callback;
 };
 
 std::unique_ptr<Backend> make_backend(const std::string& which);
@@ -89,11 +111,15 @@ class Simulation {
   // host/stages/run_stages.cpp
   bool run_settle(const StageConfig& st, int index);
   bool run_compress(const StageConfig& st, int index);
-  bool at_check(const StageConfig& st, int index, const StepReport& r, double eta_seconds);
+  // `sigma_check`: compress, the stress the equilibrium test used (for the check callback).
+  bool at_check(const StageConfig& st, int index, const StepReport& r, double eta_seconds, double sigma_check = 0);
   void begin_stage(const StageConfig& st, int index);
   void end_stage(const StageConfig& st, int index, StageResult res, const StepReport& r);
   void refresh_lists();
-  void save_checkpoint(const std::string& why);
+  // `restart_point`: a stage or target end's result name; the checkpoint is also kept as
+  // RUN_DIR/stage_ends/<restart_point>.ckp (and as <stage name>.ckp when `stage_end_name` is given).
+  void save_checkpoint(const std::string& why, const std::string& restart_point = "",
+                       const std::string& stage_end_name = "");
   void restore_checkpoint();
   void progress_line(const StageConfig& st, const StepReport& r, double eta_seconds);
   void heartbeat(const StageConfig& st);
@@ -112,6 +138,7 @@ class Simulation {
   void write_snapshot(const std::string& tag);
   std::vector<double> series_row(int stage_index, const StepReport& r, bool stage_end);
   void write_stage_table() const;
+  std::string resolved_case_header() const;  // the comment lines above case.resolved.toml
 
   Case case_;
   RunOptions opt_;
@@ -135,6 +162,7 @@ class Simulation {
   std::vector<std::string> warnings_;
   EnergyLedger energy_;
   long long last_checkpoint_step_ = -1;  // step of the last checkpoint on disk (-1: none yet)
+  std::string resume_note_;  // a resume with changed later stages or outputs: what changed (case.resolved.toml)
 };
 
 std::vector<std::string> series_columns();

@@ -1,6 +1,6 @@
 // Checkpoints: format round trip, damage detection, a run interrupted by a signal and resumed ends bitwise
-// identical to an uninterrupted one (CPU backend, double precision, fixed thread count), and a checkpoint of
-// another case or a damaged one is refused with nothing overwritten.
+// identical to an uninterrupted one (CPU backend, double precision, fixed thread count), and a checkpoint whose
+// started stages the case changes, or a damaged one, is refused with nothing overwritten.
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
@@ -216,12 +216,12 @@ TEST(Checkpoint, ChangedCaseOrDamagedCheckpointIsRefusedAndNothingOverwritten) {
     EXPECT_EQ(slurp_file(ck), ck0);
     EXPECT_EQ(slurp_file(csv), csv0);
   };
-  // Another case: one changed tolerance.
+  // A changed key of the stage that was running (later stages may change: tests/test_branch.cpp).
   std::string other = stack_case_text();
-  other.replace(other.find("tolerance = 0.05"), 16, "tolerance = 0.06");
-  refused(other, "another case");
+  other.replace(other.find("window = 2"), 10, "window = 3");
+  refused(other, "stages.0.window: 2 -> 3 (stage #1 rest)");
   // Another template: a different jitter seed.
-  refused(stack_case_text() + "\n[platelet]\nseed = 99\n", "another case");
+  refused(stack_case_text() + "\n[platelet]\nseed = 99\n", "platelet.seed: 20220101 -> 99");
   // A damaged checkpoint (one byte changed), then a truncated one.
   std::string bad = ck0;
   bad[bad.size() / 3] ^= 0x01;

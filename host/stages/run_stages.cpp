@@ -47,10 +47,13 @@ void Simulation::refresh_lists() {
   backend_->upload(s);
 }
 
-void Simulation::save_checkpoint(const std::string& why) {
+void Simulation::save_checkpoint(const std::string& why, const std::string& restart_point,
+                                 const std::string& stage_end_name) {
   if (!opt_.write_outputs) return;
   Checkpoint c;
   c.case_hash = case_hash_;
+  c.case_text = case_.resolved_toml;
+  c.box = scene_.box;
   c.template_hash = template_hash_;
   c.case_name = case_.name;
   c.threads = opt_.threads;
@@ -61,7 +64,13 @@ void Simulation::save_checkpoint(const std::string& why) {
   c.walls = backend_->walls();
   try {
     if (series_) series_->flush_h5();
-    write_checkpoint(out_dir_ + "/checkpoint.bin", c);
+    const std::string bytes = encode_checkpoint(c);
+    // The restart points first: checkpoint.bin, the file a resume trusts, is replaced last.
+    if (!restart_point.empty() || !stage_end_name.empty()) std::filesystem::create_directories(out_dir_ + "/stage_ends");
+    if (!restart_point.empty()) write_file_atomic(stage_end_path(out_dir_, restart_point), bytes);
+    if (!stage_end_name.empty() && stage_end_name != restart_point)
+      write_file_atomic(stage_end_path(out_dir_, stage_end_name), bytes);
+    write_file_atomic(out_dir_ + "/checkpoint.bin", bytes);
   } catch (const std::exception& e) {
     output_failed(fmt::format("cannot write the checkpoint at step {}", progress_.step), e);
   }
@@ -86,11 +95,25 @@ void Simulation::restore_checkpoint() {
   if (!std::filesystem::exists(out_dir_))
     throw CheckpointError("--resume " + out_dir_ + ": no such run directory");
   Checkpoint c = read_checkpoint(path);  // throws on damage, nothing written
-  if (c.case_hash != case_hash_)
+  // What the stages run so far depended on must be unchanged; later stages and output-only keys may change.
+  const int fixed = started_stages(c.progress);
+  const auto conflicts = resume_conflicts(c.case_text, case_.resolved_toml, fixed);
+  if (!conflicts.empty()) {
+    std::string names;
+    for (int i = 0; i < fixed; ++i)
+      names += (names.empty() ? "" : ", ") +
+               (i < static_cast<int>(case_.stages.size()) ? case_.stages[i].name : "#" + std::to_string(i + 1));
+    std::string list;
+    for (const auto& k : conflicts) list += "\n  " + k;
     throw CheckpointError(fmt::format(
-        "{}: written by another case (resolved-case hash {:016x}; this case gives {:016x}; checkpoint case name '{}', "
-        "this '{}'). Resume with the same case file and the same --set options; nothing was changed",
-        path, c.case_hash, case_hash_, c.case_name, case_.name));
+        "{}: the run has started stage(s) #1..#{} ({}; {}), and this case changes what they ran with:{}\nOnly later "
+        "stages, output cadences and warning thresholds may change on a resume; to run another programme from a "
+        "state of this run, start a new case from it (scene.source = \"run\", or claydem run CASE --from {}:POINT). "
+        "Nothing was changed",
+        path, fixed, names,
+        c.progress.stage_started ? fmt::format("#{} is running", c.progress.stage + 1) : std::string("all completed"),
+        list, out_dir_));
+  }
   if (c.template_hash != template_hash_)
     throw CheckpointError(fmt::format("{}: written with another platelet template (hash {:016x}, this {:016x}); nothing "
                                       "was changed", path, c.template_hash, template_hash_));
@@ -121,6 +144,16 @@ void Simulation::restore_checkpoint() {
   for (const auto& e : std::filesystem::directory_iterator(out_dir_))
     if (e.is_regular_file() && e.path().filename().string().find(".tmp.") != std::string::npos)
       std::filesystem::remove(e.path());
+  if (c.case_text != case_.resolved_toml) {
+    // Accepted with changed later stages or outputs: the resolved case on disk becomes this one, saying so.
+    const auto changed = case_changes(c.case_text, case_.resolved_toml);
+    std::string keys;
+    for (const auto& k : changed) keys += (keys.empty() ? "" : "; ") + k;
+    resume_note_ = fmt::format("resumed at step {} with a changed case (stages #{}.. and outputs may change): {}",
+                               c.progress.step, fixed + 1, keys.empty() ? std::string("output keys only") : keys);
+    write_file_atomic(out_dir_ + "/case.resolved.toml", resolved_case_header() + case_.resolved_toml + "\n");
+    if (!opt_.quiet) std::cout << "claydem: " << resume_note_ << "\n";
+  }
   backend_->set_walls(c.walls);
   backend_->upload(c.state);
   progress_ = c.progress;
@@ -252,7 +285,7 @@ void Simulation::heartbeat(const StageConfig& st) {
 }
 
 // Everything done at a check that is not the stage's own criterion. Returns false when the run must stop.
-bool Simulation::at_check(const StageConfig& st, int index, const StepReport& r, double eta_steps) {
+bool Simulation::at_check(const StageConfig& st, int index, const StepReport& r, double eta_steps, double sigma_check) {
   const double now = wall_now();
   progress_.stage_wall += now - last_check_wall_;
   progress_.target_wall += now - last_check_wall_;
@@ -265,7 +298,42 @@ bool Simulation::at_check(const StageConfig& st, int index, const StepReport& r,
   }
   progress_line(st, r, eta_steps);
   if (opt_.on_check) opt_.on_check(*this);
+  bool go_on = true;
+  if (opt_.check_callback) {
+    CheckInfo c;
+    c.stage_index = index;
+    c.stage = st.name;
+    c.type = st.type;
+    c.step = progress_.step;
+    c.time = progress_.time;
+    c.kinetic_energy = r.kinetic_energy;
+    c.ke_per_platelet = r.kinetic_energy / std::max(scene_.state.count(), 1);
+    c.max_speed = r.max_speed;
+    c.unbalanced = r.unbalanced_ratio();
+    c.unbalanced_limit = st.unbalanced;
+    c.calm_checks = progress_.calm_checks;
+    if (st.type == "settle") {
+      c.ke_limit = st.ke_per_platelet;
+      c.speed_limit = st.max_speed;
+      c.calm_needed = st.window;
+    } else {
+      c.target_index = progress_.target;
+      c.target = current_target_;
+      c.sigma_top = sigma_check;
+      c.tolerance = st.tolerance;
+      c.calm_needed = st.consecutive;
+    }
+    go_on = opt_.check_callback(*this, c);
+  }
   if (case_.checkpoint.exact_resume) refresh_lists();
+  if (!go_on) {
+    if (!case_.checkpoint.exact_resume) refresh_lists();
+    save_checkpoint("stopped by the check callback");
+    if (!opt_.quiet)
+      std::cout << fmt::format("claydem: stopped by the check callback at step {}; continue with --resume {}\n",
+                               progress_.step, out_dir_);
+    return false;
+  }
   if (const int sig = stop_request()) {
     if (!case_.checkpoint.exact_resume) refresh_lists();
     save_checkpoint(fmt::format("signal {}", sig));
@@ -444,7 +512,7 @@ bool Simulation::run_settle(const StageConfig& st, int index) {
   progress_.stage = index + 1;
   progress_.stage_started = false;
   refresh_lists();
-  save_checkpoint("stage end");
+  save_checkpoint("stage end", st.name);
   return true;
 }
 
@@ -562,7 +630,7 @@ bool Simulation::run_compress(const StageConfig& st, int index) {
         if (res.type == "compress" && res.name.rfind(st.name + "@", 0) == 0) { ++n_done; s_done += res.steps; }
       if (n_done > 0)
         eta = std::max(0.0, static_cast<double>(s_done) / n_done * (st.programme.size() - progress_.target) - next);
-      if (!at_check(st, index, r, eta)) return false;
+      if (!at_check(st, index, r, eta, sigma_check)) return false;
     }
     // Target end: the platen stops; the next target starts from rest.
     auto walls = backend_->walls();
@@ -586,7 +654,8 @@ bool Simulation::run_compress(const StageConfig& st, int index) {
     }
     refresh_lists();
     backend_->advance(0, dyn);
-    save_checkpoint(progress_.stage > index ? "stage end" : "target end");
+    save_checkpoint(progress_.stage > index ? "stage end" : "target end", res.name,
+                    progress_.stage > index ? st.name : std::string());
     if (stop_request()) {
       if (!opt_.quiet)
         std::cout << fmt::format("claydem: stopped on signal {}; continue with: claydem run CASE --resume {}\n", stop_request(),
