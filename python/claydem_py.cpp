@@ -7,17 +7,28 @@
 //   snap = claydem.read_snapshot("runs/x/snapshot_0000_settle.h5")
 //   series = claydem.read_series("runs/x")     # dict column -> numpy array
 //   result = claydem.analyze_snapshot("runs/x", "runs/x/snapshot_0000_settle.h5")
+//   out = claydem.run(case, out="runs/y", threads=1, on_check=lambda c: c.step < 20000)
+//                                              # c: step, time_us, stage, criterion quantities, c.state()
+//   stages = claydem.read_stages("runs/y")     # stages.csv as a list of dicts
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
+
+#include <fstream>
+#include <memory>
+#include <sstream>
 
 #include "analysis/analysis.hpp"
 #include "analysis/analysis_io.hpp"
 #include "build_info.hpp"
 #include "case.hpp"
 #include "case_reader.hpp"
+#include "branch.hpp"
+#include "checkpoint.hpp"
+#include "config_io.hpp"
 #include "output.hpp"
 #include "scene.hpp"
+#include "simulation.hpp"
 
 namespace py = pybind11;
 using namespace claydem;
@@ -115,6 +126,35 @@ py::dict result_dict(const AnalysisResult& r) {
   return d;
 }
 
+// What a Python check callback receives: the check's quantities (copied), and the state of the run while the
+// callback runs (state(), walls(); afterwards they raise, the run having moved on).
+struct PyCheck {
+  CheckInfo info;
+  const Simulation* sim = nullptr;
+  const Simulation& live() const {
+    if (!sim) throw std::runtime_error("claydem check: state() and walls() are only available inside the callback");
+    return *sim;
+  }
+};
+
+py::list results_list(const std::vector<StageResult>& results) {
+  py::list out;
+  for (const auto& r : results) {
+    py::dict d;
+    d["name"] = r.name;
+    d["type"] = r.type;
+    d["target_kPa"] = r.target;
+    d["criterion_met"] = r.criterion_met;
+    d["steps"] = r.steps;
+    d["sim_time_us"] = r.sim_time;
+    d["wall_seconds"] = r.wall_seconds;
+    d["sigma_top_kPa"] = r.sigma_top;
+    d["void_ratio"] = r.void_ratio;
+    out.append(d);
+  }
+  return out;
+}
+
 }  // namespace
 
 PYBIND11_MODULE(claydem, m) {
@@ -122,6 +162,7 @@ PYBIND11_MODULE(claydem, m) {
   m.attr("__version__") = build_summary();
   py::register_exception<CaseError>(m, "CaseError", PyExc_ValueError);
   py::register_exception<SceneError>(m, "SceneError", PyExc_ValueError);
+  py::register_exception<CheckpointError>(m, "CheckpointError", PyExc_RuntimeError);
 
   py::class_<Case>(m, "Case")
       .def_readonly("name", &Case::name)
@@ -173,4 +214,121 @@ PYBIND11_MODULE(claydem, m) {
     const Snapshot s = read_snapshot_h5(snapshot);
     return result_dict(analyze(in.tmpl, in.options, s.state, s.walls, s.box));
   }, "Structure analysis (contacts per class, stacks, coordination, fractal D) of one snapshot of a run");
+
+  m.def("read_stages", [](const std::string& run_dir) {
+    // stages.csv: one row per settle stage and per compression target (comment lines skipped).
+    std::ifstream in(run_dir + "/stages.csv");
+    if (!in) throw std::runtime_error(run_dir + "/stages.csv: cannot open it (the run has not ended a stage yet?)");
+    std::vector<std::string> head;
+    py::list out;
+    for (std::string line; std::getline(in, line);) {
+      if (line.empty() || line[0] == '#') continue;
+      std::vector<std::string> cells;
+      std::stringstream ss(line);
+      for (std::string c; std::getline(ss, c, ',');) cells.push_back(c);
+      if (head.empty()) {
+        head = cells;
+        continue;
+      }
+      py::dict d;
+      for (size_t i = 0; i < head.size() && i < cells.size(); ++i) {
+        if (head[i] == "stage" || head[i] == "type") d[py::str(head[i])] = cells[i];
+        else if (head[i] == "criterion_met") d[py::str(head[i])] = cells[i] == "1";
+        else d[py::str(head[i])] = std::stod(cells[i]);
+      }
+      out.append(d);
+    }
+    return out;
+  }, "stages.csv of a run directory: a list of dicts (stage, type, target_kPa, criterion_met, steps, ...)");
+  m.def("restart_points", &restart_points,
+        "The restart points of a run directory (stage and target ends, then 'checkpoint'), for scene.from_point");
+
+  py::class_<PyCheck, std::shared_ptr<PyCheck>>(m, "Check", "What one check of a running case saw (the argument of run()'s on_check)")
+      .def_property_readonly("stage", [](const PyCheck& c) { return c.info.stage; })
+      .def_property_readonly("stage_index", [](const PyCheck& c) { return c.info.stage_index; })
+      .def_property_readonly("type", [](const PyCheck& c) { return c.info.type; })
+      .def_property_readonly("step", [](const PyCheck& c) { return c.info.step; })
+      .def_property_readonly("time_us", [](const PyCheck& c) { return c.info.time; })
+      .def_property_readonly("target_index", [](const PyCheck& c) { return c.info.target_index; })
+      .def_property_readonly("target_kPa", [](const PyCheck& c) { return c.info.target; })
+      .def_property_readonly("kinetic_energy_fJ", [](const PyCheck& c) { return c.info.kinetic_energy; })
+      .def_property_readonly("ke_per_platelet_fJ", [](const PyCheck& c) { return c.info.ke_per_platelet; })
+      .def_property_readonly("ke_limit_fJ", [](const PyCheck& c) { return c.info.ke_limit; })
+      .def_property_readonly("max_speed", [](const PyCheck& c) { return c.info.max_speed; })
+      .def_property_readonly("speed_limit", [](const PyCheck& c) { return c.info.speed_limit; })
+      .def_property_readonly("unbalanced", [](const PyCheck& c) { return c.info.unbalanced; })
+      .def_property_readonly("unbalanced_limit", [](const PyCheck& c) { return c.info.unbalanced_limit; })
+      .def_property_readonly("sigma_top_kPa", [](const PyCheck& c) { return c.info.sigma_top; })
+      .def_property_readonly("tolerance", [](const PyCheck& c) { return c.info.tolerance; })
+      .def_property_readonly("calm_checks", [](const PyCheck& c) { return c.info.calm_checks; })
+      .def_property_readonly("calm_needed", [](const PyCheck& c) { return c.info.calm_needed; })
+      .def("state", [](const PyCheck& c) {
+        PlateletState s;
+        const_cast<Simulation&>(c.live()).backend().download(s);
+        return state_dict(s);
+      }, "The platelets now (numpy arrays id, pos, quat, vel, angmom, force, torque); only inside the callback")
+      .def("walls", [](const PyCheck& c) {
+        return walls_list(const_cast<Simulation&>(c.live()).backend().walls());
+      }, "The walls now (name, type, point, normal, radius, speed); only inside the callback")
+      .def("__repr__", [](const PyCheck& c) {
+        return "<claydem.Check stage " + c.info.stage + " step " + std::to_string(c.info.step) + ">";
+      });
+
+  m.def("run", [](const Case& c, const std::string& out, int threads, const std::string& backend, py::object on_check,
+                  const std::string& resume, bool quiet, bool write_outputs) {
+    if (c.stages.empty()) throw CaseError(c.file + ": declares no [[stages]]; there is nothing to run");
+    RunOptions o;
+    o.out_dir = out;
+    o.threads = threads;
+    o.backend = backend;
+    o.resume_dir = resume;
+    o.quiet = quiet;
+    o.write_outputs = write_outputs;
+    if (!on_check.is_none()) {
+      if (!PyCallable_Check(on_check.ptr())) throw py::type_error("run(on_check=...): must be callable (or None)");
+      o.check_callback = [on_check](const Simulation& sim, const CheckInfo& info) {
+        py::gil_scoped_acquire gil;
+        if (PyErr_CheckSignals() != 0) throw py::error_already_set();  // Ctrl-C in Python stops the run
+        auto check = std::make_shared<PyCheck>();
+        check->info = info;
+        check->sim = &sim;
+        py::object obj = py::cast(check);
+        py::object ret;
+        try {
+          ret = on_check(obj);
+        } catch (...) {
+          check->sim = nullptr;
+          throw;
+        }
+        check->sim = nullptr;
+        // None (no return statement) goes on; anything false stops.
+        return ret.is_none() || ret.cast<bool>();
+      };
+    }
+    Simulation sim(c, o);
+    sim.open_output();
+    {
+      py::gil_scoped_release nogil;
+      sim.run();
+    }
+    py::dict d;
+    d["finished"] = sim.finished();
+    d["stopped"] = sim.stopped();
+    d["step"] = sim.step();
+    d["time_us"] = sim.time();
+    d["out_dir"] = write_outputs ? py::object(py::str(sim.out_dir())) : py::object(py::none());
+    d["results"] = results_list(sim.results());
+    PlateletState s;
+    sim.backend().download(s);
+    d["state"] = state_dict(s);
+    d["walls"] = walls_list(sim.backend().walls());
+    return d;
+  }, py::arg("case"), py::arg("out") = "", py::arg("threads") = 0, py::arg("backend") = "cpu",
+        py::arg("on_check") = py::none(), py::arg("resume") = "", py::arg("quiet") = true, py::arg("write_outputs") = true,
+        "Runs a case (as claydem run): out the run directory (default runs/<case name>), threads (0: all), backend "
+        "cpu/cuda/auto, resume a run directory to continue. on_check(check) is called at every check that does not "
+        "end its stage with a claydem.Check (step, time_us, stage, the criterion quantities and their limits, "
+        "state(), walls()); returning False stops the run with a checkpoint (result 'stopped', resumable). Returns "
+        "a dict: finished, stopped, step, time_us, out_dir, results (one dict per stage or target end), the final "
+        "state and walls.");
 }

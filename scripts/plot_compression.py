@@ -4,7 +4,7 @@
 Needs matplotlib (Debian: python3-matplotlib; use /usr/bin/python3 where a pyenv python lacks it).
 Usage: scripts/plot_compression.py RUN_DIR [RUN_DIR ...] [-o out.png] [--all-rows]
 
-Reads RUN_DIR/stages.csv (and series.csv). Each point is the end of one target of a compress stage:
+Reads RUN_DIR/stages.csv (and series.csv), through the claydem Python module when build/python holds it. Each point is the end of one target of a compress stage:
 sigma_v the top platen's normal stress (kPa, mean over the target's last check interval), e the void ratio of
 the sample between the platens. Targets that ended at their max_time (criterion_met = 0) are drawn hollow;
 points with sigma_v <= 0 (platen held by adhesion) are left out. --all-rows also draws every series row of
@@ -14,6 +14,7 @@ settle stage, from the sediment height) is a dotted line. Several runs are overl
 import argparse
 import csv
 import os
+import sys
 
 import matplotlib
 
@@ -28,6 +29,29 @@ def read_csv(path):
     return [dict(zip(head, r)) for r in body]
 
 
+def claydem_module():
+    """The claydem Python module (build/python of this checkout, or on sys.path), or None."""
+    sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "build", "python"))
+    try:
+        import claydem
+        return claydem
+    except ImportError:
+        return None
+
+
+def read_run(run):
+    """series rows and stages rows of a run directory, as dicts: through the claydem module when it can be
+    imported (its readers skip the provenance lines and type the values), else the CSVs directly."""
+    has_stages = os.path.exists(os.path.join(run, "stages.csv"))
+    claydem = claydem_module()
+    if claydem is not None:
+        columns = claydem.read_series(run)
+        n = len(next(iter(columns.values()))) if columns else 0
+        series = [{k: v[i] for k, v in columns.items()} for i in range(n)]
+        return series, claydem.read_stages(run) if has_stages else []
+    return read_csv(os.path.join(run, "series.csv")), read_csv(os.path.join(run, "stages.csv")) if has_stages else []
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("runs", nargs="+")
@@ -38,8 +62,7 @@ def main():
     a = ap.parse_args()
     fig, ax = plt.subplots(figsize=(6, 4.5))
     for run in a.runs:
-        series = read_csv(os.path.join(run, "series.csv"))
-        stages = read_csv(os.path.join(run, "stages.csv")) if os.path.exists(os.path.join(run, "stages.csv")) else []
+        series, stages = read_run(run)
         met = [s for s in stages if s["type"] == "compress"]
         label = os.path.basename(os.path.normpath(run))
         if a.all_rows:
@@ -61,7 +84,7 @@ def main():
             ax.plot([sig[i]], [e[i]], "o", color=line.get_color(), mfc=line.get_color() if ok[i] else "white", ms=5)
         settled = [m for m in stages if m["type"] == "settle"]
         if not settled and a.settled_from:
-            settled = [m for m in read_csv(os.path.join(a.settled_from, "stages.csv")) if m["type"] == "settle"]
+            settled = [m for m in read_run(a.settled_from)[1] if m["type"] == "settle"]
         if settled:
             es = float(settled[-1]["void_ratio"])
             ax.axhline(es, color=line.get_color(), ls=":", lw=0.8)

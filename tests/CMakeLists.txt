@@ -30,6 +30,9 @@ if(CLAYDEM_PYTHON AND CLAYDEM_PYTHON_MODULE_DIR)
   # The Python module end to end: case, template, scene, run, snapshots, series, analysis.
   add_test(NAME PythonModule.EndToEnd COMMAND ${CLAYDEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/python/check_python_module.py
            ${CLAYDEM_PYTHON_MODULE_DIR} $<TARGET_FILE:claydem> ${CMAKE_CURRENT_BINARY_DIR}/python_module)
-  set_tests_properties(PythonModule.EndToEnd PROPERTIES LABELS cpu)
+  # run() with a Python callback at checks: the quantities it sees, stopping by returning False, resuming.
+  add_test(NAME PythonModule.Callback COMMAND ${CLAYDEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/python/check_python_callback.py
+           ${CLAYDEM_PYTHON_MODULE_DIR} ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/python_callback)
+  set_tests_properties(PythonModule.EndToEnd PythonModule.Callback PROPERTIES LABELS cpu)
   add_dependencies(claydem_tests claydem_python)
 endif()
