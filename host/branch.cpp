@@ -143,9 +143,7 @@ BranchStart load_branch_scene(const Case& c, std::uint64_t template_hash, Scene&
     b.from_checkpoint = true;
     b.step = ck.progress.step;
     b.time = ck.progress.time;
-    b.servo_ks = ck.progress.servo_ks;
-    b.servo_z_prev = ck.progress.servo_z_prev;
-    b.servo_sigma_prev = ck.progress.servo_sigma_prev;
+    b.servo = ck.progress.servo;
     b.last_sigma = ck.progress.last_sigma;
     b.source_case = ck.case_name;
     const auto& res = ck.progress.results;

@@ -39,8 +39,9 @@ struct BranchStart {
   std::string source_case;   // the source run's case name
   long long step = 0;
   double time = 0;
-  // The servo's memory (from a checkpoint; a snapshot leaves the defaults).
-  double servo_ks = -1, servo_z_prev = 0, servo_sigma_prev = 0, last_sigma = 0;
+  // The servo's memory and the last platen stress (from a checkpoint; a snapshot leaves the defaults).
+  ServoState servo;
+  double last_sigma = 0;
 };
 
 // The file `scene.from` (+ `scene.from_point`) names; throws SceneError listing the restart points a run

@@ -129,12 +129,12 @@ void progress_fields(IO& a, RunProgress& p) {
   a.io(p.stage_wall);
   a.io(p.target_wall);
   a.template as<std::int32_t>(p.calm_checks);
-  a.io(p.servo_speed);
-  a.io(p.servo_stiffness);
-  a.io(p.servo_vmax);
-  a.io(p.servo_ks);
-  a.io(p.servo_z_prev);
-  a.io(p.servo_sigma_prev);
+  a.io(p.servo.speed);
+  a.io(p.servo.stiffness);
+  a.io(p.servo.vmax);
+  a.io(p.servo.ks);
+  a.io(p.servo.z_prev);
+  a.io(p.servo.sigma_prev);
   a.io(p.last_sigma);
   a.io(p.last_series_time);
   a.io(p.last_snapshot_time);

@@ -21,6 +21,7 @@
 
 #include "claydem/platelet_template.hpp"
 #include "claydem/system.hpp"
+#include "stages/servo_state.hpp"
 
 namespace claydem {
 
@@ -51,10 +52,7 @@ struct RunProgress {
   double stage_time0 = 0, target_time0 = 0;
   double stage_wall = 0, target_wall = 0;  // wall seconds already spent (before a resume)
   int calm_checks = 0;           // consecutive checks meeting the stage's criterion
-  double servo_speed = 0, servo_stiffness = 0, servo_vmax = 0;
-  // Sample stiffness measured by the servo between checks (nN/um; < 0: none yet) and the platen position
-  // and stress at the last check.
-  double servo_ks = -1, servo_z_prev = 0, servo_sigma_prev = 0;
+  ServoState servo;              // the platen servo's memory (host/stages/servo_state.hpp)
   double last_sigma = 0;
   double last_series_time = -1e300, last_snapshot_time = 0;
   int snapshot_count = 0;

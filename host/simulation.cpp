@@ -18,6 +18,7 @@
 #include "case_reader.hpp"
 #include "config_io.hpp"
 #include "stages/presets.hpp"
+#include "stages/stage_types.hpp"
 
 namespace claydem {
 
@@ -105,9 +106,7 @@ Simulation::Simulation(Case c, RunOptions o) : case_(std::move(c)), opt_(std::mo
     const BranchStart& b = *scene_.branch;
     progress_.step = b.step;
     progress_.time = b.time;
-    progress_.servo_ks = b.servo_ks;
-    progress_.servo_z_prev = b.servo_z_prev;
-    progress_.servo_sigma_prev = b.servo_sigma_prev;
+    progress_.servo = b.servo;
     progress_.last_sigma = b.last_sigma;
   }
   bool any_settle = false;
@@ -236,12 +235,12 @@ std::vector<double> Simulation::series_row(int stage_index, const StepReport& r,
   if (side_area > 0) sig_h = side_force / side_area;
   const double sv = 0.5 * (sig_top + sig_bot);
   const double rho = case_.platelet.density * case_.speed.density_scale;
-  const double inertial = current_target_ > 0 ? inertial_number(progress_.servo_speed, gap, case_.platelet.diameter, rho, current_target_) : 0.0;
+  const double inertial = current_target_ > 0 ? inertial_number(progress_.servo.speed, gap, case_.platelet.diameter, rho, current_target_) : 0.0;
   return {static_cast<double>(progress_.step), progress_.time, static_cast<double>(stage_index), r.kinetic_energy, r.max_speed,
           r.unbalanced_ratio(), static_cast<double>(r.interacting_pairs), static_cast<double>(r.wall_pairs),
           static_cast<double>(r.active_platelets), h, void_ratio(h), gap > 0 ? void_ratio(gap) : 0.0, sig_top, sig_bot,
           sig_h, sv > 0 ? sig_h / sv : 0.0, static_cast<double>(r.rebuilds + rebuild_offset_), current_target_,
-          progress_.servo_speed, progress_.servo_stiffness, inertial, stage_end ? 1.0 : 0.0, top_z};
+          progress_.servo.speed, progress_.servo.stiffness, inertial, stage_end ? 1.0 : 0.0, top_z};
 }
 
 void Simulation::record_row(int stage_index, const StepReport& r, bool stage_end) {
@@ -294,14 +293,7 @@ std::string Simulation::fidelity_report() const {
   for (const auto& st : case_.stages) {
     o << fmt::format("  stage {} ({}): dt_scale {}, local_damping {}, viscous_damping {} 1/us, gravity {}", st.name, st.type,
                      st.dt_scale, st.local_damping, st.viscous_damping, st.gravity ? "on" : "off");
-    if (st.type == "settle")
-      o << fmt::format(", velocity scaling {} every {} us (= drag {:.4g} 1/us); checks every {} us (criterion below)\n",
-                       st.scale_factor, st.scale_interval, -std::log(st.scale_factor) / st.scale_interval, st.check_interval);
-    else
-      o << fmt::format(", {} targets; equilibrium: |sigma - target| <= {} target and unbalanced < {} for {} checks of {} us; "
-                       "servo alpha {}, speed_fraction {}, inertial_cap {}, every {} steps\n",
-                       st.programme.size(), st.tolerance, st.unbalanced, st.consecutive, st.check_interval, st.servo_alpha,
-                       st.servo_speed_fraction, st.servo_inertial_cap, st.servo_interval);
+    o << (st.type == "settle" ? settle_summary(st) : compress_summary(st));  // host/stages/stage_types.hpp
   }
   o << settle_criterion_report(case_, scene_.state.count(), static_cast<int>(scene_.walls.size()), progress_.results);
   const auto unvalidated = unvalidated_options(case_);

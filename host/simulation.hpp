@@ -108,9 +108,11 @@ class Simulation {
   std::string fidelity_report() const;
 
  private:
-  // host/stages/run_stages.cpp
+  // The stage types (host/stages/stage_types.hpp): settle_stage.cpp, compress_stage.cpp.
   bool run_settle(const StageConfig& st, int index);
   bool run_compress(const StageConfig& st, int index);
+  void approach_top_platen(const StageConfig& st);
+  // Shared by the stage types (host/stages/run_stages.cpp): checks, stage starts and ends, checkpoints.
   // `sigma_check`: compress, the stress the equilibrium test used (for the check callback).
   bool at_check(const StageConfig& st, int index, const StepReport& r, double eta_seconds, double sigma_check = 0);
   void begin_stage(const StageConfig& st, int index);

@@ -48,7 +48,7 @@ Checkpoint sample_checkpoint() {
   c.progress.time = 0.1 + 0.2;  // not exactly representable: must survive bit for bit
   c.progress.stage = 1;
   c.progress.target = 3;
-  c.progress.servo_speed = -1.0 / 3.0;
+  c.progress.servo.speed = -1.0 / 3.0;
   StageResult r;
   r.name = "load@0.1kPa";
   r.type = "compress";

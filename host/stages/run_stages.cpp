@@ -1,5 +1,6 @@
-// The stage loops of Simulation: settling and servo-controlled compression, with checks, checkpoints,
-// progress lines and the stop conditions (signal, wall-clock limit).
+// What every stage type shares (the types themselves: host/stages/stage_types.hpp): the work at checks
+// (series rows, snapshots, progress lines, callbacks, stop conditions), stage starts and ends, checkpoints and
+// their restoring, and the progress lines.
 //
 // Determinism. Every event (check, velocity scaling, servo update, stage limit) falls on a multiple of its
 // step count counted from the start of the stage (or target), so the chunks passed to advance() are the
@@ -20,26 +21,12 @@
 #include "analysis/analysis.hpp"
 #include "config_io.hpp"
 #include "simulation.hpp"
-#include "stages/servo.hpp"
 #include "stages/settle_criterion.hpp"
+#include "stages/stage_types.hpp"
+#include "stages/stage_util.hpp"
 
 namespace claydem {
 
-namespace {
-
-double wall_now() {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
-}
-
-long long steps_for(double interval, double dt) { return std::max<long long>(1, std::llround(interval / dt)); }
-
-int wall_index(const std::vector<Wall>& walls, const std::string& name) {
-  for (size_t i = 0; i < walls.size(); ++i)
-    if (walls[i].name == name) return static_cast<int>(i);
-  return -1;
-}
-
-}  // namespace
 
 void Simulation::refresh_lists() {
   PlateletState s;
@@ -264,7 +251,7 @@ void Simulation::progress_line(const StageConfig& st, const StepReport& r, doubl
                        "unbal {:.3f} (< {:.3g}) | in band {}/{} | v {:+.3e} um/us | e {:.3f}",
                        st.name, progress_.step, progress_.time, progress_.target + 1, st.programme.size(), sigma, target,
                        st.tolerance * target, r.unbalanced_ratio(), st.unbalanced, progress_.calm_checks, st.consecutive,
-                       progress_.servo_speed, gap > 0 ? void_ratio(gap) : 0.0);
+                       progress_.servo.speed, gap > 0 ? void_ratio(gap) : 0.0);
   }
   std::cout << line << " | " << rate_text << " | " << eta << "\n" << std::flush;
 }
@@ -365,49 +352,16 @@ void Simulation::begin_stage(const StageConfig& st, int index) {
   progress_.calm_checks = 0;
   progress_.target = 0;
   progress_.target_step0 = -1;
-  progress_.servo_ks = -1;
-  progress_.servo_z_prev = 0;
+  progress_.servo.ks = -1;  // a new stage: no sample stiffness measured yet (ServoController::reset)
+  progress_.servo.z_prev = 0;
   energy_.reset();
   backend_->advance(0, dyn);  // sets the dynamics the reports refer to (gravity in the net force)
-  if (st.type == "compress" && st.approach_gap > 0) {
-    auto walls = backend_->walls();
-    const int top = wall_index(walls, "top");
-    PlateletState s;
-    backend_->download(s);
-    const double h = sediment_height(s) + st.approach_gap;
-    if (top >= 0 && walls[top].point.z > h) {
-      if (!opt_.quiet)
-        std::cout << fmt::format("[{}] top platen lowered from z = {:.4f} um to the sediment top + {} um: z = {:.4f} um\n",
-                                 st.name, walls[top].point.z, st.approach_gap, h);
-      walls[top].point.z = h;
-      walls[top].speed = 0;
-      backend_->set_walls(walls);
-    }
-  }
+  if (st.type == "compress") approach_top_platen(st);  // host/stages/compress_stage.cpp
   refresh_lists();
   backend_->advance(0, dyn);
   if (!opt_.quiet) {
-    if (st.type == "settle") {
-      std::cout << fmt::format("[{}] settle: dt {:.3e} us, up to {} us; velocities x{} every {} us; settled when KE/platelet "
-                               "< {:.1e} fJ, max speed < {:.1e} um/us, unbalanced < {}{} for {} checks of {} us, after "
-                               "at least {:.4g} us ({})\n",
-                               st.name, dyn.dt, st.max_time, st.scale_factor, st.scale_interval, st.ke_per_platelet,
-                               st.max_speed, st.unbalanced,
-                               support_required(case_, st, static_cast<int>(backend_->walls().size()))
-                                   ? " and every platelet supported (contact chain to a wall)"
-                                   : "",
-                               st.window, st.check_interval, settle_min_time(case_, st, scene_.state.count()),
-                               st.min_time >= 0 ? "min_time" : "fall time over the mean platelet spacing");
-      if (st.max_time < settle_min_time(case_, st, scene_.state.count()))
-        std::cout << fmt::format("[{}] WARNING: max_time {} us is below the minimum time: this stage cannot settle (the "
-                                 "fidelity report names it)\n", st.name, st.max_time);
-    } else {
-      std::cout << fmt::format("[{}] compress: dt {:.3e} us, {} targets {:.4g} .. {:.4g} kPa, local damping {}; equilibrium "
-                               "when |sigma - target| <= {} target and unbalanced < {} for {} checks of {} us; up to {} us "
-                               "per target\n",
-                               st.name, dyn.dt, st.programme.size(), st.programme.front(), st.programme.back(),
-                               st.local_damping, st.tolerance, st.unbalanced, st.consecutive, st.check_interval, st.max_time);
-    }
+    const int walls = static_cast<int>(backend_->walls().size()), platelets = scene_.state.count();
+    std::cout << (st.type == "settle" ? settle_start_lines(case_, st, dyn, walls, platelets) : compress_start_lines(st, dyn));
     std::cout << std::flush;
   }
   record_row(index, backend_->report());
@@ -435,236 +389,6 @@ void Simulation::end_stage(const StageConfig& st, int index, StageResult res, co
                                                          : "stopped at max_time (criterion NOT met)",
                              res.steps, res.sim_time, res.wall_seconds, res.void_ratio, res.sigma_top)
               << std::flush;
-}
-
-bool Simulation::run_settle(const StageConfig& st, int index) {
-  const Dynamics dyn = dynamics(st);
-  current_target_ = 0;
-  if (!progress_.stage_started) begin_stage(st, index);
-  const long long check_steps = steps_for(st.check_interval, dyn.dt);
-  const long long scale_steps = steps_for(st.scale_interval, dyn.dt);
-  const long long max_steps = steps_for(st.max_time, dyn.dt);
-  // Chunks also end every output.heartbeat_steps (fixed, so a resumed run takes the same chunks) for the heartbeat.
-  const long long heartbeat_steps = case_.output.heartbeat_steps > 0 ? case_.output.heartbeat_steps : max_steps;
-  const int nP = scene_.state.count();
-  const double min_time = settle_min_time(case_, st, nP);
-  const bool need_support = support_required(case_, st, static_cast<int>(backend_->walls().size()));
-  last_check_wall_ = wall_now();
-  StepReport r = backend_->report();
-  bool met = false;
-  for (;;) {
-    const long long done = progress_.step - progress_.stage_step0;
-    if (done >= max_steps) break;
-    const long long next = std::min({(done / check_steps + 1) * check_steps, (done / scale_steps + 1) * scale_steps, max_steps,
-                                     (done / heartbeat_steps + 1) * heartbeat_steps});
-    r = advance_guarded(static_cast<int>(next - done), st, dyn);
-    progress_.step = progress_.stage_step0 + next;
-    progress_.time = progress_.stage_time0 + next * dyn.dt;
-    if (next % scale_steps == 0) backend_->scale_velocities(st.scale_factor);
-    if (next % check_steps != 0 && next != max_steps) {
-      heartbeat(st);
-      continue;
-    }
-    r = backend_->report();  // after the velocity scaling
-    guard_at_check(st, dyn, r);
-    // Largest platelet kinetic energy (translation + rotation), for the fidelity report.
-    PlateletState s;
-    backend_->download(s);
-    {
-      double kmax = 0;
-      for (int p = 0; p < nP; ++p) kmax = std::max(kmax, kinetic_energy(s.vel[p], s.angmom[p], tmpl_.mass, tmpl_.inertia));
-      if (kmax > progress_.max_settle_ke) {
-        const double eb = barriers_.smallest_energy();
-        const double lim = case_.fidelity.impact_barrier_ratio * eb;
-        if (barriers_.smallest >= 0 && kmax > lim && progress_.max_settle_ke <= lim && !opt_.quiet)
-          std::cout << fmt::format("[{}] FIDELITY WARNING: a platelet carries {:.3e} fJ > {} x the smallest barrier ({} {:.3e} "
-                                   "fJ): impacts may cross barriers (gravity_factor {}, density_scale {})\n",
-                                   st.name, kmax, case_.fidelity.impact_barrier_ratio,
-                                   barriers_.classes[barriers_.smallest].cls, eb, case_.speed.gravity_factor,
-                                   case_.speed.density_scale)
-                    << std::flush;
-        progress_.max_settle_ke = kmax;
-      }
-    }
-    // Settled = slow, in mechanical equilibrium, supported, and after the fall (stages/settle_criterion.hpp).
-    bool calm = r.kinetic_energy / std::max(nP, 1) < st.ke_per_platelet && r.max_speed < st.max_speed &&
-                r.unbalanced_ratio() < st.unbalanced && progress_.time - progress_.stage_time0 >= min_time * (1 - 1e-12);
-    if (calm && need_support) {
-      AnalysisOptions ao;
-      ao.cutoff = law_.shape.cutoff;
-      ao.threads = opt_.threads;
-      calm = unsupported_platelets(analyze(tmpl_, ao, s, backend_->walls(), scene_.box)) == 0;
-    }
-    progress_.calm_checks = calm ? progress_.calm_checks + 1 : 0;
-    if (progress_.calm_checks >= st.window) {
-      met = true;
-      break;
-    }
-    if (next == max_steps) break;
-    if (!at_check(st, index, r, static_cast<double>(max_steps - next))) return false;
-  }
-  StageResult res;
-  res.criterion_met = met;
-  res.steps = progress_.step - progress_.stage_step0;
-  res.sim_time = progress_.time - progress_.stage_time0;
-  end_stage(st, index, res, r);
-  write_snapshot(st.name);
-  progress_.stage = index + 1;
-  progress_.stage_started = false;
-  refresh_lists();
-  save_checkpoint("stage end", st.name);
-  return true;
-}
-
-bool Simulation::run_compress(const StageConfig& st, int index) {
-  const Dynamics dyn = dynamics(st);
-  ServoSettings ss;
-  ss.alpha = st.servo_alpha;
-  ss.speed_fraction = st.servo_speed_fraction;
-  ss.inertial_cap = st.servo_inertial_cap;
-  ss.interval = st.servo_interval;
-  ss.band = st.servo_band;
-  double s0 = 0, k_ff = 0;
-  ff_equilibrium(tmpl_, law_, s0, k_ff);
-  const ServoLimits lim = servo_limits(ss, s0, k_ff, tmpl_.mass);
-  if (!progress_.stage_started && !opt_.quiet)
-    std::cout << fmt::format("[{}] servo: s0 {:.5f} um, k_FF {:.4g} nN/um, T_c {:.4g} us -> speed limit {:.4g} um/us; gain "
-                             "alpha A / (k_w {} steps dt)\n", st.name, s0, k_ff, lim.contact_period, lim.v_max_contact,
-                             ss.interval);
-  if (!progress_.stage_started) begin_stage(st, index);
-  const long long check_steps = steps_for(st.check_interval, dyn.dt);
-  const long long servo_steps = ss.interval;
-  const long long max_steps = steps_for(st.max_time, dyn.dt);
-  const double area = platen_area();
-  const double rho = case_.platelet.density * case_.speed.density_scale;
-  const double period = servo_steps * dyn.dt;
-  const int top = wall_index(backend_->walls(), "top");
-  last_check_wall_ = wall_now();
-  StepReport r = backend_->report();
-  for (; progress_.target < static_cast<int>(st.programme.size());) {
-    const double target = st.programme[progress_.target];
-    current_target_ = target;
-    if (progress_.target_step0 < 0) {
-      progress_.target_step0 = progress_.step;
-      progress_.target_time0 = progress_.time;
-      progress_.target_wall = 0;
-      progress_.calm_checks = 0;
-    }
-    bool met = false;
-    double sig_acc = 0, last_check_sigma = progress_.last_sigma;
-    int sig_n = 0;
-    for (;;) {
-      const long long done = progress_.step - progress_.target_step0;
-      if (done >= max_steps) break;
-      const long long next = std::min({(done / check_steps + 1) * check_steps, (done / servo_steps + 1) * servo_steps, max_steps});
-      r = advance_guarded(static_cast<int>(next - done), st, dyn);
-      progress_.step = progress_.target_step0 + next;
-      progress_.time = progress_.target_time0 + next * dyn.dt;
-      const bool check = next % check_steps == 0 || next == max_steps;
-      if (next % servo_steps != 0 && !check) continue;
-      if (check) guard_at_check(st, dyn, r);
-      // Servo update.
-      const double sigma = sigma_top(r);
-      progress_.last_sigma = sigma;
-      sig_acc += sigma;
-      ++sig_n;
-      {
-        PlateletState s;
-        backend_->download(s);
-        auto walls = backend_->walls();
-        progress_.servo_stiffness = wall_tangent_stiffness(tmpl_, law_, s, walls[top]);
-        progress_.servo_vmax = servo_speed_limit(ss, lim, target, platen_gap(), rho, case_.platelet.diameter);
-        if (check) {
-          // The sample's own stiffness, measured from the last check: k_s = A dsigma / dz (dz into the sample).
-          const double z = walls[top].point.z;
-          if (progress_.servo_ks > -0.5 || progress_.servo_z_prev != 0) {
-            const double dz = progress_.servo_z_prev - z;
-            if (std::fabs(dz) > 1e-7) {
-              const double km = std::max(0.0, (sigma - progress_.servo_sigma_prev) / dz) * area;
-              progress_.servo_ks = progress_.servo_ks < 0 ? km : 0.5 * (progress_.servo_ks + km);
-            }
-          }
-          progress_.servo_z_prev = z;
-          progress_.servo_sigma_prev = sigma;
-        }
-        // The measured sample stiffness is trusted only while the platen bears a good part of the target;
-        // approaching (through the attractive well, or with no load) the contact stiffness rules.
-        const double k_eff = servo_effective_stiffness(progress_.servo_stiffness,
-                                                       sigma > 0.25 * target ? progress_.servo_ks : -1.0);
-        progress_.servo_speed = servo_speed(ss, progress_.servo_vmax, target, sigma, area, k_eff, period);
-        walls[top].speed = progress_.servo_speed;
-        backend_->set_walls(walls);
-      }
-      if (!check) {
-        heartbeat(st);
-        continue;
-      }
-      // The equilibrium test uses the platen stress averaged over the servo periods since the last check,
-      // which filters the ringing of a dynamic sample (reset at every check, so checkpoints need not hold it).
-      const double sigma_check = sig_n > 0 ? sig_acc / sig_n : sigma;
-      sig_acc = 0;
-      sig_n = 0;
-      last_check_sigma = sigma_check;
-      const double I = inertial_number(progress_.servo_speed, platen_gap(), case_.platelet.diameter, rho, target);
-      if (I > progress_.max_inertial) {
-        if (I > case_.fidelity.inertial_number && progress_.max_inertial <= case_.fidelity.inertial_number && !opt_.quiet)
-          std::cout << fmt::format("[{}] FIDELITY WARNING: inertial number {:.3e} > {} at target {:.4g} kPa: loading is not "
-                                   "quasi-static (servo.speed_fraction {}, density_scale {})\n",
-                                   st.name, I, case_.fidelity.inertial_number, target, st.servo_speed_fraction,
-                                   case_.speed.density_scale)
-                    << std::flush;
-        progress_.max_inertial = I;
-        progress_.max_inertial_sigma = target;
-      }
-      const bool eq = std::fabs(sigma_check - target) <= st.tolerance * target && r.unbalanced_ratio() < st.unbalanced;
-      progress_.calm_checks = eq ? progress_.calm_checks + 1 : 0;
-      if (progress_.calm_checks >= st.consecutive) {
-        met = true;
-        break;
-      }
-      if (next == max_steps) break;
-      // ETA (steps): the mean of the completed targets of this stage for each target left, else the limit.
-      double eta = static_cast<double>(max_steps - next);
-      long long n_done = 0, s_done = 0;
-      for (const auto& res : progress_.results)
-        if (res.type == "compress" && res.name.rfind(st.name + "@", 0) == 0) { ++n_done; s_done += res.steps; }
-      if (n_done > 0)
-        eta = std::max(0.0, static_cast<double>(s_done) / n_done * (st.programme.size() - progress_.target) - next);
-      if (!at_check(st, index, r, eta, sigma_check)) return false;
-    }
-    // Target end: the platen stops; the next target starts from rest.
-    auto walls = backend_->walls();
-    walls[top].speed = 0;
-    backend_->set_walls(walls);
-    StageResult res;
-    res.name = fmt::format("{}@{}kPa", st.name, target);
-    res.target = target;
-    res.criterion_met = met;
-    res.steps = progress_.step - progress_.target_step0;
-    res.sim_time = progress_.time - progress_.target_time0;
-    res.sigma_top = last_check_sigma;  // the mean over the last check interval
-    end_stage(st, index, res, r);
-    write_snapshot(fmt::format("{}_{}kPa", st.name, target));
-    progress_.target += 1;
-    progress_.target_step0 = -1;
-    progress_.servo_speed = 0;
-    if (progress_.target >= static_cast<int>(st.programme.size())) {
-      progress_.stage = index + 1;
-      progress_.stage_started = false;
-    }
-    refresh_lists();
-    backend_->advance(0, dyn);
-    save_checkpoint(progress_.stage > index ? "stage end" : "target end", res.name,
-                    progress_.stage > index ? st.name : std::string());
-    if (stop_request()) {
-      if (!opt_.quiet)
-        std::cout << fmt::format("claydem: stopped on signal {}; continue with: claydem run CASE --resume {}\n", stop_request(),
-                                 out_dir_);
-      return false;
-    }
-  }
-  current_target_ = 0;
-  return true;
 }
 
 }  // namespace claydem

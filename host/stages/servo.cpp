@@ -61,4 +61,40 @@ double wall_tangent_stiffness(const PlateletTemplate& t, const LawTable& law, co
   return k;
 }
 
+ServoController::ServoController(const StageConfig& st, const PlateletTemplate& t, const LawTable& law, ServoState& state)
+    : tmpl_(t), law_(law), state_(state) {
+  settings_.alpha = st.servo_alpha;
+  settings_.speed_fraction = st.servo_speed_fraction;
+  settings_.inertial_cap = st.servo_inertial_cap;
+  settings_.interval = st.servo_interval;
+  settings_.band = st.servo_band;
+  ff_equilibrium(t, law, s0_, k_ff_);
+  limits_ = servo_limits(settings_, s0_, k_ff_, t.mass);
+}
+
+double ServoController::update(const PlateletState& platelets, const Wall& top, double target, double sigma, double gap,
+                               double area, double rho, double diameter, double period, bool check) {
+  ServoState& s = state_;
+  s.stiffness = wall_tangent_stiffness(tmpl_, law_, platelets, top);
+  s.vmax = servo_speed_limit(settings_, limits_, target, gap, rho, diameter);
+  if (check) {
+    // The sample's own stiffness, measured from the last check: k_s = A dsigma / dz (dz into the sample).
+    const double z = top.point.z;
+    if (s.ks > -0.5 || s.z_prev != 0) {
+      const double dz = s.z_prev - z;
+      if (std::fabs(dz) > 1e-7) {
+        const double km = std::max(0.0, (sigma - s.sigma_prev) / dz) * area;
+        s.ks = s.ks < 0 ? km : 0.5 * (s.ks + km);
+      }
+    }
+    s.z_prev = z;
+    s.sigma_prev = sigma;
+  }
+  // The measured sample stiffness is trusted only while the platen bears a good part of the target;
+  // approaching (through the attractive well, or with no load) the contact stiffness rules.
+  const double k_eff = servo_effective_stiffness(s.stiffness, sigma > 0.25 * target ? s.ks : -1.0);
+  s.speed = servo_speed(settings_, s.vmax, target, sigma, area, k_eff, period);
+  return s.speed;
+}
+
 }  // namespace claydem

@@ -25,6 +25,8 @@
 //   I = (v / H) d sqrt(rho / sigma) below inertial_cap (H sample height, d platelet diameter, rho the
 //   scaled solid density).
 #pragma once
+#include "case.hpp"
+#include "stages/servo_state.hpp"
 #include "timestep.hpp"  // ff_equilibrium
 #include "claydem/force_law.hpp"
 #include "claydem/platelet_template.hpp"
@@ -65,5 +67,36 @@ double servo_speed(const ServoSettings& s, double v_max, double target, double s
 // Tangent stiffness of one wall against the platelets (nN/um) and the number of platelets touching it.
 double wall_tangent_stiffness(const PlateletTemplate& t, const LawTable& law, const PlateletState& s,
                               const Wall& w, int* touching = nullptr);
+
+// One compress stage's servo: its settings and limits (from the stage, the template and the law) and the
+// update rule above, working on a ServoState (the run's RunProgress::servo, so that checkpoints hold it).
+class ServoController {
+ public:
+  ServoController(const StageConfig& st, const PlateletTemplate& t, const LawTable& law, ServoState& state);
+  const ServoSettings& settings() const { return settings_; }
+  const ServoLimits& limits() const { return limits_; }
+  double s0() const { return s0_; }       // um, FF equilibrium
+  double k_ff() const { return k_ff_; }   // nN/um, platelet-level FF stiffness
+  // A new stage: no sample stiffness measured yet.
+  void reset() {
+    state_.ks = -1;
+    state_.z_prev = 0;
+  }
+  // One update, every settings().interval steps: the platen's contact stiffness against `platelets`, the speed
+  // limit for `target` at platen gap `gap`, at a check (`check`) the sample's stiffness from the last check
+  // (area * dsigma / dz), and the new platen speed from the mean stress `sigma` (kPa) over the last period.
+  // Returns the new speed (also state().speed).
+  double update(const PlateletState& platelets, const Wall& top, double target, double sigma, double gap, double area,
+                double rho, double diameter, double period, bool check);
+  const ServoState& state() const { return state_; }
+
+ private:
+  const PlateletTemplate& tmpl_;
+  const LawTable& law_;
+  ServoSettings settings_;
+  ServoLimits limits_;
+  double s0_ = 0, k_ff_ = 0;
+  ServoState& state_;
+};
 
 }  // namespace claydem

@@ -1,5 +1,7 @@
 #include "stages/stage_config.hpp"
 
+#include "stages/stage_types.hpp"
+
 #include <algorithm>
 #include <cctype>
 #include <cmath>
@@ -47,53 +49,11 @@ StageConfig read_stage(const toml::table& t, const std::string& file, size_t i, 
                               "(Cundall coefficient; the paper loads with 0.02)", false, true);
   st.viscous_damping = r.number("viscous_damping", 0.0, 0.0, 1e6, "1/us");
   st.gravity = r.boolean("gravity", true);
-  if (st.type == "settle") {
-    st.max_time = r.number("max_time", std::nullopt, 0.0, 1e12, "us", true);
-    st.scale_factor = r.number("scale_factor", 0.99, 0.0, 1.0, "(velocity multiplier)", true);
-    st.scale_interval = r.number("scale_interval", 100.0, 0.0, 1e12, "us", true);
-    st.ke_per_platelet = r.number("ke_per_platelet", 1e-9, 0.0, 1e12, "fJ");
-    st.max_speed = r.number("max_speed", 1e-4, 0.0, 1e6, "um/us");
-    st.window = static_cast<int>(r.integer("window", 3, 1, 1000000));
-    // Mechanical equilibrium, not only slowness (issue 11): at rest before the fall, a sample is slow too.
-    st.unbalanced = r.number("unbalanced", 0.01, 0.0, 10.0, "(unbalanced-force ratio)", true);
-    st.supported = r.boolean("supported", true);
-    if (r.has("min_time"))
-      st.min_time = r.number("min_time", std::nullopt, 0.0, 1e12, "us (absent: the fall time over the mean spacing)");
-  } else {
-    // Per target: the hard limit on simulated time.
-    st.max_time = r.number("max_time", std::nullopt, 0.0, 1e12, "us (per target of the programme)", true);
-    const bool has_list = r.has("targets");
-    const bool has_series = r.has("sigma_start") || r.has("sigma_end") || r.has("ratio");
-    if (has_list && has_series)
-      r.fail("targets", "give either targets = [...] or sigma_start/sigma_end/ratio, not both");
-    if (!has_list && !has_series)
-      r.fail("targets", "missing: a compress stage needs targets = [kPa, ...] or sigma_start, sigma_end (and ratio)");
-    if (has_list) {
-      st.programme = r.numbers("targets", 1, 10000, 1e-9, 1e9, "kPa");
-      for (size_t k = 1; k < st.programme.size(); ++k)
-        if (st.programme[k] == st.programme[k - 1])
-          r.fail("targets[" + std::to_string(k) + "]", "repeats the previous target " + fmt_num(st.programme[k]) + " kPa");
-    } else {
-      const double s0 = r.number("sigma_start", std::nullopt, 0.0, 1e9, "kPa", true);
-      const double s1 = r.number("sigma_end", std::nullopt, 0.0, 1e9, "kPa", true);
-      const double q = r.number("ratio", s1 >= s0 ? 2.0 : 0.5, 0.0, 1e3, "(target multiplier per step, != 1)", true);
-      if (q == 1.0) r.fail("ratio", "= 1 never reaches sigma_end; use e.g. 2 (loading) or 0.5 (unloading)");
-      if (s1 > s0 && q < 1) r.fail("ratio", "= " + fmt_num(q) + " < 1 but sigma_end > sigma_start: loading needs ratio > 1");
-      if (s1 < s0 && q > 1) r.fail("ratio", "= " + fmt_num(q) + " > 1 but sigma_end < sigma_start: unloading needs ratio < 1");
-      st.programme = s0 == s1 ? std::vector<double>{s0} : geometric_programme(s0, s1, q);
-    }
-    st.tolerance = r.number("tolerance", 0.02, 0.0, 1.0, "(relative stress tolerance)", true, true);
-    st.unbalanced = r.number("unbalanced", 0.01, 0.0, 10.0, "(unbalanced-force ratio)", true);
-    st.consecutive = static_cast<int>(r.integer("consecutive", 5, 1, 1000000));
-    r.section("servo");
-    st.servo_alpha = r.number("servo.alpha", 0.5, 0.0, 2.0, "(fraction of the stable gain)", true);
-    st.servo_speed_fraction =
-        r.number("servo.speed_fraction", 0.1, 0.0, 10.0, "(of s0 per contact period)", true);
-    st.servo_inertial_cap = r.number("servo.inertial_cap", 0.0, 0.0, 10.0, "(inertial number; 0: off)");
-    st.servo_interval = static_cast<int>(r.integer("servo.interval", 20, 1, 1000000));
-    st.servo_band = r.number("servo.band", 0.5, 0.0, 100.0, "(relative stress error; 0: off)");
-    st.approach_gap = r.number("approach_gap", 0.02, 0.0, 1e4, "um (0: no approach)");
-  }
+  // The type's own keys: host/stages/settle_stage.cpp, compress_stage.cpp.
+  if (st.type == "settle")
+    read_settle_keys(r, st);
+  else
+    read_compress_keys(r, st);
   r.reject_unknown();
   if (resolved) {
     *resolved = r.resolved();
