@@ -18,7 +18,8 @@
 //
 // Exactness: from a restart point the branch is the continuation the source run itself would have computed
 // for the same following stages: with the same thread count on the CPU, bitwise (tests/test_branch.cpp).
-// A snapshot holds no servo memory, so a branch from one taken inside a compression programme is not.
+// A snapshot holds the state in full precision but no servo memory: from a settle stage's end snapshot the
+// branch is the same bits, from one taken inside a compression programme it is not.
 #pragma once
 #include <cstdint>
 #include <string>

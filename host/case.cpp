@@ -74,6 +74,8 @@ void read_scene(const CaseReader& r, Case& c) {
     s.from_point = r.string("scene.from_point", std::string("checkpoint"));
     if (s.source != "run") r.fail("scene.from", "is read only with scene.source = \"run\"");
     if (s.from.empty()) r.fail("scene.from", "missing; source = \"run\" needs a run directory, a restart point (.ckp) or a snapshot (.h5)");
+    // `claydem run CASE --from RUN` replaces the scene of any case, also one that lists its platelets.
+    if (s.source == "run") r.accept("scene.platelet");
   }
   if (s.source == "random" && s.platelets == 0 && s.solid_fraction == 0)
     r.fail("scene.platelets", "give scene.platelets (> 0) or scene.solid_fraction (> 0) for a random scene");

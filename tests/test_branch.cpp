@@ -9,6 +9,7 @@
 #include <gtest/gtest.h>
 
 #include <csignal>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -248,6 +249,33 @@ TEST(Branch, SettledOnceLoadedTwiceEachBranchEqualsItsStraightRunBitwise) {
   EXPECT_THAT(read_text(dir.file("branch_a/case.resolved.toml")),
               AllOf(HasSubstr("source = 'run'"), HasSubstr("from_point = 'rest'"), HasSubstr("# scene: "),
                     HasSubstr("rest.ckp of case 'stack'")));
+}
+
+TEST(Branch, FromTheCommandLineAndFromASnapshotTheSameAsFromTheRestartPoint) {
+  TempDir dir("branch_cli");
+  const std::string settled = dir.file("settled");
+  // The settled sample, with HDF5 output: its stage end also writes snapshot_0000_rest.h5.
+  std::string with_h5 = stack_case("", kRest);
+  with_h5.replace(with_h5.find("hdf5 = false"), 12, "hdf5 = true");
+  run_case(with_h5, settled);
+  const std::string snapshot = settled + "/snapshot_0000_rest.h5";
+  ASSERT_TRUE(std::filesystem::exists(snapshot));
+  auto from_point = run_case(stack_case(from_run(settled, "rest"), programme_b()), dir.file("from_point"));
+  // The snapshot holds the state in full double precision, the walls and the clock; at a settle end the servo
+  // has no memory to lose, so this branch is the same.
+  auto from_snapshot =
+      run_case(stack_case("source = \"run\"\nfrom = \"" + snapshot + "\"", programme_b()), dir.file("from_snapshot"));
+  expect_same_end(*from_point, *from_snapshot);
+  expect_same_results(*from_point, *from_snapshot, 0);
+  // claydem run CASE --from RUN:POINT on a case that lists its own platelets: the run's state replaces them.
+  const std::string case_file = dir.file("b.toml"), out = dir.file("cli");
+  write_text(case_file, stack_case("", programme_b()));
+  const std::string cmd = std::string(CLAYDEM_BINARY) + " run '" + case_file + "' --from '" + settled +
+                          ":rest' --threads 2 --backend cpu --out '" + out + "' > '" + dir.file("cli.log") + "' 2>&1";
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << read_text(dir.file("cli.log"));
+  EXPECT_THAT(read_text(out + "/case.resolved.toml"), AllOf(HasSubstr("source = 'run'"), HasSubstr("from_point = 'rest'")));
+  EXPECT_EQ(read_text(out + "/final_poses.csv"), read_text(dir.file("from_point/final_poses.csv")));
+  EXPECT_THAT(read_text(out + "/stages.csv"), HasSubstr("load@15kPa,compress,15,"));
 }
 
 TEST(Branch, ASourceThatDoesNotFitTheCaseIsRefusedNamingWhatDiffers) {
