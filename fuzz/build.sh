@@ -1,25 +1,52 @@
 #!/usr/bin/env bash
-# Builds the libFuzzer targets with clang (ASan + UBSan) into fuzz/build/. Needs clang and its libFuzzer
-# runtime (Debian: apt-get install clang). Usage: bash fuzz/build.sh
+# Builds the libFuzzer targets with clang (ASan + UBSan) into fuzz/build/, compiling the sources in parallel
+# (one job per core). Needs clang and its libFuzzer runtime (Debian: clang, libclang-rt-14-dev).
+# Usage: bash fuzz/build.sh
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 root="$(dirname "$here")"
 out="$here/build"
-mkdir -p "$out"
+mkdir -p "$out/obj"
 CXX="${CXX:-clang++}"
 # NDEBUG as in the Release build: toml++ 3.3 has debug assertions that fire on inputs it then refuses
 # properly (e.g. "[=" asserts in parse_key; without the assertion it reports a parse error).
-flags=(-std=c++17 -O1 -g -DNDEBUG -fno-omit-frame-pointer -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined
-       -I"$root/include" -I"$root/host" -I/usr/include/eigen3)
-# Only what the readers need: no backend, no HDF5.
-common=("$root/host/config_io.cpp" "$root/host/platelet_template.cpp")
-"$CXX" "${flags[@]}" "$here/fuzz_csv_readers.cpp" "${common[@]}" -o "$out/fuzz_csv_readers"
-"$CXX" "${flags[@]}" "$here/fuzz_checkpoint.cpp" "$root/host/checkpoint.cpp" "${common[@]}" -o "$out/fuzz_checkpoint"
 # -fno-sanitize=unreachable: toml++ 3.3.0 reaches a TOML_UNREACHABLE in is_non_ascii_horizontal_whitespace for
 # some non-ASCII characters after a key (e.g. U+022A, corpus/case_reader/toml_unreachable_u022a.toml); the
 # Release build reports a parse error there, and the fuzzer would otherwise stop at this known third-party
-# finding (fuzz/README.md).
-"$CXX" "${flags[@]}" -fno-sanitize=unreachable "$here/fuzz_case_reader.cpp" "$root/host/case.cpp" "$root/host/case_reader.cpp" \
-  "$root/host/stages/stage_config.cpp" "$root/host/analysis/analysis_config.cpp" "${common[@]}" -lfmt \
-  -o "$out/fuzz_case_reader"
-echo "built: $(ls "$out" | tr '\n' ' ')"
+# finding (fuzz/README.md). Only the sources that parse TOML get it.
+flags=(-std=c++17 -O1 -g -DNDEBUG -fno-omit-frame-pointer -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined
+       -I"$root/include" -I"$root/host" -I/usr/include/eigen3)
+toml_flags=(-fno-sanitize=unreachable)
+# Only what the readers need: no backend, no HDF5 (fuzz_stubs.cpp).
+common=(host/config_io.cpp host/platelet_template.cpp)
+checkpoint=(fuzz/fuzz_checkpoint.cpp host/checkpoint.cpp)
+csv=(fuzz/fuzz_csv_readers.cpp)
+case_reader=(fuzz/fuzz_case_reader.cpp fuzz/fuzz_stubs.cpp host/case.cpp host/case_reader.cpp host/stages/stage_config.cpp
+             host/stages/presets.cpp host/stages/settle_criterion.cpp host/analysis/analysis_config.cpp)
+obj() { echo "$out/obj/$(echo "$1" | tr / _).o"; }
+compile() {  # source [extra flags...]
+  local src="$1"; shift
+  "$CXX" "${flags[@]}" "$@" -c "$root/$src" -o "$(obj "$src")"
+}
+pids=()
+jobs_max="$(nproc)"
+for src in "${common[@]}" "${checkpoint[@]}" "${csv[@]}" "${case_reader[@]}"; do
+  extra=()
+  for s in "${case_reader[@]}"; do [[ "$s" == "$src" ]] && extra=("${toml_flags[@]}"); done
+  compile "$src" "${extra[@]+"${extra[@]}"}" &
+  pids+=($!)
+  while (($(jobs -rp | wc -l) >= jobs_max)); do wait -n; done
+done
+for p in "${pids[@]}"; do wait "$p"; done  # fails the script (set -e) if any compile failed
+link() {  # target sources...
+  local target="$1"; shift
+  local objs=()
+  for s in "$@" "${common[@]}"; do objs+=("$(obj "$s")"); done
+  "$CXX" "${flags[@]}" "${objs[@]}" "${link_libs[@]+"${link_libs[@]}"}" -o "$out/$target"
+}
+link_libs=()
+link fuzz_csv_readers "${csv[@]}"
+link fuzz_checkpoint "${checkpoint[@]}"
+link_libs=(-lfmt)
+link fuzz_case_reader "${case_reader[@]}"
+echo "built: $(cd "$out" && ls fuzz_*[!g] | tr '\n' ' ')"

@@ -4,7 +4,8 @@
 set -euo pipefail
 pkgs=(cmake ninja-build g++ libeigen3-dev libhdf5-dev libtomlplusplus-dev libcli11-dev libfmt-dev
       libspdlog-dev nlohmann-json3-dev pybind11-dev python3-dev
-      libgtest-dev libbenchmark-dev python3-numpy python3-matplotlib python3-h5py)
+      libgtest-dev libbenchmark-dev python3-numpy python3-matplotlib python3-h5py
+      clang libclang-rt-14-dev)  # clang and its libFuzzer runtime: the fuzz pass of .ci/run
 missing=()
 for p in "${pkgs[@]}"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done
 if ((${#missing[@]})); then
