@@ -1,7 +1,8 @@
-// Faults a week-long run must survive (issue 13): the claydem binary killed with SIGKILL at random moments
-// (checkpoint writes included) resumes from its last complete checkpoint and ends bitwise identical to an
-// uninterrupted run; a full disk stops the run clearly and leaves the previous checkpoint intact; SIGTERM
-// ends the run with a checkpoint at the next check.
+// Faults a week-long run must survive (issue 13): the claydem binary killed with SIGKILL at random moments, and
+// at the moment it creates the temporary of its k-th checkpoint write (k spread over the whole run), resumes
+// from its last complete checkpoint and ends bitwise identical to an uninterrupted run; a full disk stops the
+// run clearly and leaves the previous checkpoint intact; an unwritable output is refused with the path and the
+// reason; SIGTERM ends the run with a checkpoint at the next check.
 //
 // The case: three platelets stacked on the bottom platen (test_experiment.cpp), a short settle and two load
 // targets, a check every 200 steps and a checkpoint at every check (interval_seconds = 0.001), one thread.
@@ -9,6 +10,8 @@
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <spawn.h>
+#include <poll.h>
+#include <sys/inotify.h>
 #include <sys/mount.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -99,6 +102,44 @@ bool has_temporaries(const std::string& dir) {
   for (const auto& e : std::filesystem::directory_iterator(dir))
     if (e.path().filename().string().find(".tmp.") != std::string::npos) return true;
   return false;
+}
+
+// Runs `claydem run` into DIR (created here, empty, so that it can be watched before the run starts) and
+// counts the checkpoint temporaries it creates (inotify); with kill_at > 0, sends SIGKILL the moment the
+// kill_at-th one appears. Returns the number seen; *killed tells whether the kill was sent.
+int watch_checkpoint_writes(const std::string& case_file, const std::string& dir, int kill_at, bool* killed) {
+  std::filesystem::create_directories(dir);
+  const int fd = inotify_init1(IN_CLOEXEC | IN_NONBLOCK);
+  EXPECT_GE(fd, 0);
+  EXPECT_GE(inotify_add_watch(fd, dir.c_str(), IN_CREATE), 0);
+  const pid_t pid = spawn_run(case_file, dir);
+  int seen = 0;
+  *killed = false;
+  alignas(inotify_event) char buf[8192];
+  for (;;) {
+    pollfd p{fd, POLLIN, 0};
+    if (poll(&p, 1, 20) > 0) {
+      const ssize_t n = read(fd, buf, sizeof buf);
+      for (ssize_t at = 0; at < n;) {
+        const auto* e = reinterpret_cast<const inotify_event*>(buf + at);
+        if (e->len && std::strncmp(e->name, "checkpoint.bin.tmp.", 19) == 0 && ++seen == kill_at) {
+          kill(pid, SIGKILL);
+          *killed = true;
+        }
+        at += sizeof(inotify_event) + e->len;
+      }
+      if (*killed) break;
+    }
+    int status = 0;
+    if (waitpid(pid, &status, WNOHANG) == pid) {
+      close(fd);
+      EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << read_text(dir + ".log");
+      return seen;
+    }
+  }
+  close(fd);
+  wait_exit(pid);
+  return seen;
 }
 
 }  // namespace
@@ -244,6 +285,72 @@ TEST(Kill, FullDiskStopsTheRunClearlyAndKeepsThePreviousCheckpoint) {
   ASSERT_EQ(run_cli("run '" + case_file + "' --out '" + dir.file("ref") + "' --threads 1 --backend cpu", dir.file("ref.log")), 0);
   EXPECT_EQ(read_text(run + "/final_poses.csv"), read_text(dir.file("ref/final_poses.csv")));
   EXPECT_EQ(read_text(run + "/series.csv"), read_text(dir.file("ref/series.csv")));
+}
+
+// SIGKILL exactly while a checkpoint is being written: the moment the k-th checkpoint's temporary is created,
+// for k from the first to the last checkpoint of the run. The resume takes the previous complete checkpoint
+// (none for k = 1: the resume is refused, nothing changed), removes the debris and ends bitwise identical to
+// the uninterrupted run.
+TEST(Kill, SigkillInsideCheckpointWritesResumesFromThePreviousOne) {
+  TempDir dir("killwrite");
+  const std::string case_file = dir.file("kill.toml");
+  write_text(case_file, kill_case_text());
+  bool killed = false;
+  const int writes = watch_checkpoint_writes(case_file, dir.file("ref"), 0, &killed);
+  ASSERT_GE(writes, 4) << "the run must write several checkpoints";
+  const std::string ref_series = read_text(dir.file("ref/series.csv"));
+  const std::string ref_final = read_text(dir.file("ref/final_poses.csv"));
+  ASSERT_FALSE(ref_final.empty());
+  const int points = std::min(writes, 8);
+  int mid_write = 0;
+  for (int i = 0; i < points; ++i) {
+    const int k = 1 + static_cast<int>(std::lround(double(i) * (writes - 1) / (points - 1)));
+    const std::string run = dir.file("run" + std::to_string(k));
+    watch_checkpoint_writes(case_file, run, k, &killed);
+    ASSERT_TRUE(killed) << "write " << k << " of " << writes;
+    mid_write += has_temporaries(run) ? 1 : 0;
+    const bool previous = std::filesystem::exists(run + "/checkpoint.bin");
+    if (previous) {
+      // The checkpoint on disk is complete (checksum) and is the one before the interrupted write at most.
+      EXPECT_NO_THROW(read_checkpoint(run + "/checkpoint.bin")) << "write " << k;
+    }
+    const std::string log = run + ".resume.log";
+    const int rc = run_cli("run '" + case_file + "' --resume '" + run + "' --threads 1 --backend cpu", log);
+    if (!previous) {
+      EXPECT_EQ(k, 1) << "only a kill during the first write leaves no checkpoint";
+      EXPECT_NE(rc, 0);
+      EXPECT_THAT(read_text(log), HasSubstr("no checkpoint to resume from"));
+      continue;
+    }
+    ASSERT_EQ(rc, 0) << "write " << k << ":\n" << read_text(log);
+    EXPECT_EQ(read_text(run + "/series.csv"), ref_series) << "write " << k;
+    EXPECT_EQ(read_text(run + "/final_poses.csv"), ref_final) << "write " << k;
+    EXPECT_FALSE(has_temporaries(run)) << "write " << k;
+    std::filesystem::remove_all(run);
+  }
+  RecordProperty("checkpoint_writes", writes);
+  RecordProperty("kill_points", points);
+  RecordProperty("killed_with_the_temporary_on_disk", mid_write);
+  std::cout << "[kill during writes] " << points << " kill points over " << writes << " checkpoint writes; "
+            << mid_write << " left the temporary on disk (killed mid-write)\n";
+  // The kill follows the temporary's creation by microseconds, the write with its fsync takes longer: most
+  // kills must land inside the write, or the test would not test it.
+  EXPECT_GE(mid_write, points / 2);
+}
+
+// An output that cannot be written at the start (a path through a regular file) is refused with the path and
+// the reason, exit 1, and nothing is created.
+TEST(Kill, UnwritableOutputIsRefusedWithThePathAndTheReason) {
+  TempDir dir("unwritable");
+  const std::string case_file = dir.file("kill.toml");
+  write_text(case_file, kill_case_text());
+  write_text(dir.file("a_file"), "x");
+  const std::string out = dir.file("a_file") + "/run";
+  const int rc = run_cli("run '" + case_file + "' --out '" + out + "' --threads 1 --backend cpu", dir.file("log"));
+  const std::string log = read_text(dir.file("log"));
+  EXPECT_EQ(rc, 1) << log;
+  EXPECT_THAT(log, AllOf(HasSubstr("claydem: error"), HasSubstr(out), HasSubstr("Not a directory")));
+  EXPECT_EQ(read_text(dir.file("a_file")), "x");
 }
 
 // docs/REPRODUCIBILITY.md: two runs of the same binary, backend (cpu) and thread count write the same final
