@@ -75,25 +75,25 @@ list(FILTER CLAYDEM_HOST_SOURCES EXCLUDE REGEX ".*/host/main\\.cpp$")
 if(NOT CLAYDEM_ENABLE_CUDA)
   list(APPEND CLAYDEM_HOST_SOURCES ${PROJECT_SOURCE_DIR}/kernels/no_cuda.cpp)
 endif()
-# The build's commit, for `claydem --version` and every run's provenance (configure time; "unknown" outside git,
-# "-dirty" with uncommitted changes).
-find_package(Git QUIET)
-set(CLAYDEM_GIT_COMMIT "unknown")
-if(GIT_FOUND)
-  execute_process(COMMAND ${GIT_EXECUTABLE} describe --always --dirty WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
-                  OUTPUT_VARIABLE _claydem_describe OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET RESULT_VARIABLE _claydem_git_rc)
-  if(_claydem_git_rc EQUAL 0 AND NOT _claydem_describe STREQUAL "")
-    set(CLAYDEM_GIT_COMMIT "${_claydem_describe}")
-  endif()
-endif()
+# The build's commit, for `claydem --version` and every run's provenance: `git describe --always --dirty`
+# ("unknown" outside git), refreshed at every build (cmake/build_commit.cmake rewrites the file only when it changes).
+set(CLAYDEM_COMMIT_SOURCE ${PROJECT_BINARY_DIR}/generated/build_commit.cpp)
+execute_process(COMMAND ${CMAKE_COMMAND} -DSRC_DIR=${PROJECT_SOURCE_DIR} -DOUT=${CLAYDEM_COMMIT_SOURCE}
+                -P ${PROJECT_SOURCE_DIR}/cmake/build_commit.cmake)
+add_custom_target(claydem_build_commit
+  COMMAND ${CMAKE_COMMAND} -DSRC_DIR=${PROJECT_SOURCE_DIR} -DOUT=${CLAYDEM_COMMIT_SOURCE}
+          -P ${PROJECT_SOURCE_DIR}/cmake/build_commit.cmake
+  BYPRODUCTS ${CLAYDEM_COMMIT_SOURCE}
+  COMMENT "build commit")
 if(CLAYDEM_ENABLE_CUDA)
   set(CLAYDEM_CUDA_BOOL true)
 else()
   set(CLAYDEM_CUDA_BOOL false)
 endif()
 configure_file(${PROJECT_SOURCE_DIR}/host/build_info.cpp.in ${PROJECT_BINARY_DIR}/generated/build_info.cpp @ONLY)
-list(APPEND CLAYDEM_HOST_SOURCES ${PROJECT_BINARY_DIR}/generated/build_info.cpp)
+list(APPEND CLAYDEM_HOST_SOURCES ${PROJECT_BINARY_DIR}/generated/build_info.cpp ${CLAYDEM_COMMIT_SOURCE})
 add_library(claydem_core STATIC ${CLAYDEM_HOST_SOURCES})
+add_dependencies(claydem_core claydem_build_commit)
 target_include_directories(claydem_core PUBLIC ${PROJECT_SOURCE_DIR}/include ${PROJECT_SOURCE_DIR}/host
                            ${TOMLPP_INCLUDE_DIR} ${HDF5_C_INCLUDE_DIRS} ${HDF5_INCLUDE_DIRS})
 if(CLI11_INCLUDE_DIR)

@@ -10,7 +10,7 @@ class Backend;
 
 struct BuildInfo {
   const char* version;     // project version (CMakeLists.txt)
-  const char* commit;      // `git describe --always --dirty` at configure time; "unknown" outside git
+  const char* commit;      // `git describe --always --dirty` at build time; "unknown" outside git
   const char* compiler;    // e.g. "GNU 12.2.0"
   const char* build_type;  // CMAKE_BUILD_TYPE
   bool cuda;               // built with the CUDA backend
