@@ -20,6 +20,10 @@ option(CLAYDEM_ENABLE_TESTS "Build the GoogleTest suite" ON)
 option(CLAYDEM_ENABLE_BENCH "Build the benchmarks" ON)
 option(CLAYDEM_ENABLE_PYTHON "Build the Python module (python/, needs pybind11)" ON)
 option(CLAYDEM_NATIVE "Optimise for the build machine's CPU (-march=native)" OFF)
+# HIP: the GPU sources of kernels/cuda compiled by hipcc for AMD targets (compile check only: nothing AMD runs on
+# this project's machines, and the library is not linked into claydem). .ci/run turns it on when hipcc is found.
+option(CLAYDEM_ENABLE_HIP "Compile the GPU backend's sources with hipcc for AMD (CLAYDEM_HIP_ARCHITECTURES)" OFF)
+set(CLAYDEM_HIP_ARCHITECTURES "gfx90a" CACHE STRING "AMD targets for the HIP compile (wave64: gfx9 / CDNA)")
 
 find_package(OpenMP REQUIRED)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
@@ -67,6 +71,33 @@ if(CLAYDEM_ENABLE_CUDA)
   target_link_libraries(claydem_kernels_cuda PUBLIC CUDA::cudart)
   target_compile_options(claydem_kernels_cuda PRIVATE $<$<COMPILE_LANGUAGE:CUDA>:--expt-relaxed-constexpr -lineinfo>)
   set_target_properties(claydem_kernels_cuda PROPERTIES CUDA_SEPARABLE_COMPILATION OFF POSITION_INDEPENDENT_CODE ON)
+endif()
+
+if(CLAYDEM_ENABLE_HIP)
+  # Debian's hipcc (a clang wrapper) with rocPRIM; one object per GPU source, then an archive. Not CMake's HIP
+  # language: that needs a ROCm install layout Debian's packages do not provide.
+  find_program(CLAYDEM_HIPCC hipcc REQUIRED)
+  set(CLAYDEM_HIP_SOURCES integrate.cu neighbours.cu pair_forces.cu)
+  set(_hip_arch_flags)
+  foreach(arch ${CLAYDEM_HIP_ARCHITECTURES})
+    list(APPEND _hip_arch_flags --offload-arch=${arch})
+  endforeach()
+  set(_hip_objects)
+  foreach(src ${CLAYDEM_HIP_SOURCES})
+    get_filename_component(_stem ${src} NAME_WE)
+    set(_obj ${PROJECT_BINARY_DIR}/hip/${_stem}.o)
+    add_custom_command(OUTPUT ${_obj}
+      COMMAND ${CLAYDEM_HIPCC} -x hip ${_hip_arch_flags} -std=c++17 -O3 -fPIC -Wno-unused-result
+              -I${PROJECT_SOURCE_DIR}/include -I${PROJECT_SOURCE_DIR}/kernels/cuda
+              -MD -MF ${_obj}.d -c ${PROJECT_SOURCE_DIR}/kernels/cuda/${src} -o ${_obj}
+      DEPENDS ${PROJECT_SOURCE_DIR}/kernels/cuda/${src} DEPFILE ${_obj}.d
+      COMMENT "hipcc ${src} (${CLAYDEM_HIP_ARCHITECTURES})" VERBATIM)
+    list(APPEND _hip_objects ${_obj})
+  endforeach()
+  add_custom_command(OUTPUT ${PROJECT_BINARY_DIR}/hip/libclaydem_kernels_hip.a
+    COMMAND ${CMAKE_AR} rcs ${PROJECT_BINARY_DIR}/hip/libclaydem_kernels_hip.a ${_hip_objects}
+    DEPENDS ${_hip_objects} VERBATIM)
+  add_custom_target(claydem_kernels_hip ALL DEPENDS ${PROJECT_BINARY_DIR}/hip/libclaydem_kernels_hip.a)
 endif()
 
 # --- host driver --------------------------------------------------------------------------------------

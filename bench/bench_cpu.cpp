@@ -27,7 +27,7 @@
 #include <CLI/CLI.hpp>
 #include <fmt/format.h>
 
-#include "../kernels/cpu/cpu_backend.hpp"
+#include "claydem/cpu_api.hpp"
 #include "case.hpp"
 #include "config_io.hpp"
 #include "reference_forces.hpp"
@@ -213,11 +213,11 @@ struct CheckResult {
   double force = 0, torque = 0;
 };
 CheckResult check_against_reference(const Config& k, const PlateletState& s, int threads) {
-  cpu::CpuBackend b;
-  b.initialize(setup_of(k, threads), s);
-  b.compute_forces();
+  auto b = cpu::make_backend(BackendOptions{});
+  b->initialize(setup_of(k, threads), s);
+  b->compute_forces();
   PlateletState out;
-  b.download(out);
+  b->download(out);
   const ReferenceForces ref = reference_forces(k.tmpl, k.law, s, k.scene.box, k.scene.walls);
   double fmax = 0, tmax = 0, df = 0, dtq = 0;
   for (int p = 0; p < s.count(); ++p) {
@@ -241,14 +241,16 @@ struct Result {
 };
 
 Result run_once(const Config& k, int threads, int steps, bool prune) {
-  cpu::CpuBackend b;
+  BackendOptions opt;
+  if (!prune) opt.modes["cpu.prune"] = "false";
+  auto bp = cpu::make_backend(opt);
+  Backend& b = *bp;
   b.initialize(setup_of(k, threads), k.scene.state);
-  if (!prune) b.set_pruning(false);
   Dynamics dyn;
   dyn.dt = k.dt;
   b.advance(5, dyn);  // warm-up: first forces, page faults
-  const long long rb0 = b.report().rebuilds, pr0 = b.prunes();
-  b.reset_phase_times();
+  const long long rb0 = b.report().rebuilds, pr0 = cpu::stats(b).prunes;
+  cpu::reset_stats(b);
   const double c0 = cpu_seconds();
   const auto t0 = std::chrono::steady_clock::now();
   b.advance(steps, dyn);
@@ -262,15 +264,16 @@ Result run_once(const Config& k, int threads, int steps, bool prune) {
   r.steps = steps;
   r.seconds = std::chrono::duration<double>(t1 - t0).count();
   r.cpu = c1 - c0;
-  r.times = b.phase_times();
+  const cpu::CpuStats st = cpu::stats(b);
+  r.times = st.times;
   r.report = b.report();
   r.rebuilds = r.report.rebuilds - rb0;
-  r.prunes = b.prunes() - pr0;
-  r.loop_entries = b.pruned_pairs();
-  r.plate_pairs = b.candidate_pairs();
-  r.plate_pairs_touching = b.pairs_with_entries();
-  r.step_bytes = static_cast<double>(b.step_bytes());
-  r.memory_mb = b.memory_bytes() / 1048576.0;
+  r.prunes = st.prunes - pr0;
+  r.loop_entries = st.loop_entries;
+  r.plate_pairs = st.candidate_pairs;
+  r.plate_pairs_touching = st.pairs_with_entries;
+  r.step_bytes = static_cast<double>(st.step_bytes);
+  r.memory_mb = st.memory_bytes / 1048576.0;
   r.rss = rss_mb();
   if (!std::isfinite(r.report.kinetic_energy)) throw std::runtime_error(k.name + ": the run diverged");
   return r;
@@ -406,13 +409,13 @@ int main(int argc, char** argv) {
   if (check) {
     // After the runs the configurations have moved and lists were rebuilt: compare the state of one more run.
     for (const auto& k : cfgs) {
-      cpu::CpuBackend b;
-      b.initialize(setup_of(k, threads.back()), k.scene.state);
+      auto b = cpu::make_backend(BackendOptions{});
+      b->initialize(setup_of(k, threads.back()), k.scene.state);
       Dynamics dyn;
       dyn.dt = k.dt;
-      b.advance(std::min(steps, 2000), dyn);
+      b->advance(std::min(steps, 2000), dyn);
       PlateletState s;
-      b.download(s);
+      b->download(s);
       for (int th : threads) {
         const CheckResult c = check_against_reference(k, s, th);
         std::cout << fmt::format("check {} after {} steps, threads {}: max |dF|/max|F| {:.2e}, max |dT|/max|T| {:.2e}\n",

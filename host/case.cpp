@@ -1,11 +1,14 @@
 #include "case.hpp"
 
 #include <algorithm>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <sstream>
 
 #include "case_reader.hpp"
+#include "claydem/backend_registry.hpp"
 #include "analysis/analysis_io.hpp"
 #include "config_io.hpp"
 #include "stages/presets.hpp"
@@ -56,6 +59,91 @@ void read_law(const CaseReader& r, Case& c) {
     p.A = r.number(sec + ".A", std::nullopt, 0.0, 1e9, "nN", true);
     p.B = r.number(sec + ".B", 0.0, 0.0, 1e9, "nN");
     p.ell = r.number(sec + ".ell", std::nullopt, 1e-6, s.cutoff, "um (length scale, below the cutoff)", true);
+  }
+}
+
+// The environment variables that once chose backend modes inside the backends: read here, once, as overrides of
+// the case's [backend] keys, so that case.resolved.toml holds the modes that ran and backend.environment says
+// which variables set them. Nothing else reads them.
+void apply_backend_environment(toml::table& root, const std::string& file, std::vector<std::string>& notes) {
+  toml::table* b = root["backend"].as_table();
+  if (!root.contains("backend")) {
+    root.insert("backend", toml::table{});
+    b = root["backend"].as_table();
+  }
+  if (!b) return;  // not a table: the reader reports it
+  auto set = [&](const char* var, const std::string& path, toml::node&& value, const std::string& shown) {
+    toml::table* t = b;
+    const auto dot = path.find('.');
+    if (dot != std::string::npos) {
+      const std::string sub = path.substr(0, dot);
+      if (!t->contains(sub)) t->insert(sub, toml::table{});
+      t = (*t)[sub].as_table();
+      if (!t) return;
+    }
+    t->insert_or_assign(dot == std::string::npos ? path : path.substr(dot + 1), std::move(value));
+    const char* v = std::getenv(var);
+    notes.push_back(std::string(var) + "=" + (v ? v : "") + " -> backend." + path + " = " + shown);
+  };
+  auto value_of = [&](const char* var, std::initializer_list<const char*> allowed) -> std::optional<std::string> {
+    const char* v = std::getenv(var);
+    if (!v) return std::nullopt;
+    std::string list;
+    for (const char* a : allowed) {
+      if (std::string(v) == a) return std::string(v);
+      list += (list.empty() ? "" : ", ") + std::string(a);
+    }
+    throw CaseError(file + ": environment variable " + var + " (overrides backend keys) must be one of " + list +
+                    ", got '" + v + "'");
+  };
+  auto str = [&](const char* var, const std::string& path, std::initializer_list<const char*> allowed) {
+    if (auto v = value_of(var, allowed)) set(var, path, toml::value<std::string>(*v), "\"" + *v + "\"");
+  };
+  str("CLAYDEM_GPU_PRECISION", "cuda.precision", {"double", "mixed"});
+  str("CLAYDEM_GPU_REDUCTION", "cuda.reduction", {"fixed", "atomic"});
+  str("CLAYDEM_GPU_PATH", "cuda.path", {"sphere", "rigid"});
+  if (auto v = value_of("CLAYDEM_GPU_PRUNE", {"1", "0"}))
+    set("CLAYDEM_GPU_PRUNE", "cuda.prune", toml::value<bool>(*v == "1"), *v == "1" ? "true" : "false");
+  str("CLAYDEM_GPU_LAW", "law", {"auto", "general"});
+  // The CPU variables act by being set, whatever their value.
+  if (std::getenv("CLAYDEM_CPU_GENERAL_LAW")) set("CLAYDEM_CPU_GENERAL_LAW", "law", toml::value<std::string>("general"), "\"general\"");
+  if (std::getenv("CLAYDEM_CPU_NO_PRUNE")) set("CLAYDEM_CPU_NO_PRUNE", "cpu.prune", toml::value<bool>(false), "false");
+  if (std::getenv("CLAYDEM_CPU_NO_AVX2")) set("CLAYDEM_CPU_NO_AVX2", "cpu.simd", toml::value<std::string>("none"), "\"none\"");
+  else if (std::getenv("CLAYDEM_CPU_NO_AVX512"))
+    set("CLAYDEM_CPU_NO_AVX512", "cpu.simd", toml::value<std::string>("avx2"), "\"avx2\"");
+}
+
+// [backend]: the name, the law form, and per registered backend its modes (backend.<backend>.<key>).
+void read_backend(const CaseReader& r, Case& c, const std::vector<std::string>& environment) {
+  r.section("backend");
+  BackendOptions& o = c.backend;
+  o.name = r.string("backend.name", std::string("auto"), backend_names());
+  o.law = r.string("backend.law", std::string("auto"), law_choices());
+  o.modes.clear();
+  for (const BackendEntry& e : backend_registry()) {
+    const std::string sec = "backend." + e.name;
+    r.section(sec);
+    for (const BackendMode& m : e.modes) {
+      const std::string key = sec + "." + m.key;
+      const std::string v = m.boolean ? (r.boolean(key, m.allowed.front() == "true") ? "true" : "false")
+                                      : r.string(key, m.allowed.front(), m.allowed);
+      o.modes[e.name + "." + m.key] = v;
+    }
+  }
+  // backend.environment: which environment variables set the values above (written by the reader; a case that
+  // gives it keeps it as written, it sets nothing).
+  if (r.has("backend.environment")) {
+    r.accept("backend.environment");
+    const toml::array* a = r.root().at_path("backend.environment").as_array();
+    if (!a) r.fail("backend.environment", "must be an array of strings (it records environment overrides; it sets nothing)");
+    for (const auto& e : *a)
+      if (!e.is_string()) r.fail("backend.environment", "must be an array of strings (it records environment overrides; it sets nothing)");
+  }
+  c.backend_environment = environment;
+  if (!environment.empty()) {
+    toml::array a;
+    for (const auto& n : environment) a.push_back(n);
+    r.record("backend.environment", std::move(a));
   }
 }
 
@@ -162,6 +250,8 @@ Case read_root(const toml::table& given, const std::string& file, const std::str
   // A speed preset fills in the speed keys the case leaves out, before anything is read or checked.
   toml::table root = given;
   apply_speed_preset(root, file);
+  std::vector<std::string> environment;
+  apply_backend_environment(root, file, environment);
   CaseReader r(root, file);
   Case c;
   c.file = file;
@@ -195,6 +285,7 @@ Case read_root(const toml::table& given, const std::string& file, const std::str
   c.output.xdmf_spheres = r.boolean("output.xdmf_spheres", false);
   read_run_control_sections(r, c);  // [fidelity], [checkpoint]: host/stages/stage_config.cpp
   read_analysis_section(r, c.analysis);
+  read_backend(r, c, environment);
   r.reject_unknown();
   if (c.scene.source == "random" && c.scene.container.type == "none" && !c.scene.periodic.enabled)
     r.fail("scene.container.type", "a random scene needs a container or a periodic box to fill");
@@ -214,6 +305,11 @@ Case read_root(const toml::table& given, const std::string& file, const std::str
   std::ostringstream os;
   os << r.resolved();
   c.resolved_toml = os.str();
+  toml::table physics = r.resolved();
+  physics.erase("backend");
+  std::ostringstream ps;
+  ps << physics;
+  c.resolved_physics_toml = ps.str();
   return c;
 }
 
@@ -329,6 +425,22 @@ Case read_case_file(const std::string& path, const std::vector<std::string>& ove
   return read_root(parse_with_overrides(os.str(), path, overrides), path, base, kept);
 }
 Case read_case_file(const std::string& path) { return read_case_file(path, {}); }
+
+void set_backend_name(Case& c, const std::string& name) {
+  const auto names = backend_names();
+  if (std::find(names.begin(), names.end(), name) == names.end()) {
+    std::string list;
+    for (const auto& n : names) list += (list.empty() ? "" : ", ") + n;
+    throw CaseError(c.file + ": backend.name (or --backend) must be one of " + list + ", got '" + name + "'");
+  }
+  c.backend.name = name;
+  toml::table t = toml::parse(c.resolved_toml);
+  if (!t.contains("backend")) t.insert("backend", toml::table{});
+  if (toml::table* b = t["backend"].as_table()) b->insert_or_assign("name", name);
+  std::ostringstream os;
+  os << t;
+  c.resolved_toml = os.str();
+}
 
 LawTable make_law_table(const Case& c) {
   LawTable t;

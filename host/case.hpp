@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "analysis/analysis_config.hpp"
+#include "claydem/backend.hpp"
 #include "claydem/force_law.hpp"
 #include "claydem/platelet_template.hpp"
 #include "claydem/system.hpp"
@@ -143,8 +144,19 @@ struct Case {
   FidelityConfig fidelity;
   CheckpointConfig checkpoint;
   AnalysisConfig analysis;   // [analysis], read by host/analysis/analysis_config.cpp
+  // [backend]: which backend and how it computes (backend.name, backend.law, backend.<backend>.<mode>; the modes
+  // come from the registry, include/claydem/backend_registry.hpp). Environment variables that override them
+  // (CLAYDEM_GPU_*, CLAYDEM_CPU_*) are applied when the case is read and listed in backend.environment.
+  BackendOptions backend;
+  std::vector<std::string> backend_environment;  // e.g. "CLAYDEM_GPU_PATH=rigid -> backend.cuda.path = \"rigid\""
   std::string resolved_toml;  // the case as understood, with every default filled in
+  // The resolved case without [backend]: what the checkpoint's case hash covers, so a run may resume on another
+  // backend or in another mode.
+  std::string resolved_physics_toml;
 };
+
+// Sets backend.name (RunOptions::backend, `--backend`) and rewrites resolved_toml to say so.
+void set_backend_name(Case& c, const std::string& name);
 
 // Reads and validates a case file; throws CaseError naming file, key and range.
 Case read_case_file(const std::string& path);

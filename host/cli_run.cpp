@@ -13,7 +13,7 @@ void add_run_command(CLI::App& app) {
   auto* cmd = app.add_subcommand("run", "Run a case (no CASE: the embedded demo, a few dozen platelets settling). Exit "
                                         "codes: 0 done, 1 error (I/O, refused checkpoint), 2 bad input, 3 the run "
                                         "diverged (no checkpoint of it written), 75 stopped cleanly, resumable");
-  static std::string case_file, out, backend = "auto", resume;
+  static std::string case_file, out, backend, resume;
   static int threads = 0;
   static double max_hours = 0;
   static std::vector<std::string> sets;
@@ -25,7 +25,8 @@ void add_run_command(CLI::App& app) {
                   "Stop cleanly (checkpoint, exit code 75) before this many hours of wall-clock time")
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--threads", threads, "CPU threads (default: all; keep it fixed across a resume for bitwise identity)");
-  cmd->add_option("--backend", backend, "cpu, cuda or auto")->check(CLI::IsMember({"cpu", "cuda", "auto"}));
+  cmd->add_option("--backend", backend, "Sets backend.name: one of " + backend_name_list() + " (default: the case's, auto)")
+      ->check(CLI::IsMember(backend_names()));
   cmd->add_option("--set", sets, "Override a case key, e.g. --set scene.platelets=20 (repeatable)");
   cmd->callback([] {
     Case c = case_file.empty() ? read_case_string(demo_case_text(), "<embedded demo case>", sets)

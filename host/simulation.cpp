@@ -24,22 +24,6 @@ namespace claydem {
 namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
 
-std::unique_ptr<Backend> make_backend(const std::string& which) {
-  if (which == "cpu") return make_cpu_backend();
-  if (which == "cuda") {
-    auto b = make_cuda_backend();
-    if (!b) throw std::runtime_error("--backend cuda: this claydem was built without CUDA or no GPU is visible");
-    return b;
-  }
-  if (which == "auto") {
-    // The GPU when this build has CUDA and a device is visible (its tests passed on H100, bench/NOTES.md),
-    // otherwise the CPU.
-    if (auto b = make_cuda_backend()) return b;
-    return make_cpu_backend();
-  }
-  throw std::runtime_error("--backend must be cpu, cuda or auto, got '" + which + "'");
-}
-
 namespace {
 std::atomic<int> g_stop{0};
 // First signal: stop at the next check with a checkpoint (checkpoints fall on checks so that a resume is
@@ -88,7 +72,8 @@ Simulation::Simulation(Case c, RunOptions o) : case_(std::move(c)), opt_(std::mo
     if (case_.stages[i].type == "compress" && !has_top)
       throw CaseError(case_.file + " [[stages]] #" + std::to_string(i + 1) + " (\"" + case_.stages[i].name +
                       "\"): a compress stage needs a top platen: a container with scene.container.top_platen = true");
-  backend_ = make_backend(opt_.backend);
+  if (!opt_.backend.empty()) set_backend_name(case_, opt_.backend);
+  backend_ = make_backend(case_.backend);
   backend_->initialize(backend_setup(case_, tmpl_, law_, scene_, opt_.threads), scene_.state);
   if (!opt_.resume_dir.empty()) {
     if (!opt_.out_dir.empty() && fs::path(opt_.out_dir).lexically_normal() != fs::path(opt_.resume_dir).lexically_normal())
@@ -97,7 +82,7 @@ Simulation::Simulation(Case c, RunOptions o) : case_(std::move(c)), opt_(std::mo
   } else {
     out_dir_ = opt_.out_dir.empty() ? "runs/" + case_.name : opt_.out_dir;
   }
-  case_hash_ = hash_text(case_.resolved_toml);
+  case_hash_ = hash_text(case_.resolved_physics_toml);  // without [backend]: a run may resume on another backend
   template_hash_ = hash_template(tmpl_);
   bool any_settle = false;
   for (const auto& st : case_.stages) any_settle = any_settle || st.type == "settle";

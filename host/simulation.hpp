@@ -14,6 +14,7 @@
 #include "case.hpp"
 #include "checkpoint.hpp"
 #include "claydem/backend.hpp"
+#include "claydem/backend_registry.hpp"
 #include "output.hpp"
 #include "scene.hpp"
 #include "stages/fidelity.hpp"
@@ -27,7 +28,7 @@ class Simulation;
 struct RunOptions {
   std::string out_dir;          // empty: runs/<case name>
   int threads = 0;              // CPU threads (0: OpenMP default)
-  std::string backend = "auto"; // "cpu", "cuda", "auto"
+  std::string backend;          // overrides the case's backend.name ("cpu", "cuda", "auto"); empty: the case's
   bool quiet = false;           // no progress lines (tests)
   bool write_outputs = true;    // false: run in memory only (tests, benchmarks)
   std::string resume_dir;       // continue the run in this directory from its checkpoint
@@ -35,8 +36,6 @@ struct RunOptions {
   // Called at every check (tests use it to raise a signal at a chosen step).
   std::function<void(const Simulation&)> on_check;
 };
-
-std::unique_ptr<Backend> make_backend(const std::string& which);
 
 // SIGINT / SIGTERM: the handlers only set a flag; the run loop writes a checkpoint at its next check and
 // returns with stopped() true. install_stop_handlers() is called by `claydem run`.

@@ -3,5 +3,6 @@
 
 namespace claydem {
 std::unique_ptr<Backend> make_cuda_backend() { return nullptr; }
+std::unique_ptr<Backend> make_cuda_backend(const BackendOptions&) { return nullptr; }
 bool cuda_backend_available() { return false; }
 }  // namespace claydem

@@ -1,6 +1,7 @@
 // Rigid-body dynamics through the CPU backend: energy of a collision without damping (bound, second order),
 // free rotation of an asymmetric body against an independent RK4 integration, the torque-free symmetric top,
-// and conservation of linear and angular momentum of a free interacting cluster.
+// and conservation of linear and angular momentum of a free interacting cluster. Run for every backend and mode
+// (tests/backend_params.hpp).
 #include <gtest/gtest.h>
 
 #include <array>
@@ -8,6 +9,7 @@
 #include <iostream>
 
 #include "case.hpp"
+#include "backend_params.hpp"
 #include "test_helpers.hpp"
 #include "timestep.hpp"
 
@@ -23,9 +25,9 @@ struct EnergyTrace {
 
 // Runs two platelets for `duration` us at step dt and records total energy (kinetic from the report plus the
 // backend's potential energy) after every step.
-EnergyTrace run_collision(const PlateletState& s, double dt, double duration) {
+EnergyTrace run_collision(const BackendTest& bt, const PlateletState& s, double dt, double duration) {
   const PlateletTemplate& t = default_template();
-  auto b = make_cpu_backend();
+  auto b = bt.make();
   b->initialize(make_setup(t, test_law(), Box{}, {}, 1), s);
   Dynamics dyn;  // no gravity, no damping
   dyn.dt = dt;
@@ -82,6 +84,8 @@ PlateletState oblique_collision() {
 
 }  // namespace
 
+class RigidDynamics : public BackendTest {};
+
 // Bound: with the automatic step, the total energy of an undamped collision deviates from its initial value by
 // less than 4e-3 of the peak kinetic energy at any time during the collision. That is the bounded fluctuation of
 // velocity Verlet, ~(w dt)^2/8 of the contact's energy, and the automatic step gives w dt ~ 0.16 for a single FF
@@ -90,12 +94,12 @@ PlateletState oblique_collision() {
 // from r to the cutoff) is continuous there, but the force steps by F(cutoff) (~1% of the FF well's deepest
 // force with this law), which costs an O(F(cutoff) v dt) error, of random sign, per sphere pair crossing the
 // cutoff. Halving dt divides the in-collision deviation by ~4 (second order).
-void check_energy(const PlateletState& s, double duration, const char* what) {
+void check_energy(const BackendTest& bt, const PlateletState& s, double duration, const char* what) {
   const double dt = automatic_dt();
   ASSERT_GT(dt, 1e-6);
   ASSERT_LT(dt, 1e-2);
-  const EnergyTrace a = run_collision(s, dt, duration);
-  const EnergyTrace h = run_collision(s, 0.5 * dt, duration);
+  const EnergyTrace a = run_collision(bt, s, dt, duration);
+  const EnergyTrace h = run_collision(bt, s, 0.5 * dt, duration);
   std::cout << what << ": dt " << dt << " us, peak KE " << a.peak_ke << " fJ, PE range [" << a.min_pe << ", "
             << a.max_pe << "] fJ, peak pairs " << a.peak_pairs << ", max |dE|/KEpeak " << a.max_dev / a.peak_ke
             << " (dt/2: " << h.max_dev / a.peak_ke << ", ratio " << a.max_dev / h.max_dev << "), final dE/KEpeak "
@@ -113,9 +117,9 @@ void check_energy(const PlateletState& s, double duration, const char* what) {
   EXPECT_LT(ratio, 5.0) << what << ": second order";
 }
 
-TEST(Dynamics, EnergyConservedInFaceToFaceCollision) { check_energy(face_to_face_collision(), 0.12, "FF collision"); }
+TEST_P(RigidDynamics, EnergyConservedInFaceToFaceCollision) { check_energy(*this, face_to_face_collision(), 0.12, "FF collision"); }
 
-TEST(Dynamics, EnergyConservedInObliqueCollision) { check_energy(oblique_collision(), 0.08, "oblique collision"); }
+TEST_P(RigidDynamics, EnergyConservedInObliqueCollision) { check_energy(*this, oblique_collision(), 0.08, "oblique collision"); }
 
 // Body-frame Euler equations dL/dt = L x omega with omega = I^-1 L, and q' = q (0, omega)/2, by RK4.
 struct Rotor {
@@ -157,14 +161,14 @@ struct FreeBodyRun {
 };
 
 // A single platelet in free space with the given principal moments, advanced by the backend.
-FreeBodyRun run_free_body(Vec3 inertia, Quat q0, Vec3 omega_body, double dt, long long steps, int samples) {
+FreeBodyRun run_free_body(const BackendTest& bt, Vec3 inertia, Quat q0, Vec3 omega_body, double dt, long long steps, int samples) {
   PlateletTemplate t = default_template();
   t.inertia = inertia;
   PlateletState s;
   s.add({0.1, 0.2, 0.3}, q0);
   s.angmom[0] = {inertia.x * omega_body.x, inertia.y * omega_body.y, inertia.z * omega_body.z};
   const Vec3 Lw0 = world_spin(q0, s.angmom[0]);
-  auto b = make_cpu_backend();
+  auto b = bt.make();
   b->initialize(make_setup(t, test_law(), Box{}, {}, 1), s);
   Dynamics dyn;
   dyn.dt = dt;
@@ -181,7 +185,7 @@ FreeBodyRun run_free_body(Vec3 inertia, Quat q0, Vec3 omega_body, double dt, lon
   return out;
 }
 
-TEST(Dynamics, FreeAsymmetricBodyMatchesEulerEquations) {
+TEST_P(RigidDynamics, FreeAsymmetricBodyMatchesEulerEquations) {
   // Principal moments 1 : 2 : 3 (pg um^2), spinning mostly about the major axis, with sizeable components on the
   // other two so that the body nutates strongly; 4000 steps of 0.005 us = 20 us, about 6 turns.
   const Vec3 I{1e-3, 2e-3, 3e-3};
@@ -189,8 +193,8 @@ TEST(Dynamics, FreeAsymmetricBodyMatchesEulerEquations) {
   const Vec3 w0{0.6, 0.5, 2.0};
   const double dt = 0.005, T = 20.0;
   const long long n = std::llround(T / dt);
-  const FreeBodyRun a = run_free_body(I, q0, w0, dt, n, 20);
-  const FreeBodyRun h = run_free_body(I, q0, w0, 0.5 * dt, 2 * n, 20);
+  const FreeBodyRun a = run_free_body(*this, I, q0, w0, dt, n, 20);
+  const FreeBodyRun h = run_free_body(*this, I, q0, w0, 0.5 * dt, 2 * n, 20);
   const Rotor ref = rk4({q0, {I.x * w0.x, I.y * w0.y, I.z * w0.z}}, I, dt / 50, 50 * n);
   // Independent check of the reference itself: it conserves |L| and the rotational energy to high accuracy.
   const Vec3 L0{I.x * w0.x, I.y * w0.y, I.z * w0.z};
@@ -215,13 +219,13 @@ TEST(Dynamics, FreeAsymmetricBodyMatchesEulerEquations) {
 
 // Torque-free symmetric top (I1 = I2): in the body frame the angular velocity's transverse part turns about the
 // symmetry axis at Omega = (I3 - I1)/I1 w3, and in the world frame the symmetry axis precesses about L at |L|/I1.
-TEST(Dynamics, SymmetricTopPrecessesAtTheAnalyticRates) {
+TEST_P(RigidDynamics, SymmetricTopPrecessesAtTheAnalyticRates) {
   const double I1 = 1e-3, I3 = 2.2e-3, w3 = 1.0, wt = 0.3;
   const Vec3 I{I1, I1, I3};
   const Quat q0{1, 0, 0, 0};
   const double dt = 0.002, T = 10.0;
   const long long n = std::llround(T / dt);
-  const FreeBodyRun a = run_free_body(I, q0, {wt, 0, w3}, dt, n, 10);
+  const FreeBodyRun a = run_free_body(*this, I, q0, {wt, 0, w3}, dt, n, 10);
   const double Omega = (I3 - I1) / I1 * w3;
   // Body frame: L_body = (I1 wt cos(Omega T), I1 wt sin(Omega T), I3 w3).
   const double ang = std::atan2(a.L_body.y, a.L_body.x);
@@ -252,7 +256,7 @@ TEST(Dynamics, SymmetricTopPrecessesAtTheAnalyticRates) {
 
 // Linear momentum and total angular momentum about the centre of mass (orbital + spin) of a free cluster of
 // interacting platelets, over many steps with contacts forming and breaking.
-TEST(Dynamics, FreeClusterConservesMomentum) {
+TEST_P(RigidDynamics, FreeClusterConservesMomentum) {
   const PlateletTemplate& t = default_template();
   DenseOptions o;
   o.columns_x = o.columns_y = 1;
@@ -282,7 +286,7 @@ TEST(Dynamics, FreeClusterConservesMomentum) {
       Lscale += norm(orb) + norm(spin);
     }
   };
-  auto b = make_cpu_backend();
+  auto b = make();
   b->initialize(make_setup(t, test_law(), Box{}, {}, 1), s);
   Dynamics dyn;
   dyn.dt = automatic_dt();
@@ -302,8 +306,8 @@ TEST(Dynamics, FreeClusterConservesMomentum) {
   // The interactions redistribute momentum between platelets (the test is not trivially satisfied)...
   EXPECT_GT(dv, 1e-3);
   // ...but the totals stay put.
-  EXPECT_LT(norm(P1 - P0), 1e-12 * ps);
-  EXPECT_LT(norm(L1 - L0), 1e-12 * ls);
+  EXPECT_LT(norm(P1 - P0), tol(1e-12, ps));
+  EXPECT_LT(norm(L1 - L0), tol(1e-12, ls));
 }
 
 // Gravity, damping and velocity scaling on a free platelet, against closed forms of the kick-drift-kick scheme.
@@ -312,8 +316,8 @@ struct FreeRun {
   PlateletState s;
   StepReport r;
 };
-FreeRun run_single(const PlateletState& s0, const Dynamics& dyn, int steps, double scale = 1.0) {
-  auto b = make_cpu_backend();
+FreeRun run_single(const BackendTest& bt, const PlateletState& s0, const Dynamics& dyn, int steps, double scale = 1.0) {
+  auto b = bt.make();
   b->initialize(make_setup(default_template(), test_law(), Box{}, {}, 1), s0);
   b->advance(steps, dyn);
   if (scale != 1.0) b->scale_velocities(scale);
@@ -332,14 +336,14 @@ PlateletState moving_platelet() {
 }
 }  // namespace
 
-TEST(Dynamics, GravityFreeFallIsExactForConstantForce) {
+TEST_P(RigidDynamics, GravityFreeFallIsExactForConstantForce) {
   // Velocity Verlet integrates a constant force exactly: v = v0 + g t, x = x0 + v0 t + g t^2 / 2.
   const PlateletState s0 = moving_platelet();
   Dynamics dyn;
   dyn.dt = 0.01;
   dyn.gravity = {0, 0, -1e-5 * 1e4};
   const int n = 500;
-  const FreeRun f = run_single(s0, dyn, n);
+  const FreeRun f = run_single(*this, s0, dyn, n);
   const double T = n * dyn.dt;
   EXPECT_NEAR(f.s.vel[0].z, s0.vel[0].z + dyn.gravity.z * T, 1e-13);
   EXPECT_NEAR(f.s.pos[0].z, s0.pos[0].z + s0.vel[0].z * T + 0.5 * dyn.gravity.z * T * T, 1e-12);
@@ -350,7 +354,7 @@ TEST(Dynamics, GravityFreeFallIsExactForConstantForce) {
   EXPECT_NEAR(f.r.sum_net_force, default_template().mass * 0.1, 1e-15);
 }
 
-TEST(Dynamics, ViscousDampingDecaysAtItsRate) {
+TEST_P(RigidDynamics, ViscousDampingDecaysAtItsRate) {
   // With only viscous damping each half kick multiplies v (and the body L, whose length the free rotation keeps)
   // by (1 - c dt/2): after n steps the factor is (1 - c dt/2)^(2n) ~ exp(-c t).
   const PlateletState s0 = moving_platelet();
@@ -358,14 +362,14 @@ TEST(Dynamics, ViscousDampingDecaysAtItsRate) {
   dyn.dt = 0.01;
   dyn.damping.viscous = 0.5;  // 1/us
   const int n = 300;
-  const FreeRun f = run_single(s0, dyn, n);
+  const FreeRun f = run_single(*this, s0, dyn, n);
   const double factor = std::pow(1 - 0.5 * dyn.damping.viscous * dyn.dt, 2 * n);
   EXPECT_NEAR(norm(f.s.vel[0]) / norm(s0.vel[0]), factor, 1e-12);
   EXPECT_NEAR(norm(f.s.angmom[0]) / norm(s0.angmom[0]), factor, 1e-12);
   EXPECT_NEAR(factor, std::exp(-dyn.damping.viscous * n * dyn.dt), 2e-3);
 }
 
-TEST(Dynamics, LocalDampingReducesTheDrivingForceAgainstTheMotion) {
+TEST_P(RigidDynamics, LocalDampingReducesTheDrivingForceAgainstTheMotion) {
   // Cundall local damping with coefficient a: a platelet falling from rest feels (1 - a) of its weight once it
   // moves (the very first half kick, at v = 0, is undamped): v_z(n) = g dt (n - a (n - 1/2)).
   PlateletState s0 = moving_platelet();
@@ -376,23 +380,25 @@ TEST(Dynamics, LocalDampingReducesTheDrivingForceAgainstTheMotion) {
   dyn.gravity = {0, 0, -0.1};
   dyn.damping.local = 0.3;
   const int n = 200;
-  const FreeRun f = run_single(s0, dyn, n);
+  const FreeRun f = run_single(*this, s0, dyn, n);
   EXPECT_NEAR(f.s.vel[0].z, dyn.gravity.z * dyn.dt * (n - 0.3 * (n - 0.5)), 1e-12);
   EXPECT_EQ(f.s.vel[0].x, 0.0);
   // Without motion there is nothing to damp: a platelet at rest under no force stays at rest.
   Dynamics none;
   none.dt = 0.01;
   none.damping.local = 0.3;
-  const FreeRun g = run_single(s0, none, 10);
+  const FreeRun g = run_single(*this, s0, none, 10);
   EXPECT_EQ(norm(g.s.vel[0]), 0.0);
 }
 
-TEST(Dynamics, ScaleVelocitiesScalesTranslationAndRotation) {
+TEST_P(RigidDynamics, ScaleVelocitiesScalesTranslationAndRotation) {
   const PlateletState s0 = moving_platelet();
   Dynamics dyn;
   dyn.dt = 0.01;
-  const FreeRun a = run_single(s0, dyn, 3), b = run_single(s0, dyn, 3, 0.99);
+  const FreeRun a = run_single(*this, s0, dyn, 3), b = run_single(*this, s0, dyn, 3, 0.99);
   EXPECT_NEAR(norm(b.s.vel[0]) / norm(a.s.vel[0]), 0.99, 1e-15);
   EXPECT_NEAR(norm(b.s.angmom[0]) / norm(a.s.angmom[0]), 0.99, 1e-15);
   EXPECT_NEAR(b.r.kinetic_energy / a.r.kinetic_energy, 0.99 * 0.99, 1e-14);
 }
+
+CLAYDEM_BACKEND_TESTS(RigidDynamics);

@@ -1,10 +1,12 @@
 // The CPU backend's neighbour search (Morton-sorted cells, Verlet list with skin, broad phase, periodic minimum
-// image, wall lists) against the brute-force all-pairs oracle reference_forces(), on dense configurations.
+// image, wall lists) against the brute-force all-pairs oracle reference_forces(), on dense configurations. The
+// oracle comparisons run for every backend and mode (tests/backend_params.hpp); thread-count tests are CPU only.
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <iostream>
 
+#include "backend_params.hpp"
 #include "test_helpers.hpp"
 
 using namespace claydem;
@@ -100,10 +102,12 @@ std::vector<Wall> walls_around(const PlateletTemplate& t, const PlateletState& s
 // to a round-off in the separation is alpha eps |x| / r: ~1e-13 at the 0.0006 um closest pair of the built
 // configurations, ~2e-12 at r_min, where the backend (world sphere positions) and the oracle (centre difference plus
 // lever arms) may differ by that much. So moved states are checked to 1e-11 of the platelet's load.
-ReferenceForces expect_matches_reference(Backend& b, const PlateletTemplate& t, const LawTable& law, const Box& box,
-                                         const std::vector<Wall>& walls, bool moved = false) {
+ReferenceForces expect_matches_reference(const BackendTest& bt, Backend& b, const PlateletTemplate& t,
+                                         const LawTable& law, const Box& box, const std::vector<Wall>& walls,
+                                         bool moved = false) {
   const bool all_touch = !moved;
-  const double kRel = moved ? 1e-11 : kBuiltRel;
+  const double kRel = bt.rel(moved ? 1e-11 : kBuiltRel);
+  const double kAbs = bt.tol(0.0, 0.0);  // the fixed-point rounding of a GPU mode (0 on the CPU)
   PlateletState s;
   b.download(s);
   const ReferenceForces ref = reference_forces(t, law, s, box, walls);
@@ -113,8 +117,8 @@ ReferenceForces expect_matches_reference(Backend& b, const PlateletTemplate& t, 
   int loaded = 0;
   double ferr = 0, terr = 0;
   for (int p = 0; p < s.count(); ++p) {
-    EXPECT_LE(norm(s.force[p] - ref.force[p]), kRel * scale.force[p]) << "platelet " << p;
-    EXPECT_LE(norm(s.torque[p] - ref.torque[p]), kRel * scale.torque[p]) << "platelet " << p;
+    EXPECT_LE(norm(s.force[p] - ref.force[p]), kRel * scale.force[p] + kAbs) << "platelet " << p;
+    EXPECT_LE(norm(s.torque[p] - ref.torque[p]), kRel * scale.torque[p] + kAbs) << "platelet " << p;
     if (scale.force[p] > 0) {
       ferr = std::max(ferr, norm(s.force[p] - ref.force[p]) / scale.force[p]);
       terr = std::max(terr, norm(s.torque[p] - ref.torque[p]) / scale.torque[p]);
@@ -130,15 +134,17 @@ ReferenceForces expect_matches_reference(Backend& b, const PlateletTemplate& t, 
   const double e = b.potential_energy();
   EXPECT_NEAR(e, ref.energy, kRel * std::fabs(ref.energy) + 1e-15);
   const StepReport r = b.report();
-  EXPECT_EQ(r.interacting_pairs, ref.pairs);
-  EXPECT_EQ(r.wall_pairs, ref.class_pairs[3] + ref.class_pairs[4]);
+  if (!bt.param().mixed) {  // a float distance may put a pair at the cutoff on the other side
+    EXPECT_EQ(r.interacting_pairs, ref.pairs);
+    EXPECT_EQ(r.wall_pairs, ref.class_pairs[3] + ref.class_pairs[4]);
+  }
   EXPECT_GE(r.list_pairs, r.interacting_pairs);
   EXPECT_EQ(r.wall_force.size(), walls.size());
   for (size_t w = 0; w < walls.size() && w < r.wall_force.size(); ++w) {
     if (all_touch) EXPECT_GT(norm(ref.wall_force[w]), 0.0) << "wall " << walls[w].name << " is touched";
     double wscale = 0;  // the wall's load: sum of its pair force magnitudes
     for (int p = 0; p < s.count(); ++p) wscale += scale.force[p];
-    EXPECT_LE(norm(r.wall_force[w] - ref.wall_force[w]), kRel * wscale) << "wall " << walls[w].name;
+    EXPECT_LE(norm(r.wall_force[w] - ref.wall_force[w]), kRel * wscale + kAbs) << "wall " << walls[w].name;
   }
   return ref;
 }
@@ -149,6 +155,16 @@ std::unique_ptr<Backend> cpu_backend(const PlateletTemplate& t, const LawTable& 
   b->initialize(make_setup(t, law, box, walls, threads), s);
   return b;
 }
+
+class NeighbourLists : public BackendTest {
+ public:
+  std::unique_ptr<Backend> backend(const PlateletTemplate& t, const LawTable& law, const Box& box,
+                                   const std::vector<Wall>& walls, const PlateletState& s, int threads) const {
+    auto b = make();
+    b->initialize(make_setup(t, law, box, walls, threads), s);
+    return b;
+  }
+};
 
 }  // namespace
 
@@ -161,19 +177,19 @@ TEST(Neighbours, DenseConfigurationIsDenseAndValid) {
   EXPECT_LT(smin, 0.0025);  // but some pairs are close, deep in the repulsive part of the law
 }
 
-TEST(Neighbours, ForcesMatchBruteForceInFreeSpace) {
+TEST_P(NeighbourLists, ForcesMatchBruteForceInFreeSpace) {
   const PlateletTemplate& t = default_template();
   const LawTable law = test_law();
   const PlateletState& s = free_space_config();
-  auto b = cpu_backend(t, law, Box{}, {}, s, 2);
-  const ReferenceForces ref = expect_matches_reference(*b, t, law, Box{}, {});
+  auto b = backend(t, law, Box{}, {}, s, 2);
+  const ReferenceForces ref = expect_matches_reference(*this, *b, t, law, Box{}, {});
   // All three classes take part, in numbers.
   EXPECT_GT(ref.class_pairs[static_cast<int>(LawClass::FF)], 1000);
   EXPECT_GT(ref.class_pairs[static_cast<int>(LawClass::EF)], 10);
   EXPECT_GT(ref.class_pairs[static_cast<int>(LawClass::EE)], 0);
 }
 
-TEST(Neighbours, ForcesMatchBruteForceInPeriodicBox) {
+TEST_P(NeighbourLists, ForcesMatchBruteForceInPeriodicBox) {
   const PlateletTemplate& t = default_template();
   const LawTable law = test_law();
   const PeriodicScene& c = periodic_config();
@@ -190,20 +206,20 @@ TEST(Neighbours, ForcesMatchBruteForceInPeriodicBox) {
         ++across;
     }
   EXPECT_GE(across, 5) << "pairs across the periodic boundary";
-  auto b = cpu_backend(t, law, c.box, {}, c.state, 2);
-  const ReferenceForces ref = expect_matches_reference(*b, t, law, c.box, {});
+  auto b = backend(t, law, c.box, {}, c.state, 2);
+  const ReferenceForces ref = expect_matches_reference(*this, *b, t, law, c.box, {});
   // Without the periodic images the forces would differ: the test is sensitive to the boundary.
   const ReferenceForces open = reference_forces(t, law, c.state, Box{}, {});
   EXPECT_GT(ref.pairs, open.pairs);
 }
 
-TEST(Neighbours, ForcesMatchBruteForceWithWalls) {
+TEST_P(NeighbourLists, ForcesMatchBruteForceWithWalls) {
   const PlateletTemplate& t = default_template();
   const LawTable law = test_law();
   const PlateletState& s = free_space_config();
   const std::vector<Wall> walls = walls_around(t, s);
-  auto b = cpu_backend(t, law, Box{}, walls, s, 2);
-  const ReferenceForces ref = expect_matches_reference(*b, t, law, Box{}, walls);
+  auto b = backend(t, law, Box{}, walls, s, 2);
+  const ReferenceForces ref = expect_matches_reference(*this, *b, t, law, Box{}, walls);
   EXPECT_GT(ref.class_pairs[static_cast<int>(LawClass::FW)] + ref.class_pairs[static_cast<int>(LawClass::EW)], 10);
 }
 
@@ -243,7 +259,10 @@ TEST(Neighbours, OneAndTwoThreadsAgree) {
 
 // Moves every platelet by a known displacement bound per step (translation and rotation) and checks the Verlet
 // list is kept while the bound stays under skin/2 and rebuilt once it exceeds it, with forces exact throughout.
-void check_rebuild_path(const PlateletState& s0, const Box& box, const std::vector<Wall>& walls) {
+// The list's keep/rebuild decisions are the CPU backend's (relative motion of each platelet pair against the skin);
+// another backend has its own, so there only the forces are checked after each step, and that it rebuilt.
+void check_rebuild_path(const BackendTest& bt, const PlateletState& s0, const Box& box, const std::vector<Wall>& walls) {
+  const bool cpu = bt.is_cpu();
   const PlateletTemplate& t = default_template();
   const LawTable law = test_law();
   const double skin = 0.005, half = 0.5 * skin, dt = 1e-5;
@@ -260,26 +279,26 @@ void check_rebuild_path(const PlateletState& s0, const Box& box, const std::vect
     const Vec3 wb = transpose_mul(rotation_matrix(s.quat[p]), omega);
     s.angmom[p] = {t.inertia.x * wb.x, t.inertia.y * wb.y, t.inertia.z * wb.z};
   }
-  auto b = make_cpu_backend();
+  auto b = bt.make();
   b->initialize(make_setup(t, law, box, walls, 2, skin), s);
-  const ReferenceForces r0 = expect_matches_reference(*b, t, law, box, walls);
+  const ReferenceForces r0 = expect_matches_reference(bt, *b, t, law, box, walls);
   const long long rebuilds0 = b->report().rebuilds;
   Dynamics dyn;
   dyn.dt = dt;
   b->advance(1, dyn);  // displacement bound 0.75 * skin/2 since the last rebuild: list kept
-  EXPECT_EQ(b->report().rebuilds, rebuilds0);
-  const ReferenceForces r1 = expect_matches_reference(*b, t, law, box, walls, true);
+  if (cpu) EXPECT_EQ(b->report().rebuilds, rebuilds0);
+  const ReferenceForces r1 = expect_matches_reference(bt, *b, t, law, box, walls, true);
   EXPECT_NE(r1.pairs, r0.pairs) << "sphere pairs entered or left the cutoff on the kept list";
   b->advance(1, dyn);  // 1.5 * skin/2: rebuilt
-  EXPECT_EQ(b->report().rebuilds, rebuilds0 + 1);
-  const ReferenceForces r2 = expect_matches_reference(*b, t, law, box, walls, true);
+  if (cpu) EXPECT_EQ(b->report().rebuilds, rebuilds0 + 1);
+  const ReferenceForces r2 = expect_matches_reference(bt, *b, t, law, box, walls, true);
   EXPECT_NE(r2.pairs, r1.pairs);
   b->advance(3, dyn);  // and on: one more rebuild every second step
-  EXPECT_GE(b->report().rebuilds, rebuilds0 + 2);
-  expect_matches_reference(*b, t, law, box, walls, true);
+  EXPECT_GE(b->report().rebuilds, rebuilds0 + (cpu ? 2 : 1));
+  expect_matches_reference(bt, *b, t, law, box, walls, true);
 }
 
-TEST(Neighbours, RebuildPathFreeSpaceWithWalls) {
+TEST_P(NeighbourLists, RebuildPathFreeSpaceWithWalls) {
   const PlateletState& s = free_space_config();
   // Walls 0.002-0.003 um away: platelets moving outwards by up to 0.0024 um per step would cross them, so
   // take them 0.006 um further out (still within cutoff + skin of the list).
@@ -287,17 +306,17 @@ TEST(Neighbours, RebuildPathFreeSpaceWithWalls) {
   walls[0].point.z -= 0.006;
   walls[1].point -= 0.006 * walls[1].normal;
   walls[2].radius += 0.006;
-  check_rebuild_path(s, Box{}, walls);
+  check_rebuild_path(*this, s, Box{}, walls);
 }
 
-TEST(Neighbours, RebuildPathPeriodic) {
+TEST_P(NeighbourLists, RebuildPathPeriodic) {
   const PeriodicScene& c = periodic_config();
-  check_rebuild_path(c.state, c.box, {});
+  check_rebuild_path(*this, c.state, c.box, {});
 }
 
 // Newton's third law including torques: for an isolated pair, F_a + F_b = 0 and the total torque about a common
 // point, T_a + x_a x F_a + T_b + x_b x F_b, vanishes. The pair sits far from the origin so the lever arms matter.
-TEST(Neighbours, IsolatedPairForceAndTorqueCancel) {
+TEST_P(NeighbourLists, IsolatedPairForceAndTorqueCancel) {
   const PlateletTemplate& t = default_template();
   const LawTable law = test_law();
   const Vec3 far{3.0, -2.0, 5.0};
@@ -319,7 +338,7 @@ TEST(Neighbours, IsolatedPairForceAndTorqueCancel) {
     PlateletState s;
     s.add(far, {1, 0, 0, 0});
     s.add(place_at_separation(t, far, {1, 0, 0, 0}, pose.qb, pose.dir, pose.sep), pose.qb);
-    auto b = cpu_backend(t, law, Box{}, {}, s, 2);
+    auto b = backend(t, law, Box{}, {}, s, 2);
     PlateletState o;
     b->download(o);
     const Vec3 fsum = o.force[0] + o.force[1];
@@ -328,7 +347,9 @@ TEST(Neighbours, IsolatedPairForceAndTorqueCancel) {
     const double ts = norm(o.torque[0]) + norm(cross(o.pos[0], o.force[0]));
     EXPECT_GT(fs, 0.01) << pose.what;
     EXPECT_GT(b->report().interacting_pairs, 0) << pose.what;
-    EXPECT_LE(norm(fsum), 1e-13 * fs) << pose.what;
-    EXPECT_LE(norm(tsum), 1e-13 * ts) << pose.what;
+    EXPECT_LE(norm(fsum), tol(1e-13, fs)) << pose.what;
+    EXPECT_LE(norm(tsum), tol(1e-13, ts)) << pose.what;
   }
 }
+
+CLAYDEM_BACKEND_TESTS(NeighbourLists);

@@ -1,11 +1,13 @@
 // Walls: the force and torque of a plane and of the inside of a cylinder on a platelet equal the sphere-wall law
 // summed by hand over the template spheres, and the wall records minus that force (and the sum of the normal
 // loads). Separations and directions are computed here from the geometry, not with the library's helper.
+// Run for every backend and mode (tests/backend_params.hpp).
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <iostream>
 
+#include "backend_params.hpp"
 #include "test_helpers.hpp"
 
 using namespace claydem;
@@ -74,7 +76,7 @@ Vec3 place_near_wall(const PlateletTemplate& t, Vec3 x, Quat q, const Wall& w, d
   return x;
 }
 
-void expect_backend_matches(const PlateletTemplate& t, const LawTable& law, Vec3 x, Quat q,
+void expect_backend_matches(const BackendTest& bt, const PlateletTemplate& t, const LawTable& law, Vec3 x, Quat q,
                             const std::vector<Wall>& walls, int threads, const char* what) {
   std::vector<HandSum> h;
   HandSum total;
@@ -87,24 +89,24 @@ void expect_backend_matches(const PlateletTemplate& t, const LawTable& law, Vec3
   }
   PlateletState s;
   s.add(x, q);
-  auto b = make_cpu_backend();
+  auto b = bt.make();
   b->initialize(make_setup(t, law, Box{}, walls, threads), s);
   PlateletState o;
   b->download(o);
   const StepReport r = b->report();
   const double fs = norm(total.force), ts = norm(total.torque) + 1e-3 * fs;
   EXPECT_GT(fs, 0.01) << what;
-  EXPECT_LE(norm(o.force[0] - total.force), 1e-12 * fs) << what;
-  EXPECT_LE(norm(o.torque[0] - total.torque), 1e-12 * ts) << what;
+  EXPECT_LE(norm(o.force[0] - total.force), bt.tol(1e-12, fs)) << what;
+  EXPECT_LE(norm(o.torque[0] - total.torque), bt.tol(1e-12, ts)) << what;
   EXPECT_EQ(r.wall_pairs, total.pairs) << what;
-  EXPECT_NEAR(b->potential_energy(), total.energy, 1e-12 * std::fabs(total.energy)) << what;
+  EXPECT_NEAR(b->potential_energy(), total.energy, bt.rel(1e-12) * std::fabs(total.energy)) << what;
   ASSERT_EQ(r.wall_force.size(), walls.size());
   ASSERT_EQ(r.wall_normal.size(), walls.size());
   for (size_t w = 0; w < walls.size(); ++w) {
     EXPECT_GT(h[w].pairs, 0) << what << ": wall " << w << " is touched";
     // The wall feels minus the platelet's force from that wall, and the sum of the normal loads.
-    EXPECT_LE(norm(r.wall_force[w] + h[w].force), 1e-12 * fs) << what << ": wall " << w;
-    EXPECT_NEAR(r.wall_normal[w], h[w].normal, 1e-12 * std::fabs(h[w].normal) + 1e-15) << what << ": wall " << w;
+    EXPECT_LE(norm(r.wall_force[w] + h[w].force), bt.tol(1e-12, fs)) << what << ": wall " << w;
+    EXPECT_NEAR(r.wall_normal[w], h[w].normal, bt.tol(1e-12, std::fabs(h[w].normal)) + 1e-15) << what << ": wall " << w;
   }
   // The oracle agrees too (independent of the backend's wall lists).
   const PairProbe p = probe_wall(t, law, x, q, walls);
@@ -120,9 +122,11 @@ Quat quat_z_to(Vec3 n, double twist) {
   return normalized(quat_from_axis_angle((1.0 / norm(c)) * c, std::acos(std::clamp(dot(z, n), -1.0, 1.0))) * tw);
 }
 
+class Walls : public BackendTest {};
+
 }  // namespace
 
-TEST(Walls, TiltedPlaneMatchesHandSum) {
+TEST_P(Walls, TiltedPlaneMatchesHandSum) {
   const PlateletTemplate& t = default_template();
   const LawTable law = test_law();
   Wall w;
@@ -133,19 +137,19 @@ TEST(Walls, TiltedPlaneMatchesHandSum) {
   // Face nearly parallel to the plane (FW pairs over much of the face; 3 mrad tilt gives a torque) ...
   const Quat q_face = normalized(quat_from_axis_angle({0.6, 0.8, 0}, 0.003) * quat_z_to(w.normal, 0.4));
   const Vec3 x1 = place_near_wall(t, {0, 0, 1}, q_face, w, 0.0018);
-  expect_backend_matches(t, law, x1, q_face, {w}, 2, "plane, face nearly parallel");
+  expect_backend_matches(*this, t, law, x1, q_face, {w}, 2, "plane, face nearly parallel");
   const HandSum h1 = hand_sum(t, law, x1, q_face, w);
   EXPECT_GT(h1.pairs, 300);
   // ... and tilted by 0.25 rad, touching with one edge first (EW and FW pairs, large torque).
   const Quat q_edge = normalized(quat_from_axis_angle({1, 0, 0}, 0.25) * quat_z_to(w.normal, 1.1));
   const Vec3 x2 = place_near_wall(t, {0, 0, 1}, q_edge, w, 0.0012);
-  expect_backend_matches(t, law, x2, q_edge, {w}, 1, "plane, edge first");
+  expect_backend_matches(*this, t, law, x2, q_edge, {w}, 1, "plane, edge first");
   const HandSum h2 = hand_sum(t, law, x2, q_edge, w);
   EXPECT_GT(h2.edge_pairs, 0);
   EXPECT_GT(norm(h2.torque), 1e-3 * norm(h2.force));
 }
 
-TEST(Walls, CylinderMatchesHandSum) {
+TEST_P(Walls, CylinderMatchesHandSum) {
   const PlateletTemplate& t = default_template();
   const LawTable law = test_law();
   Wall cyl;
@@ -159,13 +163,13 @@ TEST(Walls, CylinderMatchesHandSum) {
   // Face-on to the curved wall: the face's middle touches, the rim curves away (radius 2 against a 1 um plate).
   const Quat q_face = quat_z_to(out, 0.3);
   const Vec3 x1 = place_near_wall(t, start, q_face, cyl, 0.0015);
-  expect_backend_matches(t, law, x1, q_face, {cyl}, 1, "cylinder, face-on");
+  expect_backend_matches(*this, t, law, x1, q_face, {cyl}, 1, "cylinder, face-on");
   EXPECT_GT(hand_sum(t, law, x1, q_face, cyl).pairs, 5);
   // Edge-on: the platelet's plane contains the radial direction, its edge spheres meet the wall (EW).
   const Vec3 tangent{-std::sin(phi), std::cos(phi), 0};
   const Quat q_edge = normalized(quat_from_axis_angle(out, 0.15) * quat_z_to(tangent, 0.2));
   const Vec3 x2 = place_near_wall(t, start, q_edge, cyl, 0.0012);
-  expect_backend_matches(t, law, x2, q_edge, {cyl}, 2, "cylinder, edge-on");
+  expect_backend_matches(*this, t, law, x2, q_edge, {cyl}, 2, "cylinder, edge-on");
   const HandSum h2 = hand_sum(t, law, x2, q_edge, cyl);
   EXPECT_GT(h2.edge_pairs, 0);
   // At 0.0012 um (< ell) the wall repels: the force points towards the axis, nearly radially.
@@ -174,7 +178,7 @@ TEST(Walls, CylinderMatchesHandSum) {
 
 // A platelet in the corner between the bottom platen and the cylinder: both walls load it, each wall records its
 // own share.
-TEST(Walls, CornerPlateAndCylinderRecordedSeparately) {
+TEST_P(Walls, CornerPlateAndCylinderRecordedSeparately) {
   const PlateletTemplate& t = default_template();
   const LawTable law = test_law();
   Wall bottom;
@@ -189,12 +193,12 @@ TEST(Walls, CornerPlateAndCylinderRecordedSeparately) {
   const Quat q = normalized(quat_from_axis_angle({0, 0, 1}, 0.05) * quat_z_to(out, 0.37));  // standing, face to the wall
   Vec3 x = place_near_wall(t, {0.9, 0, 0.6}, q, cyl, 0.0016);
   x = place_near_wall(t, x, q, bottom, 0.0021);
-  expect_backend_matches(t, law, x, q, {bottom, cyl}, 2, "corner");
+  expect_backend_matches(*this, t, law, x, q, {bottom, cyl}, 2, "corner");
 }
 
 // A moving platen: advance() moves it by speed * dt along its normal each step, the list follows, and the
 // forces still match the hand sum at the new position.
-TEST(Walls, MovingPlatenForcesFollowIt) {
+TEST_P(Walls, MovingPlatenForcesFollowIt) {
   // A heavy platelet (mass and inertia x 1e8) stays put while the platen comes down on it.
   PlateletTemplate t = default_template();
   t.mass *= 1e8;
@@ -210,9 +214,9 @@ TEST(Walls, MovingPlatenForcesFollowIt) {
   const HandSum h0 = hand_sum(t, law, x, q, top);
   PlateletState s;
   s.add(x, q);
-  auto b = make_cpu_backend();
+  auto b = make();
   b->initialize(make_setup(t, law, Box{}, {top}, 1), s);
-  EXPECT_LE(norm(b->report().wall_force[0] + h0.force), 1e-12 * norm(h0.force));
+  EXPECT_LE(norm(b->report().wall_force[0] + h0.force), tol(1e-12, norm(h0.force)));
   Dynamics dyn;
   dyn.dt = 0.001;  // 0.0001 um per step: 80 steps take the platen 0.008 um closer, past skin/2
   b->advance(80, dyn);
@@ -226,7 +230,9 @@ TEST(Walls, MovingPlatenForcesFollowIt) {
             << " pairs, " << norm(h.force) << " nN after 80 steps\n";
   EXPECT_GT(h.pairs, 300);
   EXPECT_GT(norm(h.force), 10 * norm(h0.force)) << "the platen now presses on the platelet";
-  EXPECT_LE(norm(o.force[0] - h.force), 1e-12 * norm(h.force));
-  EXPECT_LE(norm(b->report().wall_force[0] + h.force), 1e-12 * norm(h.force));
+  EXPECT_LE(norm(o.force[0] - h.force), tol(1e-12, norm(h.force)));
+  EXPECT_LE(norm(b->report().wall_force[0] + h.force), tol(1e-12, norm(h.force)));
   EXPECT_GE(b->report().rebuilds, 2);
 }
+
+CLAYDEM_BACKEND_TESTS(Walls);

@@ -156,10 +156,10 @@ std::vector<std::string> unvalidated_options(const Case& c) {
       check(k + "servo.inertial_cap", where, st.servo_inertial_cap > 0 ? st.servo_inertial_cap : 1e300);
     }
   }
-  if (const char* p = std::getenv("CLAYDEM_GPU_PRECISION"))
-    if (std::string(p) != "double")
-      out.push_back(fmt::format("CLAYDEM_GPU_PRECISION = {} (CUDA backend): only double precision is validated; mixed "
-                                "precision has not been measured against it", p));
+  const std::string precision = c.backend.mode("cuda", "precision", "double");
+  if (precision != "double" && c.backend.name != "cpu")
+    out.push_back(fmt::format("backend.cuda.precision = {} (CUDA backend): only double precision is validated; mixed "
+                              "precision has not been measured against it", precision));
   return out;
 }
 

@@ -1,6 +1,7 @@
 // The interface every compute backend (OpenMP CPU, CUDA) implements. The host driver reaches kernels only
 // through it; nothing here needs a CUDA header.
 #pragma once
+#include <map>
 #include <memory>
 #include <string>
 #include <vector>
@@ -66,9 +67,26 @@ class Backend {
   virtual double potential_energy() = 0;
 };
 
+// How a backend computes: the case's [backend] section (read by host/case.cpp from the registry,
+// include/claydem/backend_registry.hpp), written into case.resolved.toml; the backend's name() says which modes ran.
+struct BackendOptions {
+  std::string name = "auto";  // backend.name: "auto" or a registered backend
+  std::string law = "auto";   // backend.law: "auto" (exponents 6/5 compiled in when the case has them) or "general"
+  // Per-backend modes, keyed "<backend>.<key>" (backend.cuda.precision = "mixed" is modes["cuda.precision"]); a
+  // backend takes the registry's default for a key that is absent.
+  std::map<std::string, std::string> modes;
+  std::string mode(const std::string& backend, const std::string& key, const std::string& fallback) const {
+    auto it = modes.find(backend + "." + key);
+    return it == modes.end() ? fallback : it->second;
+  }
+};
+
+// Factories with the default modes (tests); the registry's factories take the options.
 std::unique_ptr<Backend> make_cpu_backend();
+std::unique_ptr<Backend> make_cpu_backend(const BackendOptions& options);
 // Null when claydem was built without CUDA or no device is present.
 std::unique_ptr<Backend> make_cuda_backend();
+std::unique_ptr<Backend> make_cuda_backend(const BackendOptions& options);
 bool cuda_backend_available();
 
 }  // namespace claydem

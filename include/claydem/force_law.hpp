@@ -30,31 +30,34 @@ struct LawClassParams {
   double ell = 0;  // um, length scale: zero of the first term
 };
 
+// ---- The law as one policy -----------------------------------------------------------------------------------
+// A law is (1) its per-class coefficients in the form the kernels use (LawCoeffsT), (2) the table that selects
+// them by class (LawTableT: pair_coeffs() for sphere-sphere classes, wall_coeffs() for sphere-wall ones), and
+// (3) one templated evaluation, law_force_t<Form>(coeffs, shape, r), for any precision (Real = double on the CPU
+// and the GPU, float for the GPU's mixed precision) and any compiled form (LawForm). The CPU loops, the GPU kernels
+// and the calibration basis (law_inverse_powers, law_hump) all use these; a new law is a new coefficient form,
+// its evaluation here, and its reader (read_law in host/case.cpp).
+
 // Shared shape parameters (the paper uses the same for every class).
-struct LawShape {
+template <class Real>
+struct LawShapeT {
   int alpha = 6;
   int beta = 5;
-  double k = 1000.0;        // 1/um, logistic steepness
-  double r_logistic = 0.004;  // um, logistic centre
-  double cutoff = 0.010;    // um, no force beyond this surface separation
-  double r_min = 2.0e-4;    // um, separation clamp (see above)
+  Real k = Real(1000.0);          // 1/um, logistic steepness
+  Real r_logistic = Real(0.004);  // um, logistic centre
+  Real cutoff = Real(0.010);      // um, no force beyond this surface separation
+  Real r_min = Real(2.0e-4);      // um, separation clamp (see above)
 };
+using LawShape = LawShapeT<double>;
 
 // The per-class coefficients in the form the kernels use.
-struct LawCoeffs {
-  double a_alpha;  // A l^alpha
-  double a_beta;   // A l^beta
-  double B;
+template <class Real>
+struct LawCoeffsT {
+  Real a_alpha;  // A l^alpha
+  Real a_beta;   // A l^beta
+  Real B;
 };
-
-struct LawTable {
-  LawShape shape;
-  LawCoeffs cls[kNumLawClasses];
-};
-
-inline LawCoeffs make_coeffs(const LawClassParams& p, const LawShape& s) {
-  return LawCoeffs{p.A * std::pow(p.ell, s.alpha), p.A * std::pow(p.ell, s.beta), p.B};
-}
+using LawCoeffs = LawCoeffsT<double>;
 
 CLAYDEM_HD int pair_class(int kind_a, int kind_b) {
   // FF when both are face spheres, EE when both are edge spheres, otherwise EF.
@@ -62,51 +65,111 @@ CLAYDEM_HD int pair_class(int kind_a, int kind_b) {
 }
 CLAYDEM_HD int wall_class(int kind) { return kind == kFace ? 3 : 4; }
 
-CLAYDEM_HD double ipow(double x, int n) {
-  double r = 1.0;
+template <class Real>
+struct LawTableT {
+  LawShapeT<Real> shape;
+  LawCoeffsT<Real> cls[kNumLawClasses];
+  // The coefficients of a sphere-sphere class (pair_class: 0 FF, 1 EF, 2 EE), selected by value: no indexed
+  // load, so a vector loop if-converts it (the CPU pair kernel) and a GPU thread reads no local array.
+  CLAYDEM_HD LawCoeffsT<Real> pair_coeffs(int c) const {
+    return {c == 0 ? cls[0].a_alpha : (c == 1 ? cls[1].a_alpha : cls[2].a_alpha),
+            c == 0 ? cls[0].a_beta : (c == 1 ? cls[1].a_beta : cls[2].a_beta),
+            c == 0 ? cls[0].B : (c == 1 ? cls[1].B : cls[2].B)};
+  }
+  // The coefficients of the sphere-wall class of a sphere of this kind (FW, EW).
+  CLAYDEM_HD const LawCoeffsT<Real>& wall_coeffs(int kind) const { return cls[wall_class(kind)]; }
+};
+using LawTable = LawTableT<double>;
+
+// The table in another precision (the GPU's mixed mode: float).
+template <class Real>
+LawTableT<Real> law_table_as(const LawTable& t) {
+  LawTableT<Real> r;
+  r.shape.alpha = t.shape.alpha;
+  r.shape.beta = t.shape.beta;
+  r.shape.k = static_cast<Real>(t.shape.k);
+  r.shape.r_logistic = static_cast<Real>(t.shape.r_logistic);
+  r.shape.cutoff = static_cast<Real>(t.shape.cutoff);
+  r.shape.r_min = static_cast<Real>(t.shape.r_min);
+  for (int k = 0; k < kNumLawClasses; ++k)
+    r.cls[k] = {static_cast<Real>(t.cls[k].a_alpha), static_cast<Real>(t.cls[k].a_beta), static_cast<Real>(t.cls[k].B)};
+  return r;
+}
+
+inline LawCoeffs make_coeffs(const LawClassParams& p, const LawShape& s) {
+  return LawCoeffs{p.A * std::pow(p.ell, s.alpha), p.A * std::pow(p.ell, s.beta), p.B};
+}
+
+template <class Real>
+CLAYDEM_HD Real ipow(Real x, int n) {
+  Real r = Real(1);
   for (int i = 0; i < n; ++i) r *= x;
   return r;
 }
 
+// exp in the evaluation's precision: the GPU's fast single-precision exponential for float in device code.
+CLAYDEM_HD double law_exp(double x) { return exp(x); }
+CLAYDEM_HD float law_exp(float x) {
+#if defined(__CUDA_ARCH__) || defined(__HIP_DEVICE_COMPILE__)
+  return __expf(x);
+#else
+  return std::exp(x);
+#endif
+}
+
 // The law's basis terms at separation r (clamped at r_min): F = a_alpha*inv_alpha - a_beta*inv_beta + B*hump.
 // Calibration fits the coefficients from sums of exactly these terms, so they are defined once, here.
-CLAYDEM_HD double clamp_separation(const LawShape& s, double r) { return r < s.r_min ? s.r_min : r; }
-CLAYDEM_HD void law_inverse_powers(const LawShape& s, double r_clamped, double& inv_alpha, double& inv_beta) {
-  const double inv = 1.0 / r_clamped;
+template <class Real>
+CLAYDEM_HD Real clamp_separation(const LawShapeT<Real>& s, Real r) { return r < s.r_min ? s.r_min : r; }
+template <class Real>
+CLAYDEM_HD void law_inverse_powers(const LawShapeT<Real>& s, Real r_clamped, Real& inv_alpha, Real& inv_beta) {
+  const Real inv = Real(1) / r_clamped;
   inv_beta = ipow(inv, s.beta);
   inv_alpha = inv_beta * ipow(inv, s.alpha - s.beta);
 }
-CLAYDEM_HD double law_hump(const LawShape& s, double r_clamped) {
-  return 1.0 / (1.0 + exp(s.k * (r_clamped - s.r_logistic)));  // 1 - L(r)
+template <class Real>
+CLAYDEM_HD Real law_hump(const LawShapeT<Real>& s, Real r_clamped) {
+  return Real(1) / (Real(1) + law_exp(s.k * (r_clamped - s.r_logistic)));  // 1 - L(r)
 }
 
-// Force (nN) at surface separation r (um). Caller guarantees r < cutoff.
-CLAYDEM_HD double law_force(const LawCoeffs& c, const LawShape& s, double r) {
+// Which form of the law the kernels compile: law_force_t for any exponents (General), or with alpha = 6, beta = 5
+// fixed at compile time (the paper's exponents, every shipped case's) so the pair loops need no power loops;
+// Fixed65Logistic: some platelet-platelet class (FF, EF, EE) has B != 0. They agree to rounding.
+enum class LawForm : int { General = 0, Fixed65 = 1, Fixed65Logistic = 2 };
+
+// The law's force (nN) at surface separation r (um), in the form Form. Caller guarantees r < cutoff.
+template <LawForm Form, class Real>
+CLAYDEM_HD Real law_force_t(const LawCoeffsT<Real>& c, const LawShapeT<Real>& s, Real r) {
   r = clamp_separation(s, r);
-  double inv_alpha, inv_beta;
-  law_inverse_powers(s, r, inv_alpha, inv_beta);
-  double f = c.a_alpha * inv_alpha - c.a_beta * inv_beta;
-  if (c.B != 0.0) f += c.B * law_hump(s, r);
-  return f;
+  if constexpr (Form == LawForm::General) {
+    Real inv_alpha, inv_beta;
+    law_inverse_powers(s, r, inv_alpha, inv_beta);
+    Real f = c.a_alpha * inv_alpha - c.a_beta * inv_beta;
+    if (c.B != Real(0)) f += c.B * law_hump(s, r);
+    return f;
+  } else {
+    const Real inv = Real(1) / r;
+    const Real inv2 = inv * inv;
+    const Real inv5 = inv2 * inv2 * inv;
+    Real f = c.a_alpha * (inv5 * inv) - c.a_beta * inv5;
+    if constexpr (Form == LawForm::Fixed65Logistic) f += c.B / (Real(1) + law_exp(s.k * (r - s.r_logistic)));
+    return f;
+  }
 }
 
-// The same law for alpha = 6, beta = 5 (the paper's exponents, every shipped case's), with the exponents
-// fixed at compile time so the pair loops need no power loops; Logistic: B != 0 for some class. The kernels
-// pick it when the case's exponents are 6 and 5; it agrees with law_force to rounding.
+// Force (nN) at surface separation r (um), any exponents. Caller guarantees r < cutoff.
+CLAYDEM_HD double law_force(const LawCoeffs& c, const LawShape& s, double r) {
+  return law_force_t<LawForm::General>(c, s, r);
+}
+
+// The same law for alpha = 6, beta = 5 with the exponents fixed at compile time; Logistic: B != 0 for some class.
 template <bool Logistic>
 CLAYDEM_HD double law_force_65(double a_alpha, double a_beta, double B, const LawShape& s, double r) {
-  r = clamp_separation(s, r);
-  const double inv = 1.0 / r;
-  const double inv2 = inv * inv;
-  const double inv5 = inv2 * inv2 * inv;
-  double f = a_alpha * (inv5 * inv) - a_beta * inv5;
-  if (Logistic) f += B / (1.0 + exp(s.k * (r - s.r_logistic)));
-  return f;
+  return law_force_t<Logistic ? LawForm::Fixed65Logistic : LawForm::Fixed65>(LawCoeffs{a_alpha, a_beta, B}, s, r);
 }
 
-// Which form of the law the pair kernels compile for a table: law_force_65 when the exponents are 6 and 5,
-// with the logistic term only when some platelet-platelet class (FF, EF, EE) has B != 0; law_force otherwise.
-enum class LawForm : int { General = 0, Fixed65 = 1, Fixed65Logistic = 2 };
+// The form the kernels compile for a table: Fixed65 / Fixed65Logistic when the exponents are 6 and 5 (the
+// logistic term only when some platelet-platelet class has B != 0), General otherwise.
 inline LawForm law_form(const LawTable& t) {
   if (t.shape.alpha != 6 || t.shape.beta != 5) return LawForm::General;
   const bool logistic = t.cls[0].B != 0.0 || t.cls[1].B != 0.0 || t.cls[2].B != 0.0;

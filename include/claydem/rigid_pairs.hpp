@@ -68,16 +68,16 @@ CLAYDEM_HD bool sphere_pair_force(Vec3 d, double ra, double rb, const LawCoeffs&
     inv_d = 1.0 / dist;
     const double r = dist - ra - rb;
     clamped = r < s.r_min;
-    f = law_force(c, s, r);
+    f = law_force_t<LawForm::General>(c, s, r);
   } else {
-#if defined(__CUDA_ARCH__)
+#if defined(__CUDA_ARCH__) || defined(__HIP_DEVICE_COMPILE__)
     inv_d = rsqrt(d2);  // one instruction sequence for distance and direction (as the sphere path)
 #else
     inv_d = 1.0 / sqrt(d2);
 #endif
     const double r = d2 * inv_d - ra - rb;
     clamped = r < s.r_min;
-    f = law_force_65<Law == static_cast<int>(LawForm::Fixed65Logistic)>(c.a_alpha, c.a_beta, c.B, s, r);
+    f = law_force_t<static_cast<LawForm>(Law)>(c, s, r);
   }
   const double k = f * inv_d;
   g = Vec3{k * d.x, k * d.y, k * d.z};

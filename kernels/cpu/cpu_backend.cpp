@@ -12,6 +12,29 @@
 
 namespace claydem::cpu {
 
+const char* to_string(Simd s) { return s == Simd::Avx512 ? "avx512" : (s == Simd::Avx2 ? "avx2" : "none"); }
+
+CpuBackend::CpuBackend(const BackendOptions& o) {
+  const std::string simd = o.mode("cpu", "simd", "auto"), prune = o.mode("cpu", "prune", "true");
+  if (simd != "auto" && simd != "avx2" && simd != "none")
+    throw std::invalid_argument("backend.cpu.simd must be auto, avx2 or none, got '" + simd + "'");
+  if (prune != "true" && prune != "false")
+    throw std::invalid_argument("backend.cpu.prune must be true or false, got '" + prune + "'");
+  if (o.law != "auto" && o.law != "general")
+    throw std::invalid_argument("backend.law must be auto or general, got '" + o.law + "'");
+  const Simd cap = simd == "none" ? Simd::None : (simd == "avx2" ? Simd::Avx2 : Simd::Avx512);
+  const Simd has = cpu_has_avx512() ? Simd::Avx512 : (cpu_has_avx2() ? Simd::Avx2 : Simd::None);
+  simd_ = static_cast<Simd>(std::min(static_cast<int>(cap), static_cast<int>(has)));
+  pruning_ = prune == "true";
+  general_law_ = o.law == "general";
+}
+
+std::string CpuBackend::name() const {
+  const LawForm f = law_form_used();
+  const char* law = f == LawForm::General ? "general" : (f == LawForm::Fixed65 ? "fixed65" : "fixed65+logistic");
+  return std::string("cpu (") + to_string(simd_) + ", " + (pruning_ ? "prune" : "no prune") + ", law " + law + ")";
+}
+
 void CpuBackend::initialize(const BackendSetup& setup, const PlateletState& state) {
   setup_ = setup;
   law_ = setup.law;
@@ -19,7 +42,6 @@ void CpuBackend::initialize(const BackendSetup& setup, const PlateletState& stat
   threads_ = setup.threads > 0 ? setup.threads : omp_get_max_threads();
   steps_ = rebuilds_ = prunes_done_ = 0;
   pairs_.clear();
-  pruning_ = !std::getenv("CLAYDEM_CPU_NO_PRUNE");
   times_ = PhaseTimes{};
   const PlateletTemplate& t = setup_.tmpl;
   if (t.count() > std::numeric_limits<std::uint16_t>::max())
@@ -170,6 +192,34 @@ StepReport CpuBackend::report() {
 
 }  // namespace claydem::cpu
 
+namespace claydem::cpu {
+
+std::unique_ptr<Backend> make_backend(const BackendOptions& options) { return std::make_unique<CpuBackend>(options); }
+
+CpuStats stats(const Backend& b) {
+  const auto* c = dynamic_cast<const CpuBackend*>(&b);
+  if (!c) throw std::invalid_argument("cpu::stats: not a CPU backend");
+  CpuStats s;
+  s.times = c->phase_times();
+  s.candidate_pairs = c->candidate_pairs();
+  s.pairs_with_entries = c->pairs_with_entries();
+  s.loop_entries = c->pruned_pairs();
+  s.prunes = c->prunes();
+  s.step_bytes = c->step_bytes();
+  s.memory_bytes = c->memory_bytes();
+  s.simd = to_string(c->simd());
+  return s;
+}
+
+void reset_stats(Backend& b) {
+  auto* c = dynamic_cast<CpuBackend*>(&b);
+  if (!c) throw std::invalid_argument("cpu::reset_stats: not a CPU backend");
+  c->reset_phase_times();
+}
+
+}  // namespace claydem::cpu
+
 namespace claydem {
 std::unique_ptr<Backend> make_cpu_backend() { return std::make_unique<cpu::CpuBackend>(); }
+std::unique_ptr<Backend> make_cpu_backend(const BackendOptions& options) { return cpu::make_backend(options); }
 }  // namespace claydem

@@ -33,6 +33,7 @@
 
 #include "cell_index.hpp"
 #include "claydem/backend.hpp"
+#include "claydem/cpu_api.hpp"
 #include "claydem/rigid_pairs.hpp"
 
 namespace claydem::cpu {
@@ -42,21 +43,17 @@ struct alignas(32) Sphere4 {
   double x, y, z, w;
 };
 
-// Wall-clock seconds spent in each phase since initialize() (for bench/bench_cpu; omp_get_wtime per phase).
-struct PhaseTimes {
-  double check = 0;      // rebuild decision (relative motion of the platelet pairs, centres, walls)
-  double rebuild = 0;    // broad phase, narrow phase, wall lists
-  double positions = 0;  // rotation matrices and the relative poses of the platelet pairs
-  double prune = 0;      // not timed separately: per-pair pruning runs inside the pair loop (counted in pairs)
-  double pairs = 0;      // sphere-sphere forces (and the per-pair prunes)
-  double walls = 0;      // sphere-wall forces
-  double reduce = 0;     // per-thread accumulators to platelet forces
-  double integrate = 0;  // kicks and drifts
-};
+// The pair kernel the loop runs: the widest of backend.cpu.simd and what the CPU has.
+enum class Simd { None = 0, Avx2 = 1, Avx512 = 2 };
+const char* to_string(Simd s);
+bool cpu_has_avx2();    // AVX2 + FMA (pair_forces.cpp)
+bool cpu_has_avx512();  // AVX-512 F, DQ, VL and AVX2
 
 class CpuBackend final : public Backend {
  public:
-  std::string name() const override { return "cpu"; }
+  explicit CpuBackend(const BackendOptions& options = BackendOptions{});
+  // "cpu (<simd>, <prune|no prune>, law <form>)": the modes that ran, for the provenance lines.
+  std::string name() const override;
   void initialize(const BackendSetup& setup, const PlateletState& state) override;
   void upload(const PlateletState& state) override;
   void download(PlateletState& state) override;
@@ -83,8 +80,10 @@ class CpuBackend final : public Backend {
   long long pruned_pairs() const;
   long long prunes() const;
   // Switch the per-pair pruning off (the pair loop then reads the full list; for measuring whether it pays;
-  // also by the environment variable CLAYDEM_CPU_NO_PRUNE).
+  // also backend.cpu.prune = false).
   void set_pruning(bool on) { pruning_ = on; }
+  Simd simd() const { return simd_; }
+  LawForm law_form_used() const { return general_law_ ? LawForm::General : law_form(law_); }
 
  private:
   // neighbours.cpp
@@ -109,6 +108,8 @@ class CpuBackend final : public Backend {
   std::vector<Wall> walls_;
   int threads_ = 1;
   bool pruning_ = true;
+  bool general_law_ = false;  // backend.law = "general": law_force for any exponents even for 6/5
+  Simd simd_ = Simd::None;
   // Template constants for the slab tests: largest |z| and in-plane radius of the sphere centres.
   double tmpl_zc_ = 0, tmpl_rhoc_ = 0;
   // The template, all variants: tmpl4_[v * count + s].

@@ -40,38 +40,27 @@ constexpr int kGeneral = static_cast<int>(LawForm::General);
 constexpr int kFixed65 = static_cast<int>(LawForm::Fixed65);
 constexpr int kFixed65Logistic = static_cast<int>(LawForm::Fixed65Logistic);
 
-struct LawParams {
-  double aa0, aa1, aa2, ab0, ab1, ab2, bb0, bb1, bb2, cut, r_min, k, r_logistic;
-};
-LawParams law_params(const LawTable& l) {
-  return {l.cls[0].a_alpha, l.cls[1].a_alpha, l.cls[2].a_alpha, l.cls[0].a_beta, l.cls[1].a_beta, l.cls[2].a_beta,
-          l.cls[0].B, l.cls[1].B, l.cls[2].B, l.shape.cutoff, l.shape.r_min, l.shape.k, l.shape.r_logistic};
-}
-
 // Sums of one platelet pair, in i's frame.
 struct PairSums {
   double fx = 0, fy = 0, fz = 0, tx = 0, ty = 0, tz = 0, fs = 0;
   long long inter = 0, clamped = 0;
 };
 
-// The entries [0, n) of one pair with the law of exponents 6 and 5 (law_force_65), free of data-dependent
+// The entries [0, n) of one pair with the law of exponents 6 and 5 (LawForm Law), free of data-dependent
 // branches so that the compiler vectorises it (gathers of the 32-byte template records): the force is masked
 // by the cutoff test, which costs some arithmetic on entries beyond the cutoff but no mispredicted branches.
 template <int Law>
 inline __attribute__((always_inline)) void pair_body(int n, const std::uint16_t* __restrict ea,
                                                      const std::uint16_t* __restrict eb, const Sphere4* __restrict A,
                                                      const Sphere4* __restrict B, const RelPose& P,
-                                                     const LawParams& lp, PairSums& out) {
+                                                     const LawTable& law_in, PairSums& out) {
   const double R0 = P.R.m[0], R1 = P.R.m[1], R2 = P.R.m[2], R3 = P.R.m[3], R4 = P.R.m[4], R5 = P.R.m[5],
                R6 = P.R.m[6], R7 = P.R.m[7], R8 = P.R.m[8];
   const double t0 = P.t.x, t1 = P.t.y, t2 = P.t.z;
-  LawShape shape;
-  shape.r_min = lp.r_min;
-  shape.k = lp.k;
-  shape.r_logistic = lp.r_logistic;
-  // Coefficients in locals: selected per entry without loads under a condition (if-conversion).
-  const double aa0 = lp.aa0, aa1 = lp.aa1, aa2 = lp.aa2, ab0 = lp.ab0, ab1 = lp.ab1, ab2 = lp.ab2, bb0 = lp.bb0,
-               bb1 = lp.bb1, bb2 = lp.bb2, cut = lp.cut, r_min = lp.r_min;
+  // The table in a local: its coefficients are selected per entry by value (LawTable::pair_coeffs), without loads
+  // under a condition (if-conversion).
+  const LawTable law = law_in;
+  const double cut = law.shape.cutoff, r_min = law.shape.r_min;
   double fx = 0, fy = 0, fz = 0, tx = 0, ty = 0, tz = 0, fs = 0;
   long long inter = 0, clamped = 0;
 #pragma omp simd reduction(+ : fx, fy, fz, tx, ty, tz, fs, inter, clamped)
@@ -89,10 +78,7 @@ inline __attribute__((always_inline)) void pair_body(int n, const std::uint16_t*
     const bool inside = d2 < lim * lim;
     const double dist = std::sqrt(d2);
     const double r = dist - ra - rb;
-    const double ca = cls == 0 ? aa0 : (cls == 1 ? aa1 : aa2);
-    const double cb = cls == 0 ? ab0 : (cls == 1 ? ab1 : ab2);
-    const double cB = cls == 0 ? bb0 : (cls == 1 ? bb1 : bb2);
-    double f = law_force_65<Law == kFixed65Logistic>(ca, cb, cB, shape, r);
+    double f = law_force_t<static_cast<LawForm>(Law)>(law.pair_coeffs(cls), law.shape, r);
     f = inside ? f : 0.0;
     inter += inside ? 1 : 0;
     clamped += (inside & (r < r_min)) ? 1 : 0;
@@ -117,46 +103,53 @@ inline __attribute__((always_inline)) void pair_body(int n, const std::uint16_t*
 // takes the same one, so runs stay bitwise reproducible for a fixed thread count.
 template <int Law>
 void pair_plain(int n, const std::uint16_t* ea, const std::uint16_t* eb, const Sphere4* A, const Sphere4* B,
-                const RelPose& P, const LawParams& lp, PairSums& out) {
-  pair_body<Law>(n, ea, eb, A, B, P, lp, out);
+                const RelPose& P, const LawTable& law, PairSums& out) {
+  pair_body<Law>(n, ea, eb, A, B, P, law, out);
 }
 #if defined(__GNUC__) && defined(__x86_64__)
 template <int Law>
 __attribute__((target("avx2,fma"))) void pair_avx2(int n, const std::uint16_t* ea, const std::uint16_t* eb,
                                                    const Sphere4* A, const Sphere4* B, const RelPose& P,
-                                                   const LawParams& lp, PairSums& out) {
-  pair_body<Law>(n, ea, eb, A, B, P, lp, out);
+                                                   const LawTable& law, PairSums& out) {
+  pair_body<Law>(n, ea, eb, A, B, P, law, out);
 }
-bool have_avx2() {
-  static const bool yes = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma") &&
-                          !std::getenv("CLAYDEM_CPU_NO_AVX2");
+}  // namespace
+bool cpu_has_avx2() {
+  static const bool yes = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
   return yes;
 }
+namespace {
 // And for AVX-512 (8-wide vectors, masked gathers) where the CPU has it.
 template <int Law>
 __attribute__((target("avx512f,avx512dq,avx512vl,avx2,fma,prefer-vector-width=512"))) void pair_avx512(
     int n, const std::uint16_t* ea, const std::uint16_t* eb, const Sphere4* A, const Sphere4* B, const RelPose& P,
-    const LawParams& lp, PairSums& out) {
-  pair_body<Law>(n, ea, eb, A, B, P, lp, out);
+    const LawTable& law, PairSums& out) {
+  pair_body<Law>(n, ea, eb, A, B, P, law, out);
 }
-bool have_avx512() {
-  static const bool yes = have_avx2() && __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq") &&
-                          __builtin_cpu_supports("avx512vl") && !std::getenv("CLAYDEM_CPU_NO_AVX512");
+}  // namespace
+bool cpu_has_avx512() {
+  static const bool yes = cpu_has_avx2() && __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq") &&
+                          __builtin_cpu_supports("avx512vl");
   return yes;
 }
+namespace {
 #else
 template <int Law>
 void pair_avx512(int n, const std::uint16_t* ea, const std::uint16_t* eb, const Sphere4* A, const Sphere4* B,
-                 const RelPose& P, const LawParams& lp, PairSums& out) {
-  pair_body<Law>(n, ea, eb, A, B, P, lp, out);
+                 const RelPose& P, const LawTable& law, PairSums& out) {
+  pair_body<Law>(n, ea, eb, A, B, P, law, out);
 }
-bool have_avx512() { return false; }
+}  // namespace
+bool cpu_has_avx512() { return false; }
+namespace {
 template <int Law>
 void pair_avx2(int n, const std::uint16_t* ea, const std::uint16_t* eb, const Sphere4* A, const Sphere4* B,
-               const RelPose& P, const LawParams& lp, PairSums& out) {
-  pair_body<Law>(n, ea, eb, A, B, P, lp, out);
+               const RelPose& P, const LawTable& law, PairSums& out) {
+  pair_body<Law>(n, ea, eb, A, B, P, law, out);
 }
-bool have_avx2() { return false; }
+}  // namespace
+bool cpu_has_avx2() { return false; }
+namespace {
 #endif
 
 // Any exponents (law_force behind the cutoff test; the shared sphere_pair_force of rigid_pairs.hpp), and the
@@ -170,7 +163,7 @@ void pair_general(int n, const std::uint16_t* ea, const std::uint16_t* eb, const
     Vec3 lever;
     const Vec3 d = pair_separation(P, oa, Vec3{sb.x, sb.y, sb.z}, lever);
     const double ra = std::fabs(sa.w), rb = std::fabs(sb.w);
-    const LawCoeffs& c = law.cls[pair_class(sa.w < 0 ? kEdge : kFace, sb.w < 0 ? kEdge : kFace)];
+    const LawCoeffs c = law.pair_coeffs(pair_class(sa.w < 0 ? kEdge : kFace, sb.w < 0 ? kEdge : kFace));
     Vec3 g;
     double f_abs;
     bool clamped = false;
@@ -204,10 +197,9 @@ inline void add_pair(double* acc, const Mat3& Ri, int i, int j, const Vec3& t, c
 
 template <int Law>
 void CpuBackend::pair_loop(int tid, double* acc, long long& inter_out, long long& clamped_out) {
-  const LawParams lp = law_params(law_);
   const double inner = kInnerSkinFraction * setup_.neighbours.skin;
   const double R = setup_.tmpl.bounding_radius;
-  const bool avx2 = have_avx2(), avx512 = have_avx512();
+  const bool avx2 = simd_ == Simd::Avx2, avx512 = simd_ == Simd::Avx512;
   long long inter = 0, clamped = 0;
   double unused_energy = 0;
   for (int k = pair_split_[tid]; k < pair_split_[tid + 1]; ++k) {
@@ -222,9 +214,9 @@ void CpuBackend::pair_loop(int tid, double* acc, long long& inter_out, long long
     const Sphere4* B = tmpl4_.data() + offset_base_[pp.j];
     PairSums s;
     if (Law == kGeneral) pair_general<false>(n, ea, eb, A, B, P, law_, s, unused_energy);
-    else if (avx512) pair_avx512<Law>(n, ea, eb, A, B, P, lp, s);
-    else if (avx2) pair_avx2<Law>(n, ea, eb, A, B, P, lp, s);
-    else pair_plain<Law>(n, ea, eb, A, B, P, lp, s);
+    else if (avx512) pair_avx512<Law>(n, ea, eb, A, B, P, law_, s);
+    else if (avx2) pair_avx2<Law>(n, ea, eb, A, B, P, law_, s);
+    else pair_plain<Law>(n, ea, eb, A, B, P, law_, s);
     add_pair(acc, rot_[pp.i], pp.i, pp.j, P.t, s);
     inter += s.inter;
     clamped += s.clamped;
@@ -270,7 +262,7 @@ void CpuBackend::wall_loop(int tid, double* A, double* WA, long long& pairs_out,
     const double r = wall_separation(static_cast<int>(wl.type), wl.point, wl.normal, wl.radius, pos_[it.plate] + o,
                                      t.radius[it.sphere], dir);
     if (r >= cut) continue;
-    const LawCoeffs& c = law_.cls[wall_class(t.kind[it.sphere])];
+    const LawCoeffs& c = law_.wall_coeffs(t.kind[it.sphere]);
     const double f = law_force(c, shape, r);
     if (Energy) energy += law_energy(c, shape, r);
     ++pairs;
@@ -307,7 +299,7 @@ void CpuBackend::evaluate(bool want_energy, double* energy_out) {
   const int nP = static_cast<int>(pos_.size());
   const int nW = static_cast<int>(walls_.size());
   const int nWs = std::max(nW, 1);
-  const LawForm law = std::getenv("CLAYDEM_CPU_GENERAL_LAW") ? LawForm::General : law_form(law_);
+  const LawForm law = law_form_used();
   long long inter = 0, wpairs = 0, clamped = 0;
   double energy = 0, t_pairs_end = t2;
   // Below kParallelEntries list entries and wall items (dilute states) a fork/join costs more than the loops:

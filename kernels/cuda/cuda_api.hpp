@@ -23,8 +23,13 @@ struct CudaOptions {
   // test failed; the changes since have not run on a GPU. The sphere path (per-sphere world positions,
   // Morton-sorted sphere list) is the default and covers mixed precision.
   bool rigid = false;
+  bool general_law = false;  // backend.law = "general": law_force for any exponents even for 6/5
   int device = 0;
 };
+
+// The case's [backend] keys (backend.cuda.precision, .reduction, .path, .prune, backend.law; defaults for absent
+// keys) as CudaOptions (kernels/cuda/cuda_options.cpp). Throws std::invalid_argument naming the key.
+CudaOptions options_from(const BackendOptions& options);
 
 // Reads CLAYDEM_GPU_PRECISION (double|mixed), CLAYDEM_GPU_REDUCTION (fixed|atomic), CLAYDEM_GPU_PRUNE (1|0)
 // and CLAYDEM_GPU_PATH (rigid|sphere); defaults otherwise.

@@ -1,7 +1,7 @@
 // Checked CUDA calls: every runtime call goes through CLAYDEM_CUDA(...), which throws with the file, the
 // line, the call, CUDA's message and a hint a user can act on. Included only by .cu files.
 #pragma once
-#include <cuda_runtime.h>
+#include "gpu_runtime.hpp"
 
 #include <stdexcept>
 #include <string>

@@ -1,7 +1,7 @@
 // Plain views of the device buffers and the launchers the CUDA backend calls. Each kernel file documents its
 // thread-to-work mapping, its reduction and its determinism. Included only by .cu files.
 #pragma once
-#include <cuda_runtime.h>
+#include "gpu_runtime.hpp"
 
 #include <cstdint>
 

@@ -10,6 +10,7 @@
 //   the list itself, so the list is a pure function of the sorted order.
 #include "kernels.hpp"
 #include "cuda_check.hpp"
+#include "warp_reduce.cuh"
 
 namespace claydem::cuda {
 
@@ -145,9 +146,9 @@ __global__ void k_build_list(SpheresView sp, const unsigned long long* keys, Gri
     count[i] = found < cap ? found : cap;
   }
   // Warp-level max and sum before the two global atomics.
-  unsigned m = __reduce_max_sync(0xffffffffu, static_cast<unsigned>(found));
-  unsigned sum = __reduce_add_sync(0xffffffffu, static_cast<unsigned>(found));
-  if ((threadIdx.x & 31) == 0) {
+  unsigned m = warp_max(static_cast<unsigned>(found));
+  unsigned sum = warp_sum(static_cast<unsigned>(found));
+  if (lane_id() == 0) {
     atomicMax(&counters[0], static_cast<unsigned long long>(m));
     atomicAdd(&counters[1], static_cast<unsigned long long>(sum));
   }
@@ -172,8 +173,8 @@ __global__ void k_prune_list(SpheresView outer, BoxView box, double reach_extra,
     }
     count_in[i] = kept;
   }
-  const unsigned sum = __reduce_add_sync(0xffffffffu, static_cast<unsigned>(kept));
-  if ((threadIdx.x & 31) == 0 && sum) atomicAdd(&counters[0], static_cast<unsigned long long>(sum));
+  const unsigned sum = warp_sum(static_cast<unsigned>(kept));
+  if (lane_id() == 0 && sum) atomicAdd(&counters[0], static_cast<unsigned long long>(sum));
 }
 
 inline int blocks(long long n, int t) { return static_cast<int>((n + t - 1) / t); }

@@ -40,24 +40,9 @@ __global__ void k_sphere_positions(SpheresView sp, PlateletsView p, TemplateView
 }
 
 
-__device__ __forceinline__ float law_force_f(float aa, float ab, float B, float k, float rl, float rmin,
-                                             int alpha, int beta, float r) {
-  r = r < rmin ? rmin : r;
-  const float inv = 1.0f / r;
-  float ib = 1.0f;
-  for (int i = 0; i < beta; ++i) ib *= inv;
-  float ia = ib;
-  for (int i = beta; i < alpha; ++i) ia *= inv;
-  float f = aa * ia - ab * ib;
-  if (B != 0.0f) f += B / (1.0f + __expf(k * (r - rl)));
-  return f;
-}
-
-struct LawF {
-  float aa[kNumLawClasses], ab[kNumLawClasses], B[kNumLawClasses];
-  float k, rl, rmin;
-  int alpha, beta;
-};
+// Mixed precision: the law's table in float (force_law.hpp, law_table_as<float>), evaluated by the same
+// law_force_t as every other path.
+using LawF = LawTableT<float>;
 
 // Law: a LawForm (force_law.hpp): law_force, or law_force_65 without / with the logistic term (double only).
 template <bool Mixed, bool Fixed, bool Energy, bool Periodic, int Law>
@@ -99,13 +84,7 @@ __global__ void __launch_bounds__(256) k_pair_forces(SpheresView sp, PlateletsVi
         const double dist = d2 * inv_d;
         const double r = dist - ra - rb;
         clamped += r < law.shape.r_min;
-        const LawCoeffs& c0 = law.cls[0];
-        const LawCoeffs& c1 = law.cls[1];
-        const LawCoeffs& c2 = law.cls[2];
-        const double caa = cls == 0 ? c0.a_alpha : (cls == 1 ? c1.a_alpha : c2.a_alpha);
-        const double cab = cls == 0 ? c0.a_beta : (cls == 1 ? c1.a_beta : c2.a_beta);
-        const double cB = cls == 0 ? c0.B : (cls == 1 ? c1.B : c2.B);
-        const double f = law_force_65<Law == static_cast<int>(LawForm::Fixed65Logistic)>(caa, cab, cB, law.shape, r);
+        const double f = law_force_t<static_cast<LawForm>(Law)>(law.pair_coeffs(cls), law.shape, r);
         const double s = f * inv_d;
         gx = s * d.x; gy = s * d.y; gz = s * d.z;
         af = fabs(f);
@@ -113,8 +92,8 @@ __global__ void __launch_bounds__(256) k_pair_forces(SpheresView sp, PlateletsVi
       } else if (Mixed) {
         const float dist = sqrtf(static_cast<float>(d2));
         const float r = dist - static_cast<float>(ra + rb);
-        clamped += r < lf.rmin;
-        const float f = law_force_f(lf.aa[cls], lf.ab[cls], lf.B[cls], lf.k, lf.rl, lf.rmin, lf.alpha, lf.beta, r);
+        clamped += r < lf.shape.r_min;
+        const float f = law_force_t<LawForm::General>(lf.pair_coeffs(cls), lf.shape, r);
         const float s = f / dist;
         gx = s * static_cast<float>(d.x); gy = s * static_cast<float>(d.y); gz = s * static_cast<float>(d.z);
         af = fabsf(f);
@@ -123,7 +102,7 @@ __global__ void __launch_bounds__(256) k_pair_forces(SpheresView sp, PlateletsVi
         const double dist = sqrt(d2);
         const double r = dist - ra - rb;
         clamped += r < law.shape.r_min;
-        const double f = law_force(law.cls[cls], law.shape, r);
+        const double f = law_force_t<LawForm::General>(law.cls[cls], law.shape, r);
         const double s = f / dist;
         gx = s * d.x; gy = s * d.y; gz = s * d.z;
         af = fabs(f);
@@ -153,8 +132,8 @@ __global__ void __launch_bounds__(256) k_pair_forces(SpheresView sp, PlateletsVi
 template <bool Fixed, bool Energy>
 __global__ void k_wall_forces(const int2* items, int n_items, PlateletsView p, TemplateView t,
                               const WallsView* walls_dev, LawTable law, AccView acc) {
-  const int item = (blockIdx.x * blockDim.x + threadIdx.x) >> 5;
-  const int lane = threadIdx.x & 31;
+  const int item = static_cast<int>(blockIdx.x * blockDim.x + threadIdx.x) / kWarpSize;
+  const int lane = lane_id();
   if (item >= n_items) return;  // whole warps leave together
   const int w = items[item].x, pl = items[item].y;
   const WallsView& walls = *walls_dev;
@@ -163,14 +142,14 @@ __global__ void k_wall_forces(const int2* items, int n_items, PlateletsView p, T
   const Vec3* off = t.offset + p.offset_base[pl];
   double v[7] = {0, 0, 0, 0, 0, 0, 0}, wf[4] = {0, 0, 0, 0}, energy = 0;
   unsigned hits = 0, clamped = 0;
-  for (int s = lane; s < t.n; s += 32) {
+  for (int s = lane; s < t.n; s += kWarpSize) {
     const Vec3 o = R * off[s];
     Vec3 dir;
     const double r = wall_separation(walls.type[w], walls.point[w], walls.normal[w], walls.radius[w], x0 + o,
                                      t.radius[s], dir);
     if (r >= law.shape.cutoff) continue;
     clamped += r < law.shape.r_min;
-    const LawCoeffs& c = law.cls[wall_class(t.kind[s])];
+    const LawCoeffs& c = law.wall_coeffs(t.kind[s]);
     const double f = law_force(c, law.shape, r);
     if (Energy) energy += law_energy(c, law.shape, r);
     ++hits;
@@ -180,15 +159,15 @@ __global__ void k_wall_forces(const int2* items, int n_items, PlateletsView p, T
     wf[0] -= g.x; wf[1] -= g.y; wf[2] -= g.z; wf[3] += f;
   }
 #pragma unroll
-  for (int o = 16; o > 0; o >>= 1) {
+  for (int o = kWarpSize / 2; o > 0; o >>= 1) {
 #pragma unroll
-    for (int k = 0; k < 7; ++k) v[k] += __shfl_down_sync(kFull, v[k], o);
+    for (int k = 0; k < 7; ++k) v[k] += warp_shfl_down(v[k], o);
 #pragma unroll
-    for (int k = 0; k < 4; ++k) wf[k] += __shfl_down_sync(kFull, wf[k], o);
-    if (Energy) energy += __shfl_down_sync(kFull, energy, o);
+    for (int k = 0; k < 4; ++k) wf[k] += warp_shfl_down(wf[k], o);
+    if (Energy) energy += warp_shfl_down(energy, o);
   }
-  hits = __reduce_add_sync(kFull, hits);
-  clamped = __reduce_add_sync(kFull, clamped);
+  hits = warp_sum(hits);
+  clamped = warp_sum(clamped);
   if (lane != 0 || hits == 0) return;
   if (clamped) atomicAdd(&acc.counters[2], static_cast<unsigned long long>(clamped));
   if (Fixed) {
@@ -259,17 +238,7 @@ void launch_pair_forces(const SpheresView& sp, const PlateletsView& p, const Tem
                         const LawTable& law, const AccView& acc, bool mixed, bool fixed, bool energy,
                         cudaStream_t s) {
   if (sp.n == 0) return;
-  LawF lf;
-  for (int c = 0; c < kNumLawClasses; ++c) {
-    lf.aa[c] = static_cast<float>(law.cls[c].a_alpha);
-    lf.ab[c] = static_cast<float>(law.cls[c].a_beta);
-    lf.B[c] = static_cast<float>(law.cls[c].B);
-  }
-  lf.k = static_cast<float>(law.shape.k);
-  lf.rl = static_cast<float>(law.shape.r_logistic);
-  lf.rmin = static_cast<float>(law.shape.r_min);
-  lf.alpha = law.shape.alpha;
-  lf.beta = law.shape.beta;
+  const LawF lf = law_table_as<float>(law);
   if (mixed) {
     if (fixed) energy ? pair_dispatch<true, true, true>(sp, p, t, box, law, lf, acc, s)
                       : pair_dispatch<true, true, false>(sp, p, t, box, law, lf, acc, s);
@@ -287,7 +256,7 @@ void launch_wall_forces(const int2* items, int n_items, const PlateletsView& p, 
                         const WallsView* walls, const LawTable& law, const AccView& acc, bool fixed, bool energy,
                         cudaStream_t s) {
   if (n_items == 0) return;
-  const int threads = 128, nb = blocks(static_cast<long long>(n_items) * 32, threads);
+  const int threads = 128, nb = blocks(static_cast<long long>(n_items) * kWarpSize, threads);
   if (fixed) {
     if (energy) k_wall_forces<true, true><<<nb, threads, 0, s>>>(items, n_items, p, t, walls, law, acc);
     else k_wall_forces<true, false><<<nb, threads, 0, s>>>(items, n_items, p, t, walls, law, acc);

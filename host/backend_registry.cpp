@@ -1,0 +1,101 @@
+// The backend registry (include/claydem/backend_registry.hpp). Every backend is listed whether or not it is
+// compiled in, so a case names the same keys on every build; one that is not built fails at make_backend().
+#include "claydem/backend_registry.hpp"
+
+#include <algorithm>
+#include <stdexcept>
+
+namespace claydem {
+
+namespace {
+
+bool always() { return true; }
+
+#ifdef CLAYDEM_HAVE_CUDA
+constexpr bool kCudaBuilt = true;
+#else
+constexpr bool kCudaBuilt = false;
+#endif
+
+std::unique_ptr<Backend> make_cpu(const BackendOptions& o) { return make_cpu_backend(o); }
+std::unique_ptr<Backend> make_cuda(const BackendOptions& o) { return make_cuda_backend(o); }
+
+std::string join(const std::vector<std::string>& v) {
+  std::string s;
+  for (size_t i = 0; i < v.size(); ++i) s += (i ? ", " : "") + v[i];
+  return s;
+}
+
+}  // namespace
+
+const std::vector<BackendEntry>& backend_registry() {
+  static const std::vector<BackendEntry> registry = {
+      {"cpu",
+       "OpenMP CPU backend (kernels/cpu): platelet-pair lists evaluated from relative poses, double precision, "
+       "per-thread sums in thread order",
+       {{"simd", {"auto", "avx2", "none"},
+         "widest vector kernel the pair loop may use: auto (AVX-512 or AVX2 where the CPU has them), avx2, none "
+         "(baseline x86-64); a cap, the CPU's own support still decides"},
+        {"prune", {"true", "false"}, "per-pair pruned (two-level) lists in the pair loop", true}},
+       true, &always, &make_cpu},
+      {"cuda",
+       "CUDA backend (kernels/cuda)",
+       {{"precision", {"double", "mixed"}, "double, or mixed (float distance and law on relative vectors formed in double)"},
+        {"reduction", {"fixed", "atomic"},
+         "fixed (64-bit fixed-point integer sums: bitwise reproducible) or atomic (double atomics)"},
+        {"path", {"sphere", "rigid"},
+         "sphere (per-sphere world positions, sorted sphere list) or rigid (template pairs per platelet pair, CUDA "
+         "graphs; double precision only: mixed runs the sphere path)"},
+        {"prune", {"true", "false"}, "sphere path: the force kernel reads the pruned (two-level) list", true}},
+       kCudaBuilt, &cuda_backend_available, &make_cuda},
+  };
+  return registry;
+}
+
+const BackendEntry* find_backend(const std::string& name) {
+  for (const auto& e : backend_registry())
+    if (e.name == name) return &e;
+  return nullptr;
+}
+
+std::vector<std::string> backend_names() {
+  std::vector<std::string> n{"auto"};
+  for (const auto& e : backend_registry()) n.push_back(e.name);
+  return n;
+}
+
+std::string backend_name_list() { return join(backend_names()); }
+
+const std::vector<std::string>& law_choices() {
+  static const std::vector<std::string> c{"auto", "general"};
+  return c;
+}
+
+std::string resolve_backend_name(const BackendOptions& o) {
+  if (o.name != "auto") return o.name;
+  // A GPU when this build has one and a device is visible (its tests passed on H100, bench/NOTES.md), else the CPU.
+  for (const auto& e : backend_registry())
+    if (e.name != "cpu" && e.built && e.available()) return e.name;
+  return "cpu";
+}
+
+std::unique_ptr<Backend> make_backend(const BackendOptions& o) {
+  const std::string name = resolve_backend_name(o);
+  const BackendEntry* e = find_backend(name);
+  if (!e) throw std::runtime_error("backend.name (or --backend) must be one of " + join(backend_names()) + ", got '" + name + "'");
+  if (std::find(law_choices().begin(), law_choices().end(), o.law) == law_choices().end())
+    throw std::invalid_argument("backend.law must be one of " + join(law_choices()) + ", got '" + o.law + "'");
+  for (const auto& m : e->modes) {
+    const std::string v = o.mode(e->name, m.key, m.allowed.front());
+    if (std::find(m.allowed.begin(), m.allowed.end(), v) == m.allowed.end())
+      throw std::invalid_argument("backend." + e->name + "." + m.key + " must be one of " + join(m.allowed) + ", got '" + v + "'");
+  }
+  if (!e->built)
+    throw std::runtime_error("backend.name = " + name + " (or --backend " + name + "): this claydem was built without the " +
+                             name + " backend");
+  std::unique_ptr<Backend> b = e->available() ? e->make(o) : nullptr;
+  if (!b) throw std::runtime_error("backend.name = " + name + " (or --backend " + name + "): no device is visible");
+  return b;
+}
+
+}  // namespace claydem
