@@ -13,6 +13,7 @@
 
 #include <cstdlib>
 #include <memory>
+#include <ostream>
 #include <string>
 #include <vector>
 
@@ -63,6 +64,9 @@ inline std::vector<BackendUnderTest> backends_under_test(bool cpu) {
   }
   return v;
 }
+
+// gtest prints a parameter with this (the test name already carries the label).
+inline void PrintTo(const BackendUnderTest& b, std::ostream* os) { *os << b.label; }
 
 inline std::string backend_label(const ::testing::TestParamInfo<BackendUnderTest>& info) { return info.param.label; }
 

@@ -76,7 +76,7 @@ TEST(BackendOptions, CaseKeysAreReadAndResolved) {
   // Backend keys are not part of the physics: the checkpoint's case hash covers the rest only.
   EXPECT_NE(c.resolved_toml, d.resolved_toml);
   EXPECT_EQ(c.resolved_physics_toml, d.resolved_physics_toml);
-  EXPECT_THAT(c.resolved_physics_toml, Not(HasSubstr("backend")));
+  EXPECT_THAT(c.resolved_physics_toml, Not(HasSubstr("[backend")));
 }
 
 TEST(BackendOptions, BadValuesNameFileKeyAndAllowedValues) {

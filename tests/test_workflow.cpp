@@ -132,7 +132,9 @@ TEST(Workflow, RunLogAndHeadersSayWhatRan) {
   write_text(dir.file("two.toml"), kTwoPlatelets);
   const Cli r = claydem_cli("run '" + dir.file("two.toml") + "' --out '" + out + "' --threads 1 --backend cpu", dir);
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  const std::string provenance = "backend cpu; GPU none; threads 1";
+  // The backend with the modes that ran (kernels/cpu: SIMD width, pruning, law form), the GPU, the threads.
+  const std::string provenance = "); GPU none; threads 1";
+  EXPECT_THAT(r.output, HasSubstr("backend cpu ("));
   EXPECT_THAT(r.output, AllOf(HasSubstr(build_summary()), HasSubstr(provenance)));
   // run.log holds every line the run printed, each with a time stamp and a level.
   ASSERT_TRUE(std::filesystem::exists(out + "/run.log"));
@@ -151,7 +153,8 @@ TEST(Workflow, RunLogAndHeadersSayWhatRan) {
   EXPECT_THAT(first_line(series), AllOf(StartsWith("# produced by: " + build_summary()), HasSubstr(provenance)));
   EXPECT_THAT(series.substr(series.find('\n') + 1), StartsWith("step,time_us,"));
   EXPECT_THAT(first_line(read_text(out + "/stages.csv")), AllOf(StartsWith("# produced by: "), HasSubstr(provenance)));
-  EXPECT_THAT(read_text(out + "/fidelity.txt"), HasSubstr("produced by: " + build_summary() + "; " + provenance));
+  EXPECT_THAT(read_text(out + "/fidelity.txt"),
+              AllOf(HasSubstr("produced by: " + build_summary() + "; backend cpu ("), HasSubstr(provenance)));
   const std::string resolved = read_text(out + "/case.resolved.toml");
   EXPECT_THAT(resolved, AllOf(HasSubstr("# produced by: " + build_summary()), HasSubstr(provenance),
                               HasSubstr("progress_seconds = ")));

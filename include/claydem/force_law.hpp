@@ -32,7 +32,8 @@ struct LawClassParams {
 
 // ---- The law as one policy -----------------------------------------------------------------------------------
 // A law is (1) its per-class coefficients in the form the kernels use (LawCoeffsT), (2) the table that selects
-// them by class (LawTableT: pair_coeffs() for sphere-sphere classes, wall_coeffs() for sphere-wall ones), and
+// them by class (LawTableT: pair_table() / pair_coeffs() for sphere-sphere classes, wall_coeffs() for sphere-wall
+// ones), and
 // (3) one templated evaluation, law_force_t<Form>(coeffs, shape, r), for any precision (Real = double on the CPU
 // and the GPU, float for the GPU's mixed precision) and any compiled form (LawForm). The CPU loops, the GPU kernels
 // and the calibration basis (law_inverse_powers, law_hump) all use these; a new law is a new coefficient form,
@@ -65,17 +66,27 @@ CLAYDEM_HD int pair_class(int kind_a, int kind_b) {
 }
 CLAYDEM_HD int wall_class(int kind) { return kind == kFace ? 3 : 4; }
 
+// The coefficients of the three sphere-sphere classes (pair_class: 0 FF, 1 EF, 2 EE) as values, selected by
+// value: no indexed load, so a vector loop if-converts the selection (the CPU pair kernel keeps this in a local
+// before its loop) and a GPU thread reads no local array.
+template <class Real>
+CLAYDEM_HD Real select_pair_class(int c, Real ff, Real ef, Real ee) { return c == 0 ? ff : (c == 1 ? ef : ee); }
+template <class Real>
+struct PairCoeffsT {
+  LawCoeffsT<Real> ff, ef, ee;
+  CLAYDEM_HD LawCoeffsT<Real> select(int c) const {
+    return {select_pair_class(c, ff.a_alpha, ef.a_alpha, ee.a_alpha), select_pair_class(c, ff.a_beta, ef.a_beta, ee.a_beta),
+            select_pair_class(c, ff.B, ef.B, ee.B)};
+  }
+};
+
 template <class Real>
 struct LawTableT {
   LawShapeT<Real> shape;
   LawCoeffsT<Real> cls[kNumLawClasses];
-  // The coefficients of a sphere-sphere class (pair_class: 0 FF, 1 EF, 2 EE), selected by value: no indexed
-  // load, so a vector loop if-converts it (the CPU pair kernel) and a GPU thread reads no local array.
-  CLAYDEM_HD LawCoeffsT<Real> pair_coeffs(int c) const {
-    return {c == 0 ? cls[0].a_alpha : (c == 1 ? cls[1].a_alpha : cls[2].a_alpha),
-            c == 0 ? cls[0].a_beta : (c == 1 ? cls[1].a_beta : cls[2].a_beta),
-            c == 0 ? cls[0].B : (c == 1 ? cls[1].B : cls[2].B)};
-  }
+  CLAYDEM_HD PairCoeffsT<Real> pair_table() const { return {cls[0], cls[1], cls[2]}; }
+  // The coefficients of a sphere-sphere class, selected by value (PairCoeffsT::select).
+  CLAYDEM_HD LawCoeffsT<Real> pair_coeffs(int c) const { return pair_table().select(c); }
   // The coefficients of the sphere-wall class of a sphere of this kind (FW, EW).
   CLAYDEM_HD const LawCoeffsT<Real>& wall_coeffs(int kind) const { return cls[wall_class(kind)]; }
 };

@@ -57,10 +57,18 @@ inline __attribute__((always_inline)) void pair_body(int n, const std::uint16_t*
   const double R0 = P.R.m[0], R1 = P.R.m[1], R2 = P.R.m[2], R3 = P.R.m[3], R4 = P.R.m[4], R5 = P.R.m[5],
                R6 = P.R.m[6], R7 = P.R.m[7], R8 = P.R.m[8];
   const double t0 = P.t.x, t1 = P.t.y, t2 = P.t.z;
-  // The table in a local: its coefficients are selected per entry by value (LawTable::pair_coeffs), without loads
-  // under a condition (if-conversion).
-  const LawTable law = law_in;
-  const double cut = law.shape.cutoff, r_min = law.shape.r_min;
+  // The shape and the pair classes' coefficients in scalar locals, selected per entry by value without loads
+  // under a condition (if-conversion). Written out rather than through LawTable::pair_coeffs: that form gives the
+  // same values, but GCC 12 then vectorises this loop's remainder in fewer instantiations (-fopt-info-vec-optimized:
+  // 11 vectorised loops in this file instead of 13).
+  LawShape shape;
+  shape.r_min = law_in.shape.r_min;
+  shape.k = law_in.shape.k;
+  shape.r_logistic = law_in.shape.r_logistic;
+  const LawCoeffs* k = law_in.cls;
+  const double aa0 = k[0].a_alpha, aa1 = k[1].a_alpha, aa2 = k[2].a_alpha, ab0 = k[0].a_beta, ab1 = k[1].a_beta,
+               ab2 = k[2].a_beta, bb0 = k[0].B, bb1 = k[1].B, bb2 = k[2].B;
+  const double cut = law_in.shape.cutoff, r_min = law_in.shape.r_min;
   double fx = 0, fy = 0, fz = 0, tx = 0, ty = 0, tz = 0, fs = 0;
   long long inter = 0, clamped = 0;
 #pragma omp simd reduction(+ : fx, fy, fz, tx, ty, tz, fs, inter, clamped)
@@ -78,7 +86,10 @@ inline __attribute__((always_inline)) void pair_body(int n, const std::uint16_t*
     const bool inside = d2 < lim * lim;
     const double dist = std::sqrt(d2);
     const double r = dist - ra - rb;
-    double f = law_force_t<static_cast<LawForm>(Law)>(law.pair_coeffs(cls), law.shape, r);
+    const double ca = cls == 0 ? aa0 : (cls == 1 ? aa1 : aa2);  // = select_pair_class (LawTable::pair_coeffs)
+    const double cb = cls == 0 ? ab0 : (cls == 1 ? ab1 : ab2);
+    const double cB = cls == 0 ? bb0 : (cls == 1 ? bb1 : bb2);
+    double f = law_force_65<Law == kFixed65Logistic>(ca, cb, cB, shape, r);  // law_force_t<Fixed65...>
     f = inside ? f : 0.0;
     inter += inside ? 1 : 0;
     clamped += (inside & (r < r_min)) ? 1 : 0;
