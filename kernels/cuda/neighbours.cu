@@ -146,8 +146,8 @@ __global__ void k_build_list(SpheresView sp, const unsigned long long* keys, Gri
     count[i] = found < cap ? found : cap;
   }
   // Warp-level max and sum before the two global atomics.
-  unsigned m = warp_max(static_cast<unsigned>(found));
-  unsigned sum = warp_sum(static_cast<unsigned>(found));
+  unsigned m = warp_reduce_max(static_cast<unsigned>(found));
+  unsigned sum = warp_reduce_add(static_cast<unsigned>(found));
   if (lane_id() == 0) {
     atomicMax(&counters[0], static_cast<unsigned long long>(m));
     atomicAdd(&counters[1], static_cast<unsigned long long>(sum));
@@ -173,7 +173,7 @@ __global__ void k_prune_list(SpheresView outer, BoxView box, double reach_extra,
     }
     count_in[i] = kept;
   }
-  const unsigned sum = warp_sum(static_cast<unsigned>(kept));
+  const unsigned sum = warp_reduce_add(static_cast<unsigned>(kept));
   if (lane_id() == 0 && sum) atomicAdd(&counters[0], static_cast<unsigned long long>(sum));
 }
 

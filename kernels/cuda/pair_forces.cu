@@ -166,8 +166,8 @@ __global__ void k_wall_forces(const int2* items, int n_items, PlateletsView p, T
     for (int k = 0; k < 4; ++k) wf[k] += warp_shfl_down(wf[k], o);
     if (Energy) energy += warp_shfl_down(energy, o);
   }
-  hits = warp_sum(hits);
-  clamped = warp_sum(clamped);
+  hits = warp_reduce_add(hits);
+  clamped = warp_reduce_add(clamped);
   if (lane != 0 || hits == 0) return;
   if (clamped) atomicAdd(&acc.counters[2], static_cast<unsigned long long>(clamped));
   if (Fixed) {

@@ -40,12 +40,12 @@ __device__ __forceinline__ LaneMask warp_match_any(int key) {
   }
   return mine;
 }
-__device__ __forceinline__ unsigned warp_sum(unsigned v) {
+__device__ __forceinline__ unsigned warp_reduce_add(unsigned v) {
 #pragma unroll
   for (int o = kWarpSize / 2; o > 0; o >>= 1) v += warp_shfl_xor(v, o);
   return v;
 }
-__device__ __forceinline__ unsigned warp_max(unsigned v) {
+__device__ __forceinline__ unsigned warp_reduce_max(unsigned v) {
 #pragma unroll
   for (int o = kWarpSize / 2; o > 0; o >>= 1) v = max(v, warp_shfl_xor(v, o));
   return v;
@@ -62,8 +62,8 @@ __device__ __forceinline__ T warp_shfl_xor(T v, int mask) { return __shfl_xor_sy
 __device__ __forceinline__ int lane_popc(LaneMask m) { return __popc(m); }
 __device__ __forceinline__ int lane_ffs(LaneMask m) { return __ffs(m); }
 __device__ __forceinline__ LaneMask warp_match_any(int key) { return __match_any_sync(kFull, key); }
-__device__ __forceinline__ unsigned warp_sum(unsigned v) { return __reduce_add_sync(kFull, v); }
-__device__ __forceinline__ unsigned warp_max(unsigned v) { return __reduce_max_sync(kFull, v); }
+__device__ __forceinline__ unsigned warp_reduce_add(unsigned v) { return __reduce_add_sync(kFull, v); }
+__device__ __forceinline__ unsigned warp_reduce_max(unsigned v) { return __reduce_max_sync(kFull, v); }
 #endif
 
 // Sum over the lanes of a double (a tree of shuffles: the same order on every target of one warp size).
@@ -118,8 +118,8 @@ __device__ __forceinline__ void commit_warp_sums(int key, T (&v)[7], void* base,
         if (v[k] != 0) atomicAdd(a + k, static_cast<double>(v[k]));
     }
   }
-  hits = warp_sum(hits);
-  clamped = warp_sum(clamped);
+  hits = warp_reduce_add(hits);
+  clamped = warp_reduce_add(clamped);
   if (Energy) energy = warp_sum_down(energy);
   if (lane_id() == 0) {
     if (hits) atomicAdd(&acc.counters[0], static_cast<unsigned long long>(hits));
