@@ -46,7 +46,9 @@ const std::vector<BackendEntry>& backend_registry() {
         {"path", {"sphere", "rigid"},
          "sphere (per-sphere world positions, sorted sphere list) or rigid (template pairs per platelet pair, CUDA "
          "graphs; double precision only: mixed runs the sphere path)"},
-        {"prune", {"true", "false"}, "sphere path: the force kernel reads the pruned (two-level) list", true}},
+        {"prune", {"true", "false"}, "sphere path: the force kernel reads the pruned (two-level) list", true},
+        {"rows", {"plain", "prefetch"},
+         "rigid path: the rows kernel's partner loop, plain or prefetching the next partner's record (same sums)"}},
        kCudaBuilt, &cuda_backend_available, &make_cuda},
   };
   return registry;

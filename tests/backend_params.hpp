@@ -32,7 +32,8 @@ struct BackendUnderTest {
 
 // The modes every backend test runs in. CPU: the default (widest SIMD, pruned lists, compiled 6/5 law) and the
 // plain one (baseline ISA, no pruning, general law), which exercises the other kernel and the other list. CUDA:
-// double and mixed precision, fixed and atomic sums, sphere and rigid paths (mixed runs the sphere path only).
+// double and mixed precision, fixed and atomic sums, sphere and rigid paths (mixed runs the sphere path only),
+// and the rigid path's prefetching rows kernel.
 inline std::vector<BackendUnderTest> backends_under_test(bool cpu) {
   std::vector<BackendUnderTest> v;
   for (const BackendEntry& e : backend_registry()) {
@@ -56,6 +57,11 @@ inline std::vector<BackendUnderTest> backends_under_test(bool cpu) {
             b.options.modes = {{"cuda.precision", prec}, {"cuda.reduction", red}, {"cuda.path", path}};
             v.push_back(b);
           }
+      // The rigid path's prefetching rows kernel (same sums as the plain one) in the default precision and sums.
+      BackendUnderTest r{"cuda", "cuda_double_fixed_rigid_prefetch", {}, false, true};
+      r.options.name = "cuda";
+      r.options.modes = {{"cuda.path", "rigid"}, {"cuda.rows", "prefetch"}};
+      v.push_back(r);
     } else {
       BackendUnderTest b{e.name, e.name + "_default", {}, false, false};
       b.options.name = e.name;

@@ -25,6 +25,7 @@ CudaOptions options_from(const BackendOptions& o) {
   c.reduction = pick(o, "reduction", "fixed", {"fixed", "atomic"}) == "atomic" ? Reduction::Atomic : Reduction::Fixed;
   c.rigid = pick(o, "path", "sphere", {"sphere", "rigid"}) == "rigid";
   c.prune = pick(o, "prune", "true", {"true", "false"}) == "true";
+  c.rows_prefetch = pick(o, "rows", "plain", {"plain", "prefetch"}) == "prefetch";
   if (o.law != "auto" && o.law != "general")
     throw std::invalid_argument("backend.law must be auto or general, got '" + o.law + "'");
   c.general_law = o.law == "general";
