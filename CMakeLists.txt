@@ -77,7 +77,7 @@ if(CLAYDEM_ENABLE_HIP)
   # Debian's hipcc (a clang wrapper) with rocPRIM; one object per GPU source, then an archive. Not CMake's HIP
   # language: that needs a ROCm install layout Debian's packages do not provide.
   find_program(CLAYDEM_HIPCC hipcc REQUIRED)
-  set(CLAYDEM_HIP_SOURCES integrate.cu neighbours.cu pair_forces.cu)
+  set(CLAYDEM_HIP_SOURCES cuda_backend.cu integrate.cu neighbours.cu pair_forces.cu rigid_pairs.cu)
   set(_hip_arch_flags)
   foreach(arch ${CLAYDEM_HIP_ARCHITECTURES})
     list(APPEND _hip_arch_flags --offload-arch=${arch})

@@ -34,7 +34,8 @@ struct CudaOptions {
 // absent keys) as CudaOptions (kernels/cuda/cuda_options.cpp). Throws std::invalid_argument naming the key.
 CudaOptions options_from(const BackendOptions& options);
 
-// Reads CLAYDEM_GPU_PRECISION (double|mixed), CLAYDEM_GPU_REDUCTION (fixed|atomic), CLAYDEM_GPU_PRUNE (1|0)
+// For bench/bench_gpu only (claydem run reads these once as case overrides, host/case.cpp): reads
+// CLAYDEM_GPU_PRECISION (double|mixed), CLAYDEM_GPU_REDUCTION (fixed|atomic), CLAYDEM_GPU_PRUNE (1|0),
 // CLAYDEM_GPU_PATH (rigid|sphere) and CLAYDEM_GPU_ROWS (prefetch|plain); defaults otherwise.
 CudaOptions options_from_environment();
 std::string to_string(Precision p);

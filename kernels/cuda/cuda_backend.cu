@@ -3,8 +3,6 @@
 // 4-byte flag and reads back only small reductions. Step: kick + drift (+ rebuild flag), [rebuild],
 // positions, pair forces, wall forces, finish + kick. Kernels are in neighbours.cu, pair_forces.cu,
 // integrate.cu.
-#include <cub/device/device_radix_sort.cuh>
-#include <cub/device/device_scan.cuh>
 
 #include <algorithm>
 #include <chrono>
@@ -19,6 +17,7 @@
 #include "cuda_api.hpp"
 #include "cuda_check.hpp"
 #include "device_array.hpp"
+#include "device_algorithms.cuh"
 #include "kernels.hpp"
 #include "rigid_kernels.hpp"
 
@@ -55,7 +54,8 @@ class CudaBackend final : public Backend {
 
   std::string name() const override {
     return "cuda (" + to_string(opt_.precision) + ", " + to_string(opt_.reduction) +
-           (rigid_ ? (opt_.rows_prefetch ? ", rigid, prefetch" : ", rigid") : ", sphere") + ")";
+           (rigid_ ? (opt_.rows_prefetch ? ", rigid, prefetch" : ", rigid") : ", sphere") +
+           (opt_.general_law ? ", law general" : "") + ")";
   }
   void initialize(const BackendSetup& setup, const PlateletState& state) override;
   void upload(const PlateletState& state) override;
@@ -130,6 +130,8 @@ class CudaBackend final : public Backend {
   int steps_before_wall_rebuild(double dt) const;
   void sync() { CLAYDEM_CUDA(cudaStreamSynchronize(stream_)); }
   bool fixed() const { return opt_.reduction == Reduction::Fixed; }
+  // backend.law: the compiled 6/5 form where the case allows it, unless "general" was asked for.
+  LawForm law_form_used() const { return opt_.general_law ? LawForm::General : law_form(setup_.law); }
 
   CudaOptions opt_;
   cudaStream_t stream_ = nullptr;
@@ -465,12 +467,12 @@ void CudaBackend::rebuild() {
   const TemplateView tv = tmpl_view();
   launch_sphere_keys(pv, tv, active_list_.get(), n_active_spheres_, g, keys_.get(), vals_.get(), stream_);
   size_t temp = 0;
-  CLAYDEM_CUDA(cub::DeviceRadixSort::SortPairs(nullptr, temp, keys_.get(), keys_sorted_.get(), vals_.get(),
+  CLAYDEM_CUDA(gpu::sort_pairs(nullptr, temp, keys_.get(), keys_sorted_.get(), vals_.get(),
                                                vals_sorted_.get(), n_active_spheres_, 0, 3 * bits, stream_));
   cub_temp_.reserve(std::max<size_t>(temp, 1));
   temp = cub_temp_.capacity();
   if (n_active_spheres_ > 0)
-    CLAYDEM_CUDA(cub::DeviceRadixSort::SortPairs(cub_temp_.get(), temp, keys_.get(), keys_sorted_.get(), vals_.get(),
+    CLAYDEM_CUDA(gpu::sort_pairs(cub_temp_.get(), temp, keys_.get(), keys_sorted_.get(), vals_.get(),
                                                  vals_sorted_.get(), n_active_spheres_, 0, 3 * bits, stream_));
   launch_gather_ids(vals_sorted_.get(), active_list_.get(), n_active_spheres_, tv, ids_.get(), stream_);
   launch_sphere_positions(sphere_view(), pv, tv, stream_);
@@ -528,7 +530,7 @@ void CudaBackend::evaluate(bool energy) {
   const AccView av = acc_view();
   launch_sphere_positions(sphere_view(), pv, tv, stream_);
   if (prune_enabled_ && prune_due_) prune();
-  launch_pair_forces(force_view(), pv, tv, box_, setup_.law, av, opt_.precision == Precision::Mixed, fixed(),
+  launch_pair_forces(force_view(), pv, tv, box_, setup_.law, law_form_used(), av, opt_.precision == Precision::Mixed, fixed(),
                      energy, stream_);
   launch_wall_forces(wall_items_.get(), n_wall_items_, pv, tv, walls_dev_.get(), setup_.law, av, fixed(), energy,
                      stream_);
@@ -624,11 +626,11 @@ void CudaBackend::rebuild_rigid() {
   pair_rows_.reserve(std::max(nP, 1)); row_offset_.reserve(std::max(nP, 1));
   if (nP > 0) {
     size_t temp = 0;
-    CLAYDEM_CUDA(cub::DeviceRadixSort::SortPairs(nullptr, temp, pair_keys_.get(), pair_keys_sorted_.get(),
+    CLAYDEM_CUDA(gpu::sort_pairs(nullptr, temp, pair_keys_.get(), pair_keys_sorted_.get(),
                                                  pair_vals_.get(), pair_vals_sorted_.get(), nP, 0, 64, stream_));
     cub_temp_.reserve(std::max<size_t>(temp, 1));
     temp = cub_temp_.capacity();
-    CLAYDEM_CUDA(cub::DeviceRadixSort::SortPairs(cub_temp_.get(), temp, pair_keys_.get(), pair_keys_sorted_.get(),
+    CLAYDEM_CUDA(gpu::sort_pairs(cub_temp_.get(), temp, pair_keys_.get(), pair_keys_sorted_.get(),
                                                  pair_vals_.get(), pair_vals_sorted_.get(), nP, 0, 64, stream_));
     launch_gather_pairs(pair_vals_sorted_.get(), nP, pair_ij_tmp_.get(), pair_shift_tmp_.get(), pair_ij_.get(),
                         pair_shift_.get(), stream_);
@@ -642,10 +644,10 @@ void CudaBackend::rebuild_rigid() {
                 narrow_counters_.get(), stream_);
   if (nP > 0) {
     size_t temp = 0;
-    CLAYDEM_CUDA(cub::DeviceScan::ExclusiveSum(nullptr, temp, pair_rows_.get(), row_offset_.get(), nP, stream_));
+    CLAYDEM_CUDA(gpu::exclusive_sum(nullptr, temp, pair_rows_.get(), row_offset_.get(), nP, stream_));
     cub_temp_.reserve(std::max<size_t>(temp, 1));
     temp = cub_temp_.capacity();
-    CLAYDEM_CUDA(cub::DeviceScan::ExclusiveSum(cub_temp_.get(), temp, pair_rows_.get(), row_offset_.get(), nP, stream_));
+    CLAYDEM_CUDA(gpu::exclusive_sum(cub_temp_.get(), temp, pair_rows_.get(), row_offset_.get(), nP, stream_));
   }
   std::vector<int> prows(nP), poff(nP);
   std::vector<int2> pij(nP);
@@ -702,7 +704,7 @@ void CudaBackend::evaluate_rigid(bool energy) {
   const TemplateView tv = tmpl_view();
   const AccView av = acc_view();
   launch_rigid_pose(pairs_view(), pv, setup_.tmpl.bounding_radius, rigid_skin_, status_.get(), stream_);
-  launch_rigid_rows(rows_view(), pairs_view(), pv, tv, setup_.law, av, fixed(), energy, law_form(setup_.law),
+  launch_rigid_rows(rows_view(), pairs_view(), pv, tv, setup_.law, av, fixed(), energy, law_form_used(),
                     opt_.rows_prefetch, stream_);
   launch_rigid_scatter(pairs_view(), pv, av, fixed(), status_.get(), stream_);
   launch_wall_forces(wall_items_.get(), n_wall_items_, pv, tv, walls_dev_.get(), setup_.law, av, fixed(), energy,
@@ -718,7 +720,7 @@ void CudaBackend::enqueue_rigid_step(const Dynamics& dyn) {
   const RigidPairsView rp = pairs_view();
   launch_rigid_kick_drift(pv, tv, dyn, 0.5 * rigid_skin_, walls_dev_.get(), av, status_.get(), stream_);
   launch_rigid_pose(rp, pv, setup_.tmpl.bounding_radius, rigid_skin_, status_.get(), stream_);
-  launch_rigid_rows(rows_view(), rp, pv, tv, setup_.law, av, fixed(), false, law_form(setup_.law), opt_.rows_prefetch,
+  launch_rigid_rows(rows_view(), rp, pv, tv, setup_.law, av, fixed(), false, law_form_used(), opt_.rows_prefetch,
                     stream_);
   launch_rigid_scatter(rp, pv, av, fixed(), status_.get(), stream_);
   launch_wall_forces(wall_items_.get(), n_wall_items_, pv, tv, walls_dev_.get(), setup_.law, av, fixed(), false,
@@ -746,8 +748,7 @@ void CudaBackend::run_rigid_batch(int m, const Dynamics& dyn) {
       // less than instantiating it again; instantiate when the topology changed (e.g. rows appeared).
       bool updated = false;
       if (graph_) {
-        cudaGraphExecUpdateResultInfo info;
-        updated = cudaGraphExecUpdate(graph_, g, &info) == cudaSuccess;
+        updated = gpu::graph_exec_update(graph_, g);
         if (!updated) {
           ++ledger_.updates_failed;
           (void)cudaGetLastError();
@@ -755,7 +756,7 @@ void CudaBackend::run_rigid_batch(int m, const Dynamics& dyn) {
           graph_ = nullptr;
         }
       }
-      if (!updated) CLAYDEM_CUDA(cudaGraphInstantiate(&graph_, g, 0));
+      if (!updated) CLAYDEM_CUDA(gpu::graph_instantiate(&graph_, g));
       CLAYDEM_CUDA(cudaGraphDestroy(g));
       graph_valid_ = true;
       graph_dyn_ = dyn;
@@ -1077,41 +1078,6 @@ CudaStats CudaBackend::stats() const {
 std::string to_string(Precision p) { return p == Precision::Double ? "double" : "mixed"; }
 std::string to_string(Reduction r) { return r == Reduction::Fixed ? "fixed" : "atomic"; }
 
-CudaOptions options_from_environment() {
-  CudaOptions o;
-  if (const char* p = std::getenv("CLAYDEM_GPU_PRECISION")) {
-    const std::string v = p;
-    if (v == "double") o.precision = Precision::Double;
-    else if (v == "mixed") o.precision = Precision::Mixed;
-    else throw std::invalid_argument("CLAYDEM_GPU_PRECISION must be double or mixed, got '" + v + "'");
-  }
-  if (const char* r = std::getenv("CLAYDEM_GPU_REDUCTION")) {
-    const std::string v = r;
-    if (v == "fixed") o.reduction = Reduction::Fixed;
-    else if (v == "atomic") o.reduction = Reduction::Atomic;
-    else throw std::invalid_argument("CLAYDEM_GPU_REDUCTION must be fixed or atomic, got '" + v + "'");
-  }
-  if (const char* q = std::getenv("CLAYDEM_GPU_PATH")) {
-    const std::string v = q;
-    if (v == "rigid") o.rigid = true;
-    else if (v == "sphere") o.rigid = false;
-    else throw std::invalid_argument("CLAYDEM_GPU_PATH must be rigid or sphere, got '" + v + "'");
-  }
-  if (const char* q = std::getenv("CLAYDEM_GPU_PRUNE")) {
-    const std::string v = q;
-    if (v == "1") o.prune = true;
-    else if (v == "0") o.prune = false;
-    else throw std::invalid_argument("CLAYDEM_GPU_PRUNE must be 1 or 0, got '" + v + "'");
-  }
-  if (const char* q = std::getenv("CLAYDEM_GPU_ROWS")) {
-    const std::string v = q;
-    if (v == "prefetch") o.rows_prefetch = true;
-    else if (v == "plain") o.rows_prefetch = false;
-    else throw std::invalid_argument("CLAYDEM_GPU_ROWS must be prefetch or plain, got '" + v + "'");
-  }
-  return o;
-}
-
 std::unique_ptr<Backend> make_cuda_backend(const CudaOptions& options) {
   return std::make_unique<CudaBackend>(options);
 }
@@ -1172,7 +1138,7 @@ bool cuda_backend_available() {
 
 std::unique_ptr<Backend> make_cuda_backend() {
   if (!cuda_backend_available()) return nullptr;
-  return cuda::make_cuda_backend(cuda::options_from_environment());
+  return cuda::make_cuda_backend(cuda::CudaOptions{});  // defaults; the host passes the case's [backend]
 }
 
 }  // namespace claydem

@@ -1,6 +1,8 @@
 // The case's [backend] section as CudaOptions, and the CUDA factory the registry calls
 // (host/backend_registry.cpp). Plain C++: compiled by the host compiler into the CUDA backend's library.
+#include <cstdlib>
 #include <stdexcept>
+#include <string>
 
 #include "cuda_api.hpp"
 
@@ -30,6 +32,43 @@ CudaOptions options_from(const BackendOptions& o) {
     throw std::invalid_argument("backend.law must be auto or general, got '" + o.law + "'");
   c.general_law = o.law == "general";
   return c;
+}
+
+// For bench/bench_gpu, which reads no case: the environment variables as CudaOptions. `claydem run` never calls
+// this; it reads them once as overrides of the case's [backend] keys (host/case.cpp) and records them.
+CudaOptions options_from_environment() {
+  CudaOptions o;
+  if (const char* p = std::getenv("CLAYDEM_GPU_PRECISION")) {
+    const std::string v = p;
+    if (v == "double") o.precision = Precision::Double;
+    else if (v == "mixed") o.precision = Precision::Mixed;
+    else throw std::invalid_argument("CLAYDEM_GPU_PRECISION must be double or mixed, got '" + v + "'");
+  }
+  if (const char* r = std::getenv("CLAYDEM_GPU_REDUCTION")) {
+    const std::string v = r;
+    if (v == "fixed") o.reduction = Reduction::Fixed;
+    else if (v == "atomic") o.reduction = Reduction::Atomic;
+    else throw std::invalid_argument("CLAYDEM_GPU_REDUCTION must be fixed or atomic, got '" + v + "'");
+  }
+  if (const char* q = std::getenv("CLAYDEM_GPU_PATH")) {
+    const std::string v = q;
+    if (v == "rigid") o.rigid = true;
+    else if (v == "sphere") o.rigid = false;
+    else throw std::invalid_argument("CLAYDEM_GPU_PATH must be rigid or sphere, got '" + v + "'");
+  }
+  if (const char* q = std::getenv("CLAYDEM_GPU_PRUNE")) {
+    const std::string v = q;
+    if (v == "1") o.prune = true;
+    else if (v == "0") o.prune = false;
+    else throw std::invalid_argument("CLAYDEM_GPU_PRUNE must be 1 or 0, got '" + v + "'");
+  }
+  if (const char* q = std::getenv("CLAYDEM_GPU_ROWS")) {
+    const std::string v = q;
+    if (v == "prefetch") o.rows_prefetch = true;
+    else if (v == "plain") o.rows_prefetch = false;
+    else throw std::invalid_argument("CLAYDEM_GPU_ROWS must be prefetch or plain, got '" + v + "'");
+  }
+  return o;
 }
 
 }  // namespace claydem::cuda

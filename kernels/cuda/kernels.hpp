@@ -115,7 +115,7 @@ void launch_build_list(const SpheresView& sp, const unsigned long long* sorted_k
 // --- pair_forces.cu ---
 void launch_sphere_positions(const SpheresView& sp, const PlateletsView& p, const TemplateView& t, cudaStream_t s);
 void launch_pair_forces(const SpheresView& sp, const PlateletsView& p, const TemplateView& t, const BoxView& box,
-                        const LawTable& law, const AccView& acc, bool mixed, bool fixed, bool energy,
+                        const LawTable& law, LawForm form, const AccView& acc, bool mixed, bool fixed, bool energy,
                         cudaStream_t s);
 // walls: a device copy (the rigid path moves the platens on the device between host synchronisations).
 void launch_wall_forces(const int2* items, int n_items, const PlateletsView& p, const TemplateView& t,

@@ -197,23 +197,14 @@ void pair_dispatch_law(const SpheresView& sp, const PlateletsView& p, const Temp
   CLAYDEM_CUDA_LAUNCH("k_pair_forces");
 }
 
-// law_form(), unless CLAYDEM_GPU_LAW=general (kept to measure the difference).
-LawForm pair_law_form(const LawTable& law) {
-  static const bool general = [] {
-    const char* e = std::getenv("CLAYDEM_GPU_LAW");
-    return e && std::string(e) == "general";
-  }();
-  return general ? LawForm::General : law_form(law);
-}
-
 template <bool Mixed, bool Fixed, bool Energy>
 void pair_dispatch(const SpheresView& sp, const PlateletsView& p, const TemplateView& t, const BoxView& box,
-                   const LawTable& law, const LawF& lf, const AccView& acc, cudaStream_t s) {
+                   const LawTable& law, LawForm form, const LawF& lf, const AccView& acc, cudaStream_t s) {
   constexpr int kGeneral = static_cast<int>(LawForm::General);
   if constexpr (Mixed) {
     pair_dispatch_law<Mixed, Fixed, Energy, kGeneral>(sp, p, t, box, law, lf, acc, s);
   } else {
-    switch (pair_law_form(law)) {
+    switch (form) {
       case LawForm::Fixed65Logistic:
         pair_dispatch_law<Mixed, Fixed, Energy, static_cast<int>(LawForm::Fixed65Logistic)>(sp, p, t, box, law, lf, acc, s);
         break;
@@ -235,20 +226,20 @@ void launch_sphere_positions(const SpheresView& sp, const PlateletsView& p, cons
 }
 
 void launch_pair_forces(const SpheresView& sp, const PlateletsView& p, const TemplateView& t, const BoxView& box,
-                        const LawTable& law, const AccView& acc, bool mixed, bool fixed, bool energy,
+                        const LawTable& law, LawForm form, const AccView& acc, bool mixed, bool fixed, bool energy,
                         cudaStream_t s) {
   if (sp.n == 0) return;
   const LawF lf = law_table_as<float>(law);
   if (mixed) {
-    if (fixed) energy ? pair_dispatch<true, true, true>(sp, p, t, box, law, lf, acc, s)
-                      : pair_dispatch<true, true, false>(sp, p, t, box, law, lf, acc, s);
-    else energy ? pair_dispatch<true, false, true>(sp, p, t, box, law, lf, acc, s)
-                : pair_dispatch<true, false, false>(sp, p, t, box, law, lf, acc, s);
+    if (fixed) energy ? pair_dispatch<true, true, true>(sp, p, t, box, law, form, lf, acc, s)
+                      : pair_dispatch<true, true, false>(sp, p, t, box, law, form, lf, acc, s);
+    else energy ? pair_dispatch<true, false, true>(sp, p, t, box, law, form, lf, acc, s)
+                : pair_dispatch<true, false, false>(sp, p, t, box, law, form, lf, acc, s);
   } else {
-    if (fixed) energy ? pair_dispatch<false, true, true>(sp, p, t, box, law, lf, acc, s)
-                      : pair_dispatch<false, true, false>(sp, p, t, box, law, lf, acc, s);
-    else energy ? pair_dispatch<false, false, true>(sp, p, t, box, law, lf, acc, s)
-                : pair_dispatch<false, false, false>(sp, p, t, box, law, lf, acc, s);
+    if (fixed) energy ? pair_dispatch<false, true, true>(sp, p, t, box, law, form, lf, acc, s)
+                      : pair_dispatch<false, true, false>(sp, p, t, box, law, form, lf, acc, s);
+    else energy ? pair_dispatch<false, false, true>(sp, p, t, box, law, form, lf, acc, s)
+                : pair_dispatch<false, false, false>(sp, p, t, box, law, form, lf, acc, s);
   }
 }
 

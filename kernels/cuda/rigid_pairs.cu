@@ -20,8 +20,6 @@
 //   displacement (for pairs not yet listed) since the rebuild, and flag a violation when either reaches the
 //   limit (skin; skin/2); the host rebuilds ahead of that from the two maxima and replays a batch in which a
 //   violation happened (cuda_backend.cu).
-#include <cub/device/device_radix_sort.cuh>
-#include <cub/device/device_scan.cuh>
 
 #include "claydem/rigid_pairs.hpp"
 #include "cuda_check.hpp"
@@ -37,7 +35,7 @@ inline int blocks(long long n, int t) { return static_cast<int>((n + t - 1) / t)
 
 __device__ __forceinline__ double warp_max(double v) {
 #pragma unroll
-  for (int o = 16; o > 0; o >>= 1) v = fmax(v, __shfl_xor_sync(kFull, v, o));
+  for (int o = kWarpSize / 2; o > 0; o >>= 1) v = fmax(v, warp_shfl_xor(v, o));
   return v;
 }
 // Non-negative doubles order like their bit patterns.
@@ -107,8 +105,8 @@ constexpr int kMaxRow = 48;  // partners of one sphere a within cutoff + skin; f
 template <bool Fill>
 __global__ void k_narrow(RigidPairsView pv, PlateletsView p, TemplateView t, TemplateGridView g, double reach_extra,
                          int* pair_rows, const int* row_offset, RigidRowsView out, unsigned long long* counters) {
-  const int pair = (blockIdx.x * blockDim.x + threadIdx.x) >> 5;
-  const int lane = threadIdx.x & 31;
+  const int pair = static_cast<int>(blockIdx.x * blockDim.x + threadIdx.x) / kWarpSize;
+  const int lane = lane_id();
   if (pair >= pv.n) return;  // whole warps leave together
   const int2 ij = pv.ij[pair];
   const int i = ij.x, j = ij.y;
@@ -124,7 +122,7 @@ __global__ void k_narrow(RigidPairsView pv, PlateletsView p, TemplateView t, Tem
   const unsigned short* gidx = g.idx + static_cast<size_t>(vj) * t.n;
   int running = Fill ? row_offset[pair] : 0;
   unsigned longest = 0, entries = 0, overflow = 0;
-  for (int base = 0; base < t.n; base += 32) {
+  for (int base = 0; base < t.n; base += kWarpSize) {
     const int a = base + lane;
     unsigned short list[kMaxRow];
     int cnt = 0;
@@ -160,20 +158,20 @@ __global__ void k_narrow(RigidPairsView pv, PlateletsView p, TemplateView t, Tem
           }
       }
     }
-    const unsigned has = __ballot_sync(kFull, cnt > 0);
+    const LaneMask has = warp_ballot(cnt > 0);
     if (Fill && cnt > 0) {
-      const int r = running + __popc(has & ((1u << lane) - 1u));
+      const int r = running + lane_popc(has & ((LaneMask(1) << lane) - 1));
       out.row[r] = make_int4(pair, p.offset_base[i] + a, p.offset_base[j], cnt);
       for (int e = 0; e < cnt; ++e) out.nbr[static_cast<size_t>(e) * out.n + r] = list[e];
     }
-    running += __popc(has);
+    running += lane_popc(has);
     longest = max(longest, static_cast<unsigned>(cnt));
     entries += cnt;
   }
   if (!Fill) {
-    longest = __reduce_max_sync(kFull, longest);
-    entries = __reduce_add_sync(kFull, entries);
-    overflow = __reduce_add_sync(kFull, overflow);
+    longest = warp_reduce_max(longest);
+    entries = warp_reduce_add(entries);
+    overflow = warp_reduce_add(overflow);
     if (lane == 0) {
       pair_rows[pair] = running;
       atomicMax(&counters[0], static_cast<unsigned long long>(longest));
@@ -218,7 +216,7 @@ __global__ void k_rigid_kick_drift(PlateletsView p, TemplateView t, Dynamics dyn
     }
   }
   moved = warp_max(moved);
-  if ((threadIdx.x & 31) == 0 && moved > 0) {
+  if (lane_id() == 0 && moved > 0) {
     atomic_max_nonneg(&st->max_centre_bound, moved);
     if (moved >= half_skin) atomicOr(&st->violation, 2);
   }
@@ -243,15 +241,10 @@ __global__ void k_rigid_pose(RigidPairsView pv, PlateletsView p, double radius, 
     for (int c = 0; c < kPairStride; ++c) a[c] = 0;  // 0 is 0.0 in both modes
   }
   bound = warp_max(bound);
-  if ((threadIdx.x & 31) == 0 && bound > 0) {
+  if (lane_id() == 0 && bound > 0) {
     atomic_max_nonneg(&st->max_pair_bound, bound);
     if (bound >= skin) atomicOr(&st->violation, 1);
   }
-}
-
-// Coefficients of class c picked by value (no indexed parameter array in the hot loop).
-__device__ __forceinline__ LawCoeffs coeffs_of(const LawTable& law, int c) {
-  return c == 0 ? law.cls[0] : (c == 1 ? law.cls[1] : law.cls[2]);
 }
 
 // One row's partner contribution (template pair a-b), added to the row sums in the caller's order.
@@ -263,7 +256,7 @@ __device__ __forceinline__ void add_partner(const RelPose& P, const Vec3& oa, do
   const Vec3 d = pair_separation(P, oa, xyz(B), lever);
   const double rb = fabs(B.w);
   const int cls = pair_class(ka, B.w < 0 ? kEdge : kFace);
-  const LawCoeffs c = coeffs_of(law, cls);
+  const LawCoeffs c = law.pair_coeffs(cls);
   Vec3 g;
   double fa;
   bool cl;
@@ -431,7 +424,7 @@ void launch_narrow(bool fill, const RigidPairsView& pv, const PlateletsView& p, 
                    const TemplateGridView& g, double reach_extra, int* pair_rows, const int* row_offset,
                    const RigidRowsView& out, unsigned long long* counters, cudaStream_t s) {
   if (pv.n == 0) return;
-  const int nb = blocks(static_cast<long long>(pv.n) * 32, 128);
+  const int nb = blocks(static_cast<long long>(pv.n) * kWarpSize, 128);
   if (fill) k_narrow<true><<<nb, 128, 0, s>>>(pv, p, t, g, reach_extra, pair_rows, row_offset, out, counters);
   else k_narrow<false><<<nb, 128, 0, s>>>(pv, p, t, g, reach_extra, pair_rows, row_offset, out, counters);
   CLAYDEM_CUDA_LAUNCH("k_narrow");
