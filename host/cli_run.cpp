@@ -45,6 +45,8 @@ void add_run_command(CLI::App& app) {
     sim.open_output();
     open_run_log(sim.out_dir() + "/run.log");
     std::cout << "claydem: build and backend: " << run_provenance(sim.backend(), threads) << "\n";
+    for (const auto& e : sim.config().backend_environment)  // also in case.resolved.toml, backend.environment
+      std::cout << "claydem: environment override: " << e << "\n";
     install_stop_handlers();
     try {
       sim.run();
