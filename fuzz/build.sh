@@ -26,7 +26,8 @@ common=(host/config_io.cpp host/platelet_template.cpp)
 checkpoint=(fuzz/fuzz_checkpoint.cpp host/checkpoint.cpp)
 csv=(fuzz/fuzz_csv_readers.cpp)
 case_reader=(fuzz/fuzz_case_reader.cpp fuzz/fuzz_stubs.cpp host/case.cpp host/case_reader.cpp host/stages/stage_config.cpp
-             host/stages/presets.cpp host/stages/settle_criterion.cpp host/analysis/analysis_config.cpp)
+             host/stages/presets.cpp host/stages/settle_criterion.cpp host/analysis/analysis_config.cpp
+             host/backend_registry.cpp)
 # Stage types with their own key readers (host/stages/settle_stage.cpp, compress_stage.cpp), where they exist.
 for f in "$root"/host/stages/*_stage.cpp; do [[ -e "$f" ]] && case_reader+=("${f#"$root"/}"); done
 obj() { echo "$out/obj/$(echo "$1" | tr / _).o"; }

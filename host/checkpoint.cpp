@@ -351,6 +351,7 @@ std::vector<std::string> differences(const std::map<std::string, std::string>& a
   std::map<std::string, std::pair<std::string, std::string>> diff;
   auto consider = [&](const std::string& key) {
     if (!outputs && output_only(key)) return;
+    if (!outputs && key.rfind("backend.", 0) == 0) return;  // how it is computed: a run may resume on another backend
     if (stage_of(key) >= fixed_stages) return;
     const auto ia = a.find(key), ib = b.find(key);
     const std::string va = ia == a.end() ? "(absent)" : ia->second, vb = ib == b.end() ? "(absent)" : ib->second;

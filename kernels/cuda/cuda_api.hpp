@@ -23,16 +23,23 @@ struct CudaOptions {
   // test failed; the changes since have not run on a GPU. The sphere path (per-sphere world positions,
   // Morton-sorted sphere list) is the default and covers mixed precision.
   bool rigid = false;
-  // Rigid path: the rows kernel prefetches the next partner's record (CLAYDEM_GPU_ROWS=prefetch|plain); same
+  // Rigid path: the rows kernel prefetches the next partner's record (backend.cuda.rows = "prefetch"|"plain"); same
   // sums in the same order, a different latency/occupancy trade. Plain until a GPU run has compared them.
   bool rows_prefetch = false;
-  // Rigid path: the skin follows the measured cost per step (CLAYDEM_GPU_SKIN=adapt|case; case: the case's
-  // neighbours.skin throughout). Forces and trajectory do not depend on it.
+  // Rigid path: the skin follows the measured cost per step (backend.cuda.skin = "adapt"|"case"; case: the
+  // case's neighbours.skin throughout). Forces and trajectory do not depend on it.
   bool adaptive_skin = true;
+  bool general_law = false;  // backend.law = "general": law_force for any exponents even for 6/5
   int device = 0;
 };
 
-// Reads CLAYDEM_GPU_PRECISION (double|mixed), CLAYDEM_GPU_REDUCTION (fixed|atomic), CLAYDEM_GPU_PRUNE (1|0)
+// The case's [backend] keys (backend.cuda.precision, .reduction, .path, .prune, .rows, .skin, backend.law;
+// defaults for absent keys) as CudaOptions (kernels/cuda/cuda_options.cpp). Throws std::invalid_argument naming
+// the key.
+CudaOptions options_from(const BackendOptions& options);
+
+// For bench/bench_gpu only (claydem run reads these once as case overrides, host/case.cpp): reads
+// CLAYDEM_GPU_PRECISION (double|mixed), CLAYDEM_GPU_REDUCTION (fixed|atomic), CLAYDEM_GPU_PRUNE (1|0),
 // CLAYDEM_GPU_PATH (rigid|sphere), CLAYDEM_GPU_ROWS (prefetch|plain) and CLAYDEM_GPU_SKIN (adapt|case);
 // defaults otherwise.
 CudaOptions options_from_environment();
