@@ -22,7 +22,15 @@ option(CLAYDEM_ENABLE_PYTHON "Build the Python module (python/, needs pybind11)"
 option(CLAYDEM_NATIVE "Optimise for the build machine's CPU (-march=native)" OFF)
 # HIP: the GPU sources of kernels/cuda compiled by hipcc for AMD targets (compile check only: nothing AMD runs on
 # this project's machines, and the library is not linked into claydem). .ci/run turns it on when hipcc is found.
-option(CLAYDEM_ENABLE_HIP "Compile the GPU backend's sources with hipcc for AMD (CLAYDEM_HIP_ARCHITECTURES)" OFF)
+# On by default where hipcc is installed, as the CUDA backend is where nvcc is.
+find_program(CLAYDEM_HIPCC_FOUND hipcc)
+if(CLAYDEM_HIPCC_FOUND)
+  set(_claydem_hip_default ON)
+else()
+  set(_claydem_hip_default OFF)
+endif()
+option(CLAYDEM_ENABLE_HIP "Compile the GPU backend's sources with hipcc for AMD (CLAYDEM_HIP_ARCHITECTURES)"
+       ${_claydem_hip_default})
 set(CLAYDEM_HIP_ARCHITECTURES "gfx90a" CACHE STRING "AMD targets for the HIP compile (wave64: gfx9 / CDNA)")
 
 find_package(OpenMP REQUIRED)
