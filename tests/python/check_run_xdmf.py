@@ -161,13 +161,16 @@ def check_paraview(run_dir, times):
     reader.UpdatePipelineInformation()
     got = list(reader.TimestepValues)
     expect(len(got) == len(times) and np.allclose(got, times), f"ParaView time steps {got}, snapshots {times}")
+    points = []
     for t in times:
         reader.UpdatePipeline(t)
         info = reader.GetDataInformation()
+        points.append(info.GetNumberOfPoints())
         # 4 platelets + 4 + 4 + 96 wall mesh points (+ spheres when written).
         expect(info.GetNumberOfPoints() >= 4 + 4 + 4 + 96, f"ParaView at t={t}: {info.GetNumberOfPoints()} points")
         names = [reader.PointData[i].Name for i in range(len(reader.PointData))]
         expect("velocity" in names and "force" in names, f"ParaView point arrays {names}")
+    print(f"ParaView {pv.GetParaViewVersion()} XDMFReader: {len(got)} time steps {got}, points {points}")
 
 
 def main():
