@@ -18,7 +18,8 @@
 #include "case_reader.hpp"
 #include "config_io.hpp"
 #include "stages/presets.hpp"
-#include "stages/stage_types.hpp"
+#include "stages/stage_type.hpp"
+#include "stages/stage_util.hpp"
 
 namespace claydem {
 
@@ -70,9 +71,9 @@ Simulation::Simulation(Case c, RunOptions o) : case_(std::move(c)), opt_(std::mo
   bool has_top = false;
   for (const auto& w : scene_.walls) has_top = has_top || w.name == "top";
   for (size_t i = 0; i < case_.stages.size(); ++i)
-    if (case_.stages[i].type == "compress" && !has_top)
-      throw CaseError(case_.file + " [[stages]] #" + std::to_string(i + 1) + " (\"" + case_.stages[i].name +
-                      "\"): a compress stage needs a top platen: a container with scene.container.top_platen = true");
+    if (stage_type(case_.stages[i].type).needs_top_platen() && !has_top)
+      throw CaseError(case_.file + " [[stages]] #" + std::to_string(i + 1) + " (\"" + case_.stages[i].name + "\"): a " +
+                      case_.stages[i].type + " stage needs a top platen: a container with scene.container.top_platen = true");
   if (!opt_.backend.empty()) set_backend_name(case_, opt_.backend);
   backend_ = make_backend(case_.backend);
   backend_->initialize(backend_setup(case_, tmpl_, law_, scene_, opt_.threads), scene_.state);
@@ -94,10 +95,12 @@ Simulation::Simulation(Case c, RunOptions o) : case_(std::move(c)), opt_(std::mo
     progress_.servo = b.servo;
     progress_.last_sigma = b.last_sigma;
   }
-  bool any_settle = false;
-  for (const auto& st : case_.stages) any_settle = any_settle || st.type == "settle";
-  if (any_settle && case_.fidelity.barriers) barriers_ = law_barriers(tmpl_, law_);
+  bool need_barriers = false;
+  for (const auto& st : case_.stages) need_barriers = need_barriers || stage_type(st.type).needs_barriers();
+  if (need_barriers && case_.fidelity.barriers) barriers_ = law_barriers(tmpl_, law_);
 }
+
+void Simulation::start_check_clock() { last_check_wall_ = wall_now(); }
 
 Dynamics Simulation::dynamics(const StageConfig& st) const {
   Dynamics d;
@@ -142,8 +145,7 @@ std::string Simulation::resolved_case_header() const {
   for (const auto& st : case_.stages) {
     head << "; stage " << st.name << ": dt_scale " << st.dt_scale << ", local_damping " << st.local_damping
          << ", viscous_damping " << st.viscous_damping;
-    if (st.type == "settle") head << ", scale " << st.scale_factor << " every " << st.scale_interval << " us";
-    else head << ", tolerance " << st.tolerance << ", unbalanced " << st.unbalanced << " x" << st.consecutive;
+    head << stage_type(st.type).header_options(st);
   }
   head << "\n# case hash " << fmt::format("{:016x}", case_hash_) << ", template hash " << fmt::format("{:016x}", template_hash_)
        << "\n# scene: " << scene_.summary << "\n";
@@ -278,41 +280,21 @@ std::string Simulation::fidelity_report() const {
   for (const auto& st : case_.stages) {
     o << fmt::format("  stage {} ({}): dt_scale {}, local_damping {}, viscous_damping {} 1/us, gravity {}", st.name, st.type,
                      st.dt_scale, st.local_damping, st.viscous_damping, st.gravity ? "on" : "off");
-    o << (st.type == "settle" ? settle_summary(st) : compress_summary(st));  // host/stages/stage_types.hpp
+    o << stage_type(st.type).summary(st);
   }
-  o << settle_criterion_report(case_, scene_.state.count(), static_cast<int>(scene_.walls.size()), progress_.results);
+  for (const auto& st : case_.stages)
+    o << stage_type(st.type).criterion_report(case_, st, scene_.state.count(), static_cast<int>(scene_.walls.size()),
+                                              progress_.results);
   const auto unvalidated = unvalidated_options(case_);
   o << fmt::format("speed options outside the range the speed-accuracy study validated: {}\n",
                    unvalidated.empty() ? std::string("none") : std::to_string(unvalidated.size()));
   for (const auto& w : unvalidated) o << "  WARNING: " << w << "\n";
-  bool any_settle = false, any_compress = false;
-  for (const auto& st : case_.stages) (st.type == "settle" ? any_settle : any_compress) = true;
-  if (any_settle) {
-    o << "long-range barriers of the law (platelet level, idealised configurations):\n" << barriers_.describe();
-    const double ke = progress_.max_settle_ke;
-    if (barriers_.classes.empty()) {
-      o << fmt::format("settling: largest platelet kinetic energy {:.3e} fJ; barrier scan off ([fidelity] barriers = false)\n",
-                       progress_.max_settle_ke);
-    } else if (barriers_.smallest < 0) {
-      o << fmt::format("settling: largest platelet kinetic energy {:.3e} fJ; the law has no long-range barrier in any class, "
-                       "so impact energy cannot carry platelets over one\n", ke);
-    } else {
-      const double eb = barriers_.smallest_energy();
-      const double ratio = ke / eb;
-      o << fmt::format("settling: largest platelet kinetic energy {:.3e} fJ = {:.3g} x the smallest barrier ({} {:.3e} fJ); "
-                       "threshold {}: {}\n", ke, ratio, barriers_.classes[barriers_.smallest].cls, eb,
-                       case_.fidelity.impact_barrier_ratio,
-                       ratio > case_.fidelity.impact_barrier_ratio ? "WARNING: impacts may cross barriers the real settling "
-                                                                     "would not (lower gravity_factor / density_scale or add drag)"
-                                                                   : "ok");
-    }
+  // Each type's run-wide lines, once per type the case has, in the registry's order.
+  for (const auto& name : stage_type_names()) {
+    const bool present = std::any_of(case_.stages.begin(), case_.stages.end(),
+                                     [&](const StageConfig& st) { return st.type == name; });
+    if (present) o << stage_type(name).run_fidelity(case_, progress_, barriers_);
   }
-  if (any_compress)
-    o << fmt::format("loading: largest inertial number {:.3e} (at target {:.4g} kPa); threshold {}: {}\n", progress_.max_inertial,
-                     progress_.max_inertial_sigma, case_.fidelity.inertial_number,
-                     progress_.max_inertial > case_.fidelity.inertial_number
-                         ? "WARNING: loading is not quasi-static (lower servo.speed_fraction or set servo.inertial_cap)"
-                         : "ok");
   for (const auto& w : warnings_) o << "warning: " << w << "\n";
   return o.str();
 }
@@ -351,7 +333,7 @@ void Simulation::run() {
   check_wall_dt_ = 0;
   for (int i = progress_.stage; i < static_cast<int>(case_.stages.size()); i = progress_.stage) {
     const StageConfig& st = case_.stages[i];
-    const bool done = st.type == "settle" ? run_settle(st, i) : run_compress(st, i);
+    const bool done = stage_type(st.type).run(*this, st, i);
     if (!done) {
       stopped_ = true;
       break;

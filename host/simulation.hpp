@@ -1,5 +1,8 @@
-// The run driver: builds a case's scene and backend, runs its stages, writes its outputs. Stage logic,
-// servo control and output live here on the host; only small reductions cross from the backend.
+// The run driver: builds a case's scene and backend, runs its stages in order, writes its outputs. What a
+// stage does is its StageType's (host/stages/stage_type.hpp: settle_stage.cpp, compress_stage.cpp); Simulation
+// orchestrates and hands each stage loop itself as its StageContext (the measures, the backend, the run's
+// position and the shared steps at checks, stage ends and checkpoints). Only small reductions cross from the
+// backend.
 //
 // The run loop (host/stages/run_stages.cpp) advances in chunks that end at the stage's events (checks,
 // velocity scalings, servo updates). At every check, with [checkpoint] exact_resume, the neighbour lists
@@ -19,29 +22,13 @@
 #include "scene.hpp"
 #include "stages/fidelity.hpp"
 #include "stages/guards.hpp"
+#include "stages/stage_type.hpp"
+#include "stop.hpp"
 #include "timestep.hpp"
 
 namespace claydem {
 
 class Simulation;
-
-// What a check saw: the stage's criterion quantities against their thresholds (given to
-// RunOptions::check_callback at every check that does not end its stage).
-struct CheckInfo {
-  int stage_index = 0;           // from 0
-  std::string stage, type;       // name, "settle" or "compress"
-  long long step = 0;
-  double time = 0;               // us
-  int target_index = -1;         // compress: index of the target in the programme (-1 while settling)
-  double target = 0;             // kPa (compress)
-  double kinetic_energy = 0;     // fJ, all platelets
-  double ke_per_platelet = 0, ke_limit = 0;   // fJ (settle criterion)
-  double max_speed = 0, speed_limit = 0;      // um/us (settle criterion)
-  double unbalanced = 0, unbalanced_limit = 0;
-  double sigma_top = 0;          // kPa: compress, the mean over the servo periods since the last check
-  double tolerance = 0;          // compress: relative stress tolerance
-  int calm_checks = 0, calm_needed = 0;       // consecutive checks meeting the criterion, and how many it takes
-};
 
 struct RunOptions {
   std::string out_dir;          // empty: runs/<case name>
@@ -55,18 +42,14 @@ struct RunOptions {
   std::function<void(const Simulation&)> on_check;
   // Called at every check that does not end its stage, after on_check, with what the check saw; returning
   // false stops the run as a signal does (checkpoint written; stopped() true; resumable). The Python module's
-  // run(on_check=...) goes through it.
+  // run(on_check=...) goes through it. (CheckInfo: host/stages/stage_type.hpp.)
   std::function<bool(const Simulation&, const CheckInfo&)> check_callback;
 };
 
-// SIGINT / SIGTERM: the handlers only set a flag; the run loop writes a checkpoint at its next check and
-// returns with stopped() true. install_stop_handlers() is called by `claydem run`.
-void install_stop_handlers();
-void request_stop(int signal_number);  // what the handlers call; tests may call it directly
-void clear_stop_request();
-int stop_request();                    // 0: none, else the signal number
+// Stopping cleanly on SIGINT / SIGTERM: host/stop.hpp.
 
-class Simulation {
+// Private StageContext: only the stage types see the run's inner steps.
+class Simulation : private StageContext {
  public:
   using StageResult = claydem::StageResult;
 
@@ -82,53 +65,58 @@ class Simulation {
   bool stopped() const { return stopped_; }
   bool finished() const { return progress_.stage >= static_cast<int>(case_.stages.size()); }
 
-  Backend& backend() { return *backend_; }
-  const Case& config() const { return case_; }
-  const PlateletTemplate& tmpl() const { return tmpl_; }
+  Backend& backend() override { return *backend_; }
+  const Case& config() const override { return case_; }
+  const PlateletTemplate& tmpl() const override { return tmpl_; }
   const Scene& scene() const { return scene_; }
-  const TimeStepEstimate& time_step() const { return dt_; }
-  Dynamics dynamics(const StageConfig& st) const;
+  const TimeStepEstimate& time_step() const override { return dt_; }
+  Dynamics dynamics(const StageConfig& st) const override;
   double time() const { return progress_.time; }
   long long step() const { return progress_.step; }
-  const std::string& out_dir() const { return out_dir_; }
+  const std::string& out_dir() const override { return out_dir_; }
   const RunProgress& progress() const { return progress_; }
-  const LawBarriers& barriers() const { return barriers_; }
+  const LawBarriers& barriers() const override { return barriers_; }
   std::uint64_t case_hash() const { return case_hash_; }
 
   // Derived measures of the current state.
-  double sediment_height(const PlateletState& s) const;  // top of the highest platelet above the bottom
-  double void_ratio(double sample_height) const;
-  double platen_gap() const;                             // top minus bottom platen (0 without both)
-  double platen_area() const;                            // um^2, cross-section of the container
-  double sigma_top(const StepReport& r) const;           // kPa, mean normal stress on the top platen
+  double sediment_height(const PlateletState& s) const override;  // top of the highest platelet above the bottom
+  double void_ratio(double sample_height) const override;
+  double platen_gap() const override;                    // top minus bottom platen (0 without both)
+  double platen_area() const override;                   // um^2, cross-section of the container
+  double sigma_top(const StepReport& r) const override;  // kPa, mean normal stress on the top platen
 
   const std::vector<StageResult>& results() const { return progress_.results; }
   // The fidelity report as text (also written to RUN_DIR/fidelity.txt at the end of the run).
   std::string fidelity_report() const;
 
  private:
-  // The stage types (host/stages/stage_types.hpp): settle_stage.cpp, compress_stage.cpp.
-  bool run_settle(const StageConfig& st, int index);
-  bool run_compress(const StageConfig& st, int index);
-  void approach_top_platen(const StageConfig& st);
+  // The rest of StageContext (host/stages/stage_type.hpp says what each is).
+  const LawTable& law() const override { return law_; }
+  int platelet_count() const override { return scene_.state.count(); }
+  const Box& box() const override { return scene_.box; }
+  int threads() const override { return opt_.threads; }
+  bool quiet() const override { return opt_.quiet; }
+  RunProgress& run_progress() override { return progress_; }
+  double target() const override { return current_target_; }
+  void set_target(double kpa) override { current_target_ = kpa; }
+  void start_check_clock() override;
   // Shared by the stage types (host/stages/run_stages.cpp): checks, stage starts and ends, checkpoints.
-  // `sigma_check`: compress, the stress the equilibrium test used (for the check callback).
-  bool at_check(const StageConfig& st, int index, const StepReport& r, double eta_seconds, double sigma_check = 0);
-  void begin_stage(const StageConfig& st, int index);
-  void end_stage(const StageConfig& st, int index, StageResult res, const StepReport& r);
-  void refresh_lists();
-  // `restart_point`: a stage or target end's result name; the checkpoint is also kept as
-  // RUN_DIR/stage_ends/<restart_point>.ckp (and as <stage name>.ckp when `stage_end_name` is given).
+  bool at_check(const StageConfig& st, int index, const StepReport& r, double eta_steps,
+                const CheckInfo& criterion) override;
+  void begin_stage(const StageConfig& st, int index) override;
+  void end_stage(const StageConfig& st, int index, StageResult res, const StepReport& r) override;
+  void refresh_lists() override;
   void save_checkpoint(const std::string& why, const std::string& restart_point = "",
-                       const std::string& stage_end_name = "");
-  void restore_checkpoint();
-  void progress_line(const StageConfig& st, const StepReport& r, double eta_seconds);
-  void heartbeat(const StageConfig& st);
-  void fidelity_warnings_for_settle(double ke);
+                       const std::string& stage_end_name = "") override;
+  void heartbeat(const StageConfig& st) override;
+  void write_snapshot(const std::string& tag) override;
   // Divergence guards (host/stages/guards.hpp): advance() then the cheap report checks; the state and energy
   // checks at a check; on a trip, the diagnosis (throws DivergenceError, writes no checkpoint).
-  StepReport advance_guarded(int n_steps, const StageConfig& st, const Dynamics& dyn);
-  void guard_at_check(const StageConfig& st, const Dynamics& dyn, const StepReport& r);
+  StepReport advance_guarded(int n_steps, const StageConfig& st, const Dynamics& dyn) override;
+  void guard_at_check(const StageConfig& st, const Dynamics& dyn, const StepReport& r) override;
+
+  void restore_checkpoint();
+  void progress_line(const StageConfig& st, const StepReport& r, double eta_steps);
   [[noreturn]] void diverge(const StageConfig& st, const Dynamics& dyn, std::vector<GuardFinding> findings);
   GuardLimits guard_limits(const Dynamics& dyn) const;
   // A write of the run directory failed (full disk, directory gone): throws with what failed, the last
@@ -136,7 +124,6 @@ class Simulation {
   [[noreturn]] void output_failed(const std::string& what, const std::exception& e) const;
 
   void record_row(int stage_index, const StepReport& r, bool stage_end = false);
-  void write_snapshot(const std::string& tag);
   std::vector<double> series_row(int stage_index, const StepReport& r, bool stage_end);
   void write_stage_table() const;
   std::string resolved_case_header() const;  // the comment lines above case.resolved.toml

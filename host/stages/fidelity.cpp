@@ -139,41 +139,39 @@ std::string LawBarriers::describe() const {
   return s;
 }
 
-std::string settle_criterion_report(const Case& c, int platelets, int walls, const std::vector<StageResult>& results) {
+std::string settle_criterion_report(const Case& c, const StageConfig& st, int platelets, int walls,
+                                    const std::vector<StageResult>& results) {
   std::string o;
-  for (const auto& st : c.stages) {
-    if (st.type != "settle") continue;
-    const double fall = derived_settle_min_time(c, st, platelets);
-    const double used = settle_min_time(c, st, platelets);
-    const double spacing = mean_platelet_spacing(c.scene, platelets);
-    o += fmt::format("settle criterion of stage {}: KE/platelet < {:.3g} fJ, vmax < {:.3g} um/us, unbalanced < {:.3g}, {}, "
-                     "for {} checks, after at least {:.4g} us ({})\n",
-                     st.name, st.ke_per_platelet, st.max_speed, st.unbalanced,
-                     support_required(c, st, walls) ? "every platelet supported (contact chain to a wall)"
-                                                    : (st.supported ? "support not checked (no gravity or no walls)"
-                                                                    : "support not checked (supported = false)"),
-                     st.window, used,
-                     st.min_time >= 0 ? fmt::format("min_time; the derived fall time is {:.4g} us", fall)
-                     : fall > 0       ? fmt::format("a lone platelet's fall over the mean spacing {:.4g} um under g x {} "
-                                                    "against drag {:.4g} /us", spacing, c.speed.gravity_factor,
-                                                    settle_drag(st))
-                                      : std::string("no fall: no gravity in this stage or no scene volume"));
-    if (st.max_time < used)
-      o += fmt::format("  ERROR: stage {}: max_time {} us is below its minimum time {:.4g} us, so it cannot settle\n",
-                       st.name, st.max_time, used);
-    for (const auto& r : results) {
-      if (r.name != st.name) continue;
-      if (r.criterion_met && fall > 0 && r.sim_time < fall)
-        o += fmt::format("  ERROR: stage {} was reported settled after {:.4g} us, before the {:.4g} us a lone platelet "
-                         "needs to fall the mean spacing: the criterion was met before the physics of settling happened "
-                         "(min_time {} is below the fall time)\n",
-                         st.name, r.sim_time, fall, st.min_time);
-      else if (!r.criterion_met)
-        o += fmt::format("  stage {}: NOT settled: stopped at max_time after {:.4g} us (e = {:.4g} is not a settled "
-                         "void ratio)\n", st.name, r.sim_time, r.void_ratio);
-      else
-        o += fmt::format("  stage {}: settled after {:.4g} us (e = {:.4g})\n", st.name, r.sim_time, r.void_ratio);
-    }
+  const double fall = derived_settle_min_time(c, st, platelets);
+  const double used = settle_min_time(c, st, platelets);
+  const double spacing = mean_platelet_spacing(c.scene, platelets);
+  o += fmt::format("settle criterion of stage {}: KE/platelet < {:.3g} fJ, vmax < {:.3g} um/us, unbalanced < {:.3g}, {}, "
+                   "for {} checks, after at least {:.4g} us ({})\n",
+                   st.name, st.ke_per_platelet, st.max_speed, st.unbalanced,
+                   support_required(c, st, walls) ? "every platelet supported (contact chain to a wall)"
+                                                  : (st.supported ? "support not checked (no gravity or no walls)"
+                                                                  : "support not checked (supported = false)"),
+                   st.window, used,
+                   st.min_time >= 0 ? fmt::format("min_time; the derived fall time is {:.4g} us", fall)
+                   : fall > 0       ? fmt::format("a lone platelet's fall over the mean spacing {:.4g} um under g x {} "
+                                                  "against drag {:.4g} /us", spacing, c.speed.gravity_factor,
+                                                  settle_drag(st))
+                                    : std::string("no fall: no gravity in this stage or no scene volume"));
+  if (st.max_time < used)
+    o += fmt::format("  ERROR: stage {}: max_time {} us is below its minimum time {:.4g} us, so it cannot settle\n",
+                     st.name, st.max_time, used);
+  for (const auto& r : results) {
+    if (r.name != st.name) continue;
+    if (r.criterion_met && fall > 0 && r.sim_time < fall)
+      o += fmt::format("  ERROR: stage {} was reported settled after {:.4g} us, before the {:.4g} us a lone platelet "
+                       "needs to fall the mean spacing: the criterion was met before the physics of settling happened "
+                       "(min_time {} is below the fall time)\n",
+                       st.name, r.sim_time, fall, st.min_time);
+    else if (!r.criterion_met)
+      o += fmt::format("  stage {}: NOT settled: stopped at max_time after {:.4g} us (e = {:.4g} is not a settled "
+                       "void ratio)\n", st.name, r.sim_time, r.void_ratio);
+    else
+      o += fmt::format("  stage {}: settled after {:.4g} us (e = {:.4g})\n", st.name, r.sim_time, r.void_ratio);
   }
   return o;
 }

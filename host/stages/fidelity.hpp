@@ -41,10 +41,11 @@ double idealised_platelet_force(const PlateletTemplate& t, const LawTable& law, 
 
 LawBarriers law_barriers(const PlateletTemplate& t, const LawTable& law, int samples = 120);
 
-// The fidelity report's lines on each settle stage's criterion (stages/settle_criterion.hpp) and its
-// outcome in `results`: an ERROR when a stage was reported settled before the derived fall time (possible
-// only with a min_time below it) or could never settle (max_time below its minimum time).
-std::string settle_criterion_report(const Case& c, int platelets, int walls, const std::vector<StageResult>& results);
+// The fidelity report's lines on a settle stage's criterion (stages/settle_criterion.hpp) and its outcome in
+// `results`: an ERROR when the stage was reported settled before the derived fall time (possible only with a
+// min_time below it) or could never settle (max_time below its minimum time).
+std::string settle_criterion_report(const Case& c, const StageConfig& st, int platelets, int walls,
+                                    const std::vector<StageResult>& results);
 
 double inertial_number(double platen_speed, double height, double diameter, double rho, double sigma);
 

@@ -7,7 +7,7 @@
 #include <fmt/format.h>
 
 #include "case_reader.hpp"
-#include "stages/settle_criterion.hpp"
+#include "stages/stage_type.hpp"
 
 namespace claydem {
 
@@ -15,10 +15,11 @@ namespace {
 
 using Keys = std::vector<std::pair<std::string, double>>;
 
+// A preset's values were chosen and measured together (docs/speed-accuracy.md), so its stage keys stay here,
+// by stage type, rather than with the types.
 struct Preset {
-  Keys speed;     // [speed]
-  Keys settle;    // every settle stage
-  Keys compress;  // every compress stage (servo.* go into the stage's servo table)
+  Keys speed;                          // [speed]
+  std::map<std::string, Keys> stages;  // by stage type: every stage of it (servo.* go into the stage's servo table)
 };
 
 // The values and what they rest on: docs/speed-accuracy.md.
@@ -29,10 +30,10 @@ const std::map<std::string, Preset>& presets() {
       // capped at the fidelity threshold 1e-3), tight equilibrium tolerances.
       {"reference",
        {{{"gravity_factor", 1.0}, {"density_scale", 1.0}},
-        {{"dt_scale", 1.0}, {"scale_factor", 0.99}, {"scale_interval", 100.0}, {"local_damping", 0.0},
-         {"viscous_damping", 0.0}, {"ke_per_platelet", 1e-9}, {"max_speed", 1e-4}, {"unbalanced", 0.01}, {"window", 3}},
-        {{"dt_scale", 1.0}, {"local_damping", 0.02}, {"tolerance", 0.02}, {"unbalanced", 0.01}, {"consecutive", 5},
-         {"servo.speed_fraction", 0.1}, {"servo.inertial_cap", 1e-3}}}},
+        {{"settle", {{"dt_scale", 1.0}, {"scale_factor", 0.99}, {"scale_interval", 100.0}, {"local_damping", 0.0},
+         {"viscous_damping", 0.0}, {"ke_per_platelet", 1e-9}, {"max_speed", 1e-4}, {"unbalanced", 0.01}, {"window", 3}}},
+         {"compress", {{"dt_scale", 1.0}, {"local_damping", 0.02}, {"tolerance", 0.02}, {"unbalanced", 0.01},
+                       {"consecutive", 5}, {"servo.speed_fraction", 0.1}, {"servo.inertial_cap", 1e-3}}}}}},
       // NOT validated against the reference, which did not finish at CI size (docs/speed-accuracy.md). Settling:
       // the quick preset's dynamics (the only ones measured to finish on the CPU at CI size; with weaker drag,
       // dt_scale 8 diverged and the previous candidate's gravity x100, dt_scale 4, x0.99 every 1 us did not
@@ -40,17 +41,19 @@ const std::map<std::string, Preset>& presets() {
       // e 10.604 against 10.607). Loading: the previous candidate's values, not measured.
       {"production",
        {{{"gravity_factor", 4000.0}, {"density_scale", 1.0}},
-        {{"dt_scale", 8.0}, {"scale_factor", 0.95}, {"scale_interval", 0.04}, {"local_damping", 0.0},
-         {"viscous_damping", 0.0}, {"ke_per_platelet", 1e-9}, {"max_speed", 1e-4}, {"unbalanced", 0.01}, {"window", 3}},
-        {{"dt_scale", 3.0}, {"local_damping", 0.05}, {"tolerance", 0.03}, {"unbalanced", 0.02}, {"consecutive", 4},
-         {"servo.speed_fraction", 0.1}, {"servo.inertial_cap", 0.02}}}},
+        {{"settle", {{"dt_scale", 8.0}, {"scale_factor", 0.95}, {"scale_interval", 0.04}, {"local_damping", 0.0},
+                     {"viscous_damping", 0.0}, {"ke_per_platelet", 1e-9}, {"max_speed", 1e-4}, {"unbalanced", 0.01},
+                     {"window", 3}}},
+         {"compress", {{"dt_scale", 3.0}, {"local_damping", 0.05}, {"tolerance", 0.03}, {"unbalanced", 0.02},
+                       {"consecutive", 4}, {"servo.speed_fraction", 0.1}, {"servo.inertial_cap", 0.02}}}}}},
       // The options the CI cases ran with before presets existed (cases/ci/common.toml, measured there).
       {"quick",
        {{{"gravity_factor", 4000.0}, {"density_scale", 1.0}},
-        {{"dt_scale", 8.0}, {"scale_factor", 0.95}, {"scale_interval", 0.04}, {"local_damping", 0.0},
-         {"viscous_damping", 0.0}, {"ke_per_platelet", 2e-7}, {"max_speed", 3e-3}, {"unbalanced", 0.05}, {"window", 3}},
-        {{"dt_scale", 3.0}, {"local_damping", 0.1}, {"tolerance", 0.05}, {"unbalanced", 0.05}, {"consecutive", 3},
-         {"servo.speed_fraction", 0.1}, {"servo.inertial_cap", 0.2}}}},
+        {{"settle", {{"dt_scale", 8.0}, {"scale_factor", 0.95}, {"scale_interval", 0.04}, {"local_damping", 0.0},
+                     {"viscous_damping", 0.0}, {"ke_per_platelet", 2e-7}, {"max_speed", 3e-3}, {"unbalanced", 0.05},
+                     {"window", 3}}},
+         {"compress", {{"dt_scale", 3.0}, {"local_damping", 0.1}, {"tolerance", 0.05}, {"unbalanced", 0.05},
+                       {"consecutive", 3}, {"servo.speed_fraction", 0.1}, {"servo.inertial_cap", 0.2}}}}}},
   };
   return p;
 }
@@ -94,9 +97,10 @@ void apply_speed_preset(toml::table& root, const std::string& file) {
     for (auto& n : *stages) {
       toml::table* st = n.as_table();
       if (!st) continue;
+      // A type the preset has no values for (or a bad type, which the stage reader reports) gets none.
       const auto type = (*st)["type"].value<std::string>();
-      if (type == "settle") fill(*st, p.settle);
-      if (type == "compress") fill(*st, p.compress);
+      if (!type) continue;
+      if (const auto keys = p.stages.find(*type); keys != p.stages.end()) fill(*st, keys->second);
     }
 }
 
@@ -148,17 +152,7 @@ std::vector<std::string> unvalidated_options(const Case& c) {
     check(k + "dt_scale", where, st.dt_scale);
     check(k + "local_damping", where, st.local_damping);
     check(k + "unbalanced", where, st.unbalanced);
-    if (st.type == "settle") {
-      check(k + "drag", where, settle_drag(st));
-      check(k + "ke_per_platelet", where, st.ke_per_platelet);
-      check(k + "max_speed", where, st.max_speed);
-    } else {
-      check(k + "tolerance", where, st.tolerance);
-      check(k + "consecutive", where, st.consecutive);
-      check(k + "servo.speed_fraction", where, st.servo_speed_fraction);
-      // inertial_cap 0 means no cap at all: unbounded inertial number.
-      check(k + "servo.inertial_cap", where, st.servo_inertial_cap > 0 ? st.servo_inertial_cap : 1e300);
-    }
+    for (const auto& [key, value] : stage_type(st.type).speed_options(st)) check(k + key, where, value);
   }
   const std::string precision = c.backend.mode("cuda", "precision", "double");
   if (precision != "double" && c.backend.name != "cpu")

@@ -9,6 +9,7 @@
 
 #include "config_io.hpp"
 #include "simulation.hpp"
+#include "stages/stage_type.hpp"
 
 namespace claydem {
 
@@ -130,6 +131,7 @@ void Simulation::diverge(const StageConfig& st, const Dynamics& dyn, std::vector
     msg += "  platelets: the backend did not say which\n";
   }
   // The likely cause, from how the step compares with the stiffest contact's critical step.
+  const StageType& type = stage_type(st.type);
   const double ratio = dt_.critical > 0 ? dyn.dt / dt_.critical : 0;
   const std::string step_cause = fmt::format(
       "time step too large: the step {:.3e} us (time.dt {:.3e} x dt_scale {}) is {:.3g} x the critical step {:.3e} us "
@@ -137,10 +139,7 @@ void Simulation::diverge(const StageConfig& st, const Dynamics& dyn, std::vector
       dyn.dt, dt_.dt, st.dt_scale, ratio, dt_.critical, case_.time.contacts, dt_.stiffness);
   const std::string speed_cause = fmt::format(
       "a speed option: density_scale {}, gravity_factor {}{} drive platelets faster than the step resolves",
-      case_.speed.density_scale, case_.speed.gravity_factor,
-      st.type == "compress" ? fmt::format(", servo.speed_fraction {}, servo.inertial_cap {}", st.servo_speed_fraction,
-                                          st.servo_inertial_cap)
-                            : std::string());
+      case_.speed.density_scale, case_.speed.gravity_factor, type.divergence_options(st));
   const std::string law_cause =
       "the law: its short-range repulsion did not keep the platelets apart at this load (the force is clamped below "
       "r_min), or, in fixed-point mode, the forces exceed the accumulator range (use the double reduction)";
@@ -153,7 +152,7 @@ void Simulation::diverge(const StageConfig& st, const Dynamics& dyn, std::vector
       current_target_, dt_.stiffness, dt_.critical, dyn.dt);
   std::vector<std::string> causes;
   if (ratio > 1) causes = {step_cause, speed_cause, law_cause};
-  else if (st.type == "compress" && !((clamped || range) && !motion)) causes = {load_cause, speed_cause, law_cause};
+  else if (type.under_load() && !((clamped || range) && !motion)) causes = {load_cause, speed_cause, law_cause};
   else if ((clamped || range) && !motion) causes = {law_cause, step_cause, speed_cause};
   else causes = {speed_cause, step_cause, law_cause};
   msg += "  likely cause: " + causes[0] + "\n  otherwise: " + causes[1] + "\n  or: " + causes[2] + "\n";

@@ -1,6 +1,6 @@
-// What every stage type shares (the types themselves: host/stages/stage_types.hpp): the work at checks
-// (series rows, snapshots, progress lines, callbacks, stop conditions), stage starts and ends, checkpoints and
-// their restoring, and the progress lines.
+// What every stage type shares (the types themselves: host/stages/stage_type.hpp), as Simulation's side of
+// StageContext: the work at checks (series rows, snapshots, progress lines, callbacks, stop conditions), stage
+// starts and ends, checkpoints and their restoring, and the progress lines.
 //
 // Determinism. Every event (check, velocity scaling, servo update, stage limit) falls on a multiple of its
 // step count counted from the start of the stage (or target), so the chunks passed to advance() are the
@@ -22,7 +22,7 @@
 #include "config_io.hpp"
 #include "simulation.hpp"
 #include "stages/settle_criterion.hpp"
-#include "stages/stage_types.hpp"
+#include "stages/stage_type.hpp"
 #include "stages/stage_util.hpp"
 
 namespace claydem {
@@ -154,33 +154,29 @@ void Simulation::restore_checkpoint() {
   if (!opt_.quiet)
     std::cout << fmt::format("claydem: resuming {} at step {}, t {:.6g} us, stage {} of {}{}\n", out_dir_, progress_.step,
                              progress_.time, progress_.stage + 1, case_.stages.size(),
-                             progress_.stage < static_cast<int>(case_.stages.size()) &&
-                                     case_.stages[progress_.stage].type == "compress"
-                                 ? fmt::format(", target {}", progress_.target + 1)
+                             progress_.stage < static_cast<int>(case_.stages.size())
+                                 ? stage_type(case_.stages[progress_.stage].type).resume_position(progress_)
                                  : std::string())
               << std::flush;
 }
 
 namespace {
 
-// What the progress lines compare between two of them: the rate (simulated us per wall hour) and, for a
-// settle stage, the trend of its criterion quantities.
+// What the progress lines compare between two of them: the rate (simulated us per wall hour) and the stage
+// type's trend of its criterion quantities.
 struct ProgressMemo {
   const void* run = nullptr;
   long long step = -1;
   double sim_time = 0, wall = 0;
-  double ke = 0, vmax = 0, trend_time = 0;  // at the last check line (settle)
+  CheckTrend trend;  // at the last check line
 };
 ProgressMemo& progress_memo(const void* run) {
   static thread_local ProgressMemo m;
-  if (m.run != run) m = ProgressMemo{run};
+  if (m.run != run) {
+    m = ProgressMemo{};
+    m.run = run;
+  }
   return m;
-}
-
-std::string fmt_seconds(double s) {
-  if (s < 120) return fmt::format("{:.0f} s", s);
-  if (s < 7200) return fmt::format("{:.1f} min", s / 60);
-  return fmt::format("{:.1f} h", s / 3600);
 }
 
 // Simulated us per wall hour since the last line; 0 when there is no earlier line.
@@ -194,10 +190,9 @@ double sim_rate(ProgressMemo& m, long long step, double sim_time, double now) {
 
 }  // namespace
 
-// At checks: the stage criterion's quantities against their thresholds, the rate in simulated us per wall
-// hour, and an ETA only where one can be estimated: settling, from the exponential trend of both criterion
-// quantities since the last line (while both fall) plus the calm checks still needed; loading, from the wall
-// time of this stage's completed targets. Never the stage's time cap (that is stated in the stage's first line).
+// At checks: the stage type's line (its criterion quantities against their thresholds, and an ETA only where
+// one can be estimated; never the stage's time cap, which its first line states) with the rate in simulated us
+// per wall hour.
 void Simulation::progress_line(const StageConfig& st, const StepReport& r, double /*eta_steps*/) {
   if (opt_.quiet) return;
   const double now = wall_now();
@@ -206,54 +201,9 @@ void Simulation::progress_line(const StageConfig& st, const StepReport& r, doubl
   ProgressMemo& m = progress_memo(this);
   const double rate = sim_rate(m, progress_.step, progress_.time, now);
   const std::string rate_text = rate > 0 ? fmt::format("{:.4g} us/h", rate) : "- us/h";
-  std::string eta = "ETA unknown";
-  std::string line;
-  if (st.type == "settle") {
-    PlateletState state;
-    backend_->download(state);
-    const int nP = std::max(scene_.state.count(), 1);
-    const double ke = r.kinetic_energy / nP, vmax = r.max_speed;
-    const long long check_steps = std::max<long long>(1, std::llround(st.check_interval / (dt_.dt * st.dt_scale)));
-    const double check_sim = check_steps * dt_.dt * st.dt_scale;
-    const int checks_left = std::max(0, st.window - progress_.calm_checks);
-    // Time (simulated us) for a quantity decaying exponentially from `prev` to `cur` over dt to reach `limit`.
-    auto reach = [](double prev, double cur, double limit, double dt) {
-      if (cur < limit) return 0.0;
-      if (!(prev > cur) || !(cur > 0) || !(limit > 0) || !(dt > 0)) return -1.0;
-      return std::log(cur / limit) / (std::log(prev / cur) / dt);
-    };
-    const double dt_trend = progress_.time - m.trend_time;
-    const double t_ke = m.trend_time > 0 || m.ke > 0 ? reach(m.ke, ke, st.ke_per_platelet, dt_trend) : -1;
-    const double t_v = m.trend_time > 0 || m.vmax > 0 ? reach(m.vmax, vmax, st.max_speed, dt_trend) : -1;
-    if (t_ke >= 0 && t_v >= 0 && rate > 0) {
-      const double sim_left = std::max(t_ke, t_v) + checks_left * check_sim;
-      eta = fmt::format("ETA ~{} (trend)", fmt_seconds(sim_left / rate * 3600));
-    }
-    m.ke = ke;
-    m.vmax = vmax;
-    m.trend_time = progress_.time;
-    line = fmt::format("[{}] step {} t {:.5g} us | KE/platelet {:.3e} fJ (< {:.1e}) | vmax {:.3e} um/us (< {:.1e}) | "
-                       "calm {}/{} | unbal {:.3f} | e {:.3f}",
-                       st.name, progress_.step, progress_.time, ke, st.ke_per_platelet, vmax, st.max_speed,
-                       progress_.calm_checks, st.window, r.unbalanced_ratio(), void_ratio(sediment_height(state)));
-  } else {
-    const double target = current_target_, sigma = sigma_top(r);
-    const double gap = platen_gap();
-    long long n_done = 0;
-    double wall_done = 0;
-    for (const auto& res : progress_.results)
-      if (res.type == "compress" && res.name.rfind(st.name + "@", 0) == 0) { ++n_done; wall_done += res.wall_seconds; }
-    if (n_done > 0) {
-      const double left = wall_done / n_done * (st.programme.size() - progress_.target) - progress_.target_wall;
-      eta = fmt::format("ETA ~{} ({} targets done)", fmt_seconds(std::max(0.0, left)), n_done);
-    }
-    line = fmt::format("[{}] step {} t {:.5g} us | target {}/{} | sigma {:.4g} kPa (target {:.4g} +- {:.3g}) | "
-                       "unbal {:.3f} (< {:.3g}) | in band {}/{} | v {:+.3e} um/us | e {:.3f}",
-                       st.name, progress_.step, progress_.time, progress_.target + 1, st.programme.size(), sigma, target,
-                       st.tolerance * target, r.unbalanced_ratio(), st.unbalanced, progress_.calm_checks, st.consecutive,
-                       progress_.servo.speed, gap > 0 ? void_ratio(gap) : 0.0);
-  }
-  std::cout << line << " | " << rate_text << " | " << eta << "\n" << std::flush;
+  const CheckLine line = stage_type(st.type).check_line(*this, st, r, rate, m.trend);
+  std::cout << line.text << " | " << rate_text << " | " << (line.eta.empty() ? "ETA unknown" : line.eta) << "\n"
+            << std::flush;
 }
 
 // Between chunks (servo updates, velocity scalings, heartbeat chunk ends): one short line every
@@ -272,7 +222,8 @@ void Simulation::heartbeat(const StageConfig& st) {
 }
 
 // Everything done at a check that is not the stage's own criterion. Returns false when the run must stop.
-bool Simulation::at_check(const StageConfig& st, int index, const StepReport& r, double eta_steps, double sigma_check) {
+bool Simulation::at_check(const StageConfig& st, int index, const StepReport& r, double eta_steps,
+                          const CheckInfo& criterion) {
   const double now = wall_now();
   progress_.stage_wall += now - last_check_wall_;
   progress_.target_wall += now - last_check_wall_;
@@ -287,7 +238,7 @@ bool Simulation::at_check(const StageConfig& st, int index, const StepReport& r,
   if (opt_.on_check) opt_.on_check(*this);
   bool go_on = true;
   if (opt_.check_callback) {
-    CheckInfo c;
+    CheckInfo c = criterion;  // the type's limits and target
     c.stage_index = index;
     c.stage = st.name;
     c.type = st.type;
@@ -299,17 +250,6 @@ bool Simulation::at_check(const StageConfig& st, int index, const StepReport& r,
     c.unbalanced = r.unbalanced_ratio();
     c.unbalanced_limit = st.unbalanced;
     c.calm_checks = progress_.calm_checks;
-    if (st.type == "settle") {
-      c.ke_limit = st.ke_per_platelet;
-      c.speed_limit = st.max_speed;
-      c.calm_needed = st.window;
-    } else {
-      c.target_index = progress_.target;
-      c.target = current_target_;
-      c.sigma_top = sigma_check;
-      c.tolerance = st.tolerance;
-      c.calm_needed = st.consecutive;
-    }
     go_on = opt_.check_callback(*this, c);
   }
   if (case_.checkpoint.exact_resume) refresh_lists();
@@ -352,16 +292,16 @@ void Simulation::begin_stage(const StageConfig& st, int index) {
   progress_.calm_checks = 0;
   progress_.target = 0;
   progress_.target_step0 = -1;
-  progress_.servo.ks = -1;  // a new stage: no sample stiffness measured yet (ServoController::reset)
-  progress_.servo.z_prev = 0;
+  progress_.servo.new_stage();  // the servo's memory does not carry over from another stage
   energy_.reset();
   backend_->advance(0, dyn);  // sets the dynamics the reports refer to (gravity in the net force)
-  if (st.type == "compress") approach_top_platen(st);  // host/stages/compress_stage.cpp
+  const StageType& type = stage_type(st.type);
+  type.prepare(*this, st);
   refresh_lists();
   backend_->advance(0, dyn);
   if (!opt_.quiet) {
     const int walls = static_cast<int>(backend_->walls().size()), platelets = scene_.state.count();
-    std::cout << (st.type == "settle" ? settle_start_lines(case_, st, dyn, walls, platelets) : compress_start_lines(st, dyn));
+    std::cout << type.start_lines(case_, st, dyn, walls, platelets);
     std::cout << std::flush;
   }
   record_row(index, backend_->report());
@@ -375,18 +315,15 @@ void Simulation::end_stage(const StageConfig& st, int index, StageResult res, co
   last_check_wall_ = now;
   res.name = res.name.empty() ? st.name : res.name;
   res.type = st.type;
-  res.wall_seconds = st.type == "settle" ? progress_.stage_wall : progress_.target_wall;
-  if (st.type == "settle") res.sigma_top = sigma_top(r);  // compress: the caller's check-interval mean
-  const double gap = platen_gap();
+  const StageType& type = stage_type(st.type);
   PlateletState s;
   backend_->download(s);
-  res.void_ratio = st.type == "settle" ? void_ratio(sediment_height(s)) : (gap > 0 ? void_ratio(gap) : 0.0);
+  type.complete_result(*this, res, r, s);  // wall time, stress, void ratio
   record_row(index, r, true);
   progress_.results.push_back(res);
   if (!opt_.quiet)
     std::cout << fmt::format("[{}] {} after {} steps, {:.5g} us simulated, {:.1f} s wall; e = {:.3f}, sigma_top = {:.4g} kPa\n",
-                             res.name, res.criterion_met ? (st.type == "settle" ? "settled" : "in equilibrium")
-                                                         : "stopped at max_time (criterion NOT met)",
+                             res.name, res.criterion_met ? type.met_wording() : "stopped at max_time (criterion NOT met)",
                              res.steps, res.sim_time, res.wall_seconds, res.void_ratio, res.sigma_top)
               << std::flush;
 }

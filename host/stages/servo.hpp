@@ -78,10 +78,7 @@ class ServoController {
   double s0() const { return s0_; }       // um, FF equilibrium
   double k_ff() const { return k_ff_; }   // nN/um, platelet-level FF stiffness
   // A new stage: no sample stiffness measured yet.
-  void reset() {
-    state_.ks = -1;
-    state_.z_prev = 0;
-  }
+  void reset() { state_.new_stage(); }
   // One update, every settings().interval steps: the platen's contact stiffness against `platelets`, the speed
   // limit for `target` at platen gap `gap`, at a check (`check`) the sample's stiffness from the last check
   // (area * dsigma / dz), and the new platen speed from the mean stress `sigma` (kPa) over the last period.

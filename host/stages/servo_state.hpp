@@ -11,6 +11,11 @@ struct ServoState {
   // The sample's stiffness measured between checks (nN/um; < 0: none yet), and the platen position and
   // stress at the last check.
   double ks = -1, z_prev = 0, sigma_prev = 0;
+  // A new stage: no sample stiffness measured yet (every stage starts so, whatever its type).
+  void new_stage() {
+    ks = -1;
+    z_prev = 0;
+  }
 };
 
 }  // namespace claydem

@@ -1,6 +1,6 @@
 #include "stages/stage_config.hpp"
 
-#include "stages/stage_types.hpp"
+#include "stages/stage_type.hpp"
 
 #include <algorithm>
 #include <cctype>
@@ -29,7 +29,8 @@ StageConfig read_stage(const toml::table& t, const std::string& file, size_t i, 
   std::string where = file + " [[stages]] #" + std::to_string(i + 1);
   CaseReader sr(t, where);
   StageConfig st;
-  st.type = sr.string("type", std::nullopt, {"settle", "compress"});
+  st.type = sr.string("type", std::nullopt, stage_type_names());
+  const StageType& type = stage_type(st.type);
   st.name = sr.string("name", st.type + "_" + std::to_string(i + 1));
   // A stage name goes into CSV fields, JSON strings, snapshot file names and ParaView grid names unquoted.
   const bool safe_name = !st.name.empty() && st.name.size() <= 64 && st.name[0] != '.' && st.name[0] != '-' &&
@@ -45,15 +46,12 @@ StageConfig read_stage(const toml::table& t, const std::string& file, size_t i, 
   r.accept("name");
   st.dt_scale = r.number("dt_scale", 1.0, 0.01, 100.0, "(multiplies the case's time step; a speed option)", true);
   st.check_interval = r.number("check_interval", 1.0, 0.0, 1e9, "us", true);
-  st.local_damping = r.number("local_damping", st.type == "compress" ? 0.02 : 0.0, 0.0, 1.0,
+  st.local_damping = r.number("local_damping", type.default_local_damping(), 0.0, 1.0,
                               "(Cundall coefficient; the paper loads with 0.02)", false, true);
   st.viscous_damping = r.number("viscous_damping", 0.0, 0.0, 1e6, "1/us");
   st.gravity = r.boolean("gravity", true);
-  // The type's own keys: host/stages/settle_stage.cpp, compress_stage.cpp.
-  if (st.type == "settle")
-    read_settle_keys(r, st);
-  else
-    read_compress_keys(r, st);
+  // The type's own keys: host/stages/<type>_stage.cpp.
+  type.read_keys(r, st);
   r.reject_unknown();
   if (resolved) {
     *resolved = r.resolved();

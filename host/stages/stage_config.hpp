@@ -10,7 +10,8 @@
 
 namespace claydem {
 
-// One [[stages]] table (index counts from 0; messages count from 1).
+// One [[stages]] table (index counts from 0; messages count from 1): the keys every stage has here, `type`
+// among the registered stage types, and the type's own keys by its StageType (host/stages/stage_type.hpp).
 // `resolved` (optional) receives the stage's keys with their resolved values (defaults filled in).
 StageConfig read_stage(const toml::table& t, const std::string& file, size_t index, toml::table* resolved = nullptr);
 // [fidelity] and [checkpoint].

@@ -6,6 +6,8 @@
 #include <string>
 #include <vector>
 
+#include <fmt/format.h>
+
 #include "claydem/system.hpp"
 
 namespace claydem {
@@ -16,6 +18,13 @@ inline double wall_now() {
 
 // Steps in `interval` us at step dt (at least 1): every event of a stage falls on a multiple of one.
 inline long long steps_for(double interval, double dt) { return std::max<long long>(1, std::llround(interval / dt)); }
+
+// A wall-clock duration for the progress lines' ETAs.
+inline std::string fmt_seconds(double s) {
+  if (s < 120) return fmt::format("{:.0f} s", s);
+  if (s < 7200) return fmt::format("{:.1f} min", s / 60);
+  return fmt::format("{:.1f} h", s / 3600);
+}
 
 inline int wall_index(const std::vector<Wall>& walls, const std::string& name) {
   for (size_t i = 0; i < walls.size(); ++i)
