@@ -19,7 +19,7 @@ flags=(-std=c++17 -O1 -g -DNDEBUG -fno-omit-frame-pointer -fsanitize=fuzzer,addr
 toml_flags=(-fno-sanitize=unreachable)
 # Only what the readers need: no backend, no HDF5. The case reader's sources also hold code the reader never
 # runs (an .h5 template reader, the stage loops next to their keys in host/stages/*_stage.cpp, which call into
-# Simulation): rather than link the whole program, fuzz_case_reader is linked with those references left
+# the analysis, the servo and the fidelity measures): rather than link the whole program, fuzz_case_reader is linked with those references left
 # unresolved (-no-pie, --unresolved-symbols=ignore-in-object-files). A reader that did reach one would crash
 # at once, i.e. fail the fuzz pass, not pass silently. fuzz_stubs.cpp makes the two known ones abort instead.
 common=(host/config_io.cpp host/platelet_template.cpp)
@@ -27,8 +27,9 @@ checkpoint=(fuzz/fuzz_checkpoint.cpp host/checkpoint.cpp)
 csv=(fuzz/fuzz_csv_readers.cpp)
 case_reader=(fuzz/fuzz_case_reader.cpp fuzz/fuzz_stubs.cpp host/case.cpp host/case_reader.cpp host/stages/stage_config.cpp
              host/stages/presets.cpp host/stages/settle_criterion.cpp host/analysis/analysis_config.cpp
-             host/backend_registry.cpp)
-# Stage types with their own key readers (host/stages/settle_stage.cpp, compress_stage.cpp), where they exist.
+             host/backend_registry.cpp host/stages/stage_type.cpp)
+# The stage types, each with its own key reader (host/stages/settle_stage.cpp, compress_stage.cpp, ...): the
+# registry (stage_type.cpp) names them.
 for f in "$root"/host/stages/*_stage.cpp; do [[ -e "$f" ]] && case_reader+=("${f#"$root"/}"); done
 obj() { echo "$out/obj/$(echo "$1" | tr / _).o"; }
 compile() {  # source [extra flags...]

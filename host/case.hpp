@@ -66,7 +66,7 @@ struct SpeedOptions {
 
 struct StageConfig {
   std::string name;
-  std::string type = "settle";          // "settle" or "compress" (host/stages/stage_config.cpp reads both)
+  std::string type = "settle";          // a registered stage type (host/stages/stage_type.hpp): settle, compress
   double max_time = 0;                  // us, hard limit on the stage's simulated time (compress: per target)
   double check_interval = 1.0;          // us between criterion checks
   // Settling: velocities scaled by `scale_factor` every `scale_interval` (paper: 0.99 every 100 us).

@@ -33,7 +33,7 @@ class CheckpointError : public std::runtime_error {
 // What one stage (or one target of a compression programme) took.
 struct StageResult {
   std::string name;
-  std::string type;          // "settle" or "compress"
+  std::string type;          // the stage's type ("settle", "compress", ...)
   double target = 0;         // kPa (compress)
   bool criterion_met = false;
   long long steps = 0;
