@@ -20,8 +20,9 @@ k = 1000.0
 r_logistic = 0.004
 cutoff = 0.010
 
-# Calibrated paper case B ('acidic', Table 1) for the default template: cases/paper/laws/B.toml
-# (`claydem calibrate --targets B`, docs/CALIBRATION.md).
+# Paper case B ('acidic', Table 1) as cases/paper/laws/B.toml was fitted at commit 2edf721 (one shared
+# template, jitter 0.008 um); not refitted for the current 16-variant template (ebc163d), so it differs from
+# today's cases/paper/laws/B.toml (`claydem calibrate --targets B`, docs/CALIBRATION.md).
 [law.FF]
 A = 2.13080344907
 B = 0.0946765858885
@@ -58,8 +59,8 @@ gravity = 1e-5
 
 # Speed options (state them; docs/EXPERIMENT.md): gravity x4000 (weight 2.7e-3 nN, < 1/15 of the smallest
 # barrier force of this law), a drag of x0.95 every 0.04 us (viscous 1.28 /us; the paper: x0.99 every 100 us),
-# so platelets sink at ~0.03 um/us; time step explicit (the automatic estimate takes the outer zero of the
-# calibrated FF curve and is far too large): 5e-5 us, x8 while settling (contacts near r0).
+# so platelets sink at ~0.03 um/us (arithmetic: g x 4000 / 1.28); time step explicit: 5e-5 us, x8 while
+# settling (chosen when the automatic estimate still took the outer zero of the FF curve, fixed in f73cc21).
 [speed]
 gravity_factor = 4000.0
 
