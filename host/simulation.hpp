@@ -4,8 +4,9 @@
 // position and the shared steps at checks, stage ends and checkpoints). Only small reductions cross from the
 // backend.
 //
-// The run loop (host/stages/run_stages.cpp) advances in chunks that end at the stage's events (checks,
-// velocity scalings, servo updates). At every check, with [checkpoint] exact_resume, the neighbour lists
+// The stage loops (StageType::run in host/stages/settle_stage.cpp, compress_stage.cpp; the shared steps in
+// host/stages/run_stages.cpp) advance in chunks that end at the stage's events (checks, velocity scalings,
+// servo updates). At every check, with [checkpoint] exact_resume, the neighbour lists
 // are rebuilt from the current state, so the trajectory does not depend on where a checkpoint fell; a
 // checkpoint (host/checkpoint.hpp) is written only at checks, at target and stage ends and on a stop.
 #pragma once

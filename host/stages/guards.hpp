@@ -1,7 +1,7 @@
 // Divergence guards of the run driver. A run that has diverged must stop at once, say where and why, and
 // leave the last good checkpoint as it was; it must never go on writing a physically meaningless state.
 //
-// What is checked (host/stages/run_stages.cpp calls these):
+// What is checked (host/stages/run_guards.cpp calls these for the stage loops):
 //   after every advance() batch, from the backend's StepReport (O(1) on the host):
 //     - non-finite kinetic energy or speed, or the backend's own non-finite flag;
 //     - sphere pairs evaluated below law r_min (the clamped region: platelets overlap);

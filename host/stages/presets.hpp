@@ -1,13 +1,15 @@
 // Speed presets and the validated ranges of the speed options (issue 11; docs/speed-accuracy.md).
 //
 // A case selects a preset with speed.preset = "reference" | "production" | "quick". The preset fills in the
-// speed keys the case leaves out ([speed], [time] and every [[stages]] table's settling, equilibrium and servo
-// keys); a key the case (or --set) gives wins. The filling happens on the TOML tree before validation, so
+// speed keys the case leaves out ([speed] and every [[stages]] table's step, drag, damping, equilibrium and
+// servo keys); a key the case (or --set) gives wins. The filling happens on the TOML tree before validation, so
 // case.resolved.toml holds the resolved values and speed.preset, and they go through the same range checks.
 //
-// The validated ranges are the single table the fidelity report checks every speed option against. They
-// hold what the speed-accuracy study measured (bench/speed_accuracy.py); an option outside its range gets a
-// warning in fidelity.txt naming the option, its value, the range and where the range comes from.
+// The validated ranges are the single table the fidelity report checks every speed option against. The
+// speed-accuracy study (bench/speed_accuracy.py) has validated no option against the reference yet, so each
+// range is the reference protocol's own value (time.factor: its default; the skin: any value, which only
+// changes how often lists are rebuilt); an option outside its range gets a warning in fidelity.txt naming the
+// option, its value, the range and where the range comes from.
 #pragma once
 #include <string>
 #include <vector>

@@ -1,5 +1,6 @@
 // The settle stage: platelets fall and come to rest under gravity (or not), with periodic velocity scaling
-// (the paper's drag) and optional damping, until the settle criterion (host/stages/settle_criterion.hpp) holds
+// (the paper's mechanism; scale_factor every scale_interval, by default the paper's x0.99 every 100 us) and
+// optional damping, until the settle criterion (host/stages/settle_criterion.hpp) holds
 // for `window` checks in a row or max_time passes. Its keys, its description and its loop (a StageType,
 // host/stages/stage_type.hpp).
 #include <algorithm>

@@ -2,7 +2,9 @@
 // live on the device; the host keeps the walls (they move by a few bytes a step), decides rebuilds from a
 // 4-byte flag and reads back only small reductions. Step: kick + drift (+ rebuild flag), [rebuild],
 // positions, pair forces, wall forces, finish + kick. Kernels are in neighbours.cu, pair_forces.cu,
-// integrate.cu.
+// integrate.cu. That is the sphere path (the default); the rigid path (backend.cuda.path = "rigid": no sphere
+// positions, template pairs per platelet pair, steps in CUDA graphs) is driven from here too, its kernels in
+// rigid_pairs.cu.
 
 #include <algorithm>
 #include <chrono>
