@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The user's workflow end to end on a CI case (issue 15), on the CPU in a few minutes: settle case A once, load
+# The user's workflow end to end on a CI case (issue 15), on the CPU (56 s wall measured on the 2-core project machine): settle case A once, load
 # the settled sample through a second programme (branching from the run's "settle" restart point), watch the
 # branch as a ParaView time series, and do all of it again from Python. Prints what it checks; exits non-zero on
 # the first thing that does not hold.
