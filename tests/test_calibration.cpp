@@ -284,3 +284,57 @@ TEST(Calibration, CommandLineWritesFragmentTableAndCurves) {
   std::filesystem::remove_all(dir);
   std::filesystem::remove(dir.string() + ".log");
 }
+
+// A law fragment is read back with a case's ranges (host/calibration/output.cpp through CaseReader): a value a
+// case would refuse is refused naming the file and the key, and a missing required key is named too.
+TEST(Calibration, FragmentReadBackRefusesWhatACaseWouldRefuse) {
+  const auto dir = std::filesystem::temp_directory_path() / "claydem_test_fragment_ranges";
+  std::filesystem::create_directories(dir);
+  const std::string good = R"([law.FF]
+A = 2.0
+B = 0.5
+ell = 0.002
+[law.EF]
+A = 0.1
+ell = 0.002
+[law.EE]
+A = 0.1
+ell = 0.002
+[law.FW]
+A = 2.0
+ell = 0.002
+[law.EW]
+A = 0.1
+ell = 0.002
+)";
+  auto write = [&](const std::string& name, const std::string& text) {
+    std::ofstream(dir / name) << text;
+    return (dir / name).string();
+  };
+  const auto p = read_fragment_params(write("good.toml", good));
+  EXPECT_EQ(p[0].A, 2.0);
+  EXPECT_EQ(p[0].B, 0.5);
+  EXPECT_EQ(p[1].B, 0.0);  // absent B: no long-range repulsion
+  auto message = [&](const std::string& name, const std::string& text) {
+    try {
+      read_fragment_params(write(name, text));
+    } catch (const CalibrationError& e) {
+      return std::string(e.what());
+    }
+    return std::string("(accepted)");
+  };
+  std::string neg = good;
+  neg.replace(neg.find("A = 0.1"), 7, "A = -0.1");
+  const std::string m1 = message("negative.toml", neg);
+  EXPECT_NE(m1.find("negative.toml"), std::string::npos) << m1;
+  EXPECT_NE(m1.find("law.EF.A"), std::string::npos) << m1;
+  std::string wide = good;
+  wide.replace(wide.find("ell = 0.002"), 11, "ell = 0.5");  // beyond the cutoff 0.010
+  const std::string m2 = message("wide.toml", wide);
+  EXPECT_NE(m2.find("law.FF.ell"), std::string::npos) << m2;
+  std::string missing = good;
+  missing.erase(missing.find("[law.EW]"));
+  const std::string m3 = message("missing.toml", missing);
+  EXPECT_NE(m3.find("law.EW.A"), std::string::npos) << m3;
+  std::filesystem::remove_all(dir);
+}

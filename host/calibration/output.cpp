@@ -7,6 +7,7 @@
 #include <toml++/toml.h>
 
 #include "calibration/calibration.hpp"
+#include "case_reader.hpp"
 
 namespace claydem::calib {
 
@@ -53,12 +54,20 @@ std::array<LawClassParams, kNumLawClasses> read_fragment_params(const std::strin
   } catch (const toml::parse_error& e) {
     throw CalibrationError(path + ": " + std::string(e.description()));
   }
+  // Through the case reader, with the ranges a case gets (host/case.cpp read_law), so a fragment that a case
+  // would refuse is refused here too, naming the file and the key.
+  const CaseReader r(root, path);
   std::array<LawClassParams, kNumLawClasses> p{};
-  for (int k = 0; k < kNumLawClasses; ++k) {
-    const auto sec = root["law"][kLawClassNames[k]];
-    auto A = sec["A"].value<double>(), B = sec["B"].value<double>(), ell = sec["ell"].value<double>();
-    if (!A || !ell) throw CalibrationError(path + ": missing law." + kLawClassNames[k] + ".A or .ell");
-    p[k] = {*A, B ? *B : 0.0, *ell};
+  try {
+    const double cutoff = r.number("law.cutoff", 0.010, 0.0, 0.2, "um (surface separation)", true);
+    for (int k = 0; k < kNumLawClasses; ++k) {
+      const std::string sec = std::string("law.") + kLawClassNames[k];
+      p[k].A = r.number(sec + ".A", std::nullopt, 0.0, 1e9, "nN", true);
+      p[k].B = r.number(sec + ".B", 0.0, 0.0, 1e9, "nN");
+      p[k].ell = r.number(sec + ".ell", std::nullopt, 1e-6, cutoff, "um (length scale, below the cutoff)", true);
+    }
+  } catch (const CaseError& e) {
+    throw CalibrationError(e.what());
   }
   return p;
 }
