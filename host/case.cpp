@@ -42,9 +42,11 @@ void read_platelet(const CaseReader& r, Case& c) {
     r.fail("platelet.diameter", "= " + fmt_num(p.diameter) + " leaves no room for face spheres; must exceed 2*(edge_diameter + thickness)");
 }
 
-void read_law(const CaseReader& r, Case& c) {
+}  // namespace
+
+LawShape read_law_shape(const CaseReader& r) {
   r.section("law");
-  LawShape& s = c.law_shape;
+  LawShape s;
   s.alpha = static_cast<int>(r.integer("law.alpha", 6, 2, 24));
   s.beta = static_cast<int>(r.integer("law.beta", 5, 1, 23));
   if (s.beta >= s.alpha) r.fail("law.beta", "= " + std::to_string(s.beta) + " must be smaller than law.alpha = " + std::to_string(s.alpha));
@@ -52,14 +54,27 @@ void read_law(const CaseReader& r, Case& c) {
   s.r_logistic = r.number("law.r_logistic", 0.004, 0.0, 1.0, "um", true);
   s.cutoff = r.number("law.cutoff", 0.010, 0.0, 0.2, "um (surface separation)", true);
   s.r_min = r.number("law.r_min", 2e-4, 1e-7, 0.5 * s.cutoff, "um (separation clamp)");
+  return s;
+}
+
+std::array<LawClassParams, kNumLawClasses> read_law_classes(const CaseReader& r, double cutoff) {
+  std::array<LawClassParams, kNumLawClasses> law{};
   for (int k = 0; k < kNumLawClasses; ++k) {
     const std::string sec = std::string("law.") + kLawClassNames[k];
     r.section(sec);
-    LawClassParams& p = c.law[k];
+    LawClassParams& p = law[k];
     p.A = r.number(sec + ".A", std::nullopt, 0.0, 1e9, "nN", true);
     p.B = r.number(sec + ".B", 0.0, 0.0, 1e9, "nN");
-    p.ell = r.number(sec + ".ell", std::nullopt, 1e-6, s.cutoff, "um (length scale, below the cutoff)", true);
+    p.ell = r.number(sec + ".ell", std::nullopt, 1e-6, cutoff, "um (length scale, below the cutoff)", true);
   }
+  return law;
+}
+
+namespace {
+
+void read_law(const CaseReader& r, Case& c) {
+  c.law_shape = read_law_shape(r);
+  c.law = read_law_classes(r, c.law_shape.cutoff);
 }
 
 // The environment variables that once chose backend modes inside the backends: read here, once, as overrides of

@@ -173,6 +173,11 @@ Case read_case_string(const std::string& text, const std::string& name_for_messa
 const char* demo_case_text();
 
 LawTable make_law_table(const Case& c);
+// The [law] keys with the ranges every reader of a law applies (a case, and the calibration reading back its
+// fragments): the shape (exponents, logistic, cutoff, clamp) and the per-class A, B, ell (ell below `cutoff`).
+class CaseReader;
+LawShape read_law_shape(const CaseReader& r);
+std::array<LawClassParams, kNumLawClasses> read_law_classes(const CaseReader& r, double cutoff);
 PlateletTemplate make_template(const Case& c);
 
 }  // namespace claydem

@@ -12,6 +12,7 @@
 #include "calibration/calibration.hpp"
 #include "case.hpp"
 #include "reference_forces.hpp"
+#include "test_helpers.hpp"
 
 using namespace claydem;
 using namespace claydem::calib;
@@ -316,12 +317,7 @@ ell = 0.002
   EXPECT_EQ(p[0].B, 0.5);
   EXPECT_EQ(p[1].B, 0.0);  // absent B: no long-range repulsion
   auto message = [&](const std::string& name, const std::string& text) {
-    try {
-      read_fragment_params(write(name, text));
-    } catch (const CalibrationError& e) {
-      return std::string(e.what());
-    }
-    return std::string("(accepted)");
+    return test::thrown_message<CalibrationError>([&] { read_fragment_params(write(name, text)); });
   };
   std::string neg = good;
   neg.replace(neg.find("A = 0.1"), 7, "A = -0.1");

@@ -42,6 +42,17 @@ ell = 0.0024
 
 // Every class has its own A, B (> 0, so the logistic term is exercised) and ell: a pair evaluated with the
 // wrong class gives a visibly different force. Strengths are of the demo's order (FF near -10 nN per platelet).
+// The message of the exception of type E that f() throws, or "(no error)" when it throws none.
+template <class E, class F>
+std::string thrown_message(F&& f) {
+  try {
+    f();
+  } catch (const E& e) {
+    return e.what();
+  }
+  return "(no error)";
+}
+
 inline LawTable test_law() {
   LawTable t;
   t.shape = LawShape{};

@@ -91,12 +91,7 @@ std::string hold_case(double drift, const std::string& type) {
 }
 
 std::string error_of(const std::string& text) {
-  try {
-    experiment_case_from_text(text, "stage_types.toml");
-  } catch (const CaseError& e) {
-    return e.what();
-  }
-  return "(no error)";
+  return thrown_message<CaseError>([&] { experiment_case_from_text(text, "stage_types.toml"); });
 }
 
 }  // namespace

@@ -7,6 +7,7 @@
 #include <toml++/toml.h>
 
 #include "calibration/calibration.hpp"
+#include "case.hpp"
 #include "case_reader.hpp"
 
 namespace claydem::calib {
@@ -54,18 +55,12 @@ std::array<LawClassParams, kNumLawClasses> read_fragment_params(const std::strin
   } catch (const toml::parse_error& e) {
     throw CalibrationError(path + ": " + std::string(e.description()));
   }
-  // Through the case reader, with the ranges a case gets (host/case.cpp read_law), so a fragment that a case
-  // would refuse is refused here too, naming the file and the key.
+  // Through the case reader, with the ranges a case gets (host/case.cpp), so a fragment that a case would
+  // refuse is refused here too, naming the file and the key.
   const CaseReader r(root, path);
   std::array<LawClassParams, kNumLawClasses> p{};
   try {
-    const double cutoff = r.number("law.cutoff", 0.010, 0.0, 0.2, "um (surface separation)", true);
-    for (int k = 0; k < kNumLawClasses; ++k) {
-      const std::string sec = std::string("law.") + kLawClassNames[k];
-      p[k].A = r.number(sec + ".A", std::nullopt, 0.0, 1e9, "nN", true);
-      p[k].B = r.number(sec + ".B", 0.0, 0.0, 1e9, "nN");
-      p[k].ell = r.number(sec + ".ell", std::nullopt, 1e-6, cutoff, "um (length scale, below the cutoff)", true);
-    }
+    p = read_law_classes(r, read_law_shape(r).cutoff);
   } catch (const CaseError& e) {
     throw CalibrationError(e.what());
   }
