@@ -1,0 +1,48 @@
+#!/usr/bin/env bash
+# Issue 12 on the device: the CI cases' protocol (cases/ci/*.toml, the quick preset that the speed-accuracy
+# study measured at CI size) at the reduced size (5 um x 10 um cylinder, solid fraction 0.06 -> ~450
+# platelets), several runs one after another in one call, each for at most its share of the call's seconds.
+# Each run resumes from runs/carry/<name>.tar.gz when that was carried, and is packed back under $OUT as
+# <name>.tar.gz (snapshots left out when the pack would exceed 15 MB); one log per run, all in runs.log.
+# Carry [".deps/bin", ".deps/rt", "runs/carry"]; put the returned tarballs into runs/carry/ here.
+#   RUNS="B:11 A:11" SECONDS_=540 PATH_=rigid scripts/gpu/reduced_quick.sh
+set -uo pipefail
+ROOT=$(cd "$(dirname "$0")/../.." && pwd)
+LOGS=${OUT:-$ROOT/out/gpu}
+mkdir -p "$LOGS"
+export LD_LIBRARY_PATH=$ROOT/.deps/rt:$ROOT/.deps/bin:${LD_LIBRARY_PATH:-}
+RUNS=${RUNS:-B:11 A:11}
+SECS=${SECONDS_:-540}
+read -ra list <<< "$RUNS"
+share=$(( SECS / ${#list[@]} ))
+nvidia-smi -L | tee -a "$LOGS/runs.log"
+t_call=$(date +%s)
+for item in "${list[@]}"; do
+  letter=${item%%:*} seed=${item#*:}
+  name=rq_${letter}_s$seed
+  run=/tmp/$name
+  rm -rf "$run"
+  args=(--set "run.seed=$seed" --set scene.container.diameter=5.0 --set scene.container.height=10.0
+        --set stages.0.max_time=600.0 --set stages.1.max_time=100.0 --set stages.2.max_time=100.0)
+  if [[ -f $ROOT/runs/carry/$name.tar.gz ]]; then
+    tar -xzf "$ROOT/runs/carry/$name.tar.gz" -C /tmp
+    args+=(--resume "$run")
+  fi
+  # The time left in the call, shared among the runs still to go.
+  left=$(( SECS - ($(date +%s) - t_call) ))
+  (( left < share )) && share=$left
+  (( share < 20 )) && { echo "$name: no time left" | tee -a "$LOGS/runs.log"; continue; }
+  t0=$(date +%s)
+  CLAYDEM_GPU_PATH=${PATH_:-rigid} "$ROOT/.deps/bin/claydem" run "$ROOT/cases/ci/$letter.toml" --out "$run" \
+    --backend cuda --max-hours "$(python3 -c "print($share/3600)")" "${args[@]}" > "$LOGS/$name.log" 2>&1
+  rc=$?
+  { echo "== $name: exit $rc after $(( $(date +%s) - t0 )) s (75 = stopped, resumable)"
+    grep -E "generat|settled|target|stage times|diverged|error" "$LOGS/$name.log" | tail -25
+    tail -4 "$LOGS/$name.log"; } | tee -a "$LOGS/runs.log"
+  (cd /tmp && tar -czf "$LOGS/$name.tar.gz" "$name")
+  if (( $(stat -c %s "$LOGS/$name.tar.gz") > 15000000 )); then
+    (cd /tmp && tar -czf "$LOGS/$name.tar.gz" --exclude='snapshot_*' "$name")
+  fi
+  rm -f "$LOGS/$name.log"  # its lines are in the run directory's run.log
+done
+ls -la "$LOGS"
