@@ -5,6 +5,7 @@
 # Each run resumes from runs/carry/<name>.tar.gz when that was carried, and is packed back under $OUT as
 # <name>.tar.gz (snapshots left out when the pack would exceed 15 MB); one log per run, all in runs.log.
 # Carry [".deps/bin", ".deps/rt", "runs/carry"]; put the returned tarballs into runs/carry/ here.
+# SIZE=paper runs the full size instead (10 um x 20 um cylinder -> ~3600 platelets; names pq_*).
 #   RUNS="B:11 A:11" SECONDS_=540 PATH_=rigid scripts/gpu/reduced_quick.sh
 set -uo pipefail
 ROOT=$(cd "$(dirname "$0")/../.." && pwd)
@@ -19,11 +20,13 @@ nvidia-smi -L | tee -a "$LOGS/runs.log"
 t_call=$(date +%s)
 for item in "${list[@]}"; do
   letter=${item%%:*} seed=${item#*:}
-  name=rq_${letter}_s$seed
+  if [[ ${SIZE:-reduced} == paper ]]; then name=pq_${letter}_s$seed size=paper dia=10.0 height=20.0
+  else name=rq_${letter}_s$seed size=reduced dia=5.0 height=10.0; fi
   run=/tmp/$name
   rm -rf "$run"
-  args=(--set "run.seed=$seed" --set scene.container.diameter=5.0 --set scene.container.height=10.0
-        --set stages.0.max_time=600.0 --set stages.1.max_time=100.0 --set stages.2.max_time=100.0)
+  # run.name says the size to scripts/validation_report.py ("reduced_B", "paper_B").
+  args=(--set "run.name=\"${size}_$letter\"" --set "run.seed=$seed" --set scene.container.diameter=$dia --set scene.container.height=$height
+        --set stages.0.max_time=${SETTLE_MAX:-$([[ ${SIZE:-reduced} == paper ]] && echo 1500.0 || echo 600.0)} --set stages.1.max_time=100.0 --set stages.2.max_time=100.0)
   if [[ -f $ROOT/runs/carry/$name.tar.gz ]]; then
     tar -xzf "$ROOT/runs/carry/$name.tar.gz" -C /tmp
     args+=(--resume "$run")
@@ -34,7 +37,7 @@ for item in "${list[@]}"; do
   (( share < 20 )) && { echo "$name: no time left" | tee -a "$LOGS/runs.log"; continue; }
   t0=$(date +%s)
   CLAYDEM_GPU_PATH=${PATH_:-rigid} "$ROOT/.deps/bin/claydem" run "$ROOT/cases/ci/$letter.toml" --out "$run" \
-    --backend cuda --max-hours "$(python3 -c "print($share/3600)")" "${args[@]}" > "$LOGS/$name.log" 2>&1
+    --backend ${BACKEND_:-cuda} --max-hours "$(python3 -c "print($share/3600)")" "${args[@]}" > "$LOGS/$name.log" 2>&1
   rc=$?
   { echo "== $name: exit $rc after $(( $(date +%s) - t0 )) s (75 = stopped, resumable)"
     grep -E "generat|settled|target|stage times|diverged|error" "$LOGS/$name.log" | tail -25
