@@ -46,14 +46,17 @@ const std::map<std::string, Preset>& presets() {
                      {"window", 3}}},
          {"compress", {{"dt_scale", 3.0}, {"local_damping", 0.05}, {"tolerance", 0.03}, {"unbalanced", 0.02},
                        {"consecutive", 4}, {"servo.speed_fraction", 0.1}, {"servo.inertial_cap", 0.02}}}}}},
-      // The options the CI cases ran with before presets existed (cases/ci/common.toml, measured there).
+      // The options the CI cases ran with before presets existed (cases/ci/common.toml, measured there), but
+      // for the servo's inertial cap: 0.2 until session 6, when CI cases E and F showed that it lets a platen
+      // that the platelets adhere to swing and pull the sample apart (E missed 5 kPa, F's e rose 3.2 -> 7.5
+      // unloading to 1 kPa); with 0.02 E met every target (docs/speed-accuracy.md, "The servo's inertial cap").
       {"quick",
        {{{"gravity_factor", 4000.0}, {"density_scale", 1.0}},
         {{"settle", {{"dt_scale", 8.0}, {"scale_factor", 0.95}, {"scale_interval", 0.04}, {"local_damping", 0.0},
                      {"viscous_damping", 0.0}, {"ke_per_platelet", 2e-7}, {"max_speed", 3e-3}, {"unbalanced", 0.05},
                      {"window", 3}}},
          {"compress", {{"dt_scale", 3.0}, {"local_damping", 0.1}, {"tolerance", 0.05}, {"unbalanced", 0.05},
-                       {"consecutive", 3}, {"servo.speed_fraction", 0.1}, {"servo.inertial_cap", 0.2}}}}}},
+                       {"consecutive", 3}, {"servo.speed_fraction", 0.1}, {"servo.inertial_cap", 0.02}}}}}},
   };
   return p;
 }
