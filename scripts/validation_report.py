@@ -86,23 +86,44 @@ class CaseRun(mf.Run):
             out.append((float(st["target_kPa"][k]), float(st["void_ratio"][k]), bool(st["criterion_met"][k] > 0)))
         return out
 
+    def snapshot_contacts(self):
+        """{step: (stage name, {class: count})} from the analysed snapshots (claydem analyze), for runs made
+        without [analysis] enabled (no contacts.csv): every target end writes a snapshot."""
+        out = {}
+        for p in glob.glob(os.path.join(self.path, "analysis", "snapshot_*.json")):
+            d = json.load(open(p))
+            c = d.get("contacts", {})
+            out[int(d["step"])] = (str(d.get("stage", "")),
+                                   {cls: float(c[cls]) for cls in ("FF", "EF", "EE", "cohesive_FF") if cls in c})
+        return out
+
     def contacts_at_targets(self):
         """Contact counts at the end of each compress target: the contacts.csv row nearest the stage-end
-        series row of that target. [(target, kind, {class: count})]"""
+        series row of that target, else the analysed snapshot of that step. [(target, kind, {class: count})]"""
         s, c = self.series, self.contacts
-        if c is None or c["_rows"] == 0 or "stage_end" not in s:
+        if "stage_end" not in s:
+            return []
+        snaps = self.snapshot_contacts() if c is None or c["_rows"] == 0 else None
+        if snaps is not None and not snaps:
             return []
         out = []
         for k in np.where((s["stage_end"] > 0) & (s["target_kPa"] > 0))[0]:
-            j = int(np.argmin(np.abs(c["step"] - s["step"][k])))
-            out.append((float(s["target_kPa"][k]), int(s["stage"][k]),
-                        {cls: float(c[cls][j]) for cls in ("FF", "EF", "EE", "cohesive_FF") if cls in c}))
+            if snaps is not None:
+                hit = snaps.get(int(s["step"][k]))
+                if hit is None:
+                    continue
+                counts = hit[1]
+            else:
+                j = int(np.argmin(np.abs(c["step"] - s["step"][k])))
+                counts = {cls: float(c[cls][j]) for cls in ("FF", "EF", "EE", "cohesive_FF") if cls in c}
+            out.append((float(s["target_kPa"][k]), int(s["stage"][k]), counts))
         return out
 
     def settled_contacts(self):
         c = self.contacts
         if c is None or c["_rows"] == 0:
-            return None
+            settled = [v[1] for v in self.snapshot_contacts().values() if v[0] == "settle"]
+            return settled[-1] if settled else None
         m = np.where(c["stage"] == 0)[0]
         if not len(m):
             return None
