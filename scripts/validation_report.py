@@ -350,19 +350,26 @@ def rows_for_size(size, runs):
         load, unload = r.targets("load"), r.targets("unload")
         top_t, top_e = load[-1][0], load[-1][1]
         end_t, end_e = unload[-1][0], unload[-1][1]
-        # loading e at the unloading's final stress (interpolated in log sigma) for comparison
+        # Both paths over the stress range they share, top -> low (low: the unloading's final stress, or the
+        # loading's first target where unloading goes below it, as D's 1 kPa below its first 5 kPa), each
+        # interpolated in log sigma.
+        low = max(end_t, load[0][0])
         ls = np.log10([t for t, _, _ in load])
         le = np.array([e for _, e, _ in load])
-        e_load_at_end = float(np.interp(math.log10(end_t), ls, le)) if ls[0] <= math.log10(end_t) else float("nan")
-        de_unload = end_e - top_e
-        de_load = e_load_at_end - top_e
+        e_load_at_low = float(np.interp(math.log10(low), ls, le))
+        us = np.log10([top_t] + [t for t, _, _ in unload])[::-1]
+        ue = np.array([top_e] + [e for _, e, _ in unload])[::-1]
+        e_unload_at_low = float(np.interp(math.log10(low), us, ue))
+        de_unload = e_unload_at_low - top_e
+        de_load = e_load_at_low - top_e
         ct = r.contacts_at_targets()
         ff_top = [c["FF"] for t, stg, c in ct if t == top_t]
         ff_end = [c["FF"] for t, stg, c in ct if t == end_t and stg != ct[0][1]] if ct else []
         dff = (ff_end[-1] - ff_top[-1]) / ff_top[-1] if ff_top and ff_end and ff_top[-1] else float("nan")
         ok = math.isfinite(de_load) and de_load > 0 and de_unload < 0.2 * de_load and math.isfinite(dff) and abs(dff) <= 0.1
-        row(claim, "stiff; FF unchanged", f"Δe unloading {top_t:g}→{end_t:g} kPa: {de_unload:+.3g} (loading over the same "
-            f"range: {de_load:+.3g}); FF {ff_top[-1] if ff_top else '–'}→{ff_end[-1] if ff_end else '–'}",
+        row(claim, "stiff; FF unchanged", f"Δe unloading {top_t:g}→{low:g} kPa: {de_unload:+.3g} (loading over the same "
+            f"range: {de_load:+.3g}); FF {ff_top[-1] if ff_top else '–'}→{ff_end[-1] if ff_end else '–'} "
+            f"({top_t:g}→{end_t:g} kPa)",
             r.where, "agrees" if ok else "disagrees",
             "stiff = unloading Δe < 20 % of loading Δe over the same stress range; unchanged = |ΔFF| ≤ 10 %")
     # 10-11 FF separations
