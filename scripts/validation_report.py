@@ -56,7 +56,7 @@ class CaseRun(mf.Run):
         super().__init__(path, label=f"{self.case} ({self.size}, {preset})")
         self.where = f"`{os.path.relpath(path, ROOT)}` ({preset})"
         log = os.path.join(self.path, "run.log")
-        g = re.search(r"backend \S+, (\d+) platelets", open(log).read()) if os.path.exists(log) else None
+        g = re.search(r"backend [^\n]*?, (\d+) platelets \(", open(log).read()) if os.path.exists(log) else None
         self.n_platelets = int(g.group(1)) if g else None
 
     # -- what the stages table says --
