@@ -88,13 +88,16 @@ class CaseRun(mf.Run):
 
     def snapshot_contacts(self):
         """{step: (stage name, {class: count})} from the analysed snapshots (claydem analyze), for runs made
-        without [analysis] enabled (no contacts.csv): every target end writes a snapshot."""
+        without [analysis] enabled (no contacts.csv): every target end writes a snapshot. Read once."""
+        if getattr(self, "_snapshot_contacts", None) is not None:
+            return self._snapshot_contacts
         out = {}
         for p in glob.glob(os.path.join(self.path, "analysis", "snapshot_*.json")):
             d = json.load(open(p))
             c = d.get("contacts", {})
             out[int(d["step"])] = (str(d.get("stage", "")),
                                    {cls: float(c[cls]) for cls in ("FF", "EF", "EE", "cohesive_FF") if cls in c})
+        self._snapshot_contacts = out
         return out
 
     def contacts_at_targets(self):

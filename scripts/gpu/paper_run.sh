@@ -13,22 +13,15 @@ CASE=${CASE:-cases/paper/B.toml}
 NAME=${NAME:-$(basename "$CASE" .toml)_paper}
 RUN=/tmp/$NAME
 SECS=${SECONDS_:-540}
+source "$ROOT/scripts/gpu/carry_run.sh"
 nvidia-smi -L
-rm -rf "$RUN"
-args=()
-if [[ -f $ROOT/runs/carry/$NAME.tar.gz ]]; then
-  mkdir -p /tmp && tar -xzf "$ROOT/runs/carry/$NAME.tar.gz" -C /tmp
-  args=(--resume "$RUN")
-  echo "resuming $RUN"
-fi
+read -ra args <<< "$(carry_unpack "$NAME")"
+(( ${#args[@]} )) && echo "resuming $RUN"
 t0=$(date +%s)
 "$ROOT/.deps/bin/claydem" run "$ROOT/$CASE" --out "$RUN" --backend cuda \
   --max-hours "$(python3 -c "print($SECS/3600)")" "${args[@]}" > "$LOGS/$NAME.log" 2>&1
 rc=$?
 echo "claydem exit $rc after $(( $(date +%s) - t0 )) s (75 = stopped, resumable)"
 tail -15 "$LOGS/$NAME.log"
-(cd /tmp && tar -czf "$LOGS/$NAME.tar.gz" "$NAME")
-if (( $(stat -c %s "$LOGS/$NAME.tar.gz") > 15000000 )); then
-  (cd /tmp && tar -czf "$LOGS/$NAME.tar.gz" --exclude='snapshot_*' "$NAME")
-fi
+carry_pack "$NAME" "$LOGS"
 ls -la "$LOGS"

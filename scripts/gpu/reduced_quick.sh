@@ -16,21 +16,19 @@ RUNS=${RUNS:-B:11 A:11}
 SECS=${SECONDS_:-540}
 read -ra list <<< "$RUNS"
 share=$(( SECS / ${#list[@]} ))
+source "$ROOT/scripts/gpu/carry_run.sh"
 nvidia-smi -L | tee -a "$LOGS/runs.log"
 t_call=$(date +%s)
 for item in "${list[@]}"; do
   letter=${item%%:*} seed=${item#*:}
-  if [[ ${SIZE:-reduced} == paper ]]; then name=pq_${letter}_s$seed size=paper dia=10.0 height=20.0
-  else name=rq_${letter}_s$seed size=reduced dia=5.0 height=10.0; fi
+  if [[ ${SIZE:-reduced} == paper ]]; then name=pq_${letter}_s$seed size=paper dia=10.0 height=20.0 settle=1500.0
+  else name=rq_${letter}_s$seed size=reduced dia=5.0 height=10.0 settle=600.0; fi
   run=/tmp/$name
-  rm -rf "$run"
   # run.name says the size to scripts/validation_report.py ("reduced_B", "paper_B").
   args=(--set "run.name=\"${size}_$letter\"" --set "run.seed=$seed" --set scene.container.diameter=$dia --set scene.container.height=$height
-        --set stages.0.max_time=${SETTLE_MAX:-$([[ ${SIZE:-reduced} == paper ]] && echo 1500.0 || echo 600.0)} --set stages.1.max_time=100.0 --set stages.2.max_time=100.0)
-  if [[ -f $ROOT/runs/carry/$name.tar.gz ]]; then
-    tar -xzf "$ROOT/runs/carry/$name.tar.gz" -C /tmp
-    args+=(--resume "$run")
-  fi
+        --set stages.0.max_time=${SETTLE_MAX:-$settle} --set stages.1.max_time=100.0 --set stages.2.max_time=100.0)
+  read -ra resume <<< "$(carry_unpack "$name")"
+  args+=("${resume[@]}")
   # The time left in the call, shared among the runs still to go.
   left=$(( SECS - ($(date +%s) - t_call) ))
   (( left < share )) && share=$left
@@ -42,10 +40,7 @@ for item in "${list[@]}"; do
   { echo "== $name: exit $rc after $(( $(date +%s) - t0 )) s (75 = stopped, resumable)"
     grep -E "generat|settled|target|stage times|diverged|error" "$LOGS/$name.log" | tail -25
     tail -4 "$LOGS/$name.log"; } | tee -a "$LOGS/runs.log"
-  (cd /tmp && tar -czf "$LOGS/$name.tar.gz" "$name")
-  if (( $(stat -c %s "$LOGS/$name.tar.gz") > 15000000 )); then
-    (cd /tmp && tar -czf "$LOGS/$name.tar.gz" --exclude='snapshot_*' "$name")
-  fi
+  carry_pack "$name" "$LOGS"
   rm -f "$LOGS/$name.log"  # its lines are in the run directory's run.log
 done
 ls -la "$LOGS"
