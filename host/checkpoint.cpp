@@ -344,6 +344,17 @@ size_t stage_count(const std::map<std::string, std::string>& flat) {
   return n;
 }
 
+// A case's file keys are resolved against the case file's folder, so one case named as cases/x.toml and as
+// /abs/cases/x.toml holds two spellings of the same file: compare those by the file they name.
+bool same_file(const std::string& key, const std::string& a, const std::string& b) {
+  if (key != "scene.from" && key != "scene.poses_file" && key != "platelet.template_file") return false;
+  if (a.size() < 2 || b.size() < 2 || a.front() != '"' || b.front() != '"') return false;
+  std::error_code ea, eb;
+  const auto pa = std::filesystem::weakly_canonical(std::filesystem::absolute(a.substr(1, a.size() - 2)), ea);
+  const auto pb = std::filesystem::weakly_canonical(std::filesystem::absolute(b.substr(1, b.size() - 2)), eb);
+  return !ea && !eb && pa == pb;
+}
+
 // "key: old -> new" for every leaf that differs, outside output-only keys unless `outputs`, and in the stages
 // below `fixed_stages` only.
 std::vector<std::string> differences(const std::map<std::string, std::string>& a, const std::map<std::string, std::string>& b,
@@ -355,7 +366,7 @@ std::vector<std::string> differences(const std::map<std::string, std::string>& a
     if (stage_of(key) >= fixed_stages) return;
     const auto ia = a.find(key), ib = b.find(key);
     const std::string va = ia == a.end() ? "(absent)" : ia->second, vb = ib == b.end() ? "(absent)" : ib->second;
-    if (va != vb) diff[key] = {va, vb};
+    if (va != vb && !same_file(key, va, vb)) diff[key] = {va, vb};
   };
   for (const auto& [k, v] : a) consider(k);
   for (const auto& [k, v] : b) consider(k);

@@ -378,4 +378,25 @@ TEST(Branch, AResumeMayChangeTheStagesNotYetStartedButNotOneThatRan) {
   expect_same_results(*straight_b, *continued, 0);
 }
 
+// A file key is resolved against the case file's folder, so `claydem run cases/x.toml` and `claydem run
+// /abs/cases/x.toml` record two spellings of one source; a resume compares the files they name, and still
+// refuses another file.
+TEST(Branch, AResumeComparesFileKeysByTheFileTheyNameNotItsSpelling) {
+  TempDir dir("resume_paths");
+  const std::string source = dir.file("settled.h5"), other = dir.file("other.h5");
+  write_text(source, "x");
+  write_text(other, "y");
+  const std::string relative = std::filesystem::relative(source).string();
+  const std::string dotted = (std::filesystem::path(dir.file("")) / "." / "settled.h5").string();
+  auto scene = [](const std::string& from) { return "[scene]\nsource = \"run\"\nfrom = \"" + from + "\"\n"; };
+  EXPECT_TRUE(resume_conflicts(scene(relative), scene(source), 0).empty());
+  EXPECT_TRUE(resume_conflicts(scene(source), scene(dotted), 0).empty());
+  const auto changed = resume_conflicts(scene(relative), scene(other), 0);
+  ASSERT_EQ(changed.size(), 1u);
+  EXPECT_THAT(changed[0], AllOf(HasSubstr("scene.from"), HasSubstr("other.h5")));
+  // A key that is not a file is compared as written.
+  EXPECT_EQ(resume_conflicts("[run]\nname = \"a/./b\"\n", "[run]\nname = \"a/b\"\n", 0).size(), 0u);  // run.name may change
+  EXPECT_EQ(resume_conflicts("[law]\nform = \"a/./b\"\n", "[law]\nform = \"a/b\"\n", 0).size(), 1u);
+}
+
 }  // namespace claydem::test

@@ -1,0 +1,153 @@
+#!/usr/bin/env python3
+"""The loading half of the speed-accuracy study (issue 11): each loading option alone, over whole programmes.
+
+The settling decides most of the answer and varies from seed to seed (docs/speed-accuracy.md), so the loading
+options are compared on ONE settled sample per case: every run branches from the settle-stage snapshot of
+session 6's validation run (bench/study_runs/validation_ci/ci_<case>, seed 11, the quick preset), through the
+case's loading programme with up to 4000 us per load target, via cases/branch/<case>_loading.toml. The base is
+the quick preset's loading; each variant moves one option to the reference's value (the paper's protocol), and
+"reference loading" moves all of them at once. Runs go to --runs/<case>_<variant>; a finished run is read, not
+rerun; a stopped one (checkpoint.bin, no done.json) is resumed.
+
+    /usr/bin/python3 bench/loading_study.py --cases B --jobs 2 --max-hours 1      # run (or resume) and tabulate
+    /usr/bin/python3 bench/loading_study.py --cases B --no-run                     # only rewrite the table
+
+It writes a table per case into docs/speed-accuracy.md between the `study:loading-ci-cpu` markers and a plot
+of e against log sigma of every variant (docs/speed-accuracy-loading-<case>.png).
+"""
+import argparse
+import concurrent.futures as cf
+import math
+import os
+import sys
+import types
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import speed_accuracy as sa  # noqa: E402  (run_one, metrics, read_csv)
+
+ROOT = sa.ROOT
+# Branch stages: 0 = load, 1 = unload. The reference values are the "reference" preset's
+# (host/stages/presets.cpp): dt_scale 1, local damping 0.02, tolerance 0.02 / unbalanced 0.01 / 5 checks,
+# inertial cap 1e-3.
+BOTH = (0, 1)
+VARIANTS = {
+    "base (quick loading)": [],
+    "cap 0.001 (ref)": [f"stages.{k}.servo.inertial_cap=0.001" for k in BOTH],
+    "dt_scale 1 (ref)": [f"stages.{k}.dt_scale=1.0" for k in BOTH],
+    "damping 0.02 (ref)": [f"stages.{k}.local_damping=0.02" for k in BOTH],
+    "tight equilibrium (ref)": [f"stages.{k}.{key}" for k in BOTH
+                                for key in ("tolerance=0.02", "unbalanced=0.01", "consecutive=5")],
+    "cap 0.005": [f"stages.{k}.servo.inertial_cap=0.005" for k in BOTH],
+    "cap 0.2": [f"stages.{k}.servo.inertial_cap=0.2" for k in BOTH],
+}
+VARIANTS["reference loading"] = [s for name in ("cap 0.001 (ref)", "dt_scale 1 (ref)", "damping 0.02 (ref)",
+                                                "tight equilibrium (ref)") for s in VARIANTS[name]]
+BASE = "base (quick loading)"
+
+
+def slug(name):
+    return "".join(c if c.isalnum() or c in ".-" else "_" for c in name).strip("_")
+
+
+def table(args, case, results):
+    base = results.get(BASE)
+    base_e = {t: e for _, t, e, _ in base["e_load"]} if base else {}
+    lines = [f"**Case {case}** — from `bench/study_runs/validation_ci/ci_{case}/snapshot_0000_settle.h5` "
+             f"(settled e {args.settled_e.get(case, float('nan')):.3f}); e at each target (load … unload), "
+             f"Δ against the base at the last load target; `–` after a value: target not met within its time.",
+             "",
+             "| variant | status | CPU s | steps | e per target | Δe at top target | FF/EF/EE at top | K0 at top |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for name in VARIANTS:
+        m = results.get(name)
+        if not m:
+            continue
+        status = "finished" if m["finished"] else m.get("status", "not started")
+        cpu = m.get("cpu") if m["finished"] else m.get("cpu_so_far")
+        es = " ".join(f"{e:.3f}{'' if met else '–'}" for _, _, e, met in m["e_load"]) or "–"
+        loads = [(t, e) for st, t, e, _ in m["e_load"] if st.startswith("load")]
+        top = max(loads)[0] if loads else None
+        d = "–"
+        if top is not None and top in base_e and name != BASE and len(loads) == len([x for x in base["e_load"]
+                                                                                      if x[0].startswith("load")]):
+            d = f"{100 * (dict(loads)[top] - base_e[top]) / base_e[top]:+.1f} %"
+        load_stage = 0
+        c = m["contacts"].get(load_stage)
+        k0 = [v for t, v in m["K0"] if top is not None and abs(t - top) < 1e-9]
+        lines.append(f"| {name} | {status} | {sa.fmt(cpu, '{:.0f}')} | {m['steps']:.3g} | {es} | {d} | "
+                     f"{'/'.join(map(str, c)) if c else '–'} | {sa.fmt(k0[-1] if k0 else None, '{:.2f}')} |")
+    return lines
+
+
+def plot(case, results, png):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    for name, m in results.items():
+        pts = [(t, e) for st, t, e, _ in m["e_load"] if st.startswith("load")]
+        un = [(t, e) for st, t, e, _ in m["e_load"] if st.startswith("unload")]
+        if not pts:
+            continue
+        line, = ax.plot([math.log10(t) for t, _ in pts], [e for _, e in pts], "o-", label=name)
+        if un:
+            ax.plot([math.log10(pts[-1][0])] + [math.log10(t) for t, _ in un], [pts[-1][1]] + [e for _, e in un],
+                    "s--", color=line.get_color(), alpha=0.6)
+    ax.set_xlabel("log10 σ (kPa)")
+    ax.set_ylabel("void ratio e")
+    ax.set_title(f"CI case {case}: loading options from one settled sample")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(png, dpi=110)
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--claydem", default=os.path.join(ROOT, "build", "claydem"))
+    p.add_argument("--cases", nargs="+", default=["B"])
+    p.add_argument("--variants", nargs="*", default=None, help="only these variant names (default: all)")
+    p.add_argument("--jobs", type=int, default=2)
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--nice", type=int, default=10)
+    p.add_argument("--max-hours", type=float, default=0.0)
+    p.add_argument("--runs", default=os.path.join(ROOT, "runs", "loading"))
+    p.add_argument("--doc", default=os.path.join(ROOT, "docs", "speed-accuracy.md"))
+    p.add_argument("--no-run", action="store_true")
+    args = p.parse_args()
+    names = args.variants or list(VARIANTS)
+    unknown = [n for n in names if n not in VARIANTS]
+    if unknown:
+        sys.exit(f"loading_study: unknown variant(s) {unknown}; known: {list(VARIANTS)}")
+    run_args = types.SimpleNamespace(claydem=args.claydem, backend="cpu", threads=args.threads, nice=args.nice,
+                                     max_hours=args.max_hours, size="branch")
+    jobs = [{"case": f"{c}_loading", "dir": os.path.join(args.runs, f"{c}_{slug(n)}"), "letter": c, "name": n,
+             "sets": VARIANTS[n] + ["analysis.enabled=true", "analysis.interval_rows=1",
+                                    "checkpoint.interval_seconds=300"]} for c in args.cases for n in names]
+    if not args.no_run:
+        with cf.ThreadPoolExecutor(max_workers=args.jobs) as pool:
+            list(pool.map(lambda j: sa.run_one(run_args, j), jobs))
+    args.settled_e = {}
+    for c in args.cases:
+        st = sa.read_csv(os.path.join(ROOT, "bench", "study_runs", "validation_ci", f"ci_{c}", "stages.csv"))
+        args.settled_e[c] = next((float(r["void_ratio"]) for r in st if r["type"] == "settle"), float("nan"))
+    lines = [f"Study `loading-ci-cpu`: CI size (31 platelets), CPU, {args.threads} thread per run, beside other "
+             f"runs (read CPU seconds, not wall). Command: `/usr/bin/python3 bench/loading_study.py "
+             f"{' '.join(sys.argv[1:])}`.", ""]
+    for c in args.cases:
+        results = {j["name"]: sa.metrics(j["dir"]) for j in jobs if j["letter"] == c and os.path.isdir(j["dir"])}
+        lines += table(args, c, results) + [""]
+        png = os.path.join(os.path.dirname(args.doc), f"speed-accuracy-loading-{c}.png")
+        plot(c, results, png)
+        lines.append(f"![e against log sigma, case {c}](speed-accuracy-loading-{c}.png)")
+        lines.append("")
+    text = "\n".join(lines)
+    print(text)
+    begin, end = "<!-- study:loading-ci-cpu:begin -->", "<!-- study:loading-ci-cpu:end -->"
+    doc = open(args.doc).read()
+    if begin in doc:
+        doc = doc[:doc.index(begin)] + begin + "\n" + text + end + doc[doc.index(end) + len(end):]
+        open(args.doc, "w").write(doc)
+
+
+if __name__ == "__main__":
+    main()
