@@ -20,6 +20,7 @@
 #include "claydem/backend.hpp"
 #include "claydem/backend_registry.hpp"
 #include "output.hpp"
+#include "run_lock.hpp"
 #include "scene.hpp"
 #include "stages/fidelity.hpp"
 #include "stages/guards.hpp"
@@ -138,6 +139,7 @@ class Simulation : private StageContext {
   LawBarriers barriers_;
   std::unique_ptr<Backend> backend_;
   std::string out_dir_;
+  std::unique_ptr<RunDirLock> run_lock_;  // held while this object writes its run directory (before series_: released last)
   std::unique_ptr<SeriesWriter> series_;
   RunProgress progress_;
   std::uint64_t case_hash_ = 0, template_hash_ = 0;

@@ -241,6 +241,37 @@ TEST(Kill, SigtermWritesItsCheckpointAtTheNextCheckAndDebrisIsIgnored) {
   EXPECT_FALSE(has_temporaries(run));
 }
 
+// Two processes on one run directory would interleave their checkpoints and series rows: the second is
+// refused naming the first's pid, and changes nothing; the lock (flock on RUN_DIR/run.lock) dies with its
+// holder, so after a SIGKILL the run resumes at once.
+TEST(Kill, ASecondProcessOnARunDirectoryIsRefusedAndTheLockDiesWithItsHolder) {
+  TempDir dir("run_lock");
+  const std::string case_file = dir.file("kill.toml");
+  write_text(case_file, kill_case_text());
+  ASSERT_EQ(run_cli("run '" + case_file + "' --out '" + dir.file("ref") + "' --threads 1 --backend cpu", dir.file("ref.log")), 0);
+  const std::string run = dir.file("run");
+  const pid_t pid = spawn_run(case_file, run);
+  for (int i = 0; i < 600 && !std::filesystem::exists(run + "/checkpoint.bin"); ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  ASSERT_TRUE(std::filesystem::exists(run + "/checkpoint.bin"));
+  ASSERT_EQ(kill(pid, SIGSTOP), 0);  // frozen while it holds the directory
+  const std::string ck = read_text(run + "/checkpoint.bin"), series = read_text(run + "/series.csv");
+  const std::string holder = "in use by another claydem process (pid " + std::to_string(pid) + ")";
+  EXPECT_EQ(run_cli("run '" + case_file + "' --resume '" + run + "' --threads 1 --backend cpu", dir.file("second.log")), 1);
+  EXPECT_THAT(read_text(dir.file("second.log")), AllOf(HasSubstr(holder), HasSubstr("Nothing was changed")));
+  EXPECT_EQ(run_cli("run '" + case_file + "' --out '" + run + "' --threads 1 --backend cpu", dir.file("third.log")), 1);
+  EXPECT_THAT(read_text(dir.file("third.log")), HasSubstr(holder));
+  EXPECT_EQ(read_text(run + "/checkpoint.bin"), ck);
+  EXPECT_EQ(read_text(run + "/series.csv"), series);
+  kill(pid, SIGKILL);
+  int sig = 0;
+  wait_exit(pid, &sig);
+  EXPECT_EQ(sig, SIGKILL);
+  ASSERT_EQ(run_cli("run '" + case_file + "' --resume '" + run + "' --threads 1 --backend cpu", dir.file("resume.log")), 0)
+      << read_text(dir.file("resume.log"));
+  EXPECT_EQ(read_text(run + "/final_poses.csv"), read_text(dir.file("ref/final_poses.csv")));
+}
+
 // A full disk: the run directory on its own 4 MiB tmpfs, filled by another file once the run has written its
 // first checkpoint, so the next write of the run (a series row or a checkpoint) finds no space. Needs the
 // right to mount (root in a container that allows it); skipped otherwise.
