@@ -34,13 +34,21 @@ VARIANTS = {
     "base (quick loading)": [],
     "cap 0.001 (ref)": [f"stages.{k}.servo.inertial_cap=0.001" for k in BOTH],
     "dt_scale 1 (ref)": [f"stages.{k}.dt_scale=1.0" for k in BOTH],
+    # The servo updates every `interval` steps with a gain per update (host/stages/servo.cpp), so a 3x smaller
+    # step makes its loop act 3x as often in simulated time; interval 60 keeps the loop's period of dt_scale 3.
+    "dt_scale 1 + servo interval 60": [f"stages.{k}.{key}" for k in BOTH for key in ("dt_scale=1.0", "servo.interval=60")],
     "damping 0.02 (ref)": [f"stages.{k}.local_damping=0.02" for k in BOTH],
     "tight equilibrium (ref)": [f"stages.{k}.{key}" for k in BOTH
                                 for key in ("tolerance=0.02", "unbalanced=0.01", "consecutive=5")],
+    # The same loading with the step changed by 1e-6 of itself: how far a perturbation that changes no option
+    # moves the loaded e of this sample (the chaotic spread, against which an option's effect is read).
+    "base, dt x(1+1e-6)": ["time.dt=5.00005e-05"],
+    "base, dt x(1-1e-6)": ["time.dt=4.99995e-05"],
     "cap 0.005": [f"stages.{k}.servo.inertial_cap=0.005" for k in BOTH],
     "cap 0.2": [f"stages.{k}.servo.inertial_cap=0.2" for k in BOTH],
 }
-VARIANTS["reference loading"] = [s for name in ("cap 0.001 (ref)", "dt_scale 1 (ref)", "damping 0.02 (ref)",
+# Every loading option at the reference's value, the servo's loop period kept (interval 60, see above).
+VARIANTS["reference loading"] = [s for name in ("cap 0.001 (ref)", "dt_scale 1 + servo interval 60", "damping 0.02 (ref)",
                                                 "tight equilibrium (ref)") for s in VARIANTS[name]]
 BASE = "base (quick loading)"
 
@@ -63,6 +71,8 @@ def table(args, case, results):
         if not m:
             continue
         status = "finished" if m["finished"] else m.get("status", "not started")
+        if not m["finished"] and "settle_reached_us" in m:  # the branch's stage 0 is its load stage
+            status += f", at {m['settle_reached_us']:.0f} µs e {m['settle_last_e']:.3f}"
         cpu = m.get("cpu") if m["finished"] else m.get("cpu_so_far")
         es = " ".join(f"{e:.3f}{'' if met else '–'}" for _, _, e, met in m["e_load"]) or "–"
         loads = [(t, e) for st, t, e, _ in m["e_load"] if st.startswith("load")]
@@ -72,7 +82,7 @@ def table(args, case, results):
                                                                                       if x[0].startswith("load")]):
             d = f"{100 * (dict(loads)[top] - base_e[top]) / base_e[top]:+.1f} %"
         load_stage = 0
-        c = m["contacts"].get(load_stage)
+        c = m["contacts"].get(load_stage) if m["finished"] else None
         k0 = [v for t, v in m["K0"] if top is not None and abs(t - top) < 1e-9]
         lines.append(f"| {name} | {status} | {sa.fmt(cpu, '{:.0f}')} | {m['steps']:.3g} | {es} | {d} | "
                      f"{'/'.join(map(str, c)) if c else '–'} | {sa.fmt(k0[-1] if k0 else None, '{:.2f}')} |")
