@@ -107,6 +107,12 @@ void apply_speed_preset(toml::table& root, const std::string& file) {
     }
 }
 
+namespace {
+const char* const kLooseEquilibriumMeasured =
+    "CI case B from one settled sample, the quick preset's tolerance 0.05, unbalanced 0.05, 3 checks instead of the "
+    "reference's 0.02, 0.01, 5: e 3.363 instead of 3.457 at 12.8 kPa (-2.7 %)";
+}  // namespace
+
 const std::vector<ValidatedRange>& validated_ranges() {
   // Validated = measured to change what users read by less than the tolerance of the study against the
   // reference protocol. No option has been measured against the reference yet (docs/speed-accuracy.md), so
@@ -122,13 +128,22 @@ const std::vector<ValidatedRange>& validated_ranges() {
       {"settle.ke_per_platelet", 0.0, 1e-9, "reference tolerance (fJ)"},
       {"settle.max_speed", 0.0, 1e-4, "reference tolerance (um/us)"},
       {"settle.unbalanced", 0.0, 0.01, "reference tolerance"},
-      {"compress.dt_scale", 0.0, 1.0, "reference protocol"},
-      {"compress.local_damping", 0.02, 0.02, "the paper loads with local damping 0.02"},
-      {"compress.tolerance", 0.0, 0.02, "reference tolerance"},
-      {"compress.unbalanced", 0.0, 0.01, "reference tolerance"},
-      {"compress.consecutive", 5, 1e9, "reference tolerance (checks in a row)"},
+      // The loading options' "measured" lines: CI size, one settled sample per case, each option alone from the
+      // quick preset's loading (bench/loading_study.py); the loaded e of one sample moved by up to 13 % under a
+      // 1e-6 change of the step alone (two runs per case), so an effect is read against that.
+      {"compress.dt_scale", 0.0, 1.0, "reference protocol",
+       "CI case B from one settled sample, dt_scale 3 instead of 1 (servo interval 60 at 1, the same loop period): "
+       "e 3.363 instead of 2.763 at 12.8 kPa (+22 %)"},
+      {"compress.local_damping", 0.02, 0.02, "the paper loads with local damping 0.02",
+       "CI case B from one settled sample, 0.1 instead of 0.02: e 3.363 instead of 2.448 at 12.8 kPa (+37 %); in "
+       "case A with 0.02 the platen rang at 0.8 kPa and the target was not met in 140 us"},
+      {"compress.tolerance", 0.0, 0.02, "reference tolerance", kLooseEquilibriumMeasured},
+      {"compress.unbalanced", 0.0, 0.01, "reference tolerance", kLooseEquilibriumMeasured},
+      {"compress.consecutive", 5, 1e9, "reference tolerance (checks in a row)", kLooseEquilibriumMeasured},
       {"compress.servo.speed_fraction", 0.0, 0.1, "the servo's default speed limit"},
-      {"compress.servo.inertial_cap", 0.0, 1e-3, "quasi-static loading (inertial number <= 1e-3)"},
+      {"compress.servo.inertial_cap", 0.0, 1e-3, "quasi-static loading (inertial number <= 1e-3)",
+       "CI case B from one settled sample, e at 12.8 kPa with cap 0.2: 2.337, 0.02: 3.363, 0.005: 2.558, the "
+       "reference's 1e-3: 3.174 (17 M steps against 1.2 M); a 1e-6 change of the step alone: 2.940"},
       // Skin only decides how often lists are rebuilt; the rebuild bound keeps every pair inside the cutoff
       // in the list (tests/test_neighbours.cpp compares with brute force), so any allowed skin is exact.
       {"neighbours.skin", 0.0, 0.5, "exact for any skin: the list rebuild bound (tests/test_neighbours.cpp)"},
@@ -141,9 +156,13 @@ std::vector<std::string> unvalidated_options(const Case& c) {
   auto check = [&](const std::string& option, const std::string& where, double value) {
     for (const auto& r : validated_ranges())
       if (r.option == option && !(value >= r.lo * (1 - 1e-9) && value <= r.hi * (1 + 1e-9)))
-        out.push_back(fmt::format("{}{} = {:.6g} is outside the validated range [{:.6g}, {:.6g}] ({}): its effect on the "
-                                  "answer has not been measured (docs/speed-accuracy.md)",
-                                  option, where, value, r.lo, r.hi, r.basis));
+        out.push_back(r.measured.empty()
+                          ? fmt::format("{}{} = {:.6g} is outside the validated range [{:.6g}, {:.6g}] ({}): its effect on "
+                                        "the answer has not been measured (docs/speed-accuracy.md)",
+                                        option, where, value, r.lo, r.hi, r.basis)
+                          : fmt::format("{}{} = {:.6g} is outside the validated range [{:.6g}, {:.6g}] ({}); measured: {} "
+                                        "(docs/speed-accuracy.md, \"Loading options\")",
+                                        option, where, value, r.lo, r.hi, r.basis, r.measured));
   };
   check("speed.gravity_factor", "", c.speed.gravity_factor);
   check("speed.density_scale", "", c.speed.density_scale);

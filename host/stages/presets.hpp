@@ -29,6 +29,7 @@ struct ValidatedRange {
   std::string option;  // how the fidelity report names it, e.g. "speed.gravity_factor", "settle.dt_scale"
   double lo, hi;       // validated: lo <= value <= hi
   std::string basis;   // what the range rests on (measured with what, or the reference protocol itself)
+  std::string measured = {};  // what the study measured outside the range (empty: nothing), for the warning
 };
 const std::vector<ValidatedRange>& validated_ranges();
 // One line per option of the case outside its validated range (empty: all inside).
