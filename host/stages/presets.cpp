@@ -110,7 +110,7 @@ void apply_speed_preset(toml::table& root, const std::string& file) {
 namespace {
 const char* const kLooseEquilibriumMeasured =
     "CI case B from one settled sample, the quick preset's tolerance 0.05, unbalanced 0.05, 3 checks instead of the "
-    "reference's 0.02, 0.01, 5: e 3.363 instead of 3.457 at 12.8 kPa (-2.7 %)";
+    "reference's 0.02, 0.01, 5: e 3.363 instead of 3.457 at 12.8 kPa (-2.7 %; a 1e-6 change of the step alone: 2.940)";
 }  // namespace
 
 const std::vector<ValidatedRange>& validated_ranges() {
@@ -133,9 +133,10 @@ const std::vector<ValidatedRange>& validated_ranges() {
       // 1e-6 change of the step alone (two runs per case), so an effect is read against that.
       {"compress.dt_scale", 0.0, 1.0, "reference protocol",
        "CI case B from one settled sample, dt_scale 3 instead of 1 (servo interval 60 at 1, the same loop period): "
-       "e 3.363 instead of 2.763 at 12.8 kPa (+22 %)"},
+       "e 3.363 instead of 2.763 at 12.8 kPa (+22 %; a 1e-6 change of the step alone: 2.940)"},
       {"compress.local_damping", 0.02, 0.02, "the paper loads with local damping 0.02",
-       "CI case B from one settled sample, 0.1 instead of 0.02: e 3.363 instead of 2.448 at 12.8 kPa (+37 %); in "
+       "CI case B from one settled sample, 0.1 instead of 0.02: e 3.363 instead of 2.448 at 12.8 kPa (+37 %; a 1e-6 "
+       "change of the step alone: 2.940); in "
        "case A with 0.02 the platen rang at 0.8 kPa and the target was not met in 140 us"},
       {"compress.tolerance", 0.0, 0.02, "reference tolerance", kLooseEquilibriumMeasured},
       {"compress.unbalanced", 0.0, 0.01, "reference tolerance", kLooseEquilibriumMeasured},
