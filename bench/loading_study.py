@@ -44,6 +44,8 @@ VARIANTS = {
     # moves the loaded e of this sample (the chaotic spread, against which an option's effect is read).
     "base, dt x(1+1e-6)": ["time.dt=5.00005e-05"],
     "base, dt x(1-1e-6)": ["time.dt=4.99995e-05"],
+    "base, dt x(1+2e-6)": ["time.dt=5.0001e-05"],
+    "base, dt x(1-2e-6)": ["time.dt=4.9999e-05"],
     "cap 0.005": [f"stages.{k}.servo.inertial_cap=0.005" for k in BOTH],
     "cap 0.2": [f"stages.{k}.servo.inertial_cap=0.2" for k in BOTH],
 }

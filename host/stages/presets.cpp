@@ -129,8 +129,8 @@ const std::vector<ValidatedRange>& validated_ranges() {
       {"settle.max_speed", 0.0, 1e-4, "reference tolerance (um/us)"},
       {"settle.unbalanced", 0.0, 0.01, "reference tolerance"},
       // The loading options' "measured" lines: CI size, one settled sample per case, each option alone from the
-      // quick preset's loading (bench/loading_study.py); the loaded e of one sample moved by up to 13 % under a
-      // 1e-6 change of the step alone (two runs per case), so an effect is read against that.
+      // quick preset's loading (bench/loading_study.py); the loaded e of one sample moved by up to 23 % under a
+      // change of the step by 1e-6 or 2e-6 alone (A: 2.501-3.271 around 3.252), so an effect is read against that.
       {"compress.dt_scale", 0.0, 1.0, "reference protocol",
        "CI case B from one settled sample, dt_scale 3 instead of 1 (servo interval 60 at 1, the same loop period): "
        "e 3.363 instead of 2.763 at 12.8 kPa (+22 %; a 1e-6 change of the step alone: 2.940)"},
