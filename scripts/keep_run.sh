@@ -13,6 +13,6 @@ name=$(basename "$src")
 rm -rf "${dest:?}/$name.new"
 mkdir -p "$dest/$name.new"
 tar -C "$src" --exclude='./analysis/*.h5' --exclude='./series.h5' --exclude='./template.h5' --exclude='*.ckp' --exclude='checkpoint.bin*' --exclude='stage_ends' \
-  --exclude='*.xdmf' -cf - . | tar -C "$dest/$name.new" -xf -
+  --exclude='*.xdmf' --exclude='run.lock' -cf - . | tar -C "$dest/$name.new" -xf -
 rm -rf "${dest:?}/$name" && mv "$dest/$name.new" "$dest/$name"
 du -sh "$dest/$name"
