@@ -23,7 +23,7 @@ import sys
 import types
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-import speed_accuracy as sa  # noqa: E402  (run_one, metrics, read_csv)
+import speed_accuracy as sa  # noqa: E402  (run_one, metrics, read_csv, write_study_block)
 
 ROOT = sa.ROOT
 # Branch stages: 0 = load, 1 = unload. The reference values are the "reference" preset's
@@ -83,8 +83,7 @@ def table(args, case, results):
         if top is not None and top in base_e and name != BASE and len(loads) == len([x for x in base["e_load"]
                                                                                       if x[0].startswith("load")]):
             d = f"{100 * (dict(loads)[top] - base_e[top]) / base_e[top]:+.1f} %"
-        load_stage = 0
-        c = m["contacts"].get(load_stage) if m["finished"] else None
+        c = m["contacts"].get(0) if m["finished"] else None  # the branch's stage 0 is its load stage
         k0 = [v for t, v in m["K0"] if top is not None and abs(t - top) < 1e-9]
         lines.append(f"| {name} | {status} | {sa.fmt(cpu, '{:.0f}')} | {m['steps']:.3g} | {es} | {d} | "
                      f"{'/'.join(map(str, c)) if c else '–'} | {sa.fmt(k0[-1] if k0 else None, '{:.2f}')} |")
@@ -154,11 +153,7 @@ def main():
         lines.append("")
     text = "\n".join(lines)
     print(text)
-    begin, end = "<!-- study:loading-ci-cpu:begin -->", "<!-- study:loading-ci-cpu:end -->"
-    doc = open(args.doc).read()
-    if begin in doc:
-        doc = doc[:doc.index(begin)] + begin + "\n" + text + end + doc[doc.index(end) + len(end):]
-        open(args.doc, "w").write(doc)
+    sa.write_study_block(args.doc, "loading-ci-cpu", text)
 
 
 if __name__ == "__main__":

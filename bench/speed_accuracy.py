@@ -283,6 +283,17 @@ def summarize(runs):
     return s
 
 
+def write_study_block(md, label, block):
+    """Puts `block` between the `study:<label>` markers of the page `md` (appended with them when absent)."""
+    begin, end = f"<!-- study:{label}:begin -->", f"<!-- study:{label}:end -->"
+    text = open(md).read() if os.path.exists(md) else "# Speed and accuracy\n"
+    if begin in text and end in text:
+        text = text[:text.index(begin) + len(begin)] + "\n" + block + text[text.index(end):]
+    else:
+        text += f"\n{begin}\n{block}{end}\n"
+    open(md, "w").write(text)
+
+
 def fmt(x, f="{:.3g}"):
     return "–" if x is None or (isinstance(x, float) and math.isnan(x)) else f.format(x)
 
@@ -345,13 +356,7 @@ def write_outputs(args, label, table, base_name, png, md):
     fig.tight_layout()
     fig.savefig(png, dpi=120)
     block = "\n".join(lines) + f"\n\n![speed against error]({os.path.basename(png)})\n"
-    begin, end = f"<!-- study:{label}:begin -->", f"<!-- study:{label}:end -->"
-    text = open(md).read() if os.path.exists(md) else "# Speed and accuracy\n"
-    if begin in text and end in text:
-        text = text[:text.index(begin) + len(begin)] + "\n" + block + text[text.index(end):]
-    else:
-        text += f"\n{begin}\n{block}{end}\n"
-    open(md, "w").write(text)
+    write_study_block(md, label, block)
     json.dump(table, open(os.path.join(args.runs, label, "summary.json"), "w"), indent=1, default=str)
     print(block)
 
@@ -500,13 +505,7 @@ def write_full_outputs(args, label, table, base_name, png, md):
     if not points and os.path.exists(png):
         os.remove(png)
     block = "\n".join(lines) + "\n\n" + speed_png + f"![settling against time]({os.path.basename(png2)})\n"
-    begin, end = f"<!-- study:{label}:begin -->", f"<!-- study:{label}:end -->"
-    text = open(md).read() if os.path.exists(md) else "# Speed and accuracy\n"
-    if begin in text and end in text:
-        text = text[:text.index(begin) + len(begin)] + "\n" + block + text[text.index(end):]
-    else:
-        text += f"\n{begin}\n{block}{end}\n"
-    open(md, "w").write(text)
+    write_study_block(md, label, block)
     json.dump({c: {k: {kk: vv for kk, vv in v.items() if kk not in ("runs", "unfinished")} for k, v in t.items()}
                for c, t in table.items()}, open(os.path.join(args.runs, label, "summary.json"), "w"), indent=1,
               default=str)

@@ -321,9 +321,8 @@ Case read_root(const toml::table& given, const std::string& file, const std::str
       p = (std::filesystem::path(base_dir) / p).lexically_normal().string();
       r.record(key, toml::value<std::string>(p));
     };
-    resolve(c.template_file, "platelet.template_file");
-    resolve(c.scene.poses_file, "scene.poses_file");
-    resolve(c.scene.from, "scene.from");
+    std::string* const files[kCaseFileKeys.size()] = {&c.template_file, &c.scene.poses_file, &c.scene.from};
+    for (size_t i = 0; i < kCaseFileKeys.size(); ++i) resolve(*files[i], kCaseFileKeys[i]);
   }
   // The case as understood: every key with its resolved value, defaults included, so that a default that
   // changes between versions shows in a diff of two runs' case.resolved.toml.

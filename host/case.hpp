@@ -169,6 +169,10 @@ Case read_case_file(const std::string& path, const std::vector<std::string>& ove
 Case read_case_string(const std::string& text, const std::string& name_for_messages,
                       const std::vector<std::string>& overrides);
 
+// The keys that name files: read_case_* resolves them against the case file's folder, and a resume compares
+// them by the file they name (host/checkpoint.cpp).
+inline constexpr std::array<const char*, 3> kCaseFileKeys = {"platelet.template_file", "scene.poses_file", "scene.from"};
+
 // The embedded demo case (also shipped as cases/demo/demo.toml).
 const char* demo_case_text();
 

@@ -11,6 +11,7 @@
 
 #include <toml++/toml.h>
 
+#include "case.hpp"
 #include "config_io.hpp"
 
 namespace claydem {
@@ -344,14 +345,14 @@ size_t stage_count(const std::map<std::string, std::string>& flat) {
   return n;
 }
 
-// A case's file keys are resolved against the case file's folder, so one case named as cases/x.toml and as
-// /abs/cases/x.toml holds two spellings of the same file: compare those by the file they name.
+// A case's file keys (kCaseFileKeys) are resolved against the case file's folder, so one case named as
+// cases/x.toml and as /abs/cases/x.toml holds two spellings of the same file: compare those by the file they name.
 bool same_file(const std::string& key, const std::string& a, const std::string& b) {
-  if (key != "scene.from" && key != "scene.poses_file" && key != "platelet.template_file") return false;
+  if (std::find(kCaseFileKeys.begin(), kCaseFileKeys.end(), key) == kCaseFileKeys.end()) return false;
   if (a.size() < 2 || b.size() < 2 || a.front() != '"' || b.front() != '"') return false;
   std::error_code ea, eb;
-  const auto pa = std::filesystem::weakly_canonical(std::filesystem::absolute(a.substr(1, a.size() - 2)), ea);
-  const auto pb = std::filesystem::weakly_canonical(std::filesystem::absolute(b.substr(1, b.size() - 2)), eb);
+  const auto pa = std::filesystem::weakly_canonical(a.substr(1, a.size() - 2), ea);  // relative: to the cwd
+  const auto pb = std::filesystem::weakly_canonical(b.substr(1, b.size() - 2), eb);
   return !ea && !eb && pa == pb;
 }
 

@@ -118,12 +118,12 @@ void Simulation::open_output() {
     restore_checkpoint();
     return;
   }
-  if (fs::is_directory(out_dir_)) run_lock_ = std::make_unique<RunDirLock>(out_dir_);
+  // Locked before the test for an earlier run, so that a directory a live run is writing says so.
+  fs::create_directories(out_dir_);
+  run_lock_ = std::make_unique<RunDirLock>(out_dir_);
   if (fs::exists(out_dir_ / fs::path("series.csv")))
     throw std::runtime_error(out_dir_ + ": holds a run already (series.csv); resume it with --resume " + out_dir_ +
                              ", or choose another --out");
-  fs::create_directories(out_dir_);
-  if (!run_lock_) run_lock_ = std::make_unique<RunDirLock>(out_dir_);
   write_file_atomic(out_dir_ + "/case.resolved.toml", resolved_case_header() + case_.resolved_toml + "\n");
   write_template_csv(out_dir_ + "/template.csv", tmpl_);
   if (case_.output.hdf5) write_template_h5(out_dir_ + "/template.h5", tmpl_);
@@ -331,7 +331,6 @@ void Simulation::run() {
     std::cout << std::flush;
   }
   if (opt_.write_outputs && !series_) open_output();
-  if (opt_.write_outputs && !run_lock_) run_lock_ = std::make_unique<RunDirLock>(out_dir_);  // run() called again
   const double now = std::chrono::duration<double>(Clock::now().time_since_epoch()).count();
   run_wall0_ = last_checkpoint_wall_ = last_check_wall_ = now;
   check_wall_dt_ = 0;

@@ -142,6 +142,23 @@ int watch_checkpoint_writes(const std::string& case_file, const std::string& dir
   return seen;
 }
 
+// The kill case written into DIR and run once uninterrupted into DIR/ref: the end a resumed run must equal.
+std::string write_case_and_reference(const TempDir& dir) {
+  const std::string case_file = dir.file("kill.toml");
+  write_text(case_file, kill_case_text());
+  EXPECT_EQ(run_cli("run '" + case_file + "' --out '" + dir.file("ref") + "' --threads 1 --backend cpu", dir.file("ref.log")), 0);
+  return case_file;
+}
+
+// Starts the case into RUN and returns once its first checkpoint exists: its stop handlers are installed and it
+// is in its stages (the caller asserts that the checkpoint appeared).
+pid_t spawn_until_first_checkpoint(const std::string& case_file, const std::string& run) {
+  const pid_t pid = spawn_run(case_file, run);
+  for (int i = 0; i < 600 && !std::filesystem::exists(run + "/checkpoint.bin"); ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  return pid;
+}
+
 }  // namespace
 
 TEST(Kill, SigkillAtRandomMomentsResumesWithNothingLost) {
@@ -208,14 +225,9 @@ TEST(Kill, SigkillAtRandomMomentsResumesWithNothingLost) {
 
 TEST(Kill, SigtermWritesItsCheckpointAtTheNextCheckAndDebrisIsIgnored) {
   TempDir dir("sigterm");
-  const std::string case_file = dir.file("kill.toml");
-  write_text(case_file, kill_case_text());
-  ASSERT_EQ(run_cli("run '" + case_file + "' --out '" + dir.file("ref") + "' --threads 1 --backend cpu", dir.file("ref.log")), 0);
+  const std::string case_file = write_case_and_reference(dir);
   const std::string run = dir.file("run");
-  const pid_t pid = spawn_run(case_file, run);
-  // Once the first checkpoint exists the handlers are installed and the run is in its stages.
-  for (int i = 0; i < 600 && !std::filesystem::exists(run + "/checkpoint.bin"); ++i)
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  const pid_t pid = spawn_until_first_checkpoint(case_file, run);
   ASSERT_TRUE(std::filesystem::exists(run + "/checkpoint.bin"));
   const auto t0 = std::chrono::steady_clock::now();
   kill(pid, SIGTERM);
@@ -246,13 +258,9 @@ TEST(Kill, SigtermWritesItsCheckpointAtTheNextCheckAndDebrisIsIgnored) {
 // holder, so after a SIGKILL the run resumes at once.
 TEST(Kill, ASecondProcessOnARunDirectoryIsRefusedAndTheLockDiesWithItsHolder) {
   TempDir dir("run_lock");
-  const std::string case_file = dir.file("kill.toml");
-  write_text(case_file, kill_case_text());
-  ASSERT_EQ(run_cli("run '" + case_file + "' --out '" + dir.file("ref") + "' --threads 1 --backend cpu", dir.file("ref.log")), 0);
+  const std::string case_file = write_case_and_reference(dir);
   const std::string run = dir.file("run");
-  const pid_t pid = spawn_run(case_file, run);
-  for (int i = 0; i < 600 && !std::filesystem::exists(run + "/checkpoint.bin"); ++i)
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  const pid_t pid = spawn_until_first_checkpoint(case_file, run);
   ASSERT_TRUE(std::filesystem::exists(run + "/checkpoint.bin"));
   ASSERT_EQ(kill(pid, SIGSTOP), 0);  // frozen while it holds the directory
   const std::string ck = read_text(run + "/checkpoint.bin"), series = read_text(run + "/series.csv");

@@ -137,7 +137,7 @@ const std::vector<ValidatedRange>& validated_ranges() {
       {"compress.local_damping", 0.02, 0.02, "the paper loads with local damping 0.02",
        "CI case B from one settled sample, 0.1 instead of 0.02: e 3.363 instead of 2.448 at 12.8 kPa (+37 %; a 1e-6 "
        "change of the step alone: 2.940); in "
-       "case A with 0.02 the platen rang at 0.8 kPa and the target was not met in 140 us"},
+       "case A with 0.02 the platen rang at 0.8 kPa and the target was not met in 158 us"},
       {"compress.tolerance", 0.0, 0.02, "reference tolerance", kLooseEquilibriumMeasured},
       {"compress.unbalanced", 0.0, 0.01, "reference tolerance", kLooseEquilibriumMeasured},
       {"compress.consecutive", 5, 1e9, "reference tolerance (checks in a row)", kLooseEquilibriumMeasured},
