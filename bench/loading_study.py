@@ -48,6 +48,8 @@ VARIANTS = {
     "base, dt x(1-2e-6)": ["time.dt=4.9999e-05"],
     "cap 0.005": [f"stages.{k}.servo.inertial_cap=0.005" for k in BOTH],
     "cap 0.2": [f"stages.{k}.servo.inertial_cap=0.2" for k in BOTH],
+    # The servo's stress filter (session 9, default 20 contact periods) off: each servo period's mean stress.
+    "servo filter 0": [f"stages.{k}.servo.filter=0" for k in BOTH],
 }
 # Every loading option at the reference's value, the servo's loop period kept (interval 60, see above).
 VARIANTS["reference loading"] = [s for name in ("cap 0.001 (ref)", "dt_scale 1 + servo interval 60", "damping 0.02 (ref)",
@@ -124,6 +126,8 @@ def main():
     p.add_argument("--runs", default=os.path.join(ROOT, "runs", "loading"))
     p.add_argument("--doc", default=os.path.join(ROOT, "docs", "speed-accuracy.md"))
     p.add_argument("--no-run", action="store_true")
+    p.add_argument("--label", default="loading-ci-cpu",
+                   help="the study block in --doc to (re)write, and the plots' name (default: loading-ci-cpu)")
     args = p.parse_args()
     names = args.variants or list(VARIANTS)
     unknown = [n for n in names if n not in VARIANTS]
@@ -141,15 +145,16 @@ def main():
     for c in args.cases:
         st = sa.read_csv(os.path.join(ROOT, "bench", "study_runs", "validation_ci", f"ci_{c}", "stages.csv"))
         args.settled_e[c] = next((float(r["void_ratio"]) for r in st if r["type"] == "settle"), float("nan"))
-    lines = [f"Study `loading-ci-cpu`: CI size (31 platelets), CPU, {args.threads} thread per run, beside other "
+    lines = [f"Study `{args.label}`: CI size (31 platelets), CPU, {args.threads} thread per run, beside other "
              f"runs (read CPU seconds, not wall). Command: `/usr/bin/python3 bench/loading_study.py "
              f"{' '.join(sys.argv[1:])}`.", ""]
     for c in args.cases:
         results = {j["name"]: sa.metrics(j["dir"]) for j in jobs if j["letter"] == c and os.path.isdir(j["dir"])}
         lines += table(args, c, results) + [""]
-        png = os.path.join(os.path.dirname(args.doc), f"speed-accuracy-loading-{c}.png")
+        stem = "speed-accuracy-loading" if args.label == "loading-ci-cpu" else f"speed-accuracy-{args.label}"
+        png = os.path.join(os.path.dirname(args.doc), f"{stem}-{c}.png")
         plot(c, results, png)
-        lines.append(f"![e against log sigma, case {c}](speed-accuracy-loading-{c}.png)")
+        lines.append(f"![e against log sigma, case {c}]({stem}-{c}.png)")
         lines.append("")
     text = "\n".join(lines)
     print(text)

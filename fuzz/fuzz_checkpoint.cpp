@@ -1,8 +1,8 @@
 // libFuzzer target: the checkpoint decoder. First byte even: the input is decoded as a whole file (header,
 // checksum). Odd: the rest is taken as a payload and wrapped in a valid header and checksum, so the fuzzer
 // reaches the record parser behind the checksum. Refusals are CheckpointError; any other exception, a crash,
-// a sanitizer report or an allocation beyond the input's size is a finding. A decoded checkpoint must encode
-// back to the same bytes.
+// a sanitizer report or an allocation beyond the input's size is a finding. A decoded checkpoint of the current
+// format version must encode back to the same bytes (an older version is written anew as the current one).
 #include <cstddef>
 #include <cstdint>
 #include <cstdlib>
@@ -27,7 +27,9 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   }
   try {
     const claydem::Checkpoint c = claydem::decode_checkpoint(bytes, "<fuzz>");
-    if (claydem::encode_checkpoint(c) != bytes) std::abort();
+    std::uint32_t version = 0;
+    std::memcpy(&version, bytes.data() + 8, sizeof(version));  // decoded, so the header is there
+    if (version == claydem::kCheckpointFormatVersion && claydem::encode_checkpoint(c) != bytes) std::abort();
   } catch (const claydem::CheckpointError&) {
   }
   return 0;

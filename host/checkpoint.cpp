@@ -20,6 +20,7 @@ namespace {
 
 constexpr char kMagic[8] = {'C', 'L', 'A', 'Y', 'C', 'K', 'P', '1'};
 constexpr std::uint32_t kVersion = kCheckpointFormatVersion;
+constexpr std::uint32_t kOldestReadableVersion = 2;  // 2: before the servo's stress filter (session 9)
 
 class Writer {
  public:
@@ -116,8 +117,9 @@ void result_fields(IO& a, StageResult& r) {
   a.io(r.void_ratio);
 }
 
+// version: the file's format version (2 lacks the servo's filtered stress; read as none, so the filter restarts).
 template <class IO>
-void progress_fields(IO& a, RunProgress& p) {
+void progress_fields(IO& a, RunProgress& p, std::uint32_t version) {
   a.io(p.step);
   a.io(p.time);
   a.template as<std::int32_t>(p.stage);
@@ -136,6 +138,7 @@ void progress_fields(IO& a, RunProgress& p) {
   a.io(p.servo.ks);
   a.io(p.servo.z_prev);
   a.io(p.servo.sigma_prev);
+  if (version >= 3) a.io(p.servo.sigma_filtered);
   a.io(p.last_sigma);
   a.io(p.last_series_time);
   a.io(p.last_snapshot_time);
@@ -187,7 +190,7 @@ std::string encode_checkpoint(const Checkpoint& c) {
   w.pod<std::int32_t>(c.threads);
   w.str(c.backend);
   RunProgress p = c.progress;  // the field templates take non-const references; the Writer only reads them
-  progress_fields(w, p);
+  progress_fields(w, p, kVersion);
   w.pod<std::uint64_t>(p.results.size());
   for (StageResult r : p.results) result_fields(w, r);
   const PlateletState& s = c.state;
@@ -224,9 +227,9 @@ Checkpoint decode_checkpoint(const std::string& b, const std::string& where) {
   std::uint64_t n;
   std::memcpy(&version, b.data() + sizeof(kMagic), sizeof(version));
   std::memcpy(&n, b.data() + sizeof(kMagic) + sizeof(version), sizeof(n));
-  if (version != kVersion)
+  if (version != kVersion && version != kOldestReadableVersion)
     throw CheckpointError(where + ": checkpoint format version " + std::to_string(version) + ", this claydem reads " +
-                          std::to_string(kVersion));
+                          std::to_string(kOldestReadableVersion) + " to " + std::to_string(kVersion));
   if (b.size() != head + n + sizeof(std::uint64_t))
     throw CheckpointError(where + ": checkpoint is truncated or damaged (" + std::to_string(b.size()) + " bytes, header says " +
                           std::to_string(head + n + sizeof(std::uint64_t)) + ")");
@@ -242,7 +245,7 @@ Checkpoint decode_checkpoint(const std::string& b, const std::string& where) {
   c.threads = r.pod<std::int32_t>();
   c.backend = r.str();
   RunProgress& p = c.progress;
-  progress_fields(r, p);
+  progress_fields(r, p, version);
   // Counts are checked against the bytes left (a record's smallest size) before anything is allocated, so a
   // damaged count cannot make the reader allocate more than the file holds (found by fuzz/fuzz_checkpoint).
   constexpr size_t kMinResultBytes = 2 * 8 + 8 + 1 + 8 + 4 * 8, kMinWallBytes = 8 + 4 + 2 * 24 + 2 * 8;

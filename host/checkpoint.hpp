@@ -65,7 +65,7 @@ struct RunProgress {
   std::vector<StageResult> results;
 };
 
-constexpr std::uint32_t kCheckpointFormatVersion = 2;
+constexpr std::uint32_t kCheckpointFormatVersion = 3;
 
 struct Checkpoint {
   std::uint64_t case_hash = 0, template_hash = 0;  // case_hash: of case_text

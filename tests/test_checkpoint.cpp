@@ -4,6 +4,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <csignal>
 #include <cstring>
 #include <filesystem>
@@ -49,6 +50,7 @@ Checkpoint sample_checkpoint() {
   c.progress.stage = 1;
   c.progress.target = 3;
   c.progress.servo.speed = -1.0 / 3.0;
+  c.progress.servo.sigma_filtered = 0.2 / 3.0;
   StageResult r;
   r.name = "load@0.1kPa";
   r.type = "compress";
@@ -110,6 +112,43 @@ TEST(Checkpoint, RoundTripIsExact) {
   EXPECT_EQ(d.progress.results.at(0).name, "load@0.1kPa");
   EXPECT_EQ(d.walls.at(0).speed, 0.0123);
   EXPECT_EQ(d.state.vel[0].x, 1e-300);
+  EXPECT_EQ(d.progress.servo.sigma_filtered, 0.2 / 3.0);
+}
+
+// A checkpoint of format version 2 (before the servo's stress filter; a kept run of session 7's loading study)
+// still reads: its fields as written, the filter restarting (NaN), and it is written anew as the current version.
+TEST(Checkpoint, VersionTwoFilesStillRead) {
+  const std::string path =
+      std::string(CLAYDEM_SOURCE_DIR) + "/bench/study_runs/loading_ci/B_base__dt_x_1-1e-6/checkpoint.bin";
+  const std::string bytes = slurp_file(path);
+  std::uint32_t version = 0;
+  ASSERT_GT(bytes.size(), 12u);
+  std::memcpy(&version, bytes.data() + 8, sizeof(version));
+  ASSERT_EQ(version, 2u) << path;
+  const Checkpoint c = read_checkpoint(path);
+  EXPECT_TRUE(std::isnan(c.progress.servo.sigma_filtered));
+  EXPECT_EQ(c.progress.stage, 0);  // stopped at the first load target, 0.2 kPa
+  EXPECT_EQ(c.progress.target, 0);
+  EXPECT_GT(c.progress.step, 3000000);
+  EXPECT_EQ(c.state.count(), 31);
+  EXPECT_GT(c.progress.servo.ks, 0.0);
+  const std::string again = encode_checkpoint(c);
+  std::memcpy(&version, again.data() + 8, sizeof(version));
+  EXPECT_EQ(version, kCheckpointFormatVersion);
+  EXPECT_EQ(again.size(), bytes.size() + sizeof(double));  // the one new field
+  const Checkpoint d = decode_checkpoint(again, "mem");
+  EXPECT_EQ(d.progress.step, c.progress.step);
+  EXPECT_EQ(std::memcmp(d.state.pos.data(), c.state.pos.data(), c.state.pos.size() * sizeof(Vec3)), 0);
+  // A version this claydem does not know is refused, naming both.
+  std::string future = bytes;
+  const std::uint32_t v9 = 9;
+  std::memcpy(future.data() + 8, &v9, sizeof(v9));
+  try {
+    decode_checkpoint(future, "future.bin");
+    ADD_FAILURE() << "version 9 was read";
+  } catch (const CheckpointError& e) {
+    EXPECT_THAT(e.what(), HasSubstr("future.bin: checkpoint format version 9, this claydem reads 2 to 3"));
+  }
 }
 
 TEST(Checkpoint, DamageIsDetected) {

@@ -1,10 +1,12 @@
-// The platen servo: its control law, its limits, and a target stress reached with bounded overshoot on a
-// small elastic sample (three stacked platelets between the platens).
+// The platen servo: its control law, its stress filter (against a model plant), its limits, and a target stress
+// reached with bounded overshoot on a small elastic sample (three stacked platelets between the platens).
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
+#include <vector>
 
 #include "case.hpp"
 #include "simulation.hpp"
@@ -41,6 +43,72 @@ TEST(Servo, ControlLaw) {
   EXPECT_EQ(servo_effective_stiffness(1e5, 10.0), 100.0);
   EXPECT_EQ(servo_effective_stiffness(1e5, 500.0), 500.0);
   EXPECT_EQ(servo_effective_stiffness(0.0, 500.0), 0.0);
+}
+
+TEST(Servo, FilterIsAnExponentialMean) {
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_EQ(servo_filter_step(nan, 0.3, 1e-3, 0.02), 0.3);  // first sample: starts from it
+  EXPECT_EQ(servo_filter_step(0.1, 0.3, 1e-3, 0.0), 0.3);   // off: each period's stress
+  EXPECT_NEAR(servo_filter_step(0.1, 0.3, 1e-3, 0.02), 0.1 + (1 - std::exp(-0.05)) * 0.2, 1e-15);
+  // Step response after time t: 1 - exp(-t / tau), whatever the period.
+  for (double period : {1e-4, 1e-3}) {
+    double f = 0;
+    const int n = static_cast<int>(std::lround(0.04 / period));
+    for (int i = 0; i < n; ++i) f = servo_filter_step(f, 1.0, period, 0.02);
+    EXPECT_NEAR(f, 1 - std::exp(-2.0), 1e-12) << period;
+  }
+  // The gain bound A / (4 k tau) when it is the smallest.
+  ServoSettings s;
+  s.band = 0;
+  const double area = 2.0, k = 1e4, period = 1e-4, tau = 0.02;
+  EXPECT_NEAR(servo_speed(s, 1.0, 10.0, 9.0, area, k, period, tau), area / (4 * k * tau), 1e-15);
+  EXPECT_NEAR(servo_speed(s, 1.0, 10.0, 9.0, area, k, period, 0.0), s.alpha * area / (k * period), 1e-12);
+}
+
+namespace {
+
+// A model plant for the servo loop: a kinematic platen on a sample of stiffness k (stress = k * compression / A),
+// whose measured stress carries a vibration of amplitude `vib` kPa and period `vib_period` us (case B's at
+// 0.2 kPa: about +-0.3 kPa at about 0.07 us, docs/speed-accuracy.md, "The servo's stress filter"). Returns the
+// true stress at every servo update.
+std::vector<double> model_loop(double filter_time, double vib, double vib_period, int updates) {
+  ServoSettings s;  // alpha 0.5, band 0.5
+  const double k = 1e5, area = 78.5, period = 3e-3, v_max = 5e-3, target = 0.2;
+  double z = 0, filtered = std::numeric_limits<double>::quiet_NaN(), v = 0;
+  std::vector<double> truth;
+  for (int i = 0; i < updates; ++i) {
+    z += v * period;
+    const double sigma = k * z / area;
+    truth.push_back(sigma);
+    const double measured = sigma + vib * std::sin(2 * M_PI * i * period / vib_period);
+    filtered = servo_filter_step(filtered, measured, period, filter_time);
+    v = servo_speed(s, v_max, target, filtered, area, k, period, filter_time);
+  }
+  return truth;
+}
+
+}  // namespace
+
+// With the filter the loop is critically damped on a steady stress (it reaches the target without overshoot),
+// and on a vibrating stress the platen follows the vibration far less: the true stress swings several times
+// less than with each period's stress as input (the limit cycle case B's platen rang in at 0.2 kPa).
+TEST(Servo, FilteredLoopIsDampedAndDoesNotChaseTheVibration) {
+  const double tau = 20 * 1.446e-3;  // the default, 20 contact periods of case B
+  const std::vector<double> calm = model_loop(tau, 0.0, 0.07, 4000);
+  const double peak = *std::max_element(calm.begin(), calm.end());
+  EXPECT_LT(peak, 0.2 * 1.005) << "overshoot on a steady stress";
+  size_t reached = 0;
+  while (reached < calm.size() && calm[reached] < 0.2 * 0.98) ++reached;
+  EXPECT_LT(reached * 3e-3, 40 * tau) << "within 2 % of the target only after " << reached * 3e-3 << " us";
+  auto swing = [](const std::vector<double>& t) {  // the true stress's range over the second half
+    const auto [lo, hi] = std::minmax_element(t.begin() + t.size() / 2, t.end());
+    return *hi - *lo;
+  };
+  const double filtered = swing(model_loop(tau, 0.3, 0.07, 4000));
+  const double unfiltered = swing(model_loop(0.0, 0.3, 0.07, 4000));
+  std::cout << "servo model: true-stress swing " << filtered << " kPa filtered, " << unfiltered << " kPa unfiltered\n";
+  EXPECT_LT(filtered, 0.25 * unfiltered);
+  EXPECT_LT(filtered, 0.05) << "the true stress swings beyond +-12 % of the 0.2 kPa target";
 }
 
 TEST(Servo, LimitsFollowTheLawStiffness) {

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <iostream>
+#include <limits>
 #include <sstream>
 
 #include <fmt/format.h>
@@ -93,6 +94,7 @@ class CompressStage final : public StageType {
     st.servo_inertial_cap = r.number("servo.inertial_cap", 0.0, 0.0, 10.0, "(inertial number; 0: off)");
     st.servo_interval = static_cast<int>(r.integer("servo.interval", 20, 1, 1000000));
     st.servo_band = r.number("servo.band", 0.5, 0.0, 100.0, "(relative stress error; 0: off)");
+    st.servo_filter = r.number("servo.filter", kDefaultServoFilter, 0.0, 1e6, "(stress filter time constant in contact periods; 0: off)");
     st.approach_gap = r.number("approach_gap", 0.02, 0.0, 1e4, "um (0: no approach)");
   }
 
@@ -122,9 +124,9 @@ class CompressStage final : public StageType {
 
   std::string summary(const StageConfig& st) const override {
     return fmt::format(", {} targets; equilibrium: |sigma - target| <= {} target and unbalanced < {} for {} checks of {} us; "
-                       "servo alpha {}, speed_fraction {}, inertial_cap {}, every {} steps\n",
+                       "servo alpha {}, speed_fraction {}, inertial_cap {}, filter {} T_c, every {} steps\n",
                        st.programme.size(), st.tolerance, st.unbalanced, st.consecutive, st.check_interval, st.servo_alpha,
-                       st.servo_speed_fraction, st.servo_inertial_cap, st.servo_interval);
+                       st.servo_speed_fraction, st.servo_inertial_cap, st.servo_filter, st.servo_interval);
   }
 
   // Quasi-static loading: the largest inertial number against the fidelity threshold.
@@ -189,8 +191,8 @@ bool CompressStage::run(StageContext& ctx, const StageConfig& st, int index) con
   const ServoLimits& lim = servo.limits();
   if (!p.stage_started && !ctx.quiet())
     std::cout << fmt::format("[{}] servo: s0 {:.5f} um, k_FF {:.4g} nN/um, T_c {:.4g} us -> speed limit {:.4g} um/us; gain "
-                             "alpha A / (k_w {} steps dt)\n", st.name, servo.s0(), servo.k_ff(), lim.contact_period,
-                             lim.v_max_contact, ss.interval);
+                             "alpha A / (k_w {} steps dt), stress filter {:.4g} us\n", st.name, servo.s0(), servo.k_ff(),
+                             lim.contact_period, lim.v_max_contact, ss.interval, servo.filter_time());
   if (!p.stage_started) ctx.begin_stage(st, index);
   const long long check_steps = steps_for(st.check_interval, dyn.dt);
   const long long servo_steps = ss.interval;
@@ -209,6 +211,7 @@ bool CompressStage::run(StageContext& ctx, const StageConfig& st, int index) con
       p.target_time0 = p.time;
       p.target_wall = 0;
       p.calm_checks = 0;
+      p.servo.new_target();
     }
     bool met = false;
     double sig_acc = 0, last_check_sigma = p.last_sigma;
@@ -223,29 +226,32 @@ bool CompressStage::run(StageContext& ctx, const StageConfig& st, int index) con
       const bool check = next % check_steps == 0 || next == max_steps;
       if (next % servo_steps != 0 && !check) continue;
       if (check) ctx.guard_at_check(st, dyn, r);
-      // Servo update.
+      // The equilibrium test uses the platen stress averaged over the servo periods since the last check,
+      // which filters the ringing of a dynamic sample (reset at every check, so checkpoints need not hold it);
+      // the servo measures the sample's stiffness from it.
       const double sigma = ctx.sigma_top(r);
       p.last_sigma = sigma;
       sig_acc += sigma;
       ++sig_n;
-      {
+      double sigma_check = std::numeric_limits<double>::quiet_NaN();
+      if (check) {
+        sigma_check = sig_acc / sig_n;
+        sig_acc = 0;
+        sig_n = 0;
+        last_check_sigma = sigma_check;
+      }
+      {  // Servo update.
         PlateletState s;
         backend.download(s);
         auto walls = backend.walls();
         walls[top].speed = servo.update(s, walls[top], target, sigma, ctx.platen_gap(), area, rho, c.platelet.diameter,
-                                        period, check);
+                                        period, sigma_check);
         backend.set_walls(walls);
       }
       if (!check) {
         ctx.heartbeat(st);
         continue;
       }
-      // The equilibrium test uses the platen stress averaged over the servo periods since the last check,
-      // which filters the ringing of a dynamic sample (reset at every check, so checkpoints need not hold it).
-      const double sigma_check = sig_n > 0 ? sig_acc / sig_n : sigma;
-      sig_acc = 0;
-      sig_n = 0;
-      last_check_sigma = sigma_check;
       const double I = inertial_number(p.servo.speed, ctx.platen_gap(), c.platelet.diameter, rho, target);
       if (I > p.max_inertial) {
         if (I > c.fidelity.inertial_number && p.max_inertial <= c.fidelity.inertial_number && !ctx.quiet())

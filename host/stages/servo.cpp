@@ -29,11 +29,19 @@ double servo_effective_stiffness(double kc, double ks) {
 }
 
 double servo_speed(const ServoSettings& s, double v_max, double target, double sigma, double area, double k_wall,
-                   double period) {
+                   double period, double filter_time) {
   const double err = target - sigma;
   double gain = s.band > 0 && target > 0 ? v_max / (s.band * target) : 1e300;
-  if (k_wall > 0) gain = std::min(gain, s.alpha * area / (k_wall * period));
+  if (k_wall > 0) {
+    gain = std::min(gain, s.alpha * area / (k_wall * period));
+    if (filter_time > 0) gain = std::min(gain, area / (4 * k_wall * filter_time));
+  }
   return std::clamp(gain * err, -v_max, v_max);
+}
+
+double servo_filter_step(double filtered, double sigma, double period, double filter_time) {
+  if (!(filter_time > 0) || std::isnan(filtered)) return sigma;
+  return filtered + (1 - std::exp(-period / filter_time)) * (sigma - filtered);
 }
 
 double wall_tangent_stiffness(const PlateletTemplate& t, const LawTable& law, const PlateletState& s,
@@ -68,32 +76,40 @@ ServoController::ServoController(const StageConfig& st, const PlateletTemplate& 
   settings_.inertial_cap = st.servo_inertial_cap;
   settings_.interval = st.servo_interval;
   settings_.band = st.servo_band;
+  settings_.filter = st.servo_filter;
   ff_equilibrium(t, law, s0_, k_ff_);
   limits_ = servo_limits(settings_, s0_, k_ff_, t.mass);
 }
 
 double ServoController::update(const PlateletState& platelets, const Wall& top, double target, double sigma, double gap,
-                               double area, double rho, double diameter, double period, bool check) {
+                               double area, double rho, double diameter, double period, double sigma_check) {
   ServoState& s = state_;
   s.stiffness = wall_tangent_stiffness(tmpl_, law_, platelets, top);
   s.vmax = servo_speed_limit(settings_, limits_, target, gap, rho, diameter);
-  if (check) {
-    // The sample's own stiffness, measured from the last check: k_s = A dsigma / dz (dz into the sample).
+  if (!std::isnan(sigma_check)) {
+    // The sample's own stiffness, measured from the last check: k_s = A dsigma / dz (dz into the sample), from
+    // the stresses averaged over the check intervals (one period's stress vibrates too much to difference).
     const double z = top.point.z;
     if (s.ks > -0.5 || s.z_prev != 0) {
       const double dz = s.z_prev - z;
       if (std::fabs(dz) > 1e-7) {
-        const double km = std::max(0.0, (sigma - s.sigma_prev) / dz) * area;
+        const double km = std::max(0.0, (sigma_check - s.sigma_prev) / dz) * area;
         s.ks = s.ks < 0 ? km : 0.5 * (s.ks + km);
       }
     }
     s.z_prev = z;
-    s.sigma_prev = sigma;
+    s.sigma_prev = sigma_check;
   }
+  const double tau = filter_time();
+  s.sigma_filtered = servo_filter_step(s.sigma_filtered, sigma, period, tau);
   // The measured sample stiffness is trusted only while the platen bears a good part of the target;
-  // approaching (through the attractive well, or with no load) the contact stiffness rules.
-  const double k_eff = servo_effective_stiffness(s.stiffness, sigma > 0.25 * target ? s.ks : -1.0);
-  s.speed = servo_speed(settings_, s.vmax, target, sigma, area, k_eff, period);
+  // approaching (through the attractive well, or with no load) the contact stiffness rules, and the filter's
+  // gain bound is left out: against a loose sample far softer than k_c it would hold the platen well below its
+  // speed limit (case B's approach to 0.2 kPa took 3x the time), while the vibration it guards against is the
+  // loaded platen's.
+  const bool bearing = s.sigma_filtered > 0.25 * target;
+  const double k_eff = servo_effective_stiffness(s.stiffness, bearing ? s.ks : -1.0);
+  s.speed = servo_speed(settings_, s.vmax, target, s.sigma_filtered, area, k_eff, period, bearing ? tau : 0.0);
   return s.speed;
 }
 

@@ -18,6 +18,15 @@
 //         with no contact (k_c = 0) it moves at the speed limit.
 //   and, for loose samples whose measured stiffness lags behind the platen, G <= v_max / (band * target):
 //   within band * target of the target the platen slows in proportion to the error.
+// Filter: sigma is the platen stress low-pass filtered over the servo updates, an exponential mean with time
+//   constant tau_f = filter * T_c, and, while the platen bears more than a quarter of the target,
+//   G <= A / (4 k_w tau_f), the gain that leaves the filtered loop (platen speed -> stress -> filter) critically
+//   damped against stiffness k_w. Why: at low targets the stress of a
+//   few platen contacts vibrates by more than the target within a few servo periods (case B at 0.2 kPa:
+//   -0.3 ... +0.6 kPa sampled every 0.03 us, docs/speed-accuracy.md), and a servo acting on each period's
+//   stress drove the platen at its speed limit on that vibration without end. filter = 0: no filter (each
+//   period's mean stress, as before session 9).
+//   The sample stiffness k_s is measured from the stress averaged over each check interval, not one period's.
 // Speed limit: v_max = speed_fraction * s0 / T_c, T_c = 2 pi sqrt(m / k_FF): the platen advances at most
 //   that fraction of the FF equilibrium gap s0 in one period of a platelet on a FF contact of platelet-level
 //   stiffness k_FF (the time-step estimate's stiffness), so contacts can follow it. Optionally also
@@ -34,12 +43,16 @@
 
 namespace claydem {
 
+// The servo.filter default (contact periods); docs/speed-accuracy.md, "The servo's stress filter".
+inline constexpr double kDefaultServoFilter = 20;
+
 struct ServoSettings {
   double alpha = 0.5;
   double speed_fraction = 0.1;
   double inertial_cap = 0;  // 0: off
   int interval = 20;        // steps between updates
   double band = 0.5;        // relative error below which the platen slows (G <= v_max / (band target))
+  double filter = 0;        // the stress filter's time constant in contact periods T_c (0: off)
 };
 
 struct ServoLimits {
@@ -60,9 +73,14 @@ double servo_speed_limit(const ServoSettings& s, const ServoLimits& l, double ta
 // k_w from the contact stiffness k_c and the measured sample stiffness k_s (< 0: not measured yet).
 double servo_effective_stiffness(double k_contact, double k_sample);
 
-// One update: the new platen speed (positive = into the sample).
+// One update: the new platen speed (positive = into the sample) from the (filtered) stress sigma; filter_time
+// tau_f in us (0: no filter bound on the gain).
 double servo_speed(const ServoSettings& s, double v_max, double target, double sigma, double area, double k_wall,
-                   double period);
+                   double period, double filter_time = 0);
+
+// The filtered stress after one servo period of mean stress sigma: an exponential mean with time constant
+// filter_time (us; 0 or a first sample, NaN, gives sigma itself).
+double servo_filter_step(double filtered, double sigma, double period, double filter_time);
 
 // Tangent stiffness of one wall against the platelets (nN/um) and the number of platelets touching it.
 double wall_tangent_stiffness(const PlateletTemplate& t, const LawTable& law, const PlateletState& s,
@@ -80,11 +98,12 @@ class ServoController {
   // A new stage: no sample stiffness measured yet.
   void reset() { state_.new_stage(); }
   // One update, every settings().interval steps: the platen's contact stiffness against `platelets`, the speed
-  // limit for `target` at platen gap `gap`, at a check (`check`) the sample's stiffness from the last check
-  // (area * dsigma / dz), and the new platen speed from the mean stress `sigma` (kPa) over the last period.
-  // Returns the new speed (also state().speed).
+  // limit for `target` at platen gap `gap`, at a check (`sigma_check` not NaN: the mean stress over the check
+  // interval) the sample's stiffness from the last check (area * dsigma / dz), and the new platen speed from
+  // the filtered mean stress `sigma` (kPa) over the last period. Returns the new speed (also state().speed).
   double update(const PlateletState& platelets, const Wall& top, double target, double sigma, double gap, double area,
-                double rho, double diameter, double period, bool check);
+                double rho, double diameter, double period, double sigma_check);
+  double filter_time() const { return settings_.filter * limits_.contact_period; }  // us
   const ServoState& state() const { return state_; }
 
  private:
