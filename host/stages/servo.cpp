@@ -103,13 +103,15 @@ double ServoController::update(const PlateletState& platelets, const Wall& top, 
   const double tau = filter_time();
   s.sigma_filtered = servo_filter_step(s.sigma_filtered, sigma, period, tau);
   // The measured sample stiffness is trusted only while the platen bears a good part of the target;
-  // approaching (through the attractive well, or with no load) the contact stiffness rules, and the filter's
-  // gain bound is left out: against a loose sample far softer than k_c it would hold the platen well below its
-  // speed limit (case B's approach to 0.2 kPa took 3x the time), while the vibration it guards against is the
-  // loaded platen's.
+  // approaching (through the attractive well, or with no load) the contact stiffness rules, and the servo acts
+  // on each period's stress as before the filter: the vibration the filter guards against is the loaded
+  // platen's, and while approaching the filter would either lag (a stiff stack overshot its target by 39 %,
+  // Servo.ReachesTheTargetWithBoundedOvershootOnAStack) or, with its gain bound, hold the platen far below its
+  // speed limit in a loose sample (case B's approach to 0.2 kPa took 3x the time).
   const bool bearing = s.sigma_filtered > 0.25 * target;
   const double k_eff = servo_effective_stiffness(s.stiffness, bearing ? s.ks : -1.0);
-  s.speed = servo_speed(settings_, s.vmax, target, s.sigma_filtered, area, k_eff, period, bearing ? tau : 0.0);
+  s.speed = bearing ? servo_speed(settings_, s.vmax, target, s.sigma_filtered, area, k_eff, period, tau)
+                    : servo_speed(settings_, s.vmax, target, sigma, area, k_eff, period);
   return s.speed;
 }
 

@@ -18,10 +18,11 @@
 //         with no contact (k_c = 0) it moves at the speed limit.
 //   and, for loose samples whose measured stiffness lags behind the platen, G <= v_max / (band * target):
 //   within band * target of the target the platen slows in proportion to the error.
-// Filter: sigma is the platen stress low-pass filtered over the servo updates, an exponential mean with time
-//   constant tau_f = filter * T_c, and, while the platen bears more than a quarter of the target,
-//   G <= A / (4 k_w tau_f), the gain that leaves the filtered loop (platen speed -> stress -> filter) critically
-//   damped against stiffness k_w. Why: at low targets the stress of a
+// Filter: while the platen bears more than a quarter of the target (its filtered stress above target / 4),
+//   sigma is the platen stress low-pass filtered over the servo updates, an exponential mean with time
+//   constant tau_f = filter * T_c, and G <= A / (4 k_w tau_f), the gain that leaves the filtered loop (platen
+//   speed -> stress -> filter) critically damped against stiffness k_w; approaching, each period's stress.
+//   Why: at low targets the stress of a
 //   few platen contacts vibrates by more than the target within a few servo periods (case B at 0.2 kPa:
 //   -0.3 ... +0.6 kPa sampled every 0.03 us, docs/speed-accuracy.md), and a servo acting on each period's
 //   stress drove the platen at its speed limit on that vibration without end. filter = 0: no filter (each
