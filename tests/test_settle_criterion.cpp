@@ -286,7 +286,7 @@ TEST(SpeedPresets, FidelityWarnsOnEveryOptionOutsideTheValidatedRange) {
   // A loading option the study measured says what it measured; one it did not says so.
   const auto damping = unvalidated_options(read_case_file(ci, {"speed.preset=\"reference\"", "stages.1.local_damping=0.1"}));
   ASSERT_EQ(damping.size(), 1u);
-  EXPECT_THAT(damping[0], AllOf(HasSubstr("measured: CI case B"), HasSubstr("2.448"), Not(HasSubstr("not been measured"))));
+  EXPECT_THAT(damping[0], AllOf(HasSubstr("measured: CI cases"), HasSubstr("2.538"), Not(HasSubstr("not been measured"))));
   const auto gravity = unvalidated_options(read_case_file(ci, {"speed.preset=\"reference\"", "speed.gravity_factor=10.0"}));
   ASSERT_EQ(gravity.size(), 1u);
   EXPECT_THAT(gravity[0], HasSubstr("has not been measured"));

@@ -108,9 +108,12 @@ void apply_speed_preset(toml::table& root, const std::string& file) {
 }
 
 namespace {
+// Session 9's loading study (bench/loading_study.py --label loading-filter-ci-cpu, the stress-filtered servo):
+// e at 12.8 kPa against the one-sample spread, five runs of each base with only the step changed by up to 2e-6.
+#define CLAYDEM_LOADING_SPREAD "five base runs with only the step changed by up to 2e-6: B 2.329-3.495, A 2.327-3.419"
 const char* const kLooseEquilibriumMeasured =
     "CI case B from one settled sample, the quick preset's tolerance 0.05, unbalanced 0.05, 3 checks instead of the "
-    "reference's 0.02, 0.01, 5: e 3.363 instead of 3.457 at 12.8 kPa (-2.7 %; a 1e-6 change of the step alone: 2.940)";
+    "reference's 0.02, 0.01, 5: e 3.415 instead of 2.249 at 12.8 kPa (" CLAYDEM_LOADING_SPREAD ")";
 }  // namespace
 
 const std::vector<ValidatedRange>& validated_ranges() {
@@ -129,22 +132,23 @@ const std::vector<ValidatedRange>& validated_ranges() {
       {"settle.max_speed", 0.0, 1e-4, "reference tolerance (um/us)"},
       {"settle.unbalanced", 0.0, 0.01, "reference tolerance"},
       // The loading options' "measured" lines: CI size, one settled sample per case, each option alone from the
-      // quick preset's loading (bench/loading_study.py); the loaded e of one sample moved by up to 23 % under a
-      // change of the step by 1e-6 or 2e-6 alone (A: 2.501-3.271 around 3.252), so an effect is read against that.
+      // quick preset's loading (bench/loading_study.py, session 9, docs/speed-accuracy.md "The servo's stress
+      // filter"); the loaded e of one sample moved by up to 30 % under a change of the step by 1e-6 or 2e-6 alone,
+      // so an effect is read against that.
       {"compress.dt_scale", 0.0, 1.0, "reference protocol",
-       "CI case B from one settled sample, dt_scale 3 instead of 1 (servo interval 60 at 1, the same loop period): "
-       "e 3.363 instead of 2.763 at 12.8 kPa (+22 %; a 1e-6 change of the step alone: 2.940)"},
+       "CI cases from one settled sample, dt_scale 3 instead of 1: e 3.415 instead of 2.626 at 12.8 kPa (B), 2.710 "
+       "instead of 2.439 (A); " CLAYDEM_LOADING_SPREAD},
       {"compress.local_damping", 0.02, 0.02, "the paper loads with local damping 0.02",
-       "CI case B from one settled sample, 0.1 instead of 0.02: e 3.363 instead of 2.448 at 12.8 kPa (+37 %; a 1e-6 "
-       "change of the step alone: 2.940); in "
-       "case A with 0.02 the platen rang at 0.8 kPa and the target was not met in 158 us"},
+       "CI cases from one settled sample, 0.1 instead of 0.02: e 3.415 instead of 2.538 at 12.8 kPa (B), 2.710 "
+       "instead of 2.664 (A); " CLAYDEM_LOADING_SPREAD},
       {"compress.tolerance", 0.0, 0.02, "reference tolerance", kLooseEquilibriumMeasured},
       {"compress.unbalanced", 0.0, 0.01, "reference tolerance", kLooseEquilibriumMeasured},
       {"compress.consecutive", 5, 1e9, "reference tolerance (checks in a row)", kLooseEquilibriumMeasured},
       {"compress.servo.speed_fraction", 0.0, 0.1, "the servo's default speed limit"},
       {"compress.servo.inertial_cap", 0.0, 1e-3, "quasi-static loading (inertial number <= 1e-3)",
-       "CI case B from one settled sample, e at 12.8 kPa with cap 0.2: 2.337, 0.02: 3.363, 0.005: 2.558, the "
-       "reference's 1e-3: 3.174 (17 M steps against 1.2 M); a 1e-6 change of the step alone: 2.940"},
+       "CI case B from one settled sample, e at 12.8 kPa with cap 0.2: 1.621, 0.02: 3.415, 0.005: 3.477 ("
+       CLAYDEM_LOADING_SPREAD "); with the reference's 1e-3 the platen had not met 0.8 kPa after 2479 us (11 M "
+       "steps; the whole programme at 0.02: 1.19 M)"},
       // Skin only decides how often lists are rebuilt; the rebuild bound keeps every pair inside the cutoff
       // in the list (tests/test_neighbours.cpp compares with brute force), so any allowed skin is exact.
       {"neighbours.skin", 0.0, 0.5, "exact for any skin: the list rebuild bound (tests/test_neighbours.cpp)"},
@@ -162,7 +166,7 @@ std::vector<std::string> unvalidated_options(const Case& c) {
                                         "the answer has not been measured (docs/speed-accuracy.md)",
                                         option, where, value, r.lo, r.hi, r.basis)
                           : fmt::format("{}{} = {:.6g} is outside the validated range [{:.6g}, {:.6g}] ({}); measured: {} "
-                                        "(docs/speed-accuracy.md, \"Loading options\")",
+                                        "(docs/speed-accuracy.md, \"The servo's stress filter\")",
                                         option, where, value, r.lo, r.hi, r.basis, r.measured));
   };
   check("speed.gravity_factor", "", c.speed.gravity_factor);
