@@ -158,7 +158,7 @@ def main():
         lines.append("")
     text = "\n".join(lines)
     print(text)
-    sa.write_study_block(args.doc, "loading-ci-cpu", text)
+    sa.write_study_block(args.doc, args.label, text)
 
 
 if __name__ == "__main__":
