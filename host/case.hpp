@@ -64,6 +64,9 @@ struct SpeedOptions {
   std::string preset;
 };
 
+// The servo.filter default (contact periods); docs/speed-accuracy.md, "The servo's stress filter".
+inline constexpr double kDefaultServoFilter = 20;
+
 struct StageConfig {
   std::string name;
   std::string type = "settle";          // a registered stage type (host/stages/stage_type.hpp): settle, compress
@@ -98,7 +101,7 @@ struct StageConfig {
   double servo_inertial_cap = 0;  // > 0: also v_max <= cap * H * sqrt(target / rho) / d (inertial number)
   int servo_interval = 20;        // steps between servo updates
   double servo_band = 0.5;        // within band * target the platen slows in proportion to the error
-  double servo_filter = 0;        // the servo's stress filter time constant, in contact periods (0: off)
+  double servo_filter = kDefaultServoFilter;  // the servo's stress filter time constant, in contact periods (0: off)
   // Before its first target, a compress stage lowers the top platen (touching nothing) to the top of the
   // sediment plus approach_gap, so no time is spent on free travel. 0 disables.
   double approach_gap = 0.02;     // um

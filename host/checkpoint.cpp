@@ -227,7 +227,7 @@ Checkpoint decode_checkpoint(const std::string& b, const std::string& where) {
   std::uint64_t n;
   std::memcpy(&version, b.data() + sizeof(kMagic), sizeof(version));
   std::memcpy(&n, b.data() + sizeof(kMagic) + sizeof(version), sizeof(n));
-  if (version != kVersion && version != kOldestReadableVersion)
+  if (version < kOldestReadableVersion || version > kVersion)
     throw CheckpointError(where + ": checkpoint format version " + std::to_string(version) + ", this claydem reads " +
                           std::to_string(kOldestReadableVersion) + " to " + std::to_string(kVersion));
   if (b.size() != head + n + sizeof(std::uint64_t))

@@ -69,7 +69,8 @@ namespace {
 
 // A model plant for the servo loop: a kinematic platen on a sample of stiffness k (stress = k * compression / A),
 // whose measured stress carries a vibration of amplitude `vib` kPa and period `vib_period` us (case B's at
-// 0.2 kPa: about +-0.3 kPa at about 0.07 us, docs/speed-accuracy.md, "The servo's stress filter"). Returns the
+// 0.2 kPa: std 0.13 kPa, -0.42 ... +0.64 kPa, at about 0.07 us, docs/speed-accuracy.md, "The servo's stress
+// filter"; the tests use a harsher sine of 0.3 kPa). Returns the
 // true stress at every servo update.
 std::vector<double> model_loop(double filter_time, double vib, double vib_period, int updates) {
   ServoSettings s;  // alpha 0.5, band 0.5

@@ -111,7 +111,7 @@ namespace {
 // Session 9's loading study (bench/loading_study.py --label loading-filter-ci-cpu, the stress-filtered servo):
 // e at 12.8 kPa against the one-sample spread, five runs of each base with only the step changed by up to 2e-6.
 #define CLAYDEM_LOADING_SPREAD \
-  "five base runs with only the step changed by up to 2e-6: B 2.329-3.495, A 2.327-3.419; with the final servo B " \
+  "the base and four runs with only the step changed by up to 2e-6: B 2.329-3.495, A 2.327-3.419; with the final servo B " \
   "1.713-3.549, A 2.201-3.361"
 const char* const kLooseEquilibriumMeasured =
     "CI case B from one settled sample, the quick preset's tolerance 0.05, unbalanced 0.05, 3 checks instead of the "
@@ -157,6 +157,7 @@ const std::vector<ValidatedRange>& validated_ranges() {
   };
   return v;
 }
+#undef CLAYDEM_LOADING_SPREAD
 
 std::vector<std::string> unvalidated_options(const Case& c) {
   std::vector<std::string> out;

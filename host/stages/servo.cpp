@@ -107,7 +107,8 @@ double ServoController::update(const PlateletState& platelets, const Wall& top, 
   // on each period's stress as before the filter: the vibration the filter guards against is the loaded
   // platen's, and while approaching the filter would either lag (a stiff stack overshot its target by 39 %,
   // Servo.ReachesTheTargetWithBoundedOvershootOnAStack) or, with its gain bound, hold the platen far below its
-  // speed limit in a loose sample (case B's approach to 0.2 kPa took 3x the time).
+  // speed limit in a loose sample (case B, 194 us into its 0.2 kPa target: e 7.49, sigma 0.03 kPa, where the
+  // servo without the filter had met it after 140 us).
   const bool bearing = s.sigma_filtered > 0.25 * target;
   const double k_eff = servo_effective_stiffness(s.stiffness, bearing ? s.ks : -1.0);
   s.speed = bearing ? servo_speed(settings_, s.vmax, target, s.sigma_filtered, area, k_eff, period, tau)

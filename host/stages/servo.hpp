@@ -23,8 +23,8 @@
 //   constant tau_f = filter * T_c, and G <= A / (4 k_w tau_f), the gain that leaves the filtered loop (platen
 //   speed -> stress -> filter) critically damped against stiffness k_w; approaching, each period's stress.
 //   Why: at low targets the stress of a
-//   few platen contacts vibrates by more than the target within a few servo periods (case B at 0.2 kPa:
-//   -0.3 ... +0.6 kPa sampled every 0.03 us, docs/speed-accuracy.md), and a servo acting on each period's
+//   few platen contacts vibrates by about the target within a few servo periods (case B at 0.2 kPa, sampled
+//   every 0.01 us: std 0.13 kPa, -0.42 ... +0.64 kPa, docs/speed-accuracy.md), and a servo acting on each period's
 //   stress drove the platen at its speed limit on that vibration without end. filter = 0: no filter (each
 //   period's mean stress, as before session 9).
 //   The sample stiffness k_s is measured from the stress averaged over each check interval, not one period's.
@@ -44,16 +44,13 @@
 
 namespace claydem {
 
-// The servo.filter default (contact periods); docs/speed-accuracy.md, "The servo's stress filter".
-inline constexpr double kDefaultServoFilter = 20;
-
 struct ServoSettings {
   double alpha = 0.5;
   double speed_fraction = 0.1;
   double inertial_cap = 0;  // 0: off
   int interval = 20;        // steps between updates
   double band = 0.5;        // relative error below which the platen slows (G <= v_max / (band target))
-  double filter = 0;        // the stress filter's time constant in contact periods T_c (0: off)
+  double filter = kDefaultServoFilter;  // the stress filter's time constant in contact periods T_c (0: off)
 };
 
 struct ServoLimits {
