@@ -1,0 +1,16 @@
+#!/usr/bin/env bash
+# One device call that does issue 10's and issue 12's GPU work together (the machine starts bare each call, so
+# few full calls beat many small ones): optionally the GPU tests and bench_gpu (scripts/gpu/time_to_solution.sh),
+# then the reduced runs of scripts/gpu/reduced_quick.sh for whatever is left of CALL_SECONDS.
+# Carry [".deps/bin", ".deps/rt"] (+ "runs/carry" to resume runs brought back by an earlier call).
+#   FIRST="tests bench" RUNS="B:11" CALL_SECONDS=565 bash scripts/gpu/full_call.sh
+set -uo pipefail
+ROOT=$(cd "$(dirname "$0")/../.." && pwd)
+t0=$(date +%s)
+export CLAYDEM_BENCH_VARIANTS=${CLAYDEM_BENCH_VARIANTS:-3}
+if [[ -n ${FIRST:-} ]]; then
+  STAGES="$FIRST" timeout "${FIRST_SECONDS:-330}" bash "$ROOT/scripts/gpu/time_to_solution.sh"
+fi
+left=$(( ${CALL_SECONDS:-565} - ($(date +%s) - t0) ))
+echo "full_call: ${left} s left for the runs ${RUNS:-B:11}"
+RUNS=${RUNS:-B:11} SECONDS_=$left PATH_=${PATH_:-rigid} bash "$ROOT/scripts/gpu/reduced_quick.sh"
