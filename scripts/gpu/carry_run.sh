@@ -20,3 +20,17 @@ carry_pack() {
     (cd /tmp && tar -czf "$dest/$name.tar.gz" --exclude='snapshot_*' "$name")
   fi
 }
+
+# The reduced-size (or, with SIZE=paper, full-size) variant of CI case LETTER with SEED: the CI case's protocol
+# (cases/ci/LETTER.toml, the quick preset) in the larger cylinder. Sets the globals name (rq_B_s11, pq_B_s11) and
+# size_args (the --set arguments), shared by scripts/gpu/reduced_quick.sh and scripts/reduced_cpu.sh so the two
+# run the same configuration.
+size_variant() {
+  local letter=$1 seed=$2 size dia height settle
+  if [[ ${SIZE:-reduced} == paper ]]; then name=pq_${letter}_s$seed size=paper dia=10.0 height=20.0 settle=1500.0
+  else name=rq_${letter}_s$seed size=reduced dia=5.0 height=10.0 settle=600.0; fi
+  # run.name says the size to scripts/validation_report.py ("reduced_B", "paper_B").
+  size_args=(--set "run.name=\"${size}_$letter\"" --set "run.seed=$seed" --set scene.container.diameter=$dia
+             --set scene.container.height=$height --set stages.0.max_time=${SETTLE_MAX:-$settle}
+             --set stages.1.max_time=100.0 --set stages.2.max_time=100.0)
+}

@@ -21,12 +21,9 @@ nvidia-smi -L | tee -a "$LOGS/runs.log"
 t_call=$(date +%s)
 for item in "${list[@]}"; do
   letter=${item%%:*} seed=${item#*:}
-  if [[ ${SIZE:-reduced} == paper ]]; then name=pq_${letter}_s$seed size=paper dia=10.0 height=20.0 settle=1500.0
-  else name=rq_${letter}_s$seed size=reduced dia=5.0 height=10.0 settle=600.0; fi
+  size_variant "$letter" "$seed"
   run=/tmp/$name
-  # run.name says the size to scripts/validation_report.py ("reduced_B", "paper_B").
-  args=(--set "run.name=\"${size}_$letter\"" --set "run.seed=$seed" --set scene.container.diameter=$dia --set scene.container.height=$height
-        --set stages.0.max_time=${SETTLE_MAX:-$settle} --set stages.1.max_time=100.0 --set stages.2.max_time=100.0)
+  args=("${size_args[@]}")
   read -ra resume <<< "$(carry_unpack "$name")"
   args+=("${resume[@]}")
   # The time left in the call, shared among the runs still to go.
