@@ -1,5 +1,6 @@
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 
 #include "claydem/force_law.hpp"
@@ -54,4 +55,32 @@ TEST(ForceLaw, ClassSelection) {
   EXPECT_EQ(pair_class(kEdge, kEdge), static_cast<int>(LawClass::EE));
   EXPECT_EQ(wall_class(kFace), static_cast<int>(LawClass::FW));
   EXPECT_EQ(wall_class(kEdge), static_cast<int>(LawClass::EW));
+}
+
+// The host's branch-free exp (the CPU pair loops vectorise it) against the C library's, over the whole range the
+// law can reach and at the clamps.
+TEST(ForceLaw, LawExpMatchesExp) {
+  double worst = 0;
+  for (int k = -700000; k <= 700000; ++k) {
+    const double x = k * 1e-3 + 1.234567e-5 * (k % 7);  // off the grid of exact multiples of ln2
+    const double rel = std::fabs(exp_branch_free(x) / std::exp(x) - 1.0);
+    worst = std::max(worst, rel);
+  }
+  for (double x : {0.0, -0.0, 1e-300, -1e-300, 0.5 * std::log(2.0), -0.5 * std::log(2.0), 1.0, -1.0, 700.0, -700.0})
+    worst = std::max(worst, std::fabs(exp_branch_free(x) / std::exp(x) - 1.0));
+  EXPECT_LE(worst, 4.5e-16);  // 2 ulp
+  EXPECT_EQ(exp_branch_free(0.0), 1.0);
+  // Clamped: a normal double below and a finite one above, so 1 / (1 + exp) stays 1 and ~0.
+  EXPECT_GT(exp_branch_free(-800.0), 0.0);
+  EXPECT_LE(exp_branch_free(-800.0), 3.31e-308);  // exp(-708)
+  EXPECT_TRUE(std::isfinite(exp_branch_free(800.0)));
+  EXPECT_GE(exp_branch_free(800.0), 8e307);
+  EXPECT_EQ(1.0 / (1.0 + exp_branch_free(-800.0)), 1.0);
+  EXPECT_LT(1.0 / (1.0 + exp_branch_free(800.0)), 1.3e-308);
+  // The law's hump with it against the C library's exp, at the shipped shape.
+  const LawShape s = shape();
+  for (double r = s.r_min; r < s.cutoff; r += 1e-4) {
+    const double ref = 1.0 / (1.0 + std::exp(s.k * (r - s.r_logistic)));
+    EXPECT_NEAR(law_hump(s, r), ref, 1e-15 * ref) << "r = " << r;
+  }
 }

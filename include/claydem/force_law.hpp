@@ -118,8 +118,53 @@ CLAYDEM_HD Real ipow(Real x, int n) {
   return r;
 }
 
-// exp in the evaluation's precision: the GPU's fast single-precision exponential for float in device code.
-CLAYDEM_HD double law_exp(double x) { return exp(x); }
+// exp(x) in double without a call or a branch, so that the CPU pair loops vectorise it: glibc's exp is called
+// lane by lane from a vectorised loop (a profile of a reduced-size loading run on the CPU: 18 % of the time in
+// libm). x = n ln2 + r with |r| <= ln2/2 (n by the round-to-nearest shifter trick, ln2 in two parts so that r is
+// exact), exp(r) by its Taylor polynomial of degree 13 (truncation < 1e-17 relative), times 2^n built in the
+// exponent bits. x is clamped to [-708, 709] so 2^n stays a normal double: below, exp(x) < 3.31e-308 is returned
+// as that; above, 8.2e307 instead of more (the law only ever adds 1 to it and divides). Within 2 ulp of exp
+// (tests/test_force_law.cpp `LawExpMatchesExp`).
+inline double exp_branch_free(double x) {
+  x = x < -708.0 ? -708.0 : (x > 709.0 ? 709.0 : x);
+  constexpr double kLog2e = 1.4426950408889634, kLn2Hi = 6.93147180369123816490e-01,
+                   kLn2Lo = 1.90821492927058770002e-10, kShifter = 6755399441055744.0;  // 1.5 * 2^52
+  const double t = x * kLog2e + kShifter;
+  const double n = t - kShifter;  // round(x / ln2), an integer in [-1022, 1023]
+  const double r = (x - n * kLn2Hi) - n * kLn2Lo;
+  double p = 1.0 / 6227020800.0;  // 1/13!
+  p = p * r + 1.0 / 479001600.0;
+  p = p * r + 1.0 / 39916800.0;
+  p = p * r + 1.0 / 3628800.0;
+  p = p * r + 1.0 / 362880.0;
+  p = p * r + 1.0 / 40320.0;
+  p = p * r + 1.0 / 5040.0;
+  p = p * r + 1.0 / 720.0;
+  p = p * r + 1.0 / 120.0;
+  p = p * r + 1.0 / 24.0;
+  p = p * r + 1.0 / 6.0;
+  p = p * r + 0.5;
+  p = p * r + 1.0;
+  p = p * r + 1.0;
+  // 2^n: the shifter's bit pattern holds n in its low bits (t = 1.5 * 2^52 + n exactly).
+  long long tb, sb;
+  __builtin_memcpy(&tb, &t, sizeof tb);
+  __builtin_memcpy(&sb, &kShifter, sizeof sb);
+  const long long bits = (tb - sb + 1023) << 52;
+  double scale;
+  __builtin_memcpy(&scale, &bits, sizeof scale);
+  return p * scale;
+}
+
+// exp in the evaluation's precision: the GPU's own exp (double) and fast single-precision exponential (float) in
+// device code; on the host the branch-free exp above.
+CLAYDEM_HD double law_exp(double x) {
+#if defined(__CUDA_ARCH__) || defined(__HIP_DEVICE_COMPILE__)
+  return exp(x);
+#else
+  return exp_branch_free(x);
+#endif
+}
 CLAYDEM_HD float law_exp(float x) {
 #if defined(__CUDA_ARCH__) || defined(__HIP_DEVICE_COMPILE__)
   return __expf(x);
