@@ -26,11 +26,13 @@ carry_pack() {
 # size_args (the --set arguments), shared by scripts/gpu/reduced_quick.sh and scripts/reduced_cpu.sh so the two
 # run the same configuration.
 size_variant() {
-  local letter=$1 seed=$2 size dia height settle
-  if [[ ${SIZE:-reduced} == paper ]]; then name=pq_${letter}_s$seed size=paper dia=10.0 height=20.0 settle=1500.0
-  else name=rq_${letter}_s$seed size=reduced dia=5.0 height=10.0 settle=600.0; fi
+  local letter=$1 seed=$2 size dia height settle target
+  # Up to `target` us per load and unload target, as cases/reduced and cases/paper allow (the CI cases' 100 us is
+  # far too short for the taller sample: a reduced B run ended its 0.2 and 0.8 kPa targets at 0.02 and 0.10 kPa).
+  if [[ ${SIZE:-reduced} == paper ]]; then name=pq_${letter}_s$seed size=paper dia=10.0 height=20.0 settle=1500.0 target=2000.0
+  else name=rq_${letter}_s$seed size=reduced dia=5.0 height=10.0 settle=600.0 target=1000.0; fi
   # run.name says the size to scripts/validation_report.py ("reduced_B", "paper_B").
   size_args=(--set "run.name=\"${size}_$letter\"" --set "run.seed=$seed" --set scene.container.diameter=$dia
              --set scene.container.height=$height --set stages.0.max_time=${SETTLE_MAX:-$settle}
-             --set stages.1.max_time=100.0 --set stages.2.max_time=100.0)
+             --set stages.1.max_time=${TARGET_MAX:-$target} --set stages.2.max_time=${TARGET_MAX:-$target})
 }
