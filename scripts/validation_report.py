@@ -41,7 +41,9 @@ def resolved_case(path):
     """(run name, preset, dict of a few keys) from case.resolved.toml, parsed by hand (no toml module here)."""
     f = os.path.join(path, "case.resolved.toml")
     text = open(f).read() if os.path.exists(f) else ""
-    name = re.search(r"""^\s*name\s*=\s*['"]([^'"]+)['"]""", text, re.M)
+    # run.name: the name key of the [run] table (other tables have a name too: backend, stages).
+    run_table = re.search(r"^\[run\]\s*$(.*?)(?=^\[)", text + "\n[", re.M | re.S)
+    name = re.search(r"""^\s*name\s*=\s*['"]([^'"]+)['"]""", run_table.group(1) if run_table else "", re.M)
     preset = re.search(r"""^\s*preset\s*=\s*['"]([^'"]+)['"]""", text, re.M)
     return (name.group(1) if name else os.path.basename(path.rstrip("/"))), (preset.group(1) if preset else "none")
 
@@ -237,7 +239,7 @@ def rows_for_size(size, runs):
 
     def missing(claim, paper, cases):
         row(claim, paper, "–", "–", "not run",
-            f"no {SIZES[size]} run of {', '.join(cases)} given" + (" (needs the GPU)" if size != "ci" else ""))
+            f"no {SIZES[size]} run of {', '.join(cases)} given" + (" (made for the GPU; on the CPU, hours a case: scripts/reduced_cpu.sh)" if size != "ci" else ""))
 
     # 1-2 settled e
     for case, target in (("A", 3.0), ("B", 15.0)):
