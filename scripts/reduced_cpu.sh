@@ -27,7 +27,8 @@ for item in ${RUNS:-B:11}; do
   grep -E "settled after|target .* (met|NOT)|stage times|diverged|error" "$run.console.log" | tail -12
   if [[ -n ${KEEP:-} ]]; then
     mkdir -p "$ROOT/$KEEP"
-    rm -rf "$ROOT/$KEEP/$name.new" && cp -r "$run" "$ROOT/$KEEP/$name.new" && rm -f "$ROOT/$KEEP/$name.new/run.lock"
+    rm -rf "$ROOT/$KEEP/$name.new" && cp -r "$run" "$ROOT/$KEEP/$name.new" && rm -f "$ROOT/$KEEP/$name.new/run.lock" \
+      "$ROOT/$KEEP/$name.new"/analysis/*.h5 "$ROOT/$KEEP/$name.new"/analysis/*.xdmf  # analyses' copies: ~10 MB each
     rm -rf "$ROOT/$KEEP/$name" && mv "$ROOT/$KEEP/$name.new" "$ROOT/$KEEP/$name"
   fi
 done

@@ -264,8 +264,10 @@ def rows_for_size(size, runs):
             d_top = abs(a[top] - b[top]) / (0.5 * (a[top] + b[top]))
             d_low = abs(a[low] - b[low]) / (0.5 * (a[low] + b[low]))
             ok = top >= 10 and d_top <= 0.1
+            # No common target at or above 10 kPa (a run stopped early): the claim is not measured, not refuted.
+            verdict = ("agrees" if ok else "disagrees") if top >= 10 else "not measured"
             row(claim, "merge (Fig 7a)", f"|e_A − e_B| / mean: {100 * d_low:.0f} % at {low:g} kPa, {100 * d_top:.0f} % "
-                f"at {top:g} kPa", f"{runs['A'].where}, {runs['B'].where}", "agrees" if ok else "disagrees",
+                f"at {top:g} kPa", f"{runs['A'].where}, {runs['B'].where}", verdict,
                 "merged = within 10 % at the highest common target ≥ 10 kPa")
         else:
             missing(claim, "merge (Fig 7a)", ["A", "B (common targets)"])
