@@ -36,3 +36,9 @@ size_variant() {
              --set scene.container.height=$height --set stages.0.max_time=${SETTLE_MAX:-$settle}
              --set stages.1.max_time=${TARGET_MAX:-$target} --set stages.2.max_time=${TARGET_MAX:-$target})
 }
+
+# Unpacks .deps/bundle/claydem_gpu.tar.gz (scripts/gpu/prebuilt.sh bundle) into .deps when it was carried.
+gpu_unbundle() {
+  local b=$ROOT/.deps/bundle/claydem_gpu.tar.gz
+  if [[ -f $b ]]; then tar -C "$ROOT/.deps" -xzf "$b" && echo "unpacked $b"; fi
+}

@@ -2,11 +2,14 @@
 # One device call that does issue 10's and issue 12's GPU work together (the machine starts bare each call, so
 # few full calls beat many small ones): optionally the GPU tests and bench_gpu (scripts/gpu/time_to_solution.sh),
 # then the reduced runs of scripts/gpu/reduced_quick.sh for whatever is left of CALL_SECONDS.
-# Carry [".deps/bin", ".deps/rt"] (+ "runs/carry" to resume runs brought back by an earlier call).
+# Carry [".deps/bundle"] (scripts/gpu/prebuilt.sh pack, then bundle; unpacked here) or [".deps/bin", ".deps/rt"],
+# + "runs/carry" to resume runs brought back by an earlier call.
 #   FIRST="tests bench" RUNS="B:11" CALL_SECONDS=565 bash scripts/gpu/full_call.sh
 set -uo pipefail
 ROOT=$(cd "$(dirname "$0")/../.." && pwd)
 t0=$(date +%s)
+source "$ROOT/scripts/gpu/carry_run.sh"
+gpu_unbundle  # carried as [".deps/bundle"] (prebuilt.sh bundle) instead of .deps/bin and .deps/rt
 export CLAYDEM_BENCH_VARIANTS=${CLAYDEM_BENCH_VARIANTS:-3}
 if [[ -n ${FIRST:-} ]]; then
   STAGES="$FIRST" timeout "${FIRST_SECONDS:-330}" bash "$ROOT/scripts/gpu/time_to_solution.sh"

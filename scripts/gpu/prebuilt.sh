@@ -4,6 +4,7 @@
 #   scripts/gpu/prebuilt.sh pack          (here)  build-gpu-pack from a HEAD snapshot, binaries -> .deps/bin
 #   scripts/gpu/prebuilt.sh run           (device, with carry [".deps/bin", ".deps/rt"]) bench + GPU tests
 #   scripts/gpu/prebuilt.sh copy          (here) the binaries of an existing CUDA build dir (BUILD=build) instead
+#   scripts/gpu/prebuilt.sh bundle        (here, after pack or copy) .deps/bin + .deps/rt as one tarball to carry
 # The binaries are stripped and their shared libraries (less the C/C++ runtime) copied to .deps/rt, so the
 # carried tree stays under the device's 64 MiB.
 # The snapshot keeps others' uncommitted edits out of the binaries. Runtime libraries come from .deps/root
@@ -38,6 +39,14 @@ case ${1:-} in
       grep -vE "/(libc|libm|libstdc\+\+|libgcc_s|ld-linux-x86-64|libpthread|libdl|librt)\.so" |
       while read -r f; do cp -L "$f" "$ROOT/.deps/rt/"; done
     du -sh "$ROOT/.deps/bin" "$ROOT/.deps/rt" ;;
+  bundle)
+    # The binaries and their libraries as one gzip tarball (~18 MB instead of ~52): with the kept study runs the
+    # tracked tree is ~17 MB, so carrying .deps/bin and .deps/rt unpacked no longer fits the device's 64 MiB.
+    # Carry [".deps/bundle"]; scripts/gpu/full_call.sh unpacks it (gpu_unbundle in carry_run.sh).
+    set -e
+    mkdir -p "$ROOT/.deps/bundle"
+    tar -C "$ROOT/.deps" -czf "$ROOT/.deps/bundle/claydem_gpu.tar.gz" bin rt
+    du -sh "$ROOT/.deps/bundle/claydem_gpu.tar.gz" ;;
   run)
     LOGS=${OUT:-$ROOT/out/gpu}
     mkdir -p "$LOGS"
@@ -46,5 +55,5 @@ case ${1:-} in
     "$ROOT/.deps/bin/bench_gpu" --csv "$LOGS/bench.csv" ${BENCH_ARGS:---cpu-steps 0} 2>&1 | tee "$LOGS/bench.log"
     CLAYDEM_REQUIRE_GPU=1 "$ROOT/.deps/bin/claydem_tests" --gtest_filter='GPU*' 2>&1 | tee "$LOGS/gpu_tests.log"
     exit "${PIPESTATUS[0]}" ;;
-  *) echo "usage: $0 pack|copy|run"; exit 2 ;;
+  *) echo "usage: $0 pack|copy|bundle|run"; exit 2 ;;
 esac
