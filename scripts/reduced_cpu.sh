@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Issue 12 on the CPU: the same reduced-size runs as scripts/gpu/reduced_quick.sh (the CI case's protocol, the
 # quick preset, in the 5 um x 10 um cylinder: 453 platelets), one after another, each in runs/reduced/<name>
-# (rq_B_s11, ...) and resumed from its checkpoint when one is there. With KEEP=folder each run is copied whole
-# after it stops (checkpoint included, run.lock left out: ~1 MB) into that folder, and a run missing from
+# (rq_B_s11, ...) and resumed from its checkpoint when one is there. With KEEP=folder each run is copied
+# after it stops (`RESUMABLE=1 scripts/keep_run.sh`: checkpoint included, ~1 MB) into that folder, and a run missing from
 # runs/reduced is first fetched from there, so a later session or a clean checkout continues it.
 #   RUNS="B:11 A:11" HOURS=1.5 THREADS=2 KEEP=bench/study_runs/reduced_cpu bash scripts/reduced_cpu.sh
 set -uo pipefail
@@ -25,10 +25,5 @@ for item in ${RUNS:-B:11}; do
   rc=$?
   echo "== $name: exit $rc (0 finished, 75 stopped and resumable) $(date -u +%H:%M:%S)"
   grep -E "settled after|target .* (met|NOT)|stage times|diverged|error" "$run.console.log" | tail -12
-  if [[ -n ${KEEP:-} ]]; then
-    mkdir -p "$ROOT/$KEEP"
-    rm -rf "$ROOT/$KEEP/$name.new" && cp -r "$run" "$ROOT/$KEEP/$name.new" && rm -f "$ROOT/$KEEP/$name.new/run.lock" \
-      "$ROOT/$KEEP/$name.new"/analysis/*.h5 "$ROOT/$KEEP/$name.new"/analysis/*.xdmf  # analyses' copies: ~10 MB each
-    rm -rf "$ROOT/$KEEP/$name" && mv "$ROOT/$KEEP/$name.new" "$ROOT/$KEEP/$name"
-  fi
+  if [[ -n ${KEEP:-} ]]; then RESUMABLE=1 bash "$ROOT/scripts/keep_run.sh" "$run" "$ROOT/$KEEP"; fi
 done

@@ -239,7 +239,7 @@ def rows_for_size(size, runs):
 
     def missing(claim, paper, cases):
         row(claim, paper, "–", "–", "not run",
-            f"no {SIZES[size]} run of {', '.join(cases)} given" + (" (made for the GPU; on the CPU, hours a case: scripts/reduced_cpu.sh)" if size != "ci" else ""))
+            f"no {SIZES[size]} run of {', '.join(cases)} given" + (" (made for the GPU; scripts/reduced_cpu.sh runs them on the CPU)" if size != "ci" else ""))
 
     # 1-2 settled e
     for case, target in (("A", 3.0), ("B", 15.0)):

@@ -1,4 +1,5 @@
-# Sourced by the device scripts that run a case over several calls (paper_run.sh, reduced_quick.sh): a run
+# Sourced by the scripts that run a case over several calls (paper_run.sh, reduced_quick.sh; size_variant also by
+# scripts/reduced_cpu.sh and scripts/ab_run.sh on the CPU): a run
 # directory travels between calls as runs/carry/<name>.tar.gz (carried in) and $OUT/<name>.tar.gz (brought back).
 
 # Unpacks runs/carry/NAME.tar.gz into /tmp when it was carried; prints the --resume argument for claydem then.
