@@ -496,14 +496,17 @@ TEST(GPUBackend, GuardsCountClampedPairs) {
   EXPECT_FALSE(rg.nonfinite);
 }
 
-// Walls, gravity, damping and a moving platen, step by step against the CPU: 108 platelets in columns between
+// Walls, gravity, damping and a moving platen, step by step against the CPU: 96 platelets in columns between
 // two platens inside a cylinder, scaled gravity, viscous and local damping, the top platen moving down. Before
-// chaos amplifies rounding, the trajectories must agree as closely as the free ones do.
+// chaos amplifies rounding, the trajectories must agree as closely as the free ones do. The trajectory must stay
+// physical: 108 platelets (make_dense puts one pair of them at the clamp) or a platen at 0.5 um/us (0.037 um in
+// 1000 steps, crushing the 0.004 um gap and the stack's gaps) blew the CPU run up to 1e7 um/us, which the GPU's
+// rigid path rightly refuses as a step larger than any skin.
 TEST(GPUBackend, WallsGravityDampingTrajectoryMatchesCpu) {
   CLAYDEM_NEED_GPU();
-  Config k = make_dense(108, 12, true);
+  Config k = make_dense(96, 12, true);
   const PlateletState& s = k.scene.state;
-  enclose(k, 0.004, 0.5);  // the top platen 0.004 um above the top platelets, moving down at 0.5 um/us
+  enclose(k, 0.004, 0.05);  // the top platen 0.004 um above the top platelets, moving down 0.0037 um in 1000 steps
   Dynamics dyn;
   dyn.dt = estimate_time_step(k.c, k.t, k.law).dt;
   dyn.gravity = {0, 0, -1e-5 * 1e5};
@@ -515,6 +518,11 @@ TEST(GPUBackend, WallsGravityDampingTrajectoryMatchesCpu) {
   PlateletState sc;
   cpu->download(sc);
   const StepReport rc = cpu->report();
+  double vmax = 0;
+  for (const Vec3& v : sc.vel) vmax = std::max(vmax, norm(v));
+  ASSERT_EQ(rc.clamped_pairs, 0) << "the CPU trajectory reached the clamp: the test configuration is not physical";
+  ASSERT_LT(vmax, 2.0) << "um/us: the CPU trajectory blew up (initial speeds <= 0.14 um/us)";
+  ASSERT_GT(rc.wall_pairs, 1000);
   for (int mode : {0, 2}) {
     auto g = gpu(mode);
     g->initialize(setup_of(k), s);

@@ -265,7 +265,10 @@ void check_rebuild_path(const BackendTest& bt, const PlateletState& s0, const Bo
   const bool cpu = bt.is_cpu();
   const PlateletTemplate& t = default_template();
   const LawTable law = test_law();
-  const double skin = 0.005, half = 0.5 * skin, dt = 1e-5;
+  // A tiny step with velocities to match: the moves are the same per step, but the kicks of the clamp-range forces
+  // the moves provoke (1e9 nN) displace by ~1e-6 um a step instead of ~1 um (at dt 1e-5 us that blew the platelets
+  // apart, and the GPU's rigid path refused a step larger than any skin).
+  const double skin = 0.005, half = 0.5 * skin, dt = 1e-8;
   PlateletState s = s0;
   std::mt19937_64 rng(77);
   std::normal_distribution<double> g(0.0, 1.0);
@@ -285,17 +288,40 @@ void check_rebuild_path(const BackendTest& bt, const PlateletState& s0, const Bo
   const long long rebuilds0 = b->report().rebuilds;
   Dynamics dyn;
   dyn.dt = dt;
+  // The moves bring some pairs to the clamp: a platelet's sum of force magnitudes then reaches ~1e9 nN, beyond the
+  // range of a fixed-point mode's accumulators (2^25 nN). There the backend must say so (StepReport::
+  // sum_out_of_range) and its forces are not comparable; the pair counts still are. The flag is conservative
+  // (kernels/cuda/kernels.hpp): it must stay off while every platelet's magnitude sum is below 2^20 nN, and
+  // where it is off the forces must match.
+  auto check_moved = [&]() {
+    if (!bt.param().fixed || bt.is_cpu()) return expect_matches_reference(bt, *b, t, law, box, walls, true);
+    constexpr double kRange = 33554432.0, kQuiet = 1048576.0;  // 2^25 and 2^20 nN (or nN um)
+    PlateletState s1;
+    b->download(s1);
+    const ReferenceForces ref = reference_forces(t, law, s1, box, walls);
+    const LoadScale scale = load_scale(t, law, s1, box, walls);
+    double largest = 0;
+    for (int p = 0; p < s1.count(); ++p) largest = std::max({largest, scale.force[p], scale.torque[p]});
+    const bool flagged = b->report().sum_out_of_range;
+    std::cout << "  fixed point: largest per-platelet sum of magnitudes " << largest << " (range " << kRange
+              << "), out of range " << flagged << "\n";
+    if (largest < kQuiet) EXPECT_FALSE(flagged) << "a false out-of-range flag";
+    if (largest > kRange) EXPECT_TRUE(flagged) << "sums beyond the fixed-point range went unreported";
+    if (!flagged) return expect_matches_reference(bt, *b, t, law, box, walls, true);
+    if (!bt.param().mixed) EXPECT_EQ(b->report().interacting_pairs, ref.pairs);
+    return ref;
+  };
   b->advance(1, dyn);  // displacement bound 0.75 * skin/2 since the last rebuild: list kept
   if (cpu) EXPECT_EQ(b->report().rebuilds, rebuilds0);
-  const ReferenceForces r1 = expect_matches_reference(bt, *b, t, law, box, walls, true);
+  const ReferenceForces r1 = check_moved();
   EXPECT_NE(r1.pairs, r0.pairs) << "sphere pairs entered or left the cutoff on the kept list";
   b->advance(1, dyn);  // 1.5 * skin/2: rebuilt
   if (cpu) EXPECT_EQ(b->report().rebuilds, rebuilds0 + 1);
-  const ReferenceForces r2 = expect_matches_reference(bt, *b, t, law, box, walls, true);
+  const ReferenceForces r2 = check_moved();
   EXPECT_NE(r2.pairs, r1.pairs);
   b->advance(3, dyn);  // and on: one more rebuild every second step
   EXPECT_GE(b->report().rebuilds, rebuilds0 + (cpu ? 2 : 1));
-  expect_matches_reference(bt, *b, t, law, box, walls, true);
+  check_moved();
 }
 
 TEST_P(NeighbourLists, RebuildPathFreeSpaceWithWalls) {

@@ -954,6 +954,8 @@ void CudaBackend::advance(int n_steps, const Dynamics& dyn) {
   const double half_skin = 0.5 * setup_.neighbours.skin;
   const double half_inner = prune_enabled_ ? 0.5 * kInnerSkinFraction * setup_.neighbours.skin : 1e300;
   CLAYDEM_CUDA(cudaMemsetAsync(wall_sum_.get(), 0, sizeof(double) * kMaxWalls * kWallStride, stream_));
+  CLAYDEM_CUDA(cudaMemsetAsync(&status_.get()->nonfinite, 0, 3 * sizeof(int), stream_));
+  status_nonfinite_ = status_range_ = false;
   wall_samples_ = 0;
   int* flag_host = reinterpret_cast<int*>(&pinned_[16]);
   for (int step = 0; step < n_steps; ++step) {
@@ -968,7 +970,7 @@ void CudaBackend::advance(int n_steps, const Dynamics& dyn) {
     else if (*flag_host & 2) prune_due_ = true;
     evaluate(false);
     launch_finish(plate_view(), tmpl_view(), acc_view(), static_cast<int>(walls_.size()), fixed(), true, dyn, true,
-                  wall_now_.get(), wall_sum_.get(), flag_.get(), stream_);
+                  wall_now_.get(), wall_sum_.get(), flag_.get(), stream_, false, status_.get());
     ++wall_samples_;
     ++steps_;
     ++stat_steps_;

@@ -41,6 +41,7 @@ __global__ void k_finish(PlateletsView p, TemplateView t, AccView acc, int n_wal
       if (clear) static_cast<long long*>(acc.wall)[k] = 0;
     }
     if (flag) *flag = 0;
+    if (Fixed && st && acc.counters[3]) st->out_of_range = 1;
   }
   if (i >= p.n) return;
   double a[7];
@@ -51,6 +52,7 @@ __global__ void k_finish(PlateletsView p, TemplateView t, AccView acc, int n_wal
   }
   const Vec3 f{a[0], a[1], a[2]}, tq{a[3], a[4], a[5]};
   if (st && !isfinite(a[0] + a[1] + a[2] + a[3] + a[4] + a[5])) st->nonfinite = 1;
+  if (Fixed && st && !(a[6] >= 0 && a[6] < kFixedSumLimit)) st->out_of_range = 1;
   p.force[i] = f;
   p.torque[i] = tq;
   p.contact[i] = a[6];

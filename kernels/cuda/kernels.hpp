@@ -20,6 +20,13 @@ constexpr int kWallStride = 4; // per wall: force on the wall (3), sum of normal
 // diverged (1280 kPa on a platelet is ~1e3 nN).
 constexpr double kFixedScale = 274877906944.0;  // 2^38
 constexpr double kFixedInv = 1.0 / 274877906944.0;
+// Out-of-range guard of the fixed-point sums (StepReport::sum_out_of_range), conservative: a flag when one sphere
+// row, wall item or platelet pair adds a magnitude sum of 2^20 nN or more (a single rounded value beyond 2^25 would
+// saturate, and two such could cancel), or when a platelet's decoded magnitude sum is negative or above 2^24 (it
+// wrapped, or is near the range). No flag implies no overflow while every platelet's magnitude sum stays below
+// 2^20 nN; beyond that the flag may come before the range is reached, which only a diverged run does.
+constexpr double kFixedLimit = 1048576.0;      // 2^20 nN, per row, wall item or platelet pair
+constexpr double kFixedSumLimit = 16777216.0;  // 2^24 nN, per platelet
 
 struct BoxView {
   bool periodic[3];

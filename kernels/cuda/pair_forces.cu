@@ -111,11 +111,13 @@ __global__ void __launch_bounds__(256) k_pair_forces(SpheresView sp, PlateletsVi
       if (Fixed) {
         ix += to_fixed(gx); iy += to_fixed(gy); iz += to_fixed(gz); is += to_fixed(af);
       } else {
-        fx += gx; fy += gy; fz += gz; fs += af;
+        fx += gx; fy += gy; fz += gz;
       }
+      fs += af;
     }
     if (Fixed) {
       fx = ix * kFixedInv; fy = iy * kFixedInv; fz = iz * kFixedInv;
+      if (!(fs < kFixedLimit)) atomicAdd(&acc.counters[3], 1ull);  // rare: a row at the clamp
     }
     const Vec3 o = p.rot[pl] * t.offset[p.offset_base[pl] + tk];
     const double tx = o.y * fz - o.z * fy, ty = o.z * fx - o.x * fz, tz = o.x * fy - o.y * fx;
@@ -171,6 +173,7 @@ __global__ void k_wall_forces(const int2* items, int n_items, PlateletsView p, T
   if (lane != 0 || hits == 0) return;
   if (clamped) atomicAdd(&acc.counters[2], static_cast<unsigned long long>(clamped));
   if (Fixed) {
+    if (!(v[6] < kFixedLimit)) atomicAdd(&acc.counters[3], 1ull);
     unsigned long long* a = static_cast<unsigned long long*>(acc.plate) + static_cast<size_t>(pl) * kAccStride;
     for (int k = 0; k < 7; ++k) atomicAdd(a + k, static_cast<unsigned long long>(to_fixed(v[k])));
     unsigned long long* b = static_cast<unsigned long long*>(acc.wall) + w * kWallStride;

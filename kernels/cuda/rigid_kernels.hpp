@@ -6,9 +6,6 @@
 namespace claydem::cuda {
 
 constexpr int kPairStride = 8;  // per platelet pair: F (3), tau_i (3), sum |f| (1), pad; in i's frame
-// Largest magnitude one pair may add to a fixed-point platelet sum: the sums hold +-2^25 nN (kFixedScale), and a
-// platelet has at most a few tens of interacting partners. A pair beyond this has diverged (an overlap).
-constexpr double kFixedLimit = 1048576.0;  // 2^20 nN
 
 // In-plane cell grid over each template variant in its body frame, for the narrow phase: cells of the largest
 // sphere-pair reach, so the partners of a sphere lie in the 3 x 3 cells around its projection.

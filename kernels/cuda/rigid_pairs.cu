@@ -200,6 +200,7 @@ __global__ void k_rigid_kick_drift(PlateletsView p, TemplateView t, Dynamics dyn
       }
     acc.counters[0] = 0;
     acc.counters[1] = 0;
+    acc.counters[3] = 0;  // the out-of-range rows of this step (finish reads it)
   }
   double moved = 0;
   if (i < p.n) {
@@ -344,7 +345,7 @@ __global__ void k_rigid_scatter(RigidPairsView pv, PlateletsView p, AccView acc,
   if (Fixed) {
     unsigned long long* ai = static_cast<unsigned long long*>(acc.plate) + static_cast<size_t>(ij.x) * kAccStride;
     unsigned long long* aj = static_cast<unsigned long long*>(acc.plate) + static_cast<size_t>(ij.y) * kAccStride;
-    bool range = false;
+    bool range = s[6] < 0;
     for (int c = 0; c < 7; ++c) {
       range |= !(fabs(vi[c]) < kFixedLimit) || !(fabs(vj[c]) < kFixedLimit);
       atomicAdd(ai + c, static_cast<unsigned long long>(to_fixed(vi[c])));
