@@ -15,7 +15,7 @@ export LD_LIBRARY_PATH=$ROOT/.deps/rt:$ROOT/.deps/bin:${LD_LIBRARY_PATH:-}
 RUNS=${RUNS:-B:11 A:11}
 SECS=${SECONDS_:-540}
 read -ra list <<< "$RUNS"
-share=$(( SECS / ${#list[@]} ))
+remaining=${#list[@]}
 source "$ROOT/scripts/gpu/carry_run.sh"
 nvidia-smi -L | tee -a "$LOGS/runs.log"
 t_call=$(date +%s)
@@ -26,9 +26,11 @@ for item in "${list[@]}"; do
   args=("${size_args[@]}")
   read -ra resume <<< "$(carry_unpack "$name")"
   args+=("${resume[@]}")
-  # The time left in the call, shared among the runs still to go.
+  # The time left in the call, shared among the runs still to go (a run that finished early leaves its rest to
+  # the later ones).
   left=$(( SECS - ($(date +%s) - t_call) ))
-  (( left < share )) && share=$left
+  share=$(( left / remaining ))
+  remaining=$(( remaining - 1 ))
   (( share < 20 )) && { echo "$name: no time left" | tee -a "$LOGS/runs.log"; continue; }
   t0=$(date +%s)
   CLAYDEM_GPU_PATH=${PATH_:-rigid} "$ROOT/.deps/bin/claydem" run "$ROOT/cases/ci/$letter.toml" --out "$run" \
