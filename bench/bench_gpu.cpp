@@ -171,10 +171,12 @@ int main(int argc, char** argv) {
         cuda::Precision prec;
         cuda::Reduction red;
         bool prefetch = false;
+        bool entries = false;
       };
       std::vector<Variant> variants = {{true, cuda::Precision::Double, cuda::Reduction::Fixed},
                                        {true, cuda::Precision::Double, cuda::Reduction::Fixed, true},
                                        {false, cuda::Precision::Double, cuda::Reduction::Fixed},
+                                       {true, cuda::Precision::Double, cuda::Reduction::Fixed, false, true},
                                        {true, cuda::Precision::Double, cuda::Reduction::Atomic},
                                        {false, cuda::Precision::Double, cuda::Reduction::Atomic},
                                        {false, cuda::Precision::Mixed, cuda::Reduction::Fixed}};
@@ -188,6 +190,7 @@ int main(int argc, char** argv) {
           o.reduction = red;
           o.rigid = var.rigid;
           o.rows_prefetch = var.prefetch;
+          o.rows_entries = var.entries;
           size_t free0 = 0, total = 0;
           cuda::memory_info(free0, total);
           auto g = cuda::make_cuda_backend(o);
@@ -203,7 +206,7 @@ int main(int argc, char** argv) {
           if (reference.count() == 0) reference = s0;
           Row r;
           r.config = which;
-          r.mode = std::string(var.rigid ? (var.prefetch ? "rigid+prefetch " : "rigid ") : "sphere ") + cuda::to_string(prec) +
+          r.mode = std::string(var.rigid ? (var.entries ? "rigid+entries " : var.prefetch ? "rigid+prefetch " : "rigid ") : "sphere ") + cuda::to_string(prec) +
                    "/" + cuda::to_string(red);
           r.card = card;
           r.err = max_rel_diff(reference, s0);

@@ -47,8 +47,9 @@ const std::vector<BackendEntry>& backend_registry() {
          "sphere (per-sphere world positions, sorted sphere list) or rigid (template pairs per platelet pair, CUDA "
          "graphs; double precision only: mixed runs the sphere path)"},
         {"prune", {"true", "false"}, "sphere path: the force kernel reads the pruned (two-level) list", true},
-        {"rows", {"plain", "prefetch"},
-         "rigid path: the rows kernel's partner loop, plain or prefetching the next partner's record (same sums)"},
+        {"rows", {"plain", "prefetch", "entries"},
+         "rigid path: the rows kernel's partner loop, plain or prefetching the next partner's record (same sums), "
+         "or entries (one thread per template pair; fixed mode rounds per pair)"},
         {"skin", {"adapt", "case"},
          "rigid path: the list skin follows the measured cost per step (adapt) or stays neighbours.skin (case); "
          "forces do not depend on it"}},

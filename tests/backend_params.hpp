@@ -62,6 +62,13 @@ inline std::vector<BackendUnderTest> backends_under_test(bool cpu) {
       r.options.name = "cuda";
       r.options.modes = {{"cuda.path", "rigid"}, {"cuda.rows", "prefetch"}};
       v.push_back(r);
+      // The rigid path's per-pair (entries) kernel, fixed and atomic sums.
+      for (const std::string& red : e.allowed("reduction")) {
+        BackendUnderTest en{"cuda", "cuda_double_" + red + "_rigid_entries", {}, false, red == "fixed"};
+        en.options.name = "cuda";
+        en.options.modes = {{"cuda.path", "rigid"}, {"cuda.rows", "entries"}, {"cuda.reduction", red}};
+        v.push_back(en);
+      }
     } else {
       BackendUnderTest b{e.name, e.name + "_default", {}, false, false};
       b.options.name = e.name;

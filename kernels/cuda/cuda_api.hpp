@@ -26,6 +26,10 @@ struct CudaOptions {
   // Rigid path: the rows kernel prefetches the next partner's record (backend.cuda.rows = "prefetch"|"plain"); same
   // sums in the same order, a different latency/occupancy trade. Plain until a GPU run has compared them.
   bool rows_prefetch = false;
+  // Rigid path: one thread per template pair instead of per row (backend.cuda.rows = "entries"): no lane idles
+  // while the longest row of its warp finishes; a's record loaded per pair. Fixed mode rounds per pair instead
+  // of per row (still bitwise reproducible, ~1e-12 from the row kernels). Overrides rows_prefetch.
+  bool rows_entries = false;
   // Rigid path: the skin follows the measured cost per step (backend.cuda.skin = "adapt"|"case"; case: the
   // case's neighbours.skin throughout). Forces and trajectory do not depend on it.
   bool adaptive_skin = true;
@@ -40,7 +44,7 @@ CudaOptions options_from(const BackendOptions& options);
 
 // For bench/bench_gpu only (claydem run reads these once as case overrides, host/case.cpp): reads
 // CLAYDEM_GPU_PRECISION (double|mixed), CLAYDEM_GPU_REDUCTION (fixed|atomic), CLAYDEM_GPU_PRUNE (1|0),
-// CLAYDEM_GPU_PATH (rigid|sphere), CLAYDEM_GPU_ROWS (prefetch|plain) and CLAYDEM_GPU_SKIN (adapt|case);
+// CLAYDEM_GPU_PATH (rigid|sphere), CLAYDEM_GPU_ROWS (prefetch|plain|entries) and CLAYDEM_GPU_SKIN (adapt|case);
 // defaults otherwise.
 CudaOptions options_from_environment();
 std::string to_string(Precision p);

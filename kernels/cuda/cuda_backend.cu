@@ -56,7 +56,7 @@ class CudaBackend final : public Backend {
 
   std::string name() const override {
     return "cuda (" + to_string(opt_.precision) + ", " + to_string(opt_.reduction) +
-           (rigid_ ? (opt_.rows_prefetch ? ", rigid, prefetch" : ", rigid") : ", sphere") +
+           (rigid_ ? (opt_.rows_entries ? ", rigid, entries" : opt_.rows_prefetch ? ", rigid, prefetch" : ", rigid") : ", sphere") +
            (opt_.general_law ? ", law general" : "") + ")";
   }
   void initialize(const BackendSetup& setup, const PlateletState& state) override;
@@ -93,7 +93,11 @@ class CudaBackend final : public Backend {
     return RigidPairsView{n_pairs_, pair_ij_.get(), pair_shift_.get(), pair_ref_q_.get(), pair_ref_t_.get(),
                           pair_pose_.get(), pair_acc_.get()};
   }
-  RigidRowsView rows_view() const { return RigidRowsView{n_rows_, rows_.get(), rnbr_.get()}; }
+  RigidRowsView rows_view() const {
+    RigidRowsView v{n_rows_, rows_.get(), rnbr_.get()};
+    if (opt_.rows_entries) v.n_entries = n_entries_, v.entry_row = entry_row_.get(), v.entry_b = entry_b_.get();
+    return v;
+  }
   Snapshot snapshot_view() const {
     return Snapshot{snap_pos_.get(), snap_vel_.get(), snap_angmom_.get(), snap_force_.get(), snap_torque_.get(),
                     snap_quat_.get(), snap_contact_.get(), walls_snap_.get(), snap_wall_sum_.get()};
@@ -196,7 +200,9 @@ class CudaBackend final : public Backend {
   DeviceArray<Quat> pair_ref_q_;
   DeviceArray<RelPose> pair_pose_;
   DeviceArray<long long> pair_acc_;
-  DeviceArray<unsigned short> rnbr_;
+  DeviceArray<unsigned short> rnbr_, entry_b_;
+  DeviceArray<int> row_count_, entry_offset_, entry_row_;  // backend.cuda.rows = "entries"
+  long long n_entries_ = 0;
   DeviceArray<RigidStatus> status_;
   DeviceArray<WallsView> walls_dev_, walls_snap_;
   DeviceArray<Vec3> snap_pos_, snap_vel_, snap_angmom_, snap_force_, snap_torque_;
@@ -685,6 +691,22 @@ void CudaBackend::rebuild_rigid() {
   rnbr_.reserve(static_cast<size_t>(std::max(row_cap_, 1)) * std::max(n_rows_, 1));
   launch_narrow(true, pairs_view(), pv, tv, tgrid_, reach_extra, pair_rows_.get(), row_offset_.get(), rows_view(),
                 narrow_counters_.get(), stream_);
+  if (opt_.rows_entries) {  // the same partners flattened, one entry per template pair
+    n_entries_ = 0;
+    const int nr = std::max(n_rows_, 1);
+    row_count_.reserve(nr); entry_offset_.reserve(nr);
+    entry_row_.reserve(std::max<long long>(entries_, 1)); entry_b_.reserve(std::max<long long>(entries_, 1));
+    if (n_rows_ > 0) {
+      launch_row_counts(rows_view(), row_count_.get(), stream_);
+      size_t temp = 0;
+      CLAYDEM_CUDA(gpu::exclusive_sum(nullptr, temp, row_count_.get(), entry_offset_.get(), n_rows_, stream_));
+      cub_temp_.reserve(std::max<size_t>(temp, 1));
+      temp = cub_temp_.capacity();
+      CLAYDEM_CUDA(gpu::exclusive_sum(cub_temp_.get(), temp, row_count_.get(), entry_offset_.get(), n_rows_, stream_));
+      n_entries_ = entries_;
+      launch_fill_entries(rows_view(), entry_offset_.get(), stream_);
+    }
+  }
 
   // Active platelets (the CPU backend's definition: a listed sphere pair or a sphere near a wall), wall items.
   std::vector<unsigned char> active(n_, 0);
@@ -716,8 +738,11 @@ void CudaBackend::evaluate_rigid(bool energy) {
   const TemplateView tv = tmpl_view();
   const AccView av = acc_view();
   launch_rigid_pose(pairs_view(), pv, setup_.tmpl.bounding_radius, rigid_skin_, status_.get(), stream_);
-  launch_rigid_rows(rows_view(), pairs_view(), pv, tv, setup_.law, av, fixed(), energy, law_form_used(),
-                    opt_.rows_prefetch, stream_);
+  if (opt_.rows_entries)
+    launch_rigid_entries(rows_view(), pairs_view(), pv, tv, setup_.law, av, fixed(), energy, law_form_used(), stream_);
+  else
+    launch_rigid_rows(rows_view(), pairs_view(), pv, tv, setup_.law, av, fixed(), energy, law_form_used(),
+                      opt_.rows_prefetch, stream_);
   launch_rigid_scatter(pairs_view(), pv, av, fixed(), status_.get(), stream_);
   launch_wall_forces(wall_items_.get(), n_wall_items_, pv, tv, walls_dev_.get(), setup_.law, av, fixed(), energy,
                      stream_);
@@ -732,8 +757,11 @@ void CudaBackend::enqueue_rigid_step(const Dynamics& dyn) {
   const RigidPairsView rp = pairs_view();
   launch_rigid_kick_drift(pv, tv, dyn, 0.5 * rigid_skin_, walls_dev_.get(), av, status_.get(), stream_);
   launch_rigid_pose(rp, pv, setup_.tmpl.bounding_radius, rigid_skin_, status_.get(), stream_);
-  launch_rigid_rows(rows_view(), rp, pv, tv, setup_.law, av, fixed(), false, law_form_used(), opt_.rows_prefetch,
-                    stream_);
+  if (opt_.rows_entries)
+    launch_rigid_entries(rows_view(), rp, pv, tv, setup_.law, av, fixed(), false, law_form_used(), stream_);
+  else
+    launch_rigid_rows(rows_view(), rp, pv, tv, setup_.law, av, fixed(), false, law_form_used(), opt_.rows_prefetch,
+                      stream_);
   launch_rigid_scatter(rp, pv, av, fixed(), status_.get(), stream_);
   launch_wall_forces(wall_items_.get(), n_wall_items_, pv, tv, walls_dev_.get(), setup_.law, av, fixed(), false,
                      stream_);

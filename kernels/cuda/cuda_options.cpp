@@ -27,7 +27,9 @@ CudaOptions options_from(const BackendOptions& o) {
   c.reduction = pick(o, "reduction", "fixed", {"fixed", "atomic"}) == "atomic" ? Reduction::Atomic : Reduction::Fixed;
   c.rigid = pick(o, "path", "sphere", {"sphere", "rigid"}) == "rigid";
   c.prune = pick(o, "prune", "true", {"true", "false"}) == "true";
-  c.rows_prefetch = pick(o, "rows", "plain", {"plain", "prefetch"}) == "prefetch";
+  const std::string rows = pick(o, "rows", "plain", {"plain", "prefetch", "entries"});
+  c.rows_prefetch = rows == "prefetch";
+  c.rows_entries = rows == "entries";
   c.adaptive_skin = pick(o, "skin", "adapt", {"adapt", "case"}) == "adapt";
   if (o.law != "auto" && o.law != "general")
     throw std::invalid_argument("backend.law must be auto or general, got '" + o.law + "'");
@@ -65,9 +67,10 @@ CudaOptions options_from_environment() {
   }
   if (const char* q = std::getenv("CLAYDEM_GPU_ROWS")) {
     const std::string v = q;
-    if (v == "prefetch") o.rows_prefetch = true;
-    else if (v == "plain") o.rows_prefetch = false;
-    else throw std::invalid_argument("CLAYDEM_GPU_ROWS must be prefetch or plain, got '" + v + "'");
+    if (v == "prefetch") o.rows_prefetch = true, o.rows_entries = false;
+    else if (v == "plain") o.rows_prefetch = false, o.rows_entries = false;
+    else if (v == "entries") o.rows_prefetch = false, o.rows_entries = true;
+    else throw std::invalid_argument("CLAYDEM_GPU_ROWS must be prefetch, plain or entries, got '" + v + "'");
   }
   if (const char* q = std::getenv("CLAYDEM_GPU_SKIN")) {
     const std::string v = q;

@@ -32,6 +32,10 @@ struct RigidRowsView {
   int n;                      // rows
   int4* row;                  // (pair, template record of a, first record of j's variant, partners)
   unsigned short* nbr;        // column-major partners b of j
+  // backend.cuda.rows = "entries": the same template pairs flattened, row after row, one thread each
+  long long n_entries = 0;
+  int* entry_row = nullptr;           // the row of entry k
+  unsigned short* entry_b = nullptr;  // its partner b
 };
 
 // Device status of the rigid path, read by the host after each batch.
@@ -67,6 +71,13 @@ void launch_rigid_pose(const RigidPairsView& pv, const PlateletsView& p, double 
 void launch_rigid_rows(const RigidRowsView& rv, const RigidPairsView& pv, const PlateletsView& p,
                        const TemplateView& t, const LawTable& law, const AccView& acc, bool fixed, bool energy,
                        LawForm form, bool prefetch, cudaStream_t s);
+// backend.cuda.rows = "entries": flattens the rows' partners into entry_row / entry_b (entry_offset: the rows'
+// exclusive scan of their partner counts, rows_count scratch for it), then evaluates one entry per thread.
+void launch_row_counts(const RigidRowsView& rv, int* counts, cudaStream_t s);
+void launch_fill_entries(const RigidRowsView& rv, const int* entry_offset, cudaStream_t s);
+void launch_rigid_entries(const RigidRowsView& rv, const RigidPairsView& pv, const PlateletsView& p,
+                          const TemplateView& t, const LawTable& law, const AccView& acc, bool fixed, bool energy,
+                          LawForm form, cudaStream_t s);
 void launch_rigid_scatter(const RigidPairsView& pv, const PlateletsView& p, const AccView& acc, bool fixed,
                           RigidStatus* st, cudaStream_t s);
 void launch_batch_begin(const PlateletsView& p, const Snapshot& snap, const WallsView* walls, const double* wall_sum,

@@ -269,6 +269,21 @@ __device__ __forceinline__ void add_partner(const RelPose& P, const Vec3& oa, do
   if (Energy) energy += law_energy(c, law.shape, sqrt(dot(d, d)) - ra - rb);
 }
 
+// The row sums of one thread (a's lever arm oa) into the seven accumulator values: in fixed mode the force
+// rounded first and the torque from the rounded force, so both are deterministic functions of the summed pairs.
+template <bool Fixed, class Acc>
+__device__ __forceinline__ void row_values(const Vec3& G, double fs, const Vec3& oa, Acc (&v)[7]) {
+  if (Fixed) {
+    v[0] = to_fixed(G.x); v[1] = to_fixed(G.y); v[2] = to_fixed(G.z);
+    const Vec3 Gr{v[0] * kFixedInv, v[1] * kFixedInv, v[2] * kFixedInv};
+    const Vec3 tq = cross(oa, Gr);
+    v[3] = to_fixed(tq.x); v[4] = to_fixed(tq.y); v[5] = to_fixed(tq.z); v[6] = to_fixed(fs);
+  } else {
+    const Vec3 tq = cross(oa, G);
+    v[0] = G.x; v[1] = G.y; v[2] = G.z; v[3] = tq.x; v[4] = tq.y; v[5] = tq.z; v[6] = fs;
+  }
+}
+
 // Prefetch: the partner loop loads the next partner's template record (and the index after it) before it
 // evaluates the current one, so a row's memory latency overlaps its arithmetic; the sums are the same, in the
 // same order. More registers per thread, hence fewer resident blocks.
@@ -309,16 +324,48 @@ __global__ void __launch_bounds__(256, Prefetch ? 2 : 3) k_rigid_rows(RigidRowsV
       for (int e = 0; e < cnt; ++e)
         add_partner<Energy, Law>(P, oa, ra, ka, oj[nbr[e * stride]], law, G, fs, hits, clamped, energy);
     }
-    if (Fixed) {
-      v[0] = to_fixed(G.x); v[1] = to_fixed(G.y); v[2] = to_fixed(G.z);
-      // Torque from the rounded force, so that it too is a deterministic function of the row.
-      const Vec3 Gr{v[0] * kFixedInv, v[1] * kFixedInv, v[2] * kFixedInv};
-      const Vec3 tq = cross(oa, Gr);
-      v[3] = to_fixed(tq.x); v[4] = to_fixed(tq.y); v[5] = to_fixed(tq.z); v[6] = to_fixed(fs);
-    } else {
-      const Vec3 tq = cross(oa, G);
-      v[0] = G.x; v[1] = G.y; v[2] = G.z; v[3] = tq.x; v[4] = tq.y; v[5] = tq.z; v[6] = fs;
-    }
+    row_values<Fixed>(G, fs, oa, v);
+  }
+  commit_warp_sums<Fixed, Energy>(key, v, pv.acc, kPairStride, hits, clamped, energy, acc);
+}
+
+__global__ void k_row_counts(RigidRowsView rv, int* counts) {
+  const int r = blockIdx.x * blockDim.x + threadIdx.x;
+  if (r < rv.n) counts[r] = rv.row[r].w;
+}
+
+__global__ void k_fill_entries(RigidRowsView rv, const int* offset) {
+  const int r = blockIdx.x * blockDim.x + threadIdx.x;
+  if (r >= rv.n) return;
+  const int cnt = rv.row[r].w, o = offset[r];
+  for (int e = 0; e < cnt; ++e) {
+    rv.entry_row[o + e] = r;
+    rv.entry_b[o + e] = rv.nbr[static_cast<size_t>(e) * rv.n + r];
+  }
+}
+
+// One thread per template pair (entry): no thread waits for the longest row of its warp (rows have 1-10
+// partners), at the price of loading a's record per entry instead of per row. Entries of a pair are contiguous,
+// so the lanes of a warp that share a pair reduce before one atomic per value, as in the rows kernel.
+template <bool Fixed, bool Energy, int Law>
+__global__ void __launch_bounds__(256) k_rigid_entries(RigidRowsView rv, RigidPairsView pv, PlateletsView p,
+                                                        TemplateView t, LawTable law, AccView acc) {
+  const long long k = static_cast<long long>(blockIdx.x) * blockDim.x + threadIdx.x;
+  using Acc = typename std::conditional<Fixed, long long, double>::type;
+  Acc v[7] = {0, 0, 0, 0, 0, 0, 0};
+  unsigned hits = 0, clamped = 0;
+  double energy = 0;
+  int key = -1;
+  if (k < rv.n_entries) {
+    const int4 h = rv.row[rv.entry_row[k]];
+    key = h.x;
+    const double4_32a A = t.off4[h.y];
+    const Vec3 oa = xyz(A);
+    Vec3 G{0, 0, 0};
+    double fs = 0;
+    add_partner<Energy, Law>(pv.pose[h.x], oa, fabs(A.w), A.w < 0 ? kEdge : kFace, t.off4[h.z + rv.entry_b[k]], law,
+                             G, fs, hits, clamped, energy);
+    if (hits) row_values<Fixed>(G, fs, oa, v);
   }
   commit_warp_sums<Fixed, Energy>(key, v, pv.acc, kPairStride, hits, clamped, energy, acc);
 }
@@ -459,6 +506,50 @@ void launch_rigid_rows(const RigidRowsView& rv, const RigidPairsView& pv, const 
     else rows_dispatch_law<false, false, false>(form, rv, pv, p, t, law, acc, s);
   }
   CLAYDEM_CUDA_LAUNCH("k_rigid_rows");
+}
+
+void launch_row_counts(const RigidRowsView& rv, int* counts, cudaStream_t s) {
+  if (rv.n == 0) return;
+  k_row_counts<<<blocks(rv.n, 256), 256, 0, s>>>(rv, counts);
+  CLAYDEM_CUDA_LAUNCH("k_row_counts");
+}
+
+void launch_fill_entries(const RigidRowsView& rv, const int* entry_offset, cudaStream_t s) {
+  if (rv.n == 0) return;
+  k_fill_entries<<<blocks(rv.n, 256), 256, 0, s>>>(rv, entry_offset);
+  CLAYDEM_CUDA_LAUNCH("k_fill_entries");
+}
+
+template <bool Fixed, bool Energy>
+void entries_dispatch_law(LawForm form, const RigidRowsView& rv, const RigidPairsView& pv, const PlateletsView& p,
+                          const TemplateView& t, const LawTable& law, const AccView& acc, cudaStream_t s) {
+  const int nb = blocks(rv.n_entries, 256);
+  constexpr int kLogistic = static_cast<int>(LawForm::Fixed65Logistic), k65 = static_cast<int>(LawForm::Fixed65),
+                kGeneral = static_cast<int>(LawForm::General);
+  switch (form) {
+    case LawForm::Fixed65Logistic:
+      k_rigid_entries<Fixed, Energy, kLogistic><<<nb, 256, 0, s>>>(rv, pv, p, t, law, acc);
+      break;
+    case LawForm::Fixed65:
+      k_rigid_entries<Fixed, Energy, k65><<<nb, 256, 0, s>>>(rv, pv, p, t, law, acc);
+      break;
+    default:
+      k_rigid_entries<Fixed, Energy, kGeneral><<<nb, 256, 0, s>>>(rv, pv, p, t, law, acc);
+  }
+}
+
+void launch_rigid_entries(const RigidRowsView& rv, const RigidPairsView& pv, const PlateletsView& p,
+                          const TemplateView& t, const LawTable& law, const AccView& acc, bool fixed, bool energy,
+                          LawForm form, cudaStream_t s) {
+  if (rv.n_entries == 0) return;
+  if (fixed) {
+    if (energy) entries_dispatch_law<true, true>(form, rv, pv, p, t, law, acc, s);
+    else entries_dispatch_law<true, false>(form, rv, pv, p, t, law, acc, s);
+  } else {
+    if (energy) entries_dispatch_law<false, true>(form, rv, pv, p, t, law, acc, s);
+    else entries_dispatch_law<false, false>(form, rv, pv, p, t, law, acc, s);
+  }
+  CLAYDEM_CUDA_LAUNCH("k_rigid_entries");
 }
 
 void launch_rigid_scatter(const RigidPairsView& pv, const PlateletsView& p, const AccView& acc, bool fixed,
