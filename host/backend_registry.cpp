@@ -43,9 +43,9 @@ const std::vector<BackendEntry>& backend_registry() {
        {{"precision", {"double", "mixed"}, "double, or mixed (float distance and law on relative vectors formed in double)"},
         {"reduction", {"fixed", "atomic"},
          "fixed (64-bit fixed-point integer sums: bitwise reproducible) or atomic (double atomics)"},
-        {"path", {"sphere", "rigid"},
-         "sphere (per-sphere world positions, sorted sphere list) or rigid (template pairs per platelet pair, CUDA "
-         "graphs; double precision only: mixed runs the sphere path)"},
+        {"path", {"rigid", "sphere"},
+         "rigid (template pairs per platelet pair, CUDA graphs; double precision only: mixed runs the sphere path) "
+         "or sphere (per-sphere world positions, sorted sphere list)"},
         {"prune", {"true", "false"}, "sphere path: the force kernel reads the pruned (two-level) list", true},
         {"rows", {"plain", "prefetch", "entries"},
          "rigid path: the rows kernel's partner loop, plain or prefetching the next partner's record (same sums), "

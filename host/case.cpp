@@ -116,7 +116,7 @@ void apply_backend_environment(toml::table& root, const std::string& file, std::
   };
   str("CLAYDEM_GPU_PRECISION", "cuda.precision", {"double", "mixed"});
   str("CLAYDEM_GPU_REDUCTION", "cuda.reduction", {"fixed", "atomic"});
-  str("CLAYDEM_GPU_PATH", "cuda.path", {"sphere", "rigid"});
+  str("CLAYDEM_GPU_PATH", "cuda.path", {"rigid", "sphere"});
   str("CLAYDEM_GPU_ROWS", "cuda.rows", {"plain", "prefetch", "entries"});
   str("CLAYDEM_GPU_SKIN", "cuda.skin", {"adapt", "case"});
   if (auto v = value_of("CLAYDEM_GPU_PRUNE", {"1", "0"}))

@@ -17,12 +17,12 @@ struct CudaOptions {
   Precision precision = Precision::Double;
   Reduction reduction = Reduction::Fixed;
   bool prune = true;  // sphere path: force kernel reads the pruned (two-level) list; CLAYDEM_GPU_PRUNE=0 turns it off
-  // Rigid path (CLAYDEM_GPU_PATH=rigid): platelet-pair lists of template sphere pairs evaluated from relative
-  // poses, batches of steps as one CUDA graph with the host synchronised once a batch. Not the default yet: its
-  // last GPU run (bench/NOTES.md v4) was 4.5x faster dilute but slower dense and in the run loop, and one GPU
-  // test failed; the changes since have not run on a GPU. The sphere path (per-sphere world positions,
-  // Morton-sorted sphere list) is the default and covers mixed precision.
-  bool rigid = false;
+  // Rigid path (the default; CLAYDEM_GPU_PATH=sphere for the other): platelet-pair lists of template sphere pairs
+  // evaluated from relative poses, batches of steps as one CUDA graph with the host synchronised once a batch.
+  // Default since session 11, when every GPU test passed on an H100 and it was faster than the sphere path dense
+  // (0.285 against 0.364 ms/step) and dilute (0.031 against 0.140; bench/NOTES.md). The sphere path (per-sphere
+  // world positions, Morton-sorted sphere list) runs mixed precision.
+  bool rigid = true;
   // Rigid path: the rows kernel prefetches the next partner's record (backend.cuda.rows = "prefetch"|"plain"); same
   // sums in the same order, a different latency/occupancy trade. Plain until a GPU run has compared them.
   bool rows_prefetch = false;

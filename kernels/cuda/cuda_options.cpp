@@ -25,7 +25,7 @@ CudaOptions options_from(const BackendOptions& o) {
   CudaOptions c;
   c.precision = pick(o, "precision", "double", {"double", "mixed"}) == "mixed" ? Precision::Mixed : Precision::Double;
   c.reduction = pick(o, "reduction", "fixed", {"fixed", "atomic"}) == "atomic" ? Reduction::Atomic : Reduction::Fixed;
-  c.rigid = pick(o, "path", "sphere", {"sphere", "rigid"}) == "rigid";
+  c.rigid = pick(o, "path", "rigid", {"rigid", "sphere"}) == "rigid";
   c.prune = pick(o, "prune", "true", {"true", "false"}) == "true";
   const std::string rows = pick(o, "rows", "plain", {"plain", "prefetch", "entries"});
   c.rows_prefetch = rows == "prefetch";
