@@ -2,12 +2,17 @@
 # scripts/reduced_cpu.sh and scripts/ab_run.sh on the CPU): a run
 # directory travels between calls as runs/carry/<name>.tar.gz (carried in) and $OUT/<name>.tar.gz (brought back).
 
-# Unpacks runs/carry/NAME.tar.gz into /tmp when it was carried; prints the --resume argument for claydem then.
+# Unpacks runs/carry/NAME.tar.gz into /tmp when it was carried, or else copies a resumable run kept in the tree
+# ($KEPT/NAME with a checkpoint and no final_poses.csv; KEPT defaults to bench/study_runs/reduced_gpu, where
+# `RESUMABLE=1 scripts/keep_run.sh` puts them); prints the --resume argument for claydem then.
 carry_unpack() {
-  local name=$1
+  local name=$1 kept=$ROOT/${KEPT:-bench/study_runs/reduced_gpu}/$1
   rm -rf "/tmp/$name"
   if [[ -f $ROOT/runs/carry/$name.tar.gz ]]; then
     tar -xzf "$ROOT/runs/carry/$name.tar.gz" -C /tmp
+    echo "--resume /tmp/$name"
+  elif [[ -f $kept/checkpoint.bin && ! -f $kept/final_poses.csv ]]; then
+    cp -r "$kept" "/tmp/$name"
     echo "--resume /tmp/$name"
   fi
 }

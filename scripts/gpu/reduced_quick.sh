@@ -2,7 +2,8 @@
 # Issue 12 on the device: the CI cases' protocol (cases/ci/*.toml, the quick preset that the speed-accuracy
 # study measured at CI size) at the reduced size (5 um x 10 um cylinder, solid fraction 0.06 -> ~450
 # platelets), several runs one after another in one call, each for at most its share of the call's seconds.
-# Each run resumes from runs/carry/<name>.tar.gz when that was carried, and is packed back under $OUT as
+# Each run resumes from runs/carry/<name>.tar.gz when that was carried (or else from a resumable run kept in
+# bench/study_runs/reduced_gpu; a finished one kept there is skipped), and is packed back under $OUT as
 # <name>.tar.gz (snapshots left out when the pack would exceed 15 MB); one log per run, all in runs.log.
 # Carry [".deps/bin", ".deps/rt", "runs/carry"]; put the returned tarballs into runs/carry/ here.
 # SIZE=paper runs the full size instead (10 um x 20 um cylinder -> ~3600 platelets; names pq_*).
@@ -23,6 +24,11 @@ for item in "${list[@]}"; do
   letter=${item%%:*} seed=${item#*:}
   size_variant "$letter" "$seed"
   run=/tmp/$name
+  if [[ ! -f $ROOT/runs/carry/$name.tar.gz && -f $ROOT/${KEPT:-bench/study_runs/reduced_gpu}/$name/final_poses.csv ]]; then
+    echo "== $name: finished already (${KEPT:-bench/study_runs/reduced_gpu}/$name)" | tee -a "$LOGS/runs.log"
+    remaining=$(( remaining - 1 ))
+    continue
+  fi
   args=("${size_args[@]}")
   read -ra resume <<< "$(carry_unpack "$name")"
   args+=("${resume[@]}")
