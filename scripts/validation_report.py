@@ -48,6 +48,15 @@ def resolved_case(path):
     return (name.group(1) if name else os.path.basename(path.rstrip("/"))), (preset.group(1) if preset else "none")
 
 
+def resolved_seed(path):
+    """run.seed from case.resolved.toml (None if absent)."""
+    f = os.path.join(path, "case.resolved.toml")
+    text = open(f).read() if os.path.exists(f) else ""
+    run_table = re.search(r"^\[run\]\s*$(.*?)(?=^\[)", text + "\n[", re.M | re.S)
+    m = re.search(r"^\s*seed\s*=\s*(\d+)", run_table.group(1) if run_table else "", re.M)
+    return int(m.group(1)) if m else None
+
+
 class CaseRun(mf.Run):
     def __init__(self, path):
         name, preset = resolved_case(path)
@@ -55,7 +64,8 @@ class CaseRun(mf.Run):
         if not m:
             raise SystemExit(f"{path}: cannot tell the case and size (run.name '{name}' is not like ci_B)")
         self.size, self.case, self.preset = m.group(1), m.group(2), preset
-        super().__init__(path, label=f"{self.case} ({self.size}, {preset})")
+        self.seed = resolved_seed(path)
+        super().__init__(path, label=f"{self.case} ({self.size}, {preset}, seed {self.seed})")
         self.where = f"`{os.path.relpath(path, ROOT)}` ({preset})"
         log = os.path.join(self.path, "run.log")
         g = re.search(r"backend [^\n]*?, (\d+) platelets \(", open(log).read()) if os.path.exists(log) else None
@@ -196,7 +206,7 @@ def run_facts(r):
         if u and sy:
             cpu = f"{float(u.group(1)) + float(sy.group(1)):.0f}"
     settle = (f"{st['e']:.3g}, {'met' if st['met'] else 'NOT met'}, {st['t']:.4g}" if st else "not finished")
-    return [r.where, r.case, str(r.n_platelets), r.preset, produced, settle,
+    return [r.where, r.case, str(r.seed), str(r.n_platelets), r.preset, produced, settle,
             f"{sum(1 for x in loads if x[2])}/{len(loads)}, {'/'.join(dict.fromkeys(mt[1:])) if len(mt) > 1 else '?'}",
             f"{wall:.0f}", cpu]
 
@@ -427,8 +437,12 @@ def rows_for_size(size, runs):
     # 13 fractal dimension
     claim = "stack-size distribution approaches fractal dimension 2.5"
     vals = []
+    unloaded = []
     for case, r in sorted(runs.items()):
         j, snap = r.analysis_json("peak")
+        if j and "kPa" not in (snap or ""):  # only the settled snapshot: the claim is about the loaded sample
+            unloaded.append(case)
+            continue
         if j:
             fit = j.get("fractal", j.get("fractal_fit", {})) or {}
             d = fit.get("D")
@@ -437,7 +451,8 @@ def rows_for_size(size, runs):
         value = "; ".join(f"{c}: {'no fit' if d is None else f'{d:.2f}'} ({n} sizes)" for c, d, n, _ in vals)
         ok = all(d is not None and abs(d - 2.5) <= 0.5 for _, d, _, _ in vals)
         row(claim, "≈ 2.5 (Fig 16)", value, ", ".join(f"{runs[c].where} {s}" for c, _, _, s in vals),
-            "agrees" if ok else "disagrees", "D at the highest stress's snapshot (claydem analyze); agrees if within ±0.5")
+            "agrees" if ok else "disagrees", "D at the highest stress's snapshot (claydem analyze); agrees if within ±0.5"
+            + (f"; not counted: {', '.join(unloaded)} (no load target reached)" if unloaded else ""))
     else:
         missing(claim, "≈ 2.5", ["A–F (analysed)"])
     # 15 no overlaps
@@ -473,6 +488,37 @@ def friction_row():
             "the paper states no load or definition; 0.07–0.30 at 1–5 nN (docs/CALIBRATION.md)")
 
 
+def seed_spread(cases):
+    """Markdown lines: for every case with runs of several seeds, e after settling and at each target per seed, and
+    the spread (max − min, and that over the mean), so that a claim's error can be told from sample-to-sample
+    spread. Empty when no case has two seeds."""
+    multi = {c: rs for c, rs in sorted(cases.items()) if len(rs) > 1}
+    if not multi:
+        return []
+    L = ["Sample-to-sample spread (the same case and preset, different `run.seed`; the claims rows below use the "
+         "first seed listed):", "",
+         "| case | stage | " + "e per seed | spread (max − min) | spread / mean |", "| --- | --- | --- | --- | --- |"]
+    for c, rs in multi.items():
+        stages = [("settled", [r.settle()["e"] if r.settle() else None for r in rs])]
+        keys = []
+        for r in rs:
+            for kind in ("load", "unload"):
+                for t, _, _ in r.targets(kind):
+                    if (kind, t) not in keys:
+                        keys.append((kind, t))
+        for kind, t in keys:
+            stages.append((f"{kind} {t:g} kPa", [dict((x, e) for x, e, _ in r.targets(kind)).get(t) for r in rs]))
+        for name, es in stages:
+            got = [e for e in es if e is not None]
+            per = ", ".join(f"{f3(e)} (s{r.seed})" for e, r in zip(es, rs))
+            if len(got) >= 2:
+                spread = max(got) - min(got)
+                L.append(f"| {c} | {name} | {per} | {spread:.3g} | {100 * spread / np.mean(got):.1f} % |")
+            else:
+                L.append(f"| {c} | {name} | {per} | – | – |")
+    return L + [""]
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("runs", nargs="+")
@@ -488,16 +534,24 @@ def main(argv=None):
             if not os.path.exists(os.path.join(p, "analysis", "summary.csv")):
                 subprocess.run([a.claydem, "analyze", p, "--threads", "1"], check=True, stdout=subprocess.DEVNULL)
     runs = [CaseRun(p) for p in a.runs]
-    by_size = {}
+    # Several seeds of a case at one size: the first one given makes the claims rows; all of them are in the runs
+    # table, the e-log sigma plot and the seed-spread table.
+    by_size, all_seeds = {}, {}
     for r in runs:
-        if r.case in by_size.setdefault(r.size, {}):
-            raise SystemExit(f"two runs of case {r.case} at size {r.size}: {by_size[r.size][r.case].path}, {r.path}")
-        by_size[r.size][r.case] = r
+        same = all_seeds.setdefault(r.size, {}).setdefault(r.case, [])
+        if any(o.seed == r.seed for o in same):
+            raise SystemExit(f"two runs of case {r.case} at size {r.size} with seed {r.seed}: {same[0].path}, {r.path}")
+        same.append(r)
+        by_size.setdefault(r.size, {}).setdefault(r.case, r)
     os.makedirs(a.out, exist_ok=True)
     pics = {}
     for size, rs in by_size.items():
         order = [rs[c] for c in sorted(rs)]
-        for name, fn in [("e_log_sigma", mf.fig_e_log_sigma), ("contacts", mf.fig_contacts),
+        every = [r for c in sorted(rs) for r in all_seeds[size][c]]
+        path = os.path.join(a.out, f"{size}_e_log_sigma.png")
+        mf.fig_e_log_sigma(every, path)
+        pics.setdefault(size, []).append(path)
+        for name, fn in [("contacts", mf.fig_contacts),
                          ("ff_separation", mf.fig_ff_separation), ("stack_sizes", mf.fig_stack_sizes),
                          ("stacks", mf.fig_stacks)]:
             path = os.path.join(a.out, f"{size}_{name}.png")
@@ -528,12 +582,14 @@ def main(argv=None):
                      "one seed. These rows test the pipeline and show trends at best; read them so.")
             L.append("")
         if rs:
-            L.append("| run | case | platelets | preset | produced by | settle: e, criterion, µs simulated | load/unload "
+            L.append("| run | case | seed | platelets | preset | produced by | settle: e, criterion, µs simulated | load/unload "
                      "targets reached (criterion met / all), max_time per target µs | wall s (stages.csv) | CPU s |")
-            L.append("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
-            for c, r in sorted(rs.items()):
-                L.append("| " + " | ".join(run_facts(r)) + " |")
+            L.append("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+            for c in sorted(rs):
+                for r in all_seeds[size][c]:
+                    L.append("| " + " | ".join(run_facts(r)) + " |")
             L.append("")
+            L += seed_spread(all_seeds[size])
         L.append("| claim | paper | claydem | run (preset) | verdict | why / test |")
         L.append("| --- | --- | --- | --- | --- | --- |")
         for claim, paper, value, where, verdict, why in rows_for_size(size, rs):

@@ -153,12 +153,15 @@ def note(ax, text):
 
 def fig_e_log_sigma(runs, out):
     fig, (ax, axk) = plt.subplots(1, 2, figsize=(10, 4.2))
-    any_comp = False
+    any_comp = any(r.compressed() for r in runs)
+    skipped = []
     for r in runs:
+        if any_comp and not r.compressed():  # settling only: its time axis does not belong on the sigma axis
+            skipped.append(r.label)
+            continue
         e, src = r.void_ratio()
         k0 = r.series.get("K0")
         if r.compressed():
-            any_comp = True
             sv = r.sigma_v(r.series)
             ok = sv > 0
             (line,) = ax.semilogx(sv[ok], e[ok], "-", lw=0.6, alpha=0.45, label=f"{r.label}: every series row")
@@ -193,6 +196,9 @@ def fig_e_log_sigma(runs, out):
         axk.axhline(0.85, color="0.6", ls="--", lw=1)
         axk.text(0.98, 0.85, "paper: 0.85", transform=axk.get_yaxis_transform(), ha="right", va="bottom", fontsize=7)
         note(axk, "dots: every series row (transients); markers: at each load step")
+        if skipped:
+            ax.text(0.02, 0.02, "not plotted (settling only so far): " + "; ".join(skipped), transform=ax.transAxes,
+                    fontsize=6, va="bottom")
     else:
         ax.set_xlabel("time (µs)")
         axk.set_xlabel("time (µs)")
