@@ -49,7 +49,8 @@ class CudaBackend final : public Backend {
   }
   ~CudaBackend() override {
     cudaStreamSynchronize(stream_);
-    if (graph_) cudaGraphExecDestroy(graph_);
+    for (StepGraph& g : step_graphs_)
+      if (g.exec) cudaGraphExecDestroy(g.exec);
     cudaFreeHost(pinned_);
     cudaStreamDestroy(stream_);
   }
@@ -208,9 +209,22 @@ class CudaBackend final : public Backend {
   DeviceArray<Vec3> snap_pos_, snap_vel_, snap_angmom_, snap_force_, snap_torque_;
   DeviceArray<Quat> snap_quat_;
   DeviceArray<double> snap_contact_, snap_wall_sum_;
-  cudaGraphExec_t graph_ = nullptr;
-  bool graph_valid_ = false;
-  Dynamics graph_dyn_{};
+  // Captured step sequences of 1, 2, 4, ..., kBatch steps (index log2 of the length). A batch of m steps is its
+  // snapshot kernel and then the graphs of m's binary digits, so every batch length the host asks for (the servo's
+  // 20 steps, the remainder before a platen rebuild) replays graphs; before session 11 only full 32-step batches
+  // did, and the reduced runs launched their other 92 % of batches kernel by kernel. A graph is recaptured (exec
+  // update in place) when the lists, the skin or the buffers changed since (invalidate_graphs) or the dynamics
+  // differ.
+  struct StepGraph {
+    cudaGraphExec_t exec = nullptr;
+    long long generation = -1;
+    Dynamics dyn{};
+  };
+  static constexpr int kStepGraphs = 6;  // 1 .. 32 steps
+  StepGraph step_graphs_[kStepGraphs];
+  long long graph_generation_ = 0;
+  void invalidate_graphs() { ++graph_generation_; }
+  void launch_step_graph(int log2_steps, const Dynamics& dyn);
   double last_pair_bound_ = 0, last_centre_bound_ = 0;
   // The rigid path's skin adapts to the motion (adapt_rigid_skin): the lists of a larger skin hold more
   // far-apart template pairs, which the rows kernel skips without a contribution, so the forces and the
@@ -227,7 +241,7 @@ class CudaBackend final : public Backend {
   // Host wall-time ledger (time_ledger()): seconds and counts per category since creation.
   struct Ledger {
     double advance = 0, batches = 0, replay = 0, rebuild = 0, capture = 0, report = 0, transfer = 0, scale = 0;
-    long long graph_launches = 0, plain_batches = 0, captures = 0, updates_failed = 0, rebuilds = 0,
+    long long graph_launches = 0, captures = 0, updates_failed = 0, rebuilds = 0,
               advance_calls = 0, reports = 0, transfers = 0, scales = 0, lookahead_rebuilds = 0,
               wall_rebuilds = 0, replay_rebuilds = 0, skin_changes = 0;
   } ledger_;
@@ -332,7 +346,7 @@ void CudaBackend::upload(const PlateletState& s) {
     snap_torque_.reserve(n_); snap_quat_.reserve(n_); snap_contact_.reserve(n_);
     walls_snap_.reserve(1);
     snap_wall_sum_.reserve(kMaxWalls * kWallStride);
-    graph_valid_ = false;  // buffers may have moved
+    invalidate_graphs();  // buffers may have moved
   }
   pos_.upload(s.pos.data(), n_, stream_);
   vel_.upload(s.vel.data(), n_, stream_);
@@ -726,7 +740,7 @@ void CudaBackend::rebuild_rigid() {
   // The bounds restart from the new reference poses.
   CLAYDEM_CUDA(cudaMemsetAsync(status_.get(), 0, 2 * sizeof(unsigned long long), stream_));
   last_pair_bound_ = last_centre_bound_ = 0;
-  graph_valid_ = false;
+  invalidate_graphs();
   sync();
 }
 
@@ -769,45 +783,48 @@ void CudaBackend::enqueue_rigid_step(const Dynamics& dyn) {
                 wall_sum_.get(), nullptr, stream_, true, status_.get());
 }
 
-// m steps after a snapshot; the full batch length replays one captured CUDA graph.
-void CudaBackend::run_rigid_batch(int m, const Dynamics& dyn) {
+// 2^log2_steps steps as one captured graph (captured again when stale).
+void CudaBackend::launch_step_graph(int log2_steps, const Dynamics& dyn) {
   auto same = [](const Dynamics& a, const Dynamics& b) {
     return a.dt == b.dt && a.gravity.x == b.gravity.x && a.gravity.y == b.gravity.y && a.gravity.z == b.gravity.z &&
            a.damping.local == b.damping.local && a.damping.viscous == b.damping.viscous;
   };
-  if (m == kBatch) {
-    if (!graph_valid_ || !same(dyn, graph_dyn_)) {
-      ScopeTimer timer(ledger_.capture);
-      ++ledger_.captures;
-      cudaGraph_t g;
-      CLAYDEM_CUDA(cudaStreamBeginCapture(stream_, cudaStreamCaptureModeThreadLocal));
-      launch_batch_begin(plate_view(), snapshot_view(), walls_dev_.get(), wall_sum_.get(), status_.get(), stream_);
-      for (int k = 0; k < kBatch; ++k) enqueue_rigid_step(dyn);
-      CLAYDEM_CUDA(cudaStreamEndCapture(stream_, &g));
-      // After a rebuild only the kernels' arguments change: update the executable graph in place, which costs far
-      // less than instantiating it again; instantiate when the topology changed (e.g. rows appeared).
-      bool updated = false;
-      if (graph_) {
-        updated = gpu::graph_exec_update(graph_, g);
-        if (!updated) {
-          ++ledger_.updates_failed;
-          (void)cudaGetLastError();
-          CLAYDEM_CUDA(cudaGraphExecDestroy(graph_));
-          graph_ = nullptr;
-        }
+  StepGraph& sg = step_graphs_[log2_steps];
+  if (sg.generation != graph_generation_ || !same(dyn, sg.dyn)) {
+    ScopeTimer timer(ledger_.capture);
+    ++ledger_.captures;
+    cudaGraph_t g;
+    CLAYDEM_CUDA(cudaStreamBeginCapture(stream_, cudaStreamCaptureModeThreadLocal));
+    for (int k = 0; k < (1 << log2_steps); ++k) enqueue_rigid_step(dyn);
+    CLAYDEM_CUDA(cudaStreamEndCapture(stream_, &g));
+    // After a rebuild only the kernels' arguments change: update the executable graph in place, which costs far
+    // less than instantiating it again; instantiate when the topology changed (e.g. rows appeared).
+    bool updated = false;
+    if (sg.exec) {
+      updated = gpu::graph_exec_update(sg.exec, g);
+      if (!updated) {
+        ++ledger_.updates_failed;
+        (void)cudaGetLastError();
+        CLAYDEM_CUDA(cudaGraphExecDestroy(sg.exec));
+        sg.exec = nullptr;
       }
-      if (!updated) CLAYDEM_CUDA(gpu::graph_instantiate(&graph_, g));
-      CLAYDEM_CUDA(cudaGraphDestroy(g));
-      graph_valid_ = true;
-      graph_dyn_ = dyn;
     }
-    CLAYDEM_CUDA(cudaGraphLaunch(graph_, stream_));
-    ++ledger_.graph_launches;
-  } else {
-    ++ledger_.plain_batches;
-    launch_batch_begin(plate_view(), snapshot_view(), walls_dev_.get(), wall_sum_.get(), status_.get(), stream_);
-    for (int k = 0; k < m; ++k) enqueue_rigid_step(dyn);
+    if (!updated) CLAYDEM_CUDA(gpu::graph_instantiate(&sg.exec, g));
+    CLAYDEM_CUDA(cudaGraphDestroy(g));
+    sg.generation = graph_generation_;
+    sg.dyn = dyn;
   }
+  CLAYDEM_CUDA(cudaGraphLaunch(sg.exec, stream_));
+  ++ledger_.graph_launches;
+}
+
+// m (1 .. kBatch) steps after a snapshot: the snapshot kernel, then one graph per binary digit of m, longest first
+// (the same kernels in the same order as m single steps).
+void CudaBackend::run_rigid_batch(int m, const Dynamics& dyn) {
+  static_assert(1 << (kStepGraphs - 1) == kBatch, "the step graphs cover every batch length up to kBatch");
+  launch_batch_begin(plate_view(), snapshot_view(), walls_dev_.get(), wall_sum_.get(), status_.get(), stream_);
+  for (int b = kStepGraphs - 1; b >= 0; --b)
+    if (m & (1 << b)) launch_step_graph(b, dyn);
   ++batches_;
 }
 
@@ -837,7 +854,7 @@ void CudaBackend::set_rigid_skin(double s) {
   rigid_skin_ = s;
   ++ledger_.skin_changes;
   build_template_grid();
-  graph_valid_ = false;  // the kernels' skin arguments changed
+  invalidate_graphs();  // the kernels' skin arguments changed
 }
 
 // Before a rebuild the motion forced. A larger skin makes lists last longer but steps dearer (more template
@@ -1076,7 +1093,7 @@ StepReport CudaBackend::report() {
 
 std::string CudaBackend::time_ledger() const {
   const Ledger& l = ledger_;
-  const long long batches = l.graph_launches + l.plain_batches;
+  const long long batches = batches_;
   std::string out;
   auto line = [&](const char* what, double sec, long long n, const char* unit) {
     char buf[200];
