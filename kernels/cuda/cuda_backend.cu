@@ -212,7 +212,8 @@ class CudaBackend final : public Backend {
   // Captured step sequences of 1, 2, 4, ..., kBatch steps (index log2 of the length). A batch of m steps is its
   // snapshot kernel and then the graphs of m's binary digits, so every batch length the host asks for (the servo's
   // 20 steps, the remainder before a platen rebuild) replays graphs; before session 11 only full 32-step batches
-  // did, and the reduced runs launched their other 92 % of batches kernel by kernel. A graph is recaptured (exec
+  // did, and the reduced runs launched nearly all their loading batches kernel by kernel (~20 us a step more than
+  // settling with graphs, bench/NOTES.md v7). A graph is recaptured (exec
   // update in place) when the lists, the skin or the buffers changed since (invalidate_graphs) or the dynamics
   // differ.
   struct StepGraph {
