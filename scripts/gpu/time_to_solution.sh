@@ -3,6 +3,8 @@
 # paths in the same run, so the baseline is on the same card), then `claydem run cases/reduced/B.toml` for
 # RUN_SECONDS on each path, reporting steps per second from its series. Logs under $OUT.
 #   STAGES="tests bench reduced" RUN_SECONDS=60 scripts/gpu/time_to_solution.sh
+# Profiles (ncu): "kernels" (every kernel of a dense bench step), "reduced_kernels" (of a reduced run's steps,
+# resumed from bench/study_runs/reduced_gpu/rq_${NCU_CASE:-D}_s${NCU_SEED:-11}), "ncu" (the rows kernel in depth).
 set -uo pipefail
 ROOT=$(cd "$(dirname "$0")/../.." && pwd)
 LOGS=${OUT:-$ROOT/out/gpu}
@@ -10,6 +12,20 @@ mkdir -p "$LOGS"
 export LD_LIBRARY_PATH=$ROOT/.deps/rt:$ROOT/.deps/bin:${LD_LIBRARY_PATH:-}
 BIN=$ROOT/.deps/bin
 STAGES=${STAGES:-tests bench reduced}
+# Duration and throughputs of each kernel an ncu --section SpeedOfLight log holds.
+kernel_table() {
+  python3 - "$1" <<'PY'
+import re, sys
+name = None
+for line in open(sys.argv[1]):
+    m = re.match(r"\s+(?:void\s+)?(?:\S*::)?(k_\w+)", line)
+    if m: name = m.group(1)
+    m = re.search(r"Duration\s+(\S+)\s+([\d.,]+)", line)
+    if m and name: print(f"{name:32s} {m.group(2):>10s} {m.group(1)}")
+    m = re.search(r"(Memory Throughput|Compute \(SM\) Throughput)\s+%\s+([\d.]+)", line)
+    if m and name: print(f"    {m.group(1)} {m.group(2)} %")
+PY
+}
 nvidia-smi -L
 for stage in $STAGES; do
   case $stage in
@@ -19,19 +35,16 @@ for stage in $STAGES; do
       "$BIN/bench_gpu" --csv "$LOGS/bench.csv" ${BENCH_ARGS:---cpu-steps 0} 2>&1 | tee "$LOGS/bench.log" ;;
     kernels)  # every kernel of one rigid-path dense step: duration and limiter (after the warm-up launches)
       CLAYDEM_BENCH_VARIANTS=1 ncu --clock-control none --kernel-name regex:'k_' --launch-skip ${NCU_SKIP:-400} --launch-count ${NCU_COUNT:-12} \
-        --section SpeedOfLight "$BIN/bench_gpu" --configs ${NCU_CONFIG:-dense} --steps 40 --warmup 2 --cpu-steps 0 > "$LOGS/kernels.log" 2>&1
-      python3 - "$LOGS/kernels.log" <<'PY'
-import re, sys
-name = None
-for line in open(sys.argv[1]):
-    m = re.match(r"\s+(k_\w+)", line)
-    if m: name = m.group(1)
-    m = re.search(r"Duration\s+(\S+)\s+([\d.,]+)", line)
-    if m and name: print(f"{name:32s} {m.group(2):>10s} {m.group(1)}")
-    m = re.search(r"(Memory Throughput|Compute \(SM\) Throughput)\s+%\s+([\d.]+)", line)
-    if m and name: print(f"    {m.group(1)} {m.group(2)} %")
-PY
-      ;;
+        --section SpeedOfLight "$BIN/bench_gpu" --configs ${NCU_CONFIG:-dense} --steps 200 --warmup 2 --cpu-steps 0 > "$LOGS/kernels.log" 2>&1
+      kernel_table "$LOGS/kernels.log" ;;
+    reduced_kernels)  # the same for the steps of a reduced run, resumed for a short while from a kept run directory
+      source "$ROOT/scripts/gpu/carry_run.sh"
+      size_variant "${NCU_CASE:-D}" "${NCU_SEED:-11}"
+      rm -rf "/tmp/ncu_$name" && cp -r "$ROOT/bench/study_runs/reduced_gpu/$name" "/tmp/ncu_$name"
+      timeout 240 ncu --clock-control none --kernel-name regex:'k_' --launch-skip ${NCU_SKIP:-3000} --launch-count ${NCU_COUNT:-14} \
+        --section SpeedOfLight "$BIN/claydem" run "$ROOT/cases/ci/${NCU_CASE:-D}.toml" --out "/tmp/ncu_$name" \
+        --resume "/tmp/ncu_$name" --backend cuda --max-hours 0.01 "${size_args[@]}" > "$LOGS/reduced_kernels.log" 2>&1
+      kernel_table "$LOGS/reduced_kernels.log" ;;
     ncu)  # the limiter of the rigid rows kernel on the dense configuration (one launch)
       CLAYDEM_BENCH_VARIANTS=1 ncu --clock-control none --kernel-name regex:${NCU_KERNEL:-k_rigid_rows} --launch-skip 5 --launch-count 1 \
         --section SpeedOfLight --section MemoryWorkloadAnalysis --section ComputeWorkloadAnalysis --section Occupancy \
