@@ -240,8 +240,19 @@ def log_sigma_shift(a, b):
                                f"{a.case} {met(a)}, {b.case} {met(b)})")
 
 
-def rows_for_size(size, runs):
-    """The claims table rows for one size from its runs {case: CaseRun}."""
+def merge_gap(ra, rb):
+    """(lowest, highest common load target, relative |e_A - e_B| at each) of two runs, or None."""
+    a, b = dict((t, e) for t, e, _ in ra.targets("load")), dict((t, e) for t, e, _ in rb.targets("load"))
+    common = sorted(set(a) & set(b))
+    if not common:
+        return None
+    rel = lambda t: abs(a[t] - b[t]) / (0.5 * (a[t] + b[t]))
+    return common[0], common[-1], rel(common[0]), rel(common[-1])
+
+
+def rows_for_size(size, runs, seeds=None):
+    """The claims table rows for one size from its runs {case: CaseRun}; seeds {case: [CaseRun, ...]} adds the
+    other seeds' value where a claim compares two cases run at the same seeds."""
     R = []
 
     def row(claim, paper, value, where, verdict, why):
@@ -267,17 +278,27 @@ def rows_for_size(size, runs):
     # 3 A and B merge above ~10 kPa
     claim = "A and B lines merge above ~10 kPa"
     if "A" in runs and "B" in runs and runs["A"].targets("load") and runs["B"].targets("load"):
-        a, b = dict((t, e) for t, e, _ in runs["A"].targets("load")), dict((t, e) for t, e, _ in runs["B"].targets("load"))
-        common = sorted(set(a) & set(b))
-        if common:
-            top, low = common[-1], common[0]
-            d_top = abs(a[top] - b[top]) / (0.5 * (a[top] + b[top]))
-            d_low = abs(a[low] - b[low]) / (0.5 * (a[low] + b[low]))
+        gap = merge_gap(runs["A"], runs["B"])
+        if gap:
+            low, top, d_low, d_top = gap
             ok = top >= 10 and d_top <= 0.1
             # No common target at or above 10 kPa (a run stopped early): the claim is not measured, not refuted.
             verdict = ("agrees" if ok else "disagrees") if top >= 10 else "not measured"
-            row(claim, "merge (Fig 7a)", f"|e_A − e_B| / mean: {100 * d_low:.0f} % at {low:g} kPa, {100 * d_top:.0f} % "
-                f"at {top:g} kPa", f"{runs['A'].where}, {runs['B'].where}", verdict,
+            value = (f"abs(e_A − e_B) / mean: {100 * d_low:.0f} % at {low:g} kPa, {100 * d_top:.0f} % at {top:g} kPa "
+                     f"(seed {runs['A'].seed})")
+            where = f"{runs['A'].where}, {runs['B'].where}"
+            # The same claim at the other seeds both cases were run at: one seed's verdict may be spread.
+            verdicts = {verdict}
+            for ra in (seeds or {}).get("A", [])[1:]:
+                rb = next((x for x in (seeds or {}).get("B", []) if x.seed == ra.seed), None)
+                g = merge_gap(ra, rb) if rb else None
+                if g and g[1] >= 10:
+                    value += f"; seed {ra.seed}: {100 * g[3]:.0f} % at {g[1]:g} kPa"
+                    where += f", {ra.where}, {rb.where}"
+                    verdicts.add("agrees" if g[3] <= 0.1 else "disagrees")
+            if len(verdicts) > 1:
+                verdict = "undecided (the seeds disagree)"
+            row(claim, "merge (Fig 7a)", value, where, verdict,
                 "merged = within 10 % at the highest common target ≥ 10 kPa")
         else:
             missing(claim, "merge (Fig 7a)", ["A", "B (common targets)"])
@@ -388,7 +409,7 @@ def rows_for_size(size, runs):
             f"range: {de_load:+.3g}); FF {ff_top[-1] if ff_top else '–'}→{ff_end[-1] if ff_end else '–'} "
             f"({top_t:g}→{end_t:g} kPa)",
             r.where, "agrees" if ok else "disagrees",
-            "stiff = unloading Δe < 20 % of loading Δe over the same stress range; unchanged = |ΔFF| ≤ 10 %")
+            "stiff = unloading Δe < 20 % of loading Δe over the same stress range; unchanged = abs(ΔFF) ≤ 10 %")
     # 10-11 FF separations
     for which, paper, when in (("peak", "≈ 0.0015 µm at 1280 kPa", "at the highest stress"),
                                ("last", "≈ 0.002 µm after unloading", "after unloading")):
@@ -481,7 +502,7 @@ def friction_row():
     if not m:
         return ("platelet sliding friction", "0.03–0.05", "–", "–", "not measured", f"{p} missing")
     peak = float(m.group(2).rstrip(","))
-    return ("platelet sliding friction (peak F_t/N at N = |F_A| = 10 nN, FF, case B law)", "0.03–0.05",
+    return ("platelet sliding friction (peak F_t/N at N = abs(F_A) = 10 nN, FF, case B law)", "0.03–0.05",
             f"{peak:.3g} (mean over the path {m.group(1).rstrip(',')})",
             "`cases/paper/laws/shear_B.txt` (`claydem calibrate --targets B --shear --shear-loads 1 2 5 10`)",
             "agrees" if 0.03 <= peak <= 0.05 else "disagrees",
@@ -592,7 +613,7 @@ def main(argv=None):
             L += seed_spread(all_seeds[size])
         L.append("| claim | paper | claydem | run (preset) | verdict | why / test |")
         L.append("| --- | --- | --- | --- | --- | --- |")
-        for claim, paper, value, where, verdict, why in rows_for_size(size, rs):
+        for claim, paper, value, where, verdict, why in rows_for_size(size, rs, all_seeds.get(size)):
             L.append(f"| {claim} | {paper} | {value} | {where} | **{verdict}** | {why} |")
         if size == "ci":
             claim, paper, value, where, verdict, why = friction_row()
