@@ -434,22 +434,37 @@ __global__ void k_batch_restore(PlateletsView p, Snapshot snap, WallsView* walls
   p.rot[i] = rotation_matrix(snap.quat[i]);
 }
 
+// Calls f with the law form as a compile-time constant (std::integral_constant<int, form>).
+template <class F>
+void with_law_form(LawForm form, F&& f) {
+  switch (form) {
+    case LawForm::Fixed65Logistic:
+      f(std::integral_constant<int, static_cast<int>(LawForm::Fixed65Logistic)>{});
+      break;
+    case LawForm::Fixed65:
+      f(std::integral_constant<int, static_cast<int>(LawForm::Fixed65)>{});
+      break;
+    default:
+      f(std::integral_constant<int, static_cast<int>(LawForm::General)>{});
+  }
+}
+
 template <bool Fixed, bool Energy, bool Prefetch>
 void rows_dispatch_law(LawForm form, const RigidRowsView& rv, const RigidPairsView& pv, const PlateletsView& p,
                        const TemplateView& t, const LawTable& law, const AccView& acc, cudaStream_t s) {
   const int nb = blocks(rv.n, 256);
-  constexpr int kLogistic = static_cast<int>(LawForm::Fixed65Logistic), k65 = static_cast<int>(LawForm::Fixed65),
-                kGeneral = static_cast<int>(LawForm::General);
-  switch (form) {
-    case LawForm::Fixed65Logistic:
-      k_rigid_rows<Fixed, Energy, kLogistic, Prefetch><<<nb, 256, 0, s>>>(rv, pv, p, t, law, acc);
-      break;
-    case LawForm::Fixed65:
-      k_rigid_rows<Fixed, Energy, k65, Prefetch><<<nb, 256, 0, s>>>(rv, pv, p, t, law, acc);
-      break;
-    default:
-      k_rigid_rows<Fixed, Energy, kGeneral, Prefetch><<<nb, 256, 0, s>>>(rv, pv, p, t, law, acc);
-  }
+  with_law_form(form, [&](auto L) {
+    k_rigid_rows<Fixed, Energy, decltype(L)::value, Prefetch><<<nb, 256, 0, s>>>(rv, pv, p, t, law, acc);
+  });
+}
+
+template <bool Fixed, bool Energy>
+void entries_dispatch_law(LawForm form, const RigidRowsView& rv, const RigidPairsView& pv, const PlateletsView& p,
+                          const TemplateView& t, const LawTable& law, const AccView& acc, cudaStream_t s) {
+  const int nb = blocks(rv.n_entries, 256);
+  with_law_form(form, [&](auto L) {
+    k_rigid_entries<Fixed, Energy, decltype(L)::value><<<nb, 256, 0, s>>>(rv, pv, p, t, law, acc);
+  });
 }
 
 }  // namespace
@@ -518,24 +533,6 @@ void launch_fill_entries(const RigidRowsView& rv, const int* entry_offset, cudaS
   if (rv.n == 0) return;
   k_fill_entries<<<blocks(rv.n, 256), 256, 0, s>>>(rv, entry_offset);
   CLAYDEM_CUDA_LAUNCH("k_fill_entries");
-}
-
-template <bool Fixed, bool Energy>
-void entries_dispatch_law(LawForm form, const RigidRowsView& rv, const RigidPairsView& pv, const PlateletsView& p,
-                          const TemplateView& t, const LawTable& law, const AccView& acc, cudaStream_t s) {
-  const int nb = blocks(rv.n_entries, 256);
-  constexpr int kLogistic = static_cast<int>(LawForm::Fixed65Logistic), k65 = static_cast<int>(LawForm::Fixed65),
-                kGeneral = static_cast<int>(LawForm::General);
-  switch (form) {
-    case LawForm::Fixed65Logistic:
-      k_rigid_entries<Fixed, Energy, kLogistic><<<nb, 256, 0, s>>>(rv, pv, p, t, law, acc);
-      break;
-    case LawForm::Fixed65:
-      k_rigid_entries<Fixed, Energy, k65><<<nb, 256, 0, s>>>(rv, pv, p, t, law, acc);
-      break;
-    default:
-      k_rigid_entries<Fixed, Energy, kGeneral><<<nb, 256, 0, s>>>(rv, pv, p, t, law, acc);
-  }
 }
 
 void launch_rigid_entries(const RigidRowsView& rv, const RigidPairsView& pv, const PlateletsView& p,
