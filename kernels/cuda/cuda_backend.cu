@@ -213,9 +213,8 @@ class CudaBackend final : public Backend {
   // snapshot kernel and then the graphs of m's binary digits, so every batch length the host asks for (the servo's
   // 20 steps, the remainder before a platen rebuild) replays graphs; before session 11 only full 32-step batches
   // did, and the reduced runs launched nearly all their loading batches kernel by kernel (~20 us a step more than
-  // settling with graphs, bench/NOTES.md v7). A graph is recaptured (exec
-  // update in place) when the lists, the skin or the buffers changed since (invalidate_graphs) or the dynamics
-  // differ.
+  // settling with graphs, bench/NOTES.md v7). A graph is recaptured (exec update in place) when the lists, the
+  // skin or the buffers changed since (invalidate_graphs) or the dynamics differ.
   struct StepGraph {
     cudaGraphExec_t exec = nullptr;
     long long generation = -1;
@@ -225,6 +224,15 @@ class CudaBackend final : public Backend {
   StepGraph step_graphs_[kStepGraphs];
   long long graph_generation_ = 0;
   void invalidate_graphs() { ++graph_generation_; }
+  // The rigid path's template-pair kernel the options chose (rows, prefetching rows, or entries).
+  void launch_rows(const RigidPairsView& rp, const PlateletsView& pv, const TemplateView& tv, const AccView& av,
+                   bool energy) {
+    if (opt_.rows_entries)
+      launch_rigid_entries(rows_view(), rp, pv, tv, setup_.law, av, fixed(), energy, law_form_used(), stream_);
+    else
+      launch_rigid_rows(rows_view(), rp, pv, tv, setup_.law, av, fixed(), energy, law_form_used(), opt_.rows_prefetch,
+                        stream_);
+  }
   void launch_step_graph(int log2_steps, const Dynamics& dyn);
   double last_pair_bound_ = 0, last_centre_bound_ = 0;
   // The rigid path's skin adapts to the motion (adapt_rigid_skin): the lists of a larger skin hold more
@@ -753,11 +761,7 @@ void CudaBackend::evaluate_rigid(bool energy) {
   const TemplateView tv = tmpl_view();
   const AccView av = acc_view();
   launch_rigid_pose(pairs_view(), pv, setup_.tmpl.bounding_radius, rigid_skin_, status_.get(), stream_);
-  if (opt_.rows_entries)
-    launch_rigid_entries(rows_view(), pairs_view(), pv, tv, setup_.law, av, fixed(), energy, law_form_used(), stream_);
-  else
-    launch_rigid_rows(rows_view(), pairs_view(), pv, tv, setup_.law, av, fixed(), energy, law_form_used(),
-                      opt_.rows_prefetch, stream_);
+  launch_rows(pairs_view(), pv, tv, av, energy);
   launch_rigid_scatter(pairs_view(), pv, av, fixed(), status_.get(), stream_);
   launch_wall_forces(wall_items_.get(), n_wall_items_, pv, tv, walls_dev_.get(), setup_.law, av, fixed(), energy,
                      stream_);
@@ -772,11 +776,7 @@ void CudaBackend::enqueue_rigid_step(const Dynamics& dyn) {
   const RigidPairsView rp = pairs_view();
   launch_rigid_kick_drift(pv, tv, dyn, 0.5 * rigid_skin_, walls_dev_.get(), av, status_.get(), stream_);
   launch_rigid_pose(rp, pv, setup_.tmpl.bounding_radius, rigid_skin_, status_.get(), stream_);
-  if (opt_.rows_entries)
-    launch_rigid_entries(rows_view(), rp, pv, tv, setup_.law, av, fixed(), false, law_form_used(), stream_);
-  else
-    launch_rigid_rows(rows_view(), rp, pv, tv, setup_.law, av, fixed(), false, law_form_used(), opt_.rows_prefetch,
-                      stream_);
+  launch_rows(rp, pv, tv, av, false);
   launch_rigid_scatter(rp, pv, av, fixed(), status_.get(), stream_);
   launch_wall_forces(wall_items_.get(), n_wall_items_, pv, tv, walls_dev_.get(), setup_.law, av, fixed(), false,
                      stream_);
