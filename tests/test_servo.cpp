@@ -183,4 +183,59 @@ servo = { alpha = 0.5, speed_fraction = 0.03, interval = 20 }
   EXPECT_LT(worst, 0.25) << "overshoot " << worst * 100 << " % of the target";
 }
 
+// The platen stiffness the servo uses every period: summed per platelet in parallel with a plane pre-filter; it
+// must count the same spheres and sum to the serial sphere-by-sphere value (brute force, here) for platelets
+// lying on, tilted against and floating above a plane, and against the cylinder (no pre-filter there).
+TEST(Servo, WallStiffnessMatchesBruteForce) {
+  Case c = experiment_case_from_text(std::string("include = [\"") + CLAYDEM_SOURCE_DIR +
+                                         "/cases/paper/laws/B.toml\"]\n[scene]\nsource = \"explicit\"\n"
+                                         "[[scene.platelet]]\npos = [0.0, 0.0, 0.0]\n",
+                                     "lawB.toml");
+  const PlateletTemplate t = make_template(c);
+  const LawTable law = make_law_table(c);
+  const double cut = law.shape.cutoff, s0 = 0.002;
+  Wall top;
+  top.type = WallType::Plane;
+  top.point = {0, 0, 3.0};
+  top.normal = {0, 0, -1};
+  Wall cyl;
+  cyl.type = WallType::CylinderInside;
+  cyl.point = {0, 0, 0};
+  cyl.radius = 2.5;
+  PlateletState s;
+  const double half_thickness = 0.5 * (*std::max_element(t.radius.begin(), t.radius.end())) * 2;
+  for (int k = 0; k < 90; ++k) {
+    const double tilt = (k % 9) * 0.02, az = 0.7 * k;
+    const Quat q = quat_from_axis_angle(Vec3{std::cos(az), std::sin(az), 0}, tilt);
+    const double rho = 2.5 - 0.5 - s0 - 0.001 * (k % 5);  // rims at the cylinder, some in reach
+    const Vec3 x{rho * std::cos(1.3 * k), rho * std::sin(1.3 * k), 3.0 - half_thickness - s0 - 0.002 * (k % 7)};
+    s.add(x, q);
+  }
+  s.add(Vec3{0, 0, 1.0}, Quat{1, 0, 0, 0});  // far from both
+  for (const Wall* w : {&top, &cyl}) {
+    double k_ref = 0;
+    int n_ref = 0;
+    for (int p = 0; p < s.count(); ++p) {
+      const Mat3 R = rotation_matrix(s.quat[p]);
+      bool any = false;
+      for (int i = 0; i < t.count(); ++i) {
+        Vec3 dir;
+        const double r = wall_separation(static_cast<int>(w->type), w->point, w->normal, w->radius,
+                                         s.pos[p] + R * t.offsets_of_platelet(s.id[p])[i], t.radius[i], dir);
+        if (r >= cut) continue;
+        any = true;
+        k_ref += std::max(0.0, law_stiffness(law.cls[wall_class(t.kind[i])], law.shape, r));
+      }
+      n_ref += any;
+    }
+    int n = -1;
+    const double k = wall_tangent_stiffness(t, law, s, *w, &n);
+    EXPECT_GT(n_ref, 10) << "the configuration must put platelets in reach of the wall";
+    EXPECT_LT(n_ref, s.count());
+    EXPECT_EQ(n, n_ref);
+    EXPECT_NEAR(k, k_ref, 1e-12 * k_ref);
+    EXPECT_EQ(wall_tangent_stiffness(t, law, s, *w), k) << "the same value on every call (fixed summation order)";
+  }
+}
+
 }  // namespace claydem::test

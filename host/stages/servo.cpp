@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <vector>
 
 #include "timestep.hpp"
 
@@ -44,26 +45,45 @@ double servo_filter_step(double filtered, double sigma, double period, double fi
   return filtered + (1 - std::exp(-period / filter_time)) * (sigma - filtered);
 }
 
+// Summed per platelet, in parallel, and then over the platelets in their order: the same value whatever the
+// number of threads. This runs every servo period (20 steps) on the host; in series it took 0.35-0.38 ms for the
+// 28-35 platelets touching the platen of reduced case D (2-core CPU), half a GPU step's time per step.
 double wall_tangent_stiffness(const PlateletTemplate& t, const LawTable& law, const PlateletState& s,
                               const Wall& w, int* touching) {
   const double cut = law.shape.cutoff;
-  double k = 0;
-  int n = 0;
-  for (int p = 0; p < s.count(); ++p) {
+  const int n_plate = s.count();
+  std::vector<double> k_of(n_plate, 0.0);
+  std::vector<char> touches(n_plate, 0);
+#pragma omp parallel for schedule(dynamic, 4) if (n_plate > 64)
+  for (int p = 0; p < n_plate; ++p) {
     Vec3 dir;
     const double c = wall_separation(static_cast<int>(w.type), w.point, w.normal, w.radius, s.pos[p], 0.0, dir);
     if (c > t.bounding_radius + cut) continue;
     const Mat3 R = rotation_matrix(s.quat[p]);
+    double k = 0;
     bool any = false;
     const Vec3* off = t.offsets_of_platelet(s.id[p]);
+    // A plane's separation is affine in the template offset: the body-frame normal gives each sphere's a
+    // cheap lower bound, with a margin far above rounding, so only spheres near the wall take the exact form.
+    const bool plane = w.type == WallType::Plane;
+    const Vec3 nb = transpose_mul(R, w.normal);
+    const double base = dot(s.pos[p] - w.point, w.normal);
     for (int i = 0; i < t.count(); ++i) {
+      if (plane && base + dot(nb, off[i]) - t.radius[i] >= cut + 1e-9) continue;
       const double r = wall_separation(static_cast<int>(w.type), w.point, w.normal, w.radius, s.pos[p] + R * off[i],
                                        t.radius[i], dir);
       if (r >= cut) continue;
       any = true;
       k += std::max(0.0, law_stiffness(law.cls[wall_class(t.kind[i])], law.shape, r));
     }
-    n += any;
+    k_of[p] = k;
+    touches[p] = any;
+  }
+  double k = 0;
+  int n = 0;
+  for (int p = 0; p < n_plate; ++p) {
+    k += k_of[p];
+    n += touches[p];
   }
   if (touching) *touching = n;
   return k;

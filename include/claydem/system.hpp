@@ -41,6 +41,19 @@ struct Wall {
   double speed = 0;
 };
 
+// Whether two wall lists place the same surfaces (speeds aside): forces depend on where walls are, not on how
+// fast they move, so a servo that only sets a platen's speed leaves the evaluated forces valid.
+inline bool same_wall_geometry(const std::vector<Wall>& a, const std::vector<Wall>& b) {
+  if (a.size() != b.size()) return false;
+  for (size_t i = 0; i < a.size(); ++i) {
+    const Wall &x = a[i], &y = b[i];
+    if (x.type != y.type || x.radius != y.radius || x.point.x != y.point.x || x.point.y != y.point.y ||
+        x.point.z != y.point.z || x.normal.x != y.normal.x || x.normal.y != y.normal.y || x.normal.z != y.normal.z)
+      return false;
+  }
+  return true;
+}
+
 // Separation of a sphere from a wall and the unit vector along which a repulsive force pushes it.
 CLAYDEM_HD double wall_separation(int type, Vec3 point, Vec3 normal, double wall_radius, Vec3 x,
                                   double sphere_radius, Vec3& push_dir) {

@@ -92,8 +92,9 @@ void CpuBackend::download(PlateletState& s) {
 
 void CpuBackend::set_walls(const std::vector<Wall>& walls) {
   if (walls.size() != walls_.size()) throw std::invalid_argument("set_walls: the number of walls changed");
+  const bool moved = !same_wall_geometry(walls, walls_);
   walls_ = walls;
-  forces_valid_ = false;
+  if (moved) forces_valid_ = false;  // a speed alone (the servo's every period) changes no force
 }
 
 void CpuBackend::reset_guards() {

@@ -394,9 +394,10 @@ void CudaBackend::download(PlateletState& s) {
 
 void CudaBackend::set_walls(const std::vector<Wall>& walls) {
   if (walls.size() != walls_.size()) throw std::invalid_argument("set_walls: the number of walls changed");
+  const bool moved = !same_wall_geometry(walls, walls_);
   walls_ = walls;
   upload_walls();
-  forces_valid_ = false;
+  if (moved) forces_valid_ = false;  // a speed alone (the servo's every period) changes no force
 }
 
 bool CudaBackend::walls_need_rebuild() const {
