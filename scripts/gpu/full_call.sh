@@ -14,6 +14,13 @@ export CLAYDEM_BENCH_VARIANTS=${CLAYDEM_BENCH_VARIANTS:-3}
 if [[ -n ${FIRST:-} ]]; then
   STAGES="$FIRST" timeout "${FIRST_SECONDS:-330}" bash "$ROOT/scripts/gpu/time_to_solution.sh"
 fi
+# FALLBACK_BUNDLE (a tarball of earlier binaries, carried too): if the new binaries failed a GPU test, the runs use
+# the earlier ones, so a call's run time is not spent on physics a test has just refuted.
+if [[ -n ${FALLBACK_BUNDLE:-} && -f ${OUT:-$ROOT/out/gpu}/gpu_tests.log ]] &&
+   grep -q "FAILED" "${OUT:-$ROOT/out/gpu}/gpu_tests.log"; then
+  echo "full_call: a GPU test failed: the runs use the binaries of $FALLBACK_BUNDLE"
+  tar -C "$ROOT/.deps" -xzf "$ROOT/$FALLBACK_BUNDLE"
+fi
 left=$(( ${CALL_SECONDS:-565} - ($(date +%s) - t0) ))
 echo "full_call: ${left} s left for the runs ${RUNS:-B:11}"
 RUNS=${RUNS:-B:11} SECONDS_=$left PATH_=${PATH_:-rigid} bash "$ROOT/scripts/gpu/reduced_quick.sh"
