@@ -45,6 +45,20 @@ for stage in $STAGES; do
         --section SpeedOfLight "$BIN/claydem" run "$ROOT/cases/ci/${NCU_CASE:-D}.toml" --out "/tmp/ncu_$name" \
         --resume "/tmp/ncu_$name" --backend cuda --max-hours 0.01 "${size_args[@]}" > "$LOGS/reduced_kernels.log" 2>&1
       kernel_table "$LOGS/reduced_kernels.log" ;;
+    ab)  # the same-card baseline: a kept reduced run resumed for AB_SECONDS by the earlier binaries (FALLBACK_BUNDLE)
+         # and by these, one after the other; steps done and the run.log ledger of each
+      source "$ROOT/scripts/gpu/carry_run.sh"
+      size_variant "${AB_CASE:-F}" "${AB_SEED:-11}"
+      rm -rf /tmp/ab_old && mkdir -p /tmp/ab_old && tar -C /tmp/ab_old -xzf "$ROOT/${FALLBACK_BUNDLE:?ab needs FALLBACK_BUNDLE}"
+      for which in old new; do
+        bin=$BIN; [[ $which == old ]] && bin=/tmp/ab_old/bin
+        rm -rf "/tmp/ab_$name" && cp -r "$ROOT/bench/study_runs/reduced_gpu/$name" "/tmp/ab_$name"
+        LD_LIBRARY_PATH=$(dirname "$bin")/rt:$LD_LIBRARY_PATH timeout $(( ${AB_SECONDS:-45} + 60 )) "$bin/claydem" run \
+          "$ROOT/cases/ci/${AB_CASE:-F}.toml" --out "/tmp/ab_$name" --resume "/tmp/ab_$name" --backend cuda \
+          --max-hours "$(python3 -c "print(${AB_SECONDS:-45}/3600)")" "${size_args[@]}" > "$LOGS/ab_$which.log" 2>&1
+        echo "ab $which ($bin): exit $?"
+        grep -E "resuming .* at step|checkpoint written|advance \(all\)|batches \(|captures|report\(\)|download\(\)" "$LOGS/ab_$which.log"
+      done ;;
     ncu)  # the limiter of the rigid rows kernel on the dense configuration (one launch)
       CLAYDEM_BENCH_VARIANTS=1 ncu --clock-control none --kernel-name regex:${NCU_KERNEL:-k_rigid_rows} --launch-skip 5 --launch-count 1 \
         --section SpeedOfLight --section MemoryWorkloadAnalysis --section ComputeWorkloadAnalysis --section Occupancy \
