@@ -286,9 +286,11 @@ __device__ __forceinline__ void row_values(const Vec3& G, double fs, const Vec3&
 
 // Prefetch: the partner loop loads the next partner's template record (and the index after it) before it
 // evaluates the current one, so a row's memory latency overlaps its arithmetic; the sums are the same, in the
-// same order. More registers per thread, hence fewer resident blocks.
+// same order. More registers per thread, hence fewer resident blocks (2 of 256 per SM). The plain kernel is held to
+// 64 registers (4 blocks per SM; 80 unbounded, 3 blocks, spilling nothing; at 64 it spills 64 bytes): a reduced
+// sediment's ~127 000 rows were 1.26 waves of 3 blocks per SM on an H100 (ncu, session 12) and fit one wave of 4.
 template <bool Fixed, bool Energy, int Law, bool Prefetch>
-__global__ void __launch_bounds__(256, Prefetch ? 2 : 3) k_rigid_rows(RigidRowsView rv, RigidPairsView pv,
+__global__ void __launch_bounds__(256, Prefetch ? 2 : 4) k_rigid_rows(RigidRowsView rv, RigidPairsView pv,
                                                                    PlateletsView p, TemplateView t, LawTable law,
                                                                    AccView acc) {
   const int r = blockIdx.x * blockDim.x + threadIdx.x;
