@@ -191,6 +191,22 @@ def run_facts(r):
     head = open(os.path.join(r.path, "series.csv")).readline().strip()
     produced = head.split("produced by:", 1)[1].strip() if "produced by:" in head else "?"
     produced = re.sub(r"^claydem \S+ \(commit (\w+)[^)]*\)", r"commit \1", produced)
+    # A run resumed on other builds or backends (settled on the CPU, loaded on a GPU): every leg, in order, from
+    # run.log's "build and backend" lines, so the wall time is not read as one machine's.
+    log = os.path.join(r.path, "run.log")
+    legs = []
+    if os.path.exists(log):
+        for line in open(log, errors="replace"):
+            m = re.search(r"build and backend: claydem \S+ \(commit (\w+)[^)]*\); backend (\w+)[^;]*; GPU ([^;]+); "
+                          r"threads (\d+)", line)
+            if m:
+                where = f"{m.group(2)} {m.group(3).replace('NVIDIA ', '').replace(' 80GB HBM3', '')}" \
+                    if m.group(2) == "cuda" else f"{m.group(2)}, {m.group(4)} threads"
+                leg = f"{m.group(1)} {where}"
+                if not legs or legs[-1] != leg:
+                    legs.append(leg)
+    if len(legs) > 1:
+        produced = "legs: " + " → ".join(legs)
     text = open(os.path.join(r.path, "case.resolved.toml")).read() if os.path.exists(
         os.path.join(r.path, "case.resolved.toml")) else ""
     mt = re.findall(r"^max_time\s*=\s*(\S+)", text, re.M)

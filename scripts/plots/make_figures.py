@@ -164,28 +164,29 @@ def fig_e_log_sigma(runs, out):
         if r.compressed():
             sv = r.sigma_v(r.series)
             ok = sv > 0
-            (line,) = ax.semilogx(sv[ok], e[ok], "-", lw=0.6, alpha=0.45, label=f"{r.label}: every series row")
+            (line,) = ax.semilogx(sv[ok], e[ok], "-", lw=0.6, alpha=0.45)
             c = line.get_color()
             if k0 is not None:
                 axk.semilogx(sv[ok], k0[ok], ".", ms=2, alpha=0.3, color=c)
             eq = r.equilibrium_points()
             if eq is not None:
                 x, y, k, stage, met, where = eq
-                for name in dict.fromkeys(stage):
+                for j, name in enumerate(dict.fromkeys(stage)):
                     m = stage == name
+                    # One legend entry per run (its colour); the styles are told once, in the panel's note.
                     ax.semilogx(x[m], y[m], "s--" if "unload" in name else "o-", ms=5, color=c,
-                                label=f"{r.label}: {name} steps ({where})")
+                                label=r.label if j == 0 else None)
                     if (~met[m]).any():
                         ax.semilogx(x[m][~met[m]], y[m][~met[m]], "x", color="k", ms=7)
                     if k is not None:
-                        axk.semilogx(x[m], k[m], "o-", ms=5, color=c, label=f"{r.label}: {name}")
+                        axk.semilogx(x[m], k[m], "o-", ms=5, color=c)
             sm = r.summary
             if (eq is None or eq[2] is None) and sm is not None and sm["_rows"] > 0:
                 # K0 at the analysed snapshots (written when each load step reached its target).
                 ks = r.sigma_v(sm)
                 m = np.array([str(n).endswith("kPa") for n in sm["snapshot"]])
                 if m.any():
-                    axk.semilogx(ks[m], sm["K0"][m], "o-", ms=5, color=c, label=f"{r.label}: at each target")
+                    axk.semilogx(ks[m], sm["K0"][m], "o-", ms=5, color=c)
         else:
             ax.plot(r.series["time_us"], e, "-", label=f"{r.label}: settling only (e from {src})")
             if k0 is not None:
@@ -196,6 +197,8 @@ def fig_e_log_sigma(runs, out):
         axk.axhline(0.85, color="0.6", ls="--", lw=1)
         axk.text(0.98, 0.85, "paper: 0.85", transform=axk.get_yaxis_transform(), ha="right", va="bottom", fontsize=7)
         note(axk, "dots: every series row (transients); markers: at each load step")
+        note(ax, "lines: series rows; o: load, s: unload targets; "
+                 "x: not in equilibrium")
         if skipped:
             ax.text(0.02, 0.02, "not plotted (settling only so far): " + "; ".join(skipped), transform=ax.transAxes,
                     fontsize=6, va="bottom")
@@ -208,9 +211,14 @@ def fig_e_log_sigma(runs, out):
     axk.set_ylabel(r"$K_0 = \sigma_h / \sigma_v$")
     ax.set_title("(a) one-dimensional compression (Figs 7, 9, 10)", fontsize=9)
     axk.set_title("(b) K0", fontsize=9)
-    ax.legend(fontsize=6)
-    axk.legend(fontsize=6)
-    fig.tight_layout()
+    if any_comp:  # one entry per run, beside the panels, so that six cases and their seeds hide no data
+        fig.set_size_inches(12.5, 4.6)
+        fig.legend(*ax.get_legend_handles_labels(), loc="center right", fontsize=7, frameon=False)
+        fig.tight_layout(rect=(0, 0, 0.8, 1))
+    else:
+        ax.legend(fontsize=6)
+        axk.legend(fontsize=6)
+        fig.tight_layout()
     fig.savefig(out, dpi=110)
     plt.close(fig)
 
