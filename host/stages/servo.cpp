@@ -47,7 +47,7 @@ double servo_filter_step(double filtered, double sigma, double period, double fi
 
 // Summed per platelet, in parallel, and then over the platelets in their order: the same value whatever the
 // number of threads. This runs every servo period (20 steps) on the host; in series it took 0.35-0.38 ms for the
-// 28-35 platelets touching the platen of reduced case D (2-core CPU), half a GPU step's time per step.
+// 28-35 platelets touching the platen of reduced case D (2-core CPU), about a third of a GPU step per step.
 double wall_tangent_stiffness(const PlateletTemplate& t, const LawTable& law, const PlateletState& s,
                               const Wall& w, int* touching) {
   const double cut = law.shape.cutoff;

@@ -133,9 +133,9 @@ __global__ void __launch_bounds__(256) k_pair_forces(SpheresView sp, PlateletsVi
 }
 
 // One block per (wall, platelet) item: its threads stride over the template spheres (3-4 each for 781), so an
-// item's serial walk is short; the 385-400 items of a reduced cylinder are 385-400 blocks instead of ~100
-// blocks of one warp per item, which left the GPU 80 % idle (ncu, reduced D loading, session 12). The warps'
-// partial sums are added in warp order by thread 0, so the item's sums do not depend on scheduling.
+// item's serial walk is short; the ~400 items of a reduced cylinder are ~400 blocks instead of ~100 blocks of one
+// warp per item, which filled 0.2 of a wave (ncu on an H100, reduced D: 25 us a step as warps, 13 us as blocks,
+// session 12). Thread 0 adds the warps' partial sums in warp order, so an item's sums do not depend on scheduling.
 constexpr int kWallThreads = 256;
 constexpr int kWallWarps = kWallThreads / kWarpSize;
 constexpr int kWallValues = 12;  // 7 platelet values, 4 wall values, energy
