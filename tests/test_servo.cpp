@@ -112,11 +112,16 @@ TEST(Servo, FilteredLoopIsDampedAndDoesNotChaseTheVibration) {
   EXPECT_LT(filtered, 0.05) << "the true stress swings beyond +-12 % of the 0.2 kPa target";
 }
 
+// Case B's calibrated law with one platelet: the template and law the servo's limits and stiffness come from.
+static Case law_b_case() {
+  return experiment_case_from_text(std::string("include = [\"") + CLAYDEM_SOURCE_DIR +
+                                       "/cases/paper/laws/B.toml\"]\n[scene]\nsource = \"explicit\"\n"
+                                       "[[scene.platelet]]\npos = [0.0, 0.0, 0.0]\n",
+                                   "lawB.toml");
+}
+
 TEST(Servo, LimitsFollowTheLawStiffness) {
-  Case c = experiment_case_from_text(std::string("include = [\"") + CLAYDEM_SOURCE_DIR +
-                                         "/cases/paper/laws/B.toml\"]\n[scene]\nsource = \"explicit\"\n"
-                                         "[[scene.platelet]]\npos = [0.0, 0.0, 0.0]\n",
-                                     "lawB.toml");
+  const Case c = law_b_case();
   const PlateletTemplate t = make_template(c);
   const LawTable law = make_law_table(c);
   double s0 = 0, k = 0;
@@ -187,10 +192,7 @@ servo = { alpha = 0.5, speed_fraction = 0.03, interval = 20 }
 // must count the same spheres and sum to the serial sphere-by-sphere value (brute force, here) for platelets
 // lying on, tilted against and floating above a plane, and against the cylinder (no pre-filter there).
 TEST(Servo, WallStiffnessMatchesBruteForce) {
-  Case c = experiment_case_from_text(std::string("include = [\"") + CLAYDEM_SOURCE_DIR +
-                                         "/cases/paper/laws/B.toml\"]\n[scene]\nsource = \"explicit\"\n"
-                                         "[[scene.platelet]]\npos = [0.0, 0.0, 0.0]\n",
-                                     "lawB.toml");
+  const Case c = law_b_case();
   const PlateletTemplate t = make_template(c);
   const LawTable law = make_law_table(c);
   const double cut = law.shape.cutoff, s0 = 0.002;
@@ -203,12 +205,12 @@ TEST(Servo, WallStiffnessMatchesBruteForce) {
   cyl.point = {0, 0, 0};
   cyl.radius = 2.5;
   PlateletState s;
-  const double half_thickness = 0.5 * (*std::max_element(t.radius.begin(), t.radius.end())) * 2;
+  const double max_radius = *std::max_element(t.radius.begin(), t.radius.end());  // half a flat platelet's thickness
   for (int k = 0; k < 90; ++k) {
     const double tilt = (k % 9) * 0.02, az = 0.7 * k;
     const Quat q = quat_from_axis_angle(Vec3{std::cos(az), std::sin(az), 0}, tilt);
     const double rho = 2.5 - 0.5 - s0 - 0.001 * (k % 5);  // rims at the cylinder, some in reach
-    const Vec3 x{rho * std::cos(1.3 * k), rho * std::sin(1.3 * k), 3.0 - half_thickness - s0 - 0.002 * (k % 7)};
+    const Vec3 x{rho * std::cos(1.3 * k), rho * std::sin(1.3 * k), 3.0 - max_radius - s0 - 0.002 * (k % 7)};
     s.add(x, q);
   }
   s.add(Vec3{0, 0, 1.0}, Quat{1, 0, 0, 0});  // far from both
