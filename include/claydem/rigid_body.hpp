@@ -54,10 +54,13 @@ CLAYDEM_HD void kick(Vec3& vel, Vec3& L_body, Quat q, Vec3 force, Vec3 torque, d
 CLAYDEM_HD void rotate_about_body_axis(Quat& q, Vec3& L, Vec3 inertia, int axis, double h) {
   double Li = axis == 0 ? L.x : (axis == 1 ? L.y : L.z);
   double Ii = axis == 0 ? inertia.x : (axis == 1 ? inertia.y : inertia.z);
-  const double theta = h * Li / Ii;
-  const double c = cos(theta), s = sin(theta);
-  const double ch = cos(0.5 * theta), sh = sin(0.5 * theta);
-  // The body turns by +theta about its axis; the body-frame angular momentum turns by -theta.
+  // One sine and cosine of the half angle (compilers fuse them into one sincos); the full angle's from the
+  // double-angle identities, which keep c^2 + s^2 = 1 to round-off. The five rotations of a drift are one
+  // dependent chain: on a GPU that chain is a one-thread-per-platelet kernel's latency (4 -> 2 calls each).
+  const double half = 0.5 * h * Li / Ii;
+  const double sh = sin(half), ch = cos(half);
+  const double c = 1.0 - 2.0 * sh * sh, s = 2.0 * sh * ch;
+  // The body turns by the full angle about its axis; the body-frame angular momentum turns back by it.
   if (axis == 0) {
     q = q * Quat{ch, sh, 0, 0};
     const double y = c * L.y + s * L.z, z = -s * L.y + c * L.z;

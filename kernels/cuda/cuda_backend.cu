@@ -42,6 +42,9 @@ class CudaBackend final : public Backend {
   explicit CudaBackend(const CudaOptions& o) : opt_(o), prune_enabled_(o.prune) {
     CLAYDEM_CUDA(cudaSetDevice(o.device));
     CLAYDEM_CUDA(cudaStreamCreateWithFlags(&stream_, cudaStreamNonBlocking));
+    CLAYDEM_CUDA(cudaStreamCreateWithFlags(&side_, cudaStreamNonBlocking));
+    CLAYDEM_CUDA(cudaEventCreateWithFlags(&fork_, cudaEventDisableTiming));
+    CLAYDEM_CUDA(cudaEventCreateWithFlags(&join_, cudaEventDisableTiming));
     CLAYDEM_CUDA(cudaMallocHost(&pinned_, 64 * sizeof(unsigned long long)));
     cudaDeviceProp prop;
     CLAYDEM_CUDA(cudaGetDeviceProperties(&prop, o.device));
@@ -52,6 +55,10 @@ class CudaBackend final : public Backend {
     for (StepGraph& g : step_graphs_)
       if (g.exec) cudaGraphExecDestroy(g.exec);
     cudaFreeHost(pinned_);
+    if (mirror_host_) cudaFreeHost(mirror_host_);
+    cudaEventDestroy(fork_);
+    cudaEventDestroy(join_);
+    cudaStreamDestroy(side_);
     cudaStreamDestroy(stream_);
   }
 
@@ -142,7 +149,20 @@ class CudaBackend final : public Backend {
 
   CudaOptions opt_;
   cudaStream_t stream_ = nullptr;
+  cudaStream_t side_ = nullptr;                  // the rigid step's wall forces, beside the pair chain
+  cudaEvent_t fork_ = nullptr, join_ = nullptr;  // where side_ leaves stream_ and where it joins it again
   unsigned long long* pinned_ = nullptr;  // small host mirror for flags and counters
+  // The state as report() and download() read it: packed on the device, one copy into pinned memory, kept until
+  // the state changes (fourteen pageable copies took 0.16 ms of each 20-step servo period on an H100, session 12).
+  DeviceArray<unsigned char> mirror_dev_;
+  unsigned char* mirror_host_ = nullptr;
+  size_t mirror_host_bytes_ = 0;
+  bool mirror_fresh_ = false;
+  void refresh_mirror();
+  const HostMirrorRow* mirror_rows() const { return reinterpret_cast<const HostMirrorRow*>(mirror_host_); }
+  const HostMirrorTail& mirror_tail() const {
+    return *reinterpret_cast<const HostMirrorTail*>(mirror_host_ + sizeof(HostMirrorRow) * n_);
+  }
   std::string device_name_;
   BackendSetup setup_;
   std::vector<Wall> walls_;
@@ -342,6 +362,7 @@ void CudaBackend::initialize(const BackendSetup& setup, const PlateletState& sta
 }
 
 void CudaBackend::upload(const PlateletState& s) {
+  mirror_fresh_ = false;
   n_ = s.count();
   if (n_ > 0 && static_cast<long long>(n_ - 1) >= (1LL << (32 - tbits_)))
     throw std::invalid_argument("cuda backend: too many platelets for the packed sphere id");
@@ -377,23 +398,47 @@ void CudaBackend::upload(const PlateletState& s) {
   forces_valid_ = false;
 }
 
+void CudaBackend::refresh_mirror() {
+  if (!forces_valid_) compute_forces();
+  if (mirror_fresh_) return;
+  const size_t bytes = sizeof(HostMirrorRow) * n_ + sizeof(HostMirrorTail);
+  mirror_dev_.reserve(bytes);
+  if (mirror_host_bytes_ < bytes) {
+    if (mirror_host_) CLAYDEM_CUDA(cudaFreeHost(mirror_host_));
+    mirror_host_ = nullptr;
+    mirror_host_bytes_ = 0;
+    CLAYDEM_CUDA(cudaMallocHost(reinterpret_cast<void**>(&mirror_host_), bytes));
+    mirror_host_bytes_ = bytes;
+  }
+  unsigned char* dev = mirror_dev_.get();
+  launch_pack_mirror(plate_view(), wall_now_.get(), wall_sum_.get(), acc_view().counters, status_.get(),
+                     reinterpret_cast<HostMirrorRow*>(dev),
+                     reinterpret_cast<HostMirrorTail*>(dev + sizeof(HostMirrorRow) * n_), stream_);
+  CLAYDEM_CUDA(cudaMemcpyAsync(mirror_host_, dev, bytes, cudaMemcpyDeviceToHost, stream_));
+  sync();
+  mirror_fresh_ = true;
+}
+
 void CudaBackend::download(PlateletState& s) {
   ScopeTimer timer(ledger_.transfer);
   ++ledger_.transfers;
-  if (!forces_valid_) compute_forces();
+  refresh_mirror();
   s.resize(n_);
   s.id = id_;
-  pos_.download(s.pos.data(), n_, stream_);
-  vel_.download(s.vel.data(), n_, stream_);
-  angmom_.download(s.angmom.data(), n_, stream_);
-  quat_.download(s.quat.data(), n_, stream_);
-  force_.download(s.force.data(), n_, stream_);
-  torque_.download(s.torque.data(), n_, stream_);
-  sync();
+  const HostMirrorRow* m = mirror_rows();
+  for (int p = 0; p < n_; ++p) {
+    s.pos[p] = m[p].pos;
+    s.vel[p] = m[p].vel;
+    s.angmom[p] = m[p].angmom;
+    s.quat[p] = m[p].quat;
+    s.force[p] = m[p].force;
+    s.torque[p] = m[p].torque;
+  }
 }
 
 void CudaBackend::set_walls(const std::vector<Wall>& walls) {
   if (walls.size() != walls_.size()) throw std::invalid_argument("set_walls: the number of walls changed");
+  mirror_fresh_ = false;
   const bool moved = !same_wall_geometry(walls, walls_);
   walls_ = walls;
   upload_walls();
@@ -768,19 +813,25 @@ void CudaBackend::evaluate_rigid(bool energy) {
                      stream_);
 }
 
-// One step: kick + drift (platens move), relative poses, rows, scatter, walls, finish + kick. No memset: the
-// finish kernel clears the accumulators it has read.
+// One step: kick + drift (platens move), then two branches: relative poses, rows, scatter on stream_ and the
+// wall forces on side_ (they need only the drifted poses and add to the platelets' sums with atomics, so in fixed
+// mode the sums are bitwise those of one stream), joined before finish + kick. Captured, the branches are parallel
+// nodes of the step graph: neither fills the GPU on a reduced sample. No memset: finish clears what it has read.
 void CudaBackend::enqueue_rigid_step(const Dynamics& dyn) {
   const PlateletsView pv = plate_view();
   const TemplateView tv = tmpl_view();
   const AccView av = acc_view();
   const RigidPairsView rp = pairs_view();
   launch_rigid_kick_drift(pv, tv, dyn, 0.5 * rigid_skin_, walls_dev_.get(), av, status_.get(), stream_);
+  CLAYDEM_CUDA(cudaEventRecord(fork_, stream_));
+  CLAYDEM_CUDA(cudaStreamWaitEvent(side_, fork_, 0));
+  launch_wall_forces(wall_items_.get(), n_wall_items_, pv, tv, walls_dev_.get(), setup_.law, av, fixed(), false,
+                     side_);
+  CLAYDEM_CUDA(cudaEventRecord(join_, side_));
   launch_rigid_pose(rp, pv, setup_.tmpl.bounding_radius, rigid_skin_, status_.get(), stream_);
   launch_rows(rp, pv, tv, av, false);
   launch_rigid_scatter(rp, pv, av, fixed(), status_.get(), stream_);
-  launch_wall_forces(wall_items_.get(), n_wall_items_, pv, tv, walls_dev_.get(), setup_.law, av, fixed(), false,
-                     stream_);
+  CLAYDEM_CUDA(cudaStreamWaitEvent(stream_, join_, 0));
   launch_finish(pv, tv, av, static_cast<int>(walls_.size()), fixed(), true, dyn, true, wall_now_.get(),
                 wall_sum_.get(), nullptr, stream_, true, status_.get());
 }
@@ -971,6 +1022,7 @@ void CudaBackend::advance_rigid(int n_steps, const Dynamics& dyn) {
 }
 
 void CudaBackend::compute_forces() {
+  mirror_fresh_ = false;
   evaluate(false);
   launch_finish(plate_view(), tmpl_view(), acc_view(), static_cast<int>(walls_.size()), fixed(), false, Dynamics{},
                 false, wall_now_.get(), wall_sum_.get(), flag_.get(), stream_, rigid_, status_.get());
@@ -978,6 +1030,7 @@ void CudaBackend::compute_forces() {
 }
 
 double CudaBackend::potential_energy() {
+  mirror_fresh_ = false;
   evaluate(true);
   launch_finish(plate_view(), tmpl_view(), acc_view(), static_cast<int>(walls_.size()), fixed(), false, Dynamics{},
                 false, wall_now_.get(), wall_sum_.get(), flag_.get(), stream_, rigid_, status_.get());
@@ -991,6 +1044,7 @@ double CudaBackend::potential_energy() {
 
 void CudaBackend::advance(int n_steps, const Dynamics& dyn) {
   if (!(dyn.dt > 0)) throw std::invalid_argument("advance: time step must be positive");
+  mirror_fresh_ = false;
   if (rigid_) {
     advance_rigid(n_steps, dyn);
     return;
@@ -1030,50 +1084,37 @@ void CudaBackend::advance(int n_steps, const Dynamics& dyn) {
 void CudaBackend::scale_velocities(double factor) {
   ScopeTimer timer(ledger_.scale);
   ++ledger_.scales;
-  std::vector<Vec3> v(n_), l(n_);
-  vel_.download(v.data(), n_, stream_);
-  angmom_.download(l.data(), n_, stream_);
-  sync();
-  for (auto& x : v) x = factor * x;
-  for (auto& x : l) x = factor * x;
-  vel_.upload(v.data(), n_, stream_);
-  angmom_.upload(l.data(), n_, stream_);
+  mirror_fresh_ = false;
+  launch_scale_velocities(plate_view(), factor, stream_);  // in place: the product the host would form, bitwise
   sync();
 }
 
 StepReport CudaBackend::report() {
   ScopeTimer timer(ledger_.report);
   ++ledger_.reports;
-  if (!forces_valid_) compute_forces();
+  refresh_mirror();
   const PlateletTemplate& t = setup_.tmpl;
-  std::vector<Vec3> v(n_), l(n_), f(n_);
-  std::vector<double> c(n_), wn(kMaxWalls * kWallStride), ws(kMaxWalls * kWallStride);
-  vel_.download(v.data(), n_, stream_);
-  angmom_.download(l.data(), n_, stream_);
-  force_.download(f.data(), n_, stream_);
-  contact_.download(c.data(), n_, stream_);
-  wall_now_.download(wn.data(), wn.size(), stream_);
-  wall_sum_.download(ws.data(), ws.size(), stream_);
-  CLAYDEM_CUDA(cudaMemcpyAsync(&pinned_[24], acc_view().counters, 3 * sizeof(unsigned long long),
-                               cudaMemcpyDeviceToHost, stream_));
-  CLAYDEM_CUDA(cudaMemcpyAsync(&pinned_[40], status_.get(), sizeof(RigidStatus), cudaMemcpyDeviceToHost, stream_));
-  sync();
-  RigidStatus st;
-  std::memcpy(&st, &pinned_[40], sizeof(RigidStatus));
+  const HostMirrorRow* m = mirror_rows();
+  const HostMirrorTail& tail = mirror_tail();
+  const RigidStatus& st = tail.status;
+  const double* wn = tail.wall_now;
+  const double* ws = tail.wall_sum;
   StepReport r;
   r.steps_done = steps_;
   for (int p = 0; p < n_; ++p) {
-    r.kinetic_energy += kinetic_energy(v[p], l[p], t.mass, t.inertia);
-    r.max_speed = std::max(r.max_speed, norm(v[p]));
-    r.sum_net_force += norm(f[p] + t.mass * last_gravity_);
-    r.sum_contact_force += c[p];
-    r.max_contact_sum = std::max(r.max_contact_sum, c[p]);
-    if (!std::isfinite(norm(f[p]) + norm(v[p]) + norm(l[p]) + c[p])) r.nonfinite = true;
+    const Vec3 v = m[p].vel, l = m[p].angmom, f = m[p].force;
+    const double c = m[p].contact;
+    r.kinetic_energy += kinetic_energy(v, l, t.mass, t.inertia);
+    r.max_speed = std::max(r.max_speed, norm(v));
+    r.sum_net_force += norm(f + t.mass * last_gravity_);
+    r.sum_contact_force += c;
+    r.max_contact_sum = std::max(r.max_contact_sum, c);
+    if (!std::isfinite(norm(f) + norm(v) + norm(l) + c)) r.nonfinite = true;
   }
   // Sphere path: full list, each pair seen from both sides; rigid path: each pair once.
-  r.interacting_pairs = static_cast<long long>(rigid_ ? pinned_[24] : pinned_[24] / 2);
-  r.wall_pairs = static_cast<long long>(pinned_[25]);
-  r.clamped_pairs = static_cast<long long>(pinned_[26]);
+  r.interacting_pairs = static_cast<long long>(rigid_ ? tail.counters[0] : tail.counters[0] / 2);
+  r.wall_pairs = static_cast<long long>(tail.counters[1]);
+  r.clamped_pairs = static_cast<long long>(tail.counters[2]);
   r.nonfinite = r.nonfinite || st.nonfinite || status_nonfinite_;
   r.sum_out_of_range = fixed() && (st.out_of_range || status_range_);
   r.list_pairs = rigid_ ? list_entries_ : list_entries_ / 2;

@@ -1,6 +1,8 @@
 // Rigid-body integration on the device, one thread per platelet, with the shared kick/drift of
 // claydem/rigid_body.hpp (the CPU backend runs the same functions). No reductions except the rebuild and
 // prune flag bits, set with atomicOr by the platelets that need them.
+#include <algorithm>
+
 #include "cuda_check.hpp"
 #include "kernels.hpp"
 #include "rigid_kernels.hpp"
@@ -33,17 +35,22 @@ template <bool Fixed>
 __global__ void k_finish(PlateletsView p, TemplateView t, AccView acc, int n_walls, bool do_kick, Dynamics dyn,
                          bool accumulate, double* wall_now, double* wall_sum, int* flag, bool clear, RigidStatus* st) {
   const int i = blockIdx.x * blockDim.x + threadIdx.x;
-  if (i == 0) {
-    for (int k = 0; k < n_walls * kWallStride; ++k) {
+  // The threads past the platelets take the wall values, one each: a single thread walking them in series
+  // waited on two dependent global accesses per value and was this kernel's whole time (7.5 us, ncu, session 12).
+  if (i >= p.n) {
+    const int k = i - p.n;
+    if (k < n_walls * kWallStride) {
       const double v = Fixed ? static_cast<long long*>(acc.wall)[k] * kFixedInv : static_cast<double*>(acc.wall)[k];
       wall_now[k] = v;
       if (accumulate) wall_sum[k] += v;
       if (clear) static_cast<long long*>(acc.wall)[k] = 0;
     }
-    if (flag) *flag = 0;
-    if (Fixed && st && acc.counters[3]) st->out_of_range = 1;
+    if (k == 0) {
+      if (flag) *flag = 0;
+      if (Fixed && st && acc.counters[3]) st->out_of_range = 1;
+    }
+    return;
   }
-  if (i >= p.n) return;
   double a[7];
   long long* word = static_cast<long long*>(acc.plate) + static_cast<size_t>(i) * kAccStride;
   for (int k = 0; k < 7; ++k) {
@@ -64,6 +71,13 @@ __global__ void k_finish(PlateletsView p, TemplateView t, AccView acc, int n_wal
   }
 }
 
+__global__ void k_scale_velocities(PlateletsView p, double factor) {
+  const int i = blockIdx.x * blockDim.x + threadIdx.x;
+  if (i >= p.n) return;
+  p.vel[i] = factor * p.vel[i];
+  p.angmom[i] = factor * p.angmom[i];
+}
+
 inline int blocks(long long n, int t) { return static_cast<int>((n + t - 1) / t); }
 
 }  // namespace
@@ -72,6 +86,12 @@ void launch_rotations(const PlateletsView& p, cudaStream_t s) {
   if (p.n == 0) return;
   k_rotations<<<blocks(p.n, 128), 128, 0, s>>>(p);
   CLAYDEM_CUDA_LAUNCH("k_rotations");
+}
+
+void launch_scale_velocities(const PlateletsView& p, double factor, cudaStream_t s) {
+  if (p.n == 0) return;
+  k_scale_velocities<<<blocks(p.n, 128), 128, 0, s>>>(p, factor);
+  CLAYDEM_CUDA_LAUNCH("k_scale_velocities");
 }
 
 void launch_kick_drift(const PlateletsView& p, const TemplateView& t, const Dynamics& dyn, double half_skin,
@@ -84,7 +104,7 @@ void launch_kick_drift(const PlateletsView& p, const TemplateView& t, const Dyna
 void launch_finish(const PlateletsView& p, const TemplateView& t, const AccView& acc, int n_walls, bool fixed,
                    bool kick, const Dynamics& dyn, bool accumulate, double* wall_now, double* wall_sum, int* flag,
                    cudaStream_t s, bool clear_acc, RigidStatus* status) {
-  const int nb = blocks(p.n > 0 ? p.n : 1, 128);
+  const int nb = blocks(p.n + std::max(1, n_walls * kWallStride), 128);  // the wall values' threads after the platelets'
   if (fixed)
     k_finish<true><<<nb, 128, 0, s>>>(p, t, acc, n_walls, kick, dyn, accumulate, wall_now, wall_sum, flag, clear_acc,
                                       status);

@@ -133,6 +133,7 @@ void launch_wall_forces(const int2* items, int n_items, const PlateletsView& p, 
 void launch_rotations(const PlateletsView& p, cudaStream_t s);
 // Sets bit 0 of flag when some sphere may have moved half the skin since the last rebuild (rebuild), bit 1 when
 // half the inner skin since the last prune (prune).
+void launch_scale_velocities(const PlateletsView& p, double factor, cudaStream_t s);
 void launch_kick_drift(const PlateletsView& p, const TemplateView& t, const Dynamics& dyn, double half_skin,
                        double half_inner_skin, int* flag, cudaStream_t s);
 struct RigidStatus;

@@ -48,6 +48,21 @@ struct RigidStatus {
   int pad;
 };
 
+// The host's view of the device state, packed by one kernel and brought back by one copy (report() and download()
+// of the same state share it): one row per platelet, then the walls, counters and status.
+struct HostMirrorRow {
+  Vec3 pos;
+  Quat quat;
+  Vec3 vel, angmom, force, torque;
+  double contact;
+};
+struct HostMirrorTail {
+  double wall_now[kMaxWalls * kWallStride];
+  double wall_sum[kMaxWalls * kWallStride];
+  unsigned long long counters[3];
+  RigidStatus status;
+};
+
 // Copies of the evolving state at the start of a batch, for a replay.
 struct Snapshot {
   Vec3 *pos, *vel, *angmom, *force, *torque;
@@ -80,6 +95,9 @@ void launch_rigid_entries(const RigidRowsView& rv, const RigidPairsView& pv, con
                           LawForm form, cudaStream_t s);
 void launch_rigid_scatter(const RigidPairsView& pv, const PlateletsView& p, const AccView& acc, bool fixed,
                           RigidStatus* st, cudaStream_t s);
+void launch_pack_mirror(const PlateletsView& p, const double* wall_now, const double* wall_sum,
+                        const unsigned long long* counters, const RigidStatus* st, HostMirrorRow* rows,
+                        HostMirrorTail* tail, cudaStream_t s);
 void launch_batch_begin(const PlateletsView& p, const Snapshot& snap, const WallsView* walls, const double* wall_sum,
                         RigidStatus* st, cudaStream_t s);
 void launch_batch_restore(const PlateletsView& p, const Snapshot& snap, WallsView* walls, double* wall_sum,

@@ -186,7 +186,9 @@ __global__ void k_narrow(RigidPairsView pv, PlateletsView p, TemplateView t, Tem
 __global__ void k_rigid_kick_drift(PlateletsView p, TemplateView t, Dynamics dyn, double half_skin,
                                    WallsView* walls, AccView acc, RigidStatus* st) {
   const int i = blockIdx.x * blockDim.x + threadIdx.x;
-  if (i == 0) {
+  if (i == p.n) {
+    // The thread after the last platelet's: the walls' dependent loads then run beside the platelets' rotations
+    // instead of before platelet 0's.
     // The platens move before the forces of the step, as in the sphere path (there on the host). Explicit
     // roundings: no contraction into an FMA, so the motion is the host's expression.
     for (int w = 0; w < walls->n; ++w)
@@ -411,6 +413,23 @@ __global__ void k_rigid_scatter(RigidPairsView pv, PlateletsView p, AccView acc,
   }
 }
 
+__global__ void k_pack_mirror(PlateletsView p, const double* wall_now, const double* wall_sum,
+                              const unsigned long long* counters, const RigidStatus* st, HostMirrorRow* rows,
+                              HostMirrorTail* tail) {
+  const int i = blockIdx.x * blockDim.x + threadIdx.x;
+  if (i < p.n) {
+    rows[i] = HostMirrorRow{p.pos[i], p.quat[i], p.vel[i], p.angmom[i], p.force[i], p.torque[i], p.contact[i]};
+    return;
+  }
+  const int k = i - p.n;  // the threads after the platelets' copy the tail, a value each
+  if (k < kMaxWalls * kWallStride) {
+    tail->wall_now[k] = wall_now[k];
+    tail->wall_sum[k] = wall_sum[k];
+  }
+  if (k < 3) tail->counters[k] = counters[k];
+  if (k == 0) tail->status = *st;
+}
+
 __global__ void k_batch_begin(PlateletsView p, Snapshot snap, const WallsView* walls, const double* wall_sum,
                               RigidStatus* st) {
   const int i = blockIdx.x * blockDim.x + threadIdx.x;
@@ -497,7 +516,7 @@ void launch_narrow(bool fill, const RigidPairsView& pv, const PlateletsView& p, 
 
 void launch_rigid_kick_drift(const PlateletsView& p, const TemplateView& t, const Dynamics& dyn, double half_skin,
                              WallsView* walls, const AccView& acc, RigidStatus* st, cudaStream_t s) {
-  k_rigid_kick_drift<<<blocks(p.n > 0 ? p.n : 1, 128), 128, 0, s>>>(p, t, dyn, half_skin, walls, acc, st);
+  k_rigid_kick_drift<<<blocks(p.n + 1, 128), 128, 0, s>>>(p, t, dyn, half_skin, walls, acc, st);
   CLAYDEM_CUDA_LAUNCH("k_rigid_kick_drift");
 }
 
@@ -557,6 +576,14 @@ void launch_rigid_scatter(const RigidPairsView& pv, const PlateletsView& p, cons
   if (fixed) k_rigid_scatter<true><<<blocks(pv.n, 128), 128, 0, s>>>(pv, p, acc, st);
   else k_rigid_scatter<false><<<blocks(pv.n, 128), 128, 0, s>>>(pv, p, acc, st);
   CLAYDEM_CUDA_LAUNCH("k_rigid_scatter");
+}
+
+void launch_pack_mirror(const PlateletsView& p, const double* wall_now, const double* wall_sum,
+                        const unsigned long long* counters, const RigidStatus* st, HostMirrorRow* rows,
+                        HostMirrorTail* tail, cudaStream_t s) {
+  k_pack_mirror<<<blocks(p.n + kMaxWalls * kWallStride, 128), 128, 0, s>>>(p, wall_now, wall_sum, counters, st, rows,
+                                                                            tail);
+  CLAYDEM_CUDA_LAUNCH("k_pack_mirror");
 }
 
 void launch_batch_begin(const PlateletsView& p, const Snapshot& snap, const WallsView* walls, const double* wall_sum,

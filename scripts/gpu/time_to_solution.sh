@@ -46,13 +46,18 @@ for stage in $STAGES; do
         --resume "/tmp/ncu_$name" --backend cuda --max-hours 0.01 "${size_args[@]}" > "$LOGS/reduced_kernels.log" 2>&1
       kernel_table "$LOGS/reduced_kernels.log" ;;
     ab)  # the same-card baseline: a kept reduced run resumed for AB_SECONDS by the earlier binaries (FALLBACK_BUNDLE)
-         # and by these, one after the other; steps done and the run.log ledger of each
+         # and by these, one after the other; steps done and the run.log ledger of each. AB_POINT: resume from a kept
+         # stage end, bench/study_runs/ab/<name>_<AB_POINT>.ckp (the kept runs are finished: their last checkpoint
+         # has nothing left to run), e.g. AB_CASE=D AB_POINT=load@5kPa (D's 20 kPa target follows)
       source "$ROOT/scripts/gpu/carry_run.sh"
       size_variant "${AB_CASE:-F}" "${AB_SEED:-11}"
       rm -rf /tmp/ab_old && mkdir -p /tmp/ab_old && tar -C /tmp/ab_old -xzf "$ROOT/${FALLBACK_BUNDLE:?ab needs FALLBACK_BUNDLE}"
       for which in old new; do
         bin=$BIN; [[ $which == old ]] && bin=/tmp/ab_old/bin
         rm -rf "/tmp/ab_$name" && cp -r "$ROOT/bench/study_runs/reduced_gpu/$name" "/tmp/ab_$name"
+        if [[ -n ${AB_POINT:-} ]]; then
+          cp "$ROOT/bench/study_runs/ab/${name}_$AB_POINT.ckp" "/tmp/ab_$name/checkpoint.bin" && rm -f "/tmp/ab_$name/final_poses.csv"
+        fi
         LD_LIBRARY_PATH=$(dirname "$bin")/rt:$LD_LIBRARY_PATH timeout $(( ${AB_SECONDS:-45} + 60 )) "$bin/claydem" run \
           "$ROOT/cases/ci/${AB_CASE:-F}.toml" --out "/tmp/ab_$name" --resume "/tmp/ab_$name" --backend cuda \
           --max-hours "$(python3 -c "print(${AB_SECONDS:-45}/3600)")" "${size_args[@]}" > "$LOGS/ab_$which.log" 2>&1
