@@ -12,7 +12,8 @@ source "$ROOT/scripts/gpu/carry_run.sh"
 gpu_unbundle  # carried as [".deps/bundle"] (prebuilt.sh bundle) instead of .deps/bin and .deps/rt
 export CLAYDEM_BENCH_VARIANTS=${CLAYDEM_BENCH_VARIANTS:-3}
 if [[ -n ${FIRST:-} ]]; then
-  STAGES="$FIRST" timeout "${FIRST_SECONDS:-330}" bash "$ROOT/scripts/gpu/time_to_solution.sh"
+  # The profiles and the ab baseline resume kept reduced runs whatever SIZE the runs below use (FIRST_SIZE).
+  SIZE=${FIRST_SIZE:-reduced} STAGES="$FIRST" timeout "${FIRST_SECONDS:-330}" bash "$ROOT/scripts/gpu/time_to_solution.sh"
 fi
 # FALLBACK_BUNDLE (a tarball of earlier binaries, carried too): if the new binaries failed a GPU test, the runs use
 # the earlier ones, so a call's run time is not spent on physics a test has just refuted.

@@ -41,6 +41,9 @@ for stage in $STAGES; do
       source "$ROOT/scripts/gpu/carry_run.sh"
       size_variant "${NCU_CASE:-D}" "${NCU_SEED:-11}"
       rm -rf "/tmp/ncu_$name" && cp -r "$ROOT/bench/study_runs/reduced_gpu/$name" "/tmp/ncu_$name"
+      if [[ -n ${NCU_POINT:-} ]]; then  # from a kept stage end, as AB_POINT below
+        cp "$ROOT/bench/study_runs/ab/${name}_$NCU_POINT.ckp" "/tmp/ncu_$name/checkpoint.bin" && rm -f "/tmp/ncu_$name/final_poses.csv"
+      fi
       timeout 240 ncu --clock-control none --kernel-name regex:'k_' --launch-skip ${NCU_SKIP:-3000} --launch-count ${NCU_COUNT:-14} \
         --section SpeedOfLight "$BIN/claydem" run "$ROOT/cases/ci/${NCU_CASE:-D}.toml" --out "/tmp/ncu_$name" \
         --resume "/tmp/ncu_$name" --backend cuda --max-hours 0.01 "${size_args[@]}" > "$LOGS/reduced_kernels.log" 2>&1
