@@ -42,9 +42,6 @@ class CudaBackend final : public Backend {
   explicit CudaBackend(const CudaOptions& o) : opt_(o), prune_enabled_(o.prune) {
     CLAYDEM_CUDA(cudaSetDevice(o.device));
     CLAYDEM_CUDA(cudaStreamCreateWithFlags(&stream_, cudaStreamNonBlocking));
-    CLAYDEM_CUDA(cudaStreamCreateWithFlags(&side_, cudaStreamNonBlocking));
-    CLAYDEM_CUDA(cudaEventCreateWithFlags(&fork_, cudaEventDisableTiming));
-    CLAYDEM_CUDA(cudaEventCreateWithFlags(&join_, cudaEventDisableTiming));
     CLAYDEM_CUDA(cudaMallocHost(&pinned_, 64 * sizeof(unsigned long long)));
     cudaDeviceProp prop;
     CLAYDEM_CUDA(cudaGetDeviceProperties(&prop, o.device));
@@ -56,9 +53,6 @@ class CudaBackend final : public Backend {
       if (g.exec) cudaGraphExecDestroy(g.exec);
     cudaFreeHost(pinned_);
     if (mirror_host_) cudaFreeHost(mirror_host_);
-    cudaEventDestroy(fork_);
-    cudaEventDestroy(join_);
-    cudaStreamDestroy(side_);
     cudaStreamDestroy(stream_);
   }
 
@@ -149,8 +143,6 @@ class CudaBackend final : public Backend {
 
   CudaOptions opt_;
   cudaStream_t stream_ = nullptr;
-  cudaStream_t side_ = nullptr;                  // the rigid step's wall forces, beside the pair chain
-  cudaEvent_t fork_ = nullptr, join_ = nullptr;  // where side_ leaves stream_ and where it joins it again
   unsigned long long* pinned_ = nullptr;  // small host mirror for flags and counters
   // The state as report() and download() read it: packed on the device, one copy into pinned memory, kept until
   // the state changes (fourteen pageable copies took 0.16 ms of each 20-step servo period on an H100, session 12).
@@ -813,25 +805,21 @@ void CudaBackend::evaluate_rigid(bool energy) {
                      stream_);
 }
 
-// One step: kick + drift (platens move), then two branches: relative poses, rows, scatter on stream_ and the
-// wall forces on side_ (they need only the drifted poses and add to the platelets' sums with atomics, so in fixed
-// mode the sums are bitwise those of one stream), joined before finish + kick. Captured, the branches are parallel
-// nodes of the step graph: neither fills the GPU on a reduced sample. No memset: finish clears what it has read.
+// One step: kick + drift (platens move), relative poses, rows, scatter, walls, finish + kick. No memset: the
+// finish kernel clears the accumulators it has read. (The wall forces need only the drifted poses, but on a
+// parallel graph branch, a second stream forked and joined per step, a reduced step took 63 us instead of 54:
+// session 13, H100, the same checkpoint.)
 void CudaBackend::enqueue_rigid_step(const Dynamics& dyn) {
   const PlateletsView pv = plate_view();
   const TemplateView tv = tmpl_view();
   const AccView av = acc_view();
   const RigidPairsView rp = pairs_view();
   launch_rigid_kick_drift(pv, tv, dyn, 0.5 * rigid_skin_, walls_dev_.get(), av, status_.get(), stream_);
-  CLAYDEM_CUDA(cudaEventRecord(fork_, stream_));
-  CLAYDEM_CUDA(cudaStreamWaitEvent(side_, fork_, 0));
-  launch_wall_forces(wall_items_.get(), n_wall_items_, pv, tv, walls_dev_.get(), setup_.law, av, fixed(), false,
-                     side_);
-  CLAYDEM_CUDA(cudaEventRecord(join_, side_));
   launch_rigid_pose(rp, pv, setup_.tmpl.bounding_radius, rigid_skin_, status_.get(), stream_);
   launch_rows(rp, pv, tv, av, false);
   launch_rigid_scatter(rp, pv, av, fixed(), status_.get(), stream_);
-  CLAYDEM_CUDA(cudaStreamWaitEvent(stream_, join_, 0));
+  launch_wall_forces(wall_items_.get(), n_wall_items_, pv, tv, walls_dev_.get(), setup_.law, av, fixed(), false,
+                     stream_);
   launch_finish(pv, tv, av, static_cast<int>(walls_.size()), fixed(), true, dyn, true, wall_now_.get(),
                 wall_sum_.get(), nullptr, stream_, true, status_.get());
 }
