@@ -54,11 +54,17 @@ CLAYDEM_HD void kick(Vec3& vel, Vec3& L_body, Quat q, Vec3 force, Vec3 torque, d
 CLAYDEM_HD void rotate_about_body_axis(Quat& q, Vec3& L, Vec3 inertia, int axis, double h) {
   double Li = axis == 0 ? L.x : (axis == 1 ? L.y : L.z);
   double Ii = axis == 0 ? inertia.x : (axis == 1 ? inertia.y : inertia.z);
-  // One sine and cosine of the half angle (compilers fuse them into one sincos); the full angle's from the
+  // One sine and cosine of the half angle (one sincos on the device); the full angle's from the
   // double-angle identities, which keep c^2 + s^2 = 1 to round-off. The five rotations of a drift are one
-  // dependent chain: on a GPU that chain is a one-thread-per-platelet kernel's latency (4 -> 2 calls each).
+  // dependent chain: on a GPU that chain is a one-thread-per-platelet kernel's latency (4 calls -> 1 sincos each).
   const double half = 0.5 * h * Li / Ii;
-  const double sh = sin(half), ch = cos(half);
+  double sh, ch;
+#if defined(__CUDA_ARCH__) || defined(__HIP_DEVICE_COMPILE__)
+  sincos(half, &sh, &ch);  // nvcc does not fuse a sin and a cos (PTX: two argument reductions)
+#else
+  sh = sin(half);
+  ch = cos(half);
+#endif
   const double c = 1.0 - 2.0 * sh * sh, s = 2.0 * sh * ch;
   // The body turns by the full angle about its axis; the body-frame angular momentum turns back by it.
   if (axis == 0) {
