@@ -203,6 +203,9 @@ bool CompressStage::run(StageContext& ctx, const StageConfig& st, int index) con
   const int top = wall_index(backend.walls(), "top");
   ctx.start_check_clock();
   StepReport r = backend.report();
+  // Downloaded every servo period: kept across periods so its arrays are not allocated anew each time (at full size
+  // six arrays of 3628 entries every 20 steps).
+  PlateletState servo_state;
   for (; p.target < static_cast<int>(st.programme.size());) {
     const double target = st.programme[p.target];
     ctx.set_target(target);
@@ -241,7 +244,7 @@ bool CompressStage::run(StageContext& ctx, const StageConfig& st, int index) con
         last_check_sigma = sigma_check;
       }
       {  // Servo update.
-        PlateletState s;
+        PlateletState& s = servo_state;
         backend.download(s);
         auto walls = backend.walls();
         walls[top].speed = servo.update(s, walls[top], target, sigma, ctx.platen_gap(), area, rho, c.platelet.diameter,
