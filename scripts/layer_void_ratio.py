@@ -1,0 +1,66 @@
+#!/usr/bin/env python3
+"""The void ratio of a cylinder sample layer by layer, from an analysed snapshot of a run directory.
+
+A sediment that consolidates under its own weight is densest at its base; one whose structure is set by the law
+alone is not. Each platelet counts in the layer that holds its centre, with the platelet volume of the run's
+generation (solid_fraction x cylinder volume / platelets), and each layer also gets the weight of the platelets
+above it over the cylinder's area (gravity x gravity_factor x platelet mass: the stress the layer carries at rest).
+
+    /usr/bin/python3 scripts/layer_void_ratio.py RUN_DIR [RUN_DIR ...] [--snapshot snapshot_0000_settle] [--layer 1.0]
+
+Needs RUN_DIR/analysis/<snapshot>.platelets.csv (claydem analyze RUN_DIR) and RUN_DIR/case.resolved.toml.
+"""
+import argparse
+import csv
+import math
+import os
+import sys
+import tomllib
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("runs", nargs="+")
+    ap.add_argument("--snapshot", default="snapshot_0000_settle")
+    ap.add_argument("--layer", type=float, default=1.0, help="layer thickness, um (default 1)")
+    a = ap.parse_args()
+    if not a.layer > 0:
+        sys.exit(f"layer_void_ratio.py: --layer must be > 0 um, got {a.layer}")
+    for run in a.runs:
+        table = os.path.join(run, "analysis", a.snapshot + ".platelets.csv")
+        case_file = os.path.join(run, "case.resolved.toml")
+        for f in (table, case_file):
+            if not os.path.exists(f):
+                sys.exit(f"layer_void_ratio.py: {f}: missing (run `claydem analyze {run}` for the analysis)")
+        with open(case_file, "rb") as f:
+            case = tomllib.load(f)
+        cont = case["scene"]["container"]
+        if cont.get("type") != "cylinder":
+            sys.exit(f"layer_void_ratio.py: {case_file}: scene.container.type = {cont.get('type')!r}; needs a cylinder")
+        area = math.pi * cont["diameter"] ** 2 / 4
+        z = sorted(float(r["z"]) for r in csv.DictReader(open(table)))
+        n = len(z)
+        v_plate = case["scene"]["solid_fraction"] * area * cont["height"] / n
+        g = case["physics"]["gravity"] * case["speed"]["gravity_factor"]
+        mass = case["platelet"]["density"] * case["speed"]["density_scale"] * v_plate
+        weight = mass * g  # nN: pg um/us^2 = 1e-15 kg * 1e-6 m / 1e-12 s^2 = 1e-9 N
+        print(f"{run} ({a.snapshot}): {n} platelets, cylinder {cont['diameter']} um across; platelet weight "
+              f"{weight:.3g} nN (gravity x {case['speed']['gravity_factor']:g})")
+        print("| layer (centres), um | platelets | solid fraction | e | weight above, kPa |")
+        print("| --- | --- | --- | --- | --- |")
+        top = z[-1]
+        k, lo = 0, 0.0
+        while lo <= top:
+            hi = lo + a.layer
+            count = sum(1 for v in z if lo <= v < hi)
+            above = sum(1 for v in z if v >= hi)
+            phi = count * v_plate / (area * a.layer)
+            e = 1 / phi - 1 if phi > 0 else math.inf
+            print(f"| {lo:.1f}–{hi:.1f} | {count} | {phi:.4f} | {e:.2f} | {above * weight / area:.4f} |")
+            k += 1
+            lo = k * a.layer
+        print()
+
+
+if __name__ == "__main__":
+    main()
