@@ -18,6 +18,43 @@ import sys
 import tomllib
 
 
+def profile(run, snapshot="snapshot_0000_settle", layer=1.0):
+    """The layers of RUN's analysed snapshot: {"rows": [(lo, hi, platelets, solid fraction, e, weight above kPa)],
+    "weight": a platelet's weight nN, "gravity_factor", "diameter", "platelets", "top": the highest centre, "full": the
+    index of the highest layer whose top lies at least a platelet diameter below the highest centre (the surface is
+    rough: the layers above it are partly empty)}. Raises FileNotFoundError or ValueError with the file named."""
+    table = os.path.join(run, "analysis", snapshot + ".platelets.csv")
+    case_file = os.path.join(run, "case.resolved.toml")
+    for f in (table, case_file):
+        if not os.path.exists(f):
+            raise FileNotFoundError(f"{f}: missing (run `claydem analyze {run}` for the analysis)")
+    with open(case_file, "rb") as f:
+        case = tomllib.load(f)
+    cont = case["scene"]["container"]
+    if cont.get("type") != "cylinder":
+        raise ValueError(f"{case_file}: scene.container.type = {cont.get('type')!r}; needs a cylinder")
+    area = math.pi * cont["diameter"] ** 2 / 4
+    z = sorted(float(r["z"]) for r in csv.DictReader(open(table)))
+    n = len(z)
+    v_plate = case["scene"]["solid_fraction"] * area * cont["height"] / n
+    g = case["physics"]["gravity"] * case["speed"]["gravity_factor"]
+    mass = case["platelet"]["density"] * case["speed"]["density_scale"] * v_plate
+    weight = mass * g  # nN: pg um/us^2 = 1e-15 kg * 1e-6 m / 1e-12 s^2 = 1e-9 N
+    rows, k, lo, full = [], 0, 0.0, 0
+    while lo <= z[-1]:
+        hi = lo + layer
+        count = sum(1 for v in z if lo <= v < hi)
+        above = sum(1 for v in z if v >= hi)
+        phi = count * v_plate / (area * layer)
+        rows.append((lo, hi, count, phi, 1 / phi - 1 if phi > 0 else math.inf, above * weight / area))
+        if hi <= z[-1] - case["platelet"]["diameter"]:
+            full = k
+        k += 1
+        lo = k * layer
+    return {"rows": rows, "weight": weight, "gravity_factor": case["speed"]["gravity_factor"],
+            "diameter": cont["diameter"], "platelets": n, "top": z[-1], "full": full}
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("runs", nargs="+")
@@ -27,38 +64,17 @@ def main():
     if not a.layer > 0:
         sys.exit(f"layer_void_ratio.py: --layer must be > 0 um, got {a.layer}")
     for run in a.runs:
-        table = os.path.join(run, "analysis", a.snapshot + ".platelets.csv")
-        case_file = os.path.join(run, "case.resolved.toml")
-        for f in (table, case_file):
-            if not os.path.exists(f):
-                sys.exit(f"layer_void_ratio.py: {f}: missing (run `claydem analyze {run}` for the analysis)")
-        with open(case_file, "rb") as f:
-            case = tomllib.load(f)
-        cont = case["scene"]["container"]
-        if cont.get("type") != "cylinder":
-            sys.exit(f"layer_void_ratio.py: {case_file}: scene.container.type = {cont.get('type')!r}; needs a cylinder")
-        area = math.pi * cont["diameter"] ** 2 / 4
-        z = sorted(float(r["z"]) for r in csv.DictReader(open(table)))
-        n = len(z)
-        v_plate = case["scene"]["solid_fraction"] * area * cont["height"] / n
-        g = case["physics"]["gravity"] * case["speed"]["gravity_factor"]
-        mass = case["platelet"]["density"] * case["speed"]["density_scale"] * v_plate
-        weight = mass * g  # nN: pg um/us^2 = 1e-15 kg * 1e-6 m / 1e-12 s^2 = 1e-9 N
-        print(f"{run} ({a.snapshot}): {n} platelets, cylinder {cont['diameter']} um across; platelet weight "
-              f"{weight:.3g} nN (gravity x {case['speed']['gravity_factor']:g})")
+        try:
+            p = profile(run, a.snapshot, a.layer)
+        except (FileNotFoundError, ValueError) as e:
+            sys.exit(f"layer_void_ratio.py: {e}")
+        print(f"{run} ({a.snapshot}): {p['platelets']} platelets, cylinder {p['diameter']} um across; platelet weight "
+              f"{p['weight']:.3g} nN (gravity x {p['gravity_factor']:g}); highest centre {p['top']:.2f} um")
         print("| layer (centres), um | platelets | solid fraction | e | weight above, kPa |")
         print("| --- | --- | --- | --- | --- |")
-        top = z[-1]
-        k, lo = 0, 0.0
-        while lo <= top:
-            hi = lo + a.layer
-            count = sum(1 for v in z if lo <= v < hi)
-            above = sum(1 for v in z if v >= hi)
-            phi = count * v_plate / (area * a.layer)
-            e = 1 / phi - 1 if phi > 0 else math.inf
-            print(f"| {lo:.1f}–{hi:.1f} | {count} | {phi:.4f} | {e:.2f} | {above * weight / area:.4f} |")
-            k += 1
-            lo = k * a.layer
+        for i, (lo, hi, count, phi, e, w) in enumerate(p["rows"]):
+            mark = " (top full layer)" if i == p["full"] else ""
+            print(f"| {lo:.1f}–{hi:.1f}{mark} | {count} | {phi:.4f} | {e:.2f} | {w:.4f} |")
         print()
 
 

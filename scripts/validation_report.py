@@ -30,6 +30,8 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 sys.path.insert(0, os.path.join(HERE, "plots"))
 import make_figures as mf  # noqa: E402
+sys.path.insert(0, HERE)
+import layer_void_ratio as lvr  # noqa: E402
 import numpy as np  # noqa: E402
 
 SIZES = {"ci": "CI size (~31 platelets)", "reduced": "reduced size (453 platelets)",
@@ -290,6 +292,14 @@ def rows_for_size(size, runs, seeds=None):
         ok = abs(s["e"] - target) <= 0.2 * target
         why = (f"tolerance ±20 %; {'criterion met' if s['met'] else 'criterion NOT met (stopped at max_time)'} after "
                f"{s['t']:.4g} µs; e at generation {e0:.3g}")
+        try:  # the settled sample layer by layer: a sediment consolidated by its own weight is densest at its base
+            prof = lvr.profile(r.path)
+            base, top = prof["rows"][0], prof["rows"][prof["full"]]
+            why += (f"; by 1 µm layers (scripts/layer_void_ratio.py) e {base[4]:.2f} at the base under {base[5]:.3f} kPa "
+                    f"of the sample's weight (gravity ×{prof['gravity_factor']:g}), {top[4]:.2f} in the top full layer "
+                    f"under {top[5]:.3f} kPa")
+        except (FileNotFoundError, ValueError, KeyError):
+            pass
         row(claim, f"≈ {target:g}", f"{s['e']:.3g}", r.where, "agrees" if ok and s["met"] else "disagrees", why)
     # 3 A and B merge above ~10 kPa
     claim = "A and B lines merge above ~10 kPa"

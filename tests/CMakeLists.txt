@@ -25,6 +25,9 @@ if(CLAYDEM_PYTHON)
   add_test(NAME XdmfSeries.ParaView COMMAND ${CLAYDEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/python/check_run_xdmf.py
            $<TARGET_FILE:claydem> ${CMAKE_CURRENT_BINARY_DIR}/xdmf_paraview --paraview)
   set_tests_properties(XdmfSeries.Schema XdmfSeries.ParaView PROPERTIES LABELS cpu SKIP_RETURN_CODE 77)
+  # scripts/layer_void_ratio.py (and the validation report's layer column) on a run directory with known numbers.
+  add_test(NAME Scripts.LayerVoidRatio COMMAND ${CLAYDEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/python/check_layer_void_ratio.py)
+  set_tests_properties(Scripts.LayerVoidRatio PROPERTIES LABELS cpu)
 endif()
 if(CLAYDEM_PYTHON AND CLAYDEM_PYTHON_MODULE_DIR)
   # The Python module end to end: case, template, scene, run, snapshots, series, analysis.
