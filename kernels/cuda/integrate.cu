@@ -35,8 +35,8 @@ template <bool Fixed>
 __global__ void k_finish(PlateletsView p, TemplateView t, AccView acc, int n_walls, bool do_kick, Dynamics dyn,
                          bool accumulate, double* wall_now, double* wall_sum, int* flag, bool clear, RigidStatus* st) {
   const int i = blockIdx.x * blockDim.x + threadIdx.x;
-  // The threads past the platelets take the wall values, one each: a single thread walking them in series
-  // waited on two dependent global accesses per value and was this kernel's whole time (7.5 us, ncu, session 12).
+  // The threads past the platelets take the wall values, one each: thread 0 walking them in series waited on two
+  // dependent global accesses per value (ncu on an H100: 7.5 us for the kernel before, 5.3 after, session 13).
   if (i >= p.n) {
     const int k = i - p.n;
     if (k < n_walls * kWallStride) {

@@ -8,6 +8,9 @@
 # Carry [".deps/bin", ".deps/rt", "runs/carry"]; put the returned tarballs into runs/carry/ here.
 # SIZE=paper runs the full size instead (10 um x 20 um cylinder -> ~3600 platelets; names pq_*).
 #   RUNS="B:11 A:11" SECONDS_=540 PATH_=rigid scripts/gpu/reduced_quick.sh
+# SETS="key=value ..." adds --set options to every run and TAG names the variant (<name>_<TAG>), e.g. the full-size B
+# with a tenth of the quick preset's gravity and of its settling drag (the same terminal speed):
+#   SIZE=paper RUNS="B:11" TAG=g400 SETS="speed.gravity_factor=400 stages.0.scale_interval=0.4" scripts/gpu/reduced_quick.sh
 set -uo pipefail
 ROOT=$(cd "$(dirname "$0")/../.." && pwd)
 LOGS=${OUT:-$ROOT/out/gpu}
@@ -23,6 +26,7 @@ t_call=$(date +%s)
 for item in "${list[@]}"; do
   letter=${item%%:*} seed=${item#*:}
   size_variant "$letter" "$seed"
+  [[ -n ${TAG:-} ]] && name=${name}_$TAG  # a variant of the run (SETS below) gets a directory of its own
   run=/tmp/$name
   if [[ ! -f $ROOT/runs/carry/$name.tar.gz && -f $ROOT/${KEPT:-bench/study_runs/reduced_gpu}/$name/final_poses.csv ]]; then
     echo "== $name: finished already (${KEPT:-bench/study_runs/reduced_gpu}/$name)" | tee -a "$LOGS/runs.log"
@@ -30,6 +34,7 @@ for item in "${list[@]}"; do
     continue
   fi
   args=("${size_args[@]}")
+  for kv in ${SETS:-}; do args+=(--set "$kv"); done  # e.g. SETS="speed.gravity_factor=400 stages.0.scale_interval=0.4"
   read -ra resume <<< "$(carry_unpack "$name")"
   args+=("${resume[@]}")
   # The time left in the call, shared among the runs still to go (a run that finished early leaves its rest to
