@@ -11,6 +11,7 @@ above it over the cylinder's area (gravity x gravity_factor x platelet mass: the
 Needs RUN_DIR/analysis/<snapshot>.platelets.csv (claydem analyze RUN_DIR) and RUN_DIR/case.resolved.toml.
 """
 import argparse
+import bisect
 import csv
 import math
 import os
@@ -43,8 +44,8 @@ def profile(run, snapshot="snapshot_0000_settle", layer=1.0):
     rows, k, lo, full = [], 0, 0.0, 0
     while lo <= z[-1]:
         hi = lo + layer
-        count = sum(1 for v in z if lo <= v < hi)
-        above = sum(1 for v in z if v >= hi)
+        below_hi = bisect.bisect_left(z, hi)  # z is sorted
+        count, above = below_hi - bisect.bisect_left(z, lo), n - below_hi
         phi = count * v_plate / (area * layer)
         rows.append((lo, hi, count, phi, 1 / phi - 1 if phi > 0 else math.inf, above * weight / area))
         if hi <= z[-1] - case["platelet"]["diameter"]:

@@ -26,6 +26,13 @@ for line in open(sys.argv[1]):
     if m and name: print(f"    {m.group(1)} {m.group(2)} %")
 PY
 }
+# A copy of a finished kept run resumes from one of its stage ends (POINT, e.g. load@5kPa; nothing when empty):
+# bench/study_runs/ab/<name>_<POINT>.ckp becomes its checkpoint and its final poses go (NCU_POINT, AB_POINT).
+from_stage_end() {
+  local dir=$1 name=$2 point=$3
+  [[ -z $point ]] && return 0
+  cp "$ROOT/bench/study_runs/ab/${name}_$point.ckp" "$dir/checkpoint.bin" && rm -f "$dir/final_poses.csv"
+}
 nvidia-smi -L
 for stage in $STAGES; do
   case $stage in
@@ -41,9 +48,7 @@ for stage in $STAGES; do
       source "$ROOT/scripts/gpu/carry_run.sh"
       size_variant "${NCU_CASE:-D}" "${NCU_SEED:-11}"
       rm -rf "/tmp/ncu_$name" && cp -r "$ROOT/bench/study_runs/reduced_gpu/$name" "/tmp/ncu_$name"
-      if [[ -n ${NCU_POINT:-} ]]; then  # from a kept stage end, as AB_POINT below
-        cp "$ROOT/bench/study_runs/ab/${name}_$NCU_POINT.ckp" "/tmp/ncu_$name/checkpoint.bin" && rm -f "/tmp/ncu_$name/final_poses.csv"
-      fi
+      from_stage_end "/tmp/ncu_$name" "$name" "${NCU_POINT:-}"
       timeout 240 ncu --clock-control none --kernel-name regex:'k_' --launch-skip ${NCU_SKIP:-3000} --launch-count ${NCU_COUNT:-14} \
         --section SpeedOfLight "$BIN/claydem" run "$ROOT/cases/ci/${NCU_CASE:-D}.toml" --out "/tmp/ncu_$name" \
         --resume "/tmp/ncu_$name" --backend cuda --max-hours 0.01 "${size_args[@]}" > "$LOGS/reduced_kernels.log" 2>&1
@@ -58,9 +63,7 @@ for stage in $STAGES; do
       for which in old new; do
         bin=$BIN; [[ $which == old ]] && bin=/tmp/ab_old/bin
         rm -rf "/tmp/ab_$name" && cp -r "$ROOT/bench/study_runs/reduced_gpu/$name" "/tmp/ab_$name"
-        if [[ -n ${AB_POINT:-} ]]; then
-          cp "$ROOT/bench/study_runs/ab/${name}_$AB_POINT.ckp" "/tmp/ab_$name/checkpoint.bin" && rm -f "/tmp/ab_$name/final_poses.csv"
-        fi
+        from_stage_end "/tmp/ab_$name" "$name" "${AB_POINT:-}"
         LD_LIBRARY_PATH=$(dirname "$bin")/rt:$LD_LIBRARY_PATH timeout $(( ${AB_SECONDS:-45} + 60 )) "$bin/claydem" run \
           "$ROOT/cases/ci/${AB_CASE:-F}.toml" --out "/tmp/ab_$name" --resume "/tmp/ab_$name" --backend cuda \
           --max-hours "$(python3 -c "print(${AB_SECONDS:-45}/3600)")" "${size_args[@]}" > "$LOGS/ab_$which.log" 2>&1

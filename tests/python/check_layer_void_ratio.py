@@ -45,7 +45,6 @@ def near(a, b, what):
 
 
 def main():
-    failures = 0
     with tempfile.TemporaryDirectory() as tmp:
         z = [0.1 * k for k in range(10)] + [1.1, 1.3, 1.5, 1.7, 1.9] + [2.5]  # 10, 5, 1 per layer
         run = os.path.join(tmp, "run")
@@ -81,7 +80,7 @@ def main():
             if "case.resolved.toml" not in str(e) or "cylinder" not in str(e):
                 sys.exit(f"check_layer_void_ratio: the container error does not say which file and what: {e}")
     print("check_layer_void_ratio: layers, weights, top full layer and errors as expected")
-    return failures
+    return 0
 
 
 if __name__ == "__main__":
