@@ -52,7 +52,10 @@ const std::vector<BackendEntry>& backend_registry() {
          "or entries (one thread per template pair; fixed mode rounds per pair)"},
         {"skin", {"adapt", "case"},
          "rigid path: the list skin follows the measured cost per step (adapt) or stays neighbours.skin (case); "
-         "forces do not depend on it"}},
+         "forces do not depend on it"},
+        {"step", {"fused", "split"},
+         "rigid path: a step as four kernels (fused: poses with walls, rows, scatter, finish with the next kick + "
+         "drift) or six (split); bitwise the same trajectory in fixed mode"}},
        kCudaBuilt, &cuda_backend_available, &make_cuda},
   };
   return registry;

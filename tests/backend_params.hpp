@@ -33,7 +33,7 @@ struct BackendUnderTest {
 // The modes every backend test runs in. CPU: the default (widest SIMD, pruned lists, compiled 6/5 law) and the
 // plain one (baseline ISA, no pruning, general law), which exercises the other kernel and the other list. CUDA:
 // double and mixed precision, fixed and atomic sums, sphere and rigid paths (mixed runs the sphere path only),
-// and the rigid path's prefetching rows kernel.
+// and the rigid path's prefetching rows kernel, entries kernel and split step.
 inline std::vector<BackendUnderTest> backends_under_test(bool cpu) {
   std::vector<BackendUnderTest> v;
   for (const BackendEntry& e : backend_registry()) {
@@ -62,6 +62,11 @@ inline std::vector<BackendUnderTest> backends_under_test(bool cpu) {
       r.options.name = "cuda";
       r.options.modes = {{"cuda.path", "rigid"}, {"cuda.rows", "prefetch"}};
       v.push_back(r);
+      // The rigid path's split step (six kernels a step instead of four) in the default precision and sums.
+      BackendUnderTest sp{"cuda", "cuda_double_fixed_rigid_split", {}, false, true};
+      sp.options.name = "cuda";
+      sp.options.modes = {{"cuda.path", "rigid"}, {"cuda.step", "split"}};
+      v.push_back(sp);
       // The rigid path's per-pair (entries) kernel, fixed and atomic sums.
       for (const std::string& red : e.allowed("reduction")) {
         BackendUnderTest en{"cuda", "cuda_double_" + red + "_rigid_entries", {}, false, red == "fixed"};

@@ -551,4 +551,56 @@ TEST(GPUBackend, WallsGravityDampingTrajectoryMatchesCpu) {
       EXPECT_NEAR(rg.wall_normal_mean[w], rc.wall_normal_mean[w], 1e-8 * std::fabs(rc.wall_normal_mean[w]) + 1e-9) << w;
   }
 }
+// The fused step (four kernels a step: poses with the wall items, rows, scatter, finish with the next step's kick
+// + drift) runs the split step's parts on the same values: in fixed mode the trajectory must be the split one bit
+// for bit, through walls, gravity, damping, a moving platen, rebuilds and batches of every length (1 to 32 steps,
+// graphs composed by binary digits).
+TEST(GPUBackend, FusedStepIsTheSplitStep) {
+  CLAYDEM_NEED_GPU();
+  Config k = make_dense(96, 12, true);
+  enclose(k, 0.004, 0.05);
+  Dynamics dyn;
+  dyn.dt = estimate_time_step(k.c, k.t, k.law).dt;
+  dyn.gravity = {0, 0, -1e-5 * 1e5};
+  dyn.damping.viscous = 2.0;
+  dyn.damping.local = 0.02;
+  PlateletState out[2];
+  std::vector<Wall> walls[2];
+  StepReport rep[2];
+  long long graphs[2] = {0, 0};
+  for (int fused : {0, 1}) {
+    cuda::CudaOptions o;
+    o.rigid = true;
+    o.fused_step = fused == 1;
+    auto g = cuda::make_cuda_backend(o);
+    g->initialize(setup_of(k), k.scene.state);
+    for (int n : {1, 7, 20, 32, 33, 250, 157, 500}) g->advance(n, dyn);
+    g->download(out[fused]);
+    walls[fused] = g->walls();
+    rep[fused] = g->report();
+    graphs[fused] = cuda::stats(*g).batches;
+    EXPECT_EQ(g->name().find("split step") != std::string::npos, fused == 0) << g->name();
+  }
+  const PlateletState &a = out[0], &b = out[1];
+  ASSERT_EQ(a.count(), b.count());
+  int differ = 0;
+  for (int p = 0; p < a.count(); ++p) {
+    const bool same = a.pos[p].x == b.pos[p].x && a.pos[p].y == b.pos[p].y && a.pos[p].z == b.pos[p].z &&
+                      a.quat[p].w == b.quat[p].w && a.quat[p].x == b.quat[p].x && a.quat[p].y == b.quat[p].y &&
+                      a.quat[p].z == b.quat[p].z && a.vel[p].x == b.vel[p].x && a.vel[p].y == b.vel[p].y &&
+                      a.vel[p].z == b.vel[p].z && a.angmom[p].x == b.angmom[p].x && a.angmom[p].y == b.angmom[p].y &&
+                      a.angmom[p].z == b.angmom[p].z && a.force[p].x == b.force[p].x &&
+                      a.force[p].y == b.force[p].y && a.force[p].z == b.force[p].z && a.torque[p].z == b.torque[p].z;
+    differ += !same;
+  }
+  std::cout << "[gpu fused step] 1000 steps in 8 advances: platelets differing split vs fused " << differ
+            << ", batches " << graphs[0] << " / " << graphs[1] << ", wall pairs " << rep[0].wall_pairs << " / "
+            << rep[1].wall_pairs << ", top platen " << walls[0][1].point.z << " / " << walls[1][1].point.z << "\n";
+  EXPECT_EQ(differ, 0);
+  EXPECT_GT(rep[0].wall_pairs, 1000);
+  EXPECT_EQ(rep[0].wall_pairs, rep[1].wall_pairs);
+  EXPECT_EQ(rep[0].interacting_pairs, rep[1].interacting_pairs);
+  EXPECT_EQ(walls[0][1].point.z, walls[1][1].point.z);
+  for (int w = 0; w < 3; ++w) EXPECT_EQ(rep[0].wall_normal_mean[w], rep[1].wall_normal_mean[w]) << w;
+}
 #endif

@@ -33,18 +33,23 @@ struct CudaOptions {
   // Rigid path: the skin follows the measured cost per step (backend.cuda.skin = "adapt"|"case"; case: the
   // case's neighbours.skin throughout). Forces and trajectory do not depend on it.
   bool adaptive_skin = true;
+  // Rigid path: a step as four kernels (backend.cuda.step = "fused": poses with the wall items, rows, scatter, and
+  // the finish with the next step's kick + drift) or six (split: one per part). The same parts on the same values:
+  // bitwise the same trajectory in fixed mode.
+  bool fused_step = true;
   bool general_law = false;  // backend.law = "general": law_force for any exponents even for 6/5
   int device = 0;
 };
 
-// The case's [backend] keys (backend.cuda.precision, .reduction, .path, .prune, .rows, .skin, backend.law;
+// The case's [backend] keys (backend.cuda.precision, .reduction, .path, .prune, .rows, .skin, .step, backend.law;
 // defaults for absent keys) as CudaOptions (kernels/cuda/cuda_options.cpp). Throws std::invalid_argument naming
 // the key.
 CudaOptions options_from(const BackendOptions& options);
 
 // For bench/bench_gpu only (claydem run reads these once as case overrides, host/case.cpp): reads
 // CLAYDEM_GPU_PRECISION (double|mixed), CLAYDEM_GPU_REDUCTION (fixed|atomic), CLAYDEM_GPU_PRUNE (1|0),
-// CLAYDEM_GPU_PATH (rigid|sphere), CLAYDEM_GPU_ROWS (prefetch|plain|entries) and CLAYDEM_GPU_SKIN (adapt|case);
+// CLAYDEM_GPU_PATH (rigid|sphere), CLAYDEM_GPU_ROWS (prefetch|plain|entries), CLAYDEM_GPU_SKIN (adapt|case) and
+// CLAYDEM_GPU_STEP (fused|split);
 // defaults otherwise.
 CudaOptions options_from_environment();
 std::string to_string(Precision p);

@@ -59,6 +59,7 @@ class CudaBackend final : public Backend {
   std::string name() const override {
     return "cuda (" + to_string(opt_.precision) + ", " + to_string(opt_.reduction) +
            (rigid_ ? (opt_.rows_entries ? ", rigid, entries" : opt_.rows_prefetch ? ", rigid, prefetch" : ", rigid") : ", sphere") +
+           (rigid_ && !opt_.fused_step ? ", split step" : "") +
            (opt_.general_law ? ", law general" : "") + ")";
   }
   void initialize(const BackendSetup& setup, const PlateletState& state) override;
@@ -130,7 +131,7 @@ class CudaBackend final : public Backend {
   void build_template_grid();
   void rebuild_rigid();
   void evaluate_rigid(bool energy);
-  void enqueue_rigid_step(const Dynamics& dyn);
+  void enqueue_rigid_steps(int m, const Dynamics& dyn);
   void run_rigid_batch(int m, const Dynamics& dyn);
   void advance_rigid(int n_steps, const Dynamics& dyn);
   void upload_walls();
@@ -805,23 +806,43 @@ void CudaBackend::evaluate_rigid(bool energy) {
                      stream_);
 }
 
-// One step: kick + drift (platens move), relative poses, rows, scatter, walls, finish + kick. No memset: the
-// finish kernel clears the accumulators it has read. (The wall forces need only the drifted poses, but on a
-// parallel graph branch, a second stream forked and joined per step, a reduced step took 63 us instead of 54:
-// session 13, H100, the same checkpoint.)
-void CudaBackend::enqueue_rigid_step(const Dynamics& dyn) {
+// m steps. Split (backend.cuda.step = "split"): per step kick + drift (platens move), relative poses, rows,
+// scatter, walls, finish + kick. No memset: the finish kernel clears the accumulators it has read. (The wall forces
+// need only the drifted poses, but on a parallel graph branch, a second stream forked and joined per step, a
+// reduced step took 63 us instead of 54: session 13, H100, the same checkpoint.) Fused (the default): the same
+// parts in four kernels a step, poses + walls, rows, scatter, and finish + the next step's kick + drift (one kick +
+// drift before the first step, one finish after the last): a reduced step is six small kernels in series, each
+// mostly latency.
+void CudaBackend::enqueue_rigid_steps(int m, const Dynamics& dyn) {
   const PlateletsView pv = plate_view();
   const TemplateView tv = tmpl_view();
   const AccView av = acc_view();
   const RigidPairsView rp = pairs_view();
+  const int n_walls = static_cast<int>(walls_.size());
+  const double radius = setup_.tmpl.bounding_radius;
   launch_rigid_kick_drift(pv, tv, dyn, 0.5 * rigid_skin_, walls_dev_.get(), av, status_.get(), stream_);
-  launch_rigid_pose(rp, pv, setup_.tmpl.bounding_radius, rigid_skin_, status_.get(), stream_);
-  launch_rows(rp, pv, tv, av, false);
-  launch_rigid_scatter(rp, pv, av, fixed(), status_.get(), stream_);
-  launch_wall_forces(wall_items_.get(), n_wall_items_, pv, tv, walls_dev_.get(), setup_.law, av, fixed(), false,
-                     stream_);
-  launch_finish(pv, tv, av, static_cast<int>(walls_.size()), fixed(), true, dyn, true, wall_now_.get(),
-                wall_sum_.get(), nullptr, stream_, true, status_.get());
+  for (int k = 0; k < m; ++k) {
+    if (opt_.fused_step) {
+      launch_rigid_pose_walls(rp, pv, radius, rigid_skin_, status_.get(), wall_items_.get(), n_wall_items_, tv,
+                              walls_dev_.get(), setup_.law, av, fixed(), stream_);
+      launch_rows(rp, pv, tv, av, false);
+      launch_rigid_scatter(rp, pv, av, fixed(), status_.get(), stream_);
+    } else {
+      launch_rigid_pose(rp, pv, radius, rigid_skin_, status_.get(), stream_);
+      launch_rows(rp, pv, tv, av, false);
+      launch_rigid_scatter(rp, pv, av, fixed(), status_.get(), stream_);
+      launch_wall_forces(wall_items_.get(), n_wall_items_, pv, tv, walls_dev_.get(), setup_.law, av, fixed(), false,
+                         stream_);
+    }
+    if (opt_.fused_step && k + 1 < m) {
+      launch_rigid_finish_kick_drift(pv, tv, av, n_walls, fixed(), dyn, 0.5 * rigid_skin_, wall_now_.get(),
+                                     wall_sum_.get(), walls_dev_.get(), status_.get(), stream_);
+      continue;
+    }
+    launch_finish(pv, tv, av, n_walls, fixed(), true, dyn, true, wall_now_.get(), wall_sum_.get(), nullptr, stream_,
+                  true, status_.get());
+    if (k + 1 < m) launch_rigid_kick_drift(pv, tv, dyn, 0.5 * rigid_skin_, walls_dev_.get(), av, status_.get(), stream_);
+  }
 }
 
 // 2^log2_steps steps as one captured graph (captured again when stale).
@@ -836,7 +857,7 @@ void CudaBackend::launch_step_graph(int log2_steps, const Dynamics& dyn) {
     ++ledger_.captures;
     cudaGraph_t g;
     CLAYDEM_CUDA(cudaStreamBeginCapture(stream_, cudaStreamCaptureModeThreadLocal));
-    for (int k = 0; k < (1 << log2_steps); ++k) enqueue_rigid_step(dyn);
+    enqueue_rigid_steps(1 << log2_steps, dyn);
     CLAYDEM_CUDA(cudaStreamEndCapture(stream_, &g));
     // After a rebuild only the kernels' arguments change: update the executable graph in place, which costs far
     // less than instantiating it again; instantiate when the topology changed (e.g. rows appeared).
@@ -973,7 +994,7 @@ void CudaBackend::advance_rigid(int n_steps, const Dynamics& dyn) {
         for (;;) {
           const std::vector<Wall> walls_step = walls_;
           launch_batch_begin(plate_view(), snapshot_view(), walls_dev_.get(), wall_sum_.get(), status_.get(), stream_);
-          enqueue_rigid_step(dyn);
+          enqueue_rigid_steps(1, dyn);
           st = read_status();
           if (!st.violation) break;
           if (rigid_skin_ >= rigid_skin_limit())

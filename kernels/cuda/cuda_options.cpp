@@ -31,6 +31,7 @@ CudaOptions options_from(const BackendOptions& o) {
   c.rows_prefetch = rows == "prefetch";
   c.rows_entries = rows == "entries";
   c.adaptive_skin = pick(o, "skin", "adapt", {"adapt", "case"}) == "adapt";
+  c.fused_step = pick(o, "step", "fused", {"fused", "split"}) == "fused";
   if (o.law != "auto" && o.law != "general")
     throw std::invalid_argument("backend.law must be auto or general, got '" + o.law + "'");
   c.general_law = o.law == "general";
@@ -77,6 +78,12 @@ CudaOptions options_from_environment() {
     if (v == "adapt") o.adaptive_skin = true;
     else if (v == "case") o.adaptive_skin = false;
     else throw std::invalid_argument("CLAYDEM_GPU_SKIN must be adapt or case, got '" + v + "'");
+  }
+  if (const char* q = std::getenv("CLAYDEM_GPU_STEP")) {
+    const std::string v = q;
+    if (v == "fused") o.fused_step = true;
+    else if (v == "split") o.fused_step = false;
+    else throw std::invalid_argument("CLAYDEM_GPU_STEP must be fused or split, got '" + v + "'");
   }
   return o;
 }

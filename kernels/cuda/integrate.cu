@@ -6,6 +6,7 @@
 #include "cuda_check.hpp"
 #include "kernels.hpp"
 #include "rigid_kernels.hpp"
+#include "step_parts.cuh"
 
 namespace claydem::cuda {
 
@@ -39,36 +40,14 @@ __global__ void k_finish(PlateletsView p, TemplateView t, AccView acc, int n_wal
   // dependent global accesses per value (ncu on an H100: 7.5 us for the kernel before, 5.3 after, session 13).
   if (i >= p.n) {
     const int k = i - p.n;
-    if (k < n_walls * kWallStride) {
-      const double v = Fixed ? static_cast<long long*>(acc.wall)[k] * kFixedInv : static_cast<double*>(acc.wall)[k];
-      wall_now[k] = v;
-      if (accumulate) wall_sum[k] += v;
-      if (clear) static_cast<long long*>(acc.wall)[k] = 0;
-    }
+    if (k < n_walls * kWallStride) finish_wall_value<Fixed>(k, acc, wall_now, wall_sum, accumulate, clear);
     if (k == 0) {
       if (flag) *flag = 0;
       if (Fixed && st && acc.counters[3]) st->out_of_range = 1;
     }
     return;
   }
-  double a[7];
-  long long* word = static_cast<long long*>(acc.plate) + static_cast<size_t>(i) * kAccStride;
-  for (int k = 0; k < 7; ++k) {
-    a[k] = Fixed ? word[k] * kFixedInv : reinterpret_cast<double*>(word)[k];
-    if (clear) word[k] = 0;  // the next step's accumulators (0 is 0.0 too), so the step needs no memset
-  }
-  const Vec3 f{a[0], a[1], a[2]}, tq{a[3], a[4], a[5]};
-  if (st && !isfinite(a[0] + a[1] + a[2] + a[3] + a[4] + a[5])) st->nonfinite = 1;
-  if (Fixed && st && !(a[6] >= 0 && a[6] < kFixedSumLimit)) st->out_of_range = 1;
-  p.force[i] = f;
-  p.torque[i] = tq;
-  p.contact[i] = a[6];
-  if (do_kick) {
-    Vec3 vel = p.vel[i], L = p.angmom[i];
-    kick(vel, L, p.quat[i], f, tq, t.mass, t.inertia, dyn.gravity, dyn.damping, 0.5 * dyn.dt);
-    p.vel[i] = vel;
-    p.angmom[i] = L;
-  }
+  finish_platelet<Fixed>(i, p, t, acc, do_kick, dyn, clear, st);
 }
 
 __global__ void k_scale_velocities(PlateletsView p, double factor) {

@@ -13,9 +13,10 @@
 //   double with double atomics, which are order dependent (last-bit run-to-run spread).
 //   Mixed precision: the relative vector is formed in double (coordinates of ~20 um against separations of
 //   ~0.002 um), the distance, the law and the force direction in float.
-// walls: one block per (wall, platelet-near-the-wall) item; threads stride over the template spheres, shuffle
-//   trees and then thread 0 sum, which adds once to the platelet and once to the wall (fixed or double like the
-//   pairs).
+// walls (step_parts.cuh, shared with the rigid path's fused step): one block per (wall, platelet-near-the-wall)
+//   item; threads stride over the template spheres, screened in the platelet's frame, then shuffle trees (skipped by
+//   a warp without a hit) and thread 0's sum, which adds once to the platelet and once to the wall (fixed or double
+//   like the pairs).
 #include <cstdlib>
 #include <string>
 #include <type_traits>
@@ -23,6 +24,7 @@
 #include "cuda_check.hpp"
 #include "kernels.hpp"
 #include "warp_reduce.cuh"
+#include "step_parts.cuh"
 
 namespace claydem::cuda {
 
@@ -132,83 +134,12 @@ __global__ void __launch_bounds__(256) k_pair_forces(SpheresView sp, PlateletsVi
   commit_warp_sums<Fixed, Energy>(key, v, acc.plate, kAccStride, hits, clamped, energy, acc);
 }
 
-// One block per (wall, platelet) item: its threads stride over the template spheres (3-4 each for 781), so an
-// item's serial walk is short; the ~400 items of a reduced cylinder are ~400 blocks instead of ~100 blocks of one
-// warp per item, which filled 0.2 of a wave (ncu on an H100, reduced D: 25 us a step as warps, 13 us as blocks,
-// session 12). Thread 0 adds the warps' partial sums in warp order, so an item's sums do not depend on scheduling.
-constexpr int kWallThreads = 256;
-constexpr int kWallWarps = kWallThreads / kWarpSize;
-constexpr int kWallValues = 12;  // 7 platelet values, 4 wall values, energy
-
 template <bool Fixed, bool Energy>
 __global__ void __launch_bounds__(kWallThreads) k_wall_forces(const int2* items, int n_items, PlateletsView p,
                                                               TemplateView t, const WallsView* walls_dev,
                                                               LawTable law, AccView acc) {
-  __shared__ double part[kWallWarps][kWallValues];
-  __shared__ unsigned counts[kWallWarps][2];
-  const int item = blockIdx.x;
-  if (item >= n_items) return;  // the whole block leaves together
-  const int lane = lane_id(), warp = static_cast<int>(threadIdx.x) / kWarpSize;
-  const int w = items[item].x, pl = items[item].y;
-  const WallsView& walls = *walls_dev;
-  const Mat3 R = p.rot[pl];
-  const Vec3 x0 = p.pos[pl];
-  const Vec3* off = t.offset + p.offset_base[pl];
-  double v[kWallValues] = {0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0};  // v[7..10]: wall values, v[11]: energy
-  unsigned hits = 0, clamped = 0;
-  for (int s = threadIdx.x; s < t.n; s += kWallThreads) {
-    const Vec3 o = R * off[s];
-    Vec3 dir;
-    const double r = wall_separation(walls.type[w], walls.point[w], walls.normal[w], walls.radius[w], x0 + o,
-                                     t.radius[s], dir);
-    if (r >= law.shape.cutoff) continue;
-    clamped += r < law.shape.r_min;
-    const LawCoeffs& c = law.wall_coeffs(t.kind[s]);
-    const double f = law_force(c, law.shape, r);
-    if (Energy) v[11] += law_energy(c, law.shape, r);
-    ++hits;
-    const Vec3 g = f * dir;
-    const Vec3 tq = cross(o, g);
-    v[0] += g.x; v[1] += g.y; v[2] += g.z; v[3] += tq.x; v[4] += tq.y; v[5] += tq.z; v[6] += fabs(f);
-    v[7] -= g.x; v[8] -= g.y; v[9] -= g.z; v[10] += f;
-  }
-  const int n_values = Energy ? kWallValues : kWallValues - 1;
-#pragma unroll
-  for (int k = 0; k < kWallValues; ++k)
-    if (k < n_values) v[k] = warp_sum_down(v[k]);
-  hits = warp_reduce_add(hits);
-  clamped = warp_reduce_add(clamped);
-  if (lane == 0) {
-    for (int k = 0; k < kWallValues; ++k) part[warp][k] = v[k];
-    counts[warp][0] = hits;
-    counts[warp][1] = clamped;
-  }
-  __syncthreads();
-  if (threadIdx.x != 0) return;
-  hits = counts[0][0];
-  clamped = counts[0][1];
-  for (int q = 1; q < kWallWarps; ++q) {
-    hits += counts[q][0];
-    clamped += counts[q][1];
-    for (int k = 0; k < kWallValues; ++k) part[0][k] += part[q][k];
-  }
-  if (hits == 0) return;
-  const double* sum = part[0];
-  if (clamped) atomicAdd(&acc.counters[2], static_cast<unsigned long long>(clamped));
-  if (Fixed) {
-    if (!(sum[6] < kFixedLimit)) atomicAdd(&acc.counters[3], 1ull);
-    unsigned long long* a = static_cast<unsigned long long*>(acc.plate) + static_cast<size_t>(pl) * kAccStride;
-    for (int k = 0; k < 7; ++k) atomicAdd(a + k, static_cast<unsigned long long>(to_fixed(sum[k])));
-    unsigned long long* b = static_cast<unsigned long long*>(acc.wall) + w * kWallStride;
-    for (int k = 0; k < 4; ++k) atomicAdd(b + k, static_cast<unsigned long long>(to_fixed(sum[7 + k])));
-  } else {
-    double* a = static_cast<double*>(acc.plate) + static_cast<size_t>(pl) * kAccStride;
-    for (int k = 0; k < 7; ++k) atomicAdd(a + k, sum[k]);
-    double* b = static_cast<double*>(acc.wall) + w * kWallStride;
-    for (int k = 0; k < 4; ++k) atomicAdd(b + k, sum[7 + k]);
-  }
-  atomicAdd(&acc.counters[1], static_cast<unsigned long long>(hits));
-  if (Energy) atomicAdd(acc.energy, sum[11]);
+  if (static_cast<int>(blockIdx.x) >= n_items) return;  // the whole block leaves together
+  wall_item_forces<Fixed, Energy>(blockIdx.x, items, p, t, walls_dev, law, acc);
 }
 
 inline int blocks(long long n, int t) { return static_cast<int>((n + t - 1) / t); }

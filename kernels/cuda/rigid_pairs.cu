@@ -21,10 +21,13 @@
 //   limit (skin; skin/2); the host rebuilds ahead of that from the two maxima and replays a batch in which a
 //   violation happened (cuda_backend.cu).
 
+#include <algorithm>
+
 #include "claydem/rigid_pairs.hpp"
 #include "cuda_check.hpp"
 #include "kernels.hpp"
 #include "rigid_kernels.hpp"
+#include "step_parts.cuh"
 #include "warp_reduce.cuh"
 
 namespace claydem::cuda {
@@ -32,16 +35,6 @@ namespace claydem::cuda {
 namespace {
 
 inline int blocks(long long n, int t) { return static_cast<int>((n + t - 1) / t); }
-
-__device__ __forceinline__ double warp_max(double v) {
-#pragma unroll
-  for (int o = kWarpSize / 2; o > 0; o >>= 1) v = fmax(v, warp_shfl_xor(v, o));
-  return v;
-}
-// Non-negative doubles order like their bit patterns.
-__device__ __forceinline__ void atomic_max_nonneg(unsigned long long* slot, double v) {
-  atomicMax(slot, static_cast<unsigned long long>(__double_as_longlong(v)));
-}
 
 __device__ __forceinline__ Vec3 xyz(const double4_32a& a) { return Vec3{a.x, a.y, a.z}; }
 
@@ -186,68 +179,56 @@ __global__ void k_narrow(RigidPairsView pv, PlateletsView p, TemplateView t, Tem
 __global__ void k_rigid_kick_drift(PlateletsView p, TemplateView t, Dynamics dyn, double half_skin,
                                    WallsView* walls, AccView acc, RigidStatus* st) {
   const int i = blockIdx.x * blockDim.x + threadIdx.x;
-  if (i == p.n) {
-    // The thread after the last platelet's: the walls' dependent loads then run beside the platelets' rotations
-    // instead of before platelet 0's.
-    // The platens move before the forces of the step, as in the sphere path (there on the host). Explicit
-    // roundings: no contraction into an FMA, so the motion is the host's expression.
-    for (int w = 0; w < walls->n; ++w)
-      if (walls->type[w] == 0 && walls->speed[w] != 0.0) {
-        const double s = __dmul_rn(walls->speed[w], dyn.dt);
-        Vec3& x = walls->point[w];
-        const Vec3 n = walls->normal[w];
-        x.x = __dadd_rn(x.x, __dmul_rn(s, n.x));
-        x.y = __dadd_rn(x.y, __dmul_rn(s, n.y));
-        x.z = __dadd_rn(x.z, __dmul_rn(s, n.z));
-      }
-    acc.counters[0] = 0;
-    acc.counters[1] = 0;
-    acc.counters[3] = 0;  // the out-of-range rows of this step (finish reads it)
-  }
+  // The thread after the last platelet's moves the platens: their dependent loads then run beside the platelets'
+  // rotations instead of before platelet 0's.
+  if (i == p.n) move_platens(walls, dyn, acc);
+  const double moved = i < p.n ? rigid_kick_drift_platelet(i, p, t, dyn, st) : 0.0;
+  record_centre_bound(moved, half_skin, st);
+}
+
+// The fused step's per-platelet kernel: step n's finish (accumulators -> forces, second half kick) and step
+// n + 1's kick + drift, the same parts in the same order as k_finish followed by k_rigid_kick_drift. Threads past
+// the platelets: the wall values (finish) and, on the first of them, the out-of-range check of step n before the
+// platens move and the counters clear for step n + 1.
+template <bool Fixed>
+__global__ void k_rigid_finish_kick_drift(PlateletsView p, TemplateView t, AccView acc, int n_walls, Dynamics dyn,
+                                          double half_skin, double* wall_now, double* wall_sum, WallsView* walls,
+                                          RigidStatus* st) {
+  const int i = blockIdx.x * blockDim.x + threadIdx.x;
   double moved = 0;
   if (i < p.n) {
-    Vec3 vel = p.vel[i], L = p.angmom[i], x = p.pos[i];
-    Quat q = p.quat[i];
-    kick(vel, L, q, p.force[i], p.torque[i], t.mass, t.inertia, dyn.gravity, dyn.damping, 0.5 * dyn.dt);
-    drift(x, q, L, vel, t.inertia, dyn.dt);
-    p.vel[i] = vel; p.angmom[i] = L; p.pos[i] = x; p.quat[i] = q;
-    p.rot[i] = rotation_matrix(q);
-    moved = norm(x - p.ref_pos[i]);
-    if (!(moved < 1e300) || !isfinite(vel.x + vel.y + vel.z + L.x + L.y + L.z + q.w)) {
-      st->nonfinite = 1;
-      moved = 0;
+    finish_platelet<Fixed>(i, p, t, acc, true, dyn, true, st);
+    moved = rigid_kick_drift_platelet(i, p, t, dyn, st);
+  } else {
+    const int k = i - p.n;
+    if (k < n_walls * kWallStride) finish_wall_value<Fixed>(k, acc, wall_now, wall_sum, true, true);
+    if (k == 0) {
+      if (Fixed && acc.counters[3]) st->out_of_range = 1;
+      move_platens(walls, dyn, acc);
     }
   }
-  moved = warp_max(moved);
-  if (lane_id() == 0 && moved > 0) {
-    atomic_max_nonneg(&st->max_centre_bound, moved);
-    if (moved >= half_skin) atomicOr(&st->violation, 2);
-  }
+  record_centre_bound(moved, half_skin, st);
 }
 
 __global__ void k_rigid_pose(RigidPairsView pv, PlateletsView p, double radius, double skin, RigidStatus* st) {
   const int k = blockIdx.x * blockDim.x + threadIdx.x;
-  double bound = 0;
-  if (k < pv.n) {
-    const int2 ij = pv.ij[k];
-    const RelPose P = relative_pose(p.rot[ij.x], p.rot[ij.y], p.pos[ij.y] + pv.shift[k] - p.pos[ij.x]);
-    pv.pose[k] = P;
-    // The relative bound, or (for far pairs, where i's rotation swings t) the two platelets' own bounds.
-    const double rel = relative_motion_bound(pv.ref_q[k], pv.ref_t[k], relative_quat(p.quat[ij.x], p.quat[ij.y]), P.t,
-                                             radius);
-    const double own = displacement_bound(p.ref_pos[ij.x], p.ref_quat[ij.x], p.pos[ij.x], p.quat[ij.x], radius) +
-                       displacement_bound(p.ref_pos[ij.y], p.ref_quat[ij.y], p.pos[ij.y], p.quat[ij.y], radius);
-    bound = fmin(rel, own);
-    if (!(bound < 1e300)) bound = 1e300;
-    unsigned long long* a = static_cast<unsigned long long*>(pv.acc) + static_cast<size_t>(k) * kPairStride;
-#pragma unroll
-    for (int c = 0; c < kPairStride; ++c) a[c] = 0;  // 0 is 0.0 in both modes
+  record_pair_bound(k < pv.n ? rigid_pose_pair(k, pv, p, radius) : 0.0, skin, st);
+}
+
+// The fused step's pose kernel: the relative poses (the first pose_blocks blocks) beside the wall items (one
+// block each after them); both need only the drifted platelets, and a separate wall kernel waited for the pairs'
+// scatter (on a forked graph branch it cost more than it saved: session 13). Block-uniform branch.
+template <bool Fixed>
+__global__ void __launch_bounds__(kWallThreads, 3) k_rigid_pose_walls(RigidPairsView pv, PlateletsView p, double radius,
+                                                                   double skin, RigidStatus* st, int pose_blocks,
+                                                                   const int2* items, TemplateView t,
+                                                                   const WallsView* walls, LawTable law, AccView acc) {
+  if (static_cast<int>(blockIdx.x) < pose_blocks) {
+    const int k = blockIdx.x * blockDim.x + threadIdx.x;
+    record_pair_bound(k < pv.n ? rigid_pose_pair(k, pv, p, radius) : 0.0, skin, st);
+    return;
   }
-  bound = warp_max(bound);
-  if (lane_id() == 0 && bound > 0) {
-    atomic_max_nonneg(&st->max_pair_bound, bound);
-    if (bound >= skin) atomicOr(&st->violation, 1);
-  }
+  wall_item_forces<Fixed, false>(static_cast<int>(blockIdx.x) - pose_blocks, items, p, t, walls, law, acc);
 }
 
 // One row's partner contribution (template pair a-b), added to the row sums in the caller's order.
@@ -518,6 +499,30 @@ void launch_rigid_kick_drift(const PlateletsView& p, const TemplateView& t, cons
                              WallsView* walls, const AccView& acc, RigidStatus* st, cudaStream_t s) {
   k_rigid_kick_drift<<<blocks(p.n + 1, 128), 128, 0, s>>>(p, t, dyn, half_skin, walls, acc, st);
   CLAYDEM_CUDA_LAUNCH("k_rigid_kick_drift");
+}
+
+void launch_rigid_finish_kick_drift(const PlateletsView& p, const TemplateView& t, const AccView& acc, int n_walls,
+                                    bool fixed, const Dynamics& dyn, double half_skin, double* wall_now,
+                                    double* wall_sum, WallsView* walls, RigidStatus* st, cudaStream_t s) {
+  const int nb = blocks(p.n + std::max(1, n_walls * kWallStride), 128);
+  if (fixed)
+    k_rigid_finish_kick_drift<true><<<nb, 128, 0, s>>>(p, t, acc, n_walls, dyn, half_skin, wall_now, wall_sum, walls, st);
+  else
+    k_rigid_finish_kick_drift<false><<<nb, 128, 0, s>>>(p, t, acc, n_walls, dyn, half_skin, wall_now, wall_sum, walls, st);
+  CLAYDEM_CUDA_LAUNCH("k_rigid_finish_kick_drift");
+}
+
+void launch_rigid_pose_walls(const RigidPairsView& pv, const PlateletsView& p, double radius, double skin,
+                             RigidStatus* st, const int2* items, int n_items, const TemplateView& t,
+                             const WallsView* walls, const LawTable& law, const AccView& acc, bool fixed,
+                             cudaStream_t s) {
+  const int pose_blocks = blocks(pv.n, kWallThreads), nb = pose_blocks + n_items;
+  if (nb == 0) return;
+  if (fixed)
+    k_rigid_pose_walls<true><<<nb, kWallThreads, 0, s>>>(pv, p, radius, skin, st, pose_blocks, items, t, walls, law, acc);
+  else
+    k_rigid_pose_walls<false><<<nb, kWallThreads, 0, s>>>(pv, p, radius, skin, st, pose_blocks, items, t, walls, law, acc);
+  CLAYDEM_CUDA_LAUNCH("k_rigid_pose_walls");
 }
 
 void launch_rigid_pose(const RigidPairsView& pv, const PlateletsView& p, double radius, double skin,
