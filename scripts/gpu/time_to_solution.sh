@@ -60,8 +60,10 @@ for stage in $STAGES; do
       source "$ROOT/scripts/gpu/carry_run.sh"
       size_variant "${AB_CASE:-F}" "${AB_SEED:-11}"
       rm -rf /tmp/ab_old && mkdir -p /tmp/ab_old && tar -C /tmp/ab_old -xzf "$ROOT/${FALLBACK_BUNDLE:?ab needs FALLBACK_BUNDLE}"
-      for which in old new; do
+      # AB_SPLIT=1: a third run, these binaries with CLAYDEM_GPU_STEP=split (the step's kernels unfused).
+      for which in old new ${AB_SPLIT:+split}; do
         bin=$BIN; [[ $which == old ]] && bin=/tmp/ab_old/bin
+        if [[ $which == split ]]; then export CLAYDEM_GPU_STEP=split; else unset CLAYDEM_GPU_STEP; fi
         rm -rf "/tmp/ab_$name" && cp -r "$ROOT/bench/study_runs/reduced_gpu/$name" "/tmp/ab_$name"
         from_stage_end "/tmp/ab_$name" "$name" "${AB_POINT:-}"
         LD_LIBRARY_PATH=$(dirname "$bin")/rt:$LD_LIBRARY_PATH timeout $(( ${AB_SECONDS:-45} + 60 )) "$bin/claydem" run \
@@ -69,7 +71,8 @@ for stage in $STAGES; do
           --max-hours "$(python3 -c "print(${AB_SECONDS:-45}/3600)")" "${size_args[@]}" > "$LOGS/ab_$which.log" 2>&1
         echo "ab $which ($bin): exit $?"
         grep -E "resuming .* at step|checkpoint written|advance \(all\)|batches \(|captures|report\(\)|download\(\)" "$LOGS/ab_$which.log"
-      done ;;
+      done
+      unset CLAYDEM_GPU_STEP ;;
     ncu)  # the limiter of the rigid rows kernel on the dense configuration (one launch)
       CLAYDEM_BENCH_VARIANTS=1 ncu --clock-control none --kernel-name regex:${NCU_KERNEL:-k_rigid_rows} --launch-skip 5 --launch-count 1 \
         --section SpeedOfLight --section MemoryWorkloadAnalysis --section ComputeWorkloadAnalysis --section Occupancy \
