@@ -28,6 +28,9 @@ if(CLAYDEM_PYTHON)
   # scripts/layer_void_ratio.py (and the validation report's layer column) on a run directory with known numbers.
   add_test(NAME Scripts.LayerVoidRatio COMMAND ${CLAYDEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/python/check_layer_void_ratio.py)
   set_tests_properties(Scripts.LayerVoidRatio PROPERTIES LABELS cpu)
+  # scripts/weight_impact.py (docs/speed-accuracy.md, "Weight and impact speed") on run directories with known numbers.
+  add_test(NAME Scripts.WeightImpact COMMAND ${CLAYDEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/python/check_weight_impact.py)
+  set_tests_properties(Scripts.WeightImpact PROPERTIES LABELS cpu)
 endif()
 if(CLAYDEM_PYTHON AND CLAYDEM_PYTHON_MODULE_DIR)
   # The Python module end to end: case, template, scene, run, snapshots, series, analysis.

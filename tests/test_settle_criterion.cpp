@@ -289,7 +289,11 @@ TEST(SpeedPresets, FidelityWarnsOnEveryOptionOutsideTheValidatedRange) {
   EXPECT_THAT(damping[0], AllOf(HasSubstr("measured: CI cases"), HasSubstr("2.538"), Not(HasSubstr("not been measured"))));
   const auto gravity = unvalidated_options(read_case_file(ci, {"speed.preset=\"reference\"", "speed.gravity_factor=10.0"}));
   ASSERT_EQ(gravity.size(), 1u);
-  EXPECT_THAT(gravity[0], HasSubstr("has not been measured"));
+  EXPECT_THAT(gravity[0], AllOf(HasSubstr("measured: settled e of reduced case B"), HasSubstr("11.09"),
+                                HasSubstr("\"Weight and impact speed\""), Not(HasSubstr("stress filter"))));
+  const auto density = unvalidated_options(read_case_file(ci, {"speed.preset=\"reference\"", "speed.density_scale=100.0"}));
+  ASSERT_EQ(density.size(), 1u);
+  EXPECT_THAT(density[0], HasSubstr("has not been measured"));
   // The quick preset is outside on many options, gravity first among them.
   const auto q = unvalidated_options(read_case_file(ci));
   EXPECT_GE(q.size(), 8u);

@@ -113,6 +113,14 @@ namespace {
 #define CLAYDEM_LOADING_SPREAD \
   "the base and four runs with only the step changed by up to 2e-6: B 2.329-3.495, A 2.327-3.419; with the final servo B " \
   "1.713-3.549, A 2.201-3.361"
+// Session 14's settling runs at reduced size (453 platelets) and full size (3628), the quick preset's settling but
+// for gravity and drag (docs/speed-accuracy.md, "Weight and impact speed"); seeds 11 and 12 of the quick preset's
+// reduced B (8.50, 8.41) give its spread.
+#define CLAYDEM_WEIGHT_IMPACT \
+  "settled e of reduced case B with gravity x4000 and drag 1.28 /us (the quick preset): 8.50, 8.41 (seeds 11, 12); " \
+  "x400, drag 1.28: 11.09, 10.60; x400, drag 0.128 (x4000's terminal speed): 8.25; x4000, drag 12.8 (x400's " \
+  "terminal speed): 8.80; reduced A x4000: 8.37, 7.67, x400 with drag 1.28: 7.97; full-size B x4000: 6.435, x400 " \
+  "with drag 0.128: 8.268 (the paper: B 15, A 3)"
 const char* const kLooseEquilibriumMeasured =
     "CI case B from one settled sample, the quick preset's tolerance 0.05, unbalanced 0.05, 3 checks instead of the "
     "reference's 0.02, 0.01, 5: e 3.415 instead of 2.249 at 12.8 kPa (" CLAYDEM_LOADING_SPREAD ")";
@@ -124,11 +132,13 @@ const std::vector<ValidatedRange>& validated_ranges() {
   // each range is the reference protocol's own value (or, for options that cannot change the physics,
   // every allowed value, with the test that shows it).
   static const std::vector<ValidatedRange> v = {
-      {"speed.gravity_factor", 1.0, 1.0, "reference protocol (real gravity); no other value measured against it"},
+      {"speed.gravity_factor", 1.0, 1.0, "reference protocol (real gravity); the reference itself did not finish",
+       CLAYDEM_WEIGHT_IMPACT, "Weight and impact speed"},
       {"speed.density_scale", 1.0, 1.0, "reference protocol; no other value measured against it"},
       {"time.factor", 0.0, 0.2, "the automatic step's default safety factor; larger not measured"},
       {"settle.dt_scale", 0.0, 1.0, "reference protocol (settling step no larger than stability needs)"},
-      {"settle.drag", 0.0, 1.0050335853501e-4, "reference protocol: velocities x0.99 every 100 us = 1.005e-4 /us"},
+      {"settle.drag", 0.0, 1.0050335853501e-4, "reference protocol: velocities x0.99 every 100 us = 1.005e-4 /us",
+       CLAYDEM_WEIGHT_IMPACT, "Weight and impact speed"},
       {"settle.local_damping", 0.0, 0.0, "the paper names only its velocity scaling while settling"},
       {"settle.ke_per_platelet", 0.0, 1e-9, "reference tolerance (fJ)"},
       {"settle.max_speed", 0.0, 1e-4, "reference tolerance (um/us)"},
@@ -158,6 +168,7 @@ const std::vector<ValidatedRange>& validated_ranges() {
   return v;
 }
 #undef CLAYDEM_LOADING_SPREAD
+#undef CLAYDEM_WEIGHT_IMPACT
 
 std::vector<std::string> unvalidated_options(const Case& c) {
   std::vector<std::string> out;
@@ -169,8 +180,8 @@ std::vector<std::string> unvalidated_options(const Case& c) {
                                         "the answer has not been measured (docs/speed-accuracy.md)",
                                         option, where, value, r.lo, r.hi, r.basis)
                           : fmt::format("{}{} = {:.6g} is outside the validated range [{:.6g}, {:.6g}] ({}); measured: {} "
-                                        "(docs/speed-accuracy.md, \"The servo's stress filter\")",
-                                        option, where, value, r.lo, r.hi, r.basis, r.measured));
+                                        "(docs/speed-accuracy.md, \"{}\")",
+                                        option, where, value, r.lo, r.hi, r.basis, r.measured, r.section));
   };
   check("speed.gravity_factor", "", c.speed.gravity_factor);
   check("speed.density_scale", "", c.speed.density_scale);

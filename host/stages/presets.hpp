@@ -30,6 +30,7 @@ struct ValidatedRange {
   double lo, hi;       // validated: lo <= value <= hi
   std::string basis;   // what the range rests on (measured with what, or the reference protocol itself)
   std::string measured = {};  // what the study measured outside the range (empty: nothing), for the warning
+  std::string section = "The servo's stress filter";  // where docs/speed-accuracy.md gives the measurement
 };
 const std::vector<ValidatedRange>& validated_ranges();
 // One line per option of the case outside its validated range (empty: all inside).
