@@ -2,10 +2,10 @@
 # The weight and impact study of docs/speed-accuracy.md ("Weight and impact speed") at CI size on the CPU: cases A
 # and B, three seeds, settling only (each load and unload target gets 1 us, so the programme ends right after the
 # settle), under the quick preset and under gravity x400 with the quick preset's drag (a tenth of its terminal
-# speed). Runs go to runs/weight_impact_ci/<case>_<variant>_s<seed>; a finished run (stages.csv with a settle row
-# and no checkpoint) is skipped, a stopped one resumed. Then the table:
+# speed). Runs go to runs/weight_impact_ci/<case>_<variant>_s<seed>; a finished run (final_poses.csv) is skipped, a
+# stopped one (checkpoint.bin, no final_poses.csv) resumed. Then the table:
 #   bash bench/weight_impact_ci.sh                 # JOBS=2 runs at once, one thread each
-#   /usr/bin/python3 scripts/weight_impact.py runs/weight_impact_ci/*
+#   /usr/bin/python3 scripts/weight_impact.py runs/weight_impact_ci/*/
 set -uo pipefail
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
 BIN=${CLAYDEM:-$ROOT/build/claydem}
@@ -15,7 +15,7 @@ mkdir -p "$OUTDIR"
 declare -A VARIANT=([quick]="" [g400v10]="--set speed.gravity_factor=400")
 one() {  # case variant seed
   local c=$1 v=$2 s=$3 dir=$OUTDIR/${1}_${2}_s$3 args=()
-  [[ -f $dir/stages.csv && ! -f $dir/checkpoint.bin ]] && grep -q '^settle,' "$dir/stages.csv" && return 0
+  [[ -f $dir/final_poses.csv ]] && return 0  # finished
   read -ra args <<< "${VARIANT[$v]}"
   local resume=(--out "$dir")
   [[ -f $dir/checkpoint.bin ]] && resume=(--resume "$dir")
