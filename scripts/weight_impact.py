@@ -6,7 +6,8 @@ the settled e (stages.csv). Prints a markdown table and draws settled e against 
 
     /usr/bin/python3 scripts/weight_impact.py RUN_DIR [RUN_DIR ...] [--png docs/speed_accuracy/weight_impact.png]
 
-Every RUN_DIR needs case.resolved.toml, stages.csv with a settle row, and fidelity.txt.
+Every RUN_DIR needs case.resolved.toml, stages.csv with a settle row, and fidelity.txt. A settle that stopped at
+its max_time without meeting its criterion is listed as NOT settled (drawn as x).
 """
 import argparse
 import csv
@@ -37,8 +38,8 @@ def facts(run):
     g = case["speed"]["gravity_factor"]
     gravity = case.get("physics", {}).get("gravity", 1e-5)  # um/us^2 (claydem's default: 10 m/s^2)
     rows = [r for r in csv.DictReader(l for l in open(stages) if not l.startswith("#")) if r["type"] == "settle"]
-    if not rows or rows[-1]["criterion_met"] != "1":
-        raise ValueError(f"{stages}: the settle stage has not met its criterion")
+    if not rows:
+        raise ValueError(f"{stages}: no settle row (the settle stage has not ended)")
     ke = re.search(r"largest platelet kinetic energy ([0-9.e+-]+) fJ = ([0-9.e+-]+) x the smallest barrier \((\w+)",
                    open(fidelity).read())
     if not ke:
@@ -47,7 +48,8 @@ def facts(run):
     n = re.search(r"(\d+) platelets \(", log)
     return {"run": run, "size": m.group(1), "case": m.group(2), "seed": case["run"]["seed"], "gravity_factor": g,
             "drag": drag, "terminal": g * gravity / drag, "ke": float(ke.group(1)), "ke_ratio": float(ke.group(2)),
-            "barrier": ke.group(3), "e": float(rows[-1]["void_ratio"]), "platelets": int(n.group(1)) if n else None}
+            "barrier": ke.group(3), "e": float(rows[-1]["void_ratio"]), "settled": rows[-1]["criterion_met"] == "1",
+            "t_us": float(rows[-1]["sim_time_us"]), "platelets": int(n.group(1)) if n else None}
 
 
 def table(fs):
@@ -56,7 +58,8 @@ def table(fs):
     for f in sorted(fs, key=lambda f: (f["case"], f["size"], -f["gravity_factor"], f["drag"], f["seed"])):
         out.append(f"| `{os.path.relpath(f['run'])}` | {f['case']} | {f['size']} ({f['platelets']}) | {f['seed']} | "
                    f"{f['gravity_factor']:g} | {f['drag']:.3g} | {f['terminal']:.3g} | {f['ke_ratio']:.3g} ({f['barrier']}) | "
-                   f"**{f['e']:.3g}** | ≈ {PAPER[f['case']]:g} |")
+                   + (f"**{f['e']:.3g}**" if f["settled"] else f"{f['e']:.3g} (NOT settled: stopped at {f['t_us']:g} µs)")
+                   + f" | ≈ {PAPER[f['case']]:g} |")
     return "\n".join(out)
 
 
@@ -65,8 +68,11 @@ def plot(fs, path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
-    colours = {4000.0: "tab:red", 400.0: "tab:blue"}
+    colours = {4000.0: "tab:red", 400.0: "tab:blue", 40.0: "tab:green"}
     for f in fs:
+        if not f["settled"]:  # stopped at max_time: its e is a bound (the sample was still moving), drawn as x
+            ax.scatter(f["ke_ratio"], f["e"], marker="x", color=colours.get(f["gravity_factor"], "k"))
+            continue
         ax.scatter(f["ke_ratio"], f["e"], s=70 if f["size"] == "paper" else 40,
                    marker={"A": "s", "B": "o"}.get(f["case"], "^"), color=colours.get(f["gravity_factor"], "k"),
                    facecolors="none" if f["size"] == "paper" else None)

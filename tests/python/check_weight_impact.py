@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
 """scripts/weight_impact.py on run directories written here with known numbers: the drag and terminal speed from the
 settle stage's velocity scaling and the gravity, the settled e and the energy ratio read back, the table's order, and
-the errors (naming the file) for a settle that did not meet its criterion and for a fidelity report without the
-energy line. Exit 0 when every check holds."""
+an unsettled run's mark, and the errors (naming the file) for a run whose settle has not ended and for a fidelity
+report without the energy line. Exit 0 when every check holds."""
 import math
 import os
 import sys
@@ -39,7 +39,10 @@ FIDELITY = "settling: largest platelet kinetic energy {ke:.3e} fJ = {ratio} x th
 def write_run(root, name, seed, g, interval, e, met=1, ratio="16.6", fidelity=True):
     os.makedirs(root)
     open(os.path.join(root, "case.resolved.toml"), "w").write(CASE.format(name=name, seed=seed, g=g, interval=interval))
-    open(os.path.join(root, "stages.csv"), "w").write(STAGES.format(met=met, e=e))
+    stages = STAGES.format(met=met, e=e)
+    if met is None:  # the settle stage has not ended: no settle row
+        stages = "\n".join(l for l in stages.splitlines() if not l.startswith("settle,")) + "\n"
+    open(os.path.join(root, "stages.csv"), "w").write(stages)
     open(os.path.join(root, "run.log"), "w").write("case 'x', backend cuda, 453 platelets (354 000 spheres)\n")
     open(os.path.join(root, "fidelity.txt"), "w").write(
         FIDELITY.format(ke=float(ratio) * 7.473e-05, ratio=ratio) if fidelity else "no energy line\n")
@@ -68,7 +71,12 @@ def main():
         rows = wi.table([s, f]).splitlines()
         check(len(rows) == 4 and "| 4000 |" in rows[2] and "| 400 |" in rows[3], f"table order {rows}")
         check("**10.6**" in rows[3] and "≈ 15" in rows[3], f"table row {rows[3]}")
-        for bad, args, needle in (("unsettled", {"met": 0}, "stages.csv"), ("nofid", {"fidelity": False}, "fidelity.txt")):
+        unsettled = os.path.join(tmp, "unsettled")
+        write_run(unsettled, "reduced_B", 13, 40.0, 0.04, 12.4, met=0)
+        u = wi.facts(unsettled)
+        check(not u["settled"] and f["settled"] and u["t_us"] == 10.0, f"settled flags {u['settled']} {f['settled']}")
+        check("NOT settled: stopped at 10 µs" in wi.table([u]), "an unsettled run is marked in the table")
+        for bad, args, needle in (("nosettle", {"met": None}, "stages.csv"), ("nofid", {"fidelity": False}, "fidelity.txt")):
             d = os.path.join(tmp, bad)
             write_run(d, "reduced_B", 13, 400.0, 0.04, 9.0, **args)
             try:
@@ -76,7 +84,7 @@ def main():
                 failures.append(f"{bad}: no error")
             except ValueError as e:
                 check(needle in str(e) and d in str(e), f"{bad}: error does not name {needle}: {e}")
-        check(wi.main([quick, os.path.join(tmp, "unsettled")]) == 2, "bad input exits 2")
+        check(wi.main([quick, os.path.join(tmp, "nosettle")]) == 2, "bad input exits 2")
     for f in failures:
         print("FAIL:", f)
     print("check_weight_impact:", "ok" if not failures else f"{len(failures)} failures")
