@@ -5,6 +5,9 @@
 # after it stops (`RESUMABLE=1 scripts/keep_run.sh`: checkpoint included, ~1 MB) into that folder, and a run missing from
 # runs/reduced is first fetched from there, so a later session or a clean checkout continues it.
 #   RUNS="B:11 A:11" HOURS=1.5 THREADS=2 KEEP=bench/study_runs/reduced_cpu bash scripts/reduced_cpu.sh
+# SETS="key=value ..." and TAG name a variant as in reduced_quick.sh (<name>_<TAG>), e.g. gravity x400 with the quick
+# preset's drag (docs/speed-accuracy.md, "Weight and impact speed"):
+#   RUNS="B:13" TAG=g400v10 SETS="speed.gravity_factor=400" SETTLE_MAX=4000 bash scripts/reduced_cpu.sh
 set -uo pipefail
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
 CLAYDEM=${CLAYDEM:-$ROOT/build/claydem}
@@ -14,6 +17,8 @@ mkdir -p "$ROOT/runs/reduced"
 for item in ${RUNS:-B:11}; do
   letter=${item%%:*} seed=${item#*:}
   size_variant "$letter" "$seed"
+  [[ -n ${TAG:-} ]] && name=${name}_$TAG
+  for kv in ${SETS:-}; do size_args+=(--set "$kv"); done
   run=$ROOT/runs/reduced/$name
   if [[ ! -e $run && -n ${KEEP:-} && -d $ROOT/$KEEP/$name ]]; then cp -r "$ROOT/$KEEP/$name" "$run"; fi
   [[ -f $run/final_poses.csv ]] && { echo "== $name: finished already ($run)"; continue; }
