@@ -64,31 +64,40 @@ def table(fs):
 
 
 def plot(fs, path):
+    """Two panels: settled e against the gravity factor (marker size: the drag), and against the largest kinetic
+    energy over the smallest barrier; colour by gravity, marker by case, hollow for full size, x for not settled."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    fig, axes = plt.subplots(1, 2, figsize=(10.5, 4.2), sharey=True)
     colours = {4000.0: "tab:red", 400.0: "tab:blue", 40.0: "tab:green"}
-    for f in fs:
-        if not f["settled"]:  # stopped at max_time: its e is a bound (the sample was still moving), drawn as x
-            ax.scatter(f["ke_ratio"], f["e"], marker="x", color=colours.get(f["gravity_factor"], "k"))
-            continue
-        ax.scatter(f["ke_ratio"], f["e"], s=70 if f["size"] == "paper" else 40,
-                   marker={"A": "s", "B": "o"}.get(f["case"], "^"), color=colours.get(f["gravity_factor"], "k"),
-                   facecolors="none" if f["size"] == "paper" else None)
-        ax.annotate(f"{f['case']} s{f['seed']}{' full' if f['size'] == 'paper' else ''}", (f["ke_ratio"], f["e"]),
-                    textcoords="offset points", xytext=(5, 3), fontsize=7)
-    for case, e in PAPER.items():
-        ax.axhline(e, ls=":", color="grey")
-        ax.text(0.01, e + 0.2, f"paper {case} ≈ {e:g}", fontsize=7, color="grey", transform=ax.get_yaxis_transform())
-    ax.set_xscale("log")
-    ax.set_xlabel("largest platelet kinetic energy while settling / smallest barrier of the law")
-    ax.set_ylabel("settled void ratio e")
+    markers = {"A": "s", "B": "o"}
+    for ax, key in zip(axes, ("gravity_factor", "ke_ratio")):
+        for f in fs:
+            x, c = f[key], colours.get(f["gravity_factor"], "k")
+            if not f["settled"]:  # stopped at max_time: its e is a bound (the sample was still moving), drawn as x
+                ax.scatter(x, f["e"], marker="x", color=c)
+                continue
+            size = 40 * (1 + math.log10(max(f["drag"], 0.1) / 0.128)) if key == "gravity_factor" else 40
+            ax.scatter(x, f["e"], s=size, marker=markers.get(f["case"], "^"),
+                       facecolors="none" if f["size"] == "paper" else c, edgecolors=c)
+            if key == "ke_ratio":
+                ax.annotate(f"{f['case']} s{f['seed']}{' full' if f['size'] == 'paper' else ''}", (x, f["e"]),
+                            textcoords="offset points", xytext=(5, 3), fontsize=7)
+        for case, e in PAPER.items():
+            ax.axhline(e, ls=":", color="grey")
+            ax.text(0.01, e + 0.2, f"paper {case} ≈ {e:g}", fontsize=7, color="grey", transform=ax.get_yaxis_transform())
+        ax.set_xscale("log")
+    axes[0].set_xlabel("gravity factor (marker size grows with the settling drag)")
+    axes[1].set_xlabel("largest platelet kinetic energy while settling / smallest barrier of the law")
+    axes[0].set_ylabel("settled void ratio e")
     handles = [plt.Line2D([], [], ls="", marker="o", color=c, label=f"gravity ×{g:g}") for g, c in colours.items()]
-    handles += [plt.Line2D([], [], ls="", marker=m, color="k", label=f"case {c}") for c, m in (("A", "s"), ("B", "o"))]
+    handles += [plt.Line2D([], [], ls="", marker=m, color="k", label=f"case {c}") for c, m in markers.items()]
     handles += [plt.Line2D([], [], ls="", marker="o", mfc="none", color="k", label="full size (hollow)")]
-    ax.legend(handles=handles, fontsize=7, loc="upper right")
-    ax.set_title("Settled e against impact energy and weight (quick preset's settling otherwise)", fontsize=9)
+    axes[1].legend(handles=handles, fontsize=7, loc="upper right")
+    sizes = sorted({f"{f['size']} ({f['platelets']})" for f in fs})
+    fig.suptitle(f"Settled e against the weight and the impact energy, quick preset's settling otherwise: {', '.join(sizes)}",
+                 fontsize=9)
     fig.tight_layout()
     os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
     fig.savefig(path, dpi=120)
