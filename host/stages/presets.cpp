@@ -118,8 +118,9 @@ namespace {
 // reduced B (8.50, 8.41) give its spread.
 #define CLAYDEM_WEIGHT_IMPACT \
   "settled e of reduced case B with gravity x4000 and drag 1.28 /us (the quick preset): 8.50, 8.41 (seeds 11, 12); " \
-  "x400, drag 1.28: 11.09, 10.60; x400, drag 0.128 (x4000's terminal speed): 8.25; x4000, drag 12.8 (x400's " \
-  "terminal speed): 8.80; reduced A x4000: 8.37, 7.67, x400 with drag 1.28: 7.97; full-size B x4000: 6.435, x400 " \
+  "x400, drag 1.28: 11.09, 10.60, 10.94 (seeds 11-13); x400, drag 0.128 (x4000's terminal speed): 8.25; x4000, drag " \
+  "12.8 (x400's terminal speed): 8.80; reduced A x4000: 8.37, 7.67, x400 with drag 1.28: 7.97, 7.64; full-size B " \
+  "x4000: 6.435, x400 " \
   "with drag 0.128: 8.268; CI size (31), seeds 11-13, x4000 -> x400 -> x40 with drag 1.28: B 10.03-13.00 -> " \
   "11.70-13.07 -> 12.40-12.83, A 8.99-9.15 -> 9.49-9.98 -> 10.08-11.25 (the paper: B 15, A 3)"
 const char* const kLooseEquilibriumMeasured =
