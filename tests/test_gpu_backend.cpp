@@ -583,14 +583,14 @@ TEST(GPUBackend, FusedStepIsTheSplitStep) {
   }
   const PlateletState &a = out[0], &b = out[1];
   ASSERT_EQ(a.count(), b.count());
+  // Bitwise: every component of the pose, the velocities and the last step's force and torque.
+  auto same3 = [](const Vec3& u, const Vec3& v) { return u.x == v.x && u.y == v.y && u.z == v.z; };
   int differ = 0;
   for (int p = 0; p < a.count(); ++p) {
-    const bool same = a.pos[p].x == b.pos[p].x && a.pos[p].y == b.pos[p].y && a.pos[p].z == b.pos[p].z &&
-                      a.quat[p].w == b.quat[p].w && a.quat[p].x == b.quat[p].x && a.quat[p].y == b.quat[p].y &&
-                      a.quat[p].z == b.quat[p].z && a.vel[p].x == b.vel[p].x && a.vel[p].y == b.vel[p].y &&
-                      a.vel[p].z == b.vel[p].z && a.angmom[p].x == b.angmom[p].x && a.angmom[p].y == b.angmom[p].y &&
-                      a.angmom[p].z == b.angmom[p].z && a.force[p].x == b.force[p].x &&
-                      a.force[p].y == b.force[p].y && a.force[p].z == b.force[p].z && a.torque[p].z == b.torque[p].z;
+    const bool same = same3(a.pos[p], b.pos[p]) && a.quat[p].w == b.quat[p].w && a.quat[p].x == b.quat[p].x &&
+                      a.quat[p].y == b.quat[p].y && a.quat[p].z == b.quat[p].z && same3(a.vel[p], b.vel[p]) &&
+                      same3(a.angmom[p], b.angmom[p]) && same3(a.force[p], b.force[p]) &&
+                      same3(a.torque[p], b.torque[p]);
     differ += !same;
   }
   std::cout << "[gpu fused step] 1000 steps in 8 advances: platelets differing split vs fused " << differ
