@@ -21,12 +21,9 @@ __global__ void k_kick_drift(PlateletsView p, TemplateView t, Dynamics dyn, doub
                              int* flag) {
   const int i = blockIdx.x * blockDim.x + threadIdx.x;
   if (i >= p.n) return;
-  Vec3 vel = p.vel[i], L = p.angmom[i], x = p.pos[i];
-  Quat q = p.quat[i];
-  kick(vel, L, q, p.force[i], p.torque[i], t.mass, t.inertia, dyn.gravity, dyn.damping, 0.5 * dyn.dt);
-  drift(x, q, L, vel, t.inertia, dyn.dt);
-  p.vel[i] = vel; p.angmom[i] = L; p.pos[i] = x; p.quat[i] = q;
-  p.rot[i] = rotation_matrix(q);
+  Vec3 vel, L, x;
+  Quat q;
+  kick_drift_store(i, p, t, dyn, vel, L, x, q);
   // Rare (a few platelets on the steps that need it), so plain atomics.
   if (displacement_bound(p.ref_pos[i], p.ref_quat[i], x, q, t.bounding_radius) > half_skin) atomicOr(flag, 1);
   if (displacement_bound(p.prune_pos[i], p.prune_quat[i], x, q, t.bounding_radius) > half_inner) atomicOr(flag, 2);

@@ -49,15 +49,24 @@ __device__ __forceinline__ void finish_wall_value(int k, const AccView& acc, dou
 
 // --- kick + drift: the first half kick, the drift, the platens' motion ---------------------------------------------
 
-// Returns how far platelet i's centre is from its pose at the rebuild (0 for a non-finite state, which is flagged).
-__device__ __forceinline__ double rigid_kick_drift_platelet(int i, const PlateletsView& p, const TemplateView& t,
-                                                            const Dynamics& dyn, RigidStatus* st) {
-  Vec3 vel = p.vel[i], L = p.angmom[i], x = p.pos[i];
-  Quat q = p.quat[i];
+// Platelet i's first half kick and drift, stored with its rotation matrix: written once for both integrators (the
+// sphere path's k_kick_drift and the rigid path's kick + drift). Leaves the new state in vel, L, x, q.
+__device__ __forceinline__ void kick_drift_store(int i, const PlateletsView& p, const TemplateView& t,
+                                                 const Dynamics& dyn, Vec3& vel, Vec3& L, Vec3& x, Quat& q) {
+  vel = p.vel[i]; L = p.angmom[i]; x = p.pos[i];
+  q = p.quat[i];
   kick(vel, L, q, p.force[i], p.torque[i], t.mass, t.inertia, dyn.gravity, dyn.damping, 0.5 * dyn.dt);
   drift(x, q, L, vel, t.inertia, dyn.dt);
   p.vel[i] = vel; p.angmom[i] = L; p.pos[i] = x; p.quat[i] = q;
   p.rot[i] = rotation_matrix(q);
+}
+
+// Returns how far platelet i's centre is from its pose at the rebuild (0 for a non-finite state, which is flagged).
+__device__ __forceinline__ double rigid_kick_drift_platelet(int i, const PlateletsView& p, const TemplateView& t,
+                                                            const Dynamics& dyn, RigidStatus* st) {
+  Vec3 vel, L, x;
+  Quat q;
+  kick_drift_store(i, p, t, dyn, vel, L, x, q);
   double moved = norm(x - p.ref_pos[i]);
   if (!(moved < 1e300) || !isfinite(vel.x + vel.y + vel.z + L.x + L.y + L.z + q.w)) {
     st->nonfinite = 1;
