@@ -28,7 +28,9 @@ for item in "${list[@]}"; do
   size_variant "$letter" "$seed"
   [[ -n ${TAG:-} ]] && name=${name}_$TAG  # a variant of the run (SETS below) gets a directory of its own
   run=/tmp/$name
-  if [[ ! -f $ROOT/runs/carry/$name.tar.gz && -f $ROOT/${KEPT:-bench/study_runs/reduced_gpu}/$name/final_poses.csv ]]; then
+  kept=$ROOT/${KEPT:-bench/study_runs/reduced_gpu}/$name
+  # Finished: its final poses, or (a full-size copy kept without its poses) stages.csv and no checkpoint to resume.
+  if [[ ! -f $ROOT/runs/carry/$name.tar.gz && ( -f $kept/final_poses.csv || ( -f $kept/stages.csv && ! -f $kept/checkpoint.bin ) ) ]]; then
     echo "== $name: finished already (${KEPT:-bench/study_runs/reduced_gpu}/$name)" | tee -a "$LOGS/runs.log"
     remaining=$(( remaining - 1 ))
     continue
