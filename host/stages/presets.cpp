@@ -122,7 +122,8 @@ namespace {
   "12.8 (x400's terminal speed): 8.80; reduced A x4000: 8.37, 7.67, x400 with drag 1.28: 7.97, 7.64; full-size B " \
   "x4000: 6.435, x400 " \
   "with drag 0.128: 8.268; CI size (31), seeds 11-13, x4000 -> x400 -> x40 with drag 1.28: B 10.03-13.00 -> " \
-  "11.70-13.07 -> 12.40-12.83, A 8.99-9.15 -> 9.49-9.98 -> 10.08-11.25 (the paper: B 15, A 3)"
+  "11.70-13.07 -> 12.40-12.83, A 8.99-9.15 -> 9.49-9.98 -> 10.08-11.25 (the paper: B 15, A 3); loaded e at 12.8 " \
+  "kPa within one sample's spread: reduced B x4000 1.62, 1.41, x400 1.43, 1.58; full-size B 1.293, 1.306"
 const char* const kLooseEquilibriumMeasured =
     "CI case B from one settled sample, the quick preset's tolerance 0.05, unbalanced 0.05, 3 checks instead of the "
     "reference's 0.02, 0.01, 5: e 3.415 instead of 2.249 at 12.8 kPa (" CLAYDEM_LOADING_SPREAD ")";
