@@ -31,6 +31,12 @@ if(CLAYDEM_PYTHON)
   # scripts/weight_impact.py (docs/speed-accuracy.md, "Weight and impact speed") on run directories with known numbers.
   add_test(NAME Scripts.WeightImpact COMMAND ${CLAYDEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/python/check_weight_impact.py)
   set_tests_properties(Scripts.WeightImpact PROPERTIES LABELS cpu)
+  # docs/validation.md's claim and run tables are what issue 12's kept runs (bench/study_runs) give with this
+  # build's analysis: the page says only what the runs measured.
+  add_test(NAME Scripts.ValidationReportIsCurrent
+           COMMAND env CLAYDEM=$<TARGET_FILE:claydem> PYTHON=${CLAYDEM_PYTHON} bash
+                   ${PROJECT_SOURCE_DIR}/scripts/validation_report.sh --check)
+  set_tests_properties(Scripts.ValidationReportIsCurrent PROPERTIES LABELS cpu)
 endif()
 if(CLAYDEM_PYTHON AND CLAYDEM_PYTHON_MODULE_DIR)
   # The Python module end to end: case, template, scene, run, snapshots, series, analysis.

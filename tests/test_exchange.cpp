@@ -11,6 +11,7 @@
 #include <random>
 
 #include "analysis/analysis.hpp"
+#include "analysis/analysis_io.hpp"
 #include "case.hpp"
 #include "config_io.hpp"
 #include "output.hpp"
@@ -365,4 +366,44 @@ TEST(Exchange, AnalyzeCommandTakesPosesAndATemplate) {
                            dir.file("c5.toml") + "' --out '" + out + "5' > '" + dir.file("log5") + "' 2>&1";
   EXPECT_NE(std::system(cmd5.c_str()), 0);
   EXPECT_THAT(read_text(dir.file("log5")), AllOf(HasSubstr("hi (6, 6, 7)"), HasSubstr("hi (6, 6, 6)")));
+}
+
+// A run directory kept without template.h5 (scripts/keep_run.sh drops it) holds only variant 0 in template.csv.
+// Analysing it once gave every platelet variant 0's spheres: overlaps of -0.01 um and other contact counts in the
+// kept reduced runs. The variants are now rebuilt from case.resolved.toml, checked against the CSV, or refused.
+TEST(Exchange, KeptRunWithoutTemplateH5AnalysesEveryVariant) {
+  TempDir dir("exchange_kept");
+  PlateletState s = random_poses(8, 5);
+  write_poses_csv(dir.file("final_poses.csv"), s, nullptr);
+  const std::string text = "[run]\nname = \"kept\"\n" + std::string(kSmallCaseLaw) +
+                           "[scene]\nsource = \"file\"\nposes_file = \"" + dir.file("final_poses.csv") +
+                           "\"\n[time]\ndt = 1e-4\n";
+  write_text(dir.file("case.resolved.toml"), text);
+  const PlateletTemplate g = make_template(read_case_string(text, "kept.toml"));
+  ASSERT_EQ(g.variants, 16);
+  write_template_csv(dir.file("template.csv"), g);
+  // The CSV alone reads as one variant: the bodies a kept run's analysis used to get.
+  ASSERT_EQ(read_template_csv(dir.file("template.csv")).variants, 1);
+  const PlateletTemplate t = run_template_from_csv(dir.path.string());
+  ASSERT_EQ(t.variants, 16);
+  ASSERT_EQ(t.offset.size(), g.offset.size());
+  double worst = 0;
+  for (size_t k = 0; k < g.offset.size(); ++k) worst = std::max(worst, norm(t.offset[k] - g.offset[k]));
+  EXPECT_EQ(worst, 0.0);
+  // Variant 5 differs from variant 0 by the jitter: reading the CSV alone would have moved its spheres.
+  double jitter = 0;
+  for (int i = 0; i < g.count(); ++i) jitter = std::max(jitter, norm(g.offsets_of_platelet(5)[i] - g.offset[i]));
+  EXPECT_GT(jitter, 1e-4);
+  // And `claydem analyze RUN_DIR` reads its template through the same path.
+  EXPECT_EQ(load_run_inputs(dir.path.string()).tmpl.variants, 16);
+  // A CSV that is not the case's variant 0 is refused, naming the file.
+  PlateletTemplate moved = g;
+  moved.offset[3].x += 1e-6;
+  write_template_csv(dir.file("template.csv"), moved);
+  EXPECT_THAT(error_of([&] { run_template_from_csv(dir.path.string()); }),
+              AllOf(HasSubstr("template.csv"), HasSubstr("variant 0 of 16"), HasSubstr("restore template.h5")));
+  // No case to rebuild from: refused too.
+  write_template_csv(dir.file("template.csv"), g);
+  std::remove(dir.file("case.resolved.toml").c_str());
+  EXPECT_THAT(error_of([&] { run_template_from_csv(dir.path.string()); }), HasSubstr("no case.resolved.toml"));
 }

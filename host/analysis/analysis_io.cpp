@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -120,11 +121,53 @@ PlateletTemplate read_template_h5(const std::string& path) {
   return t;
 }
 
+namespace {
+
+// The number of jittered variants a run's template.csv says the run had (its "# variant 0 of N" line), 1 if none.
+int template_csv_variants(const std::string& path) {
+  std::ifstream in(path);
+  std::string line;
+  while (std::getline(in, line) && !line.empty() && line[0] == '#') {
+    int v = 0, n = 0;
+    if (std::sscanf(line.c_str(), "# variant %d of %d", &v, &n) == 2 && n > 1) return n;
+  }
+  return 1;
+}
+
+}  // namespace
+
+// A run directory kept without template.h5 (scripts/keep_run.sh drops it): template.csv holds variant 0 only, but
+// platelet i of a run with N jittered variants is variant i % N. Analysing every platelet as variant 0 moves its
+// spheres by up to the jitter (it showed as overlaps of -0.01 um), so the variants are rebuilt from the run's
+// case.resolved.toml and checked against the CSV's variant 0; failing that, a clear error instead of a wrong answer.
+PlateletTemplate run_template_from_csv(const std::string& dir) {
+  const std::string csv = dir + "/template.csv", resolved = dir + "/case.resolved.toml";
+  PlateletTemplate t = read_template_csv(csv);
+  const int variants = template_csv_variants(csv);
+  if (variants == 1) return t;
+  const std::string why = fmt::format("{}: holds variant 0 of {} jittered variants and {}/template.h5 (all of them) is "
+                                      "missing; ", csv, variants, dir);
+  if (!fs::exists(resolved)) throw std::runtime_error(why + "no case.resolved.toml to rebuild them from");
+  PlateletTemplate full;
+  try {
+    full = make_template(read_case_file(resolved));
+  } catch (const std::exception& e) {
+    throw std::runtime_error(why + "rebuilding them from " + resolved + " failed: " + e.what());
+  }
+  bool same = full.variants == variants && full.count() == t.count();
+  for (int k = 0; same && k < t.count(); ++k)
+    same = norm(full.offset[k] - t.offset[k]) <= 1e-12 && full.radius[k] == t.radius[k] && full.kind[k] == t.kind[k];
+  if (!same)
+    throw std::runtime_error(why + "the template rebuilt from " + resolved + " is not the one the CSV holds " +
+                             "(another build's generator?); restore template.h5");
+  return full;
+}
+
 RunInputs load_run_inputs(const std::string& dir) {
   RunInputs in;
   in.dir = dir;
   if (fs::exists(dir + "/template.h5")) in.tmpl = read_template_h5(dir + "/template.h5");
-  else if (fs::exists(dir + "/template.csv")) in.tmpl = read_template_csv(dir + "/template.csv");
+  else if (fs::exists(dir + "/template.csv")) in.tmpl = run_template_from_csv(dir);
   else throw std::runtime_error(dir + ": no template.h5 or template.csv (is this a claydem run directory?)");
   if (in.tmpl.bounding_radius <= 0)
     for (int k = 0; k < in.tmpl.count(); ++k)

@@ -31,6 +31,9 @@ struct RunInputs {
   double prism_volume = 0;  // um^3, for the record
 };
 RunInputs load_run_inputs(const std::string& run_dir);
+// The template of a run directory that has template.csv and no template.h5: every jittered variant, rebuilt from
+// its case.resolved.toml and checked against the CSV (which holds variant 0 only); throws when that cannot be done.
+PlateletTemplate run_template_from_csv(const std::string& run_dir);
 PlateletTemplate read_template_h5(const std::string& path);
 
 // Snapshot files of a run, in order (snapshot_NNNN_<stage>.h5).
