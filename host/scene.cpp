@@ -6,6 +6,8 @@
 #include <sstream>
 #include <unordered_map>
 
+#include <fmt/format.h>
+
 #include "config_io.hpp"
 
 namespace claydem {
@@ -224,7 +226,17 @@ void generate_stacks(const Case& c, const PlateletTemplate& t, Scene& sc) {
   double pitch = 2 * t.bounding_radius + c.law_shape.cutoff + 0.01;
   if (s.solid_fraction > 0) {
     const double vp = hexagon_prism_volume(c.platelet.diameter, c.platelet.thickness);
-    pitch = std::max(std::sqrt(vp / (s.solid_fraction * pitch_z)), 2 * t.bounding_radius * std::sqrt(3.0) / 2.0);
+    pitch = std::sqrt(vp / (s.solid_fraction * pitch_z));
+    // Columns closer than two bounding radii overlap at some rotation about the normal (each is drawn at random):
+    // the pitch was once floored at sqrt(3) R, which let neighbouring corners interpenetrate and the first step
+    // blow up. Refuse instead of moving the platelets.
+    const double fmax = vp / (4 * t.bounding_radius * t.bounding_radius * pitch_z);
+    if (pitch < 2 * t.bounding_radius)
+      throw SceneError(fmt::format("{}: scene.solid_fraction = {} with scene.stack_gap = {} um puts the columns {:.4g} "
+                                   "um apart, less than a platelet's span {:.4g} um, so neighbouring platelets "
+                                   "overlap; allowed: solid_fraction <= {:.4g} at this gap (or 0: columns just out "
+                                   "of reach)",
+                                   c.file, s.solid_fraction, s.stack_gap, pitch, 2 * t.bounding_radius, fmax));
   }
   sc.box.lo = {0, 0, 0};
   sc.box.hi = {nx * pitch, ny * pitch, h * pitch_z};

@@ -155,6 +155,40 @@ TEST(Experiment, GenerationFailsClearlyWhenTheTargetCannotBeReached) {
   }
 }
 
+// Columns of stacks closer than a platelet's span overlap at some rotation about the normal (each column is turned
+// at random): the stacks scene once floored the pitch below that span, and the first step of such a scene blew up
+// (found by bench/bench_energy_drift at gap 0.05 um, solid fraction 0.3). Now refused, naming the key and the limit;
+// the largest fraction it names is accepted and every pair of platelets is then at least a span apart.
+TEST(Experiment, StacksThatWouldOverlapAreRefused) {
+  const std::string head = "[run]\nname = \"stacks\"\n" + std::string(kSmallCaseLaw) +
+                           "[scene]\nsource = \"stacks\"\nplatelets = 12\nstack_height = 3\nstack_gap = 0.05\n";
+  std::string limit;
+  try {
+    Case c = read_case_string(head + "solid_fraction = 0.3\n", "stacks.toml");
+    build_scene(c, make_template(c));
+    FAIL() << "expected a SceneError";
+  } catch (const SceneError& e) {
+    const std::string m = e.what();
+    EXPECT_THAT(m, AllOf(HasSubstr("stacks.toml"), HasSubstr("scene.solid_fraction = 0.3"), HasSubstr("overlap"),
+                         HasSubstr("allowed: solid_fraction <=")));
+    limit = m.substr(m.find("<= ") + 3);
+    limit = limit.substr(0, limit.find(' '));
+  }
+  ASSERT_FALSE(limit.empty());
+  const double fmax = std::stod(limit) * (1 - 1e-3);  // the printed limit, rounded down a little
+  Case c = read_case_string(head + "solid_fraction = " + std::to_string(fmax) + "\n", "stacks.toml");
+  const PlateletTemplate t = make_template(c);
+  const Scene sc = build_scene(c, t);
+  ASSERT_EQ(sc.state.count(), 12);
+  for (int a = 0; a < 12; ++a)
+    for (int b = a + 1; b < 12; ++b) {
+      Vec3 d = sc.state.pos[b] - sc.state.pos[a];
+      d.x -= (sc.box.hi.x - sc.box.lo.x) * std::round(d.x / (sc.box.hi.x - sc.box.lo.x));
+      d.y -= (sc.box.hi.y - sc.box.lo.y) * std::round(d.y / (sc.box.hi.y - sc.box.lo.y));
+      if (std::fabs(d.z) < t.thickness) EXPECT_GE(std::hypot(d.x, d.y), 2 * t.bounding_radius) << a << " " << b;
+    }
+}
+
 TEST(Experiment, StagesRunInOrderAndEachEndsByItsCriterion) {
   Case c = experiment_case_from_text(experiment_stack_case(kStackStages, ""), "stack.toml");
   ASSERT_EQ(c.stages.size(), 3u);

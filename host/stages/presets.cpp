@@ -124,6 +124,12 @@ namespace {
   "with drag 0.128: 8.268; CI size (31), seeds 11-13, x4000 -> x400 -> x40 with drag 1.28: B 10.03-13.00 -> " \
   "11.70-13.07 -> 12.40-12.83, A 8.99-9.15 -> 9.49-9.98 -> 10.08-11.25 (the paper: B 15, A 3); loaded e at 12.8 " \
   "kPa within one sample's spread: reduced B x4000 1.62, 1.41, x400 1.43, 1.58; full-size B 1.293, 1.306"
+// bench/bench_energy_drift (session 15): undamped periodic stacks of 30 platelets at 0.03 um/us with the laws and
+// steps of CI cases A, B and D, 1 us simulated at each multiple of the case's step.
+#define CLAYDEM_STEP_ENERGY                                                                                        \
+  "undamped stacks of 30 platelets at 0.03 um/us with the CI cases' laws and steps (A, B, D): energy fluctuation " \
+  "6.4e-4-8.1e-4 of the peak kinetic energy at x1 the step, 2.7e-3-3.1e-3 at x2, 5.8e-3-7.2e-3 at x3, "          \
+  "1.2e-2-1.4e-2 at x4 (second order); x8 (the quick preset's settle dt_scale) blew up within 50 steps"
 const char* const kLooseEquilibriumMeasured =
     "CI case B from one settled sample, the quick preset's tolerance 0.05, unbalanced 0.05, 3 checks instead of the "
     "reference's 0.02, 0.01, 5: e 3.415 instead of 2.249 at 12.8 kPa (" CLAYDEM_LOADING_SPREAD ")";
@@ -138,8 +144,11 @@ const std::vector<ValidatedRange>& validated_ranges() {
       {"speed.gravity_factor", 1.0, 1.0, "reference protocol (real gravity); the reference itself did not finish",
        CLAYDEM_WEIGHT_IMPACT, "Weight and impact speed"},
       {"speed.density_scale", 1.0, 1.0, "reference protocol; no other value measured against it"},
-      {"time.factor", 0.0, 0.2, "the automatic step's default safety factor; larger not measured"},
-      {"settle.dt_scale", 0.0, 1.0, "reference protocol (settling step no larger than stability needs)"},
+      {"time.factor", 0.0, 0.2, "the automatic step's default safety factor; larger not measured against the reference",
+       CLAYDEM_STEP_ENERGY, "The step's energy error"},
+      {"settle.dt_scale", 0.0, 1.0, "reference protocol (settling step no larger than stability needs)",
+       CLAYDEM_STEP_ENERGY "; the dilute settle runs at x8 (the CI and reduced cases settled with it)",
+       "The step's energy error"},
       {"settle.drag", 0.0, 1.0050335853501e-4, "reference protocol: velocities x0.99 every 100 us = 1.005e-4 /us",
        CLAYDEM_WEIGHT_IMPACT, "Weight and impact speed"},
       {"settle.local_damping", 0.0, 0.0, "the paper names only its velocity scaling while settling"},
@@ -152,7 +161,8 @@ const std::vector<ValidatedRange>& validated_ranges() {
       // so an effect is read against that.
       {"compress.dt_scale", 0.0, 1.0, "reference protocol",
        "CI cases from one settled sample, dt_scale 3 instead of 1: e 3.415 instead of 2.626 at 12.8 kPa (B), 2.710 "
-       "instead of 2.439 (A); " CLAYDEM_LOADING_SPREAD},
+       "instead of 2.439 (A); " CLAYDEM_LOADING_SPREAD "; energy (bench/bench_energy_drift, \"The step's energy "
+       "error\"): " CLAYDEM_STEP_ENERGY},
       {"compress.local_damping", 0.02, 0.02, "the paper loads with local damping 0.02",
        "CI cases from one settled sample, 0.1 instead of 0.02: e 3.415 instead of 2.538 at 12.8 kPa (B), 2.710 "
        "instead of 2.664 (A); " CLAYDEM_LOADING_SPREAD},
@@ -172,6 +182,7 @@ const std::vector<ValidatedRange>& validated_ranges() {
 }
 #undef CLAYDEM_LOADING_SPREAD
 #undef CLAYDEM_WEIGHT_IMPACT
+#undef CLAYDEM_STEP_ENERGY
 
 std::vector<std::string> unvalidated_options(const Case& c) {
   std::vector<std::string> out;
