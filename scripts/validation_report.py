@@ -498,7 +498,8 @@ def rows_for_size(size, runs, seeds=None):
         value = "; ".join(f"{c}: {'no fit' if d is None else f'{d:.2f}'} ({n} sizes)" for c, d, n, _ in vals)
         ok = all(d is not None and abs(d - 2.5) <= 0.5 for _, d, _, _ in vals)
         row(claim, "≈ 2.5 (Fig 16)", value, ", ".join(f"{runs[c].where} {s}" for c, _, _, s in vals),
-            "agrees" if ok else "disagrees", "D at the highest stress's snapshot (claydem analyze); agrees if within ±0.5"
+            "agrees" if ok else "disagrees", "the fractal dimension D of each case's snapshot at its highest stress (claydem "
+            "analyze); agrees if every case's D is within ±0.5 of 2.5"
             + (f"; not counted: {', '.join(unloaded)} (no load target reached)" if unloaded else ""))
     else:
         missing(claim, "≈ 2.5", ["A–F (analysed)"])
