@@ -277,6 +277,8 @@ TEST(SpeedPresets, FidelityWarnsOnEveryOptionOutsideTheValidatedRange) {
       {"stages.1.tolerance=0.05", "compress.tolerance"},
       {"stages.2.consecutive=3", "compress.consecutive"},
       {"stages.1.servo.inertial_cap=0.0", "compress.servo.inertial_cap"},
+      {"platelet.face_spacing=0.064", "platelet.face_spacing"},
+      {"platelet.edge_spacing=0.04", "platelet.edge_spacing"},
   };
   for (const auto& [set, name] : moves) {
     const auto w = unvalidated_options(read_case_file(ci, {"speed.preset=\"reference\"", set}));
@@ -291,6 +293,11 @@ TEST(SpeedPresets, FidelityWarnsOnEveryOptionOutsideTheValidatedRange) {
   ASSERT_EQ(gravity.size(), 1u);
   EXPECT_THAT(gravity[0], AllOf(HasSubstr("measured: settled e of reduced case B"), HasSubstr("11.09"),
                                 HasSubstr("\"Weight and impact speed\""), Not(HasSubstr("stress filter"))));
+  // The template's resolution (session 15): a coarser template quotes its measured cost in loaded e.
+  const auto coarse = unvalidated_options(read_case_file(ci, {"speed.preset=\"reference\"", "platelet.face_spacing=0.048"}));
+  ASSERT_EQ(coarse.size(), 1u);
+  EXPECT_THAT(coarse[0], AllOf(HasSubstr("platelet.face_spacing = 0.048"), HasSubstr("2.51-3.38"),
+                               HasSubstr("\"The template's resolution\"")));
   const auto density = unvalidated_options(read_case_file(ci, {"speed.preset=\"reference\"", "speed.density_scale=100.0"}));
   ASSERT_EQ(density.size(), 1u);
   EXPECT_THAT(density[0], HasSubstr("has not been measured"));
@@ -301,23 +308,24 @@ TEST(SpeedPresets, FidelityWarnsOnEveryOptionOutsideTheValidatedRange) {
 }
 
 TEST(SpeedPresets, CommittedCasesSelectAPresetOrSayWhatWasMeasured) {
-  // Every committed experiment case reads; the CI cases select the quick preset, the paper and reduced cases
-  // (explicit options) say in their comments that the options are not measured against the reference.
+  // Every committed experiment case reads; the CI cases (and their coarser-template variants) select the quick
+  // preset, the paper and reduced cases (explicit options) say in their comments that the options are not
+  // measured against the reference.
   int n = 0;
-  for (const char* dir : {"ci", "reduced", "paper"})
+  for (const char* dir : {"ci", "reduced", "paper", "template"})
     for (const auto& e : std::filesystem::directory_iterator(std::string(CLAYDEM_SOURCE_DIR) + "/cases/" + dir)) {
       if (e.path().extension() != ".toml" || e.path().filename() == "common.toml") continue;
       SCOPED_TRACE(e.path().string());
       const Case c = read_case_file(e.path().string());
       std::ifstream in(e.path());
       const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-      if (std::string(dir) == "ci")
+      if (std::string(dir) == "ci" || std::string(dir) == "template")
         EXPECT_EQ(c.speed.preset, "quick");
       else
         EXPECT_THAT(text, HasSubstr("NOT measured"));
       ++n;
     }
-  EXPECT_EQ(n, 18);
+  EXPECT_EQ(n, 20);
 }
 
 }  // namespace claydem::test

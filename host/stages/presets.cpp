@@ -130,6 +130,12 @@ namespace {
   "undamped stacks of 30 platelets at 0.03 um/us with the CI cases' laws and steps (A, B, D): energy fluctuation " \
   "6.4e-4-8.1e-4 of the peak kinetic energy at x1 the step, 2.7e-3-3.1e-3 at x2, 5.8e-3-7.2e-3 at x3, "          \
   "1.2e-2-1.4e-2 at x4 (second order); x8 (the quick preset's settle dt_scale) blew up within 50 steps"
+// bench/template_study.py (session 15): CI case B, seeds 11-13, the whole programme, default template against two
+// coarser ones recalibrated to the same platelet-level targets (cases/template).
+#define CLAYDEM_TEMPLATE_RESOLUTION                                                                                  \
+  "CI case B, seeds 11-13, templates of 367 and 241 spheres recalibrated to the same platelet-level targets: 3.0 and " \
+  "4.1 x faster; settled e 10.37 and 10.46 (default 10.03-13.00), e at 12.8 kPa 3.87-4.55 and 3.85-4.20 against "     \
+  "2.51-3.38 with the default 781-sphere template"
 const char* const kLooseEquilibriumMeasured =
     "CI case B from one settled sample, the quick preset's tolerance 0.05, unbalanced 0.05, 3 checks instead of the "
     "reference's 0.02, 0.01, 5: e 3.415 instead of 2.249 at 12.8 kPa (" CLAYDEM_LOADING_SPREAD ")";
@@ -174,6 +180,10 @@ const std::vector<ValidatedRange>& validated_ranges() {
        "CI case B from one settled sample, e at 12.8 kPa with cap 0.2: 1.621, 0.02: 3.415, 0.005: 3.477 ("
        CLAYDEM_LOADING_SPREAD "); with the reference's 1e-3 the platen had not met 0.8 kPa after 2479 us (11 M "
        "steps; the whole programme at 0.02: 1.19 M)"},
+      {"platelet.face_spacing", 0.032, 0.032, "the default template, for which the paper's laws were calibrated",
+       CLAYDEM_TEMPLATE_RESOLUTION, "The template's resolution"},
+      {"platelet.edge_spacing", 0.02, 0.02, "the default template, for which the paper's laws were calibrated",
+       CLAYDEM_TEMPLATE_RESOLUTION, "The template's resolution"},
       // Skin only decides how often lists are rebuilt; the rebuild bound keeps every pair inside the cutoff
       // in the list (tests/test_neighbours.cpp compares with brute force), so any allowed skin is exact.
       {"neighbours.skin", 0.0, 0.5, "exact for any skin: the list rebuild bound (tests/test_neighbours.cpp)"},
@@ -183,6 +193,7 @@ const std::vector<ValidatedRange>& validated_ranges() {
 #undef CLAYDEM_LOADING_SPREAD
 #undef CLAYDEM_WEIGHT_IMPACT
 #undef CLAYDEM_STEP_ENERGY
+#undef CLAYDEM_TEMPLATE_RESOLUTION
 
 std::vector<std::string> unvalidated_options(const Case& c) {
   std::vector<std::string> out;
@@ -201,6 +212,10 @@ std::vector<std::string> unvalidated_options(const Case& c) {
   check("speed.density_scale", "", c.speed.density_scale);
   if (!c.time.dt) check("time.factor", "", c.time.factor);
   check("neighbours.skin", "", c.neighbours.skin);
+  if (c.template_file.empty()) {  // the generator's template (a template file is the user's own)
+    check("platelet.face_spacing", "", c.platelet.face_spacing);
+    check("platelet.edge_spacing", "", c.platelet.edge_spacing);
+  }
   for (const auto& st : c.stages) {
     const std::string where = " (stage " + st.name + ")";
     const std::string k = st.type + ".";
