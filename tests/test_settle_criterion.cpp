@@ -325,7 +325,7 @@ TEST(SpeedPresets, CommittedCasesSelectAPresetOrSayWhatWasMeasured) {
         EXPECT_THAT(text, HasSubstr("NOT measured"));
       ++n;
     }
-  EXPECT_EQ(n, 20);
+  EXPECT_EQ(n, 22);
 }
 
 }  // namespace claydem::test

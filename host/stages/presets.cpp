@@ -133,9 +133,10 @@ namespace {
 // bench/template_study.py (session 15): CI case B, seeds 11-13, the whole programme, default template against two
 // coarser ones recalibrated to the same platelet-level targets (cases/template).
 #define CLAYDEM_TEMPLATE_RESOLUTION                                                                                  \
-  "CI case B, seeds 11-13, templates of 367 and 241 spheres recalibrated to the same platelet-level targets: 3.0 and " \
-  "4.1 x faster; settled e 10.37 and 10.46 (default 10.03-13.00), e at 12.8 kPa 3.87-4.55 and 3.85-4.20 against "     \
-  "2.51-3.38 with the default 781-sphere template"
+  "CI cases B and A, seeds 11-13, templates of 367 and 241 spheres recalibrated to the same platelet-level targets: " \
+  "3-5 x faster; settled e B 10.37 and 10.46 (default 10.03-13.00); e at 12.8 kPa B 3.87-4.55 and 3.85-4.20 against " \
+  "2.51-3.38, A 2.70-3.75 and 4.22-4.72 against 2.06-2.48 with the default 781-sphere template; 2 of 6 coarse A "     \
+  "runs diverged (overlapping platelets in loading, the x8 settle step)"
 const char* const kLooseEquilibriumMeasured =
     "CI case B from one settled sample, the quick preset's tolerance 0.05, unbalanced 0.05, 3 checks instead of the "
     "reference's 0.02, 0.01, 5: e 3.415 instead of 2.249 at 12.8 kPa (" CLAYDEM_LOADING_SPREAD ")";
