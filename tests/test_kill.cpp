@@ -29,6 +29,7 @@
 extern char** environ;
 
 using ::testing::AllOf;
+using ::testing::AnyOf;
 using ::testing::HasSubstr;
 
 namespace claydem::test {
@@ -237,7 +238,10 @@ TEST(Kill, SigtermWritesItsCheckpointAtTheNextCheckAndDebrisIsIgnored) {
   std::cout << "[sigterm] exit " << latency << " s after the signal\n";
   const std::string log = read_text(run + ".log");
   ASSERT_EQ(code, 75) << log;  // stopped, resumable
-  EXPECT_THAT(log, HasSubstr("stopped on signal 15"));
+  // The signal lands inside a stage ("stopped on signal 15") or, when that stage reaches its end before the next
+  // check, at the stage end ("stopped (signal 15) after a stage end"): both stop resumably at a checkpoint. The
+  // second happened in a clean-clone CI run (session 15), where the test had accepted only the first.
+  EXPECT_THAT(log, AnyOf(HasSubstr("stopped on signal 15"), HasSubstr("stopped (signal 15) after a stage end")));
   // The checkpoint is complete and lies on a check: a whole number of 200-step checks into its stage or
   // target.
   const Checkpoint c = read_checkpoint(run + "/checkpoint.bin");
