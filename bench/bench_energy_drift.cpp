@@ -10,7 +10,6 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
-#include <cstdlib>
 #include <fstream>
 #include <iostream>
 #include <random>
@@ -59,8 +58,6 @@ Outcome run_factor(const Case& c, const PlateletTemplate& t, const LawTable& law
     const StepReport r = b.report();
     const double e = r.kinetic_energy + b.potential_energy();
     o.steps_done = i + every;
-    if (std::getenv("CLAYDEM_DRIFT_TRACE"))
-      std::fprintf(stderr, "step %lld KE %.6e PE %.6e E %.6e\n", o.steps_done, r.kinetic_energy, e - r.kinetic_energy, e);
     if (!std::isfinite(e) || std::fabs(e - o.e0) > 100 * scale) {
       o.blew_up = true;
       break;

@@ -54,11 +54,11 @@ VARIANTS = {
 # Every loading option at the reference's value, the servo's loop period kept (interval 60, see above).
 VARIANTS["reference loading"] = [s for name in ("cap 0.001 (ref)", "dt_scale 1 + servo interval 60", "damping 0.02 (ref)",
                                                 "tight equilibrium (ref)") for s in VARIANTS[name]]
-# The production preset's loading (host/stages/presets.cpp): the quick loading with local damping 0.05 and the
-# equilibrium tolerances 0.03 / 0.02 / 4 checks (the step, dt_scale 3, and the inertial cap 0.02 are quick's);
-# with the same step perturbations as the base, so its effect is read against this sample's chaotic spread.
-PRODUCTION = [f"stages.{k}.{key}" for k in BOTH for key in ("local_damping=0.05", "tolerance=0.03", "unbalanced=0.02",
-                                                          "consecutive=4")]
+# The production preset's loading, taken from the preset itself (host/stages/presets.cpp): the branch cases give no
+# loading option of their own, so the preset switch changes only the loading (local damping 0.05, tolerances 0.03 /
+# 0.02 / 4 checks; dt_scale 3 and the inertial cap 0.02 are quick's; the resolved cases differ in nothing else,
+# checked in session 15); with the same step perturbations as the base, to read it against the sample's spread.
+PRODUCTION = ['speed.preset="production"']
 VARIANTS["production loading"] = PRODUCTION
 for tag, dt in (("1+1e-6", "5.00005e-05"), ("1-1e-6", "4.99995e-05"), ("1+2e-6", "5.0001e-05"), ("1-2e-6", "4.9999e-05")):
     VARIANTS[f"production, dt x({tag})"] = PRODUCTION + [f"time.dt={dt}"]

@@ -5,13 +5,24 @@
 # Unpacks runs/carry/NAME.tar.gz into /tmp when it was carried, or else copies a resumable run kept in the tree
 # ($KEPT/NAME with a checkpoint and no final_poses.csv; KEPT defaults to bench/study_runs/reduced_gpu, where
 # `RESUMABLE=1 scripts/keep_run.sh` puts them); prints the --resume argument for claydem then.
+# What the copy of run NAME kept in $KEPT is: "finished" (its final poses, or, for a full-size copy kept without
+# them, a run.log whose last word is the finished run's "outputs in"), "resumable" (a checkpoint and no final poses)
+# or "none" (absent, or kept stopped without a checkpoint: a new run).
+kept_run_state() {
+  local kept=$ROOT/${KEPT:-bench/study_runs/reduced_gpu}/$1
+  if [[ -f $kept/final_poses.csv ]] ||
+     grep -E "claydem: (outputs in|stopped)" "$kept/run.log" 2>/dev/null | tail -1 | grep -q "outputs in"; then echo finished
+  elif [[ -f $kept/checkpoint.bin ]]; then echo resumable
+  else echo none; fi
+}
+
 carry_unpack() {
   local name=$1 kept=$ROOT/${KEPT:-bench/study_runs/reduced_gpu}/$1
   rm -rf "/tmp/$name"
   if [[ -f $ROOT/runs/carry/$name.tar.gz ]]; then
     tar -xzf "$ROOT/runs/carry/$name.tar.gz" -C /tmp
     echo "--resume /tmp/$name"
-  elif [[ -f $kept/checkpoint.bin && ! -f $kept/final_poses.csv ]]; then
+  elif [[ $(kept_run_state "$name") == resumable ]]; then
     cp -r "$kept" "/tmp/$name"
     echo "--resume /tmp/$name"
   fi

@@ -28,9 +28,7 @@ for item in "${list[@]}"; do
   size_variant "$letter" "$seed"
   [[ -n ${TAG:-} ]] && name=${name}_$TAG  # a variant of the run (SETS below) gets a directory of its own
   run=/tmp/$name
-  kept=$ROOT/${KEPT:-bench/study_runs/reduced_gpu}/$name
-  # Finished: its final poses, or (a full-size copy kept without its poses) stages.csv and no checkpoint to resume.
-  if [[ ! -f $ROOT/runs/carry/$name.tar.gz && ( -f $kept/final_poses.csv || ( -f $kept/stages.csv && ! -f $kept/checkpoint.bin ) ) ]]; then
+  if [[ ! -f $ROOT/runs/carry/$name.tar.gz && $(kept_run_state "$name") == finished ]]; then
     echo "== $name: finished already (${KEPT:-bench/study_runs/reduced_gpu}/$name)" | tee -a "$LOGS/runs.log"
     remaining=$(( remaining - 1 ))
     continue
