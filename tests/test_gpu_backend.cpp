@@ -232,6 +232,86 @@ TEST(GPUBackend, WallForcesMatchCpu) {
   }
 }
 
+// The fused and split steps skip a wall item whose platelet cannot reach its wall at the present pose (the
+// template's bounding cylinder, wall_item_surely_apart). Platelets in every orientation, each placed so that its
+// nearest sphere is a chosen distance from the floor (and, in the outer ring, from the cylinder), between 0.2 and
+// 3 cutoffs: all are wall items (within the bounding radius), about a third touch. If the screen dropped an item with
+// a sphere inside the cutoff, the wall pair count and the forces would differ from the CPU backend's.
+TEST(GPUBackend, WallScreenKeepsEveryTouchingItem) {
+  Config k = make_dense(60, 1, false);
+  const PlateletTemplate& t = k.t;
+  const double cut = k.law.shape.cutoff, Rc = 6.5;
+  std::mt19937_64 rng(17);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  PlateletState s;
+  int floor_touch = 0, floor_apart = 0, side_touch = 0, side_apart = 0;
+  for (int iy = 0; iy < 8; ++iy)
+    for (int ix = 0; ix < 8; ++ix) {
+      if ((ix == 0 || ix == 7) && (iy == 0 || iy == 7)) continue;  // the ring's corners would crowd their neighbours
+      const int id = s.count();
+      const Quat q = random_quaternion(u(rng), u(rng), u(rng));
+      const Vec3* off = t.offsets_of_platelet(id);
+      Vec3 c{1.2 * (ix - 3.5), 1.2 * (iy - 3.5), 0};
+      // The floor: the lowest sphere at d_floor above z = 0.
+      const double d_floor = cut * (0.2 + 2.8 * u(rng));
+      double low = 1e300;
+      for (int i = 0; i < t.count(); ++i) low = std::min(low, rotate(q, off[i]).z - t.radius[i]);
+      c.z = d_floor - low;
+      (d_floor < cut ? floor_touch : floor_apart)++;
+      // The outer ring: moved out along its direction until its farthest sphere is d_side inside the cylinder.
+      if (std::max(std::fabs(c.x), std::fabs(c.y)) > 4.0) {
+        const double d_side = cut * (0.2 + 2.8 * u(rng));
+        const double ax = c.x / std::hypot(c.x, c.y), ay = c.y / std::hypot(c.x, c.y);
+        auto gap = [&](double r) {
+          double g = 1e300;
+          for (int i = 0; i < t.count(); ++i) {
+            const Vec3 o = rotate(q, off[i]);
+            g = std::min(g, Rc - std::hypot(r * ax + o.x, r * ay + o.y) - t.radius[i]);
+          }
+          return g;
+        };
+        double lo = 0, hi = Rc;  // gap falls as r grows
+        for (int it = 0; it < 200; ++it) (gap(0.5 * (lo + hi)) > d_side ? lo : hi) = 0.5 * (lo + hi);
+        c.x = lo * ax;
+        c.y = lo * ay;
+        (d_side < cut ? side_touch : side_apart)++;
+      }
+      s.add(c, q);
+    }
+  ASSERT_GT(floor_touch, 5);
+  ASSERT_GT(floor_apart, 20);
+  ASSERT_GT(side_touch, 3);
+  ASSERT_GT(side_apart, 8);
+  k.scene.state = s;
+  k.scene.box = Box{};
+  k.scene.walls = {Wall{"bottom", WallType::Plane, {0, 0, 0}, {0, 0, 1}, 0, 0},
+                   Wall{"side", WallType::CylinderInside, {0, 0, 0}, {0, 0, 1}, Rc, 0}};
+  auto cpu = make_cpu_backend();
+  cpu->initialize(setup_of(k), s);
+  PlateletState sc;
+  cpu->download(sc);
+  const StepReport rc = cpu->report();
+  ASSERT_GT(rc.wall_pairs, 20);
+  ASSERT_EQ(rc.interacting_pairs, 0) << "the platelets must touch only the walls";
+  CLAYDEM_NEED_GPU();  // the configuration and the CPU's evaluation above are checked without a GPU too
+  for (int mode : {0, 2}) {
+    auto g = gpu(mode);
+    g->initialize(setup_of(k), s);
+    PlateletState sg;
+    g->download(sg);
+    const StepReport rg = g->report();
+    const Diff d = compare(sc, sg);
+    std::cout << "[gpu wall screen] " << floor_touch << " + " << side_touch << " touching and " << floor_apart << " + "
+              << side_apart << " apart (floor + side), " << rc.wall_pairs << " wall pairs, " << mode_name(mode)
+              << ": force " << d.force << ", torque " << d.torque << "\n";
+    EXPECT_EQ(rg.wall_pairs, rc.wall_pairs) << mode_name(mode);
+    EXPECT_LT(d.force, 1e-10) << mode_name(mode);
+    EXPECT_LT(d.torque, 1e-10) << mode_name(mode);
+    for (size_t w = 0; w < 2; ++w)
+      EXPECT_NEAR(rg.wall_normal[w], rc.wall_normal[w], 1e-10 * std::fabs(rc.wall_normal[w]) + 1e-9) << w;
+  }
+}
+
 TEST(GPUBackend, ResortingChangesNoResult) {
   CLAYDEM_NEED_GPU();
   const Config k = make_dense(120, 10, false);
@@ -551,8 +631,8 @@ TEST(GPUBackend, WallsGravityDampingTrajectoryMatchesCpu) {
       EXPECT_NEAR(rg.wall_normal_mean[w], rc.wall_normal_mean[w], 1e-8 * std::fabs(rc.wall_normal_mean[w]) + 1e-9) << w;
   }
 }
-// The fused step (four kernels a step: poses with the wall items, rows, scatter, finish with the next step's kick
-// + drift) runs the split step's parts on the same values: in fixed mode the trajectory must be the split one bit
+// The fused step (three kernels a step: poses with the wall items, rows with the scatter, finish with the next
+// step's kick + drift) runs the split step's parts on the same values: in fixed mode the trajectory must be the split one bit
 // for bit, through walls, gravity, damping, a moving platen, rebuilds and batches of every length (1 to 32 steps,
 // graphs composed by binary digits).
 TEST(GPUBackend, FusedStepIsTheSplitStep) {

@@ -33,8 +33,8 @@ struct CudaOptions {
   // Rigid path: the skin follows the measured cost per step (backend.cuda.skin = "adapt"|"case"; case: the
   // case's neighbours.skin throughout). Forces and trajectory do not depend on it.
   bool adaptive_skin = true;
-  // Rigid path: a step as four kernels (backend.cuda.step = "fused": poses with the wall items, rows, scatter, and
-  // the finish with the next step's kick + drift) or six (split: one per part). The same parts on the same values:
+  // Rigid path: a step as three kernels (backend.cuda.step = "fused": poses with the wall items, rows with the
+  // scatter, and the finish with the next step's kick + drift) or six (split: one per part). The same parts on the same values:
   // bitwise the same trajectory in fixed mode.
   bool fused_step = true;
   bool general_law = false;  // backend.law = "general": law_force for any exponents even for 6/5

@@ -90,7 +90,7 @@ class CudaBackend final : public Backend {
   TemplateView tmpl_view() const {
     const PlateletTemplate& t = setup_.tmpl;
     return TemplateView{t_offset_.get(), t_off4_.get(), t_radius_.get(), t_kind_.get(), t.count(), tbits_, t.mass,
-                        t.inertia, t.bounding_radius, t.max_radius};
+                        t.inertia, t.bounding_radius, t.max_radius, t_extent_xy_, t_extent_z_};
   }
   RigidPairsView pairs_view() const {
     return RigidPairsView{n_pairs_, pair_ij_.get(), pair_shift_.get(), pair_ref_q_.get(), pair_ref_t_.get(),
@@ -98,6 +98,8 @@ class CudaBackend final : public Backend {
   }
   RigidRowsView rows_view() const {
     RigidRowsView v{n_rows_, rows_.get(), rnbr_.get()};
+    v.pair_rows = pair_rows_.get();
+    v.pair_done = pair_done_.get();
     if (opt_.rows_entries) v.n_entries = n_entries_, v.entry_row = entry_row_.get(), v.entry_b = entry_b_.get();
     return v;
   }
@@ -161,6 +163,7 @@ class CudaBackend final : public Backend {
   std::vector<Wall> walls_;
   BoxView box_{};
   int n_ = 0, tbits_ = 0;
+  double t_extent_xy_ = 0, t_extent_z_ = 0;  // TemplateView::extent_xy, extent_z
   std::vector<int> id_;
 
   DeviceArray<Vec3> pos_, vel_, angmom_, force_, torque_, ref_pos_;
@@ -210,6 +213,7 @@ class CudaBackend final : public Backend {
   DeviceArray<Vec3> pair_shift_tmp_, pair_shift_, pair_ref_t_;
   DeviceArray<unsigned long long> pair_keys_, pair_keys_sorted_, narrow_counters_;
   DeviceArray<int> pair_vals_, pair_vals_sorted_, pair_rows_, row_offset_;
+  DeviceArray<unsigned> pair_done_;  // the fused rows kernel's per-pair row counts (RigidRowsView::pair_done)
   DeviceArray<unsigned> pair_count_;
   DeviceArray<Quat> pair_ref_q_;
   DeviceArray<RelPose> pair_pose_;
@@ -319,10 +323,13 @@ void CudaBackend::initialize(const BackendSetup& setup, const PlateletState& sta
   t_offset_.upload(t.offset.data(), t.offset.size(), stream_);  // every variant
   {
     std::vector<double4_32a> o4(t.offset.size());
+    t_extent_xy_ = t_extent_z_ = 0;
     for (size_t k = 0; k < o4.size(); ++k) {
       const int i = static_cast<int>(k % t.count());
       const double r = t.kind[i] == kEdge ? -t.radius[i] : t.radius[i];
       o4[k] = make_double4_32a(t.offset[k].x, t.offset[k].y, t.offset[k].z, r);
+      t_extent_xy_ = std::max(t_extent_xy_, std::sqrt(t.offset[k].x * t.offset[k].x + t.offset[k].y * t.offset[k].y));
+      t_extent_z_ = std::max(t_extent_z_, std::fabs(t.offset[k].z));
     }
     t_off4_.upload(o4.data(), o4.size(), stream_);
     sync();
@@ -704,6 +711,8 @@ void CudaBackend::rebuild_rigid() {
   pair_ref_q_.reserve(std::max(nP, 1)); pair_ref_t_.reserve(std::max(nP, 1)); pair_pose_.reserve(std::max(nP, 1));
   pair_acc_.reserve(static_cast<size_t>(std::max(nP, 1)) * kPairStride);
   pair_rows_.reserve(std::max(nP, 1)); row_offset_.reserve(std::max(nP, 1));
+  pair_done_.reserve(std::max(nP, 1));
+  CLAYDEM_CUDA(cudaMemsetAsync(pair_done_.get(), 0, sizeof(unsigned) * std::max(nP, 1), stream_));
   if (nP > 0) {
     size_t temp = 0;
     CLAYDEM_CUDA(gpu::sort_pairs(nullptr, temp, pair_keys_.get(), pair_keys_sorted_.get(),
@@ -810,9 +819,9 @@ void CudaBackend::evaluate_rigid(bool energy) {
 // scatter, walls, finish + kick. No memset: the finish kernel clears the accumulators it has read. (The wall forces
 // need only the drifted poses, but on a parallel graph branch, a second stream forked and joined per step, a
 // reduced step took 63 us instead of 54: session 13, H100, the same checkpoint.) Fused (the default): the same
-// parts in four kernels a step, poses + walls, rows, scatter, and finish + the next step's kick + drift (one kick +
-// drift before the first step, one finish after the last): a reduced step is six small kernels in series, each
-// mostly latency.
+// parts in three kernels a step, poses + walls, rows with the scatter (four with backend.cuda.rows = "entries"),
+// and finish + the next step's kick + drift (one kick + drift before the first step, one finish after the last): a
+// reduced step is six small kernels in series, each mostly latency.
 void CudaBackend::enqueue_rigid_steps(int m, const Dynamics& dyn) {
   const PlateletsView pv = plate_view();
   const TemplateView tv = tmpl_view();
@@ -825,8 +834,13 @@ void CudaBackend::enqueue_rigid_steps(int m, const Dynamics& dyn) {
     if (opt_.fused_step) {
       launch_rigid_pose_walls(rp, pv, radius, rigid_skin_, status_.get(), wall_items_.get(), n_wall_items_, tv,
                               walls_dev_.get(), setup_.law, av, fixed(), stream_);
-      launch_rows(rp, pv, tv, av, false);
-      launch_rigid_scatter(rp, pv, av, fixed(), status_.get(), stream_);
+      if (opt_.rows_entries) {
+        launch_rows(rp, pv, tv, av, false);
+        launch_rigid_scatter(rp, pv, av, fixed(), status_.get(), stream_);
+      } else {  // the rows kernel scatters each pair as its last row finishes
+        launch_rigid_rows(rows_view(), rp, pv, tv, setup_.law, av, fixed(), false, law_form_used(), opt_.rows_prefetch,
+                          stream_, true, status_.get());
+      }
     } else {
       launch_rigid_pose(rp, pv, radius, rigid_skin_, status_.get(), stream_);
       launch_rows(rp, pv, tv, av, false);

@@ -22,6 +22,7 @@
 //   violation happened (cuda_backend.cu).
 
 #include <algorithm>
+#include <stdexcept>
 
 #include "claydem/rigid_pairs.hpp"
 #include "cuda_check.hpp"
@@ -197,8 +198,7 @@ __global__ void k_rigid_finish_kick_drift(PlateletsView p, TemplateView t, AccVi
   const int i = blockIdx.x * blockDim.x + threadIdx.x;
   double moved = 0;
   if (i < p.n) {
-    finish_platelet<Fixed>(i, p, t, acc, true, dyn, true, st);
-    moved = rigid_kick_drift_platelet(i, p, t, dyn, st);
+    moved = finish_kick_drift_platelet<Fixed>(i, p, t, acc, dyn, st);
   } else {
     const int k = i - p.n;
     if (k < n_walls * kWallStride) finish_wall_value<Fixed>(k, acc, wall_now, wall_sum, true, true);
@@ -229,6 +229,46 @@ __global__ void __launch_bounds__(kWallThreads, 3) k_rigid_pose_walls(RigidPairs
     return;
   }
   wall_item_forces<Fixed, false>(static_cast<int>(blockIdx.x) - pose_blocks, items, p, t, walls, law, acc);
+}
+
+// Platelet pair k's summed template-pair forces, rotated to the world frame, into both platelets' accumulators.
+// FromL2: the sums are read past L1 (the fused rows kernel reads what other blocks' atomics have just added).
+template <bool Fixed, bool FromL2>
+__device__ __forceinline__ void scatter_pair(int k, const RigidPairsView& pv, const PlateletsView& p, const AccView& acc,
+                                             RigidStatus* st) {
+  double s[7];
+  if (Fixed) {
+    const long long* a = static_cast<const long long*>(pv.acc) + static_cast<size_t>(k) * kPairStride;
+    for (int c = 0; c < 7; ++c) s[c] = (FromL2 ? __ldcg(a + c) : a[c]) * kFixedInv;
+  } else {
+    const double* a = static_cast<const double*>(pv.acc) + static_cast<size_t>(k) * kPairStride;
+    for (int c = 0; c < 7; ++c) s[c] = FromL2 ? __ldcg(a + c) : a[c];
+  }
+  if (s[6] == 0.0) return;  // no sphere pair of this platelet pair within the cutoff
+  const int2 ij = pv.ij[k];
+  const Mat3 Ri = p.rot[ij.x];
+  const Vec3 F{s[0], s[1], s[2]}, tau{s[3], s[4], s[5]};
+  const Vec3 Fw = Ri * F, ti = Ri * tau, tj = Ri * partner_torque(tau, F, pv.pose[k].t);
+  const double vi[7] = {Fw.x, Fw.y, Fw.z, ti.x, ti.y, ti.z, s[6]};
+  const double vj[7] = {-Fw.x, -Fw.y, -Fw.z, tj.x, tj.y, tj.z, s[6]};
+  if (Fixed) {
+    unsigned long long* ai = static_cast<unsigned long long*>(acc.plate) + static_cast<size_t>(ij.x) * kAccStride;
+    unsigned long long* aj = static_cast<unsigned long long*>(acc.plate) + static_cast<size_t>(ij.y) * kAccStride;
+    bool range = s[6] < 0;
+    for (int c = 0; c < 7; ++c) {
+      range |= !(fabs(vi[c]) < kFixedLimit) || !(fabs(vj[c]) < kFixedLimit);
+      atomicAdd(ai + c, static_cast<unsigned long long>(to_fixed(vi[c])));
+      atomicAdd(aj + c, static_cast<unsigned long long>(to_fixed(vj[c])));
+    }
+    if (range) st->out_of_range = 1;
+  } else {
+    double* ai = static_cast<double*>(acc.plate) + static_cast<size_t>(ij.x) * kAccStride;
+    double* aj = static_cast<double*>(acc.plate) + static_cast<size_t>(ij.y) * kAccStride;
+    for (int c = 0; c < 7; ++c) {
+      atomicAdd(ai + c, vi[c]);
+      atomicAdd(aj + c, vj[c]);
+    }
+  }
 }
 
 // One row's partner contribution (template pair a-b), added to the row sums in the caller's order.
@@ -272,10 +312,14 @@ __device__ __forceinline__ void row_values(const Vec3& G, double fs, const Vec3&
 // same order. More registers per thread, hence fewer resident blocks (2 of 256 per SM). The plain kernel is held to
 // 64 registers (4 blocks per SM; 80 unbounded, 3 blocks, spilling nothing; at 64 it spills 64 bytes): a reduced
 // sediment's ~127 000 rows were 1.26 waves of 3 blocks per SM on an H100 (ncu, session 12) and fit one wave of 4.
-template <bool Fixed, bool Energy, int Law, bool Prefetch>
+// Scatter (the fused step): each warp's lanes of one pair count their rows into the pair's pair_done after their
+// atomics; the warp whose count completes the pair's rows scatters it (a fence before the count and after it, so
+// that every row's sums are in L2 when the pair is read). The sums are the same integers as the scatter kernel's
+// in fixed mode, so its output is the same to the bit; one launch and one kernel boundary fewer a step.
+template <bool Fixed, bool Energy, int Law, bool Prefetch, bool Scatter>
 __global__ void __launch_bounds__(256, Prefetch ? 2 : 4) k_rigid_rows(RigidRowsView rv, RigidPairsView pv,
                                                                    PlateletsView p, TemplateView t, LawTable law,
-                                                                   AccView acc) {
+                                                                   AccView acc, RigidStatus* st) {
   const int r = blockIdx.x * blockDim.x + threadIdx.x;
   using Acc = typename std::conditional<Fixed, long long, double>::type;
   Acc v[7] = {0, 0, 0, 0, 0, 0, 0};
@@ -312,6 +356,19 @@ __global__ void __launch_bounds__(256, Prefetch ? 2 : 4) k_rigid_rows(RigidRowsV
     row_values<Fixed>(G, fs, oa, v);
   }
   commit_warp_sums<Fixed, Energy>(key, v, pv.acc, kPairStride, hits, clamped, energy, acc);
+  if (Scatter) {
+    const LaneMask peers = warp_match_any(key);
+    const int lane = lane_id();
+    if (key >= 0 && (peers & ((LaneMask(1) << lane) - 1)) == 0) {  // the group's lowest lane: its leader
+      const unsigned group = static_cast<unsigned>(lane_popc(peers));
+      __threadfence();
+      if (atomicAdd(rv.pair_done + key, group) + group == static_cast<unsigned>(rv.pair_rows[key])) {
+        __threadfence();
+        rv.pair_done[key] = 0;
+        scatter_pair<Fixed, true>(key, pv, p, acc, st);
+      }
+    }
+  }
 }
 
 __global__ void k_row_counts(RigidRowsView rv, int* counts) {
@@ -358,40 +415,7 @@ __global__ void __launch_bounds__(256) k_rigid_entries(RigidRowsView rv, RigidPa
 template <bool Fixed>
 __global__ void k_rigid_scatter(RigidPairsView pv, PlateletsView p, AccView acc, RigidStatus* st) {
   const int k = blockIdx.x * blockDim.x + threadIdx.x;
-  if (k >= pv.n) return;
-  double s[7];
-  if (Fixed) {
-    const long long* a = static_cast<const long long*>(pv.acc) + static_cast<size_t>(k) * kPairStride;
-    for (int c = 0; c < 7; ++c) s[c] = a[c] * kFixedInv;
-  } else {
-    const double* a = static_cast<const double*>(pv.acc) + static_cast<size_t>(k) * kPairStride;
-    for (int c = 0; c < 7; ++c) s[c] = a[c];
-  }
-  if (s[6] == 0.0) return;  // no sphere pair of this platelet pair within the cutoff
-  const int2 ij = pv.ij[k];
-  const Mat3 Ri = p.rot[ij.x];
-  const Vec3 F{s[0], s[1], s[2]}, tau{s[3], s[4], s[5]};
-  const Vec3 Fw = Ri * F, ti = Ri * tau, tj = Ri * partner_torque(tau, F, pv.pose[k].t);
-  const double vi[7] = {Fw.x, Fw.y, Fw.z, ti.x, ti.y, ti.z, s[6]};
-  const double vj[7] = {-Fw.x, -Fw.y, -Fw.z, tj.x, tj.y, tj.z, s[6]};
-  if (Fixed) {
-    unsigned long long* ai = static_cast<unsigned long long*>(acc.plate) + static_cast<size_t>(ij.x) * kAccStride;
-    unsigned long long* aj = static_cast<unsigned long long*>(acc.plate) + static_cast<size_t>(ij.y) * kAccStride;
-    bool range = s[6] < 0;
-    for (int c = 0; c < 7; ++c) {
-      range |= !(fabs(vi[c]) < kFixedLimit) || !(fabs(vj[c]) < kFixedLimit);
-      atomicAdd(ai + c, static_cast<unsigned long long>(to_fixed(vi[c])));
-      atomicAdd(aj + c, static_cast<unsigned long long>(to_fixed(vj[c])));
-    }
-    if (range) st->out_of_range = 1;
-  } else {
-    double* ai = static_cast<double*>(acc.plate) + static_cast<size_t>(ij.x) * kAccStride;
-    double* aj = static_cast<double*>(acc.plate) + static_cast<size_t>(ij.y) * kAccStride;
-    for (int c = 0; c < 7; ++c) {
-      atomicAdd(ai + c, vi[c]);
-      atomicAdd(aj + c, vj[c]);
-    }
-  }
+  if (k < pv.n) scatter_pair<Fixed, false>(k, pv, p, acc, st);
 }
 
 __global__ void k_pack_mirror(PlateletsView p, const double* wall_now, const double* wall_sum,
@@ -451,12 +475,13 @@ void with_law_form(LawForm form, F&& f) {
   }
 }
 
-template <bool Fixed, bool Energy, bool Prefetch>
+template <bool Fixed, bool Energy, bool Prefetch, bool Scatter = false>
 void rows_dispatch_law(LawForm form, const RigidRowsView& rv, const RigidPairsView& pv, const PlateletsView& p,
-                       const TemplateView& t, const LawTable& law, const AccView& acc, cudaStream_t s) {
+                       const TemplateView& t, const LawTable& law, const AccView& acc, cudaStream_t s,
+                       RigidStatus* st = nullptr) {
   const int nb = blocks(rv.n, 256);
   with_law_form(form, [&](auto L) {
-    k_rigid_rows<Fixed, Energy, decltype(L)::value, Prefetch><<<nb, 256, 0, s>>>(rv, pv, p, t, law, acc);
+    k_rigid_rows<Fixed, Energy, decltype(L)::value, Prefetch, Scatter><<<nb, 256, 0, s>>>(rv, pv, p, t, law, acc, st);
   });
 }
 
@@ -534,10 +559,20 @@ void launch_rigid_pose(const RigidPairsView& pv, const PlateletsView& p, double 
 
 void launch_rigid_rows(const RigidRowsView& rv, const RigidPairsView& pv, const PlateletsView& p,
                        const TemplateView& t, const LawTable& law, const AccView& acc, bool fixed, bool energy,
-                       LawForm form, bool prefetch, cudaStream_t s) {
+                       LawForm form, bool prefetch, cudaStream_t s, bool scatter, RigidStatus* st) {
   if (rv.n == 0) return;
-  // Energy evaluations are rare (outputs, tests): only the plain loop is compiled for them.
-  if (fixed) {
+  // Energy evaluations are rare (outputs, tests): only the plain loop is compiled for them, and without the scatter.
+  if (scatter) {
+    if (energy || !rv.pair_done || !rv.pair_rows || !st)
+      throw std::logic_error("launch_rigid_rows: the scatter form needs pair counts and a status, and no energy");
+    if (fixed) {
+      if (prefetch) rows_dispatch_law<true, false, true, true>(form, rv, pv, p, t, law, acc, s, st);
+      else rows_dispatch_law<true, false, false, true>(form, rv, pv, p, t, law, acc, s, st);
+    } else {
+      if (prefetch) rows_dispatch_law<false, false, true, true>(form, rv, pv, p, t, law, acc, s, st);
+      else rows_dispatch_law<false, false, false, true>(form, rv, pv, p, t, law, acc, s, st);
+    }
+  } else if (fixed) {
     if (energy) rows_dispatch_law<true, true, false>(form, rv, pv, p, t, law, acc, s);
     else if (prefetch) rows_dispatch_law<true, false, true>(form, rv, pv, p, t, law, acc, s);
     else rows_dispatch_law<true, false, false>(form, rv, pv, p, t, law, acc, s);

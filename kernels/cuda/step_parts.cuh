@@ -75,6 +75,45 @@ __device__ __forceinline__ double rigid_kick_drift_platelet(int i, const Platele
   return moved;
 }
 
+// The fused step's per-platelet part: finish_platelet (do_kick, clear) followed by rigid_kick_drift_platelet, with
+// the state kept in registers between them. Every load is issued first, so the chain waits for memory once rather
+// than three times (the split form stores the force, velocity and angular momentum and loads them back); the values
+// are the same, in the same operations: the kick reads the force it would have loaded. (In fixed mode the force is
+// word * 2^-38, an exact product, so even a contraction of it into the kick's first addition, which the register
+// form allows and the memory round trip forbids, rounds the same.) GPUBackend.FusedStepIsTheSplitStep holds it.
+template <bool Fixed>
+__device__ __forceinline__ double finish_kick_drift_platelet(int i, const PlateletsView& p, const TemplateView& t,
+                                                             const AccView& acc, const Dynamics& dyn,
+                                                             RigidStatus* st) {
+  long long* word = static_cast<long long*>(acc.plate) + static_cast<size_t>(i) * kAccStride;
+  double a[7];
+#pragma unroll
+  for (int k = 0; k < 7; ++k)
+    a[k] = Fixed ? word[k] * kFixedInv : reinterpret_cast<double*>(word)[k];
+  Vec3 vel = p.vel[i], L = p.angmom[i], x = p.pos[i];
+  Quat q = p.quat[i];
+  const Vec3 ref = p.ref_pos[i];
+#pragma unroll
+  for (int k = 0; k < 7; ++k) word[k] = 0;
+  const Vec3 f{a[0], a[1], a[2]}, tq{a[3], a[4], a[5]};
+  if (st && !isfinite(a[0] + a[1] + a[2] + a[3] + a[4] + a[5])) st->nonfinite = 1;
+  if (Fixed && st && !(a[6] >= 0 && a[6] < kFixedSumLimit)) st->out_of_range = 1;
+  p.force[i] = f;
+  p.torque[i] = tq;
+  p.contact[i] = a[6];
+  kick(vel, L, q, f, tq, t.mass, t.inertia, dyn.gravity, dyn.damping, 0.5 * dyn.dt);  // step n's second half
+  kick(vel, L, q, f, tq, t.mass, t.inertia, dyn.gravity, dyn.damping, 0.5 * dyn.dt);  // step n + 1's first half
+  drift(x, q, L, vel, t.inertia, dyn.dt);
+  p.vel[i] = vel; p.angmom[i] = L; p.pos[i] = x; p.quat[i] = q;
+  p.rot[i] = rotation_matrix(q);
+  double moved = norm(x - ref);
+  if (!(moved < 1e300) || !isfinite(vel.x + vel.y + vel.z + L.x + L.y + L.z + q.w)) {
+    st->nonfinite = 1;
+    moved = 0;
+  }
+  return moved;
+}
+
 // The platens move before the forces of the step, as in the sphere path (there on the host). Explicit roundings:
 // no contraction into an FMA, so the motion is the host's expression. Also clears the step's pair counters.
 __device__ __forceinline__ void move_platens(WallsView* walls, const Dynamics& dyn, const AccView& acc) {
@@ -208,6 +247,31 @@ __device__ __forceinline__ void wall_item_spheres(const WallsView& walls, int w,
   }
 }
 
+// True when no sphere of platelet pl can be within the cutoff of wall w at its present pose: the whole item is
+// skipped before any template record is read. Items are listed at a rebuild by the bounding sphere (plus skin), so
+// most of them touch nothing at a given step: a platelet lying flat a few layers above the floor is within its
+// bounding radius of it but 20 sphere radii away. The bound uses the body-frame cylinder that holds every sphere
+// centre (radius extent_xy, half height extent_z): for a unit body-frame direction a, a . off <= |a_xy| extent_xy +
+// |a_z| extent_z; for the cylinder wall the world xy displacement of a sphere is at most extent_xy + extent_z
+// |(R_xz, R_yz)| (the top-left 2x2 block of a rotation has norm <= 1). With the screen's 1e-9 um margin on top,
+// every sphere of a skipped item would also have failed the per-sphere screen, so the sums are unchanged bit for bit.
+__device__ __forceinline__ bool wall_item_surely_apart(const WallsView& walls, int w, const PlateletsView& p, int pl,
+                                                       const TemplateView& t, const LawTable& law) {
+  constexpr double kItemMargin = 2e-9;  // twice the per-sphere screen's margin
+  const Mat3 R = p.rot[pl];
+  const Vec3 x0 = p.pos[pl];
+  const Vec3 wp = walls.point[w], wn = walls.normal[w];
+  const double reach = law.shape.cutoff + kItemMargin + t.max_radius;
+  if (walls.type[w] == 0) {
+    const Vec3 a = transpose_mul(R, wn);
+    const double extent = sqrt(a.x * a.x + a.y * a.y) * t.extent_xy + fabs(a.z) * t.extent_z;
+    return dot(x0 - wp, wn) - extent >= reach;
+  }
+  const double cx = x0.x - wp.x, cy = x0.y - wp.y;
+  const double extent = t.extent_xy + sqrt(R.m[2] * R.m[2] + R.m[5] * R.m[5]) * t.extent_z;
+  return walls.radius[w] - sqrt(cx * cx + cy * cy) - extent >= reach;
+}
+
 // Every thread of the block calls it, with blockDim.x == kWallThreads.
 template <bool Fixed, bool Energy>
 __device__ __forceinline__ void wall_item_forces(int item, const int2* items, const PlateletsView& p,
@@ -218,6 +282,8 @@ __device__ __forceinline__ void wall_item_forces(int item, const int2* items, co
   const int lane = lane_id(), warp = static_cast<int>(threadIdx.x) / kWarpSize;
   const int w = items[item].x, pl = items[item].y;
   const WallsView& walls = *walls_dev;
+  // Block-uniform: every thread reads the same pose and wall, so all return here together (before the barrier).
+  if (wall_item_surely_apart(walls, w, p, pl, t, law)) return;
   double v[kWallValues] = {0, 0, 0, 0, 0, 0, 0, 0, 0};  // v[7]: sum of f, v[8]: energy
   unsigned hits = 0, clamped = 0;
   if (walls.type[w] == 0)
