@@ -238,7 +238,7 @@ TEST(GPUBackend, WallForcesMatchCpu) {
 // 3 cutoffs: all are wall items (within the bounding radius), about a third touch. If the screen dropped an item with
 // a sphere inside the cutoff, the wall pair count and the forces would differ from the CPU backend's.
 TEST(GPUBackend, WallScreenKeepsEveryTouchingItem) {
-  Config k = make_dense(60, 1, false);
+  Config k = make_dense(108, 12, false);  // its case, template and law; the state is replaced below
   const PlateletTemplate& t = k.t;
   const double cut = k.law.shape.cutoff, Rc = 6.5;
   std::mt19937_64 rng(17);
@@ -293,6 +293,9 @@ TEST(GPUBackend, WallScreenKeepsEveryTouchingItem) {
   const StepReport rc = cpu->report();
   ASSERT_GT(rc.wall_pairs, 20);
   ASSERT_EQ(rc.interacting_pairs, 0) << "the platelets must touch only the walls";
+  std::cout << "[gpu wall screen] " << s.count() << " platelets: " << floor_touch << " + " << side_touch
+            << " touching and " << floor_apart << " + " << side_apart << " apart (floor + side), " << rc.wall_pairs
+            << " wall pairs (CPU)\n";
   CLAYDEM_NEED_GPU();  // the configuration and the CPU's evaluation above are checked without a GPU too
   for (int mode : {0, 2}) {
     auto g = gpu(mode);
@@ -301,9 +304,8 @@ TEST(GPUBackend, WallScreenKeepsEveryTouchingItem) {
     g->download(sg);
     const StepReport rg = g->report();
     const Diff d = compare(sc, sg);
-    std::cout << "[gpu wall screen] " << floor_touch << " + " << side_touch << " touching and " << floor_apart << " + "
-              << side_apart << " apart (floor + side), " << rc.wall_pairs << " wall pairs, " << mode_name(mode)
-              << ": force " << d.force << ", torque " << d.torque << "\n";
+    std::cout << "[gpu wall screen] " << rg.wall_pairs << " wall pairs, " << mode_name(mode) << ": force " << d.force
+              << ", torque " << d.torque << "\n";
     EXPECT_EQ(rg.wall_pairs, rc.wall_pairs) << mode_name(mode);
     EXPECT_LT(d.force, 1e-10) << mode_name(mode);
     EXPECT_LT(d.torque, 1e-10) << mode_name(mode);
