@@ -54,8 +54,10 @@ size_variant() {
              --set stages.1.max_time=${TARGET_MAX:-$target} --set stages.2.max_time=${TARGET_MAX:-$target})
 }
 
-# Unpacks .deps/bundle/claydem_gpu.tar.gz (scripts/gpu/prebuilt.sh bundle) into .deps when it was carried.
+# Unpacks .deps/bundle/claydem_gpu.tar.xz (scripts/gpu/prebuilt.sh bundle; or an older .tar.gz) into .deps when it was carried.
 gpu_unbundle() {
-  local b=$ROOT/.deps/bundle/claydem_gpu.tar.gz
-  if [[ -f $b ]]; then tar -C "$ROOT/.deps" -xzf "$b" && echo "unpacked $b"; fi
+  local b
+  for b in "$ROOT"/.deps/bundle/claydem_gpu.tar.{xz,gz}; do
+    if [[ -f $b ]]; then tar -C "$ROOT/.deps" -xf "$b" && echo "unpacked $b"; return; fi
+  done
 }

@@ -20,7 +20,7 @@ fi
 if [[ -n ${FALLBACK_BUNDLE:-} && -f ${OUT:-$ROOT/out/gpu}/gpu_tests.log ]] &&
    grep -q "FAILED" "${OUT:-$ROOT/out/gpu}/gpu_tests.log"; then
   echo "full_call: a GPU test failed: the runs use the binaries of $FALLBACK_BUNDLE"
-  tar -C "$ROOT/.deps" -xzf "$ROOT/$FALLBACK_BUNDLE"
+  tar -C "$ROOT/.deps" -xf "$ROOT/$FALLBACK_BUNDLE"
 fi
 left=$(( ${CALL_SECONDS:-565} - ($(date +%s) - t0) ))
 echo "full_call: ${left} s left for the runs ${RUNS:-B:11}"

@@ -40,13 +40,14 @@ case ${1:-} in
       while read -r f; do cp -L "$f" "$ROOT/.deps/rt/"; done
     du -sh "$ROOT/.deps/bin" "$ROOT/.deps/rt" ;;
   bundle)
-    # The binaries and their libraries as one gzip tarball (~18 MB instead of ~52): with the kept study runs the
-    # tracked tree is ~17 MB, so carrying .deps/bin and .deps/rt unpacked no longer fits the device's 64 MiB.
+    # The binaries and their libraries as one xz tarball (~10 MB instead of ~59 unpacked, ~20 as gzip): with the
+    # kept study runs the tracked tree is ~44 MiB, so only a compact bundle fits the device's 64 MiB beside it.
     # Carry [".deps/bundle"]; scripts/gpu/full_call.sh unpacks it (gpu_unbundle in carry_run.sh).
     set -e
     mkdir -p "$ROOT/.deps/bundle"
-    tar -C "$ROOT/.deps" -czf "$ROOT/.deps/bundle/claydem_gpu.tar.gz" bin rt
-    du -sh "$ROOT/.deps/bundle/claydem_gpu.tar.gz" ;;
+    rm -f "$ROOT/.deps/bundle/claydem_gpu.tar.gz"
+    tar -C "$ROOT/.deps" -cf - bin rt | xz -9 -T2 > "$ROOT/.deps/bundle/claydem_gpu.tar.xz"
+    du -sh "$ROOT/.deps/bundle/claydem_gpu.tar.xz" ;;
   run)
     LOGS=${OUT:-$ROOT/out/gpu}
     mkdir -p "$LOGS"

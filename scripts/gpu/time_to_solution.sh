@@ -59,7 +59,7 @@ for stage in $STAGES; do
          # has nothing left to run), e.g. AB_CASE=D AB_POINT=load@5kPa (D's 20 kPa target follows)
       source "$ROOT/scripts/gpu/carry_run.sh"
       size_variant "${AB_CASE:-F}" "${AB_SEED:-11}"
-      rm -rf /tmp/ab_old && mkdir -p /tmp/ab_old && tar -C /tmp/ab_old -xzf "$ROOT/${FALLBACK_BUNDLE:?ab needs FALLBACK_BUNDLE}"
+      rm -rf /tmp/ab_old && mkdir -p /tmp/ab_old && tar -C /tmp/ab_old -xf "$ROOT/${FALLBACK_BUNDLE:?ab needs FALLBACK_BUNDLE}"
       # AB_SPLIT=1: a third run, these binaries with CLAYDEM_GPU_STEP=split (the step's kernels unfused).
       for which in old new ${AB_SPLIT:+split}; do
         bin=$BIN; [[ $which == old ]] && bin=/tmp/ab_old/bin
