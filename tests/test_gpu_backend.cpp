@@ -232,11 +232,12 @@ TEST(GPUBackend, WallForcesMatchCpu) {
   }
 }
 
-// The fused and split steps skip a wall item whose platelet cannot reach its wall at the present pose (the
-// template's bounding cylinder, wall_item_surely_apart). Platelets in every orientation, each placed so that its
-// nearest sphere is a chosen distance from the floor (and, in the outer ring, from the cylinder), between 0.2 and
-// 3 cutoffs: all are wall items (within the bounding radius), about a third touch. If the screen dropped an item with
-// a sphere inside the cutoff, the wall pair count and the forces would differ from the CPU backend's.
+// The lean step skips a wall item whose platelet cannot reach its wall at the present pose (the template's bounding
+// cylinder, wall_item_surely_apart). Platelets in every orientation, each placed so that its nearest sphere is a
+// chosen distance from the floor (and, in the outer ring, from the cylinder), between 0.2 and 3 cutoffs: all are wall
+// items (within the bounding radius), about a third touch. The GPU's forces are compared with the CPU's, and the
+// lean step's trajectory with the fused step's (which has no screen), bit for bit: if the screen dropped an item
+// with a sphere inside the cutoff, a touching platelet's force would differ.
 TEST(GPUBackend, WallScreenKeepsEveryTouchingItem) {
   Config k = make_dense(108, 12, false);  // its case, template and law; the state is replaced below
   const PlateletTemplate& t = k.t;
@@ -312,6 +313,35 @@ TEST(GPUBackend, WallScreenKeepsEveryTouchingItem) {
     for (size_t w = 0; w < 2; ++w)
       EXPECT_NEAR(rg.wall_normal[w], rc.wall_normal[w], 1e-10 * std::fabs(rc.wall_normal[w]) + 1e-9) << w;
   }
+#ifdef CLAYDEM_HAVE_CUDA
+  Dynamics dyn;
+  dyn.dt = estimate_time_step(k.c, k.t, k.law).dt;
+  dyn.gravity = {0, 0, -1.0};
+  dyn.damping.viscous = 2.0;
+  PlateletState out[2];
+  StepReport rep[2];
+  for (int lean : {0, 1}) {
+    cuda::CudaOptions o;
+    o.rigid = true;
+    o.lean_step = lean == 1;
+    auto g = cuda::make_cuda_backend(o);
+    g->initialize(setup_of(k), s);
+    for (int n : {1, 32, 100, 167}) g->advance(n, dyn);
+    g->download(out[lean]);
+    rep[lean] = g->report();
+  }
+  int differ = 0;
+  for (int p = 0; p < out[0].count(); ++p)
+    differ += !(out[0].pos[p].x == out[1].pos[p].x && out[0].pos[p].y == out[1].pos[p].y &&
+                out[0].pos[p].z == out[1].pos[p].z && out[0].quat[p].w == out[1].quat[p].w &&
+                out[0].force[p].x == out[1].force[p].x && out[0].force[p].z == out[1].force[p].z &&
+                out[0].torque[p].x == out[1].torque[p].x && out[0].torque[p].y == out[1].torque[p].y);
+  std::cout << "[gpu wall screen] 300 steps under gravity, fused vs lean: platelets differing " << differ
+            << ", wall pairs " << rep[0].wall_pairs << " / " << rep[1].wall_pairs << "\n";
+  EXPECT_EQ(differ, 0);
+  EXPECT_GT(rep[0].wall_pairs, 20);
+  EXPECT_EQ(rep[0].wall_pairs, rep[1].wall_pairs);
+#endif
 }
 
 TEST(GPUBackend, ResortingChangesNoResult) {
@@ -646,43 +676,49 @@ TEST(GPUBackend, FusedStepIsTheSplitStep) {
   dyn.gravity = {0, 0, -1e-5 * 1e5};
   dyn.damping.viscous = 2.0;
   dyn.damping.local = 0.02;
-  PlateletState out[2];
-  std::vector<Wall> walls[2];
-  StepReport rep[2];
-  long long graphs[2] = {0, 0};
-  for (int fused : {0, 1}) {
+  // Forms: 0 split, 1 fused (the default), 2 lean (backend.cuda.step = "lean").
+  PlateletState out[3];
+  std::vector<Wall> walls[3];
+  StepReport rep[3];
+  long long graphs[3] = {0, 0, 0};
+  for (int form : {0, 1, 2}) {
     cuda::CudaOptions o;
     o.rigid = true;
-    o.fused_step = fused == 1;
+    o.fused_step = form >= 1;
+    o.lean_step = form == 2;
     auto g = cuda::make_cuda_backend(o);
     g->initialize(setup_of(k), k.scene.state);
     for (int n : {1, 7, 20, 32, 33, 250, 157, 500}) g->advance(n, dyn);
-    g->download(out[fused]);
-    walls[fused] = g->walls();
-    rep[fused] = g->report();
-    graphs[fused] = cuda::stats(*g).batches;
-    EXPECT_EQ(g->name().find("split step") != std::string::npos, fused == 0) << g->name();
+    g->download(out[form]);
+    walls[form] = g->walls();
+    rep[form] = g->report();
+    graphs[form] = cuda::stats(*g).batches;
+    EXPECT_EQ(g->name().find("split step") != std::string::npos, form == 0) << g->name();
+    EXPECT_EQ(g->name().find("lean step") != std::string::npos, form == 2) << g->name();
   }
-  const PlateletState &a = out[0], &b = out[1];
-  ASSERT_EQ(a.count(), b.count());
   // Bitwise: every component of the pose, the velocities and the last step's force and torque.
   auto same3 = [](const Vec3& u, const Vec3& v) { return u.x == v.x && u.y == v.y && u.z == v.z; };
-  int differ = 0;
-  for (int p = 0; p < a.count(); ++p) {
-    const bool same = same3(a.pos[p], b.pos[p]) && a.quat[p].w == b.quat[p].w && a.quat[p].x == b.quat[p].x &&
-                      a.quat[p].y == b.quat[p].y && a.quat[p].z == b.quat[p].z && same3(a.vel[p], b.vel[p]) &&
-                      same3(a.angmom[p], b.angmom[p]) && same3(a.force[p], b.force[p]) &&
-                      same3(a.torque[p], b.torque[p]);
-    differ += !same;
+  for (int form : {1, 2}) {
+    const PlateletState &a = out[0], &b = out[form];
+    ASSERT_EQ(a.count(), b.count());
+    int differ = 0;
+    for (int p = 0; p < a.count(); ++p) {
+      const bool same = same3(a.pos[p], b.pos[p]) && a.quat[p].w == b.quat[p].w && a.quat[p].x == b.quat[p].x &&
+                        a.quat[p].y == b.quat[p].y && a.quat[p].z == b.quat[p].z && same3(a.vel[p], b.vel[p]) &&
+                        same3(a.angmom[p], b.angmom[p]) && same3(a.force[p], b.force[p]) &&
+                        same3(a.torque[p], b.torque[p]);
+      differ += !same;
+    }
+    std::cout << "[gpu fused step] 1000 steps in 8 advances: platelets differing split vs "
+              << (form == 1 ? "fused " : "lean ") << differ << ", batches " << graphs[0] << " / " << graphs[form]
+              << ", wall pairs " << rep[0].wall_pairs << " / " << rep[form].wall_pairs << ", top platen "
+              << walls[0][1].point.z << " / " << walls[form][1].point.z << "\n";
+    EXPECT_EQ(differ, 0) << form;
+    EXPECT_EQ(rep[0].wall_pairs, rep[form].wall_pairs) << form;
+    EXPECT_EQ(rep[0].interacting_pairs, rep[form].interacting_pairs) << form;
+    EXPECT_EQ(walls[0][1].point.z, walls[form][1].point.z) << form;
+    for (int w = 0; w < 3; ++w) EXPECT_EQ(rep[0].wall_normal_mean[w], rep[form].wall_normal_mean[w]) << form << w;
   }
-  std::cout << "[gpu fused step] 1000 steps in 8 advances: platelets differing split vs fused " << differ
-            << ", batches " << graphs[0] << " / " << graphs[1] << ", wall pairs " << rep[0].wall_pairs << " / "
-            << rep[1].wall_pairs << ", top platen " << walls[0][1].point.z << " / " << walls[1][1].point.z << "\n";
-  EXPECT_EQ(differ, 0);
   EXPECT_GT(rep[0].wall_pairs, 1000);
-  EXPECT_EQ(rep[0].wall_pairs, rep[1].wall_pairs);
-  EXPECT_EQ(rep[0].interacting_pairs, rep[1].interacting_pairs);
-  EXPECT_EQ(walls[0][1].point.z, walls[1][1].point.z);
-  for (int w = 0; w < 3; ++w) EXPECT_EQ(rep[0].wall_normal_mean[w], rep[1].wall_normal_mean[w]) << w;
 }
 #endif

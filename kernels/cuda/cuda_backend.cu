@@ -59,7 +59,7 @@ class CudaBackend final : public Backend {
   std::string name() const override {
     return "cuda (" + to_string(opt_.precision) + ", " + to_string(opt_.reduction) +
            (rigid_ ? (opt_.rows_entries ? ", rigid, entries" : opt_.rows_prefetch ? ", rigid, prefetch" : ", rigid") : ", sphere") +
-           (rigid_ && !opt_.fused_step ? ", split step" : "") +
+           (rigid_ && !opt_.fused_step ? ", split step" : "") + (rigid_ && opt_.fused_step && opt_.lean_step ? ", lean step" : "") +
            (opt_.general_law ? ", law general" : "") + ")";
   }
   void initialize(const BackendSetup& setup, const PlateletState& state) override;
@@ -819,9 +819,11 @@ void CudaBackend::evaluate_rigid(bool energy) {
 // scatter, walls, finish + kick. No memset: the finish kernel clears the accumulators it has read. (The wall forces
 // need only the drifted poses, but on a parallel graph branch, a second stream forked and joined per step, a
 // reduced step took 63 us instead of 54: session 13, H100, the same checkpoint.) Fused (the default): the same
-// parts in three kernels a step, poses + walls, rows with the scatter (four with backend.cuda.rows = "entries"),
-// and finish + the next step's kick + drift (one kick + drift before the first step, one finish after the last): a
-// reduced step is six small kernels in series, each mostly latency.
+// parts in four kernels a step, poses + walls, rows, scatter, and finish + the next step's kick + drift (one kick +
+// drift before the first step, one finish after the last): a reduced step is six small kernels in series, each
+// mostly latency. Lean (backend.cuda.step = "lean", v12, not yet run on a GPU): three, the rows kernel scattering
+// each pair as its last row finishes (but with backend.cuda.rows = "entries"), the wall items screened whole, the
+// finish + kick + drift held in registers; meant to be the fused trajectory bit for bit.
 void CudaBackend::enqueue_rigid_steps(int m, const Dynamics& dyn) {
   const PlateletsView pv = plate_view();
   const TemplateView tv = tmpl_view();
@@ -832,9 +834,10 @@ void CudaBackend::enqueue_rigid_steps(int m, const Dynamics& dyn) {
   launch_rigid_kick_drift(pv, tv, dyn, 0.5 * rigid_skin_, walls_dev_.get(), av, status_.get(), stream_);
   for (int k = 0; k < m; ++k) {
     if (opt_.fused_step) {
+      const bool lean = opt_.lean_step;
       launch_rigid_pose_walls(rp, pv, radius, rigid_skin_, status_.get(), wall_items_.get(), n_wall_items_, tv,
-                              walls_dev_.get(), setup_.law, av, fixed(), stream_);
-      if (opt_.rows_entries) {
+                              walls_dev_.get(), setup_.law, av, fixed(), stream_, lean);
+      if (!lean || opt_.rows_entries) {
         launch_rows(rp, pv, tv, av, false);
         launch_rigid_scatter(rp, pv, av, fixed(), status_.get(), stream_);
       } else {  // the rows kernel scatters each pair as its last row finishes
@@ -850,7 +853,7 @@ void CudaBackend::enqueue_rigid_steps(int m, const Dynamics& dyn) {
     }
     if (opt_.fused_step && k + 1 < m) {
       launch_rigid_finish_kick_drift(pv, tv, av, n_walls, fixed(), dyn, 0.5 * rigid_skin_, wall_now_.get(),
-                                     wall_sum_.get(), walls_dev_.get(), status_.get(), stream_);
+                                     wall_sum_.get(), walls_dev_.get(), status_.get(), stream_, opt_.lean_step);
       continue;
     }
     launch_finish(pv, tv, av, n_walls, fixed(), true, dyn, true, wall_now_.get(), wall_sum_.get(), nullptr, stream_,

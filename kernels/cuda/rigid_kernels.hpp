@@ -90,11 +90,12 @@ void launch_rigid_kick_drift(const PlateletsView& p, const TemplateView& t, cons
 // the relative poses with the wall items in one kernel (rigid_pairs.cu).
 void launch_rigid_finish_kick_drift(const PlateletsView& p, const TemplateView& t, const AccView& acc, int n_walls,
                                     bool fixed, const Dynamics& dyn, double half_skin, double* wall_now,
-                                    double* wall_sum, WallsView* walls, RigidStatus* st, cudaStream_t s);
+                                    double* wall_sum, WallsView* walls, RigidStatus* st, cudaStream_t s,
+                                    bool lean = false);
 void launch_rigid_pose_walls(const RigidPairsView& pv, const PlateletsView& p, double radius, double skin,
                              RigidStatus* st, const int2* items, int n_items, const TemplateView& t,
                              const WallsView* walls, const LawTable& law, const AccView& acc, bool fixed,
-                             cudaStream_t s);
+                             cudaStream_t s, bool screen = false);
 void launch_rigid_pose(const RigidPairsView& pv, const PlateletsView& p, double radius, double skin,
                        RigidStatus* st, cudaStream_t s);
 void launch_rigid_rows(const RigidRowsView& rv, const RigidPairsView& pv, const PlateletsView& p,

@@ -23,6 +23,7 @@
 
 #include <algorithm>
 #include <stdexcept>
+#include <type_traits>
 
 #include "claydem/rigid_pairs.hpp"
 #include "cuda_check.hpp"
@@ -191,14 +192,19 @@ __global__ void k_rigid_kick_drift(PlateletsView p, TemplateView t, Dynamics dyn
 // n + 1's kick + drift, the same parts in the same order as k_finish followed by k_rigid_kick_drift. Threads past
 // the platelets: the wall values (finish) and, on the first of them, the out-of-range check of step n before the
 // platens move and the counters clear for step n + 1.
-template <bool Fixed>
+template <bool Fixed, bool Lean>
 __global__ void k_rigid_finish_kick_drift(PlateletsView p, TemplateView t, AccView acc, int n_walls, Dynamics dyn,
                                           double half_skin, double* wall_now, double* wall_sum, WallsView* walls,
                                           RigidStatus* st) {
   const int i = blockIdx.x * blockDim.x + threadIdx.x;
   double moved = 0;
   if (i < p.n) {
-    moved = finish_kick_drift_platelet<Fixed>(i, p, t, acc, dyn, st);
+    if (Lean) {
+      moved = finish_kick_drift_platelet<Fixed>(i, p, t, acc, dyn, st);
+    } else {
+      finish_platelet<Fixed>(i, p, t, acc, true, dyn, true, st);
+      moved = rigid_kick_drift_platelet(i, p, t, dyn, st);
+    }
   } else {
     const int k = i - p.n;
     if (k < n_walls * kWallStride) finish_wall_value<Fixed>(k, acc, wall_now, wall_sum, true, true);
@@ -218,7 +224,7 @@ __global__ void k_rigid_pose(RigidPairsView pv, PlateletsView p, double radius, 
 // The fused step's pose kernel: the relative poses (the first pose_blocks blocks) beside the wall items (one
 // block each after them); both need only the drifted platelets, and a separate wall kernel waited for the pairs'
 // scatter (on a forked graph branch it cost more than it saved: session 13). Block-uniform branch.
-template <bool Fixed>
+template <bool Fixed, bool Screen>
 __global__ void __launch_bounds__(kWallThreads, 3) k_rigid_pose_walls(RigidPairsView pv, PlateletsView p, double radius,
                                                                    double skin, RigidStatus* st, int pose_blocks,
                                                                    const int2* items, TemplateView t,
@@ -228,7 +234,7 @@ __global__ void __launch_bounds__(kWallThreads, 3) k_rigid_pose_walls(RigidPairs
     record_pair_bound(k < pv.n ? rigid_pose_pair(k, pv, p, radius) : 0.0, skin, st);
     return;
   }
-  wall_item_forces<Fixed, false>(static_cast<int>(blockIdx.x) - pose_blocks, items, p, t, walls, law, acc);
+  wall_item_forces<Fixed, false, Screen>(static_cast<int>(blockIdx.x) - pose_blocks, items, p, t, walls, law, acc);
 }
 
 // Platelet pair k's summed template-pair forces, rotated to the world frame, into both platelets' accumulators.
@@ -528,25 +534,33 @@ void launch_rigid_kick_drift(const PlateletsView& p, const TemplateView& t, cons
 
 void launch_rigid_finish_kick_drift(const PlateletsView& p, const TemplateView& t, const AccView& acc, int n_walls,
                                     bool fixed, const Dynamics& dyn, double half_skin, double* wall_now,
-                                    double* wall_sum, WallsView* walls, RigidStatus* st, cudaStream_t s) {
+                                    double* wall_sum, WallsView* walls, RigidStatus* st, cudaStream_t s, bool lean) {
   const int nb = blocks(p.n + std::max(1, n_walls * kWallStride), 128);
-  if (fixed)
-    k_rigid_finish_kick_drift<true><<<nb, 128, 0, s>>>(p, t, acc, n_walls, dyn, half_skin, wall_now, wall_sum, walls, st);
-  else
-    k_rigid_finish_kick_drift<false><<<nb, 128, 0, s>>>(p, t, acc, n_walls, dyn, half_skin, wall_now, wall_sum, walls, st);
+  auto go = [&](auto fixed_c, auto lean_c) {
+    k_rigid_finish_kick_drift<decltype(fixed_c)::value, decltype(lean_c)::value>
+        <<<nb, 128, 0, s>>>(p, t, acc, n_walls, dyn, half_skin, wall_now, wall_sum, walls, st);
+  };
+  using T = std::true_type;
+  using F = std::false_type;
+  if (fixed) lean ? go(T{}, T{}) : go(T{}, F{});
+  else lean ? go(F{}, T{}) : go(F{}, F{});
   CLAYDEM_CUDA_LAUNCH("k_rigid_finish_kick_drift");
 }
 
 void launch_rigid_pose_walls(const RigidPairsView& pv, const PlateletsView& p, double radius, double skin,
                              RigidStatus* st, const int2* items, int n_items, const TemplateView& t,
                              const WallsView* walls, const LawTable& law, const AccView& acc, bool fixed,
-                             cudaStream_t s) {
+                             cudaStream_t s, bool screen) {
   const int pose_blocks = blocks(pv.n, kWallThreads), nb = pose_blocks + n_items;
   if (nb == 0) return;
-  if (fixed)
-    k_rigid_pose_walls<true><<<nb, kWallThreads, 0, s>>>(pv, p, radius, skin, st, pose_blocks, items, t, walls, law, acc);
-  else
-    k_rigid_pose_walls<false><<<nb, kWallThreads, 0, s>>>(pv, p, radius, skin, st, pose_blocks, items, t, walls, law, acc);
+  auto go = [&](auto fixed_c, auto screen_c) {
+    k_rigid_pose_walls<decltype(fixed_c)::value, decltype(screen_c)::value>
+        <<<nb, kWallThreads, 0, s>>>(pv, p, radius, skin, st, pose_blocks, items, t, walls, law, acc);
+  };
+  using T = std::true_type;
+  using F = std::false_type;
+  if (fixed) screen ? go(T{}, T{}) : go(T{}, F{});
+  else screen ? go(F{}, T{}) : go(F{}, F{});
   CLAYDEM_CUDA_LAUNCH("k_rigid_pose_walls");
 }
 

@@ -272,8 +272,9 @@ __device__ __forceinline__ bool wall_item_surely_apart(const WallsView& walls, i
   return walls.radius[w] - sqrt(cx * cx + cy * cy) - extent >= reach;
 }
 
-// Every thread of the block calls it, with blockDim.x == kWallThreads.
-template <bool Fixed, bool Energy>
+// Every thread of the block calls it, with blockDim.x == kWallThreads. Screen: the whole-item screen first (the lean
+// step's; the other forms run without it, as before it existed).
+template <bool Fixed, bool Energy, bool Screen = false>
 __device__ __forceinline__ void wall_item_forces(int item, const int2* items, const PlateletsView& p,
                                                  const TemplateView& t, const WallsView* walls_dev,
                                                  const LawTable& law, const AccView& acc) {
@@ -283,7 +284,7 @@ __device__ __forceinline__ void wall_item_forces(int item, const int2* items, co
   const int w = items[item].x, pl = items[item].y;
   const WallsView& walls = *walls_dev;
   // Block-uniform: every thread reads the same pose and wall, so all return here together (before the barrier).
-  if (wall_item_surely_apart(walls, w, p, pl, t, law)) return;
+  if (Screen && wall_item_surely_apart(walls, w, p, pl, t, law)) return;
   double v[kWallValues] = {0, 0, 0, 0, 0, 0, 0, 0, 0};  // v[7]: sum of f, v[8]: energy
   unsigned hits = 0, clamped = 0;
   if (walls.type[w] == 0)
