@@ -10,6 +10,7 @@
 
 #include "case.hpp"
 #include "simulation.hpp"
+#include "stages/fidelity.hpp"
 #include "stages/servo.hpp"
 #include "test_helpers.hpp"
 
@@ -138,6 +139,21 @@ TEST(Servo, LimitsFollowTheLawStiffness) {
   const double v = servo_speed_limit(s, l, 0.1, 2.0, 2.6, 1.0);
   EXPECT_NEAR(v, std::min(l.v_max_contact, 1e-3 * 2.0 * std::sqrt(0.1 / 2.6)), 1e-15);
   EXPECT_NEAR(v / 2.0 * 1.0 * std::sqrt(2.6 / 0.1), 1e-3, 1e-12);
+  // A platen at the capped speed is quasi-static by the fidelity test, whichever way the rounding went (the
+  // reference preset's cap is the threshold, and its runs warned "1.000e-03 > 0.001"), for many stresses and
+  // heights; a speed 0.1 % above the cap is not.
+  int checked = 0;
+  const ServoLimits fast{1e9, l.contact_period};  // the contact limit out of the way: the cap binds
+  for (double sigma : {0.2, 0.8, 3.2, 12.8, 0.037})
+    for (double h : {0.9, 1.646, 3.0, 7.77}) {
+      const double vc = servo_speed_limit(s, fast, sigma, h, 2.6, 1.0);
+      const double i_cap = inertial_number(vc, h, 1.0, 2.6, sigma);
+      EXPECT_NEAR(i_cap, 1e-3, 1e-15) << sigma << " " << h;
+      EXPECT_FALSE(inertial_number_exceeds(i_cap, 1e-3)) << sigma << " " << h;
+      EXPECT_TRUE(inertial_number_exceeds(inertial_number(1.001 * vc, h, 1.0, 2.6, sigma), 1e-3)) << sigma << " " << h;
+      ++checked;
+    }
+  EXPECT_EQ(checked, 20);
 }
 
 TEST(Servo, ReachesTheTargetWithBoundedOvershootOnAStack) {

@@ -133,7 +133,7 @@ class CompressStage final : public StageType {
   std::string run_fidelity(const Case& c, const RunProgress& p, const LawBarriers&) const override {
     return fmt::format("loading: largest inertial number {:.3e} (at target {:.4g} kPa); threshold {}: {}\n", p.max_inertial,
                        p.max_inertial_sigma, c.fidelity.inertial_number,
-                       p.max_inertial > c.fidelity.inertial_number
+                       inertial_number_exceeds(p.max_inertial, c.fidelity.inertial_number)
                            ? "WARNING: loading is not quasi-static (lower servo.speed_fraction or set servo.inertial_cap)"
                            : "ok");
   }
@@ -257,7 +257,8 @@ bool CompressStage::run(StageContext& ctx, const StageConfig& st, int index) con
       }
       const double I = inertial_number(p.servo.speed, ctx.platen_gap(), c.platelet.diameter, rho, target);
       if (I > p.max_inertial) {
-        if (I > c.fidelity.inertial_number && p.max_inertial <= c.fidelity.inertial_number && !ctx.quiet())
+        if (inertial_number_exceeds(I, c.fidelity.inertial_number) &&
+            !inertial_number_exceeds(p.max_inertial, c.fidelity.inertial_number) && !ctx.quiet())
           std::cout << fmt::format("[{}] FIDELITY WARNING: inertial number {:.3e} > {} at target {:.4g} kPa: loading is not "
                                    "quasi-static (servo.speed_fraction {}, density_scale {})\n",
                                    st.name, I, c.fidelity.inertial_number, target, st.servo_speed_fraction,

@@ -176,6 +176,8 @@ std::string settle_criterion_report(const Case& c, const StageConfig& st, int pl
   return o;
 }
 
+bool inertial_number_exceeds(double inertial, double threshold) { return inertial > threshold * (1 + 1e-9); }
+
 double inertial_number(double v, double h, double d, double rho, double sigma) {
   if (!(h > 0) || !(sigma > 0)) return 0;
   return std::fabs(v) / h * d * std::sqrt(rho / sigma);

@@ -48,5 +48,9 @@ std::string settle_criterion_report(const Case& c, const StageConfig& st, int pl
                                     const std::vector<StageResult>& results);
 
 double inertial_number(double platen_speed, double height, double diameter, double rho, double sigma);
+// Whether an inertial number passes the fidelity threshold. A servo whose inertial cap equals the threshold (the
+// reference preset's 1e-3) moves the platen at exactly the capped speed, and I recomputed from that speed lands
+// within a few ulps either side of the threshold: a relative margin of 1e-9 keeps that rounding from warning.
+bool inertial_number_exceeds(double inertial, double threshold);
 
 }  // namespace claydem
