@@ -38,8 +38,12 @@ for stage in $STAGES; do
   case $stage in
     tests)
       CLAYDEM_REQUIRE_GPU=1 "$BIN/claydem_tests" --gtest_filter="${GTEST_FILTER:-GPU*}" 2>&1 | tee "$LOGS/gpu_tests.log" | grep -E "^\[|OK|FAILED|gpu" ;;
-    bench)
-      "$BIN/bench_gpu" --csv "$LOGS/bench.csv" ${BENCH_ARGS:---cpu-steps 0} 2>&1 | tee "$LOGS/bench.log" ;;
+    bench)  # BENCH_STEPS="fused lean": the benchmark once per step form (CLAYDEM_GPU_STEP), in the same call
+      for form in ${BENCH_STEPS:-fused}; do
+        sfx=; [[ $form != fused ]] && sfx=_$form
+        CLAYDEM_GPU_STEP=$form "$BIN/bench_gpu" --csv "$LOGS/bench$sfx.csv" ${BENCH_ARGS:---cpu-steps 0} 2>&1 |
+          tee "$LOGS/bench$sfx.log"
+      done ;;
     kernels)  # every kernel of one rigid-path dense step: duration and limiter (after the warm-up launches)
       CLAYDEM_BENCH_VARIANTS=1 ncu --clock-control none --kernel-name regex:'k_' --launch-skip ${NCU_SKIP:-400} --launch-count ${NCU_COUNT:-12} \
         --section SpeedOfLight "$BIN/bench_gpu" --configs ${NCU_CONFIG:-dense} --steps 200 --warmup 2 --cpu-steps 0 > "$LOGS/kernels.log" 2>&1
@@ -49,7 +53,7 @@ for stage in $STAGES; do
       size_variant "${NCU_CASE:-D}" "${NCU_SEED:-11}"
       rm -rf "/tmp/ncu_$name" && cp -r "$ROOT/bench/study_runs/reduced_gpu/$name" "/tmp/ncu_$name"
       from_stage_end "/tmp/ncu_$name" "$name" "${NCU_POINT:-}"
-      timeout 240 ncu --clock-control none --kernel-name regex:'k_' --launch-skip ${NCU_SKIP:-3000} --launch-count ${NCU_COUNT:-14} \
+      CLAYDEM_GPU_STEP=${NCU_STEP:-fused} timeout 240 ncu --clock-control none --kernel-name regex:'k_' --launch-skip ${NCU_SKIP:-3000} --launch-count ${NCU_COUNT:-14} \
         --section SpeedOfLight "$BIN/claydem" run "$ROOT/cases/ci/${NCU_CASE:-D}.toml" --out "/tmp/ncu_$name" \
         --resume "/tmp/ncu_$name" --backend cuda --max-hours 0.01 "${size_args[@]}" > "$LOGS/reduced_kernels.log" 2>&1
       kernel_table "$LOGS/reduced_kernels.log" ;;
@@ -61,9 +65,12 @@ for stage in $STAGES; do
       size_variant "${AB_CASE:-F}" "${AB_SEED:-11}"
       rm -rf /tmp/ab_old && mkdir -p /tmp/ab_old && tar -C /tmp/ab_old -xf "$ROOT/${FALLBACK_BUNDLE:?ab needs FALLBACK_BUNDLE}"
       # AB_SPLIT=1: a third run, these binaries with CLAYDEM_GPU_STEP=split (the step's kernels unfused).
+      # AB_NEW_STEP=lean: the "new" run with CLAYDEM_GPU_STEP=lean (the opt-in three-kernel step).
       for which in old new ${AB_SPLIT:+split}; do
         bin=$BIN; [[ $which == old ]] && bin=/tmp/ab_old/bin
-        if [[ $which == split ]]; then export CLAYDEM_GPU_STEP=split; else unset CLAYDEM_GPU_STEP; fi
+        unset CLAYDEM_GPU_STEP
+        [[ $which == split ]] && export CLAYDEM_GPU_STEP=split
+        [[ $which == new && -n ${AB_NEW_STEP:-} ]] && export CLAYDEM_GPU_STEP=$AB_NEW_STEP
         rm -rf "/tmp/ab_$name" && cp -r "$ROOT/bench/study_runs/reduced_gpu/$name" "/tmp/ab_$name"
         from_stage_end "/tmp/ab_$name" "$name" "${AB_POINT:-}"
         LD_LIBRARY_PATH=$(dirname "$bin")/rt:$LD_LIBRARY_PATH timeout $(( ${AB_SECONDS:-45} + 60 )) "$bin/claydem" run \
