@@ -21,6 +21,7 @@
 
 #include "claydem/cpu_api.hpp"
 #include "case.hpp"
+#include "energy_trace.hpp"
 #include "scene.hpp"
 #include "timestep.hpp"
 
@@ -45,35 +46,19 @@ Outcome run_factor(const Case& c, const PlateletTemplate& t, const LawTable& law
   o.steps = std::max<long long>(samples, std::llround(sim_time / o.dt));
   const long long every = std::max<long long>(1, o.steps / samples);
   auto bp = cpu::make_backend(BackendOptions{});
-  Backend& b = *bp;
-  b.initialize(backend_setup(c, t, law, sc, threads), sc.state);
+  bp->initialize(backend_setup(c, t, law, sc, threads), sc.state);
   Dynamics dyn;
   dyn.dt = o.dt;  // no gravity, no damping: a conservative system
-  o.e0 = b.report().kinetic_energy + b.potential_energy();
-  const double scale = std::max(std::fabs(o.e0), b.report().kinetic_energy);
-  std::vector<double> ts, es;
   const auto t0 = std::chrono::steady_clock::now();
-  for (long long i = 0; i < o.steps; i += every) {
-    b.advance(static_cast<int>(every), dyn);
-    const StepReport r = b.report();
-    const double e = r.kinetic_energy + b.potential_energy();
-    o.steps_done = i + every;
-    if (!std::isfinite(e) || std::fabs(e - o.e0) > 100 * scale) {
-      o.blew_up = true;
-      break;
-    }
-    ts.push_back(o.steps_done * o.dt);
-    es.push_back(e);
-    o.max_dev = std::max(o.max_dev, std::fabs(e - o.e0));
-    o.peak_ke = std::max(o.peak_ke, r.kinetic_energy);
-    o.peak_pairs = std::max(o.peak_pairs, r.interacting_pairs);
-  }
+  const EnergyTrace tr = trace_energy(*bp, dyn, o.steps, every, 100.0);
   o.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  double mt = 0, me = 0;
-  for (size_t k = 0; k < ts.size(); ++k) mt += ts[k] / ts.size(), me += es[k] / ts.size();
-  double sxy = 0, sxx = 0;
-  for (size_t k = 0; k < ts.size(); ++k) sxy += (ts[k] - mt) * (es[k] - me), sxx += (ts[k] - mt) * (ts[k] - mt);
-  o.drift = sxx > 0 ? sxy / sxx * (o.steps_done * o.dt) : 0;
+  o.e0 = tr.e0;
+  o.max_dev = tr.max_dev;
+  o.drift = tr.drift;
+  o.peak_ke = tr.peak_ke;
+  o.peak_pairs = tr.peak_pairs;
+  o.steps_done = tr.steps_done;
+  o.blew_up = tr.blew_up;
   return o;
 }
 

@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "case.hpp"
+#include "energy_trace.hpp"
 #include "test_helpers.hpp"
 #include "timestep.hpp"
 
@@ -21,37 +22,14 @@ using namespace claydem::test;
 
 namespace {
 
-struct Drift {
-  double e0 = 0, max_dev = 0, slope_per_run = 0, peak_ke = 0;
-  long long peak_pairs = 0;
-};
-
-// Energy every `every` steps over `steps`; slope_per_run is the least-squares slope of E(t) times the run time.
-Drift run_undamped(const PlateletState& s, double dt, long long steps, long long every) {
+// Energy every `every` steps over `steps` (trace_energy: drift is the least-squares slope of E(t) times the run time).
+EnergyTrace run_undamped(const PlateletState& s, double dt, long long steps, long long every) {
   const PlateletTemplate& t = default_template();
   auto b = make_cpu_backend();
   b->initialize(make_setup(t, test_law(), Box{}, {}, 2), s);
   Dynamics dyn;
   dyn.dt = dt;
-  Drift d;
-  d.e0 = b->report().kinetic_energy + b->potential_energy();
-  std::vector<double> ts, es;
-  for (long long i = 0; i < steps; i += every) {
-    b->advance(static_cast<int>(every), dyn);
-    const StepReport r = b->report();
-    const double e = r.kinetic_energy + b->potential_energy();
-    ts.push_back((i + every) * dt);
-    es.push_back(e);
-    d.max_dev = std::max(d.max_dev, std::fabs(e - d.e0));
-    d.peak_ke = std::max(d.peak_ke, r.kinetic_energy);
-    d.peak_pairs = std::max(d.peak_pairs, r.interacting_pairs);
-  }
-  double mt = 0, me = 0;
-  for (size_t k = 0; k < ts.size(); ++k) mt += ts[k] / ts.size(), me += es[k] / ts.size();
-  double sxy = 0, sxx = 0;
-  for (size_t k = 0; k < ts.size(); ++k) sxy += (ts[k] - mt) * (es[k] - me), sxx += (ts[k] - mt) * (ts[k] - mt);
-  d.slope_per_run = sxx > 0 ? sxy / sxx * (steps * dt) : 0;
-  return d;
+  return trace_energy(*b, dyn, steps, every);
 }
 
 double automatic_dt() {
@@ -69,15 +47,15 @@ struct Bounds {
 void check(const char* what, const PlateletState& s, long long steps, const Bounds& bound) {
   const double dt = automatic_dt();
   const long long every = std::max(1LL, steps / 500);
-  const Drift a = run_undamped(s, dt, steps, every);
-  const Drift h = run_undamped(s, 0.5 * dt, 2 * steps, 2 * every);  // the same span and sample times at half the step
+  const EnergyTrace a = run_undamped(s, dt, steps, every);
+  const EnergyTrace h = run_undamped(s, 0.5 * dt, 2 * steps, 2 * every);  // the same span and sample times at half the step
   std::cout << "[energy drift] " << what << ": " << s.count() << " platelets, dt " << dt << " us, " << steps
             << " steps, peak KE " << a.peak_ke << " fJ, peak pairs " << a.peak_pairs << ", max |E - E0|/KEpeak "
             << a.max_dev / a.peak_ke << " (dt/2: " << h.max_dev / h.peak_ke << "), fitted drift over the run/KEpeak "
-            << a.slope_per_run / a.peak_ke << " (dt/2: " << h.slope_per_run / h.peak_ke << ")\n";
+            << a.drift / a.peak_ke << " (dt/2: " << h.drift / h.peak_ke << ")\n";
   ASSERT_GT(a.peak_pairs, bound.min_pairs) << what << ": the platelets must interact throughout";
   EXPECT_LT(a.max_dev, bound.fluctuation * a.peak_ke) << what;
-  EXPECT_LT(std::fabs(a.slope_per_run), bound.drift * a.peak_ke) << what;
+  EXPECT_LT(std::fabs(a.drift), bound.drift * a.peak_ke) << what;
   const double ratio = (a.max_dev / a.peak_ke) / (h.max_dev / h.peak_ke);
   EXPECT_GT(ratio, bound.ratio_lo) << what << ": at least first order";
   EXPECT_LT(ratio, bound.ratio_hi) << what << ": at most second order";
