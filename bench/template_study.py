@@ -31,7 +31,9 @@ SEEDS = (11, 12, 13)
 
 
 def slug(name):
-    return "".join(c if c.isalnum() else "_" for c in name.split(" (")[0]).strip("_")
+    """An ASCII directory name: "face 0.048 µm" -> "face_0_048_um" (str.isalnum accepts µ; shells and tar may not)."""
+    base = name.split(" (")[0].replace("µ", "u")
+    return "".join(c if c.isascii() and c.isalnum() else "_" for c in base).strip("_")
 
 
 def main():
