@@ -822,8 +822,8 @@ void CudaBackend::evaluate_rigid(bool energy) {
 // parts in four kernels a step, poses + walls, rows, scatter, and finish + the next step's kick + drift (one kick +
 // drift before the first step, one finish after the last): a reduced step is six small kernels in series, each
 // mostly latency. Lean (backend.cuda.step = "lean", v12, not yet run on a GPU): three, the rows kernel scattering
-// each pair as its last row finishes (but with backend.cuda.rows = "entries"), the wall items screened whole, the
-// finish + kick + drift held in registers; meant to be the fused trajectory bit for bit.
+// each pair as its last row finishes (with backend.cuda.rows = "entries" the scatter kernel stays), the wall items
+// screened whole, the finish + kick + drift held in registers; meant to be the fused trajectory bit for bit.
 void CudaBackend::enqueue_rigid_steps(int m, const Dynamics& dyn) {
   const PlateletsView pv = plate_view();
   const TemplateView tv = tmpl_view();
