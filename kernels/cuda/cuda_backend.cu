@@ -323,13 +323,11 @@ void CudaBackend::initialize(const BackendSetup& setup, const PlateletState& sta
   t_offset_.upload(t.offset.data(), t.offset.size(), stream_);  // every variant
   {
     std::vector<double4_32a> o4(t.offset.size());
-    t_extent_xy_ = t_extent_z_ = 0;
+    body_cylinder_extents(t, t_extent_xy_, t_extent_z_);
     for (size_t k = 0; k < o4.size(); ++k) {
       const int i = static_cast<int>(k % t.count());
       const double r = t.kind[i] == kEdge ? -t.radius[i] : t.radius[i];
       o4[k] = make_double4_32a(t.offset[k].x, t.offset[k].y, t.offset[k].z, r);
-      t_extent_xy_ = std::max(t_extent_xy_, std::sqrt(t.offset[k].x * t.offset[k].x + t.offset[k].y * t.offset[k].y));
-      t_extent_z_ = std::max(t_extent_z_, std::fabs(t.offset[k].z));
     }
     t_off4_.upload(o4.data(), o4.size(), stream_);
     sync();

@@ -250,26 +250,16 @@ __device__ __forceinline__ void wall_item_spheres(const WallsView& walls, int w,
 // True when no sphere of platelet pl can be within the cutoff of wall w at its present pose: the whole item is
 // skipped before any template record is read. Items are listed at a rebuild by the bounding sphere (plus skin), so
 // most of them touch nothing at a given step: a platelet lying flat a few layers above the floor is within its
-// bounding radius of it but 20 sphere radii away. The bound uses the body-frame cylinder that holds every sphere
-// centre (radius extent_xy, half height extent_z): for a unit body-frame direction a, a . off <= |a_xy| extent_xy +
-// |a_z| extent_z; for the cylinder wall the world xy displacement of a sphere is at most extent_xy + extent_z
-// |(R_xz, R_yz)| (the top-left 2x2 block of a rotation has norm <= 1). With the screen's 1e-9 um margin on top,
-// every sphere of a skipped item would also have failed the per-sphere screen, so the sums are unchanged bit for bit.
+// bounding radius of it but 20 sphere radii away. The bound (platelet_wall_gap_bound, claydem/system.hpp; tested
+// against every sphere on the CPU in WallScreen.*) uses the body-frame cylinder that holds every sphere centre. With
+// the screen's 1e-9 um margin on top, every sphere of a skipped item would also have failed the per-sphere screen,
+// so the sums are unchanged bit for bit.
 __device__ __forceinline__ bool wall_item_surely_apart(const WallsView& walls, int w, const PlateletsView& p, int pl,
                                                        const TemplateView& t, const LawTable& law) {
   constexpr double kItemMargin = 2e-9;  // twice the per-sphere screen's margin
-  const Mat3 R = p.rot[pl];
-  const Vec3 x0 = p.pos[pl];
-  const Vec3 wp = walls.point[w], wn = walls.normal[w];
-  const double reach = law.shape.cutoff + kItemMargin + t.max_radius;
-  if (walls.type[w] == 0) {
-    const Vec3 a = transpose_mul(R, wn);
-    const double extent = sqrt(a.x * a.x + a.y * a.y) * t.extent_xy + fabs(a.z) * t.extent_z;
-    return dot(x0 - wp, wn) - extent >= reach;
-  }
-  const double cx = x0.x - wp.x, cy = x0.y - wp.y;
-  const double extent = t.extent_xy + sqrt(R.m[2] * R.m[2] + R.m[5] * R.m[5]) * t.extent_z;
-  return walls.radius[w] - sqrt(cx * cx + cy * cy) - extent >= reach;
+  return platelet_wall_gap_bound(walls.type[w], walls.point[w], walls.normal[w], walls.radius[w], p.rot[pl],
+                                 p.pos[pl], t.extent_xy, t.extent_z, t.max_radius) >=
+         law.shape.cutoff + kItemMargin;
 }
 
 // Every thread of the block calls it, with blockDim.x == kWallThreads. Screen: the whole-item screen first (the lean
