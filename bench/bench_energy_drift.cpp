@@ -30,11 +30,9 @@ using namespace claydem;
 namespace {
 
 struct Outcome {
-  double factor = 0, dt = 0;
-  long long steps = 0, steps_done = 0;
-  double max_dev = 0, drift = 0, peak_ke = 0, e0 = 0, seconds = 0;
-  long long peak_pairs = 0;
-  bool blew_up = false;
+  double factor = 0, dt = 0, seconds = 0;
+  long long steps = 0;
+  EnergyTrace e;  // max |E - E0|, drift, peak KE and pairs, where it stopped
 };
 
 // Energy every `samples`-th of the run; a run whose energy leaves 100 x its scale (or turns non-finite) stops.
@@ -50,15 +48,8 @@ Outcome run_factor(const Case& c, const PlateletTemplate& t, const LawTable& law
   Dynamics dyn;
   dyn.dt = o.dt;  // no gravity, no damping: a conservative system
   const auto t0 = std::chrono::steady_clock::now();
-  const EnergyTrace tr = trace_energy(*bp, dyn, o.steps, every, 100.0);
+  o.e = trace_energy(*bp, dyn, o.steps, every, 100.0);
   o.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  o.e0 = tr.e0;
-  o.max_dev = tr.max_dev;
-  o.drift = tr.drift;
-  o.peak_ke = tr.peak_ke;
-  o.peak_pairs = tr.peak_pairs;
-  o.steps_done = tr.steps_done;
-  o.blew_up = tr.blew_up;
   return o;
 }
 
@@ -114,16 +105,16 @@ int main(int argc, char** argv) {
     }
     for (double f : factors) {
       const Outcome o = run_factor(c, t, law, sc, dt, f, sim_time, samples, threads);
-      const std::string outcome = o.blew_up ? fmt::format("**blew up** after {} steps ({:.3g} us)", o.steps_done,
-                                                          o.steps_done * o.dt)
+      const std::string outcome = o.e.blew_up ? fmt::format("**blew up** after {} steps ({:.3g} us)", o.e.steps_done,
+                                                          o.e.steps_done * o.dt)
                                             : "bounded";
       fmt::print("| {} | {:.3g} | {} | {:.2e} | {:+.2e} | {} | {:.1f} | {} |\n", f, o.dt, o.steps,
-                 o.max_dev / o.peak_ke, o.drift / o.peak_ke, o.peak_pairs, o.seconds, outcome);
+                 o.e.max_dev / o.e.peak_ke, o.e.drift / o.e.peak_ke, o.e.peak_pairs, o.seconds, outcome);
       std::fflush(stdout);
       if (out)
-        out << f << "," << o.dt << "," << o.steps << "," << o.steps_done << "," << o.max_dev / o.peak_ke << ","
-            << o.drift / o.peak_ke << "," << o.peak_ke << "," << o.peak_pairs << "," << o.seconds << ","
-            << (o.blew_up ? 1 : 0) << "\n";
+        out << f << "," << o.dt << "," << o.steps << "," << o.e.steps_done << "," << o.e.max_dev / o.e.peak_ke << ","
+            << o.e.drift / o.e.peak_ke << "," << o.e.peak_ke << "," << o.e.peak_pairs << "," << o.seconds << ","
+            << (o.e.blew_up ? 1 : 0) << "\n";
     }
   } catch (const std::exception& e) {
     std::cerr << "bench_energy_drift: " << e.what() << "\n";

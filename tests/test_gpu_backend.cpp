@@ -201,6 +201,29 @@ TEST(GPUBackend, ForcesAndTorquesMatchCpuOnDenseStacks) {
   }
 }
 
+// Both GPU modes (double/fixed, double/atomic) against the CPU's evaluation sc, rc of the same walled scene: forces
+// and torques to 1e-10 of the largest, the same wall pair count, each wall's normal load and force.
+static void expect_gpu_walls_match_cpu(const Config& k, const PlateletState& s, const PlateletState& sc, const StepReport& rc,
+                                       size_t n_walls, const char* what) {
+  for (int mode : {0, 2}) {
+    auto g = gpu(mode);
+    g->initialize(setup_of(k), s);
+    PlateletState sg;
+    g->download(sg);
+    const StepReport rg = g->report();
+    const Diff d = compare(sc, sg);
+    std::cout << what << ", " << rc.wall_pairs << " wall pairs, " << mode_name(mode) << ": force " << d.force
+              << ", torque " << d.torque << "\n";
+    EXPECT_LT(d.force, 1e-10) << what << " " << mode_name(mode);
+    EXPECT_LT(d.torque, 1e-10) << what << " " << mode_name(mode);
+    EXPECT_EQ(rg.wall_pairs, rc.wall_pairs) << what << " " << mode_name(mode);
+    for (size_t w = 0; w < n_walls; ++w) {
+      EXPECT_NEAR(rg.wall_normal[w], rc.wall_normal[w], 1e-10 * std::fabs(rc.wall_normal[w]) + 1e-9) << w;
+      EXPECT_LT(norm(rg.wall_force[w] - rc.wall_force[w]), 1e-10 * std::fabs(rc.wall_normal[w]) + 1e-9) << w;
+    }
+  }
+}
+
 TEST(GPUBackend, WallForcesMatchCpu) {
   CLAYDEM_NEED_GPU();
   // 3 x 3 columns of 12 between two platens and inside a cylinder that just touches the outermost spheres.
@@ -213,23 +236,7 @@ TEST(GPUBackend, WallForcesMatchCpu) {
   cpu->download(sc);
   const StepReport rc = cpu->report();
   ASSERT_GT(rc.wall_pairs, 1000);
-  for (int mode : {0, 2}) {
-    auto g = gpu(mode);
-    g->initialize(setup_of(k), s);
-    PlateletState sg;
-    g->download(sg);
-    const StepReport rg = g->report();
-    const Diff d = compare(sc, sg);
-    std::cout << "[gpu agreement] walls, " << rc.wall_pairs << " wall pairs, " << mode_name(mode) << ": force "
-              << d.force << ", torque " << d.torque << "\n";
-    EXPECT_LT(d.force, 1e-10);
-    EXPECT_LT(d.torque, 1e-10);
-    EXPECT_EQ(rg.wall_pairs, rc.wall_pairs);
-    for (size_t w = 0; w < 3; ++w) {
-      EXPECT_NEAR(rg.wall_normal[w], rc.wall_normal[w], 1e-10 * std::fabs(rc.wall_normal[w]) + 1e-9) << w;
-      EXPECT_LT(norm(rg.wall_force[w] - rc.wall_force[w]), 1e-10 * std::fabs(rc.wall_normal[w]) + 1e-9) << w;
-    }
-  }
+  expect_gpu_walls_match_cpu(k, s, sc, rc, 3, "[gpu agreement] walls");
 }
 
 // The lean step skips a wall item whose platelet cannot reach its wall at the present pose (the template's bounding
@@ -298,21 +305,7 @@ TEST(GPUBackend, WallScreenKeepsEveryTouchingItem) {
             << " touching and " << floor_apart << " + " << side_apart << " apart (floor + side), " << rc.wall_pairs
             << " wall pairs (CPU)\n";
   CLAYDEM_NEED_GPU();  // the configuration and the CPU's evaluation above are checked without a GPU too
-  for (int mode : {0, 2}) {
-    auto g = gpu(mode);
-    g->initialize(setup_of(k), s);
-    PlateletState sg;
-    g->download(sg);
-    const StepReport rg = g->report();
-    const Diff d = compare(sc, sg);
-    std::cout << "[gpu wall screen] " << rg.wall_pairs << " wall pairs, " << mode_name(mode) << ": force " << d.force
-              << ", torque " << d.torque << "\n";
-    EXPECT_EQ(rg.wall_pairs, rc.wall_pairs) << mode_name(mode);
-    EXPECT_LT(d.force, 1e-10) << mode_name(mode);
-    EXPECT_LT(d.torque, 1e-10) << mode_name(mode);
-    for (size_t w = 0; w < 2; ++w)
-      EXPECT_NEAR(rg.wall_normal[w], rc.wall_normal[w], 1e-10 * std::fabs(rc.wall_normal[w]) + 1e-9) << w;
-  }
+  expect_gpu_walls_match_cpu(k, s, sc, rc, 2, "[gpu wall screen]");
 #ifdef CLAYDEM_HAVE_CUDA
   Dynamics dyn;
   dyn.dt = estimate_time_step(k.c, k.t, k.law).dt;

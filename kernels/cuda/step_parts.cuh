@@ -14,21 +14,33 @@ namespace claydem::cuda {
 
 // Platelet i's accumulated sums as its force, torque and contact sum (cleared when clear), then (do_kick) the
 // kick of dt/2.
+// Platelet i's accumulated sums as its force, torque and contact sum (the accumulators cleared when clear), flagged
+// in st when non-finite or out of the fixed-point range. Shared by both finish forms.
 template <bool Fixed>
-__device__ __forceinline__ void finish_platelet(int i, const PlateletsView& p, const TemplateView& t, const AccView& acc,
-                                                bool do_kick, const Dynamics& dyn, bool clear, RigidStatus* st) {
+__device__ __forceinline__ void take_accumulators(int i, const PlateletsView& p, const AccView& acc, bool clear,
+                                                  RigidStatus* st, Vec3& f, Vec3& tq) {
   double a[7];
   long long* word = static_cast<long long*>(acc.plate) + static_cast<size_t>(i) * kAccStride;
   for (int k = 0; k < 7; ++k) {
     a[k] = Fixed ? word[k] * kFixedInv : reinterpret_cast<double*>(word)[k];
     if (clear) word[k] = 0;  // the next step's accumulators (0 is 0.0 too), so the step needs no memset
   }
-  const Vec3 f{a[0], a[1], a[2]}, tq{a[3], a[4], a[5]};
+  f = Vec3{a[0], a[1], a[2]};
+  tq = Vec3{a[3], a[4], a[5]};
   if (st && !isfinite(a[0] + a[1] + a[2] + a[3] + a[4] + a[5])) st->nonfinite = 1;
   if (Fixed && st && !(a[6] >= 0 && a[6] < kFixedSumLimit)) st->out_of_range = 1;
   p.force[i] = f;
   p.torque[i] = tq;
   p.contact[i] = a[6];
+}
+
+// Platelet i's accumulated sums as its force, torque and contact sum (cleared when clear), then (do_kick) the
+// kick of dt/2.
+template <bool Fixed>
+__device__ __forceinline__ void finish_platelet(int i, const PlateletsView& p, const TemplateView& t, const AccView& acc,
+                                                bool do_kick, const Dynamics& dyn, bool clear, RigidStatus* st) {
+  Vec3 f, tq;
+  take_accumulators<Fixed>(i, p, acc, clear, st, f, tq);
   if (do_kick) {
     Vec3 vel = p.vel[i], L = p.angmom[i];
     kick(vel, L, p.quat[i], f, tq, t.mass, t.inertia, dyn.gravity, dyn.damping, 0.5 * dyn.dt);
@@ -61,18 +73,24 @@ __device__ __forceinline__ void kick_drift_store(int i, const PlateletsView& p, 
   p.rot[i] = rotation_matrix(q);
 }
 
+// How far a platelet's centre x is from its rebuild position ref (0 for a non-finite state, which is flagged).
+__device__ __forceinline__ double centre_moved(const Vec3& x, const Vec3& ref, const Vec3& vel, const Vec3& L,
+                                              const Quat& q, RigidStatus* st) {
+  double moved = norm(x - ref);
+  if (!(moved < 1e300) || !isfinite(vel.x + vel.y + vel.z + L.x + L.y + L.z + q.w)) {
+    st->nonfinite = 1;
+    moved = 0;
+  }
+  return moved;
+}
+
 // Returns how far platelet i's centre is from its pose at the rebuild (0 for a non-finite state, which is flagged).
 __device__ __forceinline__ double rigid_kick_drift_platelet(int i, const PlateletsView& p, const TemplateView& t,
                                                             const Dynamics& dyn, RigidStatus* st) {
   Vec3 vel, L, x;
   Quat q;
   kick_drift_store(i, p, t, dyn, vel, L, x, q);
-  double moved = norm(x - p.ref_pos[i]);
-  if (!(moved < 1e300) || !isfinite(vel.x + vel.y + vel.z + L.x + L.y + L.z + q.w)) {
-    st->nonfinite = 1;
-    moved = 0;
-  }
-  return moved;
+  return centre_moved(x, p.ref_pos[i], vel, L, q, st);
 }
 
 // The fused step's per-platelet part: finish_platelet (do_kick, clear) followed by rigid_kick_drift_platelet, with
@@ -85,33 +103,17 @@ template <bool Fixed>
 __device__ __forceinline__ double finish_kick_drift_platelet(int i, const PlateletsView& p, const TemplateView& t,
                                                              const AccView& acc, const Dynamics& dyn,
                                                              RigidStatus* st) {
-  long long* word = static_cast<long long*>(acc.plate) + static_cast<size_t>(i) * kAccStride;
-  double a[7];
-#pragma unroll
-  for (int k = 0; k < 7; ++k)
-    a[k] = Fixed ? word[k] * kFixedInv : reinterpret_cast<double*>(word)[k];
   Vec3 vel = p.vel[i], L = p.angmom[i], x = p.pos[i];
   Quat q = p.quat[i];
   const Vec3 ref = p.ref_pos[i];
-#pragma unroll
-  for (int k = 0; k < 7; ++k) word[k] = 0;
-  const Vec3 f{a[0], a[1], a[2]}, tq{a[3], a[4], a[5]};
-  if (st && !isfinite(a[0] + a[1] + a[2] + a[3] + a[4] + a[5])) st->nonfinite = 1;
-  if (Fixed && st && !(a[6] >= 0 && a[6] < kFixedSumLimit)) st->out_of_range = 1;
-  p.force[i] = f;
-  p.torque[i] = tq;
-  p.contact[i] = a[6];
+  Vec3 f, tq;
+  take_accumulators<Fixed>(i, p, acc, true, st, f, tq);
   kick(vel, L, q, f, tq, t.mass, t.inertia, dyn.gravity, dyn.damping, 0.5 * dyn.dt);  // step n's second half
   kick(vel, L, q, f, tq, t.mass, t.inertia, dyn.gravity, dyn.damping, 0.5 * dyn.dt);  // step n + 1's first half
   drift(x, q, L, vel, t.inertia, dyn.dt);
   p.vel[i] = vel; p.angmom[i] = L; p.pos[i] = x; p.quat[i] = q;
   p.rot[i] = rotation_matrix(q);
-  double moved = norm(x - ref);
-  if (!(moved < 1e300) || !isfinite(vel.x + vel.y + vel.z + L.x + L.y + L.z + q.w)) {
-    st->nonfinite = 1;
-    moved = 0;
-  }
-  return moved;
+  return centre_moved(x, ref, vel, L, q, st);
 }
 
 // The platens move before the forces of the step, as in the sphere path (there on the host). Explicit roundings:
