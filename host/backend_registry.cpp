@@ -53,10 +53,9 @@ const std::vector<BackendEntry>& backend_registry() {
         {"skin", {"adapt", "case"},
          "rigid path: the list skin follows the measured cost per step (adapt) or stays neighbours.skin (case); "
          "forces do not depend on it"},
-        {"step", {"fused", "split", "lean"},
+        {"step", {"fused", "split"},
          "rigid path: a step as four kernels (fused: poses with walls, rows, scatter, finish with the next kick + "
-         "drift), six (split) or three (lean: rows with the scatter, not yet run on a GPU); bitwise the same "
-         "trajectory in fixed mode"}},
+         "drift) or six (split); bitwise the same trajectory in fixed mode"}},
        kCudaBuilt, &cuda_backend_available, &make_cuda},
   };
   return registry;

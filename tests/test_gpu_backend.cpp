@@ -201,29 +201,6 @@ TEST(GPUBackend, ForcesAndTorquesMatchCpuOnDenseStacks) {
   }
 }
 
-// Both GPU modes (double/fixed, double/atomic) against the CPU's evaluation sc, rc of the same walled scene: forces
-// and torques to 1e-10 of the largest, the same wall pair count, each wall's normal load and force.
-static void expect_gpu_walls_match_cpu(const Config& k, const PlateletState& s, const PlateletState& sc, const StepReport& rc,
-                                       size_t n_walls, const char* what) {
-  for (int mode : {0, 2}) {
-    auto g = gpu(mode);
-    g->initialize(setup_of(k), s);
-    PlateletState sg;
-    g->download(sg);
-    const StepReport rg = g->report();
-    const Diff d = compare(sc, sg);
-    std::cout << what << ", " << rc.wall_pairs << " wall pairs, " << mode_name(mode) << ": force " << d.force
-              << ", torque " << d.torque << "\n";
-    EXPECT_LT(d.force, 1e-10) << what << " " << mode_name(mode);
-    EXPECT_LT(d.torque, 1e-10) << what << " " << mode_name(mode);
-    EXPECT_EQ(rg.wall_pairs, rc.wall_pairs) << what << " " << mode_name(mode);
-    for (size_t w = 0; w < n_walls; ++w) {
-      EXPECT_NEAR(rg.wall_normal[w], rc.wall_normal[w], 1e-10 * std::fabs(rc.wall_normal[w]) + 1e-9) << w;
-      EXPECT_LT(norm(rg.wall_force[w] - rc.wall_force[w]), 1e-10 * std::fabs(rc.wall_normal[w]) + 1e-9) << w;
-    }
-  }
-}
-
 TEST(GPUBackend, WallForcesMatchCpu) {
   CLAYDEM_NEED_GPU();
   // 3 x 3 columns of 12 between two platens and inside a cylinder that just touches the outermost spheres.
@@ -236,105 +213,23 @@ TEST(GPUBackend, WallForcesMatchCpu) {
   cpu->download(sc);
   const StepReport rc = cpu->report();
   ASSERT_GT(rc.wall_pairs, 1000);
-  expect_gpu_walls_match_cpu(k, s, sc, rc, 3, "[gpu agreement] walls");
-}
-
-// The lean step skips a wall item whose platelet cannot reach its wall at the present pose (the template's bounding
-// cylinder, wall_item_surely_apart). Platelets in every orientation, each placed so that its nearest sphere is a
-// chosen distance from the floor (and, in the outer ring, from the cylinder), between 0.2 and 3 cutoffs: all are wall
-// items (within the bounding radius), about a third touch. The GPU's forces are compared with the CPU's, and the
-// lean step's trajectory with the fused step's (which has no screen), bit for bit: if the screen dropped an item
-// with a sphere inside the cutoff, a touching platelet's force would differ.
-TEST(GPUBackend, WallScreenKeepsEveryTouchingItem) {
-  Config k = make_dense(108, 12, false);  // its case, template and law; the state is replaced below
-  const PlateletTemplate& t = k.t;
-  const double cut = k.law.shape.cutoff, Rc = 6.5;
-  std::mt19937_64 rng(17);
-  std::uniform_real_distribution<double> u(0.0, 1.0);
-  PlateletState s;
-  int floor_touch = 0, floor_apart = 0, side_touch = 0, side_apart = 0;
-  for (int iy = 0; iy < 8; ++iy)
-    for (int ix = 0; ix < 8; ++ix) {
-      if ((ix == 0 || ix == 7) && (iy == 0 || iy == 7)) continue;  // the ring's corners would crowd their neighbours
-      const int id = s.count();
-      const Quat q = random_quaternion(u(rng), u(rng), u(rng));
-      const Vec3* off = t.offsets_of_platelet(id);
-      Vec3 c{1.2 * (ix - 3.5), 1.2 * (iy - 3.5), 0};
-      // The floor: the lowest sphere at d_floor above z = 0.
-      const double d_floor = cut * (0.2 + 2.8 * u(rng));
-      double low = 1e300;
-      for (int i = 0; i < t.count(); ++i) low = std::min(low, rotate(q, off[i]).z - t.radius[i]);
-      c.z = d_floor - low;
-      (d_floor < cut ? floor_touch : floor_apart)++;
-      // The outer ring: moved out along its direction until its farthest sphere is d_side inside the cylinder.
-      if (std::max(std::fabs(c.x), std::fabs(c.y)) > 4.0) {
-        const double d_side = cut * (0.2 + 2.8 * u(rng));
-        const double ax = c.x / std::hypot(c.x, c.y), ay = c.y / std::hypot(c.x, c.y);
-        auto gap = [&](double r) {
-          double g = 1e300;
-          for (int i = 0; i < t.count(); ++i) {
-            const Vec3 o = rotate(q, off[i]);
-            g = std::min(g, Rc - std::hypot(r * ax + o.x, r * ay + o.y) - t.radius[i]);
-          }
-          return g;
-        };
-        double lo = 0, hi = Rc;  // gap falls as r grows
-        for (int it = 0; it < 200; ++it) (gap(0.5 * (lo + hi)) > d_side ? lo : hi) = 0.5 * (lo + hi);
-        c.x = lo * ax;
-        c.y = lo * ay;
-        (d_side < cut ? side_touch : side_apart)++;
-      }
-      s.add(c, q);
-    }
-  ASSERT_GT(floor_touch, 5);
-  ASSERT_GT(floor_apart, 20);
-  ASSERT_GT(side_touch, 3);
-  ASSERT_GT(side_apart, 8);
-  k.scene.state = s;
-  k.scene.box = Box{};
-  k.scene.walls = {Wall{"bottom", WallType::Plane, {0, 0, 0}, {0, 0, 1}, 0, 0},
-                   Wall{"side", WallType::CylinderInside, {0, 0, 0}, {0, 0, 1}, Rc, 0}};
-  auto cpu = make_cpu_backend();
-  cpu->initialize(setup_of(k), s);
-  PlateletState sc;
-  cpu->download(sc);
-  const StepReport rc = cpu->report();
-  ASSERT_GT(rc.wall_pairs, 20);
-  ASSERT_EQ(rc.interacting_pairs, 0) << "the platelets must touch only the walls";
-  std::cout << "[gpu wall screen] " << s.count() << " platelets: " << floor_touch << " + " << side_touch
-            << " touching and " << floor_apart << " + " << side_apart << " apart (floor + side), " << rc.wall_pairs
-            << " wall pairs (CPU)\n";
-  CLAYDEM_NEED_GPU();  // the configuration and the CPU's evaluation above are checked without a GPU too
-  expect_gpu_walls_match_cpu(k, s, sc, rc, 2, "[gpu wall screen]");
-#ifdef CLAYDEM_HAVE_CUDA
-  Dynamics dyn;
-  dyn.dt = estimate_time_step(k.c, k.t, k.law).dt;
-  dyn.gravity = {0, 0, -1.0};
-  dyn.damping.viscous = 2.0;
-  PlateletState out[2];
-  StepReport rep[2];
-  for (int lean : {0, 1}) {
-    cuda::CudaOptions o;
-    o.rigid = true;
-    o.lean_step = lean == 1;
-    auto g = cuda::make_cuda_backend(o);
+  for (int mode : {0, 2}) {
+    auto g = gpu(mode);
     g->initialize(setup_of(k), s);
-    for (int n : {1, 32, 100, 167}) g->advance(n, dyn);
-    g->download(out[lean]);
-    rep[lean] = g->report();
+    PlateletState sg;
+    g->download(sg);
+    const StepReport rg = g->report();
+    const Diff d = compare(sc, sg);
+    std::cout << "[gpu agreement] walls, " << rc.wall_pairs << " wall pairs, " << mode_name(mode) << ": force "
+              << d.force << ", torque " << d.torque << "\n";
+    EXPECT_LT(d.force, 1e-10);
+    EXPECT_LT(d.torque, 1e-10);
+    EXPECT_EQ(rg.wall_pairs, rc.wall_pairs);
+    for (size_t w = 0; w < 3; ++w) {
+      EXPECT_NEAR(rg.wall_normal[w], rc.wall_normal[w], 1e-10 * std::fabs(rc.wall_normal[w]) + 1e-9) << w;
+      EXPECT_LT(norm(rg.wall_force[w] - rc.wall_force[w]), 1e-10 * std::fabs(rc.wall_normal[w]) + 1e-9) << w;
+    }
   }
-  int differ = 0;
-  for (int p = 0; p < out[0].count(); ++p)
-    differ += !(out[0].pos[p].x == out[1].pos[p].x && out[0].pos[p].y == out[1].pos[p].y &&
-                out[0].pos[p].z == out[1].pos[p].z && out[0].quat[p].w == out[1].quat[p].w &&
-                out[0].force[p].x == out[1].force[p].x && out[0].force[p].z == out[1].force[p].z &&
-                out[0].torque[p].x == out[1].torque[p].x && out[0].torque[p].y == out[1].torque[p].y);
-  std::cout << "[gpu wall screen] 300 steps under gravity, fused vs lean: platelets differing " << differ
-            << ", wall pairs " << rep[0].wall_pairs << " / " << rep[1].wall_pairs << "\n";
-  EXPECT_EQ(differ, 0);
-  EXPECT_GT(rep[0].wall_pairs, 20);
-  EXPECT_EQ(rep[0].wall_pairs, rep[1].wall_pairs);
-#endif
 }
 
 TEST(GPUBackend, ResortingChangesNoResult) {
@@ -656,8 +551,8 @@ TEST(GPUBackend, WallsGravityDampingTrajectoryMatchesCpu) {
       EXPECT_NEAR(rg.wall_normal_mean[w], rc.wall_normal_mean[w], 1e-8 * std::fabs(rc.wall_normal_mean[w]) + 1e-9) << w;
   }
 }
-// The fused step (three kernels a step: poses with the wall items, rows with the scatter, finish with the next
-// step's kick + drift) runs the split step's parts on the same values: in fixed mode the trajectory must be the split one bit
+// The fused step (four kernels a step: poses with the wall items, rows, scatter, finish with the next step's kick
+// + drift) runs the split step's parts on the same values: in fixed mode the trajectory must be the split one bit
 // for bit, through walls, gravity, damping, a moving platen, rebuilds and batches of every length (1 to 32 steps,
 // graphs composed by binary digits).
 TEST(GPUBackend, FusedStepIsTheSplitStep) {
@@ -669,49 +564,43 @@ TEST(GPUBackend, FusedStepIsTheSplitStep) {
   dyn.gravity = {0, 0, -1e-5 * 1e5};
   dyn.damping.viscous = 2.0;
   dyn.damping.local = 0.02;
-  // Forms: 0 split, 1 fused (the default), 2 lean (backend.cuda.step = "lean").
-  PlateletState out[3];
-  std::vector<Wall> walls[3];
-  StepReport rep[3];
-  long long graphs[3] = {0, 0, 0};
-  for (int form : {0, 1, 2}) {
+  PlateletState out[2];
+  std::vector<Wall> walls[2];
+  StepReport rep[2];
+  long long graphs[2] = {0, 0};
+  for (int fused : {0, 1}) {
     cuda::CudaOptions o;
     o.rigid = true;
-    o.fused_step = form >= 1;
-    o.lean_step = form == 2;
+    o.fused_step = fused == 1;
     auto g = cuda::make_cuda_backend(o);
     g->initialize(setup_of(k), k.scene.state);
     for (int n : {1, 7, 20, 32, 33, 250, 157, 500}) g->advance(n, dyn);
-    g->download(out[form]);
-    walls[form] = g->walls();
-    rep[form] = g->report();
-    graphs[form] = cuda::stats(*g).batches;
-    EXPECT_EQ(g->name().find("split step") != std::string::npos, form == 0) << g->name();
-    EXPECT_EQ(g->name().find("lean step") != std::string::npos, form == 2) << g->name();
+    g->download(out[fused]);
+    walls[fused] = g->walls();
+    rep[fused] = g->report();
+    graphs[fused] = cuda::stats(*g).batches;
+    EXPECT_EQ(g->name().find("split step") != std::string::npos, fused == 0) << g->name();
   }
+  const PlateletState &a = out[0], &b = out[1];
+  ASSERT_EQ(a.count(), b.count());
   // Bitwise: every component of the pose, the velocities and the last step's force and torque.
   auto same3 = [](const Vec3& u, const Vec3& v) { return u.x == v.x && u.y == v.y && u.z == v.z; };
-  for (int form : {1, 2}) {
-    const PlateletState &a = out[0], &b = out[form];
-    ASSERT_EQ(a.count(), b.count());
-    int differ = 0;
-    for (int p = 0; p < a.count(); ++p) {
-      const bool same = same3(a.pos[p], b.pos[p]) && a.quat[p].w == b.quat[p].w && a.quat[p].x == b.quat[p].x &&
-                        a.quat[p].y == b.quat[p].y && a.quat[p].z == b.quat[p].z && same3(a.vel[p], b.vel[p]) &&
-                        same3(a.angmom[p], b.angmom[p]) && same3(a.force[p], b.force[p]) &&
-                        same3(a.torque[p], b.torque[p]);
-      differ += !same;
-    }
-    std::cout << "[gpu fused step] 1000 steps in 8 advances: platelets differing split vs "
-              << (form == 1 ? "fused " : "lean ") << differ << ", batches " << graphs[0] << " / " << graphs[form]
-              << ", wall pairs " << rep[0].wall_pairs << " / " << rep[form].wall_pairs << ", top platen "
-              << walls[0][1].point.z << " / " << walls[form][1].point.z << "\n";
-    EXPECT_EQ(differ, 0) << form;
-    EXPECT_EQ(rep[0].wall_pairs, rep[form].wall_pairs) << form;
-    EXPECT_EQ(rep[0].interacting_pairs, rep[form].interacting_pairs) << form;
-    EXPECT_EQ(walls[0][1].point.z, walls[form][1].point.z) << form;
-    for (int w = 0; w < 3; ++w) EXPECT_EQ(rep[0].wall_normal_mean[w], rep[form].wall_normal_mean[w]) << form << w;
+  int differ = 0;
+  for (int p = 0; p < a.count(); ++p) {
+    const bool same = same3(a.pos[p], b.pos[p]) && a.quat[p].w == b.quat[p].w && a.quat[p].x == b.quat[p].x &&
+                      a.quat[p].y == b.quat[p].y && a.quat[p].z == b.quat[p].z && same3(a.vel[p], b.vel[p]) &&
+                      same3(a.angmom[p], b.angmom[p]) && same3(a.force[p], b.force[p]) &&
+                      same3(a.torque[p], b.torque[p]);
+    differ += !same;
   }
+  std::cout << "[gpu fused step] 1000 steps in 8 advances: platelets differing split vs fused " << differ
+            << ", batches " << graphs[0] << " / " << graphs[1] << ", wall pairs " << rep[0].wall_pairs << " / "
+            << rep[1].wall_pairs << ", top platen " << walls[0][1].point.z << " / " << walls[1][1].point.z << "\n";
+  EXPECT_EQ(differ, 0);
   EXPECT_GT(rep[0].wall_pairs, 1000);
+  EXPECT_EQ(rep[0].wall_pairs, rep[1].wall_pairs);
+  EXPECT_EQ(rep[0].interacting_pairs, rep[1].interacting_pairs);
+  EXPECT_EQ(walls[0][1].point.z, walls[1][1].point.z);
+  for (int w = 0; w < 3; ++w) EXPECT_EQ(rep[0].wall_normal_mean[w], rep[1].wall_normal_mean[w]) << w;
 }
 #endif

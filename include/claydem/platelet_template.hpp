@@ -2,8 +2,6 @@
 // its platelet's pose applied to its offset in the platelet's variant, so only the template (a few hundred
 // spheres per variant) is stored, never a per-sphere state.
 #pragma once
-#include <algorithm>
-#include <cmath>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -78,16 +76,6 @@ struct PlateletTemplate {
     return n;
   }
 };
-
-// The body-frame cylinder that holds every sphere centre of every variant: the largest sqrt(x^2 + y^2) and |z|
-// (platelet_wall_gap_bound in system.hpp).
-inline void body_cylinder_extents(const PlateletTemplate& t, double& extent_xy, double& extent_z) {
-  extent_xy = extent_z = 0;
-  for (const Vec3& o : t.offset) {
-    extent_xy = std::max(extent_xy, std::sqrt(o.x * o.x + o.y * o.y));
-    extent_z = std::max(extent_z, std::fabs(o.z));
-  }
-}
 
 // Builds the hexagonal kaolinite platelet of design section 2. Throws std::invalid_argument on impossible
 // parameters (checked again, with file and key names, by the case reader).

@@ -67,32 +67,6 @@ CLAYDEM_HD double wall_separation(int type, Vec3 point, Vec3 normal, double wall
   return wall_radius - rho - sphere_radius;
 }
 
-// A lower bound on the separation from a wall of every sphere of a platelet at pose (x0, R), from the pose alone:
-// the sphere centres lie in the body-frame cylinder of radius extent_xy and half height extent_z (z the normal;
-// body_cylinder_extents in platelet_template.hpp), their radii are at most max_radius. Plane: for the body-frame
-// normal a = R^T n, a . off <= |a_xy| extent_xy + |a_z| extent_z. Inside of a cylinder, with c the centre's xy
-// offset from the axis and w the sphere's world xy offset (R off projected): |w| <= W = extent_xy + extent_z
-// |(R_xz, R_yz)| (the top-left 2x2 block of a rotation has norm <= 1), so |c + w| <= |c| + W; and, tighter for a
-// platelet standing edge-on to the wall, |c + w| <= |c| + c^.w + |w|^2 / (2|c|) (the square of the right side
-// exceeds |c + w|^2 by (c^.w + |w|^2 / 2|c|)^2, and the right side is >= 0), with c^.w bounded as for a plane of
-// normal c^. The larger of the two lower bounds is returned. A wall item whose bound clears the cutoff touches
-// nothing (the lean GPU step skips it whole).
-CLAYDEM_HD double platelet_wall_gap_bound(int type, Vec3 point, Vec3 normal, double wall_radius, const Mat3& R, Vec3 x0,
-                                          double extent_xy, double extent_z, double max_radius) {
-  if (type == 0) {
-    const Vec3 a = transpose_mul(R, normal);
-    return dot(x0 - point, normal) - sqrt(a.x * a.x + a.y * a.y) * extent_xy - fabs(a.z) * extent_z - max_radius;
-  }
-  const double cx = x0.x - point.x, cy = x0.y - point.y, c = sqrt(cx * cx + cy * cy);
-  const double W = extent_xy + sqrt(R.m[2] * R.m[2] + R.m[5] * R.m[5]) * extent_z;
-  double reach = c + W;
-  if (c > 0) {
-    const Vec3 b = transpose_mul(R, Vec3{cx / c, cy / c, 0.0});  // the outward radial direction in the body frame
-    reach = fmin(reach, c + sqrt(b.x * b.x + b.y * b.y) * extent_xy + fabs(b.z) * extent_z + W * W / (2 * c));
-  }
-  return wall_radius - reach - max_radius;
-}
-
 // Axis-aligned box; along a periodic axis positions wrap and pairs use the minimum image.
 struct Box {
   bool periodic[3] = {false, false, false};

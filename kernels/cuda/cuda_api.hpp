@@ -37,11 +37,6 @@ struct CudaOptions {
   // the finish with the next step's kick + drift) or six (split: one per part). The same parts on the same values:
   // bitwise the same trajectory in fixed mode.
   bool fused_step = true;
-  // backend.cuda.step = "lean" (fused_step too): three kernels, the rows kernel scattering each pair, the wall items
-  // screened whole by the template's bounding cylinder, the finish + kick + drift in registers (bench/NOTES.md v12).
-  // Built and compiled in session 16 but not yet run on a GPU (no device time was left): opt-in until its GPU tests
-  // (FusedStepIsTheSplitStep, WallScreenKeepsEveryTouchingItem) and bench have run.
-  bool lean_step = false;
   bool general_law = false;  // backend.law = "general": law_force for any exponents even for 6/5
   int device = 0;
 };
@@ -54,7 +49,7 @@ CudaOptions options_from(const BackendOptions& options);
 // For bench/bench_gpu only (claydem run reads these once as case overrides, host/case.cpp): reads
 // CLAYDEM_GPU_PRECISION (double|mixed), CLAYDEM_GPU_REDUCTION (fixed|atomic), CLAYDEM_GPU_PRUNE (1|0),
 // CLAYDEM_GPU_PATH (rigid|sphere), CLAYDEM_GPU_ROWS (prefetch|plain|entries), CLAYDEM_GPU_SKIN (adapt|case) and
-// CLAYDEM_GPU_STEP (fused|split|lean);
+// CLAYDEM_GPU_STEP (fused|split);
 // defaults otherwise.
 CudaOptions options_from_environment();
 std::string to_string(Precision p);

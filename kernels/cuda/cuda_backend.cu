@@ -59,7 +59,7 @@ class CudaBackend final : public Backend {
   std::string name() const override {
     return "cuda (" + to_string(opt_.precision) + ", " + to_string(opt_.reduction) +
            (rigid_ ? (opt_.rows_entries ? ", rigid, entries" : opt_.rows_prefetch ? ", rigid, prefetch" : ", rigid") : ", sphere") +
-           (rigid_ && !opt_.fused_step ? ", split step" : "") + (rigid_ && opt_.fused_step && opt_.lean_step ? ", lean step" : "") +
+           (rigid_ && !opt_.fused_step ? ", split step" : "") +
            (opt_.general_law ? ", law general" : "") + ")";
   }
   void initialize(const BackendSetup& setup, const PlateletState& state) override;
@@ -90,7 +90,7 @@ class CudaBackend final : public Backend {
   TemplateView tmpl_view() const {
     const PlateletTemplate& t = setup_.tmpl;
     return TemplateView{t_offset_.get(), t_off4_.get(), t_radius_.get(), t_kind_.get(), t.count(), tbits_, t.mass,
-                        t.inertia, t.bounding_radius, t.max_radius, t_extent_xy_, t_extent_z_};
+                        t.inertia, t.bounding_radius, t.max_radius};
   }
   RigidPairsView pairs_view() const {
     return RigidPairsView{n_pairs_, pair_ij_.get(), pair_shift_.get(), pair_ref_q_.get(), pair_ref_t_.get(),
@@ -98,8 +98,6 @@ class CudaBackend final : public Backend {
   }
   RigidRowsView rows_view() const {
     RigidRowsView v{n_rows_, rows_.get(), rnbr_.get()};
-    v.pair_rows = pair_rows_.get();
-    v.pair_done = pair_done_.get();
     if (opt_.rows_entries) v.n_entries = n_entries_, v.entry_row = entry_row_.get(), v.entry_b = entry_b_.get();
     return v;
   }
@@ -163,7 +161,6 @@ class CudaBackend final : public Backend {
   std::vector<Wall> walls_;
   BoxView box_{};
   int n_ = 0, tbits_ = 0;
-  double t_extent_xy_ = 0, t_extent_z_ = 0;  // TemplateView::extent_xy, extent_z
   std::vector<int> id_;
 
   DeviceArray<Vec3> pos_, vel_, angmom_, force_, torque_, ref_pos_;
@@ -213,7 +210,6 @@ class CudaBackend final : public Backend {
   DeviceArray<Vec3> pair_shift_tmp_, pair_shift_, pair_ref_t_;
   DeviceArray<unsigned long long> pair_keys_, pair_keys_sorted_, narrow_counters_;
   DeviceArray<int> pair_vals_, pair_vals_sorted_, pair_rows_, row_offset_;
-  DeviceArray<unsigned> pair_done_;  // the fused rows kernel's per-pair row counts (RigidRowsView::pair_done)
   DeviceArray<unsigned> pair_count_;
   DeviceArray<Quat> pair_ref_q_;
   DeviceArray<RelPose> pair_pose_;
@@ -323,7 +319,6 @@ void CudaBackend::initialize(const BackendSetup& setup, const PlateletState& sta
   t_offset_.upload(t.offset.data(), t.offset.size(), stream_);  // every variant
   {
     std::vector<double4_32a> o4(t.offset.size());
-    body_cylinder_extents(t, t_extent_xy_, t_extent_z_);
     for (size_t k = 0; k < o4.size(); ++k) {
       const int i = static_cast<int>(k % t.count());
       const double r = t.kind[i] == kEdge ? -t.radius[i] : t.radius[i];
@@ -709,8 +704,6 @@ void CudaBackend::rebuild_rigid() {
   pair_ref_q_.reserve(std::max(nP, 1)); pair_ref_t_.reserve(std::max(nP, 1)); pair_pose_.reserve(std::max(nP, 1));
   pair_acc_.reserve(static_cast<size_t>(std::max(nP, 1)) * kPairStride);
   pair_rows_.reserve(std::max(nP, 1)); row_offset_.reserve(std::max(nP, 1));
-  pair_done_.reserve(std::max(nP, 1));
-  CLAYDEM_CUDA(cudaMemsetAsync(pair_done_.get(), 0, sizeof(unsigned) * std::max(nP, 1), stream_));
   if (nP > 0) {
     size_t temp = 0;
     CLAYDEM_CUDA(gpu::sort_pairs(nullptr, temp, pair_keys_.get(), pair_keys_sorted_.get(),
@@ -819,9 +812,7 @@ void CudaBackend::evaluate_rigid(bool energy) {
 // reduced step took 63 us instead of 54: session 13, H100, the same checkpoint.) Fused (the default): the same
 // parts in four kernels a step, poses + walls, rows, scatter, and finish + the next step's kick + drift (one kick +
 // drift before the first step, one finish after the last): a reduced step is six small kernels in series, each
-// mostly latency. Lean (backend.cuda.step = "lean", v12, not yet run on a GPU): three, the rows kernel scattering
-// each pair as its last row finishes (with backend.cuda.rows = "entries" the scatter kernel stays), the wall items
-// screened whole, the finish + kick + drift held in registers; meant to be the fused trajectory bit for bit.
+// mostly latency.
 void CudaBackend::enqueue_rigid_steps(int m, const Dynamics& dyn) {
   const PlateletsView pv = plate_view();
   const TemplateView tv = tmpl_view();
@@ -832,16 +823,10 @@ void CudaBackend::enqueue_rigid_steps(int m, const Dynamics& dyn) {
   launch_rigid_kick_drift(pv, tv, dyn, 0.5 * rigid_skin_, walls_dev_.get(), av, status_.get(), stream_);
   for (int k = 0; k < m; ++k) {
     if (opt_.fused_step) {
-      const bool lean = opt_.lean_step;
       launch_rigid_pose_walls(rp, pv, radius, rigid_skin_, status_.get(), wall_items_.get(), n_wall_items_, tv,
-                              walls_dev_.get(), setup_.law, av, fixed(), stream_, lean);
-      if (!lean || opt_.rows_entries) {
-        launch_rows(rp, pv, tv, av, false);
-        launch_rigid_scatter(rp, pv, av, fixed(), status_.get(), stream_);
-      } else {  // the rows kernel scatters each pair as its last row finishes
-        launch_rigid_rows(rows_view(), rp, pv, tv, setup_.law, av, fixed(), false, law_form_used(), opt_.rows_prefetch,
-                          stream_, true, status_.get());
-      }
+                              walls_dev_.get(), setup_.law, av, fixed(), stream_);
+      launch_rows(rp, pv, tv, av, false);
+      launch_rigid_scatter(rp, pv, av, fixed(), status_.get(), stream_);
     } else {
       launch_rigid_pose(rp, pv, radius, rigid_skin_, status_.get(), stream_);
       launch_rows(rp, pv, tv, av, false);
@@ -851,7 +836,7 @@ void CudaBackend::enqueue_rigid_steps(int m, const Dynamics& dyn) {
     }
     if (opt_.fused_step && k + 1 < m) {
       launch_rigid_finish_kick_drift(pv, tv, av, n_walls, fixed(), dyn, 0.5 * rigid_skin_, wall_now_.get(),
-                                     wall_sum_.get(), walls_dev_.get(), status_.get(), stream_, opt_.lean_step);
+                                     wall_sum_.get(), walls_dev_.get(), status_.get(), stream_);
       continue;
     }
     launch_finish(pv, tv, av, n_walls, fixed(), true, dyn, true, wall_now_.get(), wall_sum_.get(), nullptr, stream_,

@@ -31,9 +31,7 @@ CudaOptions options_from(const BackendOptions& o) {
   c.rows_prefetch = rows == "prefetch";
   c.rows_entries = rows == "entries";
   c.adaptive_skin = pick(o, "skin", "adapt", {"adapt", "case"}) == "adapt";
-  const std::string step = pick(o, "step", "fused", {"fused", "split", "lean"});
-  c.fused_step = step != "split";
-  c.lean_step = step == "lean";
+  c.fused_step = pick(o, "step", "fused", {"fused", "split"}) == "fused";
   if (o.law != "auto" && o.law != "general")
     throw std::invalid_argument("backend.law must be auto or general, got '" + o.law + "'");
   c.general_law = o.law == "general";
@@ -83,10 +81,9 @@ CudaOptions options_from_environment() {
   }
   if (const char* q = std::getenv("CLAYDEM_GPU_STEP")) {
     const std::string v = q;
-    if (v == "fused") o.fused_step = true, o.lean_step = false;
-    else if (v == "split") o.fused_step = false, o.lean_step = false;
-    else if (v == "lean") o.fused_step = true, o.lean_step = true;
-    else throw std::invalid_argument("CLAYDEM_GPU_STEP must be fused, split or lean, got '" + v + "'");
+    if (v == "fused") o.fused_step = true;
+    else if (v == "split") o.fused_step = false;
+    else throw std::invalid_argument("CLAYDEM_GPU_STEP must be fused or split, got '" + v + "'");
   }
   return o;
 }

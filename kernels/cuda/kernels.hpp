@@ -60,10 +60,6 @@ struct TemplateView {
   Vec3 inertia;
   double bounding_radius;
   double max_radius;
-  // The largest in-plane distance sqrt(x^2 + y^2) and the largest |z| of a sphere centre, over every variant (body
-  // frame, z the normal): a wall item's whole-platelet screen (wall_item_surely_apart).
-  double extent_xy;
-  double extent_z;
 };
 
 struct PlateletsView {

@@ -36,11 +36,6 @@ struct RigidRowsView {
   long long n_entries = 0;
   int* entry_row = nullptr;           // the row of entry k
   unsigned short* entry_b = nullptr;  // its partner b
-  // The fused step's rows kernel scatters each platelet pair itself (launch_rigid_rows, scatter = true): the
-  // rows of pair k (pair_rows[k] of them, contiguous) count themselves into pair_done[k], and the warp that
-  // completes the count scatters the pair and sets its count back to 0.
-  const int* pair_rows = nullptr;
-  unsigned* pair_done = nullptr;
 };
 
 // Device status of the rigid path, read by the host after each batch.
@@ -90,17 +85,16 @@ void launch_rigid_kick_drift(const PlateletsView& p, const TemplateView& t, cons
 // the relative poses with the wall items in one kernel (rigid_pairs.cu).
 void launch_rigid_finish_kick_drift(const PlateletsView& p, const TemplateView& t, const AccView& acc, int n_walls,
                                     bool fixed, const Dynamics& dyn, double half_skin, double* wall_now,
-                                    double* wall_sum, WallsView* walls, RigidStatus* st, cudaStream_t s,
-                                    bool lean = false);
+                                    double* wall_sum, WallsView* walls, RigidStatus* st, cudaStream_t s);
 void launch_rigid_pose_walls(const RigidPairsView& pv, const PlateletsView& p, double radius, double skin,
                              RigidStatus* st, const int2* items, int n_items, const TemplateView& t,
                              const WallsView* walls, const LawTable& law, const AccView& acc, bool fixed,
-                             cudaStream_t s, bool screen = false);
+                             cudaStream_t s);
 void launch_rigid_pose(const RigidPairsView& pv, const PlateletsView& p, double radius, double skin,
                        RigidStatus* st, cudaStream_t s);
 void launch_rigid_rows(const RigidRowsView& rv, const RigidPairsView& pv, const PlateletsView& p,
                        const TemplateView& t, const LawTable& law, const AccView& acc, bool fixed, bool energy,
-                       LawForm form, bool prefetch, cudaStream_t s, bool scatter = false, RigidStatus* st = nullptr);
+                       LawForm form, bool prefetch, cudaStream_t s);
 // backend.cuda.rows = "entries": flattens the rows' partners into entry_row / entry_b (entry_offset: the rows'
 // exclusive scan of their partner counts, rows_count scratch for it), then evaluates one entry per thread.
 void launch_row_counts(const RigidRowsView& rv, int* counts, cudaStream_t s);

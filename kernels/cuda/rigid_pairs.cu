@@ -22,8 +22,6 @@
 //   violation happened (cuda_backend.cu).
 
 #include <algorithm>
-#include <stdexcept>
-#include <type_traits>
 
 #include "claydem/rigid_pairs.hpp"
 #include "cuda_check.hpp"
@@ -192,19 +190,15 @@ __global__ void k_rigid_kick_drift(PlateletsView p, TemplateView t, Dynamics dyn
 // n + 1's kick + drift, the same parts in the same order as k_finish followed by k_rigid_kick_drift. Threads past
 // the platelets: the wall values (finish) and, on the first of them, the out-of-range check of step n before the
 // platens move and the counters clear for step n + 1.
-template <bool Fixed, bool Lean>
+template <bool Fixed>
 __global__ void k_rigid_finish_kick_drift(PlateletsView p, TemplateView t, AccView acc, int n_walls, Dynamics dyn,
                                           double half_skin, double* wall_now, double* wall_sum, WallsView* walls,
                                           RigidStatus* st) {
   const int i = blockIdx.x * blockDim.x + threadIdx.x;
   double moved = 0;
   if (i < p.n) {
-    if (Lean) {
-      moved = finish_kick_drift_platelet<Fixed>(i, p, t, acc, dyn, st);
-    } else {
-      finish_platelet<Fixed>(i, p, t, acc, true, dyn, true, st);
-      moved = rigid_kick_drift_platelet(i, p, t, dyn, st);
-    }
+    finish_platelet<Fixed>(i, p, t, acc, true, dyn, true, st);
+    moved = rigid_kick_drift_platelet(i, p, t, dyn, st);
   } else {
     const int k = i - p.n;
     if (k < n_walls * kWallStride) finish_wall_value<Fixed>(k, acc, wall_now, wall_sum, true, true);
@@ -224,7 +218,7 @@ __global__ void k_rigid_pose(RigidPairsView pv, PlateletsView p, double radius, 
 // The fused step's pose kernel: the relative poses (the first pose_blocks blocks) beside the wall items (one
 // block each after them); both need only the drifted platelets, and a separate wall kernel waited for the pairs'
 // scatter (on a forked graph branch it cost more than it saved: session 13). Block-uniform branch.
-template <bool Fixed, bool Screen>
+template <bool Fixed>
 __global__ void __launch_bounds__(kWallThreads, 3) k_rigid_pose_walls(RigidPairsView pv, PlateletsView p, double radius,
                                                                    double skin, RigidStatus* st, int pose_blocks,
                                                                    const int2* items, TemplateView t,
@@ -234,47 +228,7 @@ __global__ void __launch_bounds__(kWallThreads, 3) k_rigid_pose_walls(RigidPairs
     record_pair_bound(k < pv.n ? rigid_pose_pair(k, pv, p, radius) : 0.0, skin, st);
     return;
   }
-  wall_item_forces<Fixed, false, Screen>(static_cast<int>(blockIdx.x) - pose_blocks, items, p, t, walls, law, acc);
-}
-
-// Platelet pair k's summed template-pair forces, rotated to the world frame, into both platelets' accumulators.
-// FromL2: the sums are read past L1 (the fused rows kernel reads what other blocks' atomics have just added).
-template <bool Fixed, bool FromL2>
-__device__ __forceinline__ void scatter_pair(int k, const RigidPairsView& pv, const PlateletsView& p, const AccView& acc,
-                                             RigidStatus* st) {
-  double s[7];
-  if (Fixed) {
-    const long long* a = static_cast<const long long*>(pv.acc) + static_cast<size_t>(k) * kPairStride;
-    for (int c = 0; c < 7; ++c) s[c] = (FromL2 ? __ldcg(a + c) : a[c]) * kFixedInv;
-  } else {
-    const double* a = static_cast<const double*>(pv.acc) + static_cast<size_t>(k) * kPairStride;
-    for (int c = 0; c < 7; ++c) s[c] = FromL2 ? __ldcg(a + c) : a[c];
-  }
-  if (s[6] == 0.0) return;  // no sphere pair of this platelet pair within the cutoff
-  const int2 ij = pv.ij[k];
-  const Mat3 Ri = p.rot[ij.x];
-  const Vec3 F{s[0], s[1], s[2]}, tau{s[3], s[4], s[5]};
-  const Vec3 Fw = Ri * F, ti = Ri * tau, tj = Ri * partner_torque(tau, F, pv.pose[k].t);
-  const double vi[7] = {Fw.x, Fw.y, Fw.z, ti.x, ti.y, ti.z, s[6]};
-  const double vj[7] = {-Fw.x, -Fw.y, -Fw.z, tj.x, tj.y, tj.z, s[6]};
-  if (Fixed) {
-    unsigned long long* ai = static_cast<unsigned long long*>(acc.plate) + static_cast<size_t>(ij.x) * kAccStride;
-    unsigned long long* aj = static_cast<unsigned long long*>(acc.plate) + static_cast<size_t>(ij.y) * kAccStride;
-    bool range = s[6] < 0;
-    for (int c = 0; c < 7; ++c) {
-      range |= !(fabs(vi[c]) < kFixedLimit) || !(fabs(vj[c]) < kFixedLimit);
-      atomicAdd(ai + c, static_cast<unsigned long long>(to_fixed(vi[c])));
-      atomicAdd(aj + c, static_cast<unsigned long long>(to_fixed(vj[c])));
-    }
-    if (range) st->out_of_range = 1;
-  } else {
-    double* ai = static_cast<double*>(acc.plate) + static_cast<size_t>(ij.x) * kAccStride;
-    double* aj = static_cast<double*>(acc.plate) + static_cast<size_t>(ij.y) * kAccStride;
-    for (int c = 0; c < 7; ++c) {
-      atomicAdd(ai + c, vi[c]);
-      atomicAdd(aj + c, vj[c]);
-    }
-  }
+  wall_item_forces<Fixed, false>(static_cast<int>(blockIdx.x) - pose_blocks, items, p, t, walls, law, acc);
 }
 
 // One row's partner contribution (template pair a-b), added to the row sums in the caller's order.
@@ -318,14 +272,10 @@ __device__ __forceinline__ void row_values(const Vec3& G, double fs, const Vec3&
 // same order. More registers per thread, hence fewer resident blocks (2 of 256 per SM). The plain kernel is held to
 // 64 registers (4 blocks per SM; 80 unbounded, 3 blocks, spilling nothing; at 64 it spills 64 bytes): a reduced
 // sediment's ~127 000 rows were 1.26 waves of 3 blocks per SM on an H100 (ncu, session 12) and fit one wave of 4.
-// Scatter (the fused step): each warp's lanes of one pair count their rows into the pair's pair_done after their
-// atomics; the warp whose count completes the pair's rows scatters it (a fence before the count and after it, so
-// that every row's sums are in L2 when the pair is read). The sums are the same integers as the scatter kernel's
-// in fixed mode, so its output is the same to the bit; one launch and one kernel boundary fewer a step.
-template <bool Fixed, bool Energy, int Law, bool Prefetch, bool Scatter>
+template <bool Fixed, bool Energy, int Law, bool Prefetch>
 __global__ void __launch_bounds__(256, Prefetch ? 2 : 4) k_rigid_rows(RigidRowsView rv, RigidPairsView pv,
                                                                    PlateletsView p, TemplateView t, LawTable law,
-                                                                   AccView acc, RigidStatus* st) {
+                                                                   AccView acc) {
   const int r = blockIdx.x * blockDim.x + threadIdx.x;
   using Acc = typename std::conditional<Fixed, long long, double>::type;
   Acc v[7] = {0, 0, 0, 0, 0, 0, 0};
@@ -362,19 +312,6 @@ __global__ void __launch_bounds__(256, Prefetch ? 2 : 4) k_rigid_rows(RigidRowsV
     row_values<Fixed>(G, fs, oa, v);
   }
   commit_warp_sums<Fixed, Energy>(key, v, pv.acc, kPairStride, hits, clamped, energy, acc);
-  if (Scatter) {
-    const LaneMask peers = warp_match_any(key);
-    const int lane = lane_id();
-    if (key >= 0 && (peers & ((LaneMask(1) << lane) - 1)) == 0) {  // the group's lowest lane: its leader
-      const unsigned group = static_cast<unsigned>(lane_popc(peers));
-      __threadfence();
-      if (atomicAdd(rv.pair_done + key, group) + group == static_cast<unsigned>(rv.pair_rows[key])) {
-        __threadfence();
-        rv.pair_done[key] = 0;
-        scatter_pair<Fixed, true>(key, pv, p, acc, st);
-      }
-    }
-  }
 }
 
 __global__ void k_row_counts(RigidRowsView rv, int* counts) {
@@ -421,7 +358,40 @@ __global__ void __launch_bounds__(256) k_rigid_entries(RigidRowsView rv, RigidPa
 template <bool Fixed>
 __global__ void k_rigid_scatter(RigidPairsView pv, PlateletsView p, AccView acc, RigidStatus* st) {
   const int k = blockIdx.x * blockDim.x + threadIdx.x;
-  if (k < pv.n) scatter_pair<Fixed, false>(k, pv, p, acc, st);
+  if (k >= pv.n) return;
+  double s[7];
+  if (Fixed) {
+    const long long* a = static_cast<const long long*>(pv.acc) + static_cast<size_t>(k) * kPairStride;
+    for (int c = 0; c < 7; ++c) s[c] = a[c] * kFixedInv;
+  } else {
+    const double* a = static_cast<const double*>(pv.acc) + static_cast<size_t>(k) * kPairStride;
+    for (int c = 0; c < 7; ++c) s[c] = a[c];
+  }
+  if (s[6] == 0.0) return;  // no sphere pair of this platelet pair within the cutoff
+  const int2 ij = pv.ij[k];
+  const Mat3 Ri = p.rot[ij.x];
+  const Vec3 F{s[0], s[1], s[2]}, tau{s[3], s[4], s[5]};
+  const Vec3 Fw = Ri * F, ti = Ri * tau, tj = Ri * partner_torque(tau, F, pv.pose[k].t);
+  const double vi[7] = {Fw.x, Fw.y, Fw.z, ti.x, ti.y, ti.z, s[6]};
+  const double vj[7] = {-Fw.x, -Fw.y, -Fw.z, tj.x, tj.y, tj.z, s[6]};
+  if (Fixed) {
+    unsigned long long* ai = static_cast<unsigned long long*>(acc.plate) + static_cast<size_t>(ij.x) * kAccStride;
+    unsigned long long* aj = static_cast<unsigned long long*>(acc.plate) + static_cast<size_t>(ij.y) * kAccStride;
+    bool range = s[6] < 0;
+    for (int c = 0; c < 7; ++c) {
+      range |= !(fabs(vi[c]) < kFixedLimit) || !(fabs(vj[c]) < kFixedLimit);
+      atomicAdd(ai + c, static_cast<unsigned long long>(to_fixed(vi[c])));
+      atomicAdd(aj + c, static_cast<unsigned long long>(to_fixed(vj[c])));
+    }
+    if (range) st->out_of_range = 1;
+  } else {
+    double* ai = static_cast<double*>(acc.plate) + static_cast<size_t>(ij.x) * kAccStride;
+    double* aj = static_cast<double*>(acc.plate) + static_cast<size_t>(ij.y) * kAccStride;
+    for (int c = 0; c < 7; ++c) {
+      atomicAdd(ai + c, vi[c]);
+      atomicAdd(aj + c, vj[c]);
+    }
+  }
 }
 
 __global__ void k_pack_mirror(PlateletsView p, const double* wall_now, const double* wall_sum,
@@ -481,13 +451,12 @@ void with_law_form(LawForm form, F&& f) {
   }
 }
 
-template <bool Fixed, bool Energy, bool Prefetch, bool Scatter = false>
+template <bool Fixed, bool Energy, bool Prefetch>
 void rows_dispatch_law(LawForm form, const RigidRowsView& rv, const RigidPairsView& pv, const PlateletsView& p,
-                       const TemplateView& t, const LawTable& law, const AccView& acc, cudaStream_t s,
-                       RigidStatus* st = nullptr) {
+                       const TemplateView& t, const LawTable& law, const AccView& acc, cudaStream_t s) {
   const int nb = blocks(rv.n, 256);
   with_law_form(form, [&](auto L) {
-    k_rigid_rows<Fixed, Energy, decltype(L)::value, Prefetch, Scatter><<<nb, 256, 0, s>>>(rv, pv, p, t, law, acc, st);
+    k_rigid_rows<Fixed, Energy, decltype(L)::value, Prefetch><<<nb, 256, 0, s>>>(rv, pv, p, t, law, acc);
   });
 }
 
@@ -534,33 +503,25 @@ void launch_rigid_kick_drift(const PlateletsView& p, const TemplateView& t, cons
 
 void launch_rigid_finish_kick_drift(const PlateletsView& p, const TemplateView& t, const AccView& acc, int n_walls,
                                     bool fixed, const Dynamics& dyn, double half_skin, double* wall_now,
-                                    double* wall_sum, WallsView* walls, RigidStatus* st, cudaStream_t s, bool lean) {
+                                    double* wall_sum, WallsView* walls, RigidStatus* st, cudaStream_t s) {
   const int nb = blocks(p.n + std::max(1, n_walls * kWallStride), 128);
-  auto go = [&](auto fixed_c, auto lean_c) {
-    k_rigid_finish_kick_drift<decltype(fixed_c)::value, decltype(lean_c)::value>
-        <<<nb, 128, 0, s>>>(p, t, acc, n_walls, dyn, half_skin, wall_now, wall_sum, walls, st);
-  };
-  using T = std::true_type;
-  using F = std::false_type;
-  if (fixed) lean ? go(T{}, T{}) : go(T{}, F{});
-  else lean ? go(F{}, T{}) : go(F{}, F{});
+  if (fixed)
+    k_rigid_finish_kick_drift<true><<<nb, 128, 0, s>>>(p, t, acc, n_walls, dyn, half_skin, wall_now, wall_sum, walls, st);
+  else
+    k_rigid_finish_kick_drift<false><<<nb, 128, 0, s>>>(p, t, acc, n_walls, dyn, half_skin, wall_now, wall_sum, walls, st);
   CLAYDEM_CUDA_LAUNCH("k_rigid_finish_kick_drift");
 }
 
 void launch_rigid_pose_walls(const RigidPairsView& pv, const PlateletsView& p, double radius, double skin,
                              RigidStatus* st, const int2* items, int n_items, const TemplateView& t,
                              const WallsView* walls, const LawTable& law, const AccView& acc, bool fixed,
-                             cudaStream_t s, bool screen) {
+                             cudaStream_t s) {
   const int pose_blocks = blocks(pv.n, kWallThreads), nb = pose_blocks + n_items;
   if (nb == 0) return;
-  auto go = [&](auto fixed_c, auto screen_c) {
-    k_rigid_pose_walls<decltype(fixed_c)::value, decltype(screen_c)::value>
-        <<<nb, kWallThreads, 0, s>>>(pv, p, radius, skin, st, pose_blocks, items, t, walls, law, acc);
-  };
-  using T = std::true_type;
-  using F = std::false_type;
-  if (fixed) screen ? go(T{}, T{}) : go(T{}, F{});
-  else screen ? go(F{}, T{}) : go(F{}, F{});
+  if (fixed)
+    k_rigid_pose_walls<true><<<nb, kWallThreads, 0, s>>>(pv, p, radius, skin, st, pose_blocks, items, t, walls, law, acc);
+  else
+    k_rigid_pose_walls<false><<<nb, kWallThreads, 0, s>>>(pv, p, radius, skin, st, pose_blocks, items, t, walls, law, acc);
   CLAYDEM_CUDA_LAUNCH("k_rigid_pose_walls");
 }
 
@@ -573,20 +534,10 @@ void launch_rigid_pose(const RigidPairsView& pv, const PlateletsView& p, double 
 
 void launch_rigid_rows(const RigidRowsView& rv, const RigidPairsView& pv, const PlateletsView& p,
                        const TemplateView& t, const LawTable& law, const AccView& acc, bool fixed, bool energy,
-                       LawForm form, bool prefetch, cudaStream_t s, bool scatter, RigidStatus* st) {
+                       LawForm form, bool prefetch, cudaStream_t s) {
   if (rv.n == 0) return;
-  // Energy evaluations are rare (outputs, tests): only the plain loop is compiled for them, and without the scatter.
-  if (scatter) {
-    if (energy || !rv.pair_done || !rv.pair_rows || !st)
-      throw std::logic_error("launch_rigid_rows: the scatter form needs pair counts and a status, and no energy");
-    if (fixed) {
-      if (prefetch) rows_dispatch_law<true, false, true, true>(form, rv, pv, p, t, law, acc, s, st);
-      else rows_dispatch_law<true, false, false, true>(form, rv, pv, p, t, law, acc, s, st);
-    } else {
-      if (prefetch) rows_dispatch_law<false, false, true, true>(form, rv, pv, p, t, law, acc, s, st);
-      else rows_dispatch_law<false, false, false, true>(form, rv, pv, p, t, law, acc, s, st);
-    }
-  } else if (fixed) {
+  // Energy evaluations are rare (outputs, tests): only the plain loop is compiled for them.
+  if (fixed) {
     if (energy) rows_dispatch_law<true, true, false>(form, rv, pv, p, t, law, acc, s);
     else if (prefetch) rows_dispatch_law<true, false, true>(form, rv, pv, p, t, law, acc, s);
     else rows_dispatch_law<true, false, false>(form, rv, pv, p, t, law, acc, s);

@@ -14,33 +14,21 @@ namespace claydem::cuda {
 
 // Platelet i's accumulated sums as its force, torque and contact sum (cleared when clear), then (do_kick) the
 // kick of dt/2.
-// Platelet i's accumulated sums as its force, torque and contact sum (the accumulators cleared when clear), flagged
-// in st when non-finite or out of the fixed-point range. Shared by both finish forms.
 template <bool Fixed>
-__device__ __forceinline__ void take_accumulators(int i, const PlateletsView& p, const AccView& acc, bool clear,
-                                                  RigidStatus* st, Vec3& f, Vec3& tq) {
+__device__ __forceinline__ void finish_platelet(int i, const PlateletsView& p, const TemplateView& t, const AccView& acc,
+                                                bool do_kick, const Dynamics& dyn, bool clear, RigidStatus* st) {
   double a[7];
   long long* word = static_cast<long long*>(acc.plate) + static_cast<size_t>(i) * kAccStride;
   for (int k = 0; k < 7; ++k) {
     a[k] = Fixed ? word[k] * kFixedInv : reinterpret_cast<double*>(word)[k];
     if (clear) word[k] = 0;  // the next step's accumulators (0 is 0.0 too), so the step needs no memset
   }
-  f = Vec3{a[0], a[1], a[2]};
-  tq = Vec3{a[3], a[4], a[5]};
+  const Vec3 f{a[0], a[1], a[2]}, tq{a[3], a[4], a[5]};
   if (st && !isfinite(a[0] + a[1] + a[2] + a[3] + a[4] + a[5])) st->nonfinite = 1;
   if (Fixed && st && !(a[6] >= 0 && a[6] < kFixedSumLimit)) st->out_of_range = 1;
   p.force[i] = f;
   p.torque[i] = tq;
   p.contact[i] = a[6];
-}
-
-// Platelet i's accumulated sums as its force, torque and contact sum (cleared when clear), then (do_kick) the
-// kick of dt/2.
-template <bool Fixed>
-__device__ __forceinline__ void finish_platelet(int i, const PlateletsView& p, const TemplateView& t, const AccView& acc,
-                                                bool do_kick, const Dynamics& dyn, bool clear, RigidStatus* st) {
-  Vec3 f, tq;
-  take_accumulators<Fixed>(i, p, acc, clear, st, f, tq);
   if (do_kick) {
     Vec3 vel = p.vel[i], L = p.angmom[i];
     kick(vel, L, p.quat[i], f, tq, t.mass, t.inertia, dyn.gravity, dyn.damping, 0.5 * dyn.dt);
@@ -73,47 +61,18 @@ __device__ __forceinline__ void kick_drift_store(int i, const PlateletsView& p, 
   p.rot[i] = rotation_matrix(q);
 }
 
-// How far a platelet's centre x is from its rebuild position ref (0 for a non-finite state, which is flagged).
-__device__ __forceinline__ double centre_moved(const Vec3& x, const Vec3& ref, const Vec3& vel, const Vec3& L,
-                                              const Quat& q, RigidStatus* st) {
-  double moved = norm(x - ref);
-  if (!(moved < 1e300) || !isfinite(vel.x + vel.y + vel.z + L.x + L.y + L.z + q.w)) {
-    st->nonfinite = 1;
-    moved = 0;
-  }
-  return moved;
-}
-
 // Returns how far platelet i's centre is from its pose at the rebuild (0 for a non-finite state, which is flagged).
 __device__ __forceinline__ double rigid_kick_drift_platelet(int i, const PlateletsView& p, const TemplateView& t,
                                                             const Dynamics& dyn, RigidStatus* st) {
   Vec3 vel, L, x;
   Quat q;
   kick_drift_store(i, p, t, dyn, vel, L, x, q);
-  return centre_moved(x, p.ref_pos[i], vel, L, q, st);
-}
-
-// The fused step's per-platelet part: finish_platelet (do_kick, clear) followed by rigid_kick_drift_platelet, with
-// the state kept in registers between them. Every load is issued first, so the chain waits for memory once rather
-// than three times (the split form stores the force, velocity and angular momentum and loads them back); the values
-// are the same, in the same operations: the kick reads the force it would have loaded. (In fixed mode the force is
-// word * 2^-38, an exact product, so even a contraction of it into the kick's first addition, which the register
-// form allows and the memory round trip forbids, rounds the same.) GPUBackend.FusedStepIsTheSplitStep holds it.
-template <bool Fixed>
-__device__ __forceinline__ double finish_kick_drift_platelet(int i, const PlateletsView& p, const TemplateView& t,
-                                                             const AccView& acc, const Dynamics& dyn,
-                                                             RigidStatus* st) {
-  Vec3 vel = p.vel[i], L = p.angmom[i], x = p.pos[i];
-  Quat q = p.quat[i];
-  const Vec3 ref = p.ref_pos[i];
-  Vec3 f, tq;
-  take_accumulators<Fixed>(i, p, acc, true, st, f, tq);
-  kick(vel, L, q, f, tq, t.mass, t.inertia, dyn.gravity, dyn.damping, 0.5 * dyn.dt);  // step n's second half
-  kick(vel, L, q, f, tq, t.mass, t.inertia, dyn.gravity, dyn.damping, 0.5 * dyn.dt);  // step n + 1's first half
-  drift(x, q, L, vel, t.inertia, dyn.dt);
-  p.vel[i] = vel; p.angmom[i] = L; p.pos[i] = x; p.quat[i] = q;
-  p.rot[i] = rotation_matrix(q);
-  return centre_moved(x, ref, vel, L, q, st);
+  double moved = norm(x - p.ref_pos[i]);
+  if (!(moved < 1e300) || !isfinite(vel.x + vel.y + vel.z + L.x + L.y + L.z + q.w)) {
+    st->nonfinite = 1;
+    moved = 0;
+  }
+  return moved;
 }
 
 // The platens move before the forces of the step, as in the sphere path (there on the host). Explicit roundings:
@@ -249,24 +208,8 @@ __device__ __forceinline__ void wall_item_spheres(const WallsView& walls, int w,
   }
 }
 
-// True when no sphere of platelet pl can be within the cutoff of wall w at its present pose: the whole item is
-// skipped before any template record is read. Items are listed at a rebuild by the bounding sphere (plus skin), so
-// most of them touch nothing at a given step: a platelet lying flat a few layers above the floor is within its
-// bounding radius of it but 20 sphere radii away. The bound (platelet_wall_gap_bound, claydem/system.hpp; tested
-// against every sphere on the CPU in WallScreen.*) uses the body-frame cylinder that holds every sphere centre. With
-// the screen's 1e-9 um margin on top, every sphere of a skipped item would also have failed the per-sphere screen,
-// so the sums are unchanged bit for bit.
-__device__ __forceinline__ bool wall_item_surely_apart(const WallsView& walls, int w, const PlateletsView& p, int pl,
-                                                       const TemplateView& t, const LawTable& law) {
-  constexpr double kItemMargin = 2e-9;  // twice the per-sphere screen's margin
-  return platelet_wall_gap_bound(walls.type[w], walls.point[w], walls.normal[w], walls.radius[w], p.rot[pl],
-                                 p.pos[pl], t.extent_xy, t.extent_z, t.max_radius) >=
-         law.shape.cutoff + kItemMargin;
-}
-
-// Every thread of the block calls it, with blockDim.x == kWallThreads. Screen: the whole-item screen first (the lean
-// step's; the other forms run without it, as before it existed).
-template <bool Fixed, bool Energy, bool Screen = false>
+// Every thread of the block calls it, with blockDim.x == kWallThreads.
+template <bool Fixed, bool Energy>
 __device__ __forceinline__ void wall_item_forces(int item, const int2* items, const PlateletsView& p,
                                                  const TemplateView& t, const WallsView* walls_dev,
                                                  const LawTable& law, const AccView& acc) {
@@ -275,8 +218,6 @@ __device__ __forceinline__ void wall_item_forces(int item, const int2* items, co
   const int lane = lane_id(), warp = static_cast<int>(threadIdx.x) / kWarpSize;
   const int w = items[item].x, pl = items[item].y;
   const WallsView& walls = *walls_dev;
-  // Block-uniform: every thread reads the same pose and wall, so all return here together (before the barrier).
-  if (Screen && wall_item_surely_apart(walls, w, p, pl, t, law)) return;
   double v[kWallValues] = {0, 0, 0, 0, 0, 0, 0, 0, 0};  // v[7]: sum of f, v[8]: energy
   unsigned hits = 0, clamped = 0;
   if (walls.type[w] == 0)

@@ -57,6 +57,20 @@ for stage in $STAGES; do
         --section SpeedOfLight "$BIN/claydem" run "$ROOT/cases/ci/${NCU_CASE:-D}.toml" --out "/tmp/ncu_$name" \
         --resume "/tmp/ncu_$name" --backend cuda --max-hours 0.01 "${size_args[@]}" > "$LOGS/reduced_kernels.log" 2>&1
       kernel_table "$LOGS/reduced_kernels.log" ;;
+    reduced_deep)  # one launch of each step kernel of a reduced run in depth: occupancy, waves, stall reasons, and
+                   # the source lines that stall (kernels: NCU_DEEP, a regex; the same resumed run as reduced_kernels)
+      source "$ROOT/scripts/gpu/carry_run.sh"
+      size_variant "${NCU_CASE:-D}" "${NCU_SEED:-11}"
+      rm -rf "/tmp/deep_$name" && cp -r "$ROOT/bench/study_runs/reduced_gpu/$name" "/tmp/deep_$name"
+      from_stage_end "/tmp/deep_$name" "$name" "${NCU_POINT:-}"
+      timeout 300 ncu --clock-control none --kernel-name regex:"${NCU_DEEP:-k_rigid_(pose_walls|rows|scatter|finish)}" \
+        --launch-skip ${NCU_SKIP:-3000} --launch-count ${NCU_COUNT:-4} --import-source yes \
+        --section SpeedOfLight --section LaunchStats --section Occupancy --section SchedulerStats \
+        --section WarpStateStats --section SourceCounters --section ComputeWorkloadAnalysis \
+        "$BIN/claydem" run "$ROOT/cases/ci/${NCU_CASE:-D}.toml" --out "/tmp/deep_$name" \
+        --resume "/tmp/deep_$name" --backend cuda --max-hours 0.01 "${size_args[@]}" > "$LOGS/reduced_deep.log" 2>&1
+      grep -E "^  [a-z].*k_|Duration|Registers Per|Waves Per SM|Achieved Occupancy|Theoretical Occupancy|Block Limit|Issued Warp|No Eligible|Warp Cycles Per Issued|Stall" \
+        "$LOGS/reduced_deep.log" | head -120 ;;
     ab)  # the same-card baseline: a kept reduced run resumed for AB_SECONDS by the earlier binaries (FALLBACK_BUNDLE)
          # and by these, one after the other; steps done and the run.log ledger of each. AB_POINT: resume from a kept
          # stage end, bench/study_runs/ab/<name>_<AB_POINT>.ckp (the kept runs are finished: their last checkpoint
