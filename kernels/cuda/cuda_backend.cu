@@ -96,7 +96,6 @@ class CudaBackend final : public Backend {
     return RigidPairsView{n_pairs_, pair_ij_.get(), pair_shift_.get(), pair_ref_q_.get(), pair_ref_t_.get(),
                           pair_pose_.get(), pair_acc_.get()};
   }
-  PlateletPairsView platelet_pairs_view() const { return PlateletPairsView{plate_pair_start_.get(), plate_pair_entry_.get()}; }
   RigidRowsView rows_view() const {
     RigidRowsView v{n_rows_, rows_.get(), rnbr_.get()};
     if (opt_.rows_entries) v.n_entries = n_entries_, v.entry_row = entry_row_.get(), v.entry_b = entry_b_.get();
@@ -212,7 +211,6 @@ class CudaBackend final : public Backend {
   DeviceArray<unsigned long long> pair_keys_, pair_keys_sorted_, narrow_counters_;
   DeviceArray<int> pair_vals_, pair_vals_sorted_, pair_rows_, row_offset_;
   DeviceArray<unsigned> pair_count_;
-  DeviceArray<int> plate_pair_start_, plate_pair_entry_;  // PlateletPairsView (the fused step's gather)
   DeviceArray<Quat> pair_ref_q_;
   DeviceArray<RelPose> pair_pose_;
   DeviceArray<long long> pair_acc_;
@@ -772,20 +770,6 @@ void CudaBackend::rebuild_rigid() {
     }
   }
 
-  // Each platelet's pairs with rows, in pair order (the fused step gathers them instead of a scatter kernel).
-  {
-    std::vector<int> start(n_ + 1, 0), entry;
-    for (int k = 0; k < nP; ++k)
-      if (prows[k] > 0) ++start[pij[k].x + 1], ++start[pij[k].y + 1];
-    for (int i = 0; i < n_; ++i) start[i + 1] += start[i];
-    entry.resize(std::max(start[n_], 1));
-    std::vector<int> fill(start.begin(), start.end() - 1);
-    for (int k = 0; k < nP; ++k)
-      if (prows[k] > 0) entry[fill[pij[k].x]++] = k << 1, entry[fill[pij[k].y]++] = k << 1 | 1;
-    plate_pair_start_.upload(start.data(), start.size(), stream_);
-    plate_pair_entry_.upload(entry.data(), entry.size(), stream_);
-  }
-
   // Active platelets (the CPU backend's definition: a listed sphere pair or a sphere near a wall), wall items.
   std::vector<unsigned char> active(n_, 0);
   for (int k = 0; k < nP; ++k)
@@ -826,9 +810,9 @@ void CudaBackend::evaluate_rigid(bool energy) {
 // scatter, walls, finish + kick. No memset: the finish kernel clears the accumulators it has read. (The wall forces
 // need only the drifted poses, but on a parallel graph branch, a second stream forked and joined per step, a
 // reduced step took 63 us instead of 54: session 13, H100, the same checkpoint.) Fused (the default): the same
-// parts in three kernels a step, poses + walls, rows, and the pairs' gather + finish + the next step's kick + drift
-// (one kick + drift before the first step; the last step scatters and finishes as the split one): a reduced step
-// is six small kernels in series, each mostly latency. Bitwise the split step in fixed mode (FusedStepIsTheSplitStep).
+// parts in four kernels a step, poses + walls, rows, scatter, and finish + the next step's kick + drift (one kick +
+// drift before the first step, one finish after the last): a reduced step is six small kernels in series, each
+// mostly latency.
 void CudaBackend::enqueue_rigid_steps(int m, const Dynamics& dyn) {
   const PlateletsView pv = plate_view();
   const TemplateView tv = tmpl_view();
@@ -842,12 +826,6 @@ void CudaBackend::enqueue_rigid_steps(int m, const Dynamics& dyn) {
       launch_rigid_pose_walls(rp, pv, radius, rigid_skin_, status_.get(), wall_items_.get(), n_wall_items_, tv,
                               walls_dev_.get(), setup_.law, av, fixed(), stream_);
       launch_rows(rp, pv, tv, av, false);
-      if (k + 1 < m) {  // the pairs are gathered by the finish (+ the next kick + drift)
-        launch_rigid_finish_kick_drift(pv, tv, av, n_walls, fixed(), dyn, 0.5 * rigid_skin_, wall_now_.get(),
-                                       wall_sum_.get(), walls_dev_.get(), status_.get(), rp, platelet_pairs_view(),
-                                       stream_);
-        continue;
-      }
       launch_rigid_scatter(rp, pv, av, fixed(), status_.get(), stream_);
     } else {
       launch_rigid_pose(rp, pv, radius, rigid_skin_, status_.get(), stream_);
@@ -855,6 +833,11 @@ void CudaBackend::enqueue_rigid_steps(int m, const Dynamics& dyn) {
       launch_rigid_scatter(rp, pv, av, fixed(), status_.get(), stream_);
       launch_wall_forces(wall_items_.get(), n_wall_items_, pv, tv, walls_dev_.get(), setup_.law, av, fixed(), false,
                          stream_);
+    }
+    if (opt_.fused_step && k + 1 < m) {
+      launch_rigid_finish_kick_drift(pv, tv, av, n_walls, fixed(), dyn, 0.5 * rigid_skin_, wall_now_.get(),
+                                     wall_sum_.get(), walls_dev_.get(), status_.get(), stream_);
+      continue;
     }
     launch_finish(pv, tv, av, n_walls, fixed(), true, dyn, true, wall_now_.get(), wall_sum_.get(), nullptr, stream_,
                   true, status_.get());

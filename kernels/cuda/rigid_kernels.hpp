@@ -28,13 +28,6 @@ struct RigidPairsView {
   void* acc;         // n x kPairStride (long long in fixed mode, double otherwise)
 };
 
-// Each platelet's pairs that have rows, for the fused step's gather (k_rigid_finish_kick_drift): platelet i's are
-// entry[start[i] .. start[i + 1]), each pair << 1 | (1 when i is the pair's j), in pair order; built at a rebuild.
-struct PlateletPairsView {
-  const int* start;  // n + 1
-  const int* entry;
-};
-
 struct RigidRowsView {
   int n;                      // rows
   int4* row;                  // (pair, template record of a, first record of j's variant, partners)
@@ -88,12 +81,11 @@ void launch_narrow(bool fill, const RigidPairsView& pv, const PlateletsView& p, 
                    const RigidRowsView& out, unsigned long long* counters, cudaStream_t s);
 void launch_rigid_kick_drift(const PlateletsView& p, const TemplateView& t, const Dynamics& dyn, double half_skin,
                              WallsView* walls, const AccView& acc, RigidStatus* st, cudaStream_t s);
-// The fused step (backend.cuda.step = "fused"): step n's pair gather and finish with step n + 1's kick + drift in
-// one kernel, and the relative poses with the wall items in one kernel (rigid_pairs.cu).
+// The fused step (backend.cuda.step = "fused"): step n's finish with step n + 1's kick + drift in one kernel, and
+// the relative poses with the wall items in one kernel (rigid_pairs.cu).
 void launch_rigid_finish_kick_drift(const PlateletsView& p, const TemplateView& t, const AccView& acc, int n_walls,
                                     bool fixed, const Dynamics& dyn, double half_skin, double* wall_now,
-                                    double* wall_sum, WallsView* walls, RigidStatus* st, const RigidPairsView& pv,
-                                    const PlateletPairsView& pp, cudaStream_t s);
+                                    double* wall_sum, WallsView* walls, RigidStatus* st, cudaStream_t s);
 void launch_rigid_pose_walls(const RigidPairsView& pv, const PlateletsView& p, double radius, double skin,
                              RigidStatus* st, const int2* items, int n_items, const TemplateView& t,
                              const WallsView* walls, const LawTable& law, const AccView& acc, bool fixed,

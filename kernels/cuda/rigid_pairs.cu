@@ -186,6 +186,30 @@ __global__ void k_rigid_kick_drift(PlateletsView p, TemplateView t, Dynamics dyn
   record_centre_bound(moved, half_skin, st);
 }
 
+// The fused step's per-platelet kernel: step n's finish (accumulators -> forces, second half kick) and step
+// n + 1's kick + drift, the same parts in the same order as k_finish followed by k_rigid_kick_drift. Threads past
+// the platelets: the wall values (finish) and, on the first of them, the out-of-range check of step n before the
+// platens move and the counters clear for step n + 1.
+template <bool Fixed>
+__global__ void k_rigid_finish_kick_drift(PlateletsView p, TemplateView t, AccView acc, int n_walls, Dynamics dyn,
+                                          double half_skin, double* wall_now, double* wall_sum, WallsView* walls,
+                                          RigidStatus* st) {
+  const int i = blockIdx.x * blockDim.x + threadIdx.x;
+  double moved = 0;
+  if (i < p.n) {
+    finish_platelet<Fixed>(i, p, t, acc, true, dyn, true, st);
+    moved = rigid_kick_drift_platelet(i, p, t, dyn, st);
+  } else {
+    const int k = i - p.n;
+    if (k < n_walls * kWallStride) finish_wall_value<Fixed>(k, acc, wall_now, wall_sum, true, true);
+    if (k == 0) {
+      if (Fixed && acc.counters[3]) st->out_of_range = 1;
+      move_platens(walls, dyn, acc);
+    }
+  }
+  record_centre_bound(moved, half_skin, st);
+}
+
 __global__ void k_rigid_pose(RigidPairsView pv, PlateletsView p, double radius, double skin, RigidStatus* st) {
   const int k = blockIdx.x * blockDim.x + threadIdx.x;
   record_pair_bound(k < pv.n ? rigid_pose_pair(k, pv, p, radius) : 0.0, skin, st);
@@ -333,13 +357,10 @@ __global__ void __launch_bounds__(256) k_rigid_entries(RigidRowsView rv, RigidPa
   commit_warp_sums<Fixed, Energy>(key, v, pv.acc, kPairStride, hits, clamped, energy, acc);
 }
 
-// Platelet pair k's summed template-pair forces, rotated to the world frame: false when the pair has no sphere pair
-// within the cutoff (it adds nothing). vi / vj: what platelet i / j receives (the pair is summed in i's frame);
-// range: set when a value is beyond the fixed-point range. One function for the scatter kernel and the fused
-// finish's gather, so both add the same values.
 template <bool Fixed>
-__device__ __forceinline__ bool pair_world_values(int k, const RigidPairsView& pv, const PlateletsView& p,
-                                                  double (&vi)[7], double (&vj)[7], bool& range) {
+__global__ void k_rigid_scatter(RigidPairsView pv, PlateletsView p, AccView acc, RigidStatus* st) {
+  const int k = blockIdx.x * blockDim.x + threadIdx.x;
+  if (k >= pv.n) return;
   double s[7];
   if (Fixed) {
     const long long* a = static_cast<const long long*>(pv.acc) + static_cast<size_t>(k) * kPairStride;
@@ -348,33 +369,19 @@ __device__ __forceinline__ bool pair_world_values(int k, const RigidPairsView& p
     const double* a = static_cast<const double*>(pv.acc) + static_cast<size_t>(k) * kPairStride;
     for (int c = 0; c < 7; ++c) s[c] = a[c];
   }
-  if (s[6] == 0.0) return false;  // no sphere pair of this platelet pair within the cutoff
+  if (s[6] == 0.0) return;  // no sphere pair of this platelet pair within the cutoff
   const int2 ij = pv.ij[k];
   const Mat3 Ri = p.rot[ij.x];
   const Vec3 F{s[0], s[1], s[2]}, tau{s[3], s[4], s[5]};
   const Vec3 Fw = Ri * F, ti = Ri * tau, tj = Ri * partner_torque(tau, F, pv.pose[k].t);
-  vi[0] = Fw.x; vi[1] = Fw.y; vi[2] = Fw.z; vi[3] = ti.x; vi[4] = ti.y; vi[5] = ti.z; vi[6] = s[6];
-  vj[0] = -Fw.x; vj[1] = -Fw.y; vj[2] = -Fw.z; vj[3] = tj.x; vj[4] = tj.y; vj[5] = tj.z; vj[6] = s[6];
-  if (Fixed) {
-    bool out = s[6] < 0;
-    for (int c = 0; c < 7; ++c) out |= !(fabs(vi[c]) < kFixedLimit) || !(fabs(vj[c]) < kFixedLimit);
-    range |= out;
-  }
-  return true;
-}
-
-template <bool Fixed>
-__global__ void k_rigid_scatter(RigidPairsView pv, PlateletsView p, AccView acc, RigidStatus* st) {
-  const int k = blockIdx.x * blockDim.x + threadIdx.x;
-  if (k >= pv.n) return;
-  double vi[7], vj[7];
-  bool range = false;
-  if (!pair_world_values<Fixed>(k, pv, p, vi, vj, range)) return;
-  const int2 ij = pv.ij[k];
+  const double vi[7] = {Fw.x, Fw.y, Fw.z, ti.x, ti.y, ti.z, s[6]};
+  const double vj[7] = {-Fw.x, -Fw.y, -Fw.z, tj.x, tj.y, tj.z, s[6]};
   if (Fixed) {
     unsigned long long* ai = static_cast<unsigned long long*>(acc.plate) + static_cast<size_t>(ij.x) * kAccStride;
     unsigned long long* aj = static_cast<unsigned long long*>(acc.plate) + static_cast<size_t>(ij.y) * kAccStride;
+    bool range = s[6] < 0;
     for (int c = 0; c < 7; ++c) {
+      range |= !(fabs(vi[c]) < kFixedLimit) || !(fabs(vj[c]) < kFixedLimit);
       atomicAdd(ai + c, static_cast<unsigned long long>(to_fixed(vi[c])));
       atomicAdd(aj + c, static_cast<unsigned long long>(to_fixed(vj[c])));
     }
@@ -387,58 +394,6 @@ __global__ void k_rigid_scatter(RigidPairsView pv, PlateletsView p, AccView acc,
       atomicAdd(aj + c, vj[c]);
     }
   }
-}
-
-// The fused step's per-platelet kernel: step n's platelet pairs gathered, its finish (accumulators -> forces,
-// second half kick) and step n + 1's kick + drift, the same parts on the same values as k_rigid_scatter, k_finish
-// and k_rigid_kick_drift. One warp per platelet: its lanes take the platelet's pairs (PlateletPairsView), each
-// pair's values as the scatter forms them (pair_world_values), and the warp's integer sums are what the scatter's
-// atomics would have added (integer sums are order-free: the same bits in fixed mode); lane 0 adds them to the
-// wall items' sums and runs the platelet's chain. The scatter kernel is gone from the step (4.4 us of a reduced
-// step, ncu, H100, session 17). Warps past the platelets: the wall values (finish) and, on the first of their
-// threads, the out-of-range check of step n before the platens move and the counters clear for step n + 1.
-template <bool Fixed>
-__global__ void k_rigid_finish_kick_drift(PlateletsView p, TemplateView t, AccView acc, int n_walls, Dynamics dyn,
-                                          double half_skin, double* wall_now, double* wall_sum, WallsView* walls,
-                                          RigidStatus* st, RigidPairsView pv, PlateletPairsView pp) {
-  const int lane = lane_id();
-  const int i = static_cast<int>((blockIdx.x * blockDim.x + threadIdx.x) / kWarpSize);
-  double moved = 0;
-  if (i < p.n) {
-    using Acc = typename std::conditional<Fixed, unsigned long long, double>::type;
-    Acc sum[7] = {0, 0, 0, 0, 0, 0, 0};
-    bool range = false;
-    for (int e = pp.start[i] + lane; e < pp.start[i + 1]; e += kWarpSize) {
-      const int code = pp.entry[e];  // pair << 1 | (1 when this platelet is the pair's j)
-      double vi[7], vj[7];
-      if (!pair_world_values<Fixed>(code >> 1, pv, p, vi, vj, range)) continue;
-      const bool as_j = code & 1;
-#pragma unroll
-      for (int c = 0; c < 7; ++c) {
-        const double v = as_j ? vj[c] : vi[c];
-        if (Fixed) sum[c] += static_cast<unsigned long long>(to_fixed(v));
-        else sum[c] += v;
-      }
-    }
-    if (warp_any(range) && lane == 0) st->out_of_range = 1;
-#pragma unroll
-    for (int c = 0; c < 7; ++c)
-      for (int o = kWarpSize / 2; o > 0; o >>= 1) sum[c] += warp_shfl_down(sum[c], o);
-    if (lane == 0) {
-      Acc* word = static_cast<Acc*>(acc.plate) + static_cast<size_t>(i) * kAccStride;
-      for (int c = 0; c < 7; ++c) word[c] += sum[c];  // only this warp touches platelet i's sums now
-      finish_platelet<Fixed>(i, p, t, acc, true, dyn, true, st);
-      moved = rigid_kick_drift_platelet(i, p, t, dyn, st);
-    }
-  } else {
-    const int k = (i - p.n) * kWarpSize + lane;
-    if (k < n_walls * kWallStride) finish_wall_value<Fixed>(k, acc, wall_now, wall_sum, true, true);
-    if (k == 0) {
-      if (Fixed && acc.counters[3]) st->out_of_range = 1;
-      move_platens(walls, dyn, acc);
-    }
-  }
-  record_centre_bound(moved, half_skin, st);
 }
 
 __global__ void k_pack_mirror(PlateletsView p, const double* wall_now, const double* wall_sum,
@@ -550,16 +505,12 @@ void launch_rigid_kick_drift(const PlateletsView& p, const TemplateView& t, cons
 
 void launch_rigid_finish_kick_drift(const PlateletsView& p, const TemplateView& t, const AccView& acc, int n_walls,
                                     bool fixed, const Dynamics& dyn, double half_skin, double* wall_now,
-                                    double* wall_sum, WallsView* walls, RigidStatus* st, const RigidPairsView& pv,
-                                    const PlateletPairsView& pp, cudaStream_t s) {
-  const int warps = p.n + blocks(std::max(1, n_walls * kWallStride), kWarpSize);
-  const int nb = blocks(static_cast<long long>(warps) * kWarpSize, 128);
+                                    double* wall_sum, WallsView* walls, RigidStatus* st, cudaStream_t s) {
+  const int nb = blocks(p.n + std::max(1, n_walls * kWallStride), 128);
   if (fixed)
-    k_rigid_finish_kick_drift<true>
-        <<<nb, 128, 0, s>>>(p, t, acc, n_walls, dyn, half_skin, wall_now, wall_sum, walls, st, pv, pp);
+    k_rigid_finish_kick_drift<true><<<nb, 128, 0, s>>>(p, t, acc, n_walls, dyn, half_skin, wall_now, wall_sum, walls, st);
   else
-    k_rigid_finish_kick_drift<false>
-        <<<nb, 128, 0, s>>>(p, t, acc, n_walls, dyn, half_skin, wall_now, wall_sum, walls, st, pv, pp);
+    k_rigid_finish_kick_drift<false><<<nb, 128, 0, s>>>(p, t, acc, n_walls, dyn, half_skin, wall_now, wall_sum, walls, st);
   CLAYDEM_CUDA_LAUNCH("k_rigid_finish_kick_drift");
 }
 
