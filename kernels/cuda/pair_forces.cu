@@ -134,9 +134,8 @@ __global__ void __launch_bounds__(256) k_pair_forces(SpheresView sp, PlateletsVi
   commit_warp_sums<Fixed, Energy>(key, v, acc.plate, kAccStride, hits, clamped, energy, acc);
 }
 
-// 4 blocks per SM as k_rigid_pose_walls (64 registers); the energy form, rare, unbounded (it would spill 400 bytes).
 template <bool Fixed, bool Energy>
-__global__ void __launch_bounds__(kWallThreads, Energy ? 1 : 4) k_wall_forces(const int2* items, int n_items, PlateletsView p,
+__global__ void __launch_bounds__(kWallThreads) k_wall_forces(const int2* items, int n_items, PlateletsView p,
                                                               TemplateView t, const WallsView* walls_dev,
                                                               LawTable law, AccView acc) {
   if (static_cast<int>(blockIdx.x) >= n_items) return;  // the whole block leaves together

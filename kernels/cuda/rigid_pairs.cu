@@ -217,11 +217,9 @@ __global__ void k_rigid_pose(RigidPairsView pv, PlateletsView p, double radius, 
 
 // The fused step's pose kernel: the relative poses (the first pose_blocks blocks) beside the wall items (one
 // block each after them); both need only the drifted platelets, and a separate wall kernel waited for the pairs'
-// scatter (on a forked graph branch it cost more than it saved: session 13). Block-uniform branch. Held to 64
-// registers, 4 blocks of 256 per SM (spilling 64 bytes): at 80 registers (3 per SM) a loaded reduced sample's 398
-// blocks were one wave and a partial wave of 2 blocks (ncu, reduced D at its 20 kPa target, H100, session 17).
+// scatter (on a forked graph branch it cost more than it saved: session 13). Block-uniform branch.
 template <bool Fixed>
-__global__ void __launch_bounds__(kWallThreads, 4) k_rigid_pose_walls(RigidPairsView pv, PlateletsView p, double radius,
+__global__ void __launch_bounds__(kWallThreads, 3) k_rigid_pose_walls(RigidPairsView pv, PlateletsView p, double radius,
                                                                    double skin, RigidStatus* st, int pose_blocks,
                                                                    const int2* items, TemplateView t,
                                                                    const WallsView* walls, LawTable law, AccView acc) {

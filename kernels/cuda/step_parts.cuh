@@ -162,28 +162,25 @@ __device__ __forceinline__ void wall_item_spheres(const WallsView& walls, int w,
                                                   const TemplateView& t, const LawTable& law, double (&v)[9],
                                                   unsigned& hits, unsigned& clamped) {
   constexpr double kScreenMargin = 1e-9;
+  const Vec3 wp = walls.point[w], wn = walls.normal[w];
+  const double wr = walls.radius[w];
+  const Mat3 R = p.rot[pl];
+  const Vec3 x0 = p.pos[pl];
+  const double4_32a* o4 = t.off4 + p.offset_base[pl];  // offset and signed radius in one 32-byte record
   const double reach = law.shape.cutoff + kScreenMargin;
   Vec3 a, b;  // plane: the normal in the body frame (a); cylinder: the world x and y rows of R (a, b)
   double ca, cb;  // plane: the centre's distance (ca); cylinder: the centre's x and y from the axis
-  double inner0;  // cylinder: the wall radius less the reach (a sphere's radius is taken off per sphere)
-  {
-    const Mat3 R = p.rot[pl];
-    const Vec3 x0 = p.pos[pl], wp = walls.point[w];
-    if (Plane) {
-      const Vec3 wn = walls.normal[w];
-      a = transpose_mul(R, wn);
-      ca = dot(x0 - wp, wn);
-      b = Vec3{0, 0, 0};
-      cb = inner0 = 0;
-    } else {
-      a = Vec3{R.m[0], R.m[1], R.m[2]};
-      b = Vec3{R.m[3], R.m[4], R.m[5]};
-      ca = x0.x - wp.x;
-      cb = x0.y - wp.y;
-      inner0 = walls.radius[w] - reach;
-    }
+  if (Plane) {
+    a = transpose_mul(R, wn);
+    ca = dot(x0 - wp, wn);
+    b = Vec3{0, 0, 0};
+    cb = 0;
+  } else {
+    a = Vec3{R.m[0], R.m[1], R.m[2]};
+    b = Vec3{R.m[3], R.m[4], R.m[5]};
+    ca = x0.x - wp.x;
+    cb = x0.y - wp.y;
   }
-  const double4_32a* o4 = t.off4 + p.offset_base[pl];  // offset and signed radius in one 32-byte record
   for (int s = threadIdx.x; s < t.n; s += kWallThreads) {
     const double4_32a A = o4[s];
     const Vec3 off{A.x, A.y, A.z};
@@ -191,17 +188,13 @@ __device__ __forceinline__ void wall_item_spheres(const WallsView& walls, int w,
     if (Plane) {
       if (ca + dot(a, off) - rs >= reach) continue;
     } else {
-      const double inner = inner0 - rs;
+      const double inner = wr - rs - reach;
       const double dx = ca + dot(a, off), dy = cb + dot(b, off);
       if (inner > 0 && dx * dx + dy * dy < inner * inner) continue;
     }
-    // Past the screen (few spheres): the pose and the wall are loaded again here (L1 hits) rather than held in
-    // registers through the loop, so the kernel fits 64 registers (4 blocks of 256 per SM) without spilling.
-    const Mat3 R = p.rot[pl];
     const Vec3 o = R * off;
     Vec3 dir;
-    const double r = wall_separation(Plane ? 0 : 1, walls.point[w], walls.normal[w], walls.radius[w], p.pos[pl] + o,
-                                     rs, dir);
+    const double r = wall_separation(Plane ? 0 : 1, wp, wn, wr, x0 + o, rs, dir);
     if (r >= law.shape.cutoff) continue;
     clamped += r < law.shape.r_min;
     const LawCoeffs& c = law.wall_coeffs(A.w < 0 ? kEdge : kFace);
