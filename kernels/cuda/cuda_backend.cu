@@ -43,6 +43,8 @@ class CudaBackend final : public Backend {
     CLAYDEM_CUDA(cudaSetDevice(o.device));
     CLAYDEM_CUDA(cudaStreamCreateWithFlags(&stream_, cudaStreamNonBlocking));
     CLAYDEM_CUDA(cudaMallocHost(&pinned_, 64 * sizeof(unsigned long long)));
+    CLAYDEM_CUDA(cudaEventCreate(&batch_start_));
+    CLAYDEM_CUDA(cudaEventCreate(&batch_end_));
     cudaDeviceProp prop;
     CLAYDEM_CUDA(cudaGetDeviceProperties(&prop, o.device));
     device_name_ = prop.name;
@@ -53,6 +55,8 @@ class CudaBackend final : public Backend {
       if (g.exec) cudaGraphExecDestroy(g.exec);
     cudaFreeHost(pinned_);
     if (mirror_host_) cudaFreeHost(mirror_host_);
+    cudaEventDestroy(batch_start_);
+    cudaEventDestroy(batch_end_);
     cudaStreamDestroy(stream_);
   }
 
@@ -263,10 +267,12 @@ class CudaBackend final : public Backend {
   // Host wall-time ledger (time_ledger()): seconds and counts per category since creation.
   struct Ledger {
     double advance = 0, batches = 0, replay = 0, rebuild = 0, capture = 0, report = 0, transfer = 0, scale = 0;
+    double batches_gpu = 0;  // the batches' device time, from events around them (the rest is the host's share)
     long long graph_launches = 0, captures = 0, updates_failed = 0, rebuilds = 0,
               advance_calls = 0, reports = 0, transfers = 0, scales = 0, lookahead_rebuilds = 0,
               wall_rebuilds = 0, replay_rebuilds = 0, skin_changes = 0;
   } ledger_;
+  cudaEvent_t batch_start_ = nullptr, batch_end_ = nullptr;  // around each batch's kernels (Ledger::batches_gpu)
   bool status_nonfinite_ = false, status_range_ = false;
 };
 
@@ -977,9 +983,14 @@ void CudaBackend::advance_rigid(int n_steps, const Dynamics& dyn) {
     }
     const std::vector<Wall> walls_before = walls_;
     auto tb = Clock::now();
+    CLAYDEM_CUDA(cudaEventRecord(batch_start_, stream_));
     run_rigid_batch(m, dyn);
+    CLAYDEM_CUDA(cudaEventRecord(batch_end_, stream_));
     RigidStatus st = read_status();
     ledger_.batches += std::chrono::duration<double>(Clock::now() - tb).count();
+    float gpu_ms = 0;
+    CLAYDEM_CUDA(cudaEventElapsedTime(&gpu_ms, batch_start_, batch_end_));  // both done: read_status synchronised
+    ledger_.batches_gpu += 1e-3 * gpu_ms;
     double pb, cb;
     bounds(st, pb, cb);
     if (st.violation) {
@@ -1157,6 +1168,7 @@ std::string CudaBackend::time_ledger() const {
   if (rigid_) {
     line("  batches (launch + status)", l.batches, batches, "batches");
     line("    of them graph launches", 0.0, l.graph_launches, "launches");
+    line("    on the GPU (events)", l.batches_gpu, batches, "batches");
     line("    captures (+ exec update)", l.capture, l.captures, "captures");
     line("  replays (step by step)", l.replay, replays_, "replays");
   }

@@ -79,9 +79,13 @@ for stage in $STAGES; do
       size_variant "${AB_CASE:-F}" "${AB_SEED:-11}"
       rm -rf /tmp/ab_old && mkdir -p /tmp/ab_old && tar -C /tmp/ab_old -xf "$ROOT/${FALLBACK_BUNDLE:?ab needs FALLBACK_BUNDLE}"
       # AB_SPLIT=1: a third run, these binaries with CLAYDEM_GPU_STEP=split (the step's kernels unfused).
-      # AB_NEW_STEP=lean: the "new" run with CLAYDEM_GPU_STEP=lean (the opt-in three-kernel step).
-      for which in old new ${AB_SPLIT:+split}; do
-        bin=$BIN; [[ $which == old ]] && bin=/tmp/ab_old/bin
+      # AB_NEW_STEP=<form>: the "new" run with CLAYDEM_GPU_STEP=<form>. AB_EXTRA_BUNDLE: a fourth run, the binaries
+      # of another tarball (e.g. an intermediate commit, to tell two changes' shares apart).
+      if [[ -n ${AB_EXTRA_BUNDLE:-} ]]; then
+        rm -rf /tmp/ab_extra && mkdir -p /tmp/ab_extra && tar -C /tmp/ab_extra -xf "$ROOT/$AB_EXTRA_BUNDLE"
+      fi
+      for which in old new ${AB_SPLIT:+split} ${AB_EXTRA_BUNDLE:+extra}; do
+        bin=$BIN; [[ $which == old ]] && bin=/tmp/ab_old/bin; [[ $which == extra ]] && bin=/tmp/ab_extra/bin
         unset CLAYDEM_GPU_STEP
         [[ $which == split ]] && export CLAYDEM_GPU_STEP=split
         [[ $which == new && -n ${AB_NEW_STEP:-} ]] && export CLAYDEM_GPU_STEP=$AB_NEW_STEP
@@ -91,7 +95,7 @@ for stage in $STAGES; do
           "$ROOT/cases/ci/${AB_CASE:-F}.toml" --out "/tmp/ab_$name" --resume "/tmp/ab_$name" --backend cuda \
           --max-hours "$(python3 -c "print(${AB_SECONDS:-45}/3600)")" "${size_args[@]}" > "$LOGS/ab_$which.log" 2>&1
         echo "ab $which ($bin): exit $?"
-        grep -E "resuming .* at step|checkpoint written|advance \(all\)|batches \(|captures|report\(\)|download\(\)" "$LOGS/ab_$which.log"
+        grep -E "resuming .* at step|checkpoint written|advance \(all\)|batches \(|on the GPU|captures|rebuilds \(|report\(\)|download\(\)" "$LOGS/ab_$which.log"
       done
       unset CLAYDEM_GPU_STEP ;;
     ncu)  # the limiter of the rigid rows kernel on the dense configuration (one launch)
