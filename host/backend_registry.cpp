@@ -55,7 +55,10 @@ const std::vector<BackendEntry>& backend_registry() {
          "forces do not depend on it"},
         {"step", {"fused", "split"},
          "rigid path: a step as four kernels (fused: poses with walls, rows, scatter, finish with the next kick + "
-         "drift) or six (split); bitwise the same trajectory in fixed mode"}},
+         "drift) or six (split); bitwise the same trajectory in fixed mode"},
+        {"row_order", {"count", "a"},
+         "rigid path: each pair's rows by descending partner count (count: a warp's rows of like length) or in "
+         "ascending sphere a; bitwise the same forces in fixed mode"}},
        kCudaBuilt, &cuda_backend_available, &make_cuda},
   };
   return registry;

@@ -274,6 +274,48 @@ TEST(GPUBackend, ResortingChangesNoResult) {
   }
 }
 
+// backend.cuda.row_order: each pair's rows by descending partner count (the default) or in ascending a. Integer
+// sums are order-free, so in fixed mode the forces and a 200-step trajectory are the same bit for bit; a row
+// gathered with the wrong partners would change both.
+TEST(GPUBackend, RowOrderChangesNoForce) {
+  CLAYDEM_NEED_GPU();
+#ifdef CLAYDEM_HAVE_CUDA
+  const Config k = make_dense(120, 10, true);
+  Dynamics dyn;
+  dyn.dt = estimate_time_step(k.c, k.t, k.law).dt;
+  for (const bool fixed : {true, false}) {
+    PlateletState s[2], t[2];
+    for (int by_count = 0; by_count < 2; ++by_count) {
+      cuda::CudaOptions o;
+      o.reduction = fixed ? cuda::Reduction::Fixed : cuda::Reduction::Atomic;
+      o.rows_by_count = by_count == 1;
+      auto g = cuda::make_cuda_backend(o);
+      g->initialize(setup_of(k), k.scene.state);
+      g->download(s[by_count]);
+      g->advance(200, dyn);
+      g->download(t[by_count]);
+    }
+    double worst = 0, scale = 0, moved = 0;
+    for (int p = 0; p < s[0].count(); ++p) {
+      if (fixed) {
+        EXPECT_EQ(s[0].force[p].x, s[1].force[p].x);
+        EXPECT_EQ(s[0].force[p].y, s[1].force[p].y);
+        EXPECT_EQ(s[0].torque[p].z, s[1].torque[p].z);
+        EXPECT_EQ(t[0].pos[p].x, t[1].pos[p].x);
+        EXPECT_EQ(t[0].quat[p].w, t[1].quat[p].w);
+      }
+      worst = std::max(worst, norm(s[0].force[p] - s[1].force[p]));
+      scale = std::max(scale, norm(s[0].force[p]));
+      moved = std::max(moved, norm(t[0].pos[p] - s[0].pos[p]));
+    }
+    std::cout << "[gpu row order] " << (fixed ? "double/fixed" : "double/atomic") << ": max force change "
+              << worst / scale << " (relative), largest move in 200 steps " << moved << " um\n";
+    EXPECT_LT(worst, 1e-12 * scale);
+    EXPECT_GT(moved, 0.0);  // the trajectory comparison compared a moving state
+  }
+#endif
+}
+
 TEST(GPUBackend, ThousandStepTrajectoriesMatchCpu) {
   CLAYDEM_NEED_GPU();
   const Config k = make_dense(120, 10, true);

@@ -37,6 +37,11 @@ struct CudaOptions {
   // the finish with the next step's kick + drift) or six (split: one per part). The same parts on the same values:
   // bitwise the same trajectory in fixed mode.
   bool fused_step = true;
+  // Rigid path: within each platelet pair, its rows by descending partner count (backend.cuda.row_order =
+  // "count"), or in ascending a as the narrow phase writes them ("a"). A warp runs as long as its longest row, so
+  // rows of like counts side by side idle fewer lanes; integer sums are order-free, so in fixed mode the forces are
+  // the same bit for bit either way.
+  bool rows_by_count = true;
   bool general_law = false;  // backend.law = "general": law_force for any exponents even for 6/5
   int device = 0;
 };
@@ -49,7 +54,7 @@ CudaOptions options_from(const BackendOptions& options);
 // For bench/bench_gpu only (claydem run reads these once as case overrides, host/case.cpp): reads
 // CLAYDEM_GPU_PRECISION (double|mixed), CLAYDEM_GPU_REDUCTION (fixed|atomic), CLAYDEM_GPU_PRUNE (1|0),
 // CLAYDEM_GPU_PATH (rigid|sphere), CLAYDEM_GPU_ROWS (prefetch|plain|entries), CLAYDEM_GPU_SKIN (adapt|case) and
-// CLAYDEM_GPU_STEP (fused|split);
+// CLAYDEM_GPU_STEP (fused|split), CLAYDEM_GPU_ROW_ORDER (count|a);
 // defaults otherwise.
 CudaOptions options_from_environment();
 std::string to_string(Precision p);

@@ -219,6 +219,11 @@ class CudaBackend final : public Backend {
   DeviceArray<RelPose> pair_pose_;
   DeviceArray<long long> pair_acc_;
   DeviceArray<unsigned short> rnbr_, entry_b_;
+  // backend.cuda.row_order = "count": the sort's keys and permutation, and the rows being gathered
+  DeviceArray<unsigned long long> row_keys_, row_keys_sorted_;
+  DeviceArray<int> row_order_, row_order_sorted_;
+  DeviceArray<int4> rows_gathered_;
+  DeviceArray<unsigned short> rnbr_gathered_;
   DeviceArray<int> row_count_, entry_offset_, entry_row_;  // backend.cuda.rows = "entries"
   long long n_entries_ = 0;
   DeviceArray<RigidStatus> status_;
@@ -759,6 +764,25 @@ void CudaBackend::rebuild_rigid() {
   rnbr_.reserve(static_cast<size_t>(std::max(row_cap_, 1)) * std::max(n_rows_, 1));
   launch_narrow(true, pairs_view(), pv, tv, tgrid_, reach_extra, pair_rows_.get(), row_offset_.get(), rows_view(),
                 narrow_counters_.get(), stream_);
+  if (opt_.rows_by_count && n_rows_ > 1) {  // each pair's rows by descending partner count (CudaOptions)
+    const int nr = n_rows_;
+    row_keys_.reserve(nr); row_keys_sorted_.reserve(nr); row_order_.reserve(nr); row_order_sorted_.reserve(nr);
+    rows_gathered_.reserve(nr);
+    rnbr_gathered_.reserve(static_cast<size_t>(std::max(row_cap_, 1)) * nr);
+    launch_row_order_keys(rows_view(), row_keys_.get(), row_order_.get(), stream_);
+    const int end_bit = row_order_key_bits(nP);
+    size_t temp = 0;
+    CLAYDEM_CUDA(gpu::sort_pairs(nullptr, temp, row_keys_.get(), row_keys_sorted_.get(), row_order_.get(),
+                                 row_order_sorted_.get(), nr, 0, end_bit, stream_));
+    cub_temp_.reserve(std::max<size_t>(temp, 1));
+    temp = cub_temp_.capacity();
+    CLAYDEM_CUDA(gpu::sort_pairs(cub_temp_.get(), temp, row_keys_.get(), row_keys_sorted_.get(), row_order_.get(),
+                                 row_order_sorted_.get(), nr, 0, end_bit, stream_));
+    const RigidRowsView out{nr, rows_gathered_.get(), rnbr_gathered_.get()};
+    launch_gather_rows(rows_view(), row_order_sorted_.get(), out, stream_);
+    rows_.swap(rows_gathered_);
+    rnbr_.swap(rnbr_gathered_);
+  }
   if (opt_.rows_entries) {  // the same partners flattened, one entry per template pair
     n_entries_ = 0;
     const int nr = std::max(n_rows_, 1);

@@ -32,6 +32,7 @@ CudaOptions options_from(const BackendOptions& o) {
   c.rows_entries = rows == "entries";
   c.adaptive_skin = pick(o, "skin", "adapt", {"adapt", "case"}) == "adapt";
   c.fused_step = pick(o, "step", "fused", {"fused", "split"}) == "fused";
+  c.rows_by_count = pick(o, "row_order", "count", {"count", "a"}) == "count";
   if (o.law != "auto" && o.law != "general")
     throw std::invalid_argument("backend.law must be auto or general, got '" + o.law + "'");
   c.general_law = o.law == "general";
@@ -84,6 +85,12 @@ CudaOptions options_from_environment() {
     if (v == "fused") o.fused_step = true;
     else if (v == "split") o.fused_step = false;
     else throw std::invalid_argument("CLAYDEM_GPU_STEP must be fused or split, got '" + v + "'");
+  }
+  if (const char* q = std::getenv("CLAYDEM_GPU_ROW_ORDER")) {
+    const std::string v = q;
+    if (v == "count") o.rows_by_count = true;
+    else if (v == "a") o.rows_by_count = false;
+    else throw std::invalid_argument("CLAYDEM_GPU_ROW_ORDER must be count or a, got '" + v + "'");
   }
   return o;
 }

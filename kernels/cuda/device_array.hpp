@@ -38,6 +38,10 @@ class DeviceArray {
     if (n) CLAYDEM_CUDA(cudaMemcpyAsync(dst, ptr_, n * sizeof(T), cudaMemcpyDeviceToHost, s));
   }
   T* get() const { return ptr_; }
+  void swap(DeviceArray& o) noexcept {
+    std::swap(ptr_, o.ptr_);
+    std::swap(cap_, o.cap_);
+  }
   std::size_t capacity() const { return cap_; }
 
  private:

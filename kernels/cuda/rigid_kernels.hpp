@@ -102,6 +102,11 @@ void launch_fill_entries(const RigidRowsView& rv, const int* entry_offset, cudaS
 void launch_rigid_entries(const RigidRowsView& rv, const RigidPairsView& pv, const PlateletsView& p,
                           const TemplateView& t, const LawTable& law, const AccView& acc, bool fixed, bool energy,
                           LawForm form, cudaStream_t s);
+// backend.cuda.row_order = "count": each pair's rows sorted by descending partner count (keys, then a stable sort
+// of the permutation by the low row_order_key_bits(n_pairs) bits, then the gather into a second pair of arrays).
+void launch_row_order_keys(const RigidRowsView& rv, unsigned long long* keys, int* order, cudaStream_t s);
+void launch_gather_rows(const RigidRowsView& in, const int* order, const RigidRowsView& out, cudaStream_t s);
+int row_order_key_bits(int n_pairs);
 void launch_rigid_scatter(const RigidPairsView& pv, const PlateletsView& p, const AccView& acc, bool fixed,
                           RigidStatus* st, cudaStream_t s);
 void launch_pack_mirror(const PlateletsView& p, const double* wall_now, const double* wall_sum,

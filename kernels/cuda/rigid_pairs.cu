@@ -92,6 +92,7 @@ __global__ void k_gather_pairs(const int* order, int n, const int2* ij_in, const
 }
 
 constexpr int kMaxRow = 48;  // partners of one sphere a within cutoff + skin; far beyond any packing
+constexpr int kRowCountBits = 6;  // kMaxRow < 2^6: a row's count in the low bits of its order key
 
 // One warp per pair. Count: rows[pair] = rows with a partner, counters [0] longest row, [1] entries,
 // [2] rows that overflowed kMaxRow. Fill: writes rows and partners at row_offset[pair].
@@ -312,6 +313,27 @@ __global__ void __launch_bounds__(256, Prefetch ? 2 : 4) k_rigid_rows(RigidRowsV
     row_values<Fixed>(G, fs, oa, v);
   }
   commit_warp_sums<Fixed, Energy>(key, v, pv.acc, kPairStride, hits, clamped, energy, acc);
+}
+
+// Row order (backend.cuda.row_order = "count"): the sort key of row r, its pair then its partner count descending
+// (a stable sort keeps ascending a among equal counts), and the identity permutation to sort beside it.
+__global__ void k_row_order_keys(RigidRowsView rv, unsigned long long* keys, int* order) {
+  const int r = blockIdx.x * blockDim.x + threadIdx.x;
+  if (r >= rv.n) return;
+  const int4 h = rv.row[r];
+  keys[r] = static_cast<unsigned long long>(h.x) << kRowCountBits | static_cast<unsigned>(kMaxRow - h.w);
+  order[r] = r;
+}
+
+// Row r of out is row order[r] of in, with its partners (column-major, out.n == in.n).
+__global__ void k_gather_rows(RigidRowsView in, const int* order, RigidRowsView out) {
+  const int r = blockIdx.x * blockDim.x + threadIdx.x;
+  if (r >= in.n) return;
+  const int src = order[r];
+  const int4 h = in.row[src];
+  out.row[r] = h;
+  const size_t stride = static_cast<size_t>(in.n);
+  for (int e = 0; e < h.w; ++e) out.nbr[e * stride + r] = in.nbr[e * stride + src];
 }
 
 __global__ void k_row_counts(RigidRowsView rv, int* counts) {
@@ -547,6 +569,24 @@ void launch_rigid_rows(const RigidRowsView& rv, const RigidPairsView& pv, const 
     else rows_dispatch_law<false, false, false>(form, rv, pv, p, t, law, acc, s);
   }
   CLAYDEM_CUDA_LAUNCH("k_rigid_rows");
+}
+
+void launch_row_order_keys(const RigidRowsView& rv, unsigned long long* keys, int* order, cudaStream_t s) {
+  if (rv.n == 0) return;
+  k_row_order_keys<<<blocks(rv.n, 256), 256, 0, s>>>(rv, keys, order);
+  CLAYDEM_CUDA_LAUNCH("k_row_order_keys");
+}
+
+void launch_gather_rows(const RigidRowsView& in, const int* order, const RigidRowsView& out, cudaStream_t s) {
+  if (in.n == 0) return;
+  k_gather_rows<<<blocks(in.n, 256), 256, 0, s>>>(in, order, out);
+  CLAYDEM_CUDA_LAUNCH("k_gather_rows");
+}
+
+int row_order_key_bits(int n_pairs) {
+  int bits = 1;
+  while (bits < 57 && (1LL << bits) < n_pairs) ++bits;
+  return bits + kRowCountBits;
 }
 
 void launch_row_counts(const RigidRowsView& rv, int* counts, cudaStream_t s) {

@@ -38,10 +38,16 @@ for stage in $STAGES; do
   case $stage in
     tests)
       CLAYDEM_REQUIRE_GPU=1 "$BIN/claydem_tests" --gtest_filter="${GTEST_FILTER:-GPU*}" 2>&1 | tee "$LOGS/gpu_tests.log" | grep -E "^\[|OK|FAILED|gpu" ;;
-    bench)  # BENCH_STEPS="fused lean": the benchmark once per step form (CLAYDEM_GPU_STEP), in the same call
+    bench)  # BENCH_STEPS="fused split": the benchmark once per step form (CLAYDEM_GPU_STEP), in the same call;
+            # BENCH_ENVS="CLAYDEM_GPU_ROW_ORDER=a ...": once more per assignment (log bench_<value>.log)
       for form in ${BENCH_STEPS:-fused}; do
         sfx=; [[ $form != fused ]] && sfx=_$form
         CLAYDEM_GPU_STEP=$form "$BIN/bench_gpu" --csv "$LOGS/bench$sfx.csv" ${BENCH_ARGS:---cpu-steps 0} 2>&1 |
+          tee "$LOGS/bench$sfx.log"
+      done
+      for assignment in ${BENCH_ENVS:-}; do
+        sfx=_${assignment#*=}
+        env "$assignment" "$BIN/bench_gpu" --csv "$LOGS/bench$sfx.csv" ${BENCH_ARGS:---cpu-steps 0} 2>&1 |
           tee "$LOGS/bench$sfx.log"
       done ;;
     kernels)  # every kernel of one rigid-path dense step: duration and limiter (after the warm-up launches)
