@@ -62,6 +62,8 @@ PRODUCTION = ['speed.preset="production"']
 VARIANTS["production loading"] = PRODUCTION
 for tag, dt in (("1+1e-6", "5.00005e-05"), ("1-1e-6", "4.99995e-05"), ("1+2e-6", "5.0001e-05"), ("1-2e-6", "4.9999e-05")):
     VARIANTS[f"production, dt x({tag})"] = PRODUCTION + [f"time.dt={dt}"]
+# The reference loading with the step changed by 1e-6 of itself (session 17): the reference's own chaotic spread.
+VARIANTS["reference loading, dt x(1+1e-6)"] = VARIANTS["reference loading"] + ["time.dt=5.00005e-05"]
 BASE = "base (quick loading)"
 
 
