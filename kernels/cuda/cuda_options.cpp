@@ -19,6 +19,16 @@ std::string pick(const BackendOptions& o, const std::string& key, const std::str
   }
   throw std::invalid_argument("backend.cuda." + key + " must be one of " + list + ", got '" + v + "'");
 }
+
+// A two-valued environment variable: out = true for `yes`, false for `no`, unchanged when the variable is unset.
+void env_choice(const char* var, const char* yes, const char* no, bool& out) {
+  const char* p = std::getenv(var);
+  if (!p) return;
+  const std::string v = p;
+  if (v == yes) out = true;
+  else if (v == no) out = false;
+  else throw std::invalid_argument(std::string(var) + " must be " + yes + " or " + no + ", got '" + v + "'");
+}
 }  // namespace
 
 CudaOptions options_from(const BackendOptions& o) {
@@ -43,30 +53,13 @@ CudaOptions options_from(const BackendOptions& o) {
 // this; it reads them once as overrides of the case's [backend] keys (host/case.cpp) and records them.
 CudaOptions options_from_environment() {
   CudaOptions o;
-  if (const char* p = std::getenv("CLAYDEM_GPU_PRECISION")) {
-    const std::string v = p;
-    if (v == "double") o.precision = Precision::Double;
-    else if (v == "mixed") o.precision = Precision::Mixed;
-    else throw std::invalid_argument("CLAYDEM_GPU_PRECISION must be double or mixed, got '" + v + "'");
-  }
-  if (const char* r = std::getenv("CLAYDEM_GPU_REDUCTION")) {
-    const std::string v = r;
-    if (v == "fixed") o.reduction = Reduction::Fixed;
-    else if (v == "atomic") o.reduction = Reduction::Atomic;
-    else throw std::invalid_argument("CLAYDEM_GPU_REDUCTION must be fixed or atomic, got '" + v + "'");
-  }
-  if (const char* q = std::getenv("CLAYDEM_GPU_PATH")) {
-    const std::string v = q;
-    if (v == "rigid") o.rigid = true;
-    else if (v == "sphere") o.rigid = false;
-    else throw std::invalid_argument("CLAYDEM_GPU_PATH must be rigid or sphere, got '" + v + "'");
-  }
-  if (const char* q = std::getenv("CLAYDEM_GPU_PRUNE")) {
-    const std::string v = q;
-    if (v == "1") o.prune = true;
-    else if (v == "0") o.prune = false;
-    else throw std::invalid_argument("CLAYDEM_GPU_PRUNE must be 1 or 0, got '" + v + "'");
-  }
+  bool double_precision = o.precision == Precision::Double, fixed = o.reduction == Reduction::Fixed;
+  env_choice("CLAYDEM_GPU_PRECISION", "double", "mixed", double_precision);
+  env_choice("CLAYDEM_GPU_REDUCTION", "fixed", "atomic", fixed);
+  o.precision = double_precision ? Precision::Double : Precision::Mixed;
+  o.reduction = fixed ? Reduction::Fixed : Reduction::Atomic;
+  env_choice("CLAYDEM_GPU_PATH", "rigid", "sphere", o.rigid);
+  env_choice("CLAYDEM_GPU_PRUNE", "1", "0", o.prune);
   if (const char* q = std::getenv("CLAYDEM_GPU_ROWS")) {
     const std::string v = q;
     if (v == "prefetch") o.rows_prefetch = true, o.rows_entries = false;
@@ -74,24 +67,9 @@ CudaOptions options_from_environment() {
     else if (v == "entries") o.rows_prefetch = false, o.rows_entries = true;
     else throw std::invalid_argument("CLAYDEM_GPU_ROWS must be prefetch, plain or entries, got '" + v + "'");
   }
-  if (const char* q = std::getenv("CLAYDEM_GPU_SKIN")) {
-    const std::string v = q;
-    if (v == "adapt") o.adaptive_skin = true;
-    else if (v == "case") o.adaptive_skin = false;
-    else throw std::invalid_argument("CLAYDEM_GPU_SKIN must be adapt or case, got '" + v + "'");
-  }
-  if (const char* q = std::getenv("CLAYDEM_GPU_STEP")) {
-    const std::string v = q;
-    if (v == "fused") o.fused_step = true;
-    else if (v == "split") o.fused_step = false;
-    else throw std::invalid_argument("CLAYDEM_GPU_STEP must be fused or split, got '" + v + "'");
-  }
-  if (const char* q = std::getenv("CLAYDEM_GPU_ROW_ORDER")) {
-    const std::string v = q;
-    if (v == "count") o.rows_by_count = true;
-    else if (v == "a") o.rows_by_count = false;
-    else throw std::invalid_argument("CLAYDEM_GPU_ROW_ORDER must be count or a, got '" + v + "'");
-  }
+  env_choice("CLAYDEM_GPU_SKIN", "adapt", "case", o.adaptive_skin);
+  env_choice("CLAYDEM_GPU_STEP", "fused", "split", o.fused_step);
+  env_choice("CLAYDEM_GPU_ROW_ORDER", "count", "a", o.rows_by_count);
   return o;
 }
 

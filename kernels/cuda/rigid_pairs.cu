@@ -22,6 +22,7 @@
 //   violation happened (cuda_backend.cu).
 
 #include <algorithm>
+#include <type_traits>
 
 #include "claydem/rigid_pairs.hpp"
 #include "cuda_check.hpp"
