@@ -242,11 +242,12 @@ int main(int argc, char** argv) {
                       st.active_spheres ? double(st.inner_entries) / st.active_spheres : 0.0, st.prunes, st.cells,
                       rep.interacting_pairs, rep.wall_pairs, st.device_bytes / 1e6);
           if (st.path == "rigid")
-            std::printf("#   %s: platelet pairs %lld, rows %lld, template pairs %lld (%.2f per row), longest row %lld, "
-                        "batches %lld, replayed %lld; FP64 model %.3g ops/step = %.1f TFLOP/s achieved\n",
-                        r.mode.c_str(), st.platelet_pairs, st.rows, st.inner_entries,
-                        st.rows ? double(st.inner_entries) / st.rows : 0.0, st.list_capacity, st.batches, st.replays,
-                        st.fp64_per_step, st.fp64_per_step * steps / sec / 1e12);
+            std::printf("#   %s: platelet pairs %lld, rows %lld (the step read %lld), template pairs %lld (the step read "
+                        "%lld, %.2f per row), longest row %lld, prunes %lld, batches %lld, replayed %lld; FP64 model "
+                        "%.3g ops/step = %.1f TFLOP/s achieved\n",
+                        r.mode.c_str(), st.platelet_pairs, st.rows, st.inner_rows, st.list_entries, st.inner_entries,
+                        st.inner_rows ? double(st.inner_entries) / st.inner_rows : 0.0, st.list_capacity, st.prunes,
+                        st.batches, st.replays, st.fp64_per_step, st.fp64_per_step * steps / sec / 1e12);
           rows.push_back(r);
         }
       }

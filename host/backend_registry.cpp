@@ -46,7 +46,10 @@ const std::vector<BackendEntry>& backend_registry() {
         {"path", {"rigid", "sphere"},
          "rigid (template pairs per platelet pair, CUDA graphs; double precision only: mixed runs the sphere path) "
          "or sphere (per-sphere world positions, sorted sphere list)"},
-        {"prune", {"true", "false"}, "sphere path: the force kernel reads the pruned (two-level) list", true},
+        {"prune", {"true", "false"},
+         "two-level lists: the sphere path's force kernel, and the rigid path's rows kernel, read the pairs within "
+         "cutoff + a fraction of the skin, re-pruned as the motion requires (fixed mode: bitwise the same forces)",
+         true},
         {"rows", {"plain", "prefetch", "entries"},
          "rigid path: the rows kernel's partner loop, plain or prefetching the next partner's record (same sums), "
          "or entries (one thread per template pair; fixed mode rounds per pair)"},

@@ -316,6 +316,64 @@ TEST(GPUBackend, RowOrderChangesNoForce) {
 #endif
 }
 
+// backend.cuda.prune on the rigid path: the step reads the rows re-pruned to cutoff + a fraction of the skin. A
+// row keeps its partners' order and loses only partners beyond the cutoff, which add nothing, so in fixed mode
+// the forces and a 1000-step trajectory (several prunes, rebuilds) are the pruneless ones bit for bit; a partner
+// pruned that came within the cutoff, or a stale inner list, would change them.
+TEST(GPUBackend, PrunedRowsChangeNoTrajectory) {
+  CLAYDEM_NEED_GPU();
+#ifdef CLAYDEM_HAVE_CUDA
+  const Config k = make_dense(120, 10, true);
+  Dynamics dyn;
+  dyn.dt = estimate_time_step(k.c, k.t, k.law).dt;
+  for (const bool fixed : {true, false}) {
+    const double fractions[3] = {0, 0.25, 0.05};  // 0: not pruned
+    PlateletState s[3], t[3];
+    cuda::CudaStats st[3];
+    for (int v = 0; v < 3; ++v) {
+      cuda::CudaOptions o;
+      o.reduction = fixed ? cuda::Reduction::Fixed : cuda::Reduction::Atomic;
+      o.prune = fractions[v] > 0;
+      if (o.prune) o.rigid_inner_fraction = fractions[v];
+      auto g = cuda::make_cuda_backend(o);
+      g->initialize(setup_of(k), k.scene.state);
+      g->download(s[v]);
+      g->advance(1000, dyn);
+      g->download(t[v]);
+      st[v] = cuda::stats(*g);
+    }
+    for (int v = 1; v < 3; ++v) {
+      double worst = 0, scale = 0, moved = 0, dx = 0;
+      for (int p = 0; p < s[0].count(); ++p) {
+        if (fixed) {
+          EXPECT_EQ(s[0].force[p].x, s[v].force[p].x);
+          EXPECT_EQ(s[0].torque[p].z, s[v].torque[p].z);
+          EXPECT_EQ(t[0].pos[p].x, t[v].pos[p].x);
+          EXPECT_EQ(t[0].pos[p].z, t[v].pos[p].z);
+          EXPECT_EQ(t[0].quat[p].w, t[v].quat[p].w);
+        }
+        worst = std::max(worst, norm(s[0].force[p] - s[v].force[p]));
+        scale = std::max(scale, norm(s[0].force[p]));
+        moved = std::max(moved, norm(t[0].pos[p] - s[0].pos[p]));
+        dx = std::max(dx, norm(t[0].pos[p] - t[v].pos[p]));
+      }
+      std::cout << "[gpu pruned rows] " << (fixed ? "double/fixed" : "double/atomic") << ", inner skin "
+                << fractions[v] << " of the skin: " << st[v].prunes << " prunes, " << st[v].rebuilds
+                << " rebuilds; the step read " << st[v].inner_entries << " of " << st[v].list_entries
+                << " template pairs (" << st[v].inner_rows << " of " << st[v].rows << " rows); max force change "
+                << worst / scale << " (relative), max position change after 1000 steps " << dx
+                << " um, largest move " << moved << " um\n";
+      EXPECT_LT(worst, 1e-12 * scale);
+      EXPECT_GT(moved, 0.0);
+      EXPECT_GT(st[v].prunes, 1) << "the run should re-prune";
+      EXPECT_LT(st[v].inner_entries, st[v].list_entries) << "pruning should drop template pairs";
+      EXPECT_EQ(st[0].inner_entries, st[0].list_entries);
+      if (!fixed) EXPECT_LT(dx, 1e-9);
+    }
+  }
+#endif
+}
+
 TEST(GPUBackend, ThousandStepTrajectoriesMatchCpu) {
   CLAYDEM_NEED_GPU();
   const Config k = make_dense(120, 10, true);

@@ -16,7 +16,12 @@ enum class Reduction { Fixed, Atomic };  // Fixed: 64-bit fixed-point integer at
 struct CudaOptions {
   Precision precision = Precision::Double;
   Reduction reduction = Reduction::Fixed;
-  bool prune = true;  // sphere path: force kernel reads the pruned (two-level) list; CLAYDEM_GPU_PRUNE=0 turns it off
+  // Both paths read a pruned (two-level) list (backend.cuda.prune; CLAYDEM_GPU_PRUNE=0 turns it off). Sphere path:
+  // the force kernel's inner list. Rigid path: the rows and partners within cutoff + rigid_inner_fraction x skin,
+  // re-pruned from the rebuild's rows when a pair's motion since the last prune nears that inner skin (the same
+  // sums in the same order: in fixed mode the trajectory is bitwise the one without pruning).
+  bool prune = true;
+  double rigid_inner_fraction = 0.25;  // CLAYDEM_GPU_INNER_SKIN (0 < f <= 1), for bench_gpu's sweeps
   // Rigid path (the default; CLAYDEM_GPU_PATH=sphere for the other): platelet-pair lists of template sphere pairs
   // evaluated from relative poses, batches of steps as one CUDA graph with the host synchronised once a batch.
   // Default since session 11, when every GPU test passed on an H100 and it was faster than the sphere path dense
@@ -54,7 +59,8 @@ CudaOptions options_from(const BackendOptions& options);
 // For bench/bench_gpu only (claydem run reads these once as case overrides, host/case.cpp): reads
 // CLAYDEM_GPU_PRECISION (double|mixed), CLAYDEM_GPU_REDUCTION (fixed|atomic), CLAYDEM_GPU_PRUNE (1|0),
 // CLAYDEM_GPU_PATH (rigid|sphere), CLAYDEM_GPU_ROWS (prefetch|plain|entries), CLAYDEM_GPU_SKIN (adapt|case) and
-// CLAYDEM_GPU_STEP (fused|split), CLAYDEM_GPU_ROW_ORDER (count|a);
+// CLAYDEM_GPU_STEP (fused|split), CLAYDEM_GPU_ROW_ORDER (count|a), CLAYDEM_GPU_INNER_SKIN (the rigid path's inner
+// skin as a fraction of the skin, bench_gpu only);
 // defaults otherwise.
 CudaOptions options_from_environment();
 std::string to_string(Precision p);
@@ -77,6 +83,7 @@ struct CudaStats {
   // j), template sphere pairs listed; batches whose validity check failed and were replayed step by step.
   std::string path;
   long long platelet_pairs = 0, rows = 0, replays = 0, batches = 0;
+  long long inner_rows = 0;        // rows the step reads (the pruned rows at the last prune; else rows)
   double fp64_per_step = 0;        // double-precision operations one step needs (model, see NOTES.md)
 };
 

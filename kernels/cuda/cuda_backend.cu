@@ -97,9 +97,18 @@ class CudaBackend final : public Backend {
                         t.inertia, t.bounding_radius, t.max_radius};
   }
   RigidPairsView pairs_view() const {
-    return RigidPairsView{n_pairs_, pair_ij_.get(), pair_shift_.get(), pair_ref_q_.get(), pair_ref_t_.get(),
-                          pair_pose_.get(), pair_acc_.get()};
+    RigidPairsView v{n_pairs_, pair_ij_.get(), pair_shift_.get(), pair_ref_q_.get(), pair_ref_t_.get(),
+                     pair_pose_.get(), pair_acc_.get()};
+    if (rigid_prune_) v.prune_q = pair_prune_q_.get(), v.prune_t = pair_prune_t_.get();
+    return v;
   }
+  // The pruned rows the step reads (rigid_prune_): the outer list's capacity and stride, the live count on the device.
+  RigidRowsView inner_rows_view() const {
+    RigidRowsView v{n_rows_, inner_rows_.get(), inner_nbr_rows_.get()};
+    v.live = inner_live_.get();
+    return v;
+  }
+  double inner_skin() const { return rigid_prune_ ? inner_fraction_ * rigid_skin_ : 0.0; }
   RigidRowsView rows_view() const {
     RigidRowsView v{n_rows_, rows_.get(), rnbr_.get()};
     if (opt_.rows_entries) v.n_entries = n_entries_, v.entry_row = entry_row_.get(), v.entry_b = entry_b_.get();
@@ -134,6 +143,7 @@ class CudaBackend final : public Backend {
   // Rigid path (rigid_pairs.cu).
   void build_template_grid();
   void rebuild_rigid();
+  void prune_rigid();
   void evaluate_rigid(bool energy);
   void enqueue_rigid_steps(int m, const Dynamics& dyn);
   void run_rigid_batch(int m, const Dynamics& dyn);
@@ -226,6 +236,20 @@ class CudaBackend final : public Backend {
   DeviceArray<unsigned short> rnbr_gathered_;
   DeviceArray<int> row_count_, entry_offset_, entry_row_;  // backend.cuda.rows = "entries"
   long long n_entries_ = 0;
+  // Pruned rows (backend.cuda.prune on the rigid path; not with rows = "entries"): the rows and partners within
+  // cutoff + inner skin (inner_fraction_ x skin) at the last prune, which the step reads; valid while every pair's
+  // motion bound since then stays below the inner skin (status bit 2), re-pruned ahead of that from the rows of
+  // the last rebuild. Same sums in the same order as the full rows (fixed mode: bitwise the same trajectory).
+  bool rigid_prune_ = false;
+  double inner_fraction_ = 0.25;
+  DeviceArray<Quat> pair_prune_q_;
+  DeviceArray<Vec3> pair_prune_t_;
+  DeviceArray<int4> inner_rows_;
+  DeviceArray<unsigned short> inner_nbr_rows_;
+  DeviceArray<unsigned long long> prune_mask_, prune_counters_;
+  DeviceArray<int> prune_flag_, prune_slot_, inner_live_;
+  long long rigid_prunes_ = 0;
+  double last_prune_bound_ = 0;
   DeviceArray<RigidStatus> status_;
   DeviceArray<WallsView> walls_dev_, walls_snap_;
   DeviceArray<Vec3> snap_pos_, snap_vel_, snap_angmom_, snap_force_, snap_torque_;
@@ -252,8 +276,8 @@ class CudaBackend final : public Backend {
     if (opt_.rows_entries)
       launch_rigid_entries(rows_view(), rp, pv, tv, setup_.law, av, fixed(), energy, law_form_used(), stream_);
     else
-      launch_rigid_rows(rows_view(), rp, pv, tv, setup_.law, av, fixed(), energy, law_form_used(), opt_.rows_prefetch,
-                        stream_);
+      launch_rigid_rows(rigid_prune_ ? inner_rows_view() : rows_view(), rp, pv, tv, setup_.law, av, fixed(), energy,
+                        law_form_used(), opt_.rows_prefetch, stream_);
   }
   void launch_step_graph(int log2_steps, const Dynamics& dyn);
   double last_pair_bound_ = 0, last_centre_bound_ = 0;
@@ -271,11 +295,13 @@ class CudaBackend final : public Backend {
   long long replays_ = 0, batches_ = 0;
   // Host wall-time ledger (time_ledger()): seconds and counts per category since creation.
   struct Ledger {
-    double advance = 0, batches = 0, replay = 0, rebuild = 0, capture = 0, report = 0, transfer = 0, scale = 0;
+    double advance = 0, batches = 0, replay = 0, rebuild = 0, capture = 0, report = 0, transfer = 0, scale = 0,
+           prune = 0;
     double batches_gpu = 0;  // the batches' device time, from events around them (the rest is the host's share)
     long long graph_launches = 0, captures = 0, updates_failed = 0, rebuilds = 0,
               advance_calls = 0, reports = 0, transfers = 0, scales = 0, lookahead_rebuilds = 0,
-              wall_rebuilds = 0, replay_rebuilds = 0, skin_changes = 0;
+              wall_rebuilds = 0, replay_rebuilds = 0, skin_changes = 0, prunes = 0, lookahead_prunes = 0,
+              replay_prunes = 0;
   } ledger_;
   cudaEvent_t batch_start_ = nullptr, batch_end_ = nullptr;  // around each batch's kernels (Ledger::batches_gpu)
   bool status_nonfinite_ = false, status_range_ = false;
@@ -349,6 +375,8 @@ void CudaBackend::initialize(const BackendSetup& setup, const PlateletState& sta
       if (id < 0 || id >= (1 << 24)) ok = false;
     rigid_ = ok;
   }
+  rigid_prune_ = rigid_ && opt_.prune && !opt_.rows_entries && opt_.rigid_inner_fraction > 0;
+  inner_fraction_ = opt_.rigid_inner_fraction;
   rigid_skin_ = setup.neighbours.skin;
   // The pair sort key holds 5 bits of periodic image per axis: the adapted skin keeps the reach within 14 periods.
   max_rigid_skin_ = 1e300;
@@ -769,7 +797,15 @@ void CudaBackend::rebuild_rigid() {
     row_keys_.reserve(nr); row_keys_sorted_.reserve(nr); row_order_.reserve(nr); row_order_sorted_.reserve(nr);
     rows_gathered_.reserve(nr);
     rnbr_gathered_.reserve(static_cast<size_t>(std::max(row_cap_, 1)) * nr);
-    launch_row_order_keys(rows_view(), row_keys_.get(), row_order_.get(), stream_);
+    if (rigid_prune_) {  // sort by the partners the step will read: those within the inner skin now
+      prune_mask_.reserve(nr); prune_flag_.reserve(nr); prune_counters_.reserve(2);
+      pair_prune_q_.reserve(std::max(nP, 1)); pair_prune_t_.reserve(std::max(nP, 1));
+      launch_prune_pose(pairs_view(), pv, stream_);
+      launch_prune_mask(rows_view(), pairs_view(), tv, cut + inner_skin(), prune_mask_.get(), prune_flag_.get(),
+                        prune_counters_.get(), stream_);
+    }
+    launch_row_order_keys(rows_view(), row_keys_.get(), row_order_.get(), stream_,
+                          rigid_prune_ ? prune_mask_.get() : nullptr);
     const int end_bit = row_order_key_bits(nP);
     size_t temp = 0;
     CLAYDEM_CUDA(gpu::sort_pairs(nullptr, temp, row_keys_.get(), row_keys_sorted_.get(), row_order_.get(),
@@ -818,8 +854,45 @@ void CudaBackend::rebuild_rigid() {
   // The bounds restart from the new reference poses.
   CLAYDEM_CUDA(cudaMemsetAsync(status_.get(), 0, 2 * sizeof(unsigned long long), stream_));
   last_pair_bound_ = last_centre_bound_ = 0;
+  if (rigid_prune_) prune_rigid();
   invalidate_graphs();
   sync();
+}
+
+// The pruned rows from the full rows at the current poses (see rigid_prune_). No synchronisation: the kept counts
+// reach pinned_[60..61] with the next one (stats()).
+void CudaBackend::prune_rigid() {
+  ScopeTimer timer(ledger_.prune);
+  ++ledger_.prunes;
+  ++rigid_prunes_;
+  const int nr = std::max(n_rows_, 1), nP = std::max(n_pairs_, 1);
+  inner_live_.reserve(1);
+  pair_prune_q_.reserve(nP); pair_prune_t_.reserve(nP);
+  prune_mask_.reserve(nr); prune_flag_.reserve(nr); prune_slot_.reserve(nr); prune_counters_.reserve(2);
+  inner_rows_.reserve(nr);
+  inner_nbr_rows_.reserve(static_cast<size_t>(std::max(row_cap_, 1)) * nr);
+  if (n_ > 0) {
+    CLAYDEM_CUDA(cudaMemcpyAsync(prune_pos_.get(), pos_.get(), sizeof(Vec3) * n_, cudaMemcpyDeviceToDevice, stream_));
+    CLAYDEM_CUDA(cudaMemcpyAsync(prune_quat_.get(), quat_.get(), sizeof(Quat) * n_, cudaMemcpyDeviceToDevice, stream_));
+  }
+  CLAYDEM_CUDA(cudaMemsetAsync(prune_counters_.get(), 0, 2 * sizeof(unsigned long long), stream_));
+  CLAYDEM_CUDA(cudaMemsetAsync(inner_live_.get(), 0, sizeof(int), stream_));
+  CLAYDEM_CUDA(cudaMemsetAsync(&status_.get()->max_prune_bound, 0, sizeof(unsigned long long), stream_));
+  last_prune_bound_ = 0;
+  launch_prune_pose(pairs_view(), plate_view(), stream_);
+  if (n_rows_ > 0) {
+    launch_prune_mask(rows_view(), pairs_view(), tmpl_view(), setup_.law.shape.cutoff + inner_skin(),
+                      prune_mask_.get(), prune_flag_.get(), prune_counters_.get(), stream_);
+    size_t temp = 0;
+    CLAYDEM_CUDA(gpu::exclusive_sum(nullptr, temp, prune_flag_.get(), prune_slot_.get(), n_rows_, stream_));
+    cub_temp_.reserve(std::max<size_t>(temp, 1));
+    temp = cub_temp_.capacity();
+    CLAYDEM_CUDA(gpu::exclusive_sum(cub_temp_.get(), temp, prune_flag_.get(), prune_slot_.get(), n_rows_, stream_));
+    launch_prune_write(rows_view(), prune_mask_.get(), prune_flag_.get(), prune_slot_.get(), inner_rows_view(),
+                       inner_live_.get(), prune_counters_.get(), stream_);
+  }
+  CLAYDEM_CUDA(cudaMemcpyAsync(&pinned_[60], prune_counters_.get(), 2 * sizeof(unsigned long long),
+                               cudaMemcpyDeviceToHost, stream_));
 }
 
 void CudaBackend::evaluate_rigid(bool energy) {
@@ -829,7 +902,7 @@ void CudaBackend::evaluate_rigid(bool energy) {
   const PlateletsView pv = plate_view();
   const TemplateView tv = tmpl_view();
   const AccView av = acc_view();
-  launch_rigid_pose(pairs_view(), pv, setup_.tmpl.bounding_radius, rigid_skin_, status_.get(), stream_);
+  launch_rigid_pose(pairs_view(), pv, setup_.tmpl.bounding_radius, rigid_skin_, status_.get(), stream_, inner_skin());
   launch_rows(pairs_view(), pv, tv, av, energy);
   launch_rigid_scatter(pairs_view(), pv, av, fixed(), status_.get(), stream_);
   launch_wall_forces(wall_items_.get(), n_wall_items_, pv, tv, walls_dev_.get(), setup_.law, av, fixed(), energy,
@@ -854,11 +927,11 @@ void CudaBackend::enqueue_rigid_steps(int m, const Dynamics& dyn) {
   for (int k = 0; k < m; ++k) {
     if (opt_.fused_step) {
       launch_rigid_pose_walls(rp, pv, radius, rigid_skin_, status_.get(), wall_items_.get(), n_wall_items_, tv,
-                              walls_dev_.get(), setup_.law, av, fixed(), stream_);
+                              walls_dev_.get(), setup_.law, av, fixed(), stream_, inner_skin());
       launch_rows(rp, pv, tv, av, false);
       launch_rigid_scatter(rp, pv, av, fixed(), status_.get(), stream_);
     } else {
-      launch_rigid_pose(rp, pv, radius, rigid_skin_, status_.get(), stream_);
+      launch_rigid_pose(rp, pv, radius, rigid_skin_, status_.get(), stream_, inner_skin());
       launch_rows(rp, pv, tv, av, false);
       launch_rigid_scatter(rp, pv, av, fixed(), status_.get(), stream_);
       launch_wall_forces(wall_items_.get(), n_wall_items_, pv, tv, walls_dev_.get(), setup_.law, av, fixed(), false,
@@ -991,13 +1064,14 @@ void CudaBackend::advance_rigid(int n_steps, const Dynamics& dyn) {
     std::memcpy(&st, &pinned_[40], sizeof(RigidStatus));
     return st;
   };
-  auto bounds = [](const RigidStatus& st, double& pb, double& cb) {
+  auto bounds = [](const RigidStatus& st, double& pb, double& cb, double& ib) {
     std::memcpy(&pb, &st.max_pair_bound, sizeof(double));
     std::memcpy(&cb, &st.max_centre_bound, sizeof(double));
+    std::memcpy(&ib, &st.max_prune_bound, sizeof(double));
   };
   int done = 0;
   while (done < n_steps) {
-    const double skin = rigid_skin_, half_skin = 0.5 * skin;  // as the batch's kernels were given it
+    const double skin = rigid_skin_, half_skin = 0.5 * skin, inner = inner_skin();  // as the batch's kernels had them
     int m = std::min({kBatch, n_steps - done, steps_before_wall_rebuild(dyn.dt)});
     if (m <= 0) {
       ++ledger_.wall_rebuilds;
@@ -1015,14 +1089,15 @@ void CudaBackend::advance_rigid(int n_steps, const Dynamics& dyn) {
     float gpu_ms = 0;
     CLAYDEM_CUDA(cudaEventElapsedTime(&gpu_ms, batch_start_, batch_end_));  // both done: read_status synchronised
     ledger_.batches_gpu += 1e-3 * gpu_ms;
-    double pb, cb;
-    bounds(st, pb, cb);
+    double pb, cb, ib;
+    bounds(st, pb, cb, ib);
     if (st.violation) {
       ScopeTimer replay_timer(ledger_.replay);
       ++replays_;
       launch_batch_restore(plate_view(), snapshot_view(), walls_dev_.get(), wall_sum_.get(), stream_);
       walls_ = walls_before;
-      rebuild();
+      if (st.violation & 3) rebuild();
+      else ++ledger_.replay_prunes, prune_rigid();  // only the pruned rows went stale
       for (int k = 0; k < m; ++k) {
         // One step from a fresh list; a step that still outruns the skin is undone and retried with a skin twice
         // as large (up to the adaptive limit): a platen or a collision faster than the case's skin per step.
@@ -1042,17 +1117,23 @@ void CudaBackend::advance_rigid(int n_steps, const Dynamics& dyn) {
           ++ledger_.replay_rebuilds;
           rebuild();
         }
-        bounds(st, pb, cb);
+        bounds(st, pb, cb, ib);
         ++steps_since_rebuild_;
         if (pb >= 0.5 * rigid_skin_ || cb >= 0.25 * rigid_skin_) ++ledger_.replay_rebuilds, adapt_rigid_skin(), rebuild();
+        else if (rigid_prune_ && ib >= 0.5 * inner_skin()) ++ledger_.replay_prunes, prune_rigid();
       }
     } else {
       const double gp = std::max(0.0, pb - last_pair_bound_), gc = std::max(0.0, cb - last_centre_bound_);
       last_pair_bound_ = pb;
       last_centre_bound_ = cb;
       steps_since_rebuild_ += m;
-      if (pb + 2 * gp >= 0.9 * skin || cb + 2 * gc >= 0.9 * half_skin)
+      if (pb + 2 * gp >= 0.9 * skin || cb + 2 * gc >= 0.9 * half_skin) {
         ++ledger_.lookahead_rebuilds, adapt_rigid_skin(), rebuild();
+      } else if (rigid_prune_) {  // the same look-ahead for the pruned rows, against the inner skin
+        const double gi = std::max(0.0, ib - last_prune_bound_);
+        last_prune_bound_ = ib;
+        if (ib + 2 * gi >= 0.9 * inner) ++ledger_.lookahead_prunes, prune_rigid();
+      }
     }
     status_nonfinite_ = status_nonfinite_ || st.nonfinite;
     status_range_ = status_range_ || st.out_of_range;
@@ -1197,6 +1278,13 @@ std::string CudaBackend::time_ledger() const {
     line("  replays (step by step)", l.replay, replays_, "replays");
   }
   line("rebuilds (all callers)", l.rebuild, l.rebuilds, "rebuilds");
+  if (rigid_prune_) {
+    line("prunes (host, asynchronous)", l.prune, l.prunes, "prunes");
+    char buf[200];
+    std::snprintf(buf, sizeof buf, "    look-ahead %lld, in replays %lld; inner skin %.4g um (%.3g of the skin)\n",
+                  l.lookahead_prunes, l.replay_prunes, inner_skin(), inner_fraction_);
+    out += buf;
+  }
   if (rigid_) {
     char buf[200];
     std::snprintf(buf, sizeof buf,
@@ -1240,12 +1328,18 @@ CudaStats CudaBackend::stats() const {
     s.platelet_pairs = n_pairs_;
     s.rows = n_rows_;
     s.inner_entries = entries_;
-    s.step_bytes = static_cast<size_t>(n_rows_) * (16 + 32) + static_cast<size_t>(entries_) * 2 +
+    s.prunes = rigid_prunes_;
+    s.inner_rows = n_rows_;
+    if (rigid_prune_) {  // what the step reads: the rows and partners of the last prune
+      s.inner_entries = static_cast<long long>(pinned_[60]);
+      s.inner_rows = static_cast<long long>(pinned_[61]);
+    }
+    s.step_bytes = static_cast<size_t>(s.inner_rows) * (16 + 32) + static_cast<size_t>(s.inner_entries) * 2 +
                    static_cast<size_t>(n_pairs_) * (96 * 2 + 64 * 2 + 24) + static_cast<size_t>(n_) * 1024 +
                    static_cast<size_t>(n_wall_items_) * 64;
     // Per entry: R o_b + t and the distance test (~18 FP64 operations); per interacting entry another ~40 (the
     // reciprocal square root, the law, the force vector and the sums). Interacting entries from the last step.
-    s.fp64_per_step = 18.0 * entries_ + 40.0 * static_cast<double>(pinned_[24]);
+    s.fp64_per_step = 18.0 * s.inner_entries + 40.0 * static_cast<double>(pinned_[24]);
   }
   s.replays = replays_;
   s.batches = batches_;

@@ -70,6 +70,14 @@ CudaOptions options_from_environment() {
   env_choice("CLAYDEM_GPU_SKIN", "adapt", "case", o.adaptive_skin);
   env_choice("CLAYDEM_GPU_STEP", "fused", "split", o.fused_step);
   env_choice("CLAYDEM_GPU_ROW_ORDER", "count", "a", o.rows_by_count);
+  if (const char* f = std::getenv("CLAYDEM_GPU_INNER_SKIN")) {
+    char* end = nullptr;
+    const double v = std::strtod(f, &end);
+    if (end == f || *end != '\0' || !(v > 0 && v <= 1))
+      throw std::invalid_argument(std::string("CLAYDEM_GPU_INNER_SKIN must be a fraction of the skin in (0, 1], got '") +
+                                  f + "'");
+    o.rigid_inner_fraction = v;
+  }
   return o;
 }
 

@@ -26,23 +26,29 @@ struct RigidPairsView {
   Vec3* ref_t;       // relative translation at the rebuild
   RelPose* pose;     // this step's relative pose
   void* acc;         // n x kPairStride (long long in fixed mode, double otherwise)
+  // Pruned rows (backend.cuda.prune): the relative pose at the last prune; nullptr when the rows are not pruned.
+  Quat* prune_q = nullptr;
+  Vec3* prune_t = nullptr;
 };
 
 struct RigidRowsView {
-  int n;                      // rows
+  int n;                      // rows (of the pruned list: its capacity, and the partners' column stride)
   int4* row;                  // (pair, template record of a, first record of j's variant, partners)
   unsigned short* nbr;        // column-major partners b of j
   // backend.cuda.rows = "entries": the same template pairs flattened, row after row, one thread each
   long long n_entries = 0;
   int* entry_row = nullptr;           // the row of entry k
   unsigned short* entry_b = nullptr;  // its partner b
+  const int* live = nullptr;  // the pruned list's row count, on the device (nullptr: n); see launch_prune_write
 };
 
 // Device status of the rigid path, read by the host after each batch.
 struct RigidStatus {
   unsigned long long max_pair_bound;    // largest relative-motion bound since the rebuild (double bits)
   unsigned long long max_centre_bound;  // largest platelet centre displacement since the rebuild (double bits)
-  int violation;                        // in this batch: bit 0 pair bound >= skin, bit 1 centre >= skin/2
+  unsigned long long max_prune_bound;   // largest relative-motion bound since the last prune (double bits)
+  int violation;                        // in this batch: bit 0 pair bound >= skin, bit 1 centre >= skin/2,
+                                        // bit 2 prune bound >= the inner skin
   int nonfinite;                        // a non-finite position, velocity, angular momentum or force
   int out_of_range;                     // a value beyond the fixed-point range
   int pad;
@@ -89,9 +95,9 @@ void launch_rigid_finish_kick_drift(const PlateletsView& p, const TemplateView& 
 void launch_rigid_pose_walls(const RigidPairsView& pv, const PlateletsView& p, double radius, double skin,
                              RigidStatus* st, const int2* items, int n_items, const TemplateView& t,
                              const WallsView* walls, const LawTable& law, const AccView& acc, bool fixed,
-                             cudaStream_t s);
+                             cudaStream_t s, double inner_skin = 0);
 void launch_rigid_pose(const RigidPairsView& pv, const PlateletsView& p, double radius, double skin,
-                       RigidStatus* st, cudaStream_t s);
+                       RigidStatus* st, cudaStream_t s, double inner_skin = 0);
 void launch_rigid_rows(const RigidRowsView& rv, const RigidPairsView& pv, const PlateletsView& p,
                        const TemplateView& t, const LawTable& law, const AccView& acc, bool fixed, bool energy,
                        LawForm form, bool prefetch, cudaStream_t s);
@@ -104,9 +110,23 @@ void launch_rigid_entries(const RigidRowsView& rv, const RigidPairsView& pv, con
                           LawForm form, cudaStream_t s);
 // backend.cuda.row_order = "count": each pair's rows sorted by descending partner count (keys, then a stable sort
 // of the permutation by the low row_order_key_bits(n_pairs) bits, then the gather into a second pair of arrays).
-void launch_row_order_keys(const RigidRowsView& rv, unsigned long long* keys, int* order, cudaStream_t s);
+// With mask (pruned rows), the count is that of the partners within the inner skin.
+void launch_row_order_keys(const RigidRowsView& rv, unsigned long long* keys, int* order, cudaStream_t s,
+                           const unsigned long long* mask = nullptr);
 void launch_gather_rows(const RigidRowsView& in, const int* order, const RigidRowsView& out, cudaStream_t s);
 int row_order_key_bits(int n_pairs);
+// Pruned rows (backend.cuda.prune, the rigid path's two-level list): from the rows of the last rebuild (cutoff +
+// skin), the rows and partners within cutoff + inner skin at the current poses, in the same order (a row keeps its
+// partners' order, so its sum and every fixed-mode force are bit for bit those of the full rows), into `inner`,
+// whose live row count stays on the device (the step graphs need no update). prune_pose sets the pairs' poses and
+// prune references; mask/flag/pos are per-row scratch (bit e of mask: partner e kept); counters[0] += kept
+// partners, counters[1] = kept rows.
+void launch_prune_pose(const RigidPairsView& pv, const PlateletsView& p, cudaStream_t s);
+void launch_prune_mask(const RigidRowsView& rows, const RigidPairsView& pv, const TemplateView& t,
+                       double reach_extra, unsigned long long* mask, int* flag, unsigned long long* counters,
+                       cudaStream_t s);
+void launch_prune_write(const RigidRowsView& rows, const unsigned long long* mask, const int* flag, const int* pos,
+                        const RigidRowsView& inner, int* live, unsigned long long* counters, cudaStream_t s);
 void launch_rigid_scatter(const RigidPairsView& pv, const PlateletsView& p, const AccView& acc, bool fixed,
                           RigidStatus* st, cudaStream_t s);
 void launch_pack_mirror(const PlateletsView& p, const double* wall_now, const double* wall_sum,

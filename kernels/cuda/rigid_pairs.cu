@@ -212,9 +212,12 @@ __global__ void k_rigid_finish_kick_drift(PlateletsView p, TemplateView t, AccVi
   record_centre_bound(moved, half_skin, st);
 }
 
-__global__ void k_rigid_pose(RigidPairsView pv, PlateletsView p, double radius, double skin, RigidStatus* st) {
+__global__ void k_rigid_pose(RigidPairsView pv, PlateletsView p, double radius, double skin, double inner_skin,
+                             RigidStatus* st) {
   const int k = blockIdx.x * blockDim.x + threadIdx.x;
-  record_pair_bound(k < pv.n ? rigid_pose_pair(k, pv, p, radius) : 0.0, skin, st);
+  double inner = 0;
+  const double bound = k < pv.n ? rigid_pose_pair(k, pv, p, radius, inner) : 0.0;
+  record_pair_bound(bound, skin, st, inner, inner_skin);
 }
 
 // The fused step's pose kernel: the relative poses (the first pose_blocks blocks) beside the wall items (one
@@ -222,12 +225,15 @@ __global__ void k_rigid_pose(RigidPairsView pv, PlateletsView p, double radius, 
 // scatter (on a forked graph branch it cost more than it saved: session 13). Block-uniform branch.
 template <bool Fixed>
 __global__ void __launch_bounds__(kWallThreads, 3) k_rigid_pose_walls(RigidPairsView pv, PlateletsView p, double radius,
-                                                                   double skin, RigidStatus* st, int pose_blocks,
+                                                                   double skin, double inner_skin, RigidStatus* st,
+                                                                   int pose_blocks,
                                                                    const int2* items, TemplateView t,
                                                                    const WallsView* walls, LawTable law, AccView acc) {
   if (static_cast<int>(blockIdx.x) < pose_blocks) {
     const int k = blockIdx.x * blockDim.x + threadIdx.x;
-    record_pair_bound(k < pv.n ? rigid_pose_pair(k, pv, p, radius) : 0.0, skin, st);
+    double inner = 0;
+    const double bound = k < pv.n ? rigid_pose_pair(k, pv, p, radius, inner) : 0.0;
+    record_pair_bound(bound, skin, st, inner, inner_skin);
     return;
   }
   wall_item_forces<Fixed, false>(static_cast<int>(blockIdx.x) - pose_blocks, items, p, t, walls, law, acc);
@@ -278,13 +284,17 @@ template <bool Fixed, bool Energy, int Law, bool Prefetch>
 __global__ void __launch_bounds__(256, Prefetch ? 2 : 4) k_rigid_rows(RigidRowsView rv, RigidPairsView pv,
                                                                    PlateletsView p, TemplateView t, LawTable law,
                                                                    AccView acc) {
+  // Pruned rows: the grid covers the list's capacity and the live count is read here, so a prune changes no
+  // launch; blocks wholly past it leave at once (block-uniform, before any warp collective).
+  const int live = rv.live ? *rv.live : rv.n;
+  if (static_cast<int>(blockIdx.x * blockDim.x) >= live) return;
   const int r = blockIdx.x * blockDim.x + threadIdx.x;
   using Acc = typename std::conditional<Fixed, long long, double>::type;
   Acc v[7] = {0, 0, 0, 0, 0, 0, 0};
   unsigned hits = 0, clamped = 0;
   double energy = 0;
   int key = -1;
-  if (r < rv.n) {
+  if (r < live) {
     const int4 h = rv.row[r];  // pair, template record of a, first record of j's variant, partners
     const int pair = h.x, cnt = h.w;
     key = pair;
@@ -318,12 +328,78 @@ __global__ void __launch_bounds__(256, Prefetch ? 2 : 4) k_rigid_rows(RigidRowsV
 
 // Row order (backend.cuda.row_order = "count"): the sort key of row r, its pair then its partner count descending
 // (a stable sort keeps ascending a among equal counts), and the identity permutation to sort beside it.
-__global__ void k_row_order_keys(RigidRowsView rv, unsigned long long* keys, int* order) {
+__global__ void k_row_order_keys(RigidRowsView rv, unsigned long long* keys, int* order,
+                                 const unsigned long long* mask) {
   const int r = blockIdx.x * blockDim.x + threadIdx.x;
   if (r >= rv.n) return;
   const int4 h = rv.row[r];
-  keys[r] = static_cast<unsigned long long>(h.x) << kRowCountBits | static_cast<unsigned>(kMaxRow - h.w);
+  const int count = mask ? __popcll(mask[r]) : h.w;
+  keys[r] = static_cast<unsigned long long>(h.x) << kRowCountBits | static_cast<unsigned>(kMaxRow - count);
   order[r] = r;
+}
+
+// --- pruned rows ---------------------------------------------------------------------------------------------
+static_assert(kMaxRow <= 64, "a row's kept partners are a 64-bit mask");
+
+// Pair k's relative pose now, which is also its prune reference (the inner bound restarts from it).
+__global__ void k_prune_pose(RigidPairsView pv, PlateletsView p) {
+  const int k = blockIdx.x * blockDim.x + threadIdx.x;
+  if (k >= pv.n) return;
+  const int2 ij = pv.ij[k];
+  const RelPose P = relative_pose(p.rot[ij.x], p.rot[ij.y], p.pos[ij.y] + pv.shift[k] - p.pos[ij.x]);
+  pv.pose[k] = P;
+  pv.prune_q[k] = relative_quat(p.quat[ij.x], p.quat[ij.y]);
+  pv.prune_t[k] = P.t;
+}
+
+// Per row of the full list: which partners lie within cutoff + inner skin (the narrow phase's test with the
+// smaller reach), whether any does, and the kept partners' count (one atomic per warp).
+__global__ void k_prune_mask(RigidRowsView rv, RigidPairsView pv, TemplateView t, double reach_extra,
+                             unsigned long long* mask, int* flag, unsigned long long* counters) {
+  const int r = blockIdx.x * blockDim.x + threadIdx.x;
+  unsigned long long m = 0;
+  if (r < rv.n) {
+    const int4 h = rv.row[r];
+    const RelPose P = pv.pose[h.x];
+    const double4_32a A = t.off4[h.y];
+    const Vec3 oa = xyz(A);
+    const double ra = fabs(A.w);
+    const double4_32a* oj = t.off4 + h.z;
+    const size_t stride = static_cast<size_t>(rv.n);
+    for (int e = 0; e < h.w; ++e) {
+      const double4_32a B = oj[rv.nbr[e * stride + r]];
+      Vec3 lever;
+      const Vec3 d = pair_separation(P, oa, xyz(B), lever);
+      const double lim = ra + fabs(B.w) + reach_extra;
+      if (dot(d, d) < lim * lim) m |= 1ull << e;
+    }
+    mask[r] = m;
+    flag[r] = m != 0;
+  }
+  const unsigned kept = warp_reduce_add(static_cast<unsigned>(__popcll(m)));
+  if (lane_id() == 0 && kept) atomicAdd(&counters[0], static_cast<unsigned long long>(kept));
+}
+
+// The kept rows at their scanned positions, partners column-major at the inner list's stride (its capacity);
+// the last row's thread writes the live count.
+__global__ void k_prune_write(RigidRowsView rv, const unsigned long long* mask, const int* flag, const int* pos,
+                              RigidRowsView inner, int* live, unsigned long long* counters) {
+  const int r = blockIdx.x * blockDim.x + threadIdx.x;
+  if (r >= rv.n) return;
+  if (r == rv.n - 1) {
+    *live = pos[r] + flag[r];
+    counters[1] = static_cast<unsigned long long>(pos[r] + flag[r]);
+  }
+  if (!flag[r]) return;
+  const int o = pos[r];
+  int4 h = rv.row[r];
+  const unsigned long long m = mask[r];
+  const size_t stride = static_cast<size_t>(rv.n), istride = static_cast<size_t>(inner.n);
+  int kept = 0;
+  for (int e = 0; e < h.w; ++e)
+    if (m >> e & 1ull) inner.nbr[kept++ * istride + o] = rv.nbr[e * stride + r];
+  h.w = kept;
+  inner.row[o] = h;
 }
 
 // Row r of out is row order[r] of in, with its partners (column-major, out.n == in.n).
@@ -538,20 +614,22 @@ void launch_rigid_finish_kick_drift(const PlateletsView& p, const TemplateView& 
 void launch_rigid_pose_walls(const RigidPairsView& pv, const PlateletsView& p, double radius, double skin,
                              RigidStatus* st, const int2* items, int n_items, const TemplateView& t,
                              const WallsView* walls, const LawTable& law, const AccView& acc, bool fixed,
-                             cudaStream_t s) {
+                             cudaStream_t s, double inner_skin) {
   const int pose_blocks = blocks(pv.n, kWallThreads), nb = pose_blocks + n_items;
   if (nb == 0) return;
   if (fixed)
-    k_rigid_pose_walls<true><<<nb, kWallThreads, 0, s>>>(pv, p, radius, skin, st, pose_blocks, items, t, walls, law, acc);
+    k_rigid_pose_walls<true><<<nb, kWallThreads, 0, s>>>(pv, p, radius, skin, inner_skin, st, pose_blocks, items, t,
+                                                          walls, law, acc);
   else
-    k_rigid_pose_walls<false><<<nb, kWallThreads, 0, s>>>(pv, p, radius, skin, st, pose_blocks, items, t, walls, law, acc);
+    k_rigid_pose_walls<false><<<nb, kWallThreads, 0, s>>>(pv, p, radius, skin, inner_skin, st, pose_blocks, items, t,
+                                                           walls, law, acc);
   CLAYDEM_CUDA_LAUNCH("k_rigid_pose_walls");
 }
 
 void launch_rigid_pose(const RigidPairsView& pv, const PlateletsView& p, double radius, double skin,
-                       RigidStatus* st, cudaStream_t s) {
+                       RigidStatus* st, cudaStream_t s, double inner_skin) {
   if (pv.n == 0) return;
-  k_rigid_pose<<<blocks(pv.n, 128), 128, 0, s>>>(pv, p, radius, skin, st);
+  k_rigid_pose<<<blocks(pv.n, 128), 128, 0, s>>>(pv, p, radius, skin, inner_skin, st);
   CLAYDEM_CUDA_LAUNCH("k_rigid_pose");
 }
 
@@ -572,10 +650,32 @@ void launch_rigid_rows(const RigidRowsView& rv, const RigidPairsView& pv, const 
   CLAYDEM_CUDA_LAUNCH("k_rigid_rows");
 }
 
-void launch_row_order_keys(const RigidRowsView& rv, unsigned long long* keys, int* order, cudaStream_t s) {
+void launch_row_order_keys(const RigidRowsView& rv, unsigned long long* keys, int* order, cudaStream_t s,
+                           const unsigned long long* mask) {
   if (rv.n == 0) return;
-  k_row_order_keys<<<blocks(rv.n, 256), 256, 0, s>>>(rv, keys, order);
+  k_row_order_keys<<<blocks(rv.n, 256), 256, 0, s>>>(rv, keys, order, mask);
   CLAYDEM_CUDA_LAUNCH("k_row_order_keys");
+}
+
+void launch_prune_pose(const RigidPairsView& pv, const PlateletsView& p, cudaStream_t s) {
+  if (pv.n == 0) return;
+  k_prune_pose<<<blocks(pv.n, 128), 128, 0, s>>>(pv, p);
+  CLAYDEM_CUDA_LAUNCH("k_prune_pose");
+}
+
+void launch_prune_mask(const RigidRowsView& rows, const RigidPairsView& pv, const TemplateView& t,
+                       double reach_extra, unsigned long long* mask, int* flag, unsigned long long* counters,
+                       cudaStream_t s) {
+  if (rows.n == 0) return;
+  k_prune_mask<<<blocks(rows.n, 256), 256, 0, s>>>(rows, pv, t, reach_extra, mask, flag, counters);
+  CLAYDEM_CUDA_LAUNCH("k_prune_mask");
+}
+
+void launch_prune_write(const RigidRowsView& rows, const unsigned long long* mask, const int* flag, const int* pos,
+                        const RigidRowsView& inner, int* live, unsigned long long* counters, cudaStream_t s) {
+  if (rows.n == 0) return;
+  k_prune_write<<<blocks(rows.n, 256), 256, 0, s>>>(rows, mask, flag, pos, inner, live, counters);
+  CLAYDEM_CUDA_LAUNCH("k_prune_write");
 }
 
 void launch_gather_rows(const RigidRowsView& in, const int* order, const RigidRowsView& out, cudaStream_t s) {

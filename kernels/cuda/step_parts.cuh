@@ -113,31 +113,50 @@ __device__ __forceinline__ void record_centre_bound(double moved, double half_sk
 
 // --- relative poses ----------------------------------------------------------------------------------------------
 
-// Platelet pair k's relative pose, its pair accumulator cleared; returns its motion bound since the rebuild.
+// Platelet pair k's relative pose, its pair accumulator cleared; returns its motion bound since the rebuild and
+// (pruned rows: pv.prune_q set) in `inner` its bound since the last prune, else 0.
 __device__ __forceinline__ double rigid_pose_pair(int k, const RigidPairsView& pv, const PlateletsView& p,
-                                                  double radius) {
+                                                  double radius, double& inner) {
   const int2 ij = pv.ij[k];
   const RelPose P = relative_pose(p.rot[ij.x], p.rot[ij.y], p.pos[ij.y] + pv.shift[k] - p.pos[ij.x]);
   pv.pose[k] = P;
+  const Quat qrel = relative_quat(p.quat[ij.x], p.quat[ij.y]);
   // The relative bound, or (for far pairs, where i's rotation swings t) the two platelets' own bounds.
-  const double rel =
-      relative_motion_bound(pv.ref_q[k], pv.ref_t[k], relative_quat(p.quat[ij.x], p.quat[ij.y]), P.t, radius);
+  const double rel = relative_motion_bound(pv.ref_q[k], pv.ref_t[k], qrel, P.t, radius);
   const double own = displacement_bound(p.ref_pos[ij.x], p.ref_quat[ij.x], p.pos[ij.x], p.quat[ij.x], radius) +
                      displacement_bound(p.ref_pos[ij.y], p.ref_quat[ij.y], p.pos[ij.y], p.quat[ij.y], radius);
   double bound = fmin(rel, own);
   if (!(bound < 1e300)) bound = 1e300;
+  inner = 0;
+  if (pv.prune_q) {  // the same two bounds from the poses at the last prune
+    const double rel_in = relative_motion_bound(pv.prune_q[k], pv.prune_t[k], qrel, P.t, radius);
+    const double own_in =
+        displacement_bound(p.prune_pos[ij.x], p.prune_quat[ij.x], p.pos[ij.x], p.quat[ij.x], radius) +
+        displacement_bound(p.prune_pos[ij.y], p.prune_quat[ij.y], p.pos[ij.y], p.quat[ij.y], radius);
+    inner = fmin(rel_in, own_in);
+    if (!(inner < 1e300)) inner = 1e300;
+  }
   unsigned long long* a = static_cast<unsigned long long*>(pv.acc) + static_cast<size_t>(k) * kPairStride;
 #pragma unroll
   for (int c = 0; c < kPairStride; ++c) a[c] = 0;  // 0 is 0.0 in both modes
   return bound;
 }
 
-// The warp's largest pair bound into the status (every lane calls).
-__device__ __forceinline__ void record_pair_bound(double bound, double skin, RigidStatus* st) {
+// The warp's largest pair bounds into the status (every lane calls): since the rebuild against the skin, and
+// since the last prune against the inner skin (inner_skin 0: rows not pruned).
+__device__ __forceinline__ void record_pair_bound(double bound, double skin, RigidStatus* st, double inner = 0,
+                                                  double inner_skin = 0) {
   bound = warp_max_double(bound);
-  if (lane_id() == 0 && bound > 0) {
-    atomic_max_nonneg(&st->max_pair_bound, bound);
-    if (bound >= skin) atomicOr(&st->violation, 1);
+  if (inner_skin > 0) inner = warp_max_double(inner);
+  if (lane_id() == 0) {
+    if (bound > 0) {
+      atomic_max_nonneg(&st->max_pair_bound, bound);
+      if (bound >= skin) atomicOr(&st->violation, 1);
+    }
+    if (inner_skin > 0 && inner > 0) {
+      atomic_max_nonneg(&st->max_prune_bound, inner);
+      if (inner >= inner_skin) atomicOr(&st->violation, 4);
+    }
   }
 }
 

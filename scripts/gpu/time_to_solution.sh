@@ -90,18 +90,21 @@ for stage in $STAGES; do
       if [[ -n ${AB_EXTRA_BUNDLE:-} ]]; then
         rm -rf /tmp/ab_extra && mkdir -p /tmp/ab_extra && tar -C /tmp/ab_extra -xf "$ROOT/$AB_EXTRA_BUNDLE"
       fi
-      for which in old new ${AB_SPLIT:+split} ${AB_EXTRA_BUNDLE:+extra}; do
+      # AB_ENVS="CLAYDEM_GPU_PRUNE=0 ...": one more run of these binaries per assignment (log ab_env<k>.log).
+      envs=(${AB_ENVS:-}); env_runs=(); for k in "${!envs[@]}"; do env_runs+=("env$k"); done
+      for which in old new ${AB_SPLIT:+split} ${AB_EXTRA_BUNDLE:+extra} "${env_runs[@]}"; do
         bin=$BIN; [[ $which == old ]] && bin=/tmp/ab_old/bin; [[ $which == extra ]] && bin=/tmp/ab_extra/bin
         unset CLAYDEM_GPU_STEP
         [[ $which == split ]] && export CLAYDEM_GPU_STEP=split
         [[ $which == new && -n ${AB_NEW_STEP:-} ]] && export CLAYDEM_GPU_STEP=$AB_NEW_STEP
+        run_env=(); [[ $which == env* ]] && run_env=("${envs[${which#env}]}") && echo "ab $which: ${run_env[0]}"
         rm -rf "/tmp/ab_$name" && cp -r "$ROOT/bench/study_runs/reduced_gpu/$name" "/tmp/ab_$name"
         from_stage_end "/tmp/ab_$name" "$name" "${AB_POINT:-}"
-        LD_LIBRARY_PATH=$(dirname "$bin")/rt:$LD_LIBRARY_PATH timeout $(( ${AB_SECONDS:-45} + 60 )) "$bin/claydem" run \
+        env "${run_env[@]}" LD_LIBRARY_PATH=$(dirname "$bin")/rt:$LD_LIBRARY_PATH timeout $(( ${AB_SECONDS:-45} + 60 )) "$bin/claydem" run \
           "$ROOT/cases/ci/${AB_CASE:-F}.toml" --out "/tmp/ab_$name" --resume "/tmp/ab_$name" --backend cuda \
           --max-hours "$(python3 -c "print(${AB_SECONDS:-45}/3600)")" "${size_args[@]}" > "$LOGS/ab_$which.log" 2>&1
         echo "ab $which ($bin): exit $?"
-        grep -E "resuming .* at step|checkpoint written|advance \(all\)|batches \(|on the GPU|captures|rebuilds \(|report\(\)|download\(\)" "$LOGS/ab_$which.log"
+        grep -E "resuming .* at step|checkpoint written|advance \(all\)|batches \(|on the GPU|captures|rebuilds \(|look-ahead|prunes|report\(\)|download\(\)" "$LOGS/ab_$which.log"
       done
       unset CLAYDEM_GPU_STEP ;;
     ncu)  # the limiter of the rigid rows kernel on the dense configuration (one launch)
