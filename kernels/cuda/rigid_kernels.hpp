@@ -40,7 +40,12 @@ struct RigidRowsView {
   int* entry_row = nullptr;           // the row of entry k
   unsigned short* entry_b = nullptr;  // its partner b
   const int* live = nullptr;  // the pruned list's row count, on the device (nullptr: n); see launch_prune_write
+  // The pruned list's partners as chunks of eight 16-bit indices (uint4), chunk c of row r at chunk[c * n + r]
+  // (nbr unused): one 16-byte load brings a row's first eight partners, so a row waits for memory once, not once
+  // a partner. nullptr: the column-major nbr above.
+  uint4* chunk = nullptr;
 };
+constexpr int kChunkPartners = 8;
 
 // Device status of the rigid path, read by the host after each batch.
 struct RigidStatus {

@@ -280,8 +280,11 @@ __device__ __forceinline__ void row_values(const Vec3& G, double fs, const Vec3&
 // same order. More registers per thread, hence fewer resident blocks (2 of 256 per SM). The plain kernel is held to
 // 64 registers (4 blocks per SM; 80 unbounded, 3 blocks, spilling nothing; at 64 it spills 64 bytes): a reduced
 // sediment's ~127 000 rows were 1.26 waves of 3 blocks per SM on an H100 (ncu, session 12) and fit one wave of 4.
-template <bool Fixed, bool Energy, int Law, bool Prefetch>
-__global__ void __launch_bounds__(256, Prefetch ? 2 : 4) k_rigid_rows(RigidRowsView rv, RigidPairsView pv,
+// Loop: kLoopPlain / kLoopPrefetch over the column-major partners, or kLoopChunks over the pruned list's chunks
+// (one kernel per loop: the three loops in one kernel spilled at 64 registers).
+constexpr int kLoopPlain = 0, kLoopPrefetch = 1, kLoopChunks = 2;
+template <bool Fixed, bool Energy, int Law, int Loop>
+__global__ void __launch_bounds__(256, Loop == kLoopPrefetch ? 2 : 4) k_rigid_rows(RigidRowsView rv, RigidPairsView pv,
                                                                    PlateletsView p, TemplateView t, LawTable law,
                                                                    AccView acc) {
   // Pruned rows: the grid covers the list's capacity and the live count is read here, so a prune changes no
@@ -308,7 +311,20 @@ __global__ void __launch_bounds__(256, Prefetch ? 2 : 4) k_rigid_rows(RigidRowsV
     double fs = 0;
     const unsigned short* nbr = rv.nbr + r;
     const size_t stride = static_cast<size_t>(rv.n);
-    if (Prefetch) {
+    if (Loop == kLoopChunks) {  // pruned rows: eight partners per 16-byte load, in the same order
+      for (int c0 = 0; c0 < cnt; c0 += kChunkPartners) {
+        const uint4 q = rv.chunk[(c0 / kChunkPartners) * stride + r];
+        unsigned long long lo = q.x | static_cast<unsigned long long>(q.y) << 32,
+                           hi = q.z | static_cast<unsigned long long>(q.w) << 32;
+        const int end = min(cnt - c0, kChunkPartners);
+        for (int k = 0; k < end; ++k) {  // the chunk's indices shift down 16 bits a partner
+          const unsigned b = static_cast<unsigned>(lo) & 0xffffu;
+          lo = lo >> 16 | hi << 48;
+          hi >>= 16;
+          add_partner<Energy, Law>(P, oa, ra, ka, oj[b], law, G, fs, hits, clamped, energy);
+        }
+      }
+    } else if (Loop == kLoopPrefetch) {
       double4_32a next = oj[cnt > 0 ? nbr[0] : 0];
       int after = cnt > 1 ? nbr[stride] : 0;
       for (int e = 0; e < cnt; ++e) {
@@ -396,8 +412,21 @@ __global__ void k_prune_write(RigidRowsView rv, const unsigned long long* mask, 
   const unsigned long long m = mask[r];
   const size_t stride = static_cast<size_t>(rv.n), istride = static_cast<size_t>(inner.n);
   int kept = 0;
-  for (int e = 0; e < h.w; ++e)
-    if (m >> e & 1ull) inner.nbr[kept++ * istride + o] = rv.nbr[e * stride + r];
+  unsigned long long lo = 0, hi = 0;  // partners 0-3 and 4-7 of the chunk being filled
+  auto flush = [&](int c) {
+    inner.chunk[c * istride + o] = make_uint4(static_cast<unsigned>(lo), static_cast<unsigned>(lo >> 32),
+                                              static_cast<unsigned>(hi), static_cast<unsigned>(hi >> 32));
+    lo = hi = 0;
+  };
+  for (int e = 0; e < h.w; ++e) {
+    if (!(m >> e & 1ull)) continue;
+    const int k = kept % kChunkPartners;
+    const unsigned long long b = rv.nbr[e * stride + r];
+    if (k < 4) lo |= b << (16 * k);
+    else hi |= b << (16 * (k - 4));
+    if (++kept % kChunkPartners == 0) flush(kept / kChunkPartners - 1);
+  }
+  if (kept % kChunkPartners) flush(kept / kChunkPartners);
   h.w = kept;
   inner.row[o] = h;
 }
@@ -550,12 +579,12 @@ void with_law_form(LawForm form, F&& f) {
   }
 }
 
-template <bool Fixed, bool Energy, bool Prefetch>
+template <bool Fixed, bool Energy, int Loop>
 void rows_dispatch_law(LawForm form, const RigidRowsView& rv, const RigidPairsView& pv, const PlateletsView& p,
                        const TemplateView& t, const LawTable& law, const AccView& acc, cudaStream_t s) {
   const int nb = blocks(rv.n, 256);
   with_law_form(form, [&](auto L) {
-    k_rigid_rows<Fixed, Energy, decltype(L)::value, Prefetch><<<nb, 256, 0, s>>>(rv, pv, p, t, law, acc);
+    k_rigid_rows<Fixed, Energy, decltype(L)::value, Loop><<<nb, 256, 0, s>>>(rv, pv, p, t, law, acc);
   });
 }
 
@@ -637,15 +666,24 @@ void launch_rigid_rows(const RigidRowsView& rv, const RigidPairsView& pv, const 
                        const TemplateView& t, const LawTable& law, const AccView& acc, bool fixed, bool energy,
                        LawForm form, bool prefetch, cudaStream_t s) {
   if (rv.n == 0) return;
-  // Energy evaluations are rare (outputs, tests): only the plain loop is compiled for them.
-  if (fixed) {
-    if (energy) rows_dispatch_law<true, true, false>(form, rv, pv, p, t, law, acc, s);
-    else if (prefetch) rows_dispatch_law<true, false, true>(form, rv, pv, p, t, law, acc, s);
-    else rows_dispatch_law<true, false, false>(form, rv, pv, p, t, law, acc, s);
+  // Energy evaluations are rare (outputs, tests): only the plain loop (either layout) is compiled for them. The
+  // pruned list (chunks) has one loop: prefetch applies to the unpruned rows.
+  if (rv.chunk) {
+    if (fixed) {
+      if (energy) rows_dispatch_law<true, true, kLoopChunks>(form, rv, pv, p, t, law, acc, s);
+      else rows_dispatch_law<true, false, kLoopChunks>(form, rv, pv, p, t, law, acc, s);
+    } else {
+      if (energy) rows_dispatch_law<false, true, kLoopChunks>(form, rv, pv, p, t, law, acc, s);
+      else rows_dispatch_law<false, false, kLoopChunks>(form, rv, pv, p, t, law, acc, s);
+    }
+  } else if (fixed) {
+    if (energy) rows_dispatch_law<true, true, kLoopPlain>(form, rv, pv, p, t, law, acc, s);
+    else if (prefetch) rows_dispatch_law<true, false, kLoopPrefetch>(form, rv, pv, p, t, law, acc, s);
+    else rows_dispatch_law<true, false, kLoopPlain>(form, rv, pv, p, t, law, acc, s);
   } else {
-    if (energy) rows_dispatch_law<false, true, false>(form, rv, pv, p, t, law, acc, s);
-    else if (prefetch) rows_dispatch_law<false, false, true>(form, rv, pv, p, t, law, acc, s);
-    else rows_dispatch_law<false, false, false>(form, rv, pv, p, t, law, acc, s);
+    if (energy) rows_dispatch_law<false, true, kLoopPlain>(form, rv, pv, p, t, law, acc, s);
+    else if (prefetch) rows_dispatch_law<false, false, kLoopPrefetch>(form, rv, pv, p, t, law, acc, s);
+    else rows_dispatch_law<false, false, kLoopPlain>(form, rv, pv, p, t, law, acc, s);
   }
   CLAYDEM_CUDA_LAUNCH("k_rigid_rows");
 }
