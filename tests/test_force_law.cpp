@@ -84,3 +84,23 @@ TEST(ForceLaw, LawExpMatchesExp) {
     EXPECT_NEAR(law_hump(s, r), ref, 1e-15 * ref) << "r = " << r;
   }
 }
+
+// The compiled 6/5 + logistic form (one reciprocal for 1/r and 1/(1 + e)) against the general form (a division
+// each) over the law's range of r, and at a steepness where the exponent passes its cap: the force stays finite
+// and equal to the repulsion-attraction part (the logistic term is far below rounding there).
+TEST(ForceLaw, LogisticFormMatchesGeneralForm) {
+  for (const double k : {1000.0, 1.0e6}) {
+    LawShape s = shape();
+    s.k = k;
+    const LawCoeffs c = make_coeffs({2.0, 0.5, 0.003}, s);
+    double worst = 0;
+    for (double r = 1e-4; r < s.cutoff; r += 3.7e-6) {
+      const double g = law_force_t<LawForm::General>(c, s, r), f = law_force_t<LawForm::Fixed65Logistic>(c, s, r);
+      ASSERT_TRUE(std::isfinite(f)) << "k " << k << ", r " << r;
+      // Relative to the size of the terms, as the force crosses zero.
+      const double scale = std::fabs(c.a_alpha / std::pow(std::max(r, s.r_min), 6)) + std::fabs(c.B);
+      worst = std::max(worst, std::fabs(f - g) / scale);
+    }
+    EXPECT_LT(worst, 1e-14) << "k " << k;
+  }
+}
