@@ -1097,8 +1097,15 @@ void CudaBackend::advance_rigid(int n_steps, const Dynamics& dyn) {
       ++replays_;
       launch_batch_restore(plate_view(), snapshot_view(), walls_dev_.get(), wall_sum_.get(), stream_);
       walls_ = walls_before;
-      if (st.violation & 3) rebuild();
-      else ++ledger_.replay_prunes, prune_rigid();  // only the pruned rows went stale
+      if (st.violation & 3) {
+        rebuild();
+      } else {  // only the pruned rows went stale: the motion outran the look-ahead, so the inner skin grows
+        if (inner_fraction_ < 1) {
+          inner_fraction_ = std::min(1.0, 1.5 * inner_fraction_);
+          invalidate_graphs();  // the pose kernels' inner skin argument changed
+        }
+        ++ledger_.replay_prunes, prune_rigid();
+      }
       for (int k = 0; k < m; ++k) {
         // One step from a fresh list; a step that still outruns the skin is undone and retried with a skin twice
         // as large (up to the adaptive limit): a platen or a collision faster than the case's skin per step.
