@@ -309,7 +309,7 @@ __global__ void __launch_bounds__(256, Loop == kLoopPrefetch ? 2 : 4) k_rigid_ro
     const double4_32a* oj = t.off4 + h.z;
     Vec3 G{0, 0, 0};
     double fs = 0;
-    const unsigned short* nbr = rv.nbr + r;
+    const unsigned short* nbr = Loop == kLoopChunks ? nullptr : rv.nbr + r;  // the pruned list has chunks instead
     const size_t stride = static_cast<size_t>(rv.n);
     if (Loop == kLoopChunks) {  // pruned rows: eight partners per 16-byte load, in the same order
       for (int c0 = 0; c0 < cnt; c0 += kChunkPartners) {
