@@ -61,7 +61,10 @@ const std::vector<BackendEntry>& backend_registry() {
          "drift) or six (split); bitwise the same trajectory in fixed mode"},
         {"row_order", {"count", "a"},
          "rigid path: each pair's rows by descending partner count (count: a warp's rows of like length) or in "
-         "ascending sphere a; bitwise the same forces in fixed mode"}},
+         "ascending sphere a; bitwise the same forces in fixed mode"},
+        {"partners", {"columns", "chunks"},
+         "rigid path, pruned rows: partners column-major (columns) or eight to a 16-byte chunk (chunks: one load a "
+         "row; not yet run on a GPU); bitwise the same forces in fixed mode"}},
        kCudaBuilt, &cuda_backend_available, &make_cuda},
   };
   return registry;

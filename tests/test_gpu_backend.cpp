@@ -319,7 +319,7 @@ TEST(GPUBackend, RowOrderChangesNoForce) {
 // backend.cuda.prune on the rigid path: the step reads the rows re-pruned to cutoff + a fraction of the skin. A
 // row keeps its partners' order and loses only partners beyond the cutoff, which add nothing, so in fixed mode
 // the forces and a 1000-step trajectory (several prunes, rebuilds) are the pruneless ones bit for bit; a partner
-// pruned that came within the cutoff, or a stale inner list, would change them.
+// pruned that came within the cutoff, a stale inner list or a partner misread from a chunk would change them.
 TEST(GPUBackend, PrunedRowsChangeNoTrajectory) {
   CLAYDEM_NEED_GPU();
 #ifdef CLAYDEM_HAVE_CUDA
@@ -327,13 +327,16 @@ TEST(GPUBackend, PrunedRowsChangeNoTrajectory) {
   Dynamics dyn;
   dyn.dt = estimate_time_step(k.c, k.t, k.law).dt;
   for (const bool fixed : {true, false}) {
-    const double fractions[3] = {0, 0.25, 0.05};  // 0: not pruned
-    PlateletState s[3], t[3];
-    cuda::CudaStats st[3];
-    for (int v = 0; v < 3; ++v) {
+    // 0: not pruned; the partners column-major (0.25, 0.05 of the skin) and in chunks (0.25 with chunks).
+    const double fractions[4] = {0, 0.25, 0.05, 0.25};
+    const bool chunks[4] = {false, false, false, true};
+    PlateletState s[4], t[4];
+    cuda::CudaStats st[4];
+    for (int v = 0; v < 4; ++v) {
       cuda::CudaOptions o;
       o.reduction = fixed ? cuda::Reduction::Fixed : cuda::Reduction::Atomic;
       o.prune = fractions[v] > 0;
+      o.partner_chunks = chunks[v];
       if (o.prune) o.rigid_inner_fraction = fractions[v];
       auto g = cuda::make_cuda_backend(o);
       g->initialize(setup_of(k), k.scene.state);
@@ -342,7 +345,7 @@ TEST(GPUBackend, PrunedRowsChangeNoTrajectory) {
       g->download(t[v]);
       st[v] = cuda::stats(*g);
     }
-    for (int v = 1; v < 3; ++v) {
+    for (int v = 1; v < 4; ++v) {
       double worst = 0, scale = 0, moved = 0, dx = 0;
       for (int p = 0; p < s[0].count(); ++p) {
         if (fixed) {
@@ -358,7 +361,7 @@ TEST(GPUBackend, PrunedRowsChangeNoTrajectory) {
         dx = std::max(dx, norm(t[0].pos[p] - t[v].pos[p]));
       }
       std::cout << "[gpu pruned rows] " << (fixed ? "double/fixed" : "double/atomic") << ", inner skin "
-                << fractions[v] << " of the skin: " << st[v].prunes << " prunes, " << st[v].rebuilds
+                << fractions[v] << " of the skin" << (chunks[v] ? ", chunks" : "") << ": " << st[v].prunes << " prunes, " << st[v].rebuilds
                 << " rebuilds; the step read " << st[v].inner_entries << " of " << st[v].list_entries
                 << " template pairs (" << st[v].inner_rows << " of " << st[v].rows << " rows); max force change "
                 << worst / scale << " (relative), max position change after 1000 steps " << dx

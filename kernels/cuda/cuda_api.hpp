@@ -22,6 +22,11 @@ struct CudaOptions {
   // sums in the same order: in fixed mode the trajectory is bitwise the one without pruning).
   bool prune = true;
   double rigid_inner_fraction = 0.25;  // CLAYDEM_GPU_INNER_SKIN (0 < f <= 1), for bench_gpu's sweeps
+  // Rigid path, pruned rows: their partners column-major as the full rows (backend.cuda.partners = "columns", the
+  // default), or eight 16-bit indices to a 16-byte chunk ("chunks": one load a row, not one a partner). Chunks are
+  // compiled and unmeasured: no GPU was to be had after they were written (session 18, bench/NOTES.md v16), so
+  // they stay an option until a GPU run has passed the tests with them and timed them.
+  bool partner_chunks = false;
   // Rigid path (the default; CLAYDEM_GPU_PATH=sphere for the other): platelet-pair lists of template sphere pairs
   // evaluated from relative poses, batches of steps as one CUDA graph with the host synchronised once a batch.
   // Default since session 11, when every GPU test passed on an H100 and it was faster than the sphere path dense
@@ -59,7 +64,8 @@ CudaOptions options_from(const BackendOptions& options);
 // For bench/bench_gpu only (claydem run reads these once as case overrides, host/case.cpp): reads
 // CLAYDEM_GPU_PRECISION (double|mixed), CLAYDEM_GPU_REDUCTION (fixed|atomic), CLAYDEM_GPU_PRUNE (1|0),
 // CLAYDEM_GPU_PATH (rigid|sphere), CLAYDEM_GPU_ROWS (prefetch|plain|entries), CLAYDEM_GPU_SKIN (adapt|case) and
-// CLAYDEM_GPU_STEP (fused|split), CLAYDEM_GPU_ROW_ORDER (count|a), CLAYDEM_GPU_INNER_SKIN (the rigid path's inner
+// CLAYDEM_GPU_STEP (fused|split), CLAYDEM_GPU_ROW_ORDER (count|a), CLAYDEM_GPU_PARTNERS (columns|chunks),
+// CLAYDEM_GPU_INNER_SKIN (the rigid path's inner
 // skin as a fraction of the skin, bench_gpu only);
 // defaults otherwise.
 CudaOptions options_from_environment();

@@ -104,9 +104,9 @@ class CudaBackend final : public Backend {
   }
   // The pruned rows the step reads (rigid_prune_): the outer list's capacity and stride, the live count on the device.
   RigidRowsView inner_rows_view() const {
-    RigidRowsView v{n_rows_, inner_rows_.get(), nullptr};
+    RigidRowsView v{n_rows_, inner_rows_.get(), opt_.partner_chunks ? nullptr : inner_nbr_rows_.get()};
     v.live = inner_live_.get();
-    v.chunk = inner_chunks_.get();
+    if (opt_.partner_chunks) v.chunk = inner_chunks_.get();
     return v;
   }
   double inner_skin() const { return rigid_prune_ ? inner_fraction_ * rigid_skin_ : 0.0; }
@@ -246,7 +246,8 @@ class CudaBackend final : public Backend {
   DeviceArray<Quat> pair_prune_q_;
   DeviceArray<Vec3> pair_prune_t_;
   DeviceArray<int4> inner_rows_;
-  DeviceArray<uint4> inner_chunks_;  // the pruned rows' partners, eight to a chunk (RigidRowsView::chunk)
+  DeviceArray<unsigned short> inner_nbr_rows_;  // the pruned rows' partners, column-major (as the full rows)
+  DeviceArray<uint4> inner_chunks_;  // or eight to a chunk (backend.cuda.partners = "chunks", RigidRowsView::chunk)
   DeviceArray<unsigned long long> prune_mask_, prune_counters_;
   DeviceArray<int> prune_flag_, prune_slot_, inner_live_;
   long long rigid_prunes_ = 0;
@@ -871,7 +872,10 @@ void CudaBackend::prune_rigid() {
   pair_prune_q_.reserve(nP); pair_prune_t_.reserve(nP);
   prune_mask_.reserve(nr); prune_flag_.reserve(nr); prune_slot_.reserve(nr); prune_counters_.reserve(2);
   inner_rows_.reserve(nr);
-  inner_chunks_.reserve(static_cast<size_t>((std::max(row_cap_, 1) + kChunkPartners - 1) / kChunkPartners) * nr);
+  if (opt_.partner_chunks)
+    inner_chunks_.reserve(static_cast<size_t>((std::max(row_cap_, 1) + kChunkPartners - 1) / kChunkPartners) * nr);
+  else
+    inner_nbr_rows_.reserve(static_cast<size_t>(std::max(row_cap_, 1)) * nr);
   if (n_ > 0) {
     CLAYDEM_CUDA(cudaMemcpyAsync(prune_pos_.get(), pos_.get(), sizeof(Vec3) * n_, cudaMemcpyDeviceToDevice, stream_));
     CLAYDEM_CUDA(cudaMemcpyAsync(prune_quat_.get(), quat_.get(), sizeof(Quat) * n_, cudaMemcpyDeviceToDevice, stream_));

@@ -412,6 +412,13 @@ __global__ void k_prune_write(RigidRowsView rv, const unsigned long long* mask, 
   const unsigned long long m = mask[r];
   const size_t stride = static_cast<size_t>(rv.n), istride = static_cast<size_t>(inner.n);
   int kept = 0;
+  if (!inner.chunk) {  // column-major partners, as the full rows
+    for (int e = 0; e < h.w; ++e)
+      if (m >> e & 1ull) inner.nbr[kept++ * istride + o] = rv.nbr[e * stride + r];
+    h.w = kept;
+    inner.row[o] = h;
+    return;
+  }
   unsigned long long lo = 0, hi = 0;  // partners 0-3 and 4-7 of the chunk being filled
   auto flush = [&](int c) {
     inner.chunk[c * istride + o] = make_uint4(static_cast<unsigned>(lo), static_cast<unsigned>(lo >> 32),
