@@ -85,9 +85,9 @@ TEST(ForceLaw, LawExpMatchesExp) {
   }
 }
 
-// The compiled 6/5 + logistic form (one reciprocal for 1/r and 1/(1 + e)) against the general form (a division
-// each) over the law's range of r, and at a steepness where the exponent passes its cap: the force stays finite
-// and equal to the repulsion-attraction part (the logistic term is far below rounding there).
+// The compiled 6/5 + logistic form against the general form (powers by loops) over the law's range of r, and at a
+// steepness where exp overflows beyond the logistic centre: the force stays finite and equal to the
+// repulsion-attraction part there.
 TEST(ForceLaw, LogisticFormMatchesGeneralForm) {
   for (const double k : {1000.0, 1.0e6}) {
     LawShape s = shape();

@@ -203,23 +203,13 @@ CLAYDEM_HD Real law_force_t(const LawCoeffsT<Real>& c, const LawShapeT<Real>& s,
     Real f = c.a_alpha * inv_alpha - c.a_beta * inv_beta;
     if (c.B != Real(0)) f += c.B * law_hump(s, r);
     return f;
-  } else if constexpr (Form == LawForm::Fixed65) {
+  } else {
     const Real inv = Real(1) / r;
     const Real inv2 = inv * inv;
     const Real inv5 = inv2 * inv2 * inv;
-    return c.a_alpha * (inv5 * inv) - c.a_beta * inv5;
-  } else {
-    // One reciprocal for both quotients, 1/r and 1/(1 + e): q = 1 / (r (1 + e)), then 1/r = (1 + e) q and
-    // 1/(1 + e) = r q (a division is the dearest operation of a pair, on both backends). The exponent is capped
-    // where the logistic term is below 1e-300 of B (float: 1e-34), so r (1 + e) stays finite and q normal.
-    const Real x_cap = sizeof(Real) == 4 ? Real(80) : Real(700);
-    const Real x = s.k * (r - s.r_logistic);
-    const Real one_e = Real(1) + law_exp(x < x_cap ? x : x_cap);
-    const Real q = Real(1) / (r * one_e);
-    const Real inv = one_e * q;
-    const Real inv2 = inv * inv;
-    const Real inv5 = inv2 * inv2 * inv;
-    return c.a_alpha * (inv5 * inv) - c.a_beta * inv5 + c.B * (r * q);
+    Real f = c.a_alpha * (inv5 * inv) - c.a_beta * inv5;
+    if constexpr (Form == LawForm::Fixed65Logistic) f += c.B / (Real(1) + law_exp(s.k * (r - s.r_logistic)));
+    return f;
   }
 }
 
