@@ -61,3 +61,16 @@ gpu_unbundle() {
     if [[ -f $b ]]; then tar -C "$ROOT/.deps" -xf "$b" && echo "unpacked $b"; return; fi
   done
 }
+
+# The device returns at most 8 files from $OUT. Past that, the logs and CSVs go into one logs.tar.gz so that no
+# run's pack is dropped (session 12 lost a finished run's tarball to the limit once and had to fetch it again).
+fold_out() {
+  local d=${OUT:-$ROOT/out/gpu} n
+  n=$(find "$d" -maxdepth 1 -type f | wc -l)
+  (( n <= 8 )) && return 0
+  (cd "$d" && shopt -s nullglob && small=(*.log *.csv) && ((${#small[@]})) &&
+    tar -czf logs.tar.gz --remove-files "${small[@]}")
+  n=$(find "$d" -maxdepth 1 -type f | wc -l)
+  echo "full_call: folded the logs into logs.tar.gz; $n files in $d"
+  (( n <= 8 )) || echo "full_call: WARNING: still $n files: the device returns 8; run fewer cases per call"
+}

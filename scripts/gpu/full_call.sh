@@ -13,7 +13,7 @@ gpu_unbundle  # carried as [".deps/bundle"] (prebuilt.sh bundle) instead of .dep
 export CLAYDEM_BENCH_VARIANTS=${CLAYDEM_BENCH_VARIANTS:-3}
 if [[ -n ${FIRST:-} ]]; then
   # The profiles and the ab baseline resume kept reduced runs whatever SIZE the runs below use (FIRST_SIZE).
-  SIZE=${FIRST_SIZE:-reduced} STAGES="$FIRST" timeout "${FIRST_SECONDS:-330}" bash "$ROOT/scripts/gpu/time_to_solution.sh"
+  FULL_CALL=1 SIZE=${FIRST_SIZE:-reduced} STAGES="$FIRST" timeout "${FIRST_SECONDS:-330}" bash "$ROOT/scripts/gpu/time_to_solution.sh"
 fi
 # FALLBACK_BUNDLE (a tarball of earlier binaries, carried too): if the new binaries failed a GPU test, the runs use
 # the earlier ones, so a call's run time is not spent on physics a test has just refuted.
@@ -25,16 +25,4 @@ fi
 left=$(( ${CALL_SECONDS:-565} - ($(date +%s) - t0) ))
 echo "full_call: ${left} s left for the runs ${RUNS:-B:11}"
 RUNS=${RUNS:-B:11} SECONDS_=$left PATH_=${PATH_:-rigid} bash "$ROOT/scripts/gpu/reduced_quick.sh"
-# The device returns at most 8 files from $OUT. Past that, the logs and CSVs go into one logs.tar.gz so that no
-# run's pack is dropped (session 12 lost a finished run's tarball to the limit once and had to fetch it again).
-fold_out() {
-  local d=${OUT:-$ROOT/out/gpu} n
-  n=$(find "$d" -maxdepth 1 -type f | wc -l)
-  (( n <= 8 )) && return 0
-  (cd "$d" && shopt -s nullglob && small=(*.log *.csv) && ((${#small[@]})) &&
-    tar -czf logs.tar.gz --remove-files "${small[@]}")
-  n=$(find "$d" -maxdepth 1 -type f | wc -l)
-  echo "full_call: folded the logs into logs.tar.gz; $n files in $d"
-  (( n <= 8 )) || echo "full_call: WARNING: still $n files: the device returns 8; run fewer cases per call"
-}
-fold_out
+fold_out  # carry_run.sh

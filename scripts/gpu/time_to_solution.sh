@@ -129,3 +129,6 @@ PY
       done ;;
   esac
 done
+# The device returns 8 files from $OUT: past that the logs go into one logs.tar.gz (session 18 lost its GPU test log
+# to the limit). Not when called by full_call.sh, which folds once at its end.
+if [[ -z ${FULL_CALL:-} ]]; then source "$ROOT/scripts/gpu/carry_run.sh"; OUT=$LOGS fold_out; fi
