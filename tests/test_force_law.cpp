@@ -85,9 +85,9 @@ TEST(ForceLaw, LawExpMatchesExp) {
   }
 }
 
-// The compiled 6/5 + logistic form against the general form (powers by loops) over the law's range of r, and at a
-// steepness where exp overflows beyond the logistic centre: the force stays finite and equal to the
-// repulsion-attraction part there.
+// The compiled 6/5 + logistic form against the general form (powers by loops) over the law's range of r, at the
+// paper's steepness and at one whose exponent leaves exp's range beyond the logistic centre: the force stays
+// finite and equal to the general form's there.
 TEST(ForceLaw, LogisticFormMatchesGeneralForm) {
   for (const double k : {1000.0, 1.0e6}) {
     LawShape s = shape();

@@ -274,6 +274,24 @@ TEST(GPUBackend, ResortingChangesNoResult) {
   }
 }
 
+#ifdef CLAYDEM_HAVE_CUDA
+// One CUDA run of k with options o: the state at the start, after `steps` steps, and the backend's statistics.
+struct CudaRun {
+  PlateletState start, end;
+  cuda::CudaStats stats;
+};
+static CudaRun run_cuda(const cuda::CudaOptions& o, const Config& k, const Dynamics& dyn, int steps) {
+  CudaRun r;
+  auto g = cuda::make_cuda_backend(o);
+  g->initialize(setup_of(k), k.scene.state);
+  g->download(r.start);
+  g->advance(steps, dyn);
+  g->download(r.end);
+  r.stats = cuda::stats(*g);
+  return r;
+}
+#endif
+
 // backend.cuda.row_order: each pair's rows by descending partner count (the default) or in ascending a. Integer
 // sums are order-free, so in fixed mode the forces and a 200-step trajectory are the same bit for bit; a row
 // gathered with the wrong partners would change both.
@@ -289,11 +307,9 @@ TEST(GPUBackend, RowOrderChangesNoForce) {
       cuda::CudaOptions o;
       o.reduction = fixed ? cuda::Reduction::Fixed : cuda::Reduction::Atomic;
       o.rows_by_count = by_count == 1;
-      auto g = cuda::make_cuda_backend(o);
-      g->initialize(setup_of(k), k.scene.state);
-      g->download(s[by_count]);
-      g->advance(200, dyn);
-      g->download(t[by_count]);
+      CudaRun run = run_cuda(o, k, dyn, 200);
+      s[by_count] = std::move(run.start);
+      t[by_count] = std::move(run.end);
     }
     double worst = 0, scale = 0, moved = 0;
     for (int p = 0; p < s[0].count(); ++p) {
@@ -338,12 +354,10 @@ TEST(GPUBackend, PrunedRowsChangeNoTrajectory) {
       o.prune = fractions[v] > 0;
       o.partner_chunks = chunks[v];
       if (o.prune) o.rigid_inner_fraction = fractions[v];
-      auto g = cuda::make_cuda_backend(o);
-      g->initialize(setup_of(k), k.scene.state);
-      g->download(s[v]);
-      g->advance(1000, dyn);
-      g->download(t[v]);
-      st[v] = cuda::stats(*g);
+      CudaRun run = run_cuda(o, k, dyn, 1000);
+      s[v] = std::move(run.start);
+      t[v] = std::move(run.end);
+      st[v] = run.stats;
     }
     for (int v = 1; v < 4; ++v) {
       double worst = 0, scale = 0, moved = 0, dx = 0;

@@ -145,6 +145,7 @@ class CudaBackend final : public Backend {
   void build_template_grid();
   void rebuild_rigid();
   void prune_rigid();
+  void reserve_prune_buffers();
   void evaluate_rigid(bool energy);
   void enqueue_rigid_steps(int m, const Dynamics& dyn);
   void run_rigid_batch(int m, const Dynamics& dyn);
@@ -250,7 +251,6 @@ class CudaBackend final : public Backend {
   DeviceArray<uint4> inner_chunks_;  // or eight to a chunk (backend.cuda.partners = "chunks", RigidRowsView::chunk)
   DeviceArray<unsigned long long> prune_mask_, prune_counters_;
   DeviceArray<int> prune_flag_, prune_slot_, inner_live_;
-  long long rigid_prunes_ = 0;
   double last_prune_bound_ = 0;
   DeviceArray<RigidStatus> status_;
   DeviceArray<WallsView> walls_dev_, walls_snap_;
@@ -800,8 +800,7 @@ void CudaBackend::rebuild_rigid() {
     rows_gathered_.reserve(nr);
     rnbr_gathered_.reserve(static_cast<size_t>(std::max(row_cap_, 1)) * nr);
     if (rigid_prune_) {  // sort by the partners the step will read: those within the inner skin now
-      prune_mask_.reserve(nr); prune_flag_.reserve(nr); prune_counters_.reserve(2);
-      pair_prune_q_.reserve(std::max(nP, 1)); pair_prune_t_.reserve(std::max(nP, 1));
+      reserve_prune_buffers();
       launch_prune_pose(pairs_view(), pv, stream_);
       launch_prune_mask(rows_view(), pairs_view(), tv, cut + inner_skin(), prune_mask_.get(), prune_flag_.get(),
                         prune_counters_.get(), stream_);
@@ -861,12 +860,9 @@ void CudaBackend::rebuild_rigid() {
   sync();
 }
 
-// The pruned rows from the full rows at the current poses (see rigid_prune_). No synchronisation: the kept counts
-// reach pinned_[60..61] with the next one (stats()).
-void CudaBackend::prune_rigid() {
-  ScopeTimer timer(ledger_.prune);
-  ++ledger_.prunes;
-  ++rigid_prunes_;
+// The pruned rows' buffers for the current list sizes (grow-only; sized at a rebuild, so a prune between
+// rebuilds moves no buffer the step graphs hold).
+void CudaBackend::reserve_prune_buffers() {
   const int nr = std::max(n_rows_, 1), nP = std::max(n_pairs_, 1);
   inner_live_.reserve(1);
   pair_prune_q_.reserve(nP); pair_prune_t_.reserve(nP);
@@ -876,6 +872,14 @@ void CudaBackend::prune_rigid() {
     inner_chunks_.reserve(static_cast<size_t>((std::max(row_cap_, 1) + kChunkPartners - 1) / kChunkPartners) * nr);
   else
     inner_nbr_rows_.reserve(static_cast<size_t>(std::max(row_cap_, 1)) * nr);
+}
+
+// The pruned rows from the full rows at the current poses (see rigid_prune_). No synchronisation: the kept counts
+// reach pinned_[60..61] with the next one (stats()).
+void CudaBackend::prune_rigid() {
+  ScopeTimer timer(ledger_.prune);
+  ++ledger_.prunes;
+  reserve_prune_buffers();
   if (n_ > 0) {
     CLAYDEM_CUDA(cudaMemcpyAsync(prune_pos_.get(), pos_.get(), sizeof(Vec3) * n_, cudaMemcpyDeviceToDevice, stream_));
     CLAYDEM_CUDA(cudaMemcpyAsync(prune_quat_.get(), quat_.get(), sizeof(Quat) * n_, cudaMemcpyDeviceToDevice, stream_));
@@ -1340,7 +1344,7 @@ CudaStats CudaBackend::stats() const {
     s.platelet_pairs = n_pairs_;
     s.rows = n_rows_;
     s.inner_entries = entries_;
-    s.prunes = rigid_prunes_;
+    s.prunes = ledger_.prunes;
     s.inner_rows = n_rows_;
     if (rigid_prune_) {  // what the step reads: the rows and partners of the last prune
       s.inner_entries = static_cast<long long>(pinned_[60]);

@@ -100,9 +100,9 @@ void launch_rigid_finish_kick_drift(const PlateletsView& p, const TemplateView& 
 void launch_rigid_pose_walls(const RigidPairsView& pv, const PlateletsView& p, double radius, double skin,
                              RigidStatus* st, const int2* items, int n_items, const TemplateView& t,
                              const WallsView* walls, const LawTable& law, const AccView& acc, bool fixed,
-                             cudaStream_t s, double inner_skin = 0);
+                             cudaStream_t s, double inner_skin);
 void launch_rigid_pose(const RigidPairsView& pv, const PlateletsView& p, double radius, double skin,
-                       RigidStatus* st, cudaStream_t s, double inner_skin = 0);
+                       RigidStatus* st, cudaStream_t s, double inner_skin);
 void launch_rigid_rows(const RigidRowsView& rv, const RigidPairsView& pv, const PlateletsView& p,
                        const TemplateView& t, const LawTable& law, const AccView& acc, bool fixed, bool energy,
                        LawForm form, bool prefetch, cudaStream_t s);
@@ -117,7 +117,7 @@ void launch_rigid_entries(const RigidRowsView& rv, const RigidPairsView& pv, con
 // of the permutation by the low row_order_key_bits(n_pairs) bits, then the gather into a second pair of arrays).
 // With mask (pruned rows), the count is that of the partners within the inner skin.
 void launch_row_order_keys(const RigidRowsView& rv, unsigned long long* keys, int* order, cudaStream_t s,
-                           const unsigned long long* mask = nullptr);
+                           const unsigned long long* mask);
 void launch_gather_rows(const RigidRowsView& in, const int* order, const RigidRowsView& out, cudaStream_t s);
 int row_order_key_bits(int n_pairs);
 // Pruned rows (backend.cuda.prune, the rigid path's two-level list): from the rows of the last rebuild (cutoff +

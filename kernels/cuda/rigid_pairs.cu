@@ -595,6 +595,20 @@ void rows_dispatch_law(LawForm form, const RigidRowsView& rv, const RigidPairsVi
   });
 }
 
+template <int Loop>
+void rows_dispatch_modes(bool fixed, bool energy, LawForm form, const RigidRowsView& rv, const RigidPairsView& pv,
+                         const PlateletsView& p, const TemplateView& t, const LawTable& law, const AccView& acc,
+                         cudaStream_t s) {
+  constexpr bool kEnergy = Loop != kLoopPrefetch;  // the energy kernels of the other loops only
+  if (fixed) {
+    if (kEnergy && energy) rows_dispatch_law<true, kEnergy, Loop>(form, rv, pv, p, t, law, acc, s);
+    else rows_dispatch_law<true, false, Loop>(form, rv, pv, p, t, law, acc, s);
+  } else {
+    if (kEnergy && energy) rows_dispatch_law<false, kEnergy, Loop>(form, rv, pv, p, t, law, acc, s);
+    else rows_dispatch_law<false, false, Loop>(form, rv, pv, p, t, law, acc, s);
+  }
+}
+
 template <bool Fixed, bool Energy>
 void entries_dispatch_law(LawForm form, const RigidRowsView& rv, const RigidPairsView& pv, const PlateletsView& p,
                           const TemplateView& t, const LawTable& law, const AccView& acc, cudaStream_t s) {
@@ -673,25 +687,11 @@ void launch_rigid_rows(const RigidRowsView& rv, const RigidPairsView& pv, const 
                        const TemplateView& t, const LawTable& law, const AccView& acc, bool fixed, bool energy,
                        LawForm form, bool prefetch, cudaStream_t s) {
   if (rv.n == 0) return;
-  // Energy evaluations are rare (outputs, tests): only the plain loop (either layout) is compiled for them. The
-  // pruned list (chunks) has one loop: prefetch applies to the unpruned rows.
-  if (rv.chunk) {
-    if (fixed) {
-      if (energy) rows_dispatch_law<true, true, kLoopChunks>(form, rv, pv, p, t, law, acc, s);
-      else rows_dispatch_law<true, false, kLoopChunks>(form, rv, pv, p, t, law, acc, s);
-    } else {
-      if (energy) rows_dispatch_law<false, true, kLoopChunks>(form, rv, pv, p, t, law, acc, s);
-      else rows_dispatch_law<false, false, kLoopChunks>(form, rv, pv, p, t, law, acc, s);
-    }
-  } else if (fixed) {
-    if (energy) rows_dispatch_law<true, true, kLoopPlain>(form, rv, pv, p, t, law, acc, s);
-    else if (prefetch) rows_dispatch_law<true, false, kLoopPrefetch>(form, rv, pv, p, t, law, acc, s);
-    else rows_dispatch_law<true, false, kLoopPlain>(form, rv, pv, p, t, law, acc, s);
-  } else {
-    if (energy) rows_dispatch_law<false, true, kLoopPlain>(form, rv, pv, p, t, law, acc, s);
-    else if (prefetch) rows_dispatch_law<false, false, kLoopPrefetch>(form, rv, pv, p, t, law, acc, s);
-    else rows_dispatch_law<false, false, kLoopPlain>(form, rv, pv, p, t, law, acc, s);
-  }
+  // The pruned list in chunks has one loop; prefetch applies to column-major partners. Energy evaluations are rare
+  // (outputs, tests): the prefetching loop is not compiled for them.
+  if (rv.chunk) rows_dispatch_modes<kLoopChunks>(fixed, energy, form, rv, pv, p, t, law, acc, s);
+  else if (prefetch && !energy) rows_dispatch_modes<kLoopPrefetch>(fixed, false, form, rv, pv, p, t, law, acc, s);
+  else rows_dispatch_modes<kLoopPlain>(fixed, energy, form, rv, pv, p, t, law, acc, s);
   CLAYDEM_CUDA_LAUNCH("k_rigid_rows");
 }
 

@@ -144,8 +144,8 @@ __device__ __forceinline__ double rigid_pose_pair(int k, const RigidPairsView& p
 
 // The warp's largest pair bounds into the status (every lane calls): since the rebuild against the skin, and
 // since the last prune against the inner skin (inner_skin 0: rows not pruned).
-__device__ __forceinline__ void record_pair_bound(double bound, double skin, RigidStatus* st, double inner = 0,
-                                                  double inner_skin = 0) {
+__device__ __forceinline__ void record_pair_bound(double bound, double skin, RigidStatus* st, double inner,
+                                                  double inner_skin) {
   bound = warp_max_double(bound);
   if (inner_skin > 0) inner = warp_max_double(inner);
   if (lane_id() == 0) {

@@ -71,6 +71,6 @@ fold_out() {
   (cd "$d" && shopt -s nullglob && small=(*.log *.csv) && ((${#small[@]})) &&
     tar -czf logs.tar.gz --remove-files "${small[@]}")
   n=$(find "$d" -maxdepth 1 -type f | wc -l)
-  echo "full_call: folded the logs into logs.tar.gz; $n files in $d"
-  (( n <= 8 )) || echo "full_call: WARNING: still $n files: the device returns 8; run fewer cases per call"
+  echo "fold_out: folded the logs into logs.tar.gz; $n files in $d"
+  (( n <= 8 )) || echo "fold_out: WARNING: still $n files: the device returns 8; run fewer cases per call"
 }
