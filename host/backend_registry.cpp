@@ -68,7 +68,10 @@ const std::vector<BackendEntry>& backend_registry() {
         {"overlap", {"true", "false"},
          "rigid path, fused step: each kernel launched while the one before runs and waiting on the device for its "
          "results (programmatic dependent launch, sm_90+); bitwise the same trajectory in fixed mode",
-         true}},
+         true},
+        {"walls", {"rows", "pose"},
+         "rigid path, fused step: the wall items as blocks of the rows kernel, beside the rows (rows), or of the "
+         "pose kernel, before them (pose); bitwise the same trajectory in fixed mode"}},
        kCudaBuilt, &cuda_backend_available, &make_cuda},
   };
   return registry;

@@ -122,6 +122,7 @@ void apply_backend_environment(toml::table& root, const std::string& file, std::
   str("CLAYDEM_GPU_STEP", "cuda.step", {"fused", "split"});
   str("CLAYDEM_GPU_ROW_ORDER", "cuda.row_order", {"count", "a"});
   str("CLAYDEM_GPU_PARTNERS", "cuda.partners", {"columns", "chunks"});
+  str("CLAYDEM_GPU_WALLS", "cuda.walls", {"rows", "pose"});
   if (auto v = value_of("CLAYDEM_GPU_PRUNE", {"1", "0"}))
     set("CLAYDEM_GPU_PRUNE", "cuda.prune", toml::value<bool>(*v == "1"), *v == "1" ? "true" : "false");
   if (auto v = value_of("CLAYDEM_GPU_OVERLAP", {"1", "0"}))

@@ -90,6 +90,8 @@ TEST(BackendOptions, BadValuesNameFileKeyAndAllowedValues) {
               AllOf(HasSubstr("backend.cpu.simd"), HasSubstr("\"auto\", \"avx2\", \"none\"")));
   EXPECT_THAT(message_of(two_platelet_case("[backend.cpu]\nprune = \"yes\"\n")),
               AllOf(HasSubstr("backend.cpu.prune"), HasSubstr("true or false")));
+  EXPECT_THAT(message_of(two_platelet_case("[backend.cuda]\nwalls = \"floor\"\n")),
+              AllOf(HasSubstr("case.toml"), HasSubstr("backend.cuda.walls"), HasSubstr("\"rows\", \"pose\"")));
   EXPECT_THAT(message_of(two_platelet_case("[backend.cuda]\nprecison = \"mixed\"\n")),
               AllOf(HasSubstr("unknown key"), HasSubstr("backend.cuda.precison")));
   EXPECT_THAT(message_of(two_platelet_case("[backend.hip]\npath = \"rigid\"\n")),
@@ -140,6 +142,7 @@ TEST(BackendOptions, RegistryListsBackendsAndWhatTheySupport) {
   ASSERT_NE(cuda, nullptr);
   EXPECT_EQ(cuda->allowed("precision"), (std::vector<std::string>{"double", "mixed"}));
   EXPECT_EQ(cuda->allowed("reduction"), (std::vector<std::string>{"fixed", "atomic"}));
+  EXPECT_EQ(cuda->allowed("walls"), (std::vector<std::string>{"rows", "pose"}));
   EXPECT_TRUE(cuda->allowed("simd").empty());
   EXPECT_EQ(find_backend("opencl"), nullptr);
   BackendOptions o;

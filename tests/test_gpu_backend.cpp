@@ -683,18 +683,22 @@ TEST(GPUBackend, FusedStepIsTheSplitStep) {
   dyn.gravity = {0, 0, -1e-5 * 1e5};
   dyn.damping.viscous = 2.0;
   dyn.damping.local = 0.02;
-  constexpr int kSplit = 0, kOverlap = 1, kNoOverlap = 2, kRowsPlain = 3;
-  const char* names[4] = {"split", "fused, overlap", "fused, no overlap", "fused, overlap but not at the rows"};
-  PlateletState out[4];
-  std::vector<Wall> walls[4];
-  StepReport rep[4];
-  long long graphs[4] = {0, 0, 0, 0};
-  for (int v : {kSplit, kOverlap, kNoOverlap, kRowsPlain}) {
+  // The fused runs put the wall items in the rows kernel (the default) but for the last, which has them in the
+  // pose kernel.
+  constexpr int kSplit = 0, kOverlap = 1, kNoOverlap = 2, kRowsPlain = 3, kWallsWithPoses = 4;
+  const char* names[5] = {"split", "fused, overlap", "fused, no overlap", "fused, overlap but not at the rows",
+                          "fused, overlap, walls with the poses"};
+  PlateletState out[5];
+  std::vector<Wall> walls[5];
+  StepReport rep[5];
+  long long graphs[5] = {0, 0, 0, 0, 0};
+  for (int v : {kSplit, kOverlap, kNoOverlap, kRowsPlain, kWallsWithPoses}) {
     cuda::CudaOptions o;
     o.rigid = true;
     o.fused_step = v != kSplit;
-    o.overlap = v == kOverlap || v == kRowsPlain;
+    o.overlap = v != kNoOverlap;
     if (v == kRowsPlain) o.overlap_rows_waves = 0;
+    o.walls_in_rows = v != kWallsWithPoses;
     auto g = cuda::make_cuda_backend(o);
     g->initialize(setup_of(k), k.scene.state);
     for (int n : {1, 7, 20, 32, 33, 250, 157, 500}) g->advance(n, dyn);
@@ -704,10 +708,11 @@ TEST(GPUBackend, FusedStepIsTheSplitStep) {
     graphs[v] = cuda::stats(*g).batches;
     EXPECT_EQ(g->name().find("split step") != std::string::npos, v == kSplit) << g->name();
     EXPECT_EQ(g->name().find("no overlap") != std::string::npos, v == kNoOverlap) << g->name();
+    EXPECT_EQ(g->name().find("walls with poses") != std::string::npos, v == kWallsWithPoses) << g->name();
   }
   // Bitwise: every component of the pose, the velocities and the last step's force and torque.
   auto same3 = [](const Vec3& u, const Vec3& v) { return u.x == v.x && u.y == v.y && u.z == v.z; };
-  for (int v : {kOverlap, kNoOverlap, kRowsPlain}) {
+  for (int v : {kOverlap, kNoOverlap, kRowsPlain, kWallsWithPoses}) {
     const PlateletState &a = out[kSplit], &b = out[v];
     ASSERT_EQ(a.count(), b.count());
     int differ = 0;

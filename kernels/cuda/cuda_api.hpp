@@ -61,12 +61,16 @@ struct CudaOptions {
   // overlap measured 3 % slower on an H100 (bench/NOTES.md v17), where the gaps are a small share of the step.
   // CLAYDEM_GPU_OVERLAP_WAVES, for bench_gpu's comparisons.
   double overlap_rows_waves = 1.0;
+  // Rigid path, fused step: the wall items as blocks of the rows kernel after its rows (backend.cuda.walls =
+  // "rows", CLAYDEM_GPU_WALLS=rows|pose), beside the rows instead of before them in the pose kernel ("pose"). The
+  // same sums: bitwise the same trajectory in fixed mode.
+  bool walls_in_rows = true;
   bool general_law = false;  // backend.law = "general": law_force for any exponents even for 6/5
   int device = 0;
 };
 
 // The case's [backend] keys (backend.cuda.precision, .reduction, .path, .prune, .rows, .skin, .step, .row_order,
-// .partners, .overlap, backend.law;
+// .partners, .overlap, .walls, backend.law;
 // defaults for absent keys) as CudaOptions (kernels/cuda/cuda_options.cpp). Throws std::invalid_argument naming
 // the key.
 CudaOptions options_from(const BackendOptions& options);
@@ -75,7 +79,7 @@ CudaOptions options_from(const BackendOptions& options);
 // CLAYDEM_GPU_PRECISION (double|mixed), CLAYDEM_GPU_REDUCTION (fixed|atomic), CLAYDEM_GPU_PRUNE (1|0),
 // CLAYDEM_GPU_PATH (rigid|sphere), CLAYDEM_GPU_ROWS (prefetch|plain|entries), CLAYDEM_GPU_SKIN (adapt|case) and
 // CLAYDEM_GPU_STEP (fused|split), CLAYDEM_GPU_ROW_ORDER (count|a), CLAYDEM_GPU_PARTNERS (columns|chunks),
-// CLAYDEM_GPU_OVERLAP (1|0), CLAYDEM_GPU_INNER_SKIN (the rigid path's inner
+// CLAYDEM_GPU_OVERLAP (1|0), CLAYDEM_GPU_WALLS (rows|pose), CLAYDEM_GPU_INNER_SKIN (the rigid path's inner
 // skin as a fraction of the skin, bench_gpu only);
 // defaults otherwise.
 CudaOptions options_from_environment();

@@ -66,6 +66,7 @@ class CudaBackend final : public Backend {
            (rigid_ ? (opt_.rows_entries ? ", rigid, entries" : opt_.rows_prefetch ? ", rigid, prefetch" : ", rigid") : ", sphere") +
            (rigid_ && !opt_.fused_step ? ", split step" : "") +
            (rigid_ && opt_.fused_step && !opt_.overlap ? ", no overlap" : "") +
+           (rigid_ && opt_.fused_step && !opt_.walls_in_rows ? ", walls with poses" : "") +
            (opt_.general_law ? ", law general" : "") + ")";
   }
   void initialize(const BackendSetup& setup, const PlateletState& state) override;
@@ -276,13 +277,16 @@ class CudaBackend final : public Backend {
   void invalidate_graphs() { ++graph_generation_; }
   // The rigid path's template-pair kernel the options chose (rows, prefetching rows, or entries).
   void launch_rows(const RigidPairsView& rp, const PlateletsView& pv, const TemplateView& tv, const AccView& av,
-                   bool energy, bool overlap) {
+                   bool energy, bool overlap, const RowWalls& walls = {}) {
     if (opt_.rows_entries)
       launch_rigid_entries(rows_view(), rp, pv, tv, setup_.law, av, fixed(), energy, law_form_used(), stream_);
     else
       launch_rigid_rows(rigid_prune_ ? inner_rows_view() : rows_view(), rp, pv, tv, setup_.law, av, fixed(), energy,
-                        law_form_used(), opt_.rows_prefetch, stream_, overlap);
+                        law_form_used(), opt_.rows_prefetch, stream_, overlap, walls);
   }
+  // The fused step's wall items go to the rows kernel (backend.cuda.walls = "rows"), except beside the entries
+  // kernel, which has no wall blocks.
+  bool walls_in_rows() const { return opt_.walls_in_rows && opt_.fused_step && !opt_.rows_entries; }
   // The fused step's kernels after a batch's first are programmatic dependents of the one before (overlap). Not
   // with the entries kernel, which has no device-side wait.
   bool overlap_step() const { return opt_.overlap && opt_.fused_step && !opt_.rows_entries; }
@@ -948,9 +952,13 @@ void CudaBackend::enqueue_rigid_steps(int m, const Dynamics& dyn) {
   launch_rigid_kick_drift(pv, tv, dyn, 0.5 * rigid_skin_, walls_dev_.get(), av, status_.get(), stream_);
   for (int k = 0; k < m; ++k) {
     if (opt_.fused_step) {
-      launch_rigid_pose_walls(rp, pv, radius, rigid_skin_, status_.get(), wall_items_.get(), n_wall_items_, tv,
-                              walls_dev_.get(), setup_.law, av, fixed(), stream_, inner_skin(), overlap);
-      launch_rows(rp, pv, tv, av, false, overlap_rows);
+      const bool in_rows = walls_in_rows();
+      launch_rigid_pose_walls(rp, pv, radius, rigid_skin_, status_.get(), wall_items_.get(),
+                              in_rows ? 0 : n_wall_items_, tv, walls_dev_.get(), setup_.law, av, fixed(), stream_,
+                              inner_skin(), overlap);
+      RowWalls row_walls;
+      if (in_rows) row_walls = RowWalls{wall_items_.get(), n_wall_items_, walls_dev_.get()};
+      launch_rows(rp, pv, tv, av, false, overlap_rows, row_walls);
       launch_rigid_scatter(rp, pv, av, fixed(), status_.get(), stream_, overlap_rows);
     } else {
       launch_rigid_pose(rp, pv, radius, rigid_skin_, status_.get(), stream_, inner_skin());

@@ -45,6 +45,7 @@ CudaOptions options_from(const BackendOptions& o) {
   c.rows_by_count = pick(o, "row_order", "count", {"count", "a"}) == "count";
   c.partner_chunks = pick(o, "partners", "columns", {"columns", "chunks"}) == "chunks";
   c.overlap = pick(o, "overlap", "true", {"true", "false"}) == "true";
+  c.walls_in_rows = pick(o, "walls", "rows", {"rows", "pose"}) == "rows";
   if (o.law != "auto" && o.law != "general")
     throw std::invalid_argument("backend.law must be auto or general, got '" + o.law + "'");
   c.general_law = o.law == "general";
@@ -74,6 +75,7 @@ CudaOptions options_from_environment() {
   env_choice("CLAYDEM_GPU_ROW_ORDER", "count", "a", o.rows_by_count);
   env_choice("CLAYDEM_GPU_PARTNERS", "chunks", "columns", o.partner_chunks);
   env_choice("CLAYDEM_GPU_OVERLAP", "1", "0", o.overlap);
+  env_choice("CLAYDEM_GPU_WALLS", "rows", "pose", o.walls_in_rows);
   if (const char* f = std::getenv("CLAYDEM_GPU_OVERLAP_WAVES")) {
     char* end = nullptr;
     const double v = std::strtod(f, &end);

@@ -105,9 +105,15 @@ void launch_rigid_pose_walls(const RigidPairsView& pv, const PlateletsView& p, d
                              cudaStream_t s, double inner_skin, bool overlap);
 void launch_rigid_pose(const RigidPairsView& pv, const PlateletsView& p, double radius, double skin,
                        RigidStatus* st, cudaStream_t s, double inner_skin);
+// Wall items evaluated by the rows kernel, one block each after the rows (backend.cuda.walls = "rows").
+struct RowWalls {
+  const int2* items = nullptr;
+  int n_items = 0;
+  const WallsView* walls = nullptr;
+};
 void launch_rigid_rows(const RigidRowsView& rv, const RigidPairsView& pv, const PlateletsView& p,
                        const TemplateView& t, const LawTable& law, const AccView& acc, bool fixed, bool energy,
-                       LawForm form, bool prefetch, cudaStream_t s, bool overlap);
+                       LawForm form, bool prefetch, cudaStream_t s, bool overlap, const RowWalls& walls = {});
 // backend.cuda.rows = "entries": flattens the rows' partners into entry_row / entry_b (entry_offset: the rows'
 // exclusive scan of their partner counts, rows_count scratch for it), then evaluates one entry per thread.
 void launch_row_counts(const RigidRowsView& rv, int* counts, cudaStream_t s);

@@ -22,6 +22,7 @@
 //   violation happened (cuda_backend.cu).
 
 #include <algorithm>
+#include <stdexcept>
 #include <type_traits>
 
 #include "claydem/rigid_pairs.hpp"
@@ -290,10 +291,25 @@ __device__ __forceinline__ void row_values(const Vec3& G, double fs, const Vec3&
 // Loop: kLoopPlain / kLoopPrefetch over the column-major partners, or kLoopChunks over the pruned list's chunks
 // (one kernel per loop: the three loops in one kernel spilled at 64 registers).
 constexpr int kLoopPlain = 0, kLoopPrefetch = 1, kLoopChunks = 2;
-template <bool Fixed, bool Energy, int Law, int Loop>
+//
+// Wall items (backend.cuda.walls = "rows", the fused step): one block each after the rows' rows_blocks, so the walls
+// run beside the rows instead of before them in the pose kernel, whose last block the rows waited for. They need
+// only the drifted platelets and platens, and add to the platelets' accumulators, which only the finish reads; the
+// integer sums are order-free, so the fixed-mode forces are those of the split step to the bit. Block-uniform branch,
+// compiled only into the Walls instances, so the rows kernel without walls (dense, the energy evaluations) is the
+// code it was.
+template <bool Fixed, bool Energy, int Law, int Loop, bool Walls>
 __global__ void __launch_bounds__(256, Loop == kLoopPrefetch ? 2 : 4) k_rigid_rows(RigidRowsView rv, RigidPairsView pv,
                                                                    PlateletsView p, TemplateView t, LawTable law,
-                                                                   AccView acc) {
+                                                                   AccView acc, int rows_blocks, const int2* items,
+                                                                   const WallsView* walls) {
+  static_assert(kWallThreads == 256, "a wall item's block is a rows block");
+  if (Walls && static_cast<int>(blockIdx.x) >= rows_blocks) {
+    wait_for_prior_kernel();  // the drifted platelets and platens
+    allow_next_kernel();
+    wall_item_forces<Fixed, false, true>(static_cast<int>(blockIdx.x) - rows_blocks, items, p, t, walls, law, acc);
+    return;
+  }
   // Pruned rows: the grid covers the list's capacity and the live count is read here, so a prune changes no
   // launch; blocks wholly past it leave at once (block-uniform, before any warp collective). The row and a's
   // record are the lists' and the template's, which no kernel of a batch writes: with overlap they are loaded
@@ -603,27 +619,34 @@ void with_law_form(LawForm form, F&& f) {
   }
 }
 
+// The rows' blocks, then one block per wall item (RowWalls: none unless the fused step puts the walls here).
 template <bool Fixed, bool Energy, int Loop>
 void rows_dispatch_law(LawForm form, const RigidRowsView& rv, const RigidPairsView& pv, const PlateletsView& p,
-                       const TemplateView& t, const LawTable& law, const AccView& acc, bool overlap, cudaStream_t s) {
-  const int nb = blocks(rv.n, 256);
+                       const TemplateView& t, const LawTable& law, const AccView& acc, const RowWalls& w,
+                       bool overlap, cudaStream_t s) {
+  const int rows_blocks = blocks(rv.n, 256), nb = rows_blocks + w.n_items;
   with_law_form(form, [&](auto L) {
-    launch_maybe_overlapped(overlap, k_rigid_rows<Fixed, Energy, decltype(L)::value, Loop>, nb, 256, s, rv, pv, p, t,
-                            law, acc);
+    constexpr int kLaw = decltype(L)::value;
+    if (!Energy && w.n_items > 0)  // (the energy evaluations keep their wall kernel: launch_rigid_rows)
+      launch_maybe_overlapped(overlap, k_rigid_rows<Fixed, false, kLaw, Loop, true>, nb, 256, s, rv, pv, p, t, law,
+                              acc, rows_blocks, w.items, w.walls);
+    else
+      launch_maybe_overlapped(overlap, k_rigid_rows<Fixed, Energy, kLaw, Loop, false>, rows_blocks, 256, s, rv, pv, p,
+                              t, law, acc, rows_blocks, w.items, w.walls);
   });
 }
 
 template <int Loop>
 void rows_dispatch_modes(bool fixed, bool energy, LawForm form, const RigidRowsView& rv, const RigidPairsView& pv,
                          const PlateletsView& p, const TemplateView& t, const LawTable& law, const AccView& acc,
-                         bool overlap, cudaStream_t s) {
+                         const RowWalls& w, bool overlap, cudaStream_t s) {
   constexpr bool kEnergy = Loop != kLoopPrefetch;  // the energy kernels of the other loops only
   if (fixed) {
-    if (kEnergy && energy) rows_dispatch_law<true, kEnergy, Loop>(form, rv, pv, p, t, law, acc, overlap, s);
-    else rows_dispatch_law<true, false, Loop>(form, rv, pv, p, t, law, acc, overlap, s);
+    if (kEnergy && energy) rows_dispatch_law<true, kEnergy, Loop>(form, rv, pv, p, t, law, acc, w, overlap, s);
+    else rows_dispatch_law<true, false, Loop>(form, rv, pv, p, t, law, acc, w, overlap, s);
   } else {
-    if (kEnergy && energy) rows_dispatch_law<false, kEnergy, Loop>(form, rv, pv, p, t, law, acc, overlap, s);
-    else rows_dispatch_law<false, false, Loop>(form, rv, pv, p, t, law, acc, overlap, s);
+    if (kEnergy && energy) rows_dispatch_law<false, kEnergy, Loop>(form, rv, pv, p, t, law, acc, w, overlap, s);
+    else rows_dispatch_law<false, false, Loop>(form, rv, pv, p, t, law, acc, w, overlap, s);
   }
 }
 
@@ -697,14 +720,16 @@ void launch_rigid_pose(const RigidPairsView& pv, const PlateletsView& p, double 
 
 void launch_rigid_rows(const RigidRowsView& rv, const RigidPairsView& pv, const PlateletsView& p,
                        const TemplateView& t, const LawTable& law, const AccView& acc, bool fixed, bool energy,
-                       LawForm form, bool prefetch, cudaStream_t s, bool overlap) {
-  if (rv.n == 0) return;
+                       LawForm form, bool prefetch, cudaStream_t s, bool overlap, const RowWalls& walls) {
+  if (rv.n == 0 && walls.n_items == 0) return;
+  if (energy && walls.n_items > 0)
+    throw std::logic_error("launch_rigid_rows: the energy evaluation's rows kernel has no wall blocks");
   // The pruned list in chunks has one loop; prefetch applies to column-major partners. Energy evaluations are rare
   // (outputs, tests): the prefetching loop is not compiled for them.
-  if (rv.chunk) rows_dispatch_modes<kLoopChunks>(fixed, energy, form, rv, pv, p, t, law, acc, overlap, s);
+  if (rv.chunk) rows_dispatch_modes<kLoopChunks>(fixed, energy, form, rv, pv, p, t, law, acc, walls, overlap, s);
   else if (prefetch && !energy)
-    rows_dispatch_modes<kLoopPrefetch>(fixed, false, form, rv, pv, p, t, law, acc, overlap, s);
-  else rows_dispatch_modes<kLoopPlain>(fixed, energy, form, rv, pv, p, t, law, acc, overlap, s);
+    rows_dispatch_modes<kLoopPrefetch>(fixed, false, form, rv, pv, p, t, law, acc, walls, overlap, s);
+  else rows_dispatch_modes<kLoopPlain>(fixed, energy, form, rv, pv, p, t, law, acc, walls, overlap, s);
   CLAYDEM_CUDA_LAUNCH("k_rigid_rows");
 }
 

@@ -176,30 +176,36 @@ constexpr int kWallValues = 9;
 // to v, hits and clamped. A screen in the platelet's frame rejects the spheres that are surely beyond the cutoff
 // (most of them) before the world position is formed; it errs by rounding only (~1e-14 um at 40 um), far inside
 // its 1e-9 um margin, and the spheres it passes are evaluated by the exact expressions of wall_separation.
-template <bool Plane, bool Energy>
+// Reload: the pose and the wall are loaded again past the screen (few spheres pass it; L1 hits) instead of held in
+// registers through the loop, for the rows kernel's 64 registers (walls = "rows"); the same values, the same sums.
+template <bool Plane, bool Energy, bool Reload = false>
 __device__ __forceinline__ void wall_item_spheres(const WallsView& walls, int w, const PlateletsView& p, int pl,
                                                   const TemplateView& t, const LawTable& law, double (&v)[9],
                                                   unsigned& hits, unsigned& clamped) {
   constexpr double kScreenMargin = 1e-9;
-  const Vec3 wp = walls.point[w], wn = walls.normal[w];
-  const double wr = walls.radius[w];
-  const Mat3 R = p.rot[pl];
-  const Vec3 x0 = p.pos[pl];
-  const double4_32a* o4 = t.off4 + p.offset_base[pl];  // offset and signed radius in one 32-byte record
   const double reach = law.shape.cutoff + kScreenMargin;
   Vec3 a, b;  // plane: the normal in the body frame (a); cylinder: the world x and y rows of R (a, b)
   double ca, cb;  // plane: the centre's distance (ca); cylinder: the centre's x and y from the axis
-  if (Plane) {
-    a = transpose_mul(R, wn);
-    ca = dot(x0 - wp, wn);
-    b = Vec3{0, 0, 0};
-    cb = 0;
-  } else {
-    a = Vec3{R.m[0], R.m[1], R.m[2]};
-    b = Vec3{R.m[3], R.m[4], R.m[5]};
-    ca = x0.x - wp.x;
-    cb = x0.y - wp.y;
+  {
+    const Mat3 R = p.rot[pl];
+    const Vec3 x0 = p.pos[pl], wp = walls.point[w];
+    if (Plane) {
+      a = transpose_mul(R, walls.normal[w]);
+      ca = dot(x0 - wp, walls.normal[w]);
+      b = Vec3{0, 0, 0};
+      cb = 0;
+    } else {
+      a = Vec3{R.m[0], R.m[1], R.m[2]};
+      b = Vec3{R.m[3], R.m[4], R.m[5]};
+      ca = x0.x - wp.x;
+      cb = x0.y - wp.y;
+    }
   }
+  const double wr_held = Reload ? 0.0 : walls.radius[w];
+  const Mat3 R_held = Reload ? Mat3{} : p.rot[pl];
+  const Vec3 x0_held = Reload ? Vec3{} : p.pos[pl];
+  const Vec3 wp_held = Reload ? Vec3{} : walls.point[w], wn_held = Reload ? Vec3{} : walls.normal[w];
+  const double4_32a* o4 = t.off4 + p.offset_base[pl];  // offset and signed radius in one 32-byte record
   for (int s = threadIdx.x; s < t.n; s += kWallThreads) {
     const double4_32a A = o4[s];
     const Vec3 off{A.x, A.y, A.z};
@@ -207,13 +213,16 @@ __device__ __forceinline__ void wall_item_spheres(const WallsView& walls, int w,
     if (Plane) {
       if (ca + dot(a, off) - rs >= reach) continue;
     } else {
-      const double inner = wr - rs - reach;
+      const double inner = (Reload ? walls.radius[w] : wr_held) - rs - reach;
       const double dx = ca + dot(a, off), dy = cb + dot(b, off);
       if (inner > 0 && dx * dx + dy * dy < inner * inner) continue;
     }
+    const Mat3 R = Reload ? p.rot[pl] : R_held;
     const Vec3 o = R * off;
     Vec3 dir;
-    const double r = wall_separation(Plane ? 0 : 1, wp, wn, wr, x0 + o, rs, dir);
+    const double r = wall_separation(Plane ? 0 : 1, Reload ? walls.point[w] : wp_held,
+                                     Reload ? walls.normal[w] : wn_held, Reload ? walls.radius[w] : wr_held,
+                                     (Reload ? p.pos[pl] : x0_held) + o, rs, dir);
     if (r >= law.shape.cutoff) continue;
     clamped += r < law.shape.r_min;
     const LawCoeffs& c = law.wall_coeffs(A.w < 0 ? kEdge : kFace);
@@ -228,7 +237,7 @@ __device__ __forceinline__ void wall_item_spheres(const WallsView& walls, int w,
 }
 
 // Every thread of the block calls it, with blockDim.x == kWallThreads.
-template <bool Fixed, bool Energy>
+template <bool Fixed, bool Energy, bool Reload = false>
 __device__ __forceinline__ void wall_item_forces(int item, const int2* items, const PlateletsView& p,
                                                  const TemplateView& t, const WallsView* walls_dev,
                                                  const LawTable& law, const AccView& acc) {
@@ -240,9 +249,9 @@ __device__ __forceinline__ void wall_item_forces(int item, const int2* items, co
   double v[kWallValues] = {0, 0, 0, 0, 0, 0, 0, 0, 0};  // v[7]: sum of f, v[8]: energy
   unsigned hits = 0, clamped = 0;
   if (walls.type[w] == 0)
-    wall_item_spheres<true, Energy>(walls, w, p, pl, t, law, v, hits, clamped);
+    wall_item_spheres<true, Energy, Reload>(walls, w, p, pl, t, law, v, hits, clamped);
   else
-    wall_item_spheres<false, Energy>(walls, w, p, pl, t, law, v, hits, clamped);
+    wall_item_spheres<false, Energy, Reload>(walls, w, p, pl, t, law, v, hits, clamped);
   // A warp without a hit holds +0.0 in every value, so its sums are skipped: they would be +0.0, bit for bit.
   const bool any_hit = warp_any(hits != 0);
   if (any_hit) {
