@@ -735,4 +735,63 @@ TEST(GPUBackend, FusedStepIsTheSplitStep) {
   }
   EXPECT_GT(rep[kSplit].wall_pairs, 1000);
 }
+
+// An advance's last batch packs the host mirror with its status read (advance_rigid): the report and the state read
+// from it are those of a mirror packed afterwards with a round trip of its own, to the bit.
+TEST(GPUBackend, TheBatchMirrorIsAFreshMirror) {
+  CLAYDEM_NEED_GPU();
+  Config k = make_dense(96, 12, true);
+  enclose(k, 0.004, 0.05);
+  Dynamics dyn;
+  dyn.dt = estimate_time_step(k.c, k.t, k.law).dt;
+  dyn.gravity = {0, 0, -1e-5 * 1e5};
+  dyn.damping.local = 0.02;
+  cuda::CudaOptions o;
+  o.rigid = true;
+  auto g = cuda::make_cuda_backend(o);
+  g->initialize(setup_of(k), k.scene.state);
+  auto same3 = [](const Vec3& u, const Vec3& v) { return u.x == v.x && u.y == v.y && u.z == v.z; };
+  int compared = 0;
+  for (int n : {20, 20, 7, 33, 20, 64, 20}) {
+    const long long with_batch = cuda::stats(*g).mirror_with_batch;
+    g->advance(n, dyn);
+    const bool from_batch = cuda::stats(*g).mirror_with_batch == with_batch + 1;
+    const long long trips = cuda::stats(*g).mirror_round_trips;
+    const StepReport a = g->report();
+    PlateletState sa;
+    g->download(sa);
+    // A fresh mirror was packed only if the batch's was not kept (a rebuild or prune ran after it).
+    EXPECT_EQ(cuda::stats(*g).mirror_round_trips, trips + (from_batch ? 0 : 1)) << n;
+    g->scale_velocities(1.0);  // x 1.0 changes no bit, and marks the mirror stale
+    const StepReport b = g->report();
+    PlateletState sb;
+    g->download(sb);
+    ASSERT_EQ(sa.count(), sb.count());
+    int differ = 0;
+    for (int p = 0; p < sa.count(); ++p)
+      differ += !(same3(sa.pos[p], sb.pos[p]) && sa.quat[p].w == sb.quat[p].w && sa.quat[p].x == sb.quat[p].x &&
+                  sa.quat[p].y == sb.quat[p].y && sa.quat[p].z == sb.quat[p].z && same3(sa.vel[p], sb.vel[p]) &&
+                  same3(sa.angmom[p], sb.angmom[p]) && same3(sa.force[p], sb.force[p]) &&
+                  same3(sa.torque[p], sb.torque[p]));
+    EXPECT_EQ(differ, 0) << n;
+    EXPECT_EQ(a.kinetic_energy, b.kinetic_energy) << n;
+    EXPECT_EQ(a.max_speed, b.max_speed) << n;
+    EXPECT_EQ(a.sum_net_force, b.sum_net_force) << n;
+    EXPECT_EQ(a.sum_contact_force, b.sum_contact_force) << n;
+    EXPECT_EQ(a.interacting_pairs, b.interacting_pairs) << n;
+    EXPECT_EQ(a.wall_pairs, b.wall_pairs) << n;
+    EXPECT_EQ(a.clamped_pairs, b.clamped_pairs) << n;
+    EXPECT_EQ(a.steps_done, b.steps_done) << n;
+    ASSERT_EQ(a.wall_force.size(), b.wall_force.size());
+    for (size_t w = 0; w < a.wall_force.size(); ++w) {
+      EXPECT_TRUE(same3(a.wall_force[w], b.wall_force[w])) << n << " wall " << w;
+      EXPECT_TRUE(same3(a.wall_force_mean[w], b.wall_force_mean[w])) << n << " wall " << w;
+      EXPECT_EQ(a.wall_normal_mean[w], b.wall_normal_mean[w]) << n << " wall " << w;
+    }
+    compared += from_batch;
+  }
+  std::cout << "[gpu batch mirror] advances whose report came from their last batch: " << compared << " of 7\n";
+  EXPECT_GE(compared, 4);
+  EXPECT_GT(g->report().wall_pairs, 0);
+}
 #endif

@@ -104,6 +104,8 @@ struct CudaStats {
   std::string path;
   long long platelet_pairs = 0, rows = 0, replays = 0, batches = 0;
   long long inner_rows = 0;        // rows the step reads (the pruned rows at the last prune; else rows)
+  // Host mirrors packed (report(), download()): with their own round trip, and with an advance's last batch.
+  long long mirror_round_trips = 0, mirror_with_batch = 0;
   double fp64_per_step = 0;        // double-precision operations one step needs (model, see NOTES.md)
 };
 

@@ -170,7 +170,9 @@ class CudaBackend final : public Backend {
   unsigned char* mirror_host_ = nullptr;
   size_t mirror_host_bytes_ = 0;
   bool mirror_fresh_ = false;
+  long long mirror_round_trips_ = 0, mirror_with_batch_ = 0;
   void refresh_mirror();
+  void enqueue_mirror();
   const HostMirrorRow* mirror_rows() const { return reinterpret_cast<const HostMirrorRow*>(mirror_host_); }
   const HostMirrorTail& mirror_tail() const {
     return *reinterpret_cast<const HostMirrorTail*>(mirror_host_ + sizeof(HostMirrorRow) * n_);
@@ -450,6 +452,14 @@ void CudaBackend::upload(const PlateletState& s) {
 void CudaBackend::refresh_mirror() {
   if (!forces_valid_) compute_forces();
   if (mirror_fresh_) return;
+  enqueue_mirror();
+  sync();
+  ++mirror_round_trips_;
+  mirror_fresh_ = true;
+}
+
+// The pack kernel and the copy to the host mirror, on the stream (the caller synchronises).
+void CudaBackend::enqueue_mirror() {
   const size_t bytes = sizeof(HostMirrorRow) * n_ + sizeof(HostMirrorTail);
   mirror_dev_.reserve(bytes);
   if (mirror_host_bytes_ < bytes) {
@@ -464,8 +474,6 @@ void CudaBackend::refresh_mirror() {
                      reinterpret_cast<HostMirrorRow*>(dev),
                      reinterpret_cast<HostMirrorTail*>(dev + sizeof(HostMirrorRow) * n_), stream_);
   CLAYDEM_CUDA(cudaMemcpyAsync(mirror_host_, dev, bytes, cudaMemcpyDeviceToHost, stream_));
-  sync();
-  mirror_fresh_ = true;
 }
 
 void CudaBackend::download(PlateletState& s) {
@@ -1100,6 +1108,7 @@ void CudaBackend::advance_rigid(int n_steps, const Dynamics& dyn) {
     std::memcpy(&ib, &st.max_prune_bound, sizeof(double));
   };
   int done = 0;
+  bool mirror_taken = false;
   while (done < n_steps) {
     const double skin = rigid_skin_, half_skin = 0.5 * skin, inner = inner_skin();  // as the batch's kernels had them
     int m = std::min({kBatch, n_steps - done, steps_before_wall_rebuild(dyn.dt)});
@@ -1114,6 +1123,13 @@ void CudaBackend::advance_rigid(int n_steps, const Dynamics& dyn) {
     CLAYDEM_CUDA(cudaEventRecord(batch_start_, stream_));
     run_rigid_batch(m, dyn);
     CLAYDEM_CUDA(cudaEventRecord(batch_end_, stream_));
+    // The advance's last batch also packs the host mirror, which the status read's synchronisation then covers:
+    // the report() and download() that follow an advance need no round trip of their own (a reduced servo period
+    // of 20 steps paid ~38 us for one, session 19). Kept only if nothing ran after the batch (no replay, rebuild
+    // or prune).
+    const bool last_batch = done + m >= n_steps;
+    if (last_batch) enqueue_mirror();
+    mirror_taken = last_batch;
     RigidStatus st = read_status();
     ledger_.batches += std::chrono::duration<double>(Clock::now() - tb).count();
     float gpu_ms = 0;
@@ -1123,6 +1139,7 @@ void CudaBackend::advance_rigid(int n_steps, const Dynamics& dyn) {
     bounds(st, pb, cb, ib);
     if (st.violation) {
       ScopeTimer replay_timer(ledger_.replay);
+      mirror_taken = false;
       ++replays_;
       launch_batch_restore(plate_view(), snapshot_view(), walls_dev_.get(), wall_sum_.get(), stream_);
       walls_ = walls_before;
@@ -1165,11 +1182,12 @@ void CudaBackend::advance_rigid(int n_steps, const Dynamics& dyn) {
       last_centre_bound_ = cb;
       steps_since_rebuild_ += m;
       if (pb + 2 * gp >= 0.9 * skin || cb + 2 * gc >= 0.9 * half_skin) {
+        mirror_taken = false;
         ++ledger_.lookahead_rebuilds, adapt_rigid_skin(), rebuild();
       } else if (rigid_prune_) {  // the same look-ahead for the pruned rows, against the inner skin
         const double gi = std::max(0.0, ib - last_prune_bound_);
         last_prune_bound_ = ib;
-        if (ib + 2 * gi >= 0.9 * inner) ++ledger_.lookahead_prunes, prune_rigid();
+        if (ib + 2 * gi >= 0.9 * inner) mirror_taken = false, ++ledger_.lookahead_prunes, prune_rigid();
       }
     }
     status_nonfinite_ = status_nonfinite_ || st.nonfinite;
@@ -1181,6 +1199,8 @@ void CudaBackend::advance_rigid(int n_steps, const Dynamics& dyn) {
   }
   forces_valid_ = true;
   last_gravity_ = dyn.gravity;
+  mirror_fresh_ = mirror_taken;
+  mirror_with_batch_ += mirror_taken;
 }
 
 void CudaBackend::compute_forces() {
@@ -1332,6 +1352,12 @@ std::string CudaBackend::time_ledger() const {
     out += buf;
   }
   line("report()", l.report, l.reports, "calls");
+  {
+    char buf[160];
+    std::snprintf(buf, sizeof buf, "    host mirrors: %lld with an advance's last batch, %lld with their own round trip\n",
+                  mirror_with_batch_, mirror_round_trips_);
+    out += buf;
+  }
   line("download()", l.transfer, l.transfers, "calls");
   line("scale_velocities()", l.scale, l.scales, "calls");
   return out;
@@ -1357,6 +1383,8 @@ CudaStats CudaBackend::stats() const {
                  static_cast<size_t>(n_) * 1024 + static_cast<size_t>(n_wall_items_) * 64;
   s.device_name = device_name_;
   s.path = rigid_ ? "rigid" : "sphere";
+  s.mirror_round_trips = mirror_round_trips_;
+  s.mirror_with_batch = mirror_with_batch_;
   if (rigid_) {
     // Rigid path, per step (bench/NOTES.md v4): rows read their header (16 B), their partners (2 B each) and a's
     // template record (32 B); pairs write and read their pose (96 B) and accumulators (64 B), and scatter reads

@@ -104,7 +104,7 @@ for stage in $STAGES; do
           "$ROOT/cases/ci/${AB_CASE:-F}.toml" --out "/tmp/ab_$name" --resume "/tmp/ab_$name" --backend cuda \
           --max-hours "$(python3 -c "print(${AB_SECONDS:-45}/3600)")" "${size_args[@]}" > "$LOGS/ab_$which.log" 2>&1
         echo "ab $which ($bin): exit $?"
-        grep -E "resuming .* at step|checkpoint written|advance \(all\)|batches \(|on the GPU|captures|rebuilds \(|look-ahead|prunes|report\(\)|download\(\)" "$LOGS/ab_$which.log"
+        grep -E "resuming .* at step|checkpoint written|advance \(all\)|batches \(|on the GPU|captures|rebuilds \(|look-ahead|prunes|report\(\)|host mirrors|download\(\)" "$LOGS/ab_$which.log"
       done
       unset CLAYDEM_GPU_STEP ;;
     ncu)  # the limiter of the rigid rows kernel on the dense configuration (one launch)
