@@ -619,6 +619,22 @@ TEST(GPUBackend, GuardsCountClampedPairs) {
   EXPECT_FALSE(rg.nonfinite);
 }
 
+// 96 platelets in columns between two platens inside a cylinder (the top one moving down), scaled gravity, viscous
+// and local damping: the walled sample of the trajectory tests below.
+struct WalledSample {
+  Config k;
+  Dynamics dyn;
+};
+WalledSample walled_sample() {
+  WalledSample w{make_dense(96, 12, true), Dynamics{}};
+  enclose(w.k, 0.004, 0.05);  // the top platen 0.004 um above the top platelets, moving down 0.0037 um in 1000 steps
+  w.dyn.dt = estimate_time_step(w.k.c, w.k.t, w.k.law).dt;
+  w.dyn.gravity = {0, 0, -1e-5 * 1e5};
+  w.dyn.damping.viscous = 2.0;
+  w.dyn.damping.local = 0.02;
+  return w;
+}
+
 // Walls, gravity, damping and a moving platen, step by step against the CPU: 96 platelets in columns between
 // two platens inside a cylinder, scaled gravity, viscous and local damping, the top platen moving down. Before
 // chaos amplifies rounding, the trajectories must agree as closely as the free ones do. The trajectory must stay
@@ -627,14 +643,10 @@ TEST(GPUBackend, GuardsCountClampedPairs) {
 // rigid path rightly refuses as a step larger than any skin.
 TEST(GPUBackend, WallsGravityDampingTrajectoryMatchesCpu) {
   CLAYDEM_NEED_GPU();
-  Config k = make_dense(96, 12, true);
+  const WalledSample w = walled_sample();
+  const Config& k = w.k;
+  const Dynamics& dyn = w.dyn;
   const PlateletState& s = k.scene.state;
-  enclose(k, 0.004, 0.05);  // the top platen 0.004 um above the top platelets, moving down 0.0037 um in 1000 steps
-  Dynamics dyn;
-  dyn.dt = estimate_time_step(k.c, k.t, k.law).dt;
-  dyn.gravity = {0, 0, -1e-5 * 1e5};
-  dyn.damping.viscous = 2.0;
-  dyn.damping.local = 0.02;
   auto cpu = make_cpu_backend();
   cpu->initialize(setup_of(k), s);
   for (int b = 0; b < 4; ++b) cpu->advance(250, dyn);
@@ -676,13 +688,9 @@ TEST(GPUBackend, WallsGravityDampingTrajectoryMatchesCpu) {
 // waves), and without: a kernel that read its predecessor's output before waiting for it would differ here.
 TEST(GPUBackend, FusedStepIsTheSplitStep) {
   CLAYDEM_NEED_GPU();
-  Config k = make_dense(96, 12, true);
-  enclose(k, 0.004, 0.05);
-  Dynamics dyn;
-  dyn.dt = estimate_time_step(k.c, k.t, k.law).dt;
-  dyn.gravity = {0, 0, -1e-5 * 1e5};
-  dyn.damping.viscous = 2.0;
-  dyn.damping.local = 0.02;
+  const WalledSample w = walled_sample();
+  const Config& k = w.k;
+  const Dynamics& dyn = w.dyn;
   // The fused runs put the wall items in the rows kernel (the default) but for the last, which has them in the
   // pose kernel.
   constexpr int kSplit = 0, kOverlap = 1, kNoOverlap = 2, kRowsPlain = 3, kWallsWithPoses = 4;
@@ -740,12 +748,9 @@ TEST(GPUBackend, FusedStepIsTheSplitStep) {
 // from it are those of a mirror packed afterwards with a round trip of its own, to the bit.
 TEST(GPUBackend, TheBatchMirrorIsAFreshMirror) {
   CLAYDEM_NEED_GPU();
-  Config k = make_dense(96, 12, true);
-  enclose(k, 0.004, 0.05);
-  Dynamics dyn;
-  dyn.dt = estimate_time_step(k.c, k.t, k.law).dt;
-  dyn.gravity = {0, 0, -1e-5 * 1e5};
-  dyn.damping.local = 0.02;
+  const WalledSample w = walled_sample();
+  const Config& k = w.k;
+  const Dynamics& dyn = w.dyn;
   cuda::CudaOptions o;
   o.rigid = true;
   auto g = cuda::make_cuda_backend(o);
