@@ -745,7 +745,8 @@ TEST(GPUBackend, FusedStepIsTheSplitStep) {
 }
 
 // An advance's last batch packs the host mirror with its status read (advance_rigid): the report and the state read
-// from it are those of a mirror packed afterwards with a round trip of its own, to the bit.
+// from it are those of a mirror packed afterwards with a round trip of its own, to the bit, also when a look-ahead
+// rebuild or prune ran after that batch (in this sample most advances end with one).
 TEST(GPUBackend, TheBatchMirrorIsAFreshMirror) {
   CLAYDEM_NEED_GPU();
   const WalledSample w = walled_sample();
@@ -756,16 +757,18 @@ TEST(GPUBackend, TheBatchMirrorIsAFreshMirror) {
   auto g = cuda::make_cuda_backend(o);
   g->initialize(setup_of(k), k.scene.state);
   auto same3 = [](const Vec3& u, const Vec3& v) { return u.x == v.x && u.y == v.y && u.z == v.z; };
-  int compared = 0;
+  int compared = 0, with_list_change = 0;
   for (int n : {20, 20, 7, 33, 20, 64, 20}) {
     const long long with_batch = cuda::stats(*g).mirror_with_batch;
+    const long long lists = cuda::stats(*g).rebuilds + cuda::stats(*g).prunes;
     g->advance(n, dyn);
     const bool from_batch = cuda::stats(*g).mirror_with_batch == with_batch + 1;
+    with_list_change += from_batch && cuda::stats(*g).rebuilds + cuda::stats(*g).prunes > lists;
     const long long trips = cuda::stats(*g).mirror_round_trips;
     const StepReport a = g->report();
     PlateletState sa;
     g->download(sa);
-    // A fresh mirror was packed only if the batch's was not kept (a rebuild or prune ran after it).
+    // A fresh mirror was packed only if the batch's was not kept (a replay).
     EXPECT_EQ(cuda::stats(*g).mirror_round_trips, trips + (from_batch ? 0 : 1)) << n;
     g->scale_velocities(1.0);  // x 1.0 changes no bit, and marks the mirror stale
     const StepReport b = g->report();
@@ -795,8 +798,10 @@ TEST(GPUBackend, TheBatchMirrorIsAFreshMirror) {
     }
     compared += from_batch;
   }
-  std::cout << "[gpu batch mirror] advances whose report came from their last batch: " << compared << " of 7\n";
-  EXPECT_GE(compared, 4);
+  std::cout << "[gpu batch mirror] advances whose report came from their last batch: " << compared
+            << " of 7, of them with a rebuild or prune in the advance " << with_list_change << "\n";
+  EXPECT_GE(compared, 6);
+  EXPECT_GE(with_list_change, 3);
   EXPECT_GT(g->report().wall_pairs, 0);
 }
 #endif

@@ -1125,8 +1125,10 @@ void CudaBackend::advance_rigid(int n_steps, const Dynamics& dyn) {
     CLAYDEM_CUDA(cudaEventRecord(batch_end_, stream_));
     // The advance's last batch also packs the host mirror, which the status read's synchronisation then covers:
     // the report() and download() that follow an advance need no round trip of their own (a reduced servo period
-    // of 20 steps paid ~38 us for one, session 19). Kept only if nothing ran after the batch (no replay, rebuild
-    // or prune).
+    // of 20 steps paid ~38 us for one, session 19). Dropped after a replay, which changes the state; a look-ahead
+    // rebuild or prune after the batch changes none of what the mirror holds (the platelets' state, the wall
+    // values, the pair counters, the status' non-finite and range flags), and report() takes the list figures
+    // from the host (GPU test TheBatchMirrorIsAFreshMirror).
     const bool last_batch = done + m >= n_steps;
     if (last_batch) enqueue_mirror();
     mirror_taken = last_batch;
@@ -1182,12 +1184,11 @@ void CudaBackend::advance_rigid(int n_steps, const Dynamics& dyn) {
       last_centre_bound_ = cb;
       steps_since_rebuild_ += m;
       if (pb + 2 * gp >= 0.9 * skin || cb + 2 * gc >= 0.9 * half_skin) {
-        mirror_taken = false;
         ++ledger_.lookahead_rebuilds, adapt_rigid_skin(), rebuild();
       } else if (rigid_prune_) {  // the same look-ahead for the pruned rows, against the inner skin
         const double gi = std::max(0.0, ib - last_prune_bound_);
         last_prune_bound_ = ib;
-        if (ib + 2 * gi >= 0.9 * inner) mirror_taken = false, ++ledger_.lookahead_prunes, prune_rigid();
+        if (ib + 2 * gi >= 0.9 * inner) ++ledger_.lookahead_prunes, prune_rigid();
       }
     }
     status_nonfinite_ = status_nonfinite_ || st.nonfinite;
