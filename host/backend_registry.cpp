@@ -57,7 +57,7 @@ const std::vector<BackendEntry>& backend_registry() {
          "rigid path: the list skin follows the measured cost per step (adapt) or stays neighbours.skin (case); "
          "forces do not depend on it"},
         {"step", {"fused", "split"},
-         "rigid path: a step as four kernels (fused: poses with walls, rows, scatter, finish with the next kick + "
+         "rigid path: a step as four kernels (fused: poses, rows with the walls, scatter, finish with the next kick + "
          "drift) or six (split); bitwise the same trajectory in fixed mode"},
         {"row_order", {"count", "a"},
          "rigid path: each pair's rows by descending partner count (count: a warp's rows of like length) or in "

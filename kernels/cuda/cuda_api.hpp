@@ -43,7 +43,7 @@ struct CudaOptions {
   // Rigid path: the skin follows the measured cost per step (backend.cuda.skin = "adapt"|"case"; case: the
   // case's neighbours.skin throughout). Forces and trajectory do not depend on it.
   bool adaptive_skin = true;
-  // Rigid path: a step as four kernels (backend.cuda.step = "fused": poses with the wall items, rows, scatter, and
+  // Rigid path: a step as four kernels (backend.cuda.step = "fused": poses, rows with the wall items, scatter, and
   // the finish with the next step's kick + drift) or six (split: one per part). The same parts on the same values:
   // bitwise the same trajectory in fixed mode.
   bool fused_step = true;
@@ -63,7 +63,8 @@ struct CudaOptions {
   double overlap_rows_waves = 1.0;
   // Rigid path, fused step: the wall items as blocks of the rows kernel after its rows (backend.cuda.walls =
   // "rows", CLAYDEM_GPU_WALLS=rows|pose), beside the rows instead of before them in the pose kernel ("pose"). The
-  // same sums: bitwise the same trajectory in fixed mode.
+  // same sums: bitwise the same trajectory in fixed mode; 0.9 % less GPU time a batch of a reduced loading (H200,
+  // bench/NOTES.md v18).
   bool walls_in_rows = true;
   bool general_law = false;  // backend.law = "general": law_force for any exponents even for 6/5
   int device = 0;

@@ -945,9 +945,9 @@ void CudaBackend::evaluate_rigid(bool energy) {
 // scatter, walls, finish + kick. No memset: the finish kernel clears the accumulators it has read. (The wall forces
 // need only the drifted poses, but on a parallel graph branch, a second stream forked and joined per step, a
 // reduced step took 63 us instead of 54: session 13, H100, the same checkpoint.) Fused (the default): the same
-// parts in four kernels a step, poses + walls, rows, scatter, and finish + the next step's kick + drift (one kick +
-// drift before the first step, one finish after the last): a reduced step is six small kernels in series, each
-// mostly latency.
+// parts in four kernels a step, poses, rows + walls (walls_in_rows(); else poses + walls, rows), scatter, and
+// finish + the next step's kick + drift (one kick + drift before the first step, one finish after the last): a
+// reduced step is six small kernels in series, each mostly latency.
 void CudaBackend::enqueue_rigid_steps(int m, const Dynamics& dyn) {
   const PlateletsView pv = plate_view();
   const TemplateView tv = tmpl_view();

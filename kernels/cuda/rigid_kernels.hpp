@@ -93,8 +93,9 @@ void launch_narrow(bool fill, const RigidPairsView& pv, const PlateletsView& p, 
 void launch_rigid_kick_drift(const PlateletsView& p, const TemplateView& t, const Dynamics& dyn, double half_skin,
                              WallsView* walls, const AccView& acc, RigidStatus* st, cudaStream_t s);
 // The fused step (backend.cuda.step = "fused"): step n's finish with step n + 1's kick + drift in one kernel, and
-// the relative poses with the wall items in one kernel (rigid_pairs.cu). overlap (here, and for the rows and the
-// scatter): launched as a programmatic dependent of the kernel before (backend.cuda.overlap, grid_dependency.cuh).
+// the relative poses with the wall items in one kernel unless the rows kernel has them (RowWalls, rigid_pairs.cu).
+// overlap (here, and for the rows and the scatter): launched as a programmatic dependent of the kernel before
+// (backend.cuda.overlap, grid_dependency.cuh).
 void launch_rigid_finish_kick_drift(const PlateletsView& p, const TemplateView& t, const AccView& acc, int n_walls,
                                     bool fixed, const Dynamics& dyn, double half_skin, double* wall_now,
                                     double* wall_sum, WallsView* walls, RigidStatus* st, cudaStream_t s,
