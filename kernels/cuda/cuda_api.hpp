@@ -58,13 +58,17 @@ struct CudaOptions {
   // kernels on the same values: bitwise the same trajectory in fixed mode.
   bool overlap = true;
   // ... except at the two ends of a rows kernel of more than this many waves of resident blocks (dense: 18): there
-  // overlap measured 3 % slower on an H100 (bench/NOTES.md v17), where the gaps are a small share of the step.
+  // overlap measured 3 % slower on an H100 (bench/NOTES.md v17), where the gaps are a small share of the step. Four,
+  // not one (session 19's value): a reduced sample's rows grid, 0.8 of a wave at the case's skin, passes one wave
+  // as the adaptive skin grows: the rule then dropped overlap at those times, and each crossing changes the step
+  // graphs' edges (programmatic or not), which an exec update cannot do, the likely cause of 114-208 failed updates
+  // in 16 s of D's loading in session 20 (H200) against 0 for binaries without the rule (bench/NOTES.md v18).
   // CLAYDEM_GPU_OVERLAP_WAVES, for bench_gpu's comparisons.
-  double overlap_rows_waves = 1.0;
+  double overlap_rows_waves = 4.0;
   // Rigid path, fused step: the wall items as blocks of the rows kernel after its rows (backend.cuda.walls =
   // "rows", CLAYDEM_GPU_WALLS=rows|pose), beside the rows instead of before them in the pose kernel ("pose"). The
-  // same sums: bitwise the same trajectory in fixed mode; 0.9 % less GPU time a batch of a reduced loading (H200,
-  // bench/NOTES.md v18).
+  // same sums: bitwise the same trajectory in fixed mode; 0.3-0.9 % less GPU time a batch of a reduced loading
+  // (H200, two calls, bench/NOTES.md v18).
   bool walls_in_rows = true;
   bool general_law = false;  // backend.law = "general": law_force for any exponents even for 6/5
   int device = 0;
