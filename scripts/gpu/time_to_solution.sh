@@ -105,6 +105,10 @@ for stage in $STAGES; do
           --max-hours "$(python3 -c "print(${AB_SECONDS:-45}/3600)")" "${size_args[@]}" > "$LOGS/ab_$which.log" 2>&1
         echo "ab $which ($bin): exit $?"
         grep -E "resuming .* at step|checkpoint written|advance \(all\)|batches \(|on the GPU|captures|rebuilds \(|look-ahead|prunes|report\(\)|host mirrors|download\(\)" "$LOGS/ab_$which.log"
+        # What the run's loop spends a step: the advance and the report and download after each (session 20).
+        awk '/^  advance \(all\)/ {a = $3; n = $5} /^  report\(\)/ {r = $2} /^  download\(\)/ {d = $2}
+             END {if (n > 0) printf "  steps a second: advance %.0f, advance + report + download %.0f\n", n / a, n / (a + r + d)}' \
+          "$LOGS/ab_$which.log"
       done
       unset CLAYDEM_GPU_STEP ;;
     ncu)  # the limiter of the rigid rows kernel on the dense configuration (one launch)
