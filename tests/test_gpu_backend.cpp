@@ -619,6 +619,17 @@ TEST(GPUBackend, GuardsCountClampedPairs) {
   EXPECT_FALSE(rg.nonfinite);
 }
 
+bool same3(const Vec3& u, const Vec3& v) { return u.x == v.x && u.y == v.y && u.z == v.z; }
+// Platelets of a and b that differ in any bit of the pose, the velocities or the last step's force and torque.
+int platelets_differing(const PlateletState& a, const PlateletState& b) {
+  int differ = 0;
+  for (int p = 0; p < a.count(); ++p)
+    differ += !(same3(a.pos[p], b.pos[p]) && a.quat[p].w == b.quat[p].w && a.quat[p].x == b.quat[p].x &&
+                a.quat[p].y == b.quat[p].y && a.quat[p].z == b.quat[p].z && same3(a.vel[p], b.vel[p]) &&
+                same3(a.angmom[p], b.angmom[p]) && same3(a.force[p], b.force[p]) && same3(a.torque[p], b.torque[p]));
+  return differ;
+}
+
 // 96 platelets in columns between two platens inside a cylinder (the top one moving down), scaled gravity, viscous
 // and local damping: the walled sample of the trajectory tests below.
 struct WalledSample {
@@ -719,18 +730,9 @@ TEST(GPUBackend, FusedStepIsTheSplitStep) {
     EXPECT_EQ(g->name().find("walls with poses") != std::string::npos, v == kWallsWithPoses) << g->name();
   }
   // Bitwise: every component of the pose, the velocities and the last step's force and torque.
-  auto same3 = [](const Vec3& u, const Vec3& v) { return u.x == v.x && u.y == v.y && u.z == v.z; };
   for (int v : {kOverlap, kNoOverlap, kRowsPlain, kWallsWithPoses}) {
-    const PlateletState &a = out[kSplit], &b = out[v];
-    ASSERT_EQ(a.count(), b.count());
-    int differ = 0;
-    for (int p = 0; p < a.count(); ++p) {
-      const bool same = same3(a.pos[p], b.pos[p]) && a.quat[p].w == b.quat[p].w && a.quat[p].x == b.quat[p].x &&
-                        a.quat[p].y == b.quat[p].y && a.quat[p].z == b.quat[p].z && same3(a.vel[p], b.vel[p]) &&
-                        same3(a.angmom[p], b.angmom[p]) && same3(a.force[p], b.force[p]) &&
-                        same3(a.torque[p], b.torque[p]);
-      differ += !same;
-    }
+    ASSERT_EQ(out[kSplit].count(), out[v].count());
+    const int differ = platelets_differing(out[kSplit], out[v]);
     std::cout << "[gpu fused step] 1000 steps in 8 advances: platelets differing split vs " << names[v] << " "
               << differ << ", batches " << graphs[kSplit] << " / " << graphs[v] << ", wall pairs "
               << rep[kSplit].wall_pairs << " / " << rep[v].wall_pairs << ", top platen " << walls[kSplit][1].point.z
@@ -756,7 +758,6 @@ TEST(GPUBackend, TheBatchMirrorIsAFreshMirror) {
   o.rigid = true;
   auto g = cuda::make_cuda_backend(o);
   g->initialize(setup_of(k), k.scene.state);
-  auto same3 = [](const Vec3& u, const Vec3& v) { return u.x == v.x && u.y == v.y && u.z == v.z; };
   int compared = 0, with_list_change = 0;
   for (int n : {20, 20, 7, 33, 20, 64, 20}) {
     const long long with_batch = cuda::stats(*g).mirror_with_batch;
@@ -775,13 +776,7 @@ TEST(GPUBackend, TheBatchMirrorIsAFreshMirror) {
     PlateletState sb;
     g->download(sb);
     ASSERT_EQ(sa.count(), sb.count());
-    int differ = 0;
-    for (int p = 0; p < sa.count(); ++p)
-      differ += !(same3(sa.pos[p], sb.pos[p]) && sa.quat[p].w == sb.quat[p].w && sa.quat[p].x == sb.quat[p].x &&
-                  sa.quat[p].y == sb.quat[p].y && sa.quat[p].z == sb.quat[p].z && same3(sa.vel[p], sb.vel[p]) &&
-                  same3(sa.angmom[p], sb.angmom[p]) && same3(sa.force[p], sb.force[p]) &&
-                  same3(sa.torque[p], sb.torque[p]));
-    EXPECT_EQ(differ, 0) << n;
+    EXPECT_EQ(platelets_differing(sa, sb), 0) << n;
     EXPECT_EQ(a.kinetic_energy, b.kinetic_energy) << n;
     EXPECT_EQ(a.max_speed, b.max_speed) << n;
     EXPECT_EQ(a.sum_net_force, b.sum_net_force) << n;
