@@ -62,6 +62,10 @@ PRODUCTION = ['speed.preset="production"']
 VARIANTS["production loading"] = PRODUCTION
 for tag, dt in (("1+1e-6", "5.00005e-05"), ("1-1e-6", "4.99995e-05"), ("1+2e-6", "5.0001e-05"), ("1-2e-6", "4.9999e-05")):
     VARIANTS[f"production, dt x({tag})"] = PRODUCTION + [f"time.dt={dt}"]
+# Production's loading with ONE option moved to the reference's value (session 21): which of them makes
+# production's A end 28 % looser than the reference loading (docs/speed-accuracy.md, "The reference loading").
+for ref_name in ("cap 0.001 (ref)", "dt_scale 1 + servo interval 60", "damping 0.02 (ref)", "tight equilibrium (ref)"):
+    VARIANTS[f"production + {ref_name}"] = PRODUCTION + VARIANTS[ref_name]
 # The reference loading with the step changed by 1e-6 of itself (session 17): the reference's own chaotic spread.
 VARIANTS["reference loading, dt x(1+1e-6)"] = VARIANTS["reference loading"] + ["time.dt=5.00005e-05"]
 BASE = "base (quick loading)"

@@ -702,35 +702,44 @@ TEST(GPUBackend, FusedStepIsTheSplitStep) {
   const WalledSample w = walled_sample();
   const Config& k = w.k;
   const Dynamics& dyn = w.dyn;
-  // The fused runs put the wall items in the rows kernel (the default) but for the last, which has them in the
-  // pose kernel.
-  constexpr int kSplit = 0, kOverlap = 1, kNoOverlap = 2, kRowsPlain = 3, kWallsWithPoses = 4;
-  const char* names[5] = {"split", "fused, overlap", "fused, no overlap", "fused, overlap but not at the rows",
-                          "fused, overlap, walls with the poses"};
-  PlateletState out[5];
-  std::vector<Wall> walls[5];
-  StepReport rep[5];
-  long long graphs[5] = {0, 0, 0, 0, 0};
-  for (int v : {kSplit, kOverlap, kNoOverlap, kRowsPlain, kWallsWithPoses}) {
+  // The fused runs put the wall items in the rows kernel (the default) but for kWallsWithPoses, which has them in
+  // the pose kernel; the last two have no pose kernel (backend.cuda.poses = "rows"), with and without overlap.
+  constexpr int kSplit = 0, kOverlap = 1, kNoOverlap = 2, kRowsPlain = 3, kWallsWithPoses = 4, kPosesInRows = 5,
+                kPosesInRowsNoOverlap = 6, kRuns = 7;
+  const char* names[kRuns] = {"split", "fused, overlap", "fused, no overlap", "fused, overlap but not at the rows",
+                              "fused, overlap, walls with the poses", "fused, overlap, poses in the rows",
+                              "fused, no overlap, poses in the rows"};
+  PlateletState out[kRuns];
+  std::vector<Wall> walls[kRuns];
+  StepReport rep[kRuns];
+  long long graphs[kRuns] = {};
+  for (int v = 0; v < kRuns; ++v) {
     cuda::CudaOptions o;
     o.rigid = true;
     o.fused_step = v != kSplit;
-    o.overlap = v != kNoOverlap;
+    o.overlap = v != kNoOverlap && v != kPosesInRowsNoOverlap;
     if (v == kRowsPlain) o.overlap_rows_waves = 0;
     o.walls_in_rows = v != kWallsWithPoses;
+    o.poses_in_rows = v == kPosesInRows || v == kPosesInRowsNoOverlap;
     auto g = cuda::make_cuda_backend(o);
     g->initialize(setup_of(k), k.scene.state);
-    for (int n : {1, 7, 20, 32, 33, 250, 157, 500}) g->advance(n, dyn);
+    // An energy evaluation midway (its own pose, rows and scatter kernels): without a pose kernel in the step, the
+    // pair accumulators it leaves must be clear, or the next step's sums would differ.
+    for (int n : {1, 7, 20, 32, 33, 250, 157, 500}) {
+      g->advance(n, dyn);
+      if (n == 33) EXPECT_TRUE(std::isfinite(g->potential_energy()));
+    }
     g->download(out[v]);
     walls[v] = g->walls();
     rep[v] = g->report();
     graphs[v] = cuda::stats(*g).batches;
     EXPECT_EQ(g->name().find("split step") != std::string::npos, v == kSplit) << g->name();
-    EXPECT_EQ(g->name().find("no overlap") != std::string::npos, v == kNoOverlap) << g->name();
+    EXPECT_EQ(g->name().find("no overlap") != std::string::npos, v == kNoOverlap || v == kPosesInRowsNoOverlap) << g->name();
     EXPECT_EQ(g->name().find("walls with poses") != std::string::npos, v == kWallsWithPoses) << g->name();
+    EXPECT_EQ(g->name().find("poses in rows") != std::string::npos, o.poses_in_rows) << g->name();
   }
   // Bitwise: every component of the pose, the velocities and the last step's force and torque.
-  for (int v : {kOverlap, kNoOverlap, kRowsPlain, kWallsWithPoses}) {
+  for (int v = 1; v < kRuns; ++v) {
     ASSERT_EQ(out[kSplit].count(), out[v].count());
     const int differ = platelets_differing(out[kSplit], out[v]);
     std::cout << "[gpu fused step] 1000 steps in 8 advances: platelets differing split vs " << names[v] << " "

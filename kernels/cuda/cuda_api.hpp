@@ -70,12 +70,17 @@ struct CudaOptions {
   // same sums: bitwise the same trajectory in fixed mode; 0.3-0.9 % less GPU time a batch of a reduced loading
   // (H200, two calls, bench/NOTES.md v18).
   bool walls_in_rows = true;
+  // Rigid path, fused step with the walls in the rows kernel: no pose kernel; each row forms its pair's relative
+  // pose, and the pairs' motion bounds are blocks of the rows kernel (backend.cuda.poses = "rows",
+  // CLAYDEM_GPU_POSES=rows|kernel): three kernels a step instead of four, the same sums, bitwise the same trajectory
+  // in fixed mode. Off until measured (bench/NOTES.md v19).
+  bool poses_in_rows = false;
   bool general_law = false;  // backend.law = "general": law_force for any exponents even for 6/5
   int device = 0;
 };
 
 // The case's [backend] keys (backend.cuda.precision, .reduction, .path, .prune, .rows, .skin, .step, .row_order,
-// .partners, .overlap, .walls, backend.law;
+// .partners, .overlap, .walls, .poses, backend.law;
 // defaults for absent keys) as CudaOptions (kernels/cuda/cuda_options.cpp). Throws std::invalid_argument naming
 // the key.
 CudaOptions options_from(const BackendOptions& options);
@@ -84,7 +89,7 @@ CudaOptions options_from(const BackendOptions& options);
 // CLAYDEM_GPU_PRECISION (double|mixed), CLAYDEM_GPU_REDUCTION (fixed|atomic), CLAYDEM_GPU_PRUNE (1|0),
 // CLAYDEM_GPU_PATH (rigid|sphere), CLAYDEM_GPU_ROWS (prefetch|plain|entries), CLAYDEM_GPU_SKIN (adapt|case) and
 // CLAYDEM_GPU_STEP (fused|split), CLAYDEM_GPU_ROW_ORDER (count|a), CLAYDEM_GPU_PARTNERS (columns|chunks),
-// CLAYDEM_GPU_OVERLAP (1|0), CLAYDEM_GPU_WALLS (rows|pose), CLAYDEM_GPU_INNER_SKIN (the rigid path's inner
+// CLAYDEM_GPU_OVERLAP (1|0), CLAYDEM_GPU_WALLS (rows|pose), CLAYDEM_GPU_POSES (kernel|rows), CLAYDEM_GPU_INNER_SKIN (the rigid path's inner
 // skin as a fraction of the skin, bench_gpu only);
 // defaults otherwise.
 CudaOptions options_from_environment();

@@ -67,6 +67,7 @@ class CudaBackend final : public Backend {
            (rigid_ && !opt_.fused_step ? ", split step" : "") +
            (rigid_ && opt_.fused_step && !opt_.overlap ? ", no overlap" : "") +
            (rigid_ && opt_.fused_step && !opt_.walls_in_rows ? ", walls with poses" : "") +
+           (rigid_ && poses_in_rows() ? ", poses in rows" : "") +
            (opt_.general_law ? ", law general" : "") + ")";
   }
   void initialize(const BackendSetup& setup, const PlateletState& state) override;
@@ -279,16 +280,18 @@ class CudaBackend final : public Backend {
   void invalidate_graphs() { ++graph_generation_; }
   // The rigid path's template-pair kernel the options chose (rows, prefetching rows, or entries).
   void launch_rows(const RigidPairsView& rp, const PlateletsView& pv, const TemplateView& tv, const AccView& av,
-                   bool energy, bool overlap, const RowWalls& walls = {}) {
+                   bool energy, bool overlap, const RowWalls& walls = {}, const RowPoses& poses = {}) {
     if (opt_.rows_entries)
       launch_rigid_entries(rows_view(), rp, pv, tv, setup_.law, av, fixed(), energy, law_form_used(), stream_);
     else
       launch_rigid_rows(rigid_prune_ ? inner_rows_view() : rows_view(), rp, pv, tv, setup_.law, av, fixed(), energy,
-                        law_form_used(), opt_.rows_prefetch, stream_, overlap, walls);
+                        law_form_used(), opt_.rows_prefetch, stream_, overlap, walls, poses);
   }
   // The fused step's wall items go to the rows kernel (backend.cuda.walls = "rows"), except beside the entries
   // kernel, which has no wall blocks.
   bool walls_in_rows() const { return opt_.walls_in_rows && opt_.fused_step && !opt_.rows_entries; }
+  // backend.cuda.poses = "rows": only with the walls in the rows kernel (whose walls instance has the pose blocks).
+  bool poses_in_rows() const { return opt_.poses_in_rows && walls_in_rows(); }
   // The fused step's kernels after a batch's first are programmatic dependents of the one before (overlap). Not
   // with the entries kernel, which has no device-side wait.
   bool overlap_step() const { return opt_.overlap && opt_.fused_step && !opt_.rows_entries; }
@@ -767,6 +770,9 @@ void CudaBackend::rebuild_rigid() {
   pair_ij_.reserve(std::max(nP, 1)); pair_shift_.reserve(std::max(nP, 1));
   pair_ref_q_.reserve(std::max(nP, 1)); pair_ref_t_.reserve(std::max(nP, 1)); pair_pose_.reserve(std::max(nP, 1));
   pair_acc_.reserve(static_cast<size_t>(std::max(nP, 1)) * kPairStride);
+  // Zero: with the poses in the rows kernel no pose kernel clears them, only the scatter after reading them.
+  CLAYDEM_CUDA(cudaMemsetAsync(pair_acc_.get(), 0, sizeof(long long) * static_cast<size_t>(std::max(nP, 1)) * kPairStride,
+                               stream_));
   pair_rows_.reserve(std::max(nP, 1)); row_offset_.reserve(std::max(nP, 1));
   if (nP > 0) {
     size_t temp = 0;
@@ -936,7 +942,7 @@ void CudaBackend::evaluate_rigid(bool energy) {
   const AccView av = acc_view();
   launch_rigid_pose(pairs_view(), pv, setup_.tmpl.bounding_radius, rigid_skin_, status_.get(), stream_, inner_skin());
   launch_rows(pairs_view(), pv, tv, av, energy, false);
-  launch_rigid_scatter(pairs_view(), pv, av, fixed(), status_.get(), stream_, false);
+  launch_rigid_scatter(pairs_view(), pv, av, fixed(), status_.get(), stream_, false, poses_in_rows());
   launch_wall_forces(wall_items_.get(), n_wall_items_, pv, tv, walls_dev_.get(), setup_.law, av, fixed(), energy,
                      stream_);
 }
@@ -947,7 +953,8 @@ void CudaBackend::evaluate_rigid(bool energy) {
 // reduced step took 63 us instead of 54: session 13, H100, the same checkpoint.) Fused (the default): the same
 // parts in four kernels a step, poses, rows + walls (walls_in_rows(); else poses + walls, rows), scatter, and
 // finish + the next step's kick + drift (one kick + drift before the first step, one finish after the last): a
-// reduced step is six small kernels in series, each mostly latency.
+// reduced step is six small kernels in series, each mostly latency. poses_in_rows(): three, the poses' bounds as
+// blocks of the rows kernel, whose rows form their pair's pose.
 void CudaBackend::enqueue_rigid_steps(int m, const Dynamics& dyn) {
   const PlateletsView pv = plate_view();
   const TemplateView tv = tmpl_view();
@@ -960,14 +967,18 @@ void CudaBackend::enqueue_rigid_steps(int m, const Dynamics& dyn) {
   launch_rigid_kick_drift(pv, tv, dyn, 0.5 * rigid_skin_, walls_dev_.get(), av, status_.get(), stream_);
   for (int k = 0; k < m; ++k) {
     if (opt_.fused_step) {
-      const bool in_rows = walls_in_rows();
-      launch_rigid_pose_walls(rp, pv, radius, rigid_skin_, status_.get(), wall_items_.get(),
-                              in_rows ? 0 : n_wall_items_, tv, walls_dev_.get(), setup_.law, av, fixed(), stream_,
-                              inner_skin(), overlap);
+      const bool in_rows = walls_in_rows(), own_poses = poses_in_rows();
+      if (!own_poses)
+        launch_rigid_pose_walls(rp, pv, radius, rigid_skin_, status_.get(), wall_items_.get(),
+                                in_rows ? 0 : n_wall_items_, tv, walls_dev_.get(), setup_.law, av, fixed(), stream_,
+                                inner_skin(), overlap);
       RowWalls row_walls;
       if (in_rows) row_walls = RowWalls{wall_items_.get(), n_wall_items_, walls_dev_.get()};
-      launch_rows(rp, pv, tv, av, false, overlap_rows, row_walls);
-      launch_rigid_scatter(rp, pv, av, fixed(), status_.get(), stream_, overlap_rows);
+      RowPoses row_poses;
+      if (own_poses) row_poses = RowPoses{row_pose_blocks(rp.n), radius, rigid_skin_, inner_skin(), status_.get()};
+      // (With own_poses the rows kernel follows the finish + kick + drift, or the first kick + drift, directly.)
+      launch_rows(rp, pv, tv, av, false, overlap_rows, row_walls, row_poses);
+      launch_rigid_scatter(rp, pv, av, fixed(), status_.get(), stream_, overlap_rows, own_poses);
     } else {
       launch_rigid_pose(rp, pv, radius, rigid_skin_, status_.get(), stream_, inner_skin());
       launch_rows(rp, pv, tv, av, false, false);

@@ -112,9 +112,20 @@ struct RowWalls {
   int n_items = 0;
   const WallsView* walls = nullptr;
 };
+// The pairs' motion bounds (and stored poses) as the rows kernel's first `blocks` blocks, each row forming its pair's
+// pose itself (backend.cuda.poses = "rows", the fused step: no pose kernel; the scatter then clears the pair
+// accumulators). blocks 0: the rows read the pose kernel's poses.
+struct RowPoses {
+  int blocks = 0;
+  double radius = 0, skin = 0, inner_skin = 0;
+  RigidStatus* st = nullptr;
+};
 void launch_rigid_rows(const RigidRowsView& rv, const RigidPairsView& pv, const PlateletsView& p,
                        const TemplateView& t, const LawTable& law, const AccView& acc, bool fixed, bool energy,
-                       LawForm form, bool prefetch, cudaStream_t s, bool overlap, const RowWalls& walls = {});
+                       LawForm form, bool prefetch, cudaStream_t s, bool overlap, const RowWalls& walls = {},
+                       const RowPoses& poses = {});
+// The pose blocks a RowPoses of n pairs needs (256 threads each).
+int row_pose_blocks(int n_pairs);
 // backend.cuda.rows = "entries": flattens the rows' partners into entry_row / entry_b (entry_offset: the rows'
 // exclusive scan of their partner counts, rows_count scratch for it), then evaluates one entry per thread.
 void launch_row_counts(const RigidRowsView& rv, int* counts, cudaStream_t s);
@@ -141,8 +152,9 @@ void launch_prune_mask(const RigidRowsView& rows, const RigidPairsView& pv, cons
                        cudaStream_t s);
 void launch_prune_write(const RigidRowsView& rows, const unsigned long long* mask, const int* flag, const int* pos,
                         const RigidRowsView& inner, int* live, unsigned long long* counters, cudaStream_t s);
+// clear: each pair's accumulator cleared after it is read (needed when the rows kernel forms the poses).
 void launch_rigid_scatter(const RigidPairsView& pv, const PlateletsView& p, const AccView& acc, bool fixed,
-                          RigidStatus* st, cudaStream_t s, bool overlap);
+                          RigidStatus* st, cudaStream_t s, bool overlap, bool clear = false);
 void launch_pack_mirror(const PlateletsView& p, const double* wall_now, const double* wall_sum,
                         const unsigned long long* counters, const RigidStatus* st, HostMirrorRow* rows,
                         HostMirrorTail* tail, cudaStream_t s);

@@ -298,16 +298,34 @@ constexpr int kLoopPlain = 0, kLoopPrefetch = 1, kLoopChunks = 2;
 // integer sums are order-free, so the fixed-mode forces are those of the split step to the bit. Block-uniform branch,
 // compiled only into the Walls instances, so the rows kernel without walls (dense, the energy evaluations) is the
 // code it was.
-template <bool Fixed, bool Energy, int Law, int Loop, bool Walls>
+//
+// OwnPose (backend.cuda.poses = "rows", the fused step, with the walls): the pose kernel goes. Each row forms its
+// pair's relative pose from the drifted platelets (pair_pose_now, the pose kernel's expression; a warp's rows are one
+// or two pairs, so its loads are broadcasts), and the pairs' motion bounds (with the pose stored for the scatter)
+// are the first pose_blocks blocks, beside the rows; the scatter clears the pair accumulators after reading them.
+// Block order: poses, rows, walls.
+template <bool Fixed, bool Energy, int Law, int Loop, bool Walls, bool OwnPose>
 __global__ void __launch_bounds__(256, Loop == kLoopPrefetch ? 2 : 4) k_rigid_rows(RigidRowsView rv, RigidPairsView pv,
                                                                    PlateletsView p, TemplateView t, LawTable law,
                                                                    AccView acc, int rows_blocks, const int2* items,
-                                                                   const WallsView* walls) {
+                                                                   const WallsView* walls, RowPoses poses) {
   static_assert(kWallThreads == 256, "a wall item's block is a rows block");
-  if (Walls && static_cast<int>(blockIdx.x) >= rows_blocks) {
+  static_assert(!OwnPose || Walls, "the pose blocks come only with the fused step's walls instance");
+  const int pose_blocks = OwnPose ? poses.blocks : 0;
+  if (OwnPose && static_cast<int>(blockIdx.x) < pose_blocks) {
+    wait_for_prior_kernel();  // the drifted platelets
+    allow_next_kernel();
+    const int k = blockIdx.x * blockDim.x + threadIdx.x;
+    double inner = 0;
+    const double bound = k < pv.n ? rigid_pose_pair<false>(k, pv, p, poses.radius, inner) : 0.0;
+    record_pair_bound(bound, poses.skin, poses.st, inner, poses.inner_skin);
+    return;
+  }
+  const int block = static_cast<int>(blockIdx.x) - pose_blocks;
+  if (Walls && block >= rows_blocks) {
     wait_for_prior_kernel();  // the drifted platelets and platens
     allow_next_kernel();
-    wall_item_forces<Fixed, false, true>(static_cast<int>(blockIdx.x) - rows_blocks, items, p, t, walls, law, acc);
+    wall_item_forces<Fixed, false, true>(block - rows_blocks, items, p, t, walls, law, acc);
     return;
   }
   // Pruned rows: the grid covers the list's capacity and the live count is read here, so a prune changes no
@@ -315,16 +333,22 @@ __global__ void __launch_bounds__(256, Loop == kLoopPrefetch ? 2 : 4) k_rigid_ro
   // record are the lists' and the template's, which no kernel of a batch writes: with overlap they are loaded
   // while the pose kernel still runs, and only the pose waits for it.
   const int live = rv.live ? *rv.live : rv.n;
-  const int r = blockIdx.x * blockDim.x + threadIdx.x;
+  const int r = block * static_cast<int>(blockDim.x) + static_cast<int>(threadIdx.x);
   int4 h = make_int4(0, 0, 0, 0);  // pair, template record of a, first record of j's variant, partners
   double4_32a A{};
+  int2 ij = make_int2(0, 0);  // OwnPose: the pair's platelets and periodic shift, which no kernel of a batch writes
+  Vec3 shift{0, 0, 0};
   if (r < live) {
     h = rv.row[r];
     A = t.off4[h.y];
+    if (OwnPose) {
+      ij = pv.ij[h.x];
+      shift = pv.shift[h.x];
+    }
   }
   wait_for_prior_kernel();
   allow_next_kernel();
-  if (static_cast<int>(blockIdx.x * blockDim.x) >= live) return;
+  if (block * static_cast<int>(blockDim.x) >= live) return;
   using Acc = typename std::conditional<Fixed, long long, double>::type;
   Acc v[7] = {0, 0, 0, 0, 0, 0, 0};
   unsigned hits = 0, clamped = 0;
@@ -333,7 +357,7 @@ __global__ void __launch_bounds__(256, Loop == kLoopPrefetch ? 2 : 4) k_rigid_ro
   if (r < live) {
     const int pair = h.x, cnt = h.w;
     key = pair;
-    const RelPose P = pv.pose[pair];
+    const RelPose P = OwnPose ? pair_pose_now(ij, shift, p) : pv.pose[pair];
     const Vec3 oa = xyz(A);
     const double ra = fabs(A.w);
     const int ka = A.w < 0 ? kEdge : kFace;
@@ -521,7 +545,7 @@ __global__ void __launch_bounds__(256) k_rigid_entries(RigidRowsView rv, RigidPa
   commit_warp_sums<Fixed, Energy>(key, v, pv.acc, kPairStride, hits, clamped, energy, acc);
 }
 
-template <bool Fixed>
+template <bool Fixed, bool Clear>
 __global__ void k_rigid_scatter(RigidPairsView pv, PlateletsView p, AccView acc, RigidStatus* st) {
   wait_for_prior_kernel();  // the rows' pair sums
   allow_next_kernel();
@@ -534,6 +558,11 @@ __global__ void k_rigid_scatter(RigidPairsView pv, PlateletsView p, AccView acc,
   } else {
     const double* a = static_cast<const double*>(pv.acc) + static_cast<size_t>(k) * kPairStride;
     for (int c = 0; c < 7; ++c) s[c] = a[c];
+  }
+  if (Clear) {  // the next step's (poses in the rows kernel: no pose kernel clears them)
+    unsigned long long* a = static_cast<unsigned long long*>(pv.acc) + static_cast<size_t>(k) * kPairStride;
+#pragma unroll
+    for (int c = 0; c < kPairStride; ++c) a[c] = 0;
   }
   if (s[6] == 0.0) return;  // no sphere pair of this platelet pair within the cutoff
   const int2 ij = pv.ij[k];
@@ -623,30 +652,34 @@ void with_law_form(LawForm form, F&& f) {
 template <bool Fixed, bool Energy, int Loop>
 void rows_dispatch_law(LawForm form, const RigidRowsView& rv, const RigidPairsView& pv, const PlateletsView& p,
                        const TemplateView& t, const LawTable& law, const AccView& acc, const RowWalls& w,
-                       bool overlap, cudaStream_t s) {
-  const int rows_blocks = blocks(rv.n, 256), nb = rows_blocks + w.n_items;
+                       const RowPoses& ps, bool overlap, cudaStream_t s) {
+  const int rows_blocks = blocks(rv.n, 256);
   with_law_form(form, [&](auto L) {
     constexpr int kLaw = decltype(L)::value;
-    if (!Energy && w.n_items > 0)  // (the energy evaluations keep their wall kernel: launch_rigid_rows)
-      launch_maybe_overlapped(overlap, k_rigid_rows<Fixed, false, kLaw, Loop, true>, nb, 256, s, rv, pv, p, t, law,
-                              acc, rows_blocks, w.items, w.walls);
+    if (!Energy && ps.blocks > 0)  // poses, rows, walls (the fused step with backend.cuda.poses = "rows")
+      launch_maybe_overlapped(overlap, k_rigid_rows<Fixed, false, kLaw, Loop, true, true>,
+                              ps.blocks + rows_blocks + w.n_items, 256, s, rv, pv, p, t, law, acc, rows_blocks,
+                              w.items, w.walls, ps);
+    else if (!Energy && w.n_items > 0)  // (the energy evaluations keep their wall kernel: launch_rigid_rows)
+      launch_maybe_overlapped(overlap, k_rigid_rows<Fixed, false, kLaw, Loop, true, false>, rows_blocks + w.n_items,
+                              256, s, rv, pv, p, t, law, acc, rows_blocks, w.items, w.walls, RowPoses{});
     else
-      launch_maybe_overlapped(overlap, k_rigid_rows<Fixed, Energy, kLaw, Loop, false>, rows_blocks, 256, s, rv, pv, p,
-                              t, law, acc, rows_blocks, w.items, w.walls);
+      launch_maybe_overlapped(overlap, k_rigid_rows<Fixed, Energy, kLaw, Loop, false, false>, rows_blocks, 256, s, rv,
+                              pv, p, t, law, acc, rows_blocks, w.items, w.walls, RowPoses{});
   });
 }
 
 template <int Loop>
 void rows_dispatch_modes(bool fixed, bool energy, LawForm form, const RigidRowsView& rv, const RigidPairsView& pv,
                          const PlateletsView& p, const TemplateView& t, const LawTable& law, const AccView& acc,
-                         const RowWalls& w, bool overlap, cudaStream_t s) {
+                         const RowWalls& w, const RowPoses& ps, bool overlap, cudaStream_t s) {
   constexpr bool kEnergy = Loop != kLoopPrefetch;  // the energy kernels of the other loops only
   if (fixed) {
-    if (kEnergy && energy) rows_dispatch_law<true, kEnergy, Loop>(form, rv, pv, p, t, law, acc, w, overlap, s);
-    else rows_dispatch_law<true, false, Loop>(form, rv, pv, p, t, law, acc, w, overlap, s);
+    if (kEnergy && energy) rows_dispatch_law<true, kEnergy, Loop>(form, rv, pv, p, t, law, acc, w, ps, overlap, s);
+    else rows_dispatch_law<true, false, Loop>(form, rv, pv, p, t, law, acc, w, ps, overlap, s);
   } else {
-    if (kEnergy && energy) rows_dispatch_law<false, kEnergy, Loop>(form, rv, pv, p, t, law, acc, w, overlap, s);
-    else rows_dispatch_law<false, false, Loop>(form, rv, pv, p, t, law, acc, w, overlap, s);
+    if (kEnergy && energy) rows_dispatch_law<false, kEnergy, Loop>(form, rv, pv, p, t, law, acc, w, ps, overlap, s);
+    else rows_dispatch_law<false, false, Loop>(form, rv, pv, p, t, law, acc, w, ps, overlap, s);
   }
 }
 
@@ -720,18 +753,21 @@ void launch_rigid_pose(const RigidPairsView& pv, const PlateletsView& p, double 
 
 void launch_rigid_rows(const RigidRowsView& rv, const RigidPairsView& pv, const PlateletsView& p,
                        const TemplateView& t, const LawTable& law, const AccView& acc, bool fixed, bool energy,
-                       LawForm form, bool prefetch, cudaStream_t s, bool overlap, const RowWalls& walls) {
-  if (rv.n == 0 && walls.n_items == 0) return;
-  if (energy && walls.n_items > 0)
-    throw std::logic_error("launch_rigid_rows: the energy evaluation's rows kernel has no wall blocks");
+                       LawForm form, bool prefetch, cudaStream_t s, bool overlap, const RowWalls& walls,
+                       const RowPoses& poses) {
+  if (rv.n == 0 && walls.n_items == 0 && poses.blocks == 0) return;
+  if (energy && (walls.n_items > 0 || poses.blocks > 0))
+    throw std::logic_error("launch_rigid_rows: the energy evaluation's rows kernel has no wall or pose blocks");
   // The pruned list in chunks has one loop; prefetch applies to column-major partners. Energy evaluations are rare
   // (outputs, tests): the prefetching loop is not compiled for them.
-  if (rv.chunk) rows_dispatch_modes<kLoopChunks>(fixed, energy, form, rv, pv, p, t, law, acc, walls, overlap, s);
+  if (rv.chunk) rows_dispatch_modes<kLoopChunks>(fixed, energy, form, rv, pv, p, t, law, acc, walls, poses, overlap, s);
   else if (prefetch && !energy)
-    rows_dispatch_modes<kLoopPrefetch>(fixed, false, form, rv, pv, p, t, law, acc, walls, overlap, s);
-  else rows_dispatch_modes<kLoopPlain>(fixed, energy, form, rv, pv, p, t, law, acc, walls, overlap, s);
+    rows_dispatch_modes<kLoopPrefetch>(fixed, false, form, rv, pv, p, t, law, acc, walls, poses, overlap, s);
+  else rows_dispatch_modes<kLoopPlain>(fixed, energy, form, rv, pv, p, t, law, acc, walls, poses, overlap, s);
   CLAYDEM_CUDA_LAUNCH("k_rigid_rows");
 }
+
+int row_pose_blocks(int n_pairs) { return blocks(n_pairs, kWallThreads); }
 
 void launch_row_order_keys(const RigidRowsView& rv, unsigned long long* keys, int* order, cudaStream_t s,
                            const unsigned long long* mask) {
@@ -800,10 +836,11 @@ void launch_rigid_entries(const RigidRowsView& rv, const RigidPairsView& pv, con
 }
 
 void launch_rigid_scatter(const RigidPairsView& pv, const PlateletsView& p, const AccView& acc, bool fixed,
-                          RigidStatus* st, cudaStream_t s, bool overlap) {
+                          RigidStatus* st, cudaStream_t s, bool overlap, bool clear) {
   if (pv.n == 0) return;
-  launch_maybe_overlapped(overlap, fixed ? k_rigid_scatter<true> : k_rigid_scatter<false>, blocks(pv.n, 128), 128, s,
-                          pv, p, acc, st);
+  auto* kernel = fixed ? (clear ? k_rigid_scatter<true, true> : k_rigid_scatter<true, false>)
+                       : (clear ? k_rigid_scatter<false, true> : k_rigid_scatter<false, false>);
+  launch_maybe_overlapped(overlap, kernel, blocks(pv.n, 128), 128, s, pv, p, acc, st);
   CLAYDEM_CUDA_LAUNCH("k_rigid_scatter");
 }
 

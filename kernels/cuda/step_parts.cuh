@@ -113,12 +113,20 @@ __device__ __forceinline__ void record_centre_bound(double moved, double half_sk
 
 // --- relative poses ----------------------------------------------------------------------------------------------
 
-// Platelet pair k's relative pose, its pair accumulator cleared; returns its motion bound since the rebuild and
-// (pruned rows: pv.prune_q set) in `inner` its bound since the last prune, else 0.
+// Platelet pair (ij, its periodic shift)'s relative pose from the drifted platelets: the one expression of it in a
+// step, whether the pose kernel stores it or a row of the rows kernel forms it (backend.cuda.poses = "rows").
+__device__ __forceinline__ RelPose pair_pose_now(int2 ij, const Vec3& shift, const PlateletsView& p) {
+  return relative_pose(p.rot[ij.x], p.rot[ij.y], p.pos[ij.y] + shift - p.pos[ij.x]);
+}
+
+// Platelet pair k's relative pose, stored, and (Clear) its pair accumulator cleared; returns its motion bound since
+// the rebuild and (pruned rows: pv.prune_q set) in `inner` its bound since the last prune, else 0. Without Clear (the
+// pose blocks of the rows kernel, which run beside the rows adding into the accumulators) the scatter clears them.
+template <bool Clear = true>
 __device__ __forceinline__ double rigid_pose_pair(int k, const RigidPairsView& pv, const PlateletsView& p,
                                                   double radius, double& inner) {
   const int2 ij = pv.ij[k];
-  const RelPose P = relative_pose(p.rot[ij.x], p.rot[ij.y], p.pos[ij.y] + pv.shift[k] - p.pos[ij.x]);
+  const RelPose P = pair_pose_now(ij, pv.shift[k], p);
   pv.pose[k] = P;
   const Quat qrel = relative_quat(p.quat[ij.x], p.quat[ij.y]);
   // The relative bound, or (for far pairs, where i's rotation swings t) the two platelets' own bounds.
@@ -136,9 +144,11 @@ __device__ __forceinline__ double rigid_pose_pair(int k, const RigidPairsView& p
     inner = fmin(rel_in, own_in);
     if (!(inner < 1e300)) inner = 1e300;
   }
-  unsigned long long* a = static_cast<unsigned long long*>(pv.acc) + static_cast<size_t>(k) * kPairStride;
+  if (Clear) {
+    unsigned long long* a = static_cast<unsigned long long*>(pv.acc) + static_cast<size_t>(k) * kPairStride;
 #pragma unroll
-  for (int c = 0; c < kPairStride; ++c) a[c] = 0;  // 0 is 0.0 in both modes
+    for (int c = 0; c < kPairStride; ++c) a[c] = 0;  // 0 is 0.0 in both modes
+  }
   return bound;
 }
 
