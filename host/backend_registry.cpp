@@ -72,10 +72,11 @@ const std::vector<BackendEntry>& backend_registry() {
         {"walls", {"rows", "pose"},
          "rigid path, fused step: the wall items as blocks of the rows kernel, beside the rows (rows), or of the "
          "pose kernel, before them (pose); bitwise the same trajectory in fixed mode"},
-        {"poses", {"kernel", "rows"},
+        {"poses", {"auto", "kernel", "rows"},
          "rigid path, fused step with walls = rows: the pairs' relative poses from a pose kernel (kernel) or formed "
-         "by each row in the rows kernel, the pose kernel gone (rows: three kernels a step); bitwise the same "
-         "trajectory in fixed mode"}},
+         "by each row in the rows kernel, the pose kernel gone (rows: three kernels a step); auto: rows while the "
+         "rows grid is at most 4 waves (a reduced sample), kernel above (dense); bitwise the same trajectory in "
+         "fixed mode"}},
        kCudaBuilt, &cuda_backend_available, &make_cuda},
   };
   return registry;

@@ -143,7 +143,7 @@ TEST(BackendOptions, RegistryListsBackendsAndWhatTheySupport) {
   EXPECT_EQ(cuda->allowed("precision"), (std::vector<std::string>{"double", "mixed"}));
   EXPECT_EQ(cuda->allowed("reduction"), (std::vector<std::string>{"fixed", "atomic"}));
   EXPECT_EQ(cuda->allowed("walls"), (std::vector<std::string>{"rows", "pose"}));
-  EXPECT_EQ(cuda->allowed("poses"), (std::vector<std::string>{"kernel", "rows"}));
+  EXPECT_EQ(cuda->allowed("poses"), (std::vector<std::string>{"auto", "kernel", "rows"}));
   EXPECT_TRUE(cuda->allowed("simd").empty());
   EXPECT_EQ(find_backend("opencl"), nullptr);
   BackendOptions o;

@@ -703,12 +703,14 @@ TEST(GPUBackend, FusedStepIsTheSplitStep) {
   const Config& k = w.k;
   const Dynamics& dyn = w.dyn;
   // The fused runs put the wall items in the rows kernel (the default) but for kWallsWithPoses, which has them in
-  // the pose kernel; the last two have no pose kernel (backend.cuda.poses = "rows"), with and without overlap.
+  // the pose kernel; the poses come from a pose kernel but in the last three, which form them in the rows kernel
+  // (backend.cuda.poses = "rows", with and without overlap, and "auto").
+  // kPosesAuto: the default, which picks the rows form for this sample (its rows grid is under a wave).
   constexpr int kSplit = 0, kOverlap = 1, kNoOverlap = 2, kRowsPlain = 3, kWallsWithPoses = 4, kPosesInRows = 5,
-                kPosesInRowsNoOverlap = 6, kRuns = 7;
+                kPosesInRowsNoOverlap = 6, kPosesAuto = 7, kRuns = 8;
   const char* names[kRuns] = {"split", "fused, overlap", "fused, no overlap", "fused, overlap but not at the rows",
                               "fused, overlap, walls with the poses", "fused, overlap, poses in the rows",
-                              "fused, no overlap, poses in the rows"};
+                              "fused, no overlap, poses in the rows", "fused, overlap, poses auto"};
   PlateletState out[kRuns];
   std::vector<Wall> walls[kRuns];
   StepReport rep[kRuns];
@@ -720,7 +722,9 @@ TEST(GPUBackend, FusedStepIsTheSplitStep) {
     o.overlap = v != kNoOverlap && v != kPosesInRowsNoOverlap;
     if (v == kRowsPlain) o.overlap_rows_waves = 0;
     o.walls_in_rows = v != kWallsWithPoses;
-    o.poses_in_rows = v == kPosesInRows || v == kPosesInRowsNoOverlap;
+    const bool poses_in_rows = v == kPosesInRows || v == kPosesInRowsNoOverlap;
+    o.poses = v == kPosesAuto ? cuda::CudaOptions::PosePlace::Auto
+              : poses_in_rows ? cuda::CudaOptions::PosePlace::Rows : cuda::CudaOptions::PosePlace::Kernel;
     auto g = cuda::make_cuda_backend(o);
     g->initialize(setup_of(k), k.scene.state);
     // An energy evaluation midway (its own pose, rows and scatter kernels): without a pose kernel in the step, the
@@ -736,7 +740,10 @@ TEST(GPUBackend, FusedStepIsTheSplitStep) {
     EXPECT_EQ(g->name().find("split step") != std::string::npos, v == kSplit) << g->name();
     EXPECT_EQ(g->name().find("no overlap") != std::string::npos, v == kNoOverlap || v == kPosesInRowsNoOverlap) << g->name();
     EXPECT_EQ(g->name().find("walls with poses") != std::string::npos, v == kWallsWithPoses) << g->name();
-    EXPECT_EQ(g->name().find("poses in rows") != std::string::npos, o.poses_in_rows) << g->name();
+    EXPECT_EQ(g->name().find("poses in rows") != std::string::npos, poses_in_rows) << g->name();
+    const cuda::CudaStats st = cuda::stats(*g);  // which form ran
+    EXPECT_GE(st.batched_steps, 1000);
+    EXPECT_EQ(st.steps_poses_in_rows, poses_in_rows || v == kPosesAuto ? st.batched_steps : 0) << names[v];
   }
   // Bitwise: every component of the pose, the velocities and the last step's force and torque.
   for (int v = 1; v < kRuns; ++v) {

@@ -70,11 +70,16 @@ struct CudaOptions {
   // same sums: bitwise the same trajectory in fixed mode; 0.3-0.9 % less GPU time a batch of a reduced loading
   // (H200, two calls, bench/NOTES.md v18).
   bool walls_in_rows = true;
-  // Rigid path, fused step with the walls in the rows kernel: no pose kernel; each row forms its pair's relative
-  // pose, and the pairs' motion bounds are blocks of the rows kernel (backend.cuda.poses = "rows",
-  // CLAYDEM_GPU_POSES=rows|kernel): three kernels a step instead of four, the same sums, bitwise the same trajectory
-  // in fixed mode. Off until measured (bench/NOTES.md v19).
-  bool poses_in_rows = false;
+  // Rigid path, fused step with the walls in the rows kernel: where the pairs' relative poses are formed
+  // (backend.cuda.poses, CLAYDEM_GPU_POSES=auto|rows|kernel). Kernel: a pose kernel before the rows. Rows: no pose
+  // kernel; each row forms its pair's pose and the pairs' motion bounds are blocks of the rows kernel, three kernels a
+  // step. The same sums: bitwise the same trajectory in fixed mode. Auto (the default): rows while the rows grid is
+  // at most poses_rows_waves waves, decided at each rebuild (which zeroes the pair sums, so a change is safe). H200,
+  // session 21 (bench/NOTES.md v19): reduced D's loading 6.4 % less GPU time a batch with rows (0.8 of a wave); the
+  // dense bench (18 waves) 11 % slower with rows, where a pose per row costs more than the pose kernel.
+  enum class PosePlace { Auto, Kernel, Rows };
+  PosePlace poses = PosePlace::Auto;
+  double poses_rows_waves = 4.0;
   bool general_law = false;  // backend.law = "general": law_force for any exponents even for 6/5
   int device = 0;
 };
@@ -89,7 +94,7 @@ CudaOptions options_from(const BackendOptions& options);
 // CLAYDEM_GPU_PRECISION (double|mixed), CLAYDEM_GPU_REDUCTION (fixed|atomic), CLAYDEM_GPU_PRUNE (1|0),
 // CLAYDEM_GPU_PATH (rigid|sphere), CLAYDEM_GPU_ROWS (prefetch|plain|entries), CLAYDEM_GPU_SKIN (adapt|case) and
 // CLAYDEM_GPU_STEP (fused|split), CLAYDEM_GPU_ROW_ORDER (count|a), CLAYDEM_GPU_PARTNERS (columns|chunks),
-// CLAYDEM_GPU_OVERLAP (1|0), CLAYDEM_GPU_WALLS (rows|pose), CLAYDEM_GPU_POSES (kernel|rows), CLAYDEM_GPU_INNER_SKIN (the rigid path's inner
+// CLAYDEM_GPU_OVERLAP (1|0), CLAYDEM_GPU_WALLS (rows|pose), CLAYDEM_GPU_POSES (auto|kernel|rows), CLAYDEM_GPU_INNER_SKIN (the rigid path's inner
 // skin as a fraction of the skin, bench_gpu only);
 // defaults otherwise.
 CudaOptions options_from_environment();
@@ -116,6 +121,8 @@ struct CudaStats {
   long long inner_rows = 0;        // rows the step reads (the pruned rows at the last prune; else rows)
   // Host mirrors packed (report(), download()): with their own round trip, and with an advance's last batch.
   long long mirror_round_trips = 0, mirror_with_batch = 0;
+  // Steps run in batches, and of them those whose poses the rows kernel formed (backend.cuda.poses).
+  long long batched_steps = 0, steps_poses_in_rows = 0;
   double fp64_per_step = 0;        // double-precision operations one step needs (model, see NOTES.md)
 };
 

@@ -67,7 +67,8 @@ class CudaBackend final : public Backend {
            (rigid_ && !opt_.fused_step ? ", split step" : "") +
            (rigid_ && opt_.fused_step && !opt_.overlap ? ", no overlap" : "") +
            (rigid_ && opt_.fused_step && !opt_.walls_in_rows ? ", walls with poses" : "") +
-           (rigid_ && poses_in_rows() ? ", poses in rows" : "") +
+           (rigid_ && walls_in_rows() && opt_.poses == CudaOptions::PosePlace::Rows ? ", poses in rows" : "") +
+           (rigid_ && walls_in_rows() && opt_.poses == CudaOptions::PosePlace::Kernel ? ", pose kernel" : "") +
            (opt_.general_law ? ", law general" : "") + ")";
   }
   void initialize(const BackendSetup& setup, const PlateletState& state) override;
@@ -290,8 +291,13 @@ class CudaBackend final : public Backend {
   // The fused step's wall items go to the rows kernel (backend.cuda.walls = "rows"), except beside the entries
   // kernel, which has no wall blocks.
   bool walls_in_rows() const { return opt_.walls_in_rows && opt_.fused_step && !opt_.rows_entries; }
-  // backend.cuda.poses = "rows": only with the walls in the rows kernel (whose walls instance has the pose blocks).
-  bool poses_in_rows() const { return opt_.poses_in_rows && walls_in_rows(); }
+  // backend.cuda.poses: only with the walls in the rows kernel (whose walls instance has the pose blocks); auto by
+  // the rows grid, which changes only at a rebuild (n_rows_), and a rebuild zeroes the pair sums that the two forms
+  // leave differently (the pose kernel clears them before the rows, the rows form's scatter after reading them).
+  bool poses_in_rows() const {
+    if (!walls_in_rows() || opt_.poses == CudaOptions::PosePlace::Kernel) return false;
+    return opt_.poses == CudaOptions::PosePlace::Rows || rows_waves() <= opt_.poses_rows_waves;
+  }
   // The fused step's kernels after a batch's first are programmatic dependents of the one before (overlap). Not
   // with the entries kernel, which has no device-side wait.
   bool overlap_step() const { return opt_.overlap && opt_.fused_step && !opt_.rows_entries; }
@@ -324,6 +330,7 @@ class CudaBackend final : public Backend {
               advance_calls = 0, reports = 0, transfers = 0, scales = 0, lookahead_rebuilds = 0,
               wall_rebuilds = 0, replay_rebuilds = 0, skin_changes = 0, prunes = 0, lookahead_prunes = 0,
               replay_prunes = 0;
+    long long batched_steps = 0, steps_poses_in_rows = 0;  // backend.cuda.poses: which form the batches ran
   } ledger_;
   cudaEvent_t batch_start_ = nullptr, batch_end_ = nullptr;  // around each batch's kernels (Ledger::batches_gpu)
   bool status_nonfinite_ = false, status_range_ = false;
@@ -1040,6 +1047,8 @@ void CudaBackend::run_rigid_batch(int m, const Dynamics& dyn) {
   for (int b = kStepGraphs - 1; b >= 0; --b)
     if (m & (1 << b)) launch_step_graph(b, dyn);
   ++batches_;
+  ledger_.batched_steps += m;
+  if (opt_.fused_step && poses_in_rows()) ledger_.steps_poses_in_rows += m;
 }
 
 // Steps the platens may still move before one of them has moved half the skin since the rebuild.
@@ -1362,6 +1371,9 @@ std::string CudaBackend::time_ledger() const {
                   l.lookahead_rebuilds, l.wall_rebuilds, l.replay_rebuilds, l.updates_failed, rigid_skin_,
                   setup_.neighbours.skin, l.skin_changes);
     out += buf;
+    std::snprintf(buf, sizeof buf, "    poses formed in the rows kernel for %lld of %lld batched steps (backend.cuda.poses)\n",
+                  l.steps_poses_in_rows, l.batched_steps);
+    out += buf;
   }
   line("report()", l.report, l.reports, "calls");
   {
@@ -1397,6 +1409,8 @@ CudaStats CudaBackend::stats() const {
   s.path = rigid_ ? "rigid" : "sphere";
   s.mirror_round_trips = mirror_round_trips_;
   s.mirror_with_batch = mirror_with_batch_;
+  s.batched_steps = ledger_.batched_steps;
+  s.steps_poses_in_rows = ledger_.steps_poses_in_rows;
   if (rigid_) {
     // Rigid path, per step (bench/NOTES.md v4): rows read their header (16 B), their partners (2 B each) and a's
     // template record (32 B); pairs write and read their pose (96 B) and accumulators (64 B), and scatter reads

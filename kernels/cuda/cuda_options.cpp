@@ -46,7 +46,9 @@ CudaOptions options_from(const BackendOptions& o) {
   c.partner_chunks = pick(o, "partners", "columns", {"columns", "chunks"}) == "chunks";
   c.overlap = pick(o, "overlap", "true", {"true", "false"}) == "true";
   c.walls_in_rows = pick(o, "walls", "rows", {"rows", "pose"}) == "rows";
-  c.poses_in_rows = pick(o, "poses", "kernel", {"kernel", "rows"}) == "rows";
+  const std::string poses = pick(o, "poses", "auto", {"auto", "kernel", "rows"});
+  c.poses = poses == "rows" ? CudaOptions::PosePlace::Rows
+            : poses == "kernel" ? CudaOptions::PosePlace::Kernel : CudaOptions::PosePlace::Auto;
   if (o.law != "auto" && o.law != "general")
     throw std::invalid_argument("backend.law must be auto or general, got '" + o.law + "'");
   c.general_law = o.law == "general";
@@ -77,7 +79,13 @@ CudaOptions options_from_environment() {
   env_choice("CLAYDEM_GPU_PARTNERS", "chunks", "columns", o.partner_chunks);
   env_choice("CLAYDEM_GPU_OVERLAP", "1", "0", o.overlap);
   env_choice("CLAYDEM_GPU_WALLS", "rows", "pose", o.walls_in_rows);
-  env_choice("CLAYDEM_GPU_POSES", "rows", "kernel", o.poses_in_rows);
+  if (const char* q = std::getenv("CLAYDEM_GPU_POSES")) {
+    const std::string v = q;
+    if (v == "auto") o.poses = CudaOptions::PosePlace::Auto;
+    else if (v == "rows") o.poses = CudaOptions::PosePlace::Rows;
+    else if (v == "kernel") o.poses = CudaOptions::PosePlace::Kernel;
+    else throw std::invalid_argument("CLAYDEM_GPU_POSES must be auto, rows or kernel, got '" + v + "'");
+  }
   if (const char* f = std::getenv("CLAYDEM_GPU_OVERLAP_WAVES")) {
     char* end = nullptr;
     const double v = std::strtod(f, &end);
