@@ -66,6 +66,10 @@ for tag, dt in (("1+1e-6", "5.00005e-05"), ("1-1e-6", "4.99995e-05"), ("1+2e-6",
 # production's A end 28 % looser than the reference loading (docs/speed-accuracy.md, "The reference loading").
 for ref_name in ("cap 0.001 (ref)", "dt_scale 1 + servo interval 60", "damping 0.02 (ref)", "tight equilibrium (ref)"):
     VARIANTS[f"production + {ref_name}"] = PRODUCTION + VARIANTS[ref_name]
+# ... and the one that moved A most (tight equilibrium) again with the step perturbations: its spread.
+for tag, dt in (("1+1e-6", "5.00005e-05"), ("1-1e-6", "4.99995e-05")):
+    VARIANTS[f"production + tight equilibrium (ref), dt x({tag})"] = (VARIANTS["production + tight equilibrium (ref)"]
+                                                                     + [f"time.dt={dt}"])
 # The reference loading with the step changed by 1e-6 of itself (session 17): the reference's own chaotic spread.
 VARIANTS["reference loading, dt x(1+1e-6)"] = VARIANTS["reference loading"] + ["time.dt=5.00005e-05"]
 BASE = "base (quick loading)"
