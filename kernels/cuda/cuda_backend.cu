@@ -1084,14 +1084,17 @@ void CudaBackend::set_rigid_skin(double s) {
 // pairs to skip), so the skin follows the measured cost: the host time per step of the list that ends here
 // (its batches and the rebuild that made it) is compared with that of the previous list, and the skin keeps
 // moving by x1.25 in the direction that lowered it (turning when it rose). A list that lasted less than two
-// batches always grows it. Limits: the case's skin and rigid_skin_limit(). The forces do not depend on the
-// skin, so neither does the trajectory (fixed mode: bitwise), only the cost.
+// batches, or whose rebuild took more than a quarter of its time, always grows it: reduced B's early settle (H100,
+// session 21) rebuilt every 72 steps at 2 ms each against ~1 ms a batch, while the cost comparison, fooled by the
+// growing speeds, wandered (7511 skin changes in 8378 rebuilds, at 0.02 um of the 0.04 allowed). Limits: the case's
+// skin and rigid_skin_limit(). The forces do not depend on the skin, so neither does the trajectory (fixed mode:
+// bitwise), only the cost.
 void CudaBackend::adapt_rigid_skin() {
   if (!opt_.adaptive_skin) return;
   const double lo = setup_.neighbours.skin, hi = rigid_skin_limit();
   const double spent = (ledger_.batches - batches_at_rebuild_) + last_rebuild_s_;
   const double cost = steps_since_rebuild_ > 0 ? spent / static_cast<double>(steps_since_rebuild_) : 0.0;
-  if (steps_since_rebuild_ < 2 * kBatch) skin_direction_ = 1;
+  if (steps_since_rebuild_ < 2 * kBatch || last_rebuild_s_ > 0.25 * spent) skin_direction_ = 1;
   else if (last_list_cost_ > 0 && cost > 1.02 * last_list_cost_) skin_direction_ = -skin_direction_;
   last_list_cost_ = cost;
   double s = skin_direction_ > 0 ? 1.25 * rigid_skin_ : rigid_skin_ / 1.25;
