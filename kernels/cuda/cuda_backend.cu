@@ -331,6 +331,9 @@ class CudaBackend final : public Backend {
               wall_rebuilds = 0, replay_rebuilds = 0, skin_changes = 0, prunes = 0, lookahead_prunes = 0,
               replay_prunes = 0;
     long long batched_steps = 0, steps_poses_in_rows = 0;  // backend.cuda.poses: which form the batches ran
+    // The rigid rebuild's host time by its synchronisations: the wall flags and platelet pairs up to the pair
+    // count, then the pairs' sort and the narrow phase's counts, then the fill, row order, wall items and prune.
+    double rebuild_pairs = 0, rebuild_counts = 0, rebuild_rest = 0;
   } ledger_;
   cudaEvent_t batch_start_ = nullptr, batch_end_ = nullptr;  // around each batch's kernels (Ledger::batches_gpu)
   bool status_nonfinite_ = false, status_range_ = false;
@@ -740,6 +743,12 @@ void CudaBackend::build_template_grid() {
 
 // Called by rebuild() after it has set the reference poses.
 void CudaBackend::rebuild_rigid() {
+  auto phase_start = Clock::now();
+  auto phase_end = [&](double& into) {
+    const auto now = Clock::now();
+    into += std::chrono::duration<double>(now - phase_start).count();
+    phase_start = now;
+  };
   const PlateletTemplate& t = setup_.tmpl;
   const double skin = rigid_skin_, cut = setup_.law.shape.cutoff;
   const size_t nW = walls_.size();
@@ -771,6 +780,7 @@ void CudaBackend::rebuild_rigid() {
     if (n_pairs_ <= cap) break;
     pair_cap_ = n_pairs_ + n_pairs_ / 4 + 64;
   }
+  phase_end(ledger_.rebuild_pairs);
   pair_cap_ = std::max(pair_cap_, n_pairs_);
   const int nP = n_pairs_;
   pair_keys_sorted_.reserve(std::max(nP, 1)); pair_vals_sorted_.reserve(std::max(nP, 1));
@@ -813,6 +823,7 @@ void CudaBackend::rebuild_rigid() {
   pair_ij_.download(pij.data(), nP, stream_);
   narrow_counters_.download(&pinned_[48], 3, stream_);
   sync();
+  phase_end(ledger_.rebuild_counts);
   if (pinned_[50] > 0 && rigid_skin_ > setup_.neighbours.skin) {  // an adapted skin too large for the packing
     rigid_skin_ = setup_.neighbours.skin;
     build_template_grid();
@@ -894,6 +905,7 @@ void CudaBackend::rebuild_rigid() {
   if (rigid_prune_) prune_rigid();
   invalidate_graphs();
   sync();
+  phase_end(ledger_.rebuild_rest);
 }
 
 // The pruned rows' buffers for the current list sizes (grow-only; sized at a rebuild, so a prune between
@@ -1359,6 +1371,13 @@ std::string CudaBackend::time_ledger() const {
     line("  replays (step by step)", l.replay, replays_, "replays");
   }
   line("rebuilds (all callers)", l.rebuild, l.rebuilds, "rebuilds");
+  if (rigid_ && l.rebuilds > 0) {
+    char buf[200];
+    const double per = 1e3 / static_cast<double>(l.rebuilds);
+    std::snprintf(buf, sizeof buf, "    each: %.3f ms to the pair count, %.3f to the row counts, %.3f the rest (fill, "
+                  "order, wall items, prune)\n", l.rebuild_pairs * per, l.rebuild_counts * per, l.rebuild_rest * per);
+    out += buf;
+  }
   if (rigid_prune_) {
     line("prunes (host, asynchronous)", l.prune, l.prunes, "prunes");
     char buf[200];

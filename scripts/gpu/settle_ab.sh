@@ -21,5 +21,5 @@ for which in old new; do
   timeout $(( secs + 120 )) "$bin/claydem" run "$ROOT/cases/reduced/${CASE:-B}.toml" --out "/tmp/settle_$which" --backend cuda \
     --max-hours "$(python3 -c "print($secs/3600)")" > "$LOGS/settle_$which.log" 2>&1
   echo "settle $which ($bin): exit $?"
-  grep -E "^\[settle\] step|advance \(all\)|batches \(|on the GPU|captures|rebuilds \(|look-ahead|prunes \(" "$LOGS/settle_$which.log" | tail -12
+  grep -E "^\[settle\] step|advance \(all\)|batches \(|on the GPU|captures|rebuilds \(|each: |look-ahead|prunes \(" "$LOGS/settle_$which.log" | tail -12
 done

@@ -104,7 +104,7 @@ for stage in $STAGES; do
           "$ROOT/cases/ci/${AB_CASE:-F}.toml" --out "/tmp/ab_$name" --resume "/tmp/ab_$name" --backend cuda \
           --max-hours "$(python3 -c "print(${AB_SECONDS:-45}/3600)")" "${size_args[@]}" > "$LOGS/ab_$which.log" 2>&1
         echo "ab $which ($bin): exit $?"
-        grep -E "resuming .* at step|checkpoint written|advance \(all\)|batches \(|on the GPU|captures|rebuilds \(|look-ahead|prunes|report\(\)|host mirrors|download\(\)" "$LOGS/ab_$which.log"
+        grep -E "resuming .* at step|checkpoint written|advance \(all\)|batches \(|on the GPU|captures|rebuilds \(|each: |look-ahead|prunes|report\(\)|host mirrors|download\(\)" "$LOGS/ab_$which.log"
         # What the run's loop spends a step: the advance and the report and download after each (session 20).
         awk '/^  advance \(all\)/ {a = $3; n = $5} /^  report\(\)/ {r = $2} /^  download\(\)/ {d = $2}
              END {if (n > 0) printf "  steps a second: advance %.0f, advance + report + download %.0f\n", n / a, n / (a + r + d)}' \
