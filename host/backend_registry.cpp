@@ -53,9 +53,10 @@ const std::vector<BackendEntry>& backend_registry() {
         {"rows", {"plain", "prefetch", "entries"},
          "rigid path: the rows kernel's partner loop, plain or prefetching the next partner's record (same sums), "
          "or entries (one thread per template pair; fixed mode rounds per pair)"},
-        {"skin", {"adapt", "case"},
-         "rigid path: the list skin follows the measured cost per step (adapt) or stays neighbours.skin (case); "
-         "forces do not depend on it"},
+        {"skin", {"adapt", "cost", "case"},
+         "rigid path: the list skin follows the measured cost per step and grows after a list whose rebuild took "
+         "over a quarter of its time (adapt), follows the cost alone (cost: session 20's rule), or stays "
+         "neighbours.skin (case); forces do not depend on it"},
         {"step", {"fused", "split"},
          "rigid path: a step as four kernels (fused: poses, rows with the walls, scatter, finish with the next kick + "
          "drift) or six (split); bitwise the same trajectory in fixed mode"},

@@ -40,9 +40,11 @@ struct CudaOptions {
   // while the longest row of its warp finishes; a's record loaded per pair. Fixed mode rounds per pair instead
   // of per row (still bitwise reproducible, ~1e-12 from the row kernels). Overrides rows_prefetch.
   bool rows_entries = false;
-  // Rigid path: the skin follows the measured cost per step (backend.cuda.skin = "adapt"|"case"; case: the
-  // case's neighbours.skin throughout). Forces and trajectory do not depend on it.
+  // Rigid path: the skin follows the measured cost per step (backend.cuda.skin = "adapt"|"cost"|"case"; case: the
+  // case's neighbours.skin throughout). Forces and trajectory do not depend on it. "cost" is session 20's rule, the
+  // cost comparison alone; "adapt" also grows the skin after a list whose rebuild took over a quarter of its time.
   bool adaptive_skin = true;
+  bool skin_grows_on_rebuild_share = true;
   // Rigid path: a step as four kernels (backend.cuda.step = "fused": poses, rows with the wall items, scatter, and
   // the finish with the next step's kick + drift) or six (split: one per part). The same parts on the same values:
   // bitwise the same trajectory in fixed mode.

@@ -1106,7 +1106,8 @@ void CudaBackend::adapt_rigid_skin() {
   const double lo = setup_.neighbours.skin, hi = rigid_skin_limit();
   const double spent = (ledger_.batches - batches_at_rebuild_) + last_rebuild_s_;
   const double cost = steps_since_rebuild_ > 0 ? spent / static_cast<double>(steps_since_rebuild_) : 0.0;
-  if (steps_since_rebuild_ < 2 * kBatch || last_rebuild_s_ > 0.25 * spent) skin_direction_ = 1;
+  if (steps_since_rebuild_ < 2 * kBatch || (opt_.skin_grows_on_rebuild_share && last_rebuild_s_ > 0.25 * spent))
+    skin_direction_ = 1;
   else if (last_list_cost_ > 0 && cost > 1.02 * last_list_cost_) skin_direction_ = -skin_direction_;
   last_list_cost_ = cost;
   double s = skin_direction_ > 0 ? 1.25 * rigid_skin_ : rigid_skin_ / 1.25;

@@ -40,7 +40,9 @@ CudaOptions options_from(const BackendOptions& o) {
   const std::string rows = pick(o, "rows", "plain", {"plain", "prefetch", "entries"});
   c.rows_prefetch = rows == "prefetch";
   c.rows_entries = rows == "entries";
-  c.adaptive_skin = pick(o, "skin", "adapt", {"adapt", "case"}) == "adapt";
+  const std::string skin = pick(o, "skin", "adapt", {"adapt", "cost", "case"});
+  c.adaptive_skin = skin != "case";
+  c.skin_grows_on_rebuild_share = skin == "adapt";
   c.fused_step = pick(o, "step", "fused", {"fused", "split"}) == "fused";
   c.rows_by_count = pick(o, "row_order", "count", {"count", "a"}) == "count";
   c.partner_chunks = pick(o, "partners", "columns", {"columns", "chunks"}) == "chunks";
