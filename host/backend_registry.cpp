@@ -57,6 +57,8 @@ const std::vector<BackendEntry>& backend_registry() {
          "rigid path: the list skin follows the measured cost per step and grows after a list whose rebuild took "
          "over a quarter of its time (adapt), follows the cost alone (cost: session 20's rule), or stays "
          "neighbours.skin (case); forces do not depend on it"},
+        {"skin_limit", {"8", "16", "32"},
+         "rigid path: the adapted skin's upper limit, as a multiple of neighbours.skin; forces do not depend on it"},
         {"step", {"fused", "split"},
          "rigid path: a step as four kernels (fused: poses, rows with the walls, scatter, finish with the next kick + "
          "drift) or six (split); bitwise the same trajectory in fixed mode"},

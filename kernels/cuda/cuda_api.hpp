@@ -45,6 +45,8 @@ struct CudaOptions {
   // cost comparison alone; "adapt" also grows the skin after a list whose rebuild took over a quarter of its time.
   bool adaptive_skin = true;
   bool skin_grows_on_rebuild_share = true;
+  // The adapted skin's upper limit as a multiple of the case's (backend.cuda.skin_limit = "8" | "16" | "32").
+  double skin_limit_factor = 8;
   // Rigid path: a step as four kernels (backend.cuda.step = "fused": poses, rows with the wall items, scatter, and
   // the finish with the next step's kick + drift) or six (split: one per part). The same parts on the same values:
   // bitwise the same trajectory in fixed mode.

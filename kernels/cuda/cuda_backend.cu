@@ -1076,12 +1076,11 @@ int CudaBackend::steps_before_wall_rebuild(double dt) const {
   return static_cast<int>(std::max<long long>(best, 0));
 }
 
-// Before a rebuild the motion forced: a skin that lasted fewer than 8 batches grows by 1.5 (up to 8x the case's
-// skin), one that lasted more than 32 shrinks back towards the case's skin (a larger skin lists more template
-// pairs that the rows kernel must skip).
+// The adapted skin's upper limit: backend.cuda.skin_limit times the case's skin (8 by default), within the periodic
+// box's reach (adapt_rigid_skin below moves the skin between the case's and this).
 double CudaBackend::rigid_skin_limit() const {
   const double lo = setup_.neighbours.skin;
-  return std::max(lo, std::min(8 * lo, max_rigid_skin_));
+  return std::max(lo, std::min(opt_.skin_limit_factor * lo, max_rigid_skin_));
 }
 
 void CudaBackend::set_rigid_skin(double s) {

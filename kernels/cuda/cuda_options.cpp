@@ -43,6 +43,7 @@ CudaOptions options_from(const BackendOptions& o) {
   const std::string skin = pick(o, "skin", "adapt", {"adapt", "cost", "case"});
   c.adaptive_skin = skin != "case";
   c.skin_grows_on_rebuild_share = skin == "adapt";
+  c.skin_limit_factor = std::stod(pick(o, "skin_limit", "8", {"8", "16", "32"}));
   c.fused_step = pick(o, "step", "fused", {"fused", "split"}) == "fused";
   c.rows_by_count = pick(o, "row_order", "count", {"count", "a"}) == "count";
   c.partner_chunks = pick(o, "partners", "columns", {"columns", "chunks"}) == "chunks";
