@@ -232,7 +232,8 @@ class CudaBackend final : public Backend {
   DeviceArray<int4> rows_;
   DeviceArray<Vec3> pair_shift_tmp_, pair_shift_, pair_ref_t_;
   DeviceArray<unsigned long long> pair_keys_, pair_keys_sorted_, narrow_counters_;
-  DeviceArray<int> pair_vals_, pair_vals_sorted_, pair_rows_, row_offset_;
+  DeviceArray<int> pair_vals_, pair_vals_sorted_, pair_rows_;
+  DeviceArray<int> chunk_rows_, chunk_offset_;  // the narrow phase's rows per (pair, chunk of i's spheres), scanned
   DeviceArray<unsigned> pair_count_;
   DeviceArray<Quat> pair_ref_q_;
   DeviceArray<RelPose> pair_pose_;
@@ -790,7 +791,11 @@ void CudaBackend::rebuild_rigid() {
   // Zero: with the poses in the rows kernel no pose kernel clears them, only the scatter after reading them.
   CLAYDEM_CUDA(cudaMemsetAsync(pair_acc_.get(), 0, sizeof(long long) * static_cast<size_t>(std::max(nP, 1)) * kPairStride,
                                stream_));
-  pair_rows_.reserve(std::max(nP, 1)); row_offset_.reserve(std::max(nP, 1));
+  const int n_chunks = narrow_chunks(tmpl_view());
+  const long long n_pc = static_cast<long long>(nP) * n_chunks;
+  pair_rows_.reserve(std::max(nP, 1));
+  chunk_rows_.reserve(static_cast<size_t>(std::max<long long>(n_pc, 1)));
+  chunk_offset_.reserve(static_cast<size_t>(std::max<long long>(n_pc, 1)));
   if (nP > 0) {
     size_t temp = 0;
     CLAYDEM_CUDA(gpu::sort_pairs(nullptr, temp, pair_keys_.get(), pair_keys_sorted_.get(),
@@ -807,20 +812,28 @@ void CudaBackend::rebuild_rigid() {
   narrow_counters_.reserve(3);
   CLAYDEM_CUDA(cudaMemsetAsync(narrow_counters_.get(), 0, 3 * sizeof(unsigned long long), stream_));
   const double reach_extra = cut + skin;
-  launch_narrow(false, pairs_view(), pv, tv, tgrid_, reach_extra, pair_rows_.get(), nullptr, rows_view(),
-                narrow_counters_.get(), stream_);
-  if (nP > 0) {
+  CLAYDEM_CUDA(cudaMemsetAsync(pair_rows_.get(), 0, sizeof(int) * std::max(nP, 1), stream_));
+  launch_narrow(false, pairs_view(), pv, tv, tgrid_, reach_extra, pair_rows_.get(), chunk_rows_.get(), nullptr,
+                rows_view(), narrow_counters_.get(), stream_);
+  if (n_pc > 0) {
+    const int n = static_cast<int>(n_pc);
     size_t temp = 0;
-    CLAYDEM_CUDA(gpu::exclusive_sum(nullptr, temp, pair_rows_.get(), row_offset_.get(), nP, stream_));
+    CLAYDEM_CUDA(gpu::exclusive_sum(nullptr, temp, chunk_rows_.get(), chunk_offset_.get(), n, stream_));
     cub_temp_.reserve(std::max<size_t>(temp, 1));
     temp = cub_temp_.capacity();
-    CLAYDEM_CUDA(gpu::exclusive_sum(cub_temp_.get(), temp, pair_rows_.get(), row_offset_.get(), nP, stream_));
+    CLAYDEM_CUDA(gpu::exclusive_sum(cub_temp_.get(), temp, chunk_rows_.get(), chunk_offset_.get(), n, stream_));
   }
-  std::vector<int> prows(nP), poff(nP);
+  std::vector<int> prows(nP);
   std::vector<int2> pij(nP);
+  int last_chunk[2] = {0, 0};  // the last chunk's offset and rows: their sum is the row count
   pair_rows_.download(prows.data(), nP, stream_);
-  row_offset_.download(poff.data(), nP, stream_);
   pair_ij_.download(pij.data(), nP, stream_);
+  if (n_pc > 0) {
+    CLAYDEM_CUDA(cudaMemcpyAsync(&last_chunk[0], chunk_offset_.get() + (n_pc - 1), sizeof(int), cudaMemcpyDeviceToHost,
+                                 stream_));
+    CLAYDEM_CUDA(cudaMemcpyAsync(&last_chunk[1], chunk_rows_.get() + (n_pc - 1), sizeof(int), cudaMemcpyDeviceToHost,
+                                 stream_));
+  }
   narrow_counters_.download(&pinned_[48], 3, stream_);
   sync();
   phase_end(ledger_.rebuild_counts);
@@ -836,11 +849,11 @@ void CudaBackend::rebuild_rigid() {
                              "the last checkpoint is the state to go back to");
   row_cap_ = static_cast<int>(pinned_[48]);
   entries_ = static_cast<long long>(pinned_[49]);
-  n_rows_ = nP > 0 ? poff[nP - 1] + prows[nP - 1] : 0;
+  n_rows_ = n_pc > 0 ? last_chunk[0] + last_chunk[1] : 0;
   rows_.reserve(std::max(n_rows_, 1));
   rnbr_.reserve(static_cast<size_t>(std::max(row_cap_, 1)) * std::max(n_rows_, 1));
-  launch_narrow(true, pairs_view(), pv, tv, tgrid_, reach_extra, pair_rows_.get(), row_offset_.get(), rows_view(),
-                narrow_counters_.get(), stream_);
+  launch_narrow(true, pairs_view(), pv, tv, tgrid_, reach_extra, pair_rows_.get(), chunk_rows_.get(),
+                chunk_offset_.get(), rows_view(), narrow_counters_.get(), stream_);
   if (opt_.rows_by_count && n_rows_ > 1) {  // each pair's rows by descending partner count (CudaOptions)
     const int nr = n_rows_;
     row_keys_.reserve(nr); row_keys_sorted_.reserve(nr); row_order_.reserve(nr); row_order_sorted_.reserve(nr);

@@ -87,9 +87,12 @@ void launch_broad_pairs(const PlateletsView& p, const int* ids, const BoxView& b
                         Vec3* shift, unsigned long long* keys, int* vals, unsigned* count, cudaStream_t s);
 void launch_gather_pairs(const int* order, int n, const int2* ij_in, const Vec3* shift_in, int2* ij, Vec3* shift,
                          cudaStream_t s);
+// The narrow phase, one warp per (pair, chunk of narrow_chunks(t)): count (pair_rows zeroed by the caller, chunk_rows
+// written), then, after an exclusive scan of chunk_rows into chunk_offset, fill.
+int narrow_chunks(const TemplateView& t);
 void launch_narrow(bool fill, const RigidPairsView& pv, const PlateletsView& p, const TemplateView& t,
-                   const TemplateGridView& g, double reach_extra, int* pair_rows, const int* row_offset,
-                   const RigidRowsView& out, unsigned long long* counters, cudaStream_t s);
+                   const TemplateGridView& g, double reach_extra, int* pair_rows, int* chunk_rows,
+                   const int* chunk_offset, const RigidRowsView& out, unsigned long long* counters, cudaStream_t s);
 void launch_rigid_kick_drift(const PlateletsView& p, const TemplateView& t, const Dynamics& dyn, double half_skin,
                              WallsView* walls, const AccView& acc, RigidStatus* st, cudaStream_t s);
 // The fused step (backend.cuda.step = "fused"): step n's finish with step n + 1's kick + drift in one kernel, and

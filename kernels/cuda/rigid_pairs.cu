@@ -97,18 +97,24 @@ __global__ void k_gather_pairs(const int* order, int n, const int2* ij_in, const
 constexpr int kMaxRow = 48;  // partners of one sphere a within cutoff + skin; far beyond any packing
 constexpr int kRowCountBits = 6;  // kMaxRow < 2^6: a row's count in the low bits of its order key
 
-// One warp per pair. Count: rows[pair] = rows with a partner, counters [0] longest row, [1] entries,
-// [2] rows that overflowed kMaxRow. Fill: writes rows and partners at row_offset[pair].
+// One warp per (pair, chunk of a warp's width of i's spheres), chunk w % n_chunks of pair w / n_chunks: a pair's
+// chunks were one warp's serial loop until session 21, whose 26 dependent passes over a few thousand pairs took
+// ~0.4-0.5 ms a rebuild pass of reduced B's early settle (ncu, H100). Count: chunk_rows[w] = the chunk's rows with a
+// partner, pair_rows[pair] += the same (zeroed before), counters [0] longest row, [1] entries, [2] rows that
+// overflowed kMaxRow. Fill: writes the chunk's rows and partners at chunk_offset[w] (the exclusive scan of
+// chunk_rows), so a pair's rows stay in ascending a, as in the single-warp form.
 template <bool Fill>
 __global__ void k_narrow(RigidPairsView pv, PlateletsView p, TemplateView t, TemplateGridView g, double reach_extra,
-                         int* pair_rows, const int* row_offset, RigidRowsView out, unsigned long long* counters) {
-  const int pair = static_cast<int>(blockIdx.x * blockDim.x + threadIdx.x) / kWarpSize;
+                         int n_chunks, int* pair_rows, int* chunk_rows, const int* chunk_offset, RigidRowsView out,
+                         unsigned long long* counters) {
+  const long long w = (static_cast<long long>(blockIdx.x) * blockDim.x + threadIdx.x) / kWarpSize;
   const int lane = lane_id();
-  if (pair >= pv.n) return;  // whole warps leave together
+  if (w >= static_cast<long long>(pv.n) * n_chunks) return;  // whole warps leave together
+  const int pair = static_cast<int>(w / n_chunks), chunk = static_cast<int>(w % n_chunks);
   const int2 ij = pv.ij[pair];
   const int i = ij.x, j = ij.y;
   const RelPose P = relative_pose(p.rot[i], p.rot[j], p.pos[j] + pv.shift[pair] - p.pos[i]);
-  if (!Fill && lane == 0) {
+  if (!Fill && chunk == 0 && lane == 0) {
     pv.ref_q[pair] = relative_quat(p.quat[i], p.quat[j]);
     pv.ref_t[pair] = P.t;
   }
@@ -117,10 +123,10 @@ __global__ void k_narrow(RigidPairsView pv, PlateletsView p, TemplateView t, Tem
   const int vj = p.offset_base[j] / t.n;
   const int* gstart = g.start + static_cast<size_t>(vj) * (g.nx * g.ny + 1);
   const unsigned short* gidx = g.idx + static_cast<size_t>(vj) * t.n;
-  int running = Fill ? row_offset[pair] : 0;
+  int running = Fill ? chunk_offset[w] : 0;
   unsigned longest = 0, entries = 0, overflow = 0;
-  for (int base = 0; base < t.n; base += kWarpSize) {
-    const int a = base + lane;
+  {
+    const int a = chunk * kWarpSize + lane;
     unsigned short list[kMaxRow];
     int cnt = 0;
     if (a < t.n) {
@@ -170,9 +176,12 @@ __global__ void k_narrow(RigidPairsView pv, PlateletsView p, TemplateView t, Tem
     entries = warp_reduce_add(entries);
     overflow = warp_reduce_add(overflow);
     if (lane == 0) {
-      pair_rows[pair] = running;
-      atomicMax(&counters[0], static_cast<unsigned long long>(longest));
-      atomicAdd(&counters[1], static_cast<unsigned long long>(entries));
+      chunk_rows[w] = running;
+      if (running) {  // (a far pair's chunks mostly have no row: no atomics for them)
+        atomicAdd(&pair_rows[pair], running);
+        atomicMax(&counters[0], static_cast<unsigned long long>(longest));
+        atomicAdd(&counters[1], static_cast<unsigned long long>(entries));
+      }
       if (overflow) atomicAdd(&counters[2], static_cast<unsigned long long>(overflow));
     }
   }
@@ -708,13 +717,18 @@ void launch_gather_pairs(const int* order, int n, const int2* ij_in, const Vec3*
   CLAYDEM_CUDA_LAUNCH("k_gather_pairs");
 }
 
+int narrow_chunks(const TemplateView& t) { return (t.n + kWarpSize - 1) / kWarpSize; }
+
 void launch_narrow(bool fill, const RigidPairsView& pv, const PlateletsView& p, const TemplateView& t,
-                   const TemplateGridView& g, double reach_extra, int* pair_rows, const int* row_offset,
-                   const RigidRowsView& out, unsigned long long* counters, cudaStream_t s) {
+                   const TemplateGridView& g, double reach_extra, int* pair_rows, int* chunk_rows,
+                   const int* chunk_offset, const RigidRowsView& out, unsigned long long* counters, cudaStream_t s) {
   if (pv.n == 0) return;
-  const int nb = blocks(static_cast<long long>(pv.n) * kWarpSize, 128);
-  if (fill) k_narrow<true><<<nb, 128, 0, s>>>(pv, p, t, g, reach_extra, pair_rows, row_offset, out, counters);
-  else k_narrow<false><<<nb, 128, 0, s>>>(pv, p, t, g, reach_extra, pair_rows, row_offset, out, counters);
+  const int nc = narrow_chunks(t);
+  const int nb = blocks(static_cast<long long>(pv.n) * nc * kWarpSize, 128);
+  if (fill)
+    k_narrow<true><<<nb, 128, 0, s>>>(pv, p, t, g, reach_extra, nc, pair_rows, chunk_rows, chunk_offset, out, counters);
+  else
+    k_narrow<false><<<nb, 128, 0, s>>>(pv, p, t, g, reach_extra, nc, pair_rows, chunk_rows, chunk_offset, out, counters);
   CLAYDEM_CUDA_LAUNCH("k_narrow");
 }
 
