@@ -38,7 +38,9 @@ const std::map<std::string, Preset>& presets() {
       // the quick preset's dynamics (the only ones measured to finish on the CPU at CI size; with weaker drag,
       // dt_scale 8 diverged and the previous candidate's gravity x100, dt_scale 4, x0.99 every 1 us did not
       // settle) with the reference's tolerances (measured: case B seed 11 settles after 78 us instead of 60,
-      // e 10.604 against 10.607). Loading: the previous candidate's values, not measured.
+      // e 10.604 against 10.607). Loading: the previous candidate's values; measured to give the quick loading's e
+      // within one sample's spread (session 15) and, for CI A, an e 28 % looser than the reference loading's, which no
+      // one loading option moved to the reference's accounts for (session 21; docs/speed-accuracy.md).
       {"production",
        {{{"gravity_factor", 4000.0}, {"density_scale", 1.0}},
         {{"settle", {{"dt_scale", 8.0}, {"scale_factor", 0.95}, {"scale_interval", 0.04}, {"local_damping", 0.0},
