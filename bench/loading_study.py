@@ -70,6 +70,11 @@ for ref_name in ("cap 0.001 (ref)", "dt_scale 1 + servo interval 60", "damping 0
 for tag, dt in (("1+1e-6", "5.00005e-05"), ("1-1e-6", "4.99995e-05")):
     VARIANTS[f"production + tight equilibrium (ref), dt x({tag})"] = (VARIANTS["production + tight equilibrium (ref)"]
                                                                      + [f"time.dt={dt}"])
+# The two that moved A most, together (the reference less dt_scale 1 and the damping), and the cap again perturbed.
+VARIANTS["production + cap 0.001 + tight equilibrium"] = (PRODUCTION + VARIANTS["cap 0.001 (ref)"]
+                                                          + VARIANTS["tight equilibrium (ref)"])
+VARIANTS["production + cap 0.001 (ref), dt x(1+1e-6)"] = (VARIANTS["production + cap 0.001 (ref)"]
+                                                         + ["time.dt=5.00005e-05"])
 # The reference loading with the step changed by 1e-6 of itself (session 17): the reference's own chaotic spread.
 VARIANTS["reference loading, dt x(1+1e-6)"] = VARIANTS["reference loading"] + ["time.dt=5.00005e-05"]
 BASE = "base (quick loading)"
