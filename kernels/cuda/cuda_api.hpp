@@ -66,7 +66,8 @@ struct CudaOptions {
   // not one (session 19's value): a reduced sample's rows grid, 0.8 of a wave at the case's skin, passes one wave
   // as the adaptive skin grows: the rule then dropped overlap at those times, and each crossing changes the step
   // graphs' edges (programmatic or not), which an exec update cannot do, the likely cause of 114-208 failed updates
-  // in 16 s of D's loading in session 20 (H200) against 0 for binaries without the rule (bench/NOTES.md v18).
+  // in 16 s of D's loading in session 20 (H200) against 0 for binaries without the rule (bench/NOTES.md v18); at
+  // four waves D's loading had 0 in session 21 (H200 and H100, v19).
   // CLAYDEM_GPU_OVERLAP_WAVES, for bench_gpu's comparisons.
   double overlap_rows_waves = 4.0;
   // Rigid path, fused step: the wall items as blocks of the rows kernel after its rows (backend.cuda.walls =
