@@ -75,6 +75,8 @@ VARIANTS["production + cap 0.001 + tight equilibrium"] = (PRODUCTION + VARIANTS[
                                                           + VARIANTS["tight equilibrium (ref)"])
 VARIANTS["production + cap 0.001 (ref), dt x(1+1e-6)"] = (VARIANTS["production + cap 0.001 (ref)"]
                                                          + ["time.dt=5.00005e-05"])
+VARIANTS["production + cap 0.001 + tight equilibrium, dt x(1+1e-6)"] = (
+    VARIANTS["production + cap 0.001 + tight equilibrium"] + ["time.dt=5.00005e-05"])
 # The reference loading with the step changed by 1e-6 of itself (session 17): the reference's own chaotic spread.
 VARIANTS["reference loading, dt x(1+1e-6)"] = VARIANTS["reference loading"] + ["time.dt=5.00005e-05"]
 # A third (session 21): every production variant of A spread 0.6-0.9 in e over perturbed runs, so the first two
