@@ -1073,7 +1073,7 @@ void CudaBackend::run_rigid_batch(int m, const Dynamics& dyn) {
     if (m & (1 << b)) launch_step_graph(b, dyn);
   ++batches_;
   ledger_.batched_steps += m;
-  if (opt_.fused_step && poses_in_rows()) ledger_.steps_poses_in_rows += m;
+  if (poses_in_rows()) ledger_.steps_poses_in_rows += m;  // (only with the fused step: walls_in_rows)
 }
 
 // Steps the platens may still move before one of them has moved half the skin since the rebuild.

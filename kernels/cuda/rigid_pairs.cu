@@ -229,10 +229,7 @@ __global__ void k_rigid_finish_kick_drift(PlateletsView p, TemplateView t, AccVi
 
 __global__ void k_rigid_pose(RigidPairsView pv, PlateletsView p, double radius, double skin, double inner_skin,
                              RigidStatus* st) {
-  const int k = blockIdx.x * blockDim.x + threadIdx.x;
-  double inner = 0;
-  const double bound = k < pv.n ? rigid_pose_pair(k, pv, p, radius, inner) : 0.0;
-  record_pair_bound(bound, skin, st, inner, inner_skin);
+  pose_thread(pv, p, radius, skin, inner_skin, st);
 }
 
 // The fused step's pose kernel: the relative poses (the first pose_blocks blocks) beside the wall items (one
@@ -247,10 +244,7 @@ __global__ void __launch_bounds__(kWallThreads, 3) k_rigid_pose_walls(RigidPairs
   wait_for_prior_kernel();  // the drifted platelets and platens
   allow_next_kernel();
   if (static_cast<int>(blockIdx.x) < pose_blocks) {
-    const int k = blockIdx.x * blockDim.x + threadIdx.x;
-    double inner = 0;
-    const double bound = k < pv.n ? rigid_pose_pair(k, pv, p, radius, inner) : 0.0;
-    record_pair_bound(bound, skin, st, inner, inner_skin);
+    pose_thread(pv, p, radius, skin, inner_skin, st);
     return;
   }
   wall_item_forces<Fixed, false>(static_cast<int>(blockIdx.x) - pose_blocks, items, p, t, walls, law, acc);
@@ -324,10 +318,7 @@ __global__ void __launch_bounds__(256, Loop == kLoopPrefetch ? 2 : 4) k_rigid_ro
   if (OwnPose && static_cast<int>(blockIdx.x) < pose_blocks) {
     wait_for_prior_kernel();  // the drifted platelets
     allow_next_kernel();
-    const int k = blockIdx.x * blockDim.x + threadIdx.x;
-    double inner = 0;
-    const double bound = k < pv.n ? rigid_pose_pair<false>(k, pv, p, poses.radius, inner) : 0.0;
-    record_pair_bound(bound, poses.skin, poses.st, inner, poses.inner_skin);
+    pose_thread<false>(pv, p, poses.radius, poses.skin, poses.inner_skin, poses.st);
     return;
   }
   const int block = static_cast<int>(blockIdx.x) - pose_blocks;

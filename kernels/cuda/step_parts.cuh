@@ -170,6 +170,17 @@ __device__ __forceinline__ void record_pair_bound(double bound, double skin, Rig
   }
 }
 
+// This thread's pair (one a thread of the grid or of its pose blocks): its pose and bounds into the status (every
+// lane calls). The pose kernel, the fused pose + walls kernel and the rows kernel's pose blocks (Clear = false) run it.
+template <bool Clear = true>
+__device__ __forceinline__ void pose_thread(const RigidPairsView& pv, const PlateletsView& p, double radius,
+                                            double skin, double inner_skin, RigidStatus* st) {
+  const int k = blockIdx.x * blockDim.x + threadIdx.x;
+  double inner = 0;
+  const double bound = k < pv.n ? rigid_pose_pair<Clear>(k, pv, p, radius, inner) : 0.0;
+  record_pair_bound(bound, skin, st, inner, inner_skin);
+}
+
 // --- walls -------------------------------------------------------------------------------------------------------
 
 // One block per (wall, platelet) item: its threads stride over the template spheres (3-4 each for 781), so an
