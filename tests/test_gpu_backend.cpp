@@ -736,12 +736,14 @@ TEST(GPUBackend, FusedStepIsTheSplitStep) {
     g->download(out[v]);
     walls[v] = g->walls();
     rep[v] = g->report();
-    graphs[v] = cuda::stats(*g).batches;
+    const cuda::CudaStats st = cuda::stats(*g);
+    graphs[v] = st.batches;
     EXPECT_EQ(g->name().find("split step") != std::string::npos, v == kSplit) << g->name();
-    EXPECT_EQ(g->name().find("no overlap") != std::string::npos, v == kNoOverlap || v == kPosesInRowsNoOverlap) << g->name();
+    EXPECT_EQ(g->name().find("no overlap") != std::string::npos, v == kNoOverlap || v == kPosesInRowsNoOverlap)
+        << g->name();
     EXPECT_EQ(g->name().find("walls with poses") != std::string::npos, v == kWallsWithPoses) << g->name();
     EXPECT_EQ(g->name().find("poses in rows") != std::string::npos, poses_in_rows) << g->name();
-    const cuda::CudaStats st = cuda::stats(*g);  // which form ran
+    // Which form ran.
     EXPECT_GE(st.batched_steps, 1000);
     EXPECT_EQ(st.steps_poses_in_rows, poses_in_rows || v == kPosesAuto ? st.batched_steps : 0) << names[v];
   }

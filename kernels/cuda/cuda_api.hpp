@@ -97,7 +97,7 @@ CudaOptions options_from(const BackendOptions& options);
 
 // For bench/bench_gpu only (claydem run reads these once as case overrides, host/case.cpp): reads
 // CLAYDEM_GPU_PRECISION (double|mixed), CLAYDEM_GPU_REDUCTION (fixed|atomic), CLAYDEM_GPU_PRUNE (1|0),
-// CLAYDEM_GPU_PATH (rigid|sphere), CLAYDEM_GPU_ROWS (prefetch|plain|entries), CLAYDEM_GPU_SKIN (adapt|case) and
+// CLAYDEM_GPU_PATH (rigid|sphere), CLAYDEM_GPU_ROWS (prefetch|plain|entries), CLAYDEM_GPU_SKIN (adapt|cost|case) and
 // CLAYDEM_GPU_STEP (fused|split), CLAYDEM_GPU_ROW_ORDER (count|a), CLAYDEM_GPU_PARTNERS (columns|chunks),
 // CLAYDEM_GPU_OVERLAP (1|0), CLAYDEM_GPU_WALLS (rows|pose), CLAYDEM_GPU_POSES (auto|kernel|rows), CLAYDEM_GPU_INNER_SKIN (the rigid path's inner
 // skin as a fraction of the skin, bench_gpu only);

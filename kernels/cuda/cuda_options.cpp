@@ -1,6 +1,7 @@
 // The case's [backend] section as CudaOptions, and the CUDA factory the registry calls
 // (host/backend_registry.cpp). Plain C++: compiled by the host compiler into the CUDA backend's library.
 #include <cstdlib>
+#include <initializer_list>
 #include <stdexcept>
 #include <string>
 
@@ -29,6 +30,27 @@ void env_choice(const char* var, const char* yes, const char* no, bool& out) {
   else if (v == no) out = false;
   else throw std::invalid_argument(std::string(var) + " must be " + yes + " or " + no + ", got '" + v + "'");
 }
+// The three-valued keys, one mapping each for the case key and its environment variable (already checked against
+// the allowed values).
+void set_skin(const std::string& v, CudaOptions& c) {
+  c.adaptive_skin = v != "case";
+  c.skin_grows_on_rebuild_share = v == "adapt";
+}
+CudaOptions::PosePlace pose_place(const std::string& v) {
+  return v == "rows" ? CudaOptions::PosePlace::Rows
+         : v == "kernel" ? CudaOptions::PosePlace::Kernel : CudaOptions::PosePlace::Auto;
+}
+// An environment variable with one of `allowed`, or nullptr when unset.
+const char* env_one_of(const char* var, std::initializer_list<const char*> allowed) {
+  const char* p = std::getenv(var);
+  if (!p) return nullptr;
+  std::string list;
+  for (const char* a : allowed) {
+    if (std::string(p) == a) return p;
+    list += (list.empty() ? "" : ", ") + std::string(a);
+  }
+  throw std::invalid_argument(std::string(var) + " must be one of " + list + ", got '" + p + "'");
+}
 }  // namespace
 
 CudaOptions options_from(const BackendOptions& o) {
@@ -40,18 +62,14 @@ CudaOptions options_from(const BackendOptions& o) {
   const std::string rows = pick(o, "rows", "plain", {"plain", "prefetch", "entries"});
   c.rows_prefetch = rows == "prefetch";
   c.rows_entries = rows == "entries";
-  const std::string skin = pick(o, "skin", "adapt", {"adapt", "cost", "case"});
-  c.adaptive_skin = skin != "case";
-  c.skin_grows_on_rebuild_share = skin == "adapt";
+  set_skin(pick(o, "skin", "adapt", {"adapt", "cost", "case"}), c);
   c.skin_limit_factor = std::stod(pick(o, "skin_limit", "8", {"8", "16", "32"}));
   c.fused_step = pick(o, "step", "fused", {"fused", "split"}) == "fused";
   c.rows_by_count = pick(o, "row_order", "count", {"count", "a"}) == "count";
   c.partner_chunks = pick(o, "partners", "columns", {"columns", "chunks"}) == "chunks";
   c.overlap = pick(o, "overlap", "true", {"true", "false"}) == "true";
   c.walls_in_rows = pick(o, "walls", "rows", {"rows", "pose"}) == "rows";
-  const std::string poses = pick(o, "poses", "auto", {"auto", "kernel", "rows"});
-  c.poses = poses == "rows" ? CudaOptions::PosePlace::Rows
-            : poses == "kernel" ? CudaOptions::PosePlace::Kernel : CudaOptions::PosePlace::Auto;
+  c.poses = pose_place(pick(o, "poses", "auto", {"auto", "kernel", "rows"}));
   if (o.law != "auto" && o.law != "general")
     throw std::invalid_argument("backend.law must be auto or general, got '" + o.law + "'");
   c.general_law = o.law == "general";
@@ -76,19 +94,13 @@ CudaOptions options_from_environment() {
     else if (v == "entries") o.rows_prefetch = false, o.rows_entries = true;
     else throw std::invalid_argument("CLAYDEM_GPU_ROWS must be prefetch, plain or entries, got '" + v + "'");
   }
-  env_choice("CLAYDEM_GPU_SKIN", "adapt", "case", o.adaptive_skin);
+  if (const char* v = env_one_of("CLAYDEM_GPU_SKIN", {"adapt", "cost", "case"})) set_skin(v, o);
   env_choice("CLAYDEM_GPU_STEP", "fused", "split", o.fused_step);
   env_choice("CLAYDEM_GPU_ROW_ORDER", "count", "a", o.rows_by_count);
   env_choice("CLAYDEM_GPU_PARTNERS", "chunks", "columns", o.partner_chunks);
   env_choice("CLAYDEM_GPU_OVERLAP", "1", "0", o.overlap);
   env_choice("CLAYDEM_GPU_WALLS", "rows", "pose", o.walls_in_rows);
-  if (const char* q = std::getenv("CLAYDEM_GPU_POSES")) {
-    const std::string v = q;
-    if (v == "auto") o.poses = CudaOptions::PosePlace::Auto;
-    else if (v == "rows") o.poses = CudaOptions::PosePlace::Rows;
-    else if (v == "kernel") o.poses = CudaOptions::PosePlace::Kernel;
-    else throw std::invalid_argument("CLAYDEM_GPU_POSES must be auto, rows or kernel, got '" + v + "'");
-  }
+  if (const char* v = env_one_of("CLAYDEM_GPU_POSES", {"auto", "kernel", "rows"})) o.poses = pose_place(v);
   if (const char* f = std::getenv("CLAYDEM_GPU_OVERLAP_WAVES")) {
     char* end = nullptr;
     const double v = std::strtod(f, &end);
