@@ -316,6 +316,16 @@ void Simulation::write_stage_table() const {
   write_file_atomic(out_dir_ + "/stages.csv", o.str());
 }
 
+// The rate a user sees: the stage loops' steps over their wall time, every host step included.
+std::string Simulation::loop_clock_line() const {
+  const LoopClock& l = loop_clock_;
+  if (l.steps <= 0 || !(l.seconds > 0)) return {};
+  return fmt::format("claydem: the stage loops (this process): {} steps in {:.3f} s = {:.0f} steps/s; between advances "
+                     "(servo updates, checks, output) {:.3f} s over {} gaps, {:.4f} ms each\n",
+                     l.steps, l.seconds, l.steps / l.seconds, l.gap_seconds, l.gaps,
+                     l.gaps > 0 ? 1e3 * l.gap_seconds / l.gaps : 0.0);
+}
+
 void Simulation::run() {
   stopped_ = false;
   if (!opt_.quiet) {
@@ -336,7 +346,13 @@ void Simulation::run() {
   check_wall_dt_ = 0;
   for (int i = progress_.stage; i < static_cast<int>(case_.stages.size()); i = progress_.stage) {
     const StageConfig& st = case_.stages[i];
+    const double loop0 = wall_now();
+    const long long step0 = progress_.step;
+    loop_clock_.last_advance_end = -1;  // the stage's own preparation is not a gap between advances
     const bool done = stage_type(st.type).run(*this, st, i);
+    loop_clock_.seconds += wall_now() - loop0;
+    loop_clock_.steps += progress_.step - step0;
+    loop_clock_.last_advance_end = -1;
     if (!done) {
       stopped_ = true;
       break;
@@ -372,6 +388,7 @@ void Simulation::run() {
     std::cout << fidelity_report() << std::flush;
     const std::string ledger = backend_->time_ledger();
     if (!ledger.empty()) std::cout << "claydem: where the backend's wall time went (this process):\n" << ledger << std::flush;
+    std::cout << loop_clock_line() << std::flush;
   }
 }
 

@@ -90,6 +90,7 @@ class Simulation : private StageContext {
   const std::vector<StageResult>& results() const { return progress_.results; }
   // The fidelity report as text (also written to RUN_DIR/fidelity.txt at the end of the run).
   std::string fidelity_report() const;
+  std::string loop_clock_line() const;  // the stage loops' steps per wall second (printed after the ledger)
 
  private:
   // The rest of StageContext (host/stages/stage_type.hpp says what each is).
@@ -148,6 +149,13 @@ class Simulation : private StageContext {
   double last_checkpoint_wall_ = 0; // steady-clock seconds of the last checkpoint
   double last_check_wall_ = 0, check_wall_dt_ = 0;
   double last_progress_wall_ = -1e300;
+  // The stage loops' own clock (this process, not checkpointed): their steps and wall time, and of that time the
+  // gaps between one advance's end and the next one's start (servo updates, checks, output: all the host's work that
+  // the backend's ledger does not see).
+  struct LoopClock {
+    long long steps = 0, gaps = 0;
+    double seconds = 0, gap_seconds = 0, last_advance_end = -1;
+  } loop_clock_;
   double current_target_ = 0;       // kPa, the compression target being run (0 while settling)
   bool stopped_ = false;
   std::vector<std::string> warnings_;

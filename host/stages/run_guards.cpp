@@ -10,6 +10,7 @@
 #include "config_io.hpp"
 #include "simulation.hpp"
 #include "stages/stage_type.hpp"
+#include "stages/stage_util.hpp"
 
 namespace claydem {
 
@@ -23,6 +24,10 @@ GuardLimits Simulation::guard_limits(const Dynamics& dyn) const {
 }
 
 StepReport Simulation::advance_guarded(int n_steps, const StageConfig& st, const Dynamics& dyn) {
+  if (loop_clock_.last_advance_end >= 0) {
+    loop_clock_.gap_seconds += wall_now() - loop_clock_.last_advance_end;
+    ++loop_clock_.gaps;
+  }
   try {
     backend_->advance(n_steps, dyn);
   } catch (const std::exception& e) {
@@ -55,6 +60,7 @@ StepReport Simulation::advance_guarded(int n_steps, const StageConfig& st, const
     progress_.time += n_steps * dyn.dt;
     diverge(st, dyn, std::move(f));
   }
+  loop_clock_.last_advance_end = wall_now();
   return r;
 }
 
