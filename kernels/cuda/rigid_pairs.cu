@@ -97,115 +97,92 @@ __global__ void k_gather_pairs(const int* order, int n, const int2* ij_in, const
 constexpr int kMaxRow = 48;  // partners of one sphere a within cutoff + skin; far beyond any packing
 constexpr int kRowCountBits = 6;  // kMaxRow < 2^6: a row's count in the low bits of its order key
 
-// The chunks of a pair (a warp's width of i's spheres each, n_chunks in all) are walked by warps_per_pair warps,
-// chunks_per_warp consecutive chunks each (narrow_split): one warp per pair until session 21, whose 26 dependent
-// passes over a few thousand pairs took ~0.4-0.5 ms a rebuild pass of reduced B's early settle (ncu, H100), while a
-// dense sample's 83 000 pairs fill the GPU with one warp each. Count: chunk_rows[pair * n_chunks + chunk] = the
-// chunk's rows with a partner, pair_rows[pair] += the same (zeroed before), counters [0] longest row, [1] entries,
-// [2] rows that overflowed kMaxRow. Fill: writes a chunk's rows and partners at chunk_offset[pair * n_chunks +
-// chunk] (the exclusive scan of chunk_rows), so a pair's rows stay in ascending a, as in the single-warp form.
+// One warp per (pair, chunk of a warp's width of i's spheres), chunk w % n_chunks of pair w / n_chunks: a pair's
+// chunks were one warp's serial loop until session 21, whose 26 dependent passes over a few thousand pairs took
+// ~0.4-0.5 ms a rebuild pass of reduced B's early settle (ncu, H100). Count: chunk_rows[w] = the chunk's rows with a
+// partner, pair_rows[pair] += the same (zeroed before), counters [0] longest row, [1] entries, [2] rows that
+// overflowed kMaxRow. Fill: writes the chunk's rows and partners at chunk_offset[w] (the exclusive scan of
+// chunk_rows), so a pair's rows stay in ascending a, as in the single-warp form.
 template <bool Fill>
 __global__ void k_narrow(RigidPairsView pv, PlateletsView p, TemplateView t, TemplateGridView g, double reach_extra,
-                         int n_chunks, int chunks_per_warp, int* pair_rows, int* chunk_rows, const int* chunk_offset,
-                         RigidRowsView out, unsigned long long* counters) {
+                         int n_chunks, int* pair_rows, int* chunk_rows, const int* chunk_offset, RigidRowsView out,
+                         unsigned long long* counters) {
   const long long w = (static_cast<long long>(blockIdx.x) * blockDim.x + threadIdx.x) / kWarpSize;
   const int lane = lane_id();
-  const int warps_per_pair = (n_chunks + chunks_per_warp - 1) / chunks_per_warp;
-  // Whole warps are live or not together; no early return, for the block's __syncthreads below.
-  const bool live = w < static_cast<long long>(pv.n) * warps_per_pair;
+  if (w >= static_cast<long long>(pv.n) * n_chunks) return;  // whole warps leave together
+  const int pair = static_cast<int>(w / n_chunks), chunk = static_cast<int>(w % n_chunks);
+  const int2 ij = pv.ij[pair];
+  const int i = ij.x, j = ij.y;
+  const RelPose P = relative_pose(p.rot[i], p.rot[j], p.pos[j] + pv.shift[pair] - p.pos[i]);
+  if (!Fill && chunk == 0 && lane == 0) {
+    pv.ref_q[pair] = relative_quat(p.quat[i], p.quat[j]);
+    pv.ref_t[pair] = P.t;
+  }
+  const double4_32a* oi = t.off4 + p.offset_base[i];
+  const double4_32a* oj = t.off4 + p.offset_base[j];
+  const int vj = p.offset_base[j] / t.n;
+  const int* gstart = g.start + static_cast<size_t>(vj) * (g.nx * g.ny + 1);
+  const unsigned short* gidx = g.idx + static_cast<size_t>(vj) * t.n;
+  int running = Fill ? chunk_offset[w] : 0;
   unsigned longest = 0, entries = 0, overflow = 0;
-  if (live) {
-    const int pair = static_cast<int>(w / warps_per_pair);
-    const int first = static_cast<int>(w % warps_per_pair) * chunks_per_warp;
-    const int end = min(first + chunks_per_warp, n_chunks);
-    const int2 ij = pv.ij[pair];
-    const int i = ij.x, j = ij.y;
-    const RelPose P = relative_pose(p.rot[i], p.rot[j], p.pos[j] + pv.shift[pair] - p.pos[i]);
-    if (!Fill && first == 0 && lane == 0) {
-      pv.ref_q[pair] = relative_quat(p.quat[i], p.quat[j]);
-      pv.ref_t[pair] = P.t;
-    }
-    const double4_32a* oi = t.off4 + p.offset_base[i];
-    const double4_32a* oj = t.off4 + p.offset_base[j];
-    const int vj = p.offset_base[j] / t.n;
-    const int* gstart = g.start + static_cast<size_t>(vj) * (g.nx * g.ny + 1);
-    const unsigned short* gidx = g.idx + static_cast<size_t>(vj) * t.n;
-    for (int chunk = first; chunk < end; ++chunk) {
-      const size_t pc = static_cast<size_t>(pair) * n_chunks + chunk;
-      int running = Fill ? chunk_offset[pc] : 0;
-      const int a = chunk * kWarpSize + lane;
-      unsigned short list[kMaxRow];
-      int cnt = 0;
-      if (a < t.n) {
-        const double4_32a A = oi[a];
-        const Vec3 oa = xyz(A);
-        const double ra = fabs(A.w);
-        const Vec3 u = transpose_mul(P.R, oa - P.t);  // a in j's body frame
-        if (fabs(u.z) < g.zc + ra + t.max_radius + reach_extra) {
-          const int cx = static_cast<int>(floor((u.x - g.origin[0]) / g.cell));
-          const int cy = static_cast<int>(floor((u.y - g.origin[1]) / g.cell));
-          for (int y = max(cy - 1, 0); y <= min(cy + 1, g.ny - 1); ++y)
-            for (int x = max(cx - 1, 0); x <= min(cx + 1, g.nx - 1); ++x) {
-              const int c = y * g.nx + x;
-              for (int k = gstart[c]; k < gstart[c + 1]; ++k) {
-                const int b = gidx[k];
-                const double4_32a B = oj[b];
-                Vec3 lever;
-                const Vec3 d = pair_separation(P, oa, xyz(B), lever);
-                const double lim = ra + fabs(B.w) + reach_extra;
-                if (dot(d, d) >= lim * lim) continue;
-                if (cnt < kMaxRow) {
-                  int e = cnt++;  // insertion in ascending b
-                  while (e > 0 && list[e - 1] > b) {
-                    list[e] = list[e - 1];
-                    --e;
-                  }
-                  list[e] = static_cast<unsigned short>(b);
-                } else {
-                  ++overflow;
+  {
+    const int a = chunk * kWarpSize + lane;
+    unsigned short list[kMaxRow];
+    int cnt = 0;
+    if (a < t.n) {
+      const double4_32a A = oi[a];
+      const Vec3 oa = xyz(A);
+      const double ra = fabs(A.w);
+      const Vec3 u = transpose_mul(P.R, oa - P.t);  // a in j's body frame
+      if (fabs(u.z) < g.zc + ra + t.max_radius + reach_extra) {
+        const int cx = static_cast<int>(floor((u.x - g.origin[0]) / g.cell));
+        const int cy = static_cast<int>(floor((u.y - g.origin[1]) / g.cell));
+        for (int y = max(cy - 1, 0); y <= min(cy + 1, g.ny - 1); ++y)
+          for (int x = max(cx - 1, 0); x <= min(cx + 1, g.nx - 1); ++x) {
+            const int c = y * g.nx + x;
+            for (int k = gstart[c]; k < gstart[c + 1]; ++k) {
+              const int b = gidx[k];
+              const double4_32a B = oj[b];
+              Vec3 lever;
+              const Vec3 d = pair_separation(P, oa, xyz(B), lever);
+              const double lim = ra + fabs(B.w) + reach_extra;
+              if (dot(d, d) >= lim * lim) continue;
+              if (cnt < kMaxRow) {
+                int e = cnt++;  // insertion in ascending b
+                while (e > 0 && list[e - 1] > b) {
+                  list[e] = list[e - 1];
+                  --e;
                 }
+                list[e] = static_cast<unsigned short>(b);
+              } else {
+                ++overflow;
               }
             }
-        }
-      }
-      const LaneMask has = warp_ballot(cnt > 0);
-      if (Fill && cnt > 0) {
-        const int r = running + lane_popc(has & ((LaneMask(1) << lane) - 1));
-        out.row[r] = make_int4(pair, p.offset_base[i] + a, p.offset_base[j], cnt);
-        for (int e = 0; e < cnt; ++e) out.nbr[static_cast<size_t>(e) * out.n + r] = list[e];
-      }
-      running += lane_popc(has);
-      longest = max(longest, static_cast<unsigned>(cnt));
-      entries += cnt;
-      if (!Fill && lane == 0) {
-        chunk_rows[pc] = running;
-        if (running) atomicAdd(&pair_rows[pair], running);  // (a far pair's chunks mostly have no row)
+          }
       }
     }
+    const LaneMask has = warp_ballot(cnt > 0);
+    if (Fill && cnt > 0) {
+      const int r = running + lane_popc(has & ((LaneMask(1) << lane) - 1));
+      out.row[r] = make_int4(pair, p.offset_base[i] + a, p.offset_base[j], cnt);
+      for (int e = 0; e < cnt; ++e) out.nbr[static_cast<size_t>(e) * out.n + r] = list[e];
+    }
+    running += lane_popc(has);
+    longest = max(longest, static_cast<unsigned>(cnt));
+    entries += cnt;
   }
   if (!Fill) {
-    // The three counters through the block's shared memory, then one global atomic each a block, so that many
-    // warps do not all meet at three global addresses.
-    __shared__ unsigned long long block_counts[3];
-    if (threadIdx.x < 3) block_counts[threadIdx.x] = 0;
-    __syncthreads();
     longest = warp_reduce_max(longest);
     entries = warp_reduce_add(entries);
     overflow = warp_reduce_add(overflow);
-    if (live && lane == 0) {
-      if (entries) {
-        atomicMax(&block_counts[0], static_cast<unsigned long long>(longest));
-        atomicAdd(&block_counts[1], static_cast<unsigned long long>(entries));
+    if (lane == 0) {
+      chunk_rows[w] = running;
+      if (running) {  // (a far pair's chunks mostly have no row: no atomics for them)
+        atomicAdd(&pair_rows[pair], running);
+        atomicMax(&counters[0], static_cast<unsigned long long>(longest));
+        atomicAdd(&counters[1], static_cast<unsigned long long>(entries));
       }
-      if (overflow) atomicAdd(&block_counts[2], static_cast<unsigned long long>(overflow));
-    }
-    __syncthreads();
-    if (threadIdx.x == 0) {
-      if (block_counts[1]) {
-        atomicMax(&counters[0], block_counts[0]);
-        atomicAdd(&counters[1], block_counts[1]);
-      }
-      if (block_counts[2]) atomicAdd(&counters[2], block_counts[2]);
+      if (overflow) atomicAdd(&counters[2], static_cast<unsigned long long>(overflow));
     }
   }
 }
@@ -731,7 +708,6 @@ void launch_gather_pairs(const int* order, int n, const int2* ij_in, const Vec3*
   CLAYDEM_CUDA_LAUNCH("k_gather_pairs");
 }
 
-constexpr int kNarrowThreads = 256;  // 8 (pair, chunk) warps a block share the counters' atomics
 int narrow_chunks(const TemplateView& t) { return (t.n + kWarpSize - 1) / kWarpSize; }
 
 void launch_narrow(bool fill, const RigidPairsView& pv, const PlateletsView& p, const TemplateView& t,
@@ -739,19 +715,11 @@ void launch_narrow(bool fill, const RigidPairsView& pv, const PlateletsView& p, 
                    const int* chunk_offset, const RigidRowsView& out, unsigned long long* counters, cudaStream_t s) {
   if (pv.n == 0) return;
   const int nc = narrow_chunks(t);
-  // About kNarrowWarps warps in all: a warp per chunk for a few thousand pairs, one per pair (all its chunks) for a
-  // dense sample's tens of thousands, where more warps would each form the pair's pose again for no more parallelism.
-  constexpr long long kNarrowWarps = 32768;
-  const int cpw = static_cast<int>(std::min<long long>(
-      nc, std::max<long long>(1, (static_cast<long long>(pv.n) * nc + kNarrowWarps - 1) / kNarrowWarps)));
-  const long long warps = static_cast<long long>(pv.n) * ((nc + cpw - 1) / cpw);
-  const int nb = blocks(warps * kWarpSize, kNarrowThreads);
+  const int nb = blocks(static_cast<long long>(pv.n) * nc * kWarpSize, 128);
   if (fill)
-    k_narrow<true><<<nb, kNarrowThreads, 0, s>>>(pv, p, t, g, reach_extra, nc, cpw, pair_rows, chunk_rows, chunk_offset,
-                                                 out, counters);
+    k_narrow<true><<<nb, 128, 0, s>>>(pv, p, t, g, reach_extra, nc, pair_rows, chunk_rows, chunk_offset, out, counters);
   else
-    k_narrow<false><<<nb, kNarrowThreads, 0, s>>>(pv, p, t, g, reach_extra, nc, cpw, pair_rows, chunk_rows, chunk_offset,
-                                                  out, counters);
+    k_narrow<false><<<nb, 128, 0, s>>>(pv, p, t, g, reach_extra, nc, pair_rows, chunk_rows, chunk_offset, out, counters);
   CLAYDEM_CUDA_LAUNCH("k_narrow");
 }
 
