@@ -18,6 +18,7 @@
 #include "claydem/backend.hpp"
 #include "scene.hpp"
 #include "simulation.hpp"
+#include "stages/servo.hpp"
 #include "timestep.hpp"
 #ifdef CLAYDEM_HAVE_CUDA
 #include "cuda_api.hpp"
@@ -816,5 +817,55 @@ TEST(GPUBackend, TheBatchMirrorIsAFreshMirror) {
   EXPECT_GE(compared, 6);
   EXPECT_GE(with_list_change, 3);
   EXPECT_GT(g->report().wall_pairs, 0);
+}
+
+// The servo's platen stiffness formed on the device with each advance's mirror (Backend::wall_stiffness) is the sum
+// wall_tangent_stiffness forms from a download of the same state, to rounding (its sum runs in another order), for
+// the moving top platen and the cylinder, on both paths, with no round trip of its own after an advance; a wall not
+// named gets NaN (the servo then downloads), and so does every wall once the name is withdrawn.
+TEST(GPUBackend, PlatenStiffnessIsTheHostSum) {
+  CLAYDEM_NEED_GPU();
+  const WalledSample w = walled_sample();
+  const Config& k = w.k;
+  for (const bool rigid : {true, false}) {
+    cuda::CudaOptions o;
+    o.rigid = rigid;
+    auto g = cuda::make_cuda_backend(o);
+    g->initialize(setup_of(k), k.scene.state);
+    EXPECT_TRUE(std::isnan(g->wall_stiffness(1))) << "no wall named yet";
+    g->advance(1000, w.dyn);  // the top platen 0.0037 um lower: in reach of the top platelets
+    int compared = 0, from_batch = 0;
+    for (int wall : {1, 2}) {
+      g->stiffness_wall(wall);
+      for (int n : {20, 33, 20}) {
+        const long long with_batch = cuda::stats(*g).mirror_with_batch;
+        g->advance(n, w.dyn);
+        const long long trips = cuda::stats(*g).mirror_round_trips;
+        const double k_dev = g->wall_stiffness(wall);
+        if (cuda::stats(*g).mirror_with_batch == with_batch + 1) {  // (not after a replay)
+          EXPECT_EQ(cuda::stats(*g).mirror_round_trips, trips) << "the advance's own mirror carries it";
+          ++from_batch;
+        }
+        EXPECT_TRUE(std::isnan(g->wall_stiffness(3 - wall))) << "only the named wall";
+        PlateletState s;
+        g->download(s);
+        const double k_host = wall_tangent_stiffness(k.t, k.law, s, g->walls()[wall]);
+        // The top platen presses the top platelets (repulsion: stiffening); the cylinder may hold its spheres in the
+        // attraction, whose stiffness the sum leaves out.
+        if (wall == 1) ASSERT_GT(k_host, 0) << "the platen must press platelets for the comparison to mean anything";
+        if (n == 20 && compared % 3 == 0)
+          std::cout << "[gpu platen stiffness] " << (rigid ? "rigid" : "sphere") << " wall " << wall << ": device " << k_dev
+                    << " nN/um, host " << k_host << "\n";
+        EXPECT_NEAR(k_dev, k_host, 1e-12 * k_host) << (rigid ? "rigid" : "sphere") << " wall " << wall << " n " << n;
+        EXPECT_EQ(g->wall_stiffness(wall), k_dev) << "the same value when read again";
+        ++compared;
+      }
+    }
+    g->stiffness_wall(-1);
+    g->advance(20, w.dyn);
+    EXPECT_TRUE(std::isnan(g->wall_stiffness(1))) << "withdrawn";
+    EXPECT_EQ(compared, 6);
+    if (rigid) EXPECT_GE(from_batch, 4) << "most advances' mirrors come from their last batch";
+  }
 }
 #endif

@@ -55,6 +55,16 @@ TargetsDone targets_done(const RunProgress& p, const StageConfig& st) {
   return d;
 }
 
+// While a compress stage runs, the backend forms the platen's contact stiffness with each advance's state, where it
+// can (Backend::stiffness_wall), for the servo; not after it.
+struct StiffnessWall {
+  Backend& backend;
+  StiffnessWall(Backend& b, int wall) : backend(b) { backend.stiffness_wall(wall); }
+  ~StiffnessWall() { backend.stiffness_wall(-1); }
+  StiffnessWall(const StiffnessWall&) = delete;
+  StiffnessWall& operator=(const StiffnessWall&) = delete;
+};
+
 class CompressStage final : public StageType {
  public:
   std::string name() const override { return "compress"; }
@@ -201,6 +211,7 @@ bool CompressStage::run(StageContext& ctx, const StageConfig& st, int index) con
   const double rho = c.platelet.density * c.speed.density_scale;
   const double period = servo_steps * dyn.dt;
   const int top = wall_index(backend.walls(), "top");
+  const StiffnessWall servo_wall(backend, top);
   ctx.start_check_clock();
   StepReport r = backend.report();
   // Downloaded every servo period: kept across periods so its arrays are not allocated anew each time (at full size
@@ -243,12 +254,16 @@ bool CompressStage::run(StageContext& ctx, const StageConfig& st, int index) con
         sig_n = 0;
         last_check_sigma = sigma_check;
       }
-      {  // Servo update.
-        PlateletState& s = servo_state;
-        backend.download(s);
+      {  // Servo update: the platen's contact stiffness from the backend where it forms it beside its state (no
+         // download), else from the downloaded platelets.
         auto walls = backend.walls();
-        walls[top].speed = servo.update(s, walls[top], target, sigma, ctx.platen_gap(), area, rho, c.platelet.diameter,
-                                        period, sigma_check);
+        double k_contact = backend.wall_stiffness(top);
+        if (std::isnan(k_contact)) {
+          backend.download(servo_state);
+          k_contact = wall_tangent_stiffness(ctx.tmpl(), ctx.law(), servo_state, walls[top]);
+        }
+        walls[top].speed = servo.update(k_contact, walls[top], target, sigma, ctx.platen_gap(), area, rho,
+                                        c.platelet.diameter, period, sigma_check);
         backend.set_walls(walls);
       }
       if (!check) {

@@ -90,7 +90,7 @@ double wall_tangent_stiffness(const PlateletTemplate& t, const LawTable& law, co
 }
 
 ServoController::ServoController(const StageConfig& st, const PlateletTemplate& t, const LawTable& law, ServoState& state)
-    : tmpl_(t), law_(law), state_(state) {
+    : state_(state) {
   settings_.alpha = st.servo_alpha;
   settings_.speed_fraction = st.servo_speed_fraction;
   settings_.inertial_cap = st.servo_inertial_cap;
@@ -101,10 +101,10 @@ ServoController::ServoController(const StageConfig& st, const PlateletTemplate& 
   limits_ = servo_limits(settings_, s0_, k_ff_, t.mass);
 }
 
-double ServoController::update(const PlateletState& platelets, const Wall& top, double target, double sigma, double gap,
+double ServoController::update(double contact_stiffness, const Wall& top, double target, double sigma, double gap,
                                double area, double rho, double diameter, double period, double sigma_check) {
   ServoState& s = state_;
-  s.stiffness = wall_tangent_stiffness(tmpl_, law_, platelets, top);
+  s.stiffness = contact_stiffness;
   s.vmax = servo_speed_limit(settings_, limits_, target, gap, rho, diameter);
   if (!std::isnan(sigma_check)) {
     // The sample's own stiffness, measured from the last check: k_s = A dsigma / dz (dz into the sample), from

@@ -95,18 +95,17 @@ class ServoController {
   double k_ff() const { return k_ff_; }   // nN/um, platelet-level FF stiffness
   // A new stage: no sample stiffness measured yet.
   void reset() { state_.new_stage(); }
-  // One update, every settings().interval steps: the platen's contact stiffness against `platelets`, the speed
+  // One update, every settings().interval steps: the platen's contact stiffness `contact_stiffness` (nN/um,
+  // wall_tangent_stiffness of the platen, or the backend's Backend::wall_stiffness, the same sum), the speed
   // limit for `target` at platen gap `gap`, at a check (`sigma_check` not NaN: the mean stress over the check
   // interval) the sample's stiffness from the last check (area * dsigma / dz), and the new platen speed from
   // the filtered mean stress `sigma` (kPa) over the last period. Returns the new speed (also state().speed).
-  double update(const PlateletState& platelets, const Wall& top, double target, double sigma, double gap, double area,
+  double update(double contact_stiffness, const Wall& top, double target, double sigma, double gap, double area,
                 double rho, double diameter, double period, double sigma_check);
   double filter_time() const { return settings_.filter * limits_.contact_period; }  // us
   const ServoState& state() const { return state_; }
 
  private:
-  const PlateletTemplate& tmpl_;
-  const LawTable& law_;
   ServoSettings settings_;
   ServoLimits limits_;
   double s0_ = 0, k_ff_ = 0;

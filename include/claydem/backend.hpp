@@ -1,6 +1,7 @@
 // The interface every compute backend (OpenMP CPU, CUDA) implements. The host driver reaches kernels only
 // through it; nothing here needs a CUDA header.
 #pragma once
+#include <limits>
 #include <map>
 #include <memory>
 #include <string>
@@ -65,6 +66,14 @@ class Backend {
   virtual StepReport report() = 0;
   // Total interaction energy (pairs + walls), fJ, of the current configuration; for tests and output.
   virtual double potential_energy() = 0;
+  // The tangent stiffness (nN/um) of wall `w` against the platelets in the current configuration, as
+  // wall_tangent_stiffness (host/stages/servo.hpp) forms it from a download: the sum over the sphere-wall
+  // interactions within the cutoff of the law's stiffness, its stiffening terms only. A backend that forms it
+  // beside its state (the CUDA backend, with the host mirror each advance's last batch packs) returns it; the
+  // others return NaN and the caller downloads the state. stiffness_wall(w) names the wall ahead (the servo's, at
+  // a compress stage's start; -1: none), so that each advance's mirror carries it without a round trip of its own.
+  virtual void stiffness_wall(int /*w*/) {}
+  virtual double wall_stiffness(int /*w*/) { return std::numeric_limits<double>::quiet_NaN(); }
   // Where the backend's host wall time went since it was created (one line per category, for run.log); empty
   // when the backend keeps no such ledger.
   virtual std::string time_ledger() const { return {}; }

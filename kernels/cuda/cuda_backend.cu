@@ -82,6 +82,8 @@ class CudaBackend final : public Backend {
   StepReport report() override;
   double potential_energy() override;
   std::string time_ledger() const override;
+  void stiffness_wall(int w) override { stiffness_wall_ = w; }
+  double wall_stiffness(int w) override;
 
   CudaStats stats() const;
   void reset_stats() {
@@ -194,7 +196,13 @@ class CudaBackend final : public Backend {
   DeviceArray<double> t_radius_;
   DeviceArray<unsigned char> t_kind_, active_flag_, wall_flag_;
   DeviceArray<int> active_list_, flag_, offset_base_;
-  DeviceArray<int2> wall_items_;
+  DeviceArray<int2> wall_items_;  // (wall, platelet), in wall order: wall w's are [wall_item_first_[w], [w + 1])
+  std::vector<int> wall_item_first_;
+  void set_wall_items(const std::vector<int2>& items);
+  // The servo's platen stiffness (Backend::wall_stiffness): the wall whose stiffness each mirror pack forms (-1:
+  // none), the per-item sums, and the wall the host mirror's value is of (-1: none).
+  int stiffness_wall_ = -1, mirror_stiffness_wall_ = -1;
+  DeviceArray<double> stiffness_items_;
   // Spheres and list.
   DeviceArray<unsigned long long> keys_, keys_sorted_, list_counters_;
   DeviceArray<int> vals_, vals_sorted_, count_, nbr_, cell_start_, cell_end_;
@@ -463,6 +471,24 @@ void CudaBackend::upload(const PlateletState& s) {
   forces_valid_ = false;
 }
 
+void CudaBackend::set_wall_items(const std::vector<int2>& items) {
+  n_wall_items_ = static_cast<int>(items.size());
+  wall_items_.upload(items.data(), items.size(), stream_);
+  wall_item_first_.assign(walls_.size() + 1, 0);
+  for (const int2& it : items) ++wall_item_first_[it.x + 1];
+  for (size_t w = 0; w < walls_.size(); ++w) wall_item_first_[w + 1] += wall_item_first_[w];
+}
+
+double CudaBackend::wall_stiffness(int w) {
+  if (w < 0 || w != stiffness_wall_) return std::numeric_limits<double>::quiet_NaN();
+  refresh_mirror();
+  if (mirror_stiffness_wall_ != w) {  // a mirror packed before the wall was named
+    mirror_fresh_ = false;
+    refresh_mirror();
+  }
+  return mirror_tail().wall_stiffness;
+}
+
 void CudaBackend::refresh_mirror() {
   if (!forces_valid_) compute_forces();
   if (mirror_fresh_) return;
@@ -484,9 +510,23 @@ void CudaBackend::enqueue_mirror() {
     mirror_host_bytes_ = bytes;
   }
   unsigned char* dev = mirror_dev_.get();
+  // The servo's platen stiffness from the same state (its per-item sums, added in item order by the pack kernel).
+  const double* stiffness = nullptr;
+  int n_stiffness = 0;
+  mirror_stiffness_wall_ = -1;
+  const int w = stiffness_wall_;
+  if (w >= 0 && w + 1 < static_cast<int>(wall_item_first_.size())) {
+    n_stiffness = wall_item_first_[w + 1] - wall_item_first_[w];
+    stiffness_items_.reserve(std::max(n_stiffness, 1));
+    launch_wall_stiffness(wall_items_.get(), wall_item_first_[w], n_stiffness, plate_view(), tmpl_view(),
+                          walls_dev_.get(), setup_.law, stiffness_items_.get(), stream_);
+    stiffness = stiffness_items_.get();
+    mirror_stiffness_wall_ = w;
+  }
   launch_pack_mirror(plate_view(), wall_now_.get(), wall_sum_.get(), acc_view().counters, status_.get(),
                      reinterpret_cast<HostMirrorRow*>(dev),
-                     reinterpret_cast<HostMirrorTail*>(dev + sizeof(HostMirrorRow) * n_), stream_);
+                     reinterpret_cast<HostMirrorTail*>(dev + sizeof(HostMirrorRow) * n_), stiffness, n_stiffness,
+                     stream_);
   CLAYDEM_CUDA(cudaMemcpyAsync(mirror_host_, dev, bytes, cudaMemcpyDeviceToHost, stream_));
 }
 
@@ -573,9 +613,8 @@ void CudaBackend::rebuild() {
     for (int p = 0; p < n_; ++p)
       if (wflag[w * n_ + p]) items.push_back(make_int2(static_cast<int>(w), p));
   n_active_plates_ = static_cast<int>(active.size());
-  n_wall_items_ = static_cast<int>(items.size());
   active_list_.upload(active.data(), active.size(), stream_);
-  wall_items_.upload(items.data(), items.size(), stream_);
+  set_wall_items(items);
   const long long nA = static_cast<long long>(active.size()) * t.count();
   if (nA > 2000000000LL) throw std::invalid_argument("cuda backend: more than 2e9 active spheres");
   n_active_spheres_ = static_cast<int>(nA);
@@ -905,8 +944,7 @@ void CudaBackend::rebuild_rigid() {
   for (size_t w = 0; w < nW; ++w)
     for (int p = 0; p < n_; ++p)
       if (wflag[w * n_ + p]) items.push_back(make_int2(static_cast<int>(w), p)), active[p] = 1;
-  n_wall_items_ = static_cast<int>(items.size());
-  wall_items_.upload(items.data(), items.size(), stream_);
+  set_wall_items(items);
   n_active_plates_ = 0;
   for (unsigned char a : active) n_active_plates_ += a;
   n_active_spheres_ = n_rows_;

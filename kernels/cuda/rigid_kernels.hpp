@@ -72,6 +72,7 @@ struct HostMirrorTail {
   double wall_sum[kMaxWalls * kWallStride];
   unsigned long long counters[3];
   RigidStatus status;
+  double wall_stiffness;  // of the stiffness wall (Backend::stiffness_wall), NaN when none was asked for
 };
 
 // Copies of the evolving state at the start of a batch, for a replay.
@@ -158,9 +159,15 @@ void launch_prune_write(const RigidRowsView& rows, const unsigned long long* mas
 // clear: each pair's accumulator cleared after it is read (needed when the rows kernel forms the poses).
 void launch_rigid_scatter(const RigidPairsView& pv, const PlateletsView& p, const AccView& acc, bool fixed,
                           RigidStatus* st, cudaStream_t s, bool overlap, bool clear = false);
+// stiffness: the per-item sums of launch_wall_stiffness (n_stiffness of them, added in item order into the tail's
+// wall_stiffness), or nullptr (NaN there).
 void launch_pack_mirror(const PlateletsView& p, const double* wall_now, const double* wall_sum,
                         const unsigned long long* counters, const RigidStatus* st, HostMirrorRow* rows,
-                        HostMirrorTail* tail, cudaStream_t s);
+                        HostMirrorTail* tail, const double* stiffness, int n_stiffness, cudaStream_t s);
+// The platen stiffness of the servo (Backend::wall_stiffness) over wall items [first, first + n), all of one wall:
+// per item the law's stiffening -dF/dr summed over its spheres within the cutoff, into per_item[0, n).
+void launch_wall_stiffness(const int2* items, int first, int n, const PlateletsView& p, const TemplateView& t,
+                           const WallsView* walls, const LawTable& law, double* per_item, cudaStream_t s);
 void launch_batch_begin(const PlateletsView& p, const Snapshot& snap, const WallsView* walls, const double* wall_sum,
                         RigidStatus* st, cudaStream_t s);
 void launch_batch_restore(const PlateletsView& p, const Snapshot& snap, WallsView* walls, double* wall_sum,

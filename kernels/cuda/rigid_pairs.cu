@@ -591,9 +591,46 @@ __global__ void k_rigid_scatter(RigidPairsView pv, PlateletsView p, AccView acc,
   }
 }
 
+// One block per wall item of the servo's wall: the sum wall_tangent_stiffness (host/stages/servo.cpp) forms over the
+// item's platelet, with the same screen (a plane's separation is affine in the template offset) and the same exact
+// expressions past it; thread 0 adds the warps' sums in warp order, so the value does not depend on scheduling. The
+// rotation is formed from the quaternion, as the host forms it from a download.
+__global__ void __launch_bounds__(kWallThreads) k_wall_stiffness(const int2* items, int first, PlateletsView p,
+                                                                 TemplateView t, const WallsView* walls_dev,
+                                                                 LawTable law, double* per_item) {
+  __shared__ double part[kWallWarps];
+  const int w = items[first + blockIdx.x].x, pl = items[first + blockIdx.x].y;
+  const WallsView& walls = *walls_dev;
+  const bool plane = walls.type[w] == 0;
+  const Mat3 R = rotation_matrix(p.quat[pl]);
+  const Vec3 x0 = p.pos[pl];
+  const Vec3 nb = transpose_mul(R, walls.normal[w]);
+  const double base = dot(x0 - walls.point[w], walls.normal[w]);
+  const double cut = law.shape.cutoff;
+  const double4_32a* o4 = t.off4 + p.offset_base[pl];
+  double k = 0;
+  for (int s = threadIdx.x; s < t.n; s += kWallThreads) {
+    const double4_32a A = o4[s];
+    const Vec3 off{A.x, A.y, A.z};
+    const double rs = fabs(A.w);
+    if (plane && base + dot(nb, off) - rs >= cut + 1e-9) continue;
+    Vec3 dir;
+    const double r = wall_separation(plane ? 0 : 1, walls.point[w], walls.normal[w], walls.radius[w], x0 + R * off, rs, dir);
+    if (r >= cut) continue;
+    k += fmax(0.0, law_stiffness(law.wall_coeffs(A.w < 0 ? kEdge : kFace), law.shape, r));
+  }
+  k = warp_sum_down(k);
+  if (lane_id() == 0) part[threadIdx.x / kWarpSize] = k;
+  __syncthreads();
+  if (threadIdx.x != 0) return;
+  double sum = part[0];
+  for (int q = 1; q < kWallWarps; ++q) sum += part[q];
+  per_item[blockIdx.x] = sum;
+}
+
 __global__ void k_pack_mirror(PlateletsView p, const double* wall_now, const double* wall_sum,
                               const unsigned long long* counters, const RigidStatus* st, HostMirrorRow* rows,
-                              HostMirrorTail* tail) {
+                              HostMirrorTail* tail, const double* stiffness, int n_stiffness) {
   const int i = blockIdx.x * blockDim.x + threadIdx.x;
   if (i < p.n) {
     rows[i] = HostMirrorRow{p.pos[i], p.quat[i], p.vel[i], p.angmom[i], p.force[i], p.torque[i], p.contact[i]};
@@ -605,7 +642,12 @@ __global__ void k_pack_mirror(PlateletsView p, const double* wall_now, const dou
     tail->wall_sum[k] = wall_sum[k];
   }
   if (k < 3) tail->counters[k] = counters[k];
-  if (k == 0) tail->status = *st;
+  if (k == 0) {
+    tail->status = *st;
+    double kw = 0;
+    for (int q = 0; q < n_stiffness; ++q) kw += stiffness[q];  // item order: the platelets' order, as on the host
+    tail->wall_stiffness = kw;
+  }
 }
 
 __global__ void k_batch_begin(PlateletsView p, Snapshot snap, const WallsView* walls, const double* wall_sum,
@@ -851,10 +893,17 @@ void launch_rigid_scatter(const RigidPairsView& pv, const PlateletsView& p, cons
 
 void launch_pack_mirror(const PlateletsView& p, const double* wall_now, const double* wall_sum,
                         const unsigned long long* counters, const RigidStatus* st, HostMirrorRow* rows,
-                        HostMirrorTail* tail, cudaStream_t s) {
+                        HostMirrorTail* tail, const double* stiffness, int n_stiffness, cudaStream_t s) {
   k_pack_mirror<<<blocks(p.n + kMaxWalls * kWallStride, 128), 128, 0, s>>>(p, wall_now, wall_sum, counters, st, rows,
-                                                                            tail);
+                                                                            tail, stiffness, n_stiffness);
   CLAYDEM_CUDA_LAUNCH("k_pack_mirror");
+}
+
+void launch_wall_stiffness(const int2* items, int first, int n, const PlateletsView& p, const TemplateView& t,
+                           const WallsView* walls, const LawTable& law, double* per_item, cudaStream_t s) {
+  if (n <= 0) return;
+  k_wall_stiffness<<<n, kWallThreads, 0, s>>>(items, first, p, t, walls, law, per_item);
+  CLAYDEM_CUDA_LAUNCH("k_wall_stiffness");
 }
 
 void launch_batch_begin(const PlateletsView& p, const Snapshot& snap, const WallsView* walls, const double* wall_sum,
