@@ -15,7 +15,7 @@ mkdir -p "$LOGS"
 export LD_LIBRARY_PATH=$ROOT/.deps/rt:$ROOT/.deps/bin:${LD_LIBRARY_PATH:-}
 runs=()
 if [[ -n ${FALLBACK_BUNDLE:-} ]]; then
-  rm -rf /tmp/settle_old && mkdir -p /tmp/settle_old && tar -C /tmp/settle_old -xf "$ROOT/$FALLBACK_BUNDLE" && runs+=(old)
+  rm -rf /tmp/settle_bin_old && mkdir -p /tmp/settle_bin_old && tar -C /tmp/settle_bin_old -xf "$ROOT/$FALLBACK_BUNDLE" && runs+=(old)
 fi
 IFS=';' read -r -a sets <<< "${SETTLE_SETS:-}"
 (( ${#sets[@]} )) || sets=("")
@@ -23,7 +23,7 @@ for k in "${!sets[@]}"; do runs+=("new$k"); done
 secs=${SETTLE_SECONDS:-45}
 nvidia-smi -L
 for which in "${runs[@]}"; do
-  bin=$ROOT/.deps/bin; [[ $which == old ]] && bin=/tmp/settle_old/bin
+  bin=$ROOT/.deps/bin; [[ $which == old ]] && bin=/tmp/settle_bin_old/bin  # (not /tmp/settle_old: that is the old run's directory)
   set_args=(); [[ $which == new* && -n ${sets[${which#new}]} ]] && set_args=(--set "${sets[${which#new}]}")
   rm -rf "/tmp/settle_$which"
   timeout $(( secs + 120 )) "$bin/claydem" run "$ROOT/cases/reduced/${CASE:-B}.toml" --out "/tmp/settle_$which" --backend cuda \
