@@ -46,8 +46,10 @@ double servo_filter_step(double filtered, double sigma, double period, double fi
 }
 
 // Summed per platelet, in parallel, and then over the platelets in their order: the same value whatever the
-// number of threads. This runs every servo period (20 steps) on the host; in series it took 0.35-0.38 ms for the
-// 28-35 platelets touching the platen of reduced case D (2-core CPU), about a third of a GPU step per step.
+// number of threads. The CPU backend's servo runs it every servo period (20 steps); in series it took 0.35-0.38 ms
+// for the 28-35 platelets touching the platen of reduced case D (2-core CPU). The CUDA backend forms the same sum on
+// the device (Backend::wall_stiffness): on the host, with the download, it cost D's loading 0.08-0.13 ms a period
+// on H100 machines, 12-17 % of its steps a second (bench/NOTES.md, session 22).
 double wall_tangent_stiffness(const PlateletTemplate& t, const LawTable& law, const PlateletState& s,
                               const Wall& w, int* touching) {
   const double cut = law.shape.cutoff;
