@@ -59,7 +59,8 @@ for stage in $STAGES; do
       size_variant "${NCU_CASE:-D}" "${NCU_SEED:-11}"
       rm -rf "/tmp/ncu_$name" && cp -r "$ROOT/bench/study_runs/reduced_gpu/$name" "/tmp/ncu_$name"
       from_stage_end "/tmp/ncu_$name" "$name" "${NCU_POINT:-}"
-      CLAYDEM_GPU_STEP=${NCU_STEP:-fused} timeout 240 ncu --clock-control none --kernel-name regex:'k_' --launch-skip ${NCU_SKIP:-3000} --launch-count ${NCU_COUNT:-14} \
+      # NCU_EXTRA="--cache-control none": warm caches, as in the graphs (ncu flushes them before each kernel by default)
+      CLAYDEM_GPU_STEP=${NCU_STEP:-fused} timeout 240 ncu --clock-control none ${NCU_EXTRA:-} --kernel-name regex:'k_' --launch-skip ${NCU_SKIP:-3000} --launch-count ${NCU_COUNT:-14} \
         --section SpeedOfLight "$BIN/claydem" run "$ROOT/cases/ci/${NCU_CASE:-D}.toml" --out "/tmp/ncu_$name" \
         --resume "/tmp/ncu_$name" --backend cuda --max-hours 0.01 "${size_args[@]}" > "$LOGS/reduced_kernels.log" 2>&1
       kernel_table "$LOGS/reduced_kernels.log" ;;
