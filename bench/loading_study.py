@@ -70,6 +70,13 @@ for ref_name in ("cap 0.001 (ref)", "dt_scale 1 + servo interval 60", "damping 0
 for tag, dt in (("1+1e-6", "5.00005e-05"), ("1-1e-6", "4.99995e-05")):
     VARIANTS[f"production + tight equilibrium (ref), dt x({tag})"] = (VARIANTS["production + tight equilibrium (ref)"]
                                                                      + [f"time.dt={dt}"])
+# Session 22: four more of the tight tolerances and two more of production itself, perturbed the same way, to tell
+# a 0.4 shift of A's mean (2.76 -> 2.35 over three runs) from the 0.6-1.1 spread of single runs.
+for tag, dt in (("1+2e-6", "5.0001e-05"), ("1-2e-6", "4.9999e-05"), ("1+3e-6", "5.00015e-05"), ("1-3e-6", "4.99985e-05")):
+    VARIANTS[f"production + tight equilibrium (ref), dt x({tag})"] = (VARIANTS["production + tight equilibrium (ref)"]
+                                                                     + [f"time.dt={dt}"])
+for tag, dt in (("1+3e-6", "5.00015e-05"), ("1-3e-6", "4.99985e-05")):
+    VARIANTS[f"production, dt x({tag})"] = PRODUCTION + [f"time.dt={dt}"]
 # The two that moved A most, together (the reference less dt_scale 1 and the damping), and the cap again perturbed.
 VARIANTS["production + cap 0.001 + tight equilibrium"] = (PRODUCTION + VARIANTS["cap 0.001 (ref)"]
                                                           + VARIANTS["tight equilibrium (ref)"])
