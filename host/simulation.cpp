@@ -75,7 +75,7 @@ Simulation::Simulation(Case c, RunOptions o) : case_(std::move(c)), opt_(std::mo
       throw CaseError(case_.file + " [[stages]] #" + std::to_string(i + 1) + " (\"" + case_.stages[i].name + "\"): a " +
                       case_.stages[i].type + " stage needs a top platen: a container with scene.container.top_platen = true");
   if (!opt_.backend.empty()) set_backend_name(case_, opt_.backend);
-  backend_ = make_backend(case_.backend);
+  backend_ = opt_.make_backend ? opt_.make_backend(case_.backend) : make_backend(case_.backend);
   backend_->initialize(backend_setup(case_, tmpl_, law_, scene_, opt_.threads), scene_.state);
   if (!opt_.resume_dir.empty()) {
     if (!opt_.out_dir.empty() && fs::path(opt_.out_dir).lexically_normal() != fs::path(opt_.resume_dir).lexically_normal())

@@ -46,6 +46,9 @@ struct RunOptions {
   // false stops the run as a signal does (checkpoint written; stopped() true; resumable). The Python module's
   // run(on_check=...) goes through it. (CheckInfo: host/stages/stage_type.hpp.)
   std::function<bool(const Simulation&, const CheckInfo&)> check_callback;
+  // Makes the backend instead of the registry's make_backend (tests: a backend wrapped to watch or change what the
+  // stages ask of it); empty: the registry's.
+  std::function<std::unique_ptr<Backend>(const BackendOptions&)> make_backend;
 };
 
 // Stopping cleanly on SIGINT / SIGTERM: host/stop.hpp.

@@ -12,6 +12,7 @@
 #include "simulation.hpp"
 #include "stages/fidelity.hpp"
 #include "stages/servo.hpp"
+#include "claydem/backend_registry.hpp"
 #include "test_helpers.hpp"
 
 namespace claydem::test {
@@ -256,4 +257,110 @@ TEST(Servo, WallStiffnessMatchesBruteForce) {
   }
 }
 
+// A CPU backend that forms the platen stiffness itself, as the CUDA backend does beside its state
+// (Backend::stiffness_wall / wall_stiffness): here from its own download (not counted in `downloads`), times `scale`
+// (0: it forms none, as the CPU backend). Everything else is the CPU backend's.
+class StiffnessFormingBackend final : public Backend {
+ public:
+  StiffnessFormingBackend(const BackendOptions& o, double scale) : inner_(make_backend(o)), scale_(scale) {}
+  std::string name() const override { return inner_->name(); }
+  void initialize(const BackendSetup& setup, const PlateletState& state) override {
+    setup_ = setup;
+    inner_->initialize(setup, state);
+  }
+  void upload(const PlateletState& state) override { inner_->upload(state); }
+  void download(PlateletState& state) override {
+    ++downloads;
+    inner_->download(state);
+  }
+  void set_walls(const std::vector<Wall>& walls) override { inner_->set_walls(walls); }
+  std::vector<Wall> walls() const override { return inner_->walls(); }
+  void compute_forces() override { inner_->compute_forces(); }
+  void advance(int n_steps, const Dynamics& dyn) override { inner_->advance(n_steps, dyn); }
+  void scale_velocities(double factor) override { inner_->scale_velocities(factor); }
+  StepReport report() override { return inner_->report(); }
+  double potential_energy() override { return inner_->potential_energy(); }
+  void stiffness_wall(int w) override {
+    named.push_back(w);
+    wall_ = w;
+  }
+  double wall_stiffness(int w) override {
+    if (!(scale_ > 0) || w < 0 || w != wall_) return std::numeric_limits<double>::quiet_NaN();
+    ++formed;
+    PlateletState s;
+    inner_->download(s);
+    return scale_ * wall_tangent_stiffness(setup_.tmpl, setup_.law, s, inner_->walls()[w]);
+  }
+  long long downloads = 0, formed = 0;
+  std::vector<int> named;
+
+ private:
+  std::unique_ptr<Backend> inner_;
+  double scale_;
+  BackendSetup setup_;
+  int wall_ = -1;
+};
+
+// The compress stage takes the platen stiffness from a backend that forms it (the CUDA backend's path, no download
+// of the platelets) and downloads only from one that does not: with the same value the loading is the CPU backend's
+// to the bit, and with twice the value (half the servo gain while the stiffness bounds it) it is not, so the value is
+// what the servo uses. The stage names the top platen when it starts and withdraws the name when it ends.
+TEST(Servo, UsesTheBackendsPlatenStiffness) {
+  const char* stages = R"(
+[[stages]]
+type = "compress"
+name = "load"
+targets = [20.0]
+max_time = 0.3
+check_interval = 0.001
+local_damping = 0.2
+tolerance = 0.03
+unbalanced = 0.05
+consecutive = 5
+approach_gap = 0.01
+servo = { alpha = 0.5, speed_fraction = 0.03, interval = 20 }
+)";
+  std::string text = experiment_stack_case(stages, "");
+  text.replace(text.find("interval_seconds = 0\n"), 21, "interval_seconds = 0\nexact_resume = false\n");
+  struct Outcome {
+    std::vector<double> sigma;  // at every check
+    long long steps = 0, downloads = 0, formed = 0;
+    std::vector<int> named;
+  };
+  auto run = [&](double scale) {  // scale 0: the CPU backend's behaviour, no stiffness formed
+    Case c = experiment_case_from_text(text, "servo.toml");
+    RunOptions o;
+    o.backend = "cpu";
+    o.quiet = true;
+    o.write_outputs = false;
+    o.threads = 2;
+    Outcome out;
+    StiffnessFormingBackend* forming = nullptr;
+    o.make_backend = [&](const BackendOptions& b) {
+        auto p = std::make_unique<StiffnessFormingBackend>(b, scale);
+        forming = p.get();
+        return std::unique_ptr<Backend>(std::move(p));
+      };
+    o.on_check = [&](const Simulation& s) { out.sigma.push_back(s.progress().last_sigma); };
+    Simulation sim(std::move(c), o);
+    sim.run();
+    out.steps = sim.progress().step;
+    out.downloads = forming->downloads, out.formed = forming->formed, out.named = forming->named;
+    return out;
+  };
+  const Outcome plain = run(0), same = run(1.0), doubled = run(2.0);
+  ASSERT_GT(plain.sigma.size(), 50u);
+  EXPECT_GT(*std::max_element(plain.sigma.begin(), plain.sigma.end()), 1.0) << "kPa: the platen must bear load";
+  EXPECT_EQ(same.sigma, plain.sigma) << "the same stiffness from the backend: the same loading, bit for bit";
+  EXPECT_EQ(same.steps, plain.steps);
+  EXPECT_EQ(plain.formed, 0);
+  EXPECT_GT(same.formed, 100) << "every servo period asks the backend";
+  EXPECT_EQ(plain.downloads - same.downloads, same.formed) << "and downloads the platelets for none of them";
+  ASSERT_EQ(same.named.size(), 2u);
+  EXPECT_EQ(same.named.back(), -1) << "withdrawn at the stage's end";
+  EXPECT_GE(same.named.front(), 0) << "the top platen named at its start";
+  EXPECT_NE(doubled.sigma, plain.sigma) << "the servo acts on the backend's value";
+}
+
 }  // namespace claydem::test
+
