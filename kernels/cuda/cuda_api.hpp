@@ -75,11 +75,6 @@ struct CudaOptions {
   // same sums: bitwise the same trajectory in fixed mode; 0.3-0.9 % less GPU time a batch of a reduced loading
   // (H200, two calls, bench/NOTES.md v18).
   bool walls_in_rows = true;
-  // Wall items a block of the rows kernel (CLAYDEM_GPU_WALL_ITEMS=1|2|4|8, environment only: an experiment of
-  // session 22). 1: a block per item, as every wall kernel; more: fewer wall blocks in the rows grid (a reduced
-  // loading's ~470 items were ~58 % of its blocks), each item on fewer threads, whose sums then run in another order
-  // than the split step's (so not bitwise its trajectory in fixed mode).
-  int wall_items_per_block = 1;
   // Rigid path, fused step with the walls in the rows kernel: where the pairs' relative poses are formed
   // (backend.cuda.poses, CLAYDEM_GPU_POSES=auto|rows|kernel). Kernel: a pose kernel before the rows. Rows: no pose
   // kernel; each row forms its pair's pose and the pairs' motion bounds are blocks of the rows kernel, three kernels a
@@ -104,8 +99,7 @@ CudaOptions options_from(const BackendOptions& options);
 // CLAYDEM_GPU_PRECISION (double|mixed), CLAYDEM_GPU_REDUCTION (fixed|atomic), CLAYDEM_GPU_PRUNE (1|0),
 // CLAYDEM_GPU_PATH (rigid|sphere), CLAYDEM_GPU_ROWS (prefetch|plain|entries), CLAYDEM_GPU_SKIN (adapt|cost|case) and
 // CLAYDEM_GPU_STEP (fused|split), CLAYDEM_GPU_ROW_ORDER (count|a), CLAYDEM_GPU_PARTNERS (columns|chunks),
-// CLAYDEM_GPU_OVERLAP (1|0), CLAYDEM_GPU_WALLS (rows|pose), CLAYDEM_GPU_WALL_ITEMS (1|2|4|8), CLAYDEM_GPU_POSES
-// (auto|kernel|rows), CLAYDEM_GPU_INNER_SKIN (the rigid path's inner
+// CLAYDEM_GPU_OVERLAP (1|0), CLAYDEM_GPU_WALLS (rows|pose), CLAYDEM_GPU_POSES (auto|kernel|rows), CLAYDEM_GPU_INNER_SKIN (the rigid path's inner
 // skin as a fraction of the skin, bench_gpu only);
 // defaults otherwise.
 CudaOptions options_from_environment();

@@ -69,8 +69,6 @@ class CudaBackend final : public Backend {
            (rigid_ && opt_.fused_step && !opt_.walls_in_rows ? ", walls with poses" : "") +
            (rigid_ && walls_in_rows() && opt_.poses == CudaOptions::PosePlace::Rows ? ", poses in rows" : "") +
            (rigid_ && walls_in_rows() && opt_.poses == CudaOptions::PosePlace::Kernel ? ", pose kernel" : "") +
-           (rigid_ && walls_in_rows() && opt_.wall_items_per_block > 1
-                ? ", wall items " + std::to_string(opt_.wall_items_per_block) + " a block" : "") +
            (opt_.general_law ? ", law general" : "") + ")";
   }
   void initialize(const BackendSetup& setup, const PlateletState& state) override;
@@ -1045,7 +1043,7 @@ void CudaBackend::enqueue_rigid_steps(int m, const Dynamics& dyn) {
                                 in_rows ? 0 : n_wall_items_, tv, walls_dev_.get(), setup_.law, av, fixed(), stream_,
                                 inner_skin(), overlap);
       RowWalls row_walls;
-      if (in_rows) row_walls = RowWalls{wall_items_.get(), n_wall_items_, walls_dev_.get(), opt_.wall_items_per_block};
+      if (in_rows) row_walls = RowWalls{wall_items_.get(), n_wall_items_, walls_dev_.get()};
       RowPoses row_poses;
       if (own_poses) row_poses = RowPoses{row_pose_blocks(rp.n), radius, rigid_skin_, inner_skin(), status_.get()};
       // (With own_poses the rows kernel follows the finish + kick + drift, or the first kick + drift, directly.)

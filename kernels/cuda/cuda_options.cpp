@@ -101,7 +101,6 @@ CudaOptions options_from_environment() {
   env_choice("CLAYDEM_GPU_OVERLAP", "1", "0", o.overlap);
   env_choice("CLAYDEM_GPU_WALLS", "rows", "pose", o.walls_in_rows);
   if (const char* v = env_one_of("CLAYDEM_GPU_POSES", {"auto", "kernel", "rows"})) o.poses = pose_place(v);
-  if (const char* v = env_one_of("CLAYDEM_GPU_WALL_ITEMS", {"1", "2", "4", "8"})) o.wall_items_per_block = std::atoi(v);
   if (const char* f = std::getenv("CLAYDEM_GPU_OVERLAP_WAVES")) {
     char* end = nullptr;
     const double v = std::strtod(f, &end);

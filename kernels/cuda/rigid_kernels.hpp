@@ -115,7 +115,6 @@ struct RowWalls {
   const int2* items = nullptr;
   int n_items = 0;
   const WallsView* walls = nullptr;
-  int per_block = 1;  // items a wall block (backend.cuda.wall_items: 1, 2, 4, 8)
 };
 // The pairs' motion bounds (and stored poses) as the rows kernel's first `blocks` blocks, each row forming its pair's
 // pose itself (backend.cuda.poses = "rows", the fused step: no pose kernel; the scatter then clears the pair

@@ -311,8 +311,7 @@ template <bool Fixed, bool Energy, int Law, int Loop, bool Walls, bool OwnPose>
 __global__ void __launch_bounds__(256, Loop == kLoopPrefetch ? 2 : 4) k_rigid_rows(RigidRowsView rv, RigidPairsView pv,
                                                                    PlateletsView p, TemplateView t, LawTable law,
                                                                    AccView acc, int rows_blocks, const int2* items,
-                                                                   const WallsView* walls, RowPoses poses,
-                                                                   int2 wall_shape) {
+                                                                   const WallsView* walls, RowPoses poses) {
   static_assert(kWallThreads == 256, "a wall item's block is a rows block");
   static_assert(!OwnPose || Walls, "the pose blocks come only with the fused step's walls instance");
   const int pose_blocks = OwnPose ? poses.blocks : 0;
@@ -326,8 +325,7 @@ __global__ void __launch_bounds__(256, Loop == kLoopPrefetch ? 2 : 4) k_rigid_ro
   if (Walls && block >= rows_blocks) {
     wait_for_prior_kernel();  // the drifted platelets and platens
     allow_next_kernel();
-    wall_item_forces<Fixed, false, true>(block - rows_blocks, items, p, t, walls, law, acc, wall_shape.x,
-                                         wall_shape.y);  // (n_items, items a block)
+    wall_item_forces<Fixed, false, true>(block - rows_blocks, items, p, t, walls, law, acc);
     return;
   }
   // Pruned rows: the grid covers the list's capacity and the live count is read here, so a prune changes no
@@ -698,21 +696,18 @@ void rows_dispatch_law(LawForm form, const RigidRowsView& rv, const RigidPairsVi
                        const TemplateView& t, const LawTable& law, const AccView& acc, const RowWalls& w,
                        const RowPoses& ps, bool overlap, cudaStream_t s) {
   const int rows_blocks = blocks(rv.n, 256);
-  const int per_block = w.per_block > 1 ? w.per_block : 1;
-  const int wall_blocks = (w.n_items + per_block - 1) / per_block;
-  const int2 shape = make_int2(w.n_items, per_block);
   with_law_form(form, [&](auto L) {
     constexpr int kLaw = decltype(L)::value;
     if (!Energy && ps.blocks > 0)  // poses, rows, walls (the fused step with backend.cuda.poses = "rows")
       launch_maybe_overlapped(overlap, k_rigid_rows<Fixed, false, kLaw, Loop, true, true>,
-                              ps.blocks + rows_blocks + wall_blocks, 256, s, rv, pv, p, t, law, acc, rows_blocks,
-                              w.items, w.walls, ps, shape);
+                              ps.blocks + rows_blocks + w.n_items, 256, s, rv, pv, p, t, law, acc, rows_blocks,
+                              w.items, w.walls, ps);
     else if (!Energy && w.n_items > 0)  // (the energy evaluations keep their wall kernel: launch_rigid_rows)
-      launch_maybe_overlapped(overlap, k_rigid_rows<Fixed, false, kLaw, Loop, true, false>, rows_blocks + wall_blocks,
-                              256, s, rv, pv, p, t, law, acc, rows_blocks, w.items, w.walls, RowPoses{}, shape);
+      launch_maybe_overlapped(overlap, k_rigid_rows<Fixed, false, kLaw, Loop, true, false>, rows_blocks + w.n_items,
+                              256, s, rv, pv, p, t, law, acc, rows_blocks, w.items, w.walls, RowPoses{});
     else
       launch_maybe_overlapped(overlap, k_rigid_rows<Fixed, Energy, kLaw, Loop, false, false>, rows_blocks, 256, s, rv,
-                              pv, p, t, law, acc, rows_blocks, w.items, w.walls, RowPoses{}, shape);
+                              pv, p, t, law, acc, rows_blocks, w.items, w.walls, RowPoses{});
   });
 }
 

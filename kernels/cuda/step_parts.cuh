@@ -199,11 +199,10 @@ constexpr int kWallValues = 9;
 // its 1e-9 um margin, and the spheres it passes are evaluated by the exact expressions of wall_separation.
 // Reload: the pose and the wall are loaded again past the screen (few spheres pass it; L1 hits) instead of held in
 // registers through the loop, for the rows kernel's 64 registers (walls = "rows"); the same values, the same sums.
-// The item's threads take spheres first, first + stride, ... (stride: the item's threads).
 template <bool Plane, bool Energy, bool Reload = false>
 __device__ __forceinline__ void wall_item_spheres(const WallsView& walls, int w, const PlateletsView& p, int pl,
                                                   const TemplateView& t, const LawTable& law, double (&v)[9],
-                                                  unsigned& hits, unsigned& clamped, int first, int stride) {
+                                                  unsigned& hits, unsigned& clamped) {
   constexpr double kScreenMargin = 1e-9;
   const double reach = law.shape.cutoff + kScreenMargin;
   Vec3 a, b;  // plane: the normal in the body frame (a); cylinder: the world x and y rows of R (a, b)
@@ -228,7 +227,7 @@ __device__ __forceinline__ void wall_item_spheres(const WallsView& walls, int w,
   const Vec3 x0_held = Reload ? Vec3{} : p.pos[pl];
   const Vec3 wp_held = Reload ? Vec3{} : walls.point[w], wn_held = Reload ? Vec3{} : walls.normal[w];
   const double4_32a* o4 = t.off4 + p.offset_base[pl];  // offset and signed radius in one 32-byte record
-  for (int s = first; s < t.n; s += stride) {
+  for (int s = threadIdx.x; s < t.n; s += kWallThreads) {
     const double4_32a A = o4[s];
     const Vec3 off{A.x, A.y, A.z};
     const double rs = fabs(A.w);
@@ -258,35 +257,22 @@ __device__ __forceinline__ void wall_item_spheres(const WallsView& walls, int w,
   }
 }
 
-// Every thread of the block calls it, with blockDim.x == kWallThreads. The block holds per_block items (1, 2, 4 or 8:
-// kWallThreads / per_block threads each, whole warps), wall_block * per_block + its group's index among those of the
-// n_items (< 0: all live, per_block 1); each item's first thread adds its warps' sums in warp order. per_block 1 is
-// the one item a block of every kernel (backend.cuda.wall_items = 1, the default); more only in the rows kernel.
+// Every thread of the block calls it, with blockDim.x == kWallThreads.
 template <bool Fixed, bool Energy, bool Reload = false>
-__device__ __forceinline__ void wall_item_forces(int wall_block, const int2* items, const PlateletsView& p,
+__device__ __forceinline__ void wall_item_forces(int item, const int2* items, const PlateletsView& p,
                                                  const TemplateView& t, const WallsView* walls_dev,
-                                                 const LawTable& law, const AccView& acc, int n_items = -1,
-                                                 int per_block = 1) {
+                                                 const LawTable& law, const AccView& acc) {
   __shared__ double part[kWallWarps][kWallValues];
   __shared__ unsigned counts[kWallWarps][2];
   const int lane = lane_id(), warp = static_cast<int>(threadIdx.x) / kWarpSize;
-  const int item_threads = kWallThreads / per_block, item_warps = item_threads / kWarpSize;
-  const int group = static_cast<int>(threadIdx.x) / item_threads, first_thread = group * item_threads;
-  const int item = wall_block * per_block + group;
-  const bool live = n_items < 0 || item < n_items;  // (group-uniform, so warp-uniform)
+  const int w = items[item].x, pl = items[item].y;
   const WallsView& walls = *walls_dev;
   double v[kWallValues] = {0, 0, 0, 0, 0, 0, 0, 0, 0};  // v[7]: sum of f, v[8]: energy
   unsigned hits = 0, clamped = 0;
-  int w = 0, pl = 0;
-  if (live) {
-    w = items[item].x;
-    pl = items[item].y;
-    const int first = static_cast<int>(threadIdx.x) - first_thread;
-    if (walls.type[w] == 0)
-      wall_item_spheres<true, Energy, Reload>(walls, w, p, pl, t, law, v, hits, clamped, first, item_threads);
-    else
-      wall_item_spheres<false, Energy, Reload>(walls, w, p, pl, t, law, v, hits, clamped, first, item_threads);
-  }
+  if (walls.type[w] == 0)
+    wall_item_spheres<true, Energy, Reload>(walls, w, p, pl, t, law, v, hits, clamped);
+  else
+    wall_item_spheres<false, Energy, Reload>(walls, w, p, pl, t, law, v, hits, clamped);
   // A warp without a hit holds +0.0 in every value, so its sums are skipped: they would be +0.0, bit for bit.
   const bool any_hit = warp_any(hits != 0);
   if (any_hit) {
@@ -303,17 +289,16 @@ __device__ __forceinline__ void wall_item_forces(int wall_block, const int2* ite
     counts[warp][1] = clamped;
   }
   __syncthreads();
-  if (static_cast<int>(threadIdx.x) != first_thread || !live) return;
-  const int w0 = first_thread / kWarpSize;
-  hits = counts[w0][0];
-  clamped = counts[w0][1];
-  for (int q = w0 + 1; q < w0 + item_warps; ++q) {
+  if (threadIdx.x != 0) return;
+  hits = counts[0][0];
+  clamped = counts[0][1];
+  for (int q = 1; q < kWallWarps; ++q) {
     hits += counts[q][0];
     clamped += counts[q][1];
-    for (int k = 0; k < kWallValues; ++k) part[w0][k] += part[q][k];
+    for (int k = 0; k < kWallValues; ++k) part[0][k] += part[q][k];
   }
   if (hits == 0) return;
-  const double* sum = part[w0];
+  const double* sum = part[0];
   if (clamped) atomicAdd(&acc.counters[2], static_cast<unsigned long long>(clamped));
   if (Fixed) {
     if (!(sum[6] < kFixedLimit)) atomicAdd(&acc.counters[3], 1ull);
