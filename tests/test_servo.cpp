@@ -157,29 +157,30 @@ TEST(Servo, LimitsFollowTheLawStiffness) {
   EXPECT_EQ(checked, 20);
 }
 
-TEST(Servo, ReachesTheTargetWithBoundedOvershootOnAStack) {
-  const char* stages = R"(
-[[stages]]
-type = "compress"
-name = "load"
-targets = [20.0, 40.0]
-max_time = 3.0
-check_interval = 0.001
-local_damping = 0.2
-tolerance = 0.03
-unbalanced = 0.05
-consecutive = 5
-approach_gap = 0.01
-servo = { alpha = 0.5, speed_fraction = 0.03, interval = 20 }
-)";
-  std::string text = experiment_stack_case(stages, "");
+// The three-platelet stack under one compress stage with these targets (a TOML list) and time limit per target, the
+// servo tests' settings otherwise; and the options the tests run it with (CPU, two threads, in memory, quiet).
+std::string servo_stack_case(const std::string& targets, const std::string& max_time) {
+  const std::string stages = "\n[[stages]]\ntype = \"compress\"\nname = \"load\"\ntargets = " + targets +
+                             "\nmax_time = " + max_time +
+                             "\ncheck_interval = 0.001\nlocal_damping = 0.2\ntolerance = 0.03\nunbalanced = 0.05\n"
+                             "consecutive = 5\napproach_gap = 0.01\n"
+                             "servo = { alpha = 0.5, speed_fraction = 0.03, interval = 20 }\n";
+  std::string text = experiment_stack_case(stages.c_str(), "");
   text.replace(text.find("interval_seconds = 0\n"), 21, "interval_seconds = 0\nexact_resume = false\n");
-  Case c = experiment_case_from_text(text, "servo.toml");
+  return text;
+}
+RunOptions servo_test_options() {
   RunOptions o;
   o.backend = "cpu";
   o.quiet = true;
   o.write_outputs = false;
   o.threads = 2;
+  return o;
+}
+
+TEST(Servo, ReachesTheTargetWithBoundedOvershootOnAStack) {
+  Case c = experiment_case_from_text(servo_stack_case("[20.0, 40.0]", "3.0"), "servo.toml");
+  RunOptions o = servo_test_options();
   std::vector<std::pair<double, double>> trace;  // (target, sigma) at every check
   double target = 0;
   o.on_check = [&](const Simulation& s) {
@@ -306,22 +307,7 @@ class StiffnessFormingBackend final : public Backend {
 // to the bit, and with twice the value (half the servo gain while the stiffness bounds it) it is not, so the value is
 // what the servo uses. The stage names the top platen when it starts and withdraws the name when it ends.
 TEST(Servo, UsesTheBackendsPlatenStiffness) {
-  const char* stages = R"(
-[[stages]]
-type = "compress"
-name = "load"
-targets = [20.0]
-max_time = 0.3
-check_interval = 0.001
-local_damping = 0.2
-tolerance = 0.03
-unbalanced = 0.05
-consecutive = 5
-approach_gap = 0.01
-servo = { alpha = 0.5, speed_fraction = 0.03, interval = 20 }
-)";
-  std::string text = experiment_stack_case(stages, "");
-  text.replace(text.find("interval_seconds = 0\n"), 21, "interval_seconds = 0\nexact_resume = false\n");
+  const std::string text = servo_stack_case("[20.0]", "0.3");
   struct Outcome {
     std::vector<double> sigma;  // at every check
     long long steps = 0, downloads = 0, formed = 0;
@@ -329,18 +315,14 @@ servo = { alpha = 0.5, speed_fraction = 0.03, interval = 20 }
   };
   auto run = [&](double scale) {  // scale 0: the CPU backend's behaviour, no stiffness formed
     Case c = experiment_case_from_text(text, "servo.toml");
-    RunOptions o;
-    o.backend = "cpu";
-    o.quiet = true;
-    o.write_outputs = false;
-    o.threads = 2;
+    RunOptions o = servo_test_options();
     Outcome out;
     StiffnessFormingBackend* forming = nullptr;
     o.make_backend = [&](const BackendOptions& b) {
-        auto p = std::make_unique<StiffnessFormingBackend>(b, scale);
-        forming = p.get();
-        return std::unique_ptr<Backend>(std::move(p));
-      };
+      auto p = std::make_unique<StiffnessFormingBackend>(b, scale);
+      forming = p.get();
+      return std::unique_ptr<Backend>(std::move(p));
+    };
     o.on_check = [&](const Simulation& s) { out.sigma.push_back(s.progress().last_sigma); };
     Simulation sim(std::move(c), o);
     sim.run();
