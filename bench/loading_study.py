@@ -89,6 +89,9 @@ VARIANTS["reference loading, dt x(1+1e-6)"] = VARIANTS["reference loading"] + ["
 # A third (session 21): every production variant of A spread 0.6-0.9 in e over perturbed runs, so the first two
 # references' 1.2 % may understate the reference's own spread.
 VARIANTS["reference loading, dt x(1-1e-6)"] = VARIANTS["reference loading"] + ["time.dt=4.99995e-05"]
+# A fourth (session 22): the third ended 0.97 above the first two, so three runs measure the reference's spread only
+# roughly.
+VARIANTS["reference loading, dt x(1+2e-6)"] = VARIANTS["reference loading"] + ["time.dt=5.0001e-05"]
 BASE = "base (quick loading)"
 
 
