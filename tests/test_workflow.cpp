@@ -236,6 +236,26 @@ TEST(Workflow, ProgressLinesShowTheCriterionAgainstItsThresholds) {
   EXPECT_TRUE(lines_with(out, "ETA <=").empty());
   // Heartbeats between checks (chunks of 7 steps, checks every 400 steps while settling).
   EXPECT_FALSE(lines_with(out, "between checks").empty()) << out;
+  // The stage loops' clock counts every step of the stage table (settle, both targets, unload) and a positive rate.
+  long long table_steps = 0;
+  {
+    std::istringstream in(out.substr(out.find("claydem: stage times")));
+    std::string l;
+    std::getline(in, l);
+    while (std::getline(in, l) && l.rfind("  ", 0) == 0) {
+      std::istringstream row(l);
+      std::string name;
+      long long n = 0;
+      row >> name >> n;
+      table_steps += n;
+    }
+  }
+  const auto clock = lines_with(out, "claydem: the stage loops (this process): ");
+  ASSERT_EQ(clock.size(), 1u) << out;
+  const std::string tail = clock[0].substr(clock[0].find("): ") + 3);
+  EXPECT_GT(table_steps, 1000);
+  EXPECT_EQ(std::stoll(tail), table_steps) << clock[0];
+  EXPECT_GT(std::stod(tail.substr(tail.find(" = ") + 3)), 0.0) << clock[0];
   // The heartbeat's chunks do not change the trajectory: bitwise the same final state without them.
   const std::string quiet = run_stack("progress_seconds = 1000\nheartbeat_steps = 0\n", without, true);
   EXPECT_TRUE(quiet.empty());
