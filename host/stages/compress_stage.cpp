@@ -214,8 +214,9 @@ bool CompressStage::run(StageContext& ctx, const StageConfig& st, int index) con
   const StiffnessWall servo_wall(backend, top);
   ctx.start_check_clock();
   StepReport r = backend.report();
-  // Downloaded every servo period: kept across periods so its arrays are not allocated anew each time (at full size
-  // six arrays of 3628 entries every 20 steps).
+  // Downloaded every servo period where the backend does not form the platen stiffness itself (the CPU backend): kept
+  // across periods so its arrays are not allocated anew each time (at full size six arrays of 3628 entries every 20
+  // steps).
   PlateletState servo_state;
   for (; p.target < static_cast<int>(st.programme.size());) {
     const double target = st.programme[p.target];

@@ -72,11 +72,12 @@ double wall_tangent_stiffness(const PlateletTemplate& t, const LawTable& law, co
     const double base = dot(s.pos[p] - w.point, w.normal);
     for (int i = 0; i < t.count(); ++i) {
       if (plane && base + dot(nb, off[i]) - t.radius[i] >= cut + 1e-9) continue;
-      const double r = wall_separation(static_cast<int>(w.type), w.point, w.normal, w.radius, s.pos[p] + R * off[i],
-                                       t.radius[i], dir);
-      if (r >= cut) continue;
+      double ks;
+      if (!sphere_wall_stiffness(law.wall_coeffs(t.kind[i]), law.shape, static_cast<int>(w.type), w.point, w.normal,
+                                 w.radius, s.pos[p] + R * off[i], t.radius[i], ks))
+        continue;
       any = true;
-      k += std::max(0.0, law_stiffness(law.cls[wall_class(t.kind[i])], law.shape, r));
+      k += ks;
     }
     k_of[p] = k;
     touches[p] = any;

@@ -67,6 +67,19 @@ CLAYDEM_HD double wall_separation(int type, Vec3 point, Vec3 normal, double wall
   return wall_radius - rho - sphere_radius;
 }
 
+// One template sphere's part of a wall's tangent stiffness, written once for the servo's host sum
+// (wall_tangent_stiffness, host/stages/servo.cpp) and the CUDA kernel (k_wall_stiffness): false when the sphere (at
+// world position x) is beyond the law's cutoff from the wall; else true, with `k` the stiffness -dF/dr of its
+// sphere-wall class `c` (LawTable::wall_coeffs) at its separation, its stiffening part only (negative counts 0).
+CLAYDEM_HD bool sphere_wall_stiffness(const LawCoeffs& c, const LawShape& shape, int type, Vec3 point, Vec3 normal,
+                                      double wall_radius, Vec3 x, double sphere_radius, double& k) {
+  Vec3 dir;
+  const double r = wall_separation(type, point, normal, wall_radius, x, sphere_radius, dir);
+  if (r >= shape.cutoff) return false;
+  k = fmax(0.0, law_stiffness(c, shape, r));
+  return true;
+}
+
 // Axis-aligned box; along a periodic axis positions wrap and pairs use the minimum image.
 struct Box {
   bool periodic[3] = {false, false, false};

@@ -72,7 +72,8 @@ struct HostMirrorTail {
   double wall_sum[kMaxWalls * kWallStride];
   unsigned long long counters[3];
   RigidStatus status;
-  double wall_stiffness;  // of the stiffness wall (Backend::stiffness_wall), NaN when none was asked for
+  double wall_stiffness;  // of the stiffness wall (Backend::stiffness_wall); 0 when none was named (the host reads
+                          // it only for the wall it named)
 };
 
 // Copies of the evolving state at the start of a batch, for a replay.
@@ -160,7 +161,7 @@ void launch_prune_write(const RigidRowsView& rows, const unsigned long long* mas
 void launch_rigid_scatter(const RigidPairsView& pv, const PlateletsView& p, const AccView& acc, bool fixed,
                           RigidStatus* st, cudaStream_t s, bool overlap, bool clear = false);
 // stiffness: the per-item sums of launch_wall_stiffness (n_stiffness of them, added in item order into the tail's
-// wall_stiffness), or nullptr (NaN there).
+// wall_stiffness), or nullptr with n_stiffness 0 (0 there).
 void launch_pack_mirror(const PlateletsView& p, const double* wall_now, const double* wall_sum,
                         const unsigned long long* counters, const RigidStatus* st, HostMirrorRow* rows,
                         HostMirrorTail* tail, const double* stiffness, int n_stiffness, cudaStream_t s);

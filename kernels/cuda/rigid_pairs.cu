@@ -592,8 +592,8 @@ __global__ void k_rigid_scatter(RigidPairsView pv, PlateletsView p, AccView acc,
 }
 
 // One block per wall item of the servo's wall: the sum wall_tangent_stiffness (host/stages/servo.cpp) forms over the
-// item's platelet, with the same screen (a plane's separation is affine in the template offset) and the same exact
-// expressions past it; thread 0 adds the warps' sums in warp order, so the value does not depend on scheduling. The
+// item's platelet, with the same screen (a plane's separation is affine in the template offset) and the same
+// per-sphere term past it (sphere_wall_stiffness, include/claydem/system.hpp); thread 0 adds the warps' sums in warp order, so the value does not depend on scheduling. The
 // rotation is formed from the quaternion, as the host forms it from a download.
 __global__ void __launch_bounds__(kWallThreads) k_wall_stiffness(const int2* items, int first, PlateletsView p,
                                                                  TemplateView t, const WallsView* walls_dev,
@@ -614,10 +614,10 @@ __global__ void __launch_bounds__(kWallThreads) k_wall_stiffness(const int2* ite
     const Vec3 off{A.x, A.y, A.z};
     const double rs = fabs(A.w);
     if (plane && base + dot(nb, off) - rs >= cut + 1e-9) continue;
-    Vec3 dir;
-    const double r = wall_separation(plane ? 0 : 1, walls.point[w], walls.normal[w], walls.radius[w], x0 + R * off, rs, dir);
-    if (r >= cut) continue;
-    k += fmax(0.0, law_stiffness(law.wall_coeffs(A.w < 0 ? kEdge : kFace), law.shape, r));
+    double ks;
+    if (sphere_wall_stiffness(law.wall_coeffs(A.w < 0 ? kEdge : kFace), law.shape, plane ? 0 : 1, walls.point[w],
+                              walls.normal[w], walls.radius[w], x0 + R * off, rs, ks))
+      k += ks;
   }
   k = warp_sum_down(k);
   if (lane_id() == 0) part[threadIdx.x / kWarpSize] = k;
