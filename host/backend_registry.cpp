@@ -79,7 +79,11 @@ const std::vector<BackendEntry>& backend_registry() {
          "rigid path, fused step with walls = rows: the pairs' relative poses from a pose kernel (kernel) or formed "
          "by each row in the rows kernel, the pose kernel gone (rows: three kernels a step); auto: rows while the "
          "rows grid is at most 4 waves (a reduced sample), kernel above (dense); bitwise the same trajectory in "
-         "fixed mode"}},
+         "fixed mode"},
+        {"scatter", {"finish", "kernel"},
+         "rigid path, fused step: the pair sums gathered by each platelet's warp in the finish kernel (finish: no "
+         "scatter kernel) or added to both platelets with atomics by a scatter kernel (kernel); bitwise the same "
+         "trajectory in fixed mode"}},
        kCudaBuilt, &cuda_backend_available, &make_cuda},
   };
   return registry;

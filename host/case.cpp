@@ -125,6 +125,7 @@ void apply_backend_environment(toml::table& root, const std::string& file, std::
   str("CLAYDEM_GPU_PARTNERS", "cuda.partners", {"columns", "chunks"});
   str("CLAYDEM_GPU_WALLS", "cuda.walls", {"rows", "pose"});
   str("CLAYDEM_GPU_POSES", "cuda.poses", {"auto", "kernel", "rows"});
+  str("CLAYDEM_GPU_SCATTER", "cuda.scatter", {"finish", "kernel"});
   if (auto v = value_of("CLAYDEM_GPU_PRUNE", {"1", "0"}))
     set("CLAYDEM_GPU_PRUNE", "cuda.prune", toml::value<bool>(*v == "1"), *v == "1" ? "true" : "false");
   if (auto v = value_of("CLAYDEM_GPU_OVERLAP", {"1", "0"}))

@@ -144,6 +144,7 @@ TEST(BackendOptions, RegistryListsBackendsAndWhatTheySupport) {
   EXPECT_EQ(cuda->allowed("reduction"), (std::vector<std::string>{"fixed", "atomic"}));
   EXPECT_EQ(cuda->allowed("walls"), (std::vector<std::string>{"rows", "pose"}));
   EXPECT_EQ(cuda->allowed("poses"), (std::vector<std::string>{"auto", "kernel", "rows"}));
+  EXPECT_EQ(cuda->allowed("scatter"), (std::vector<std::string>{"finish", "kernel"}));
   EXPECT_TRUE(cuda->allowed("simd").empty());
   EXPECT_EQ(find_backend("opencl"), nullptr);
   BackendOptions o;

@@ -693,7 +693,8 @@ TEST(GPUBackend, WallsGravityDampingTrajectoryMatchesCpu) {
   }
 }
 // The fused step (four kernels a step: poses, rows with the wall items, scatter, finish with the next step's kick
-// + drift) runs the split step's parts on the same values: in fixed mode the trajectory must be the split one bit
+// + drift; by default no scatter kernel, its values gathered by the finish) runs the split step's parts on the same
+// values: in fixed mode the trajectory must be the split one bit
 // for bit, through walls, gravity, damping, a moving platen, rebuilds and batches of every length (1 to 32 steps,
 // graphs composed by binary digits). The fused step runs with overlap (its kernels programmatic dependents of the
 // one before, the default), with overlap but the rows and scatter launched plain (as for a dense list of many
@@ -707,11 +708,16 @@ TEST(GPUBackend, FusedStepIsTheSplitStep) {
   // the pose kernel; the poses come from a pose kernel but in the last three, which form them in the rows kernel
   // (backend.cuda.poses = "rows", with and without overlap, and "auto").
   // kPosesAuto: the default, which picks the rows form for this sample (its rows grid is under a wave).
+  // The fused runs gather the pair sums in the finish kernel (backend.cuda.scatter = "finish", the default; its
+  // batches of even length), but for kScatterKernel and kPoseKernelScatterKernel, which keep the scatter kernel:
+  // the split step always has it, so the gathered integers must be the scatter's.
   constexpr int kSplit = 0, kOverlap = 1, kNoOverlap = 2, kRowsPlain = 3, kWallsWithPoses = 4, kPosesInRows = 5,
-                kPosesInRowsNoOverlap = 6, kPosesAuto = 7, kRuns = 8;
+                kPosesInRowsNoOverlap = 6, kPosesAuto = 7, kScatterKernel = 8, kPoseKernelScatterKernel = 9,
+                kRuns = 10;
   const char* names[kRuns] = {"split", "fused, overlap", "fused, no overlap", "fused, overlap but not at the rows",
                               "fused, overlap, walls with the poses", "fused, overlap, poses in the rows",
-                              "fused, no overlap, poses in the rows", "fused, overlap, poses auto"};
+                              "fused, no overlap, poses in the rows", "fused, overlap, poses auto",
+                              "fused, overlap, poses auto, scatter kernel", "fused, overlap, scatter kernel"};
   PlateletState out[kRuns];
   std::vector<Wall> walls[kRuns];
   StepReport rep[kRuns];
@@ -724,8 +730,9 @@ TEST(GPUBackend, FusedStepIsTheSplitStep) {
     if (v == kRowsPlain) o.overlap_rows_waves = 0;
     o.walls_in_rows = v != kWallsWithPoses;
     const bool poses_in_rows = v == kPosesInRows || v == kPosesInRowsNoOverlap;
-    o.poses = v == kPosesAuto ? cuda::CudaOptions::PosePlace::Auto
+    o.poses = v == kPosesAuto || v == kScatterKernel ? cuda::CudaOptions::PosePlace::Auto
               : poses_in_rows ? cuda::CudaOptions::PosePlace::Rows : cuda::CudaOptions::PosePlace::Kernel;
+    o.scatter_in_finish = v != kScatterKernel && v != kPoseKernelScatterKernel;
     auto g = cuda::make_cuda_backend(o);
     g->initialize(setup_of(k), k.scene.state);
     // An energy evaluation midway (its own pose, rows and scatter kernels): without a pose kernel in the step, the
@@ -744,9 +751,12 @@ TEST(GPUBackend, FusedStepIsTheSplitStep) {
         << g->name();
     EXPECT_EQ(g->name().find("walls with poses") != std::string::npos, v == kWallsWithPoses) << g->name();
     EXPECT_EQ(g->name().find("poses in rows") != std::string::npos, poses_in_rows) << g->name();
+    EXPECT_EQ(g->name().find("scatter kernel") != std::string::npos, v == kScatterKernel || v == kPoseKernelScatterKernel)
+        << g->name();
     // Which form ran.
     EXPECT_GE(st.batched_steps, 1000);
-    EXPECT_EQ(st.steps_poses_in_rows, poses_in_rows || v == kPosesAuto ? st.batched_steps : 0) << names[v];
+    EXPECT_EQ(st.steps_poses_in_rows, poses_in_rows || v == kPosesAuto || v == kScatterKernel ? st.batched_steps : 0)
+        << names[v];
   }
   // Bitwise: every component of the pose, the velocities and the last step's force and torque.
   for (int v = 1; v < kRuns; ++v) {

@@ -82,6 +82,13 @@ struct CudaOptions {
   // at most poses_rows_waves waves, decided at each rebuild (which zeroes the pair sums, so a change is safe). H200,
   // session 21 (bench/NOTES.md v19): reduced D's loading 6.4 % less GPU time a batch with rows (0.8 of a wave); the
   // dense bench (18 waves) 11 % slower with rows, where a pose per row costs more than the pose kernel.
+  // Rigid path, fused step: where the pair sums become the platelets' forces (backend.cuda.scatter,
+  // CLAYDEM_GPU_SCATTER=finish|kernel). Kernel: a scatter kernel, one thread a pair adding both platelets' values with
+  // atomics. Finish: no scatter kernel; the finish kernel's warp of each platelet gathers its pairs' values
+  // (PlatePairsView, rigid_kernels.hpp), the pair sums in two alternating buffers; batches of an odd number of steps
+  // (a 1-step graph, the replay's single steps) use the scatter kernel. The same integers: bitwise the same
+  // trajectory in fixed mode.
+  bool scatter_in_finish = true;
   enum class PosePlace { Auto, Kernel, Rows };
   PosePlace poses = PosePlace::Auto;
   double poses_rows_waves = 4.0;
@@ -90,7 +97,7 @@ struct CudaOptions {
 };
 
 // The case's [backend] keys (backend.cuda.precision, .reduction, .path, .prune, .rows, .skin, .step, .row_order,
-// .partners, .overlap, .walls, .poses, backend.law;
+// .partners, .overlap, .walls, .poses, .scatter, backend.law;
 // defaults for absent keys) as CudaOptions (kernels/cuda/cuda_options.cpp). Throws std::invalid_argument naming
 // the key.
 CudaOptions options_from(const BackendOptions& options);
@@ -99,7 +106,7 @@ CudaOptions options_from(const BackendOptions& options);
 // CLAYDEM_GPU_PRECISION (double|mixed), CLAYDEM_GPU_REDUCTION (fixed|atomic), CLAYDEM_GPU_PRUNE (1|0),
 // CLAYDEM_GPU_PATH (rigid|sphere), CLAYDEM_GPU_ROWS (prefetch|plain|entries), CLAYDEM_GPU_SKIN (adapt|cost|case) and
 // CLAYDEM_GPU_STEP (fused|split), CLAYDEM_GPU_ROW_ORDER (count|a), CLAYDEM_GPU_PARTNERS (columns|chunks),
-// CLAYDEM_GPU_OVERLAP (1|0), CLAYDEM_GPU_WALLS (rows|pose), CLAYDEM_GPU_POSES (auto|kernel|rows), CLAYDEM_GPU_INNER_SKIN (the rigid path's inner
+// CLAYDEM_GPU_OVERLAP (1|0), CLAYDEM_GPU_WALLS (rows|pose), CLAYDEM_GPU_POSES (auto|kernel|rows), CLAYDEM_GPU_SCATTER (finish|kernel), CLAYDEM_GPU_INNER_SKIN (the rigid path's inner
 // skin as a fraction of the skin, bench_gpu only);
 // defaults otherwise.
 CudaOptions options_from_environment();

@@ -69,6 +69,7 @@ class CudaBackend final : public Backend {
            (rigid_ && opt_.fused_step && !opt_.walls_in_rows ? ", walls with poses" : "") +
            (rigid_ && walls_in_rows() && opt_.poses == CudaOptions::PosePlace::Rows ? ", poses in rows" : "") +
            (rigid_ && walls_in_rows() && opt_.poses == CudaOptions::PosePlace::Kernel ? ", pose kernel" : "") +
+           (rigid_ && opt_.fused_step && !opt_.scatter_in_finish ? ", scatter kernel" : "") +
            (opt_.general_law ? ", law general" : "") + ")";
   }
   void initialize(const BackendSetup& setup, const PlateletState& state) override;
@@ -245,7 +246,15 @@ class CudaBackend final : public Backend {
   DeviceArray<unsigned> pair_count_;
   DeviceArray<Quat> pair_ref_q_;
   DeviceArray<RelPose> pair_pose_;
-  DeviceArray<long long> pair_acc_;
+  DeviceArray<long long> pair_acc_;  // the pair sums: two buffers of n_pairs_ x kPairStride (pair_sums)
+  // backend.cuda.scatter = "finish": each platelet's pairs with rows (PlatePairsView), built at each rebuild.
+  DeviceArray<int> plate_pair_offset_, plate_pair_entry_;
+  std::vector<int> plate_pair_offset_host_, plate_pair_entry_host_;
+  void build_plate_pairs(const std::vector<int2>& pij, const std::vector<int>& prows);
+  // Buffer b (0, 1) of the pair sums; pairs_view() holds buffer 0, the only one outside a gathering batch.
+  void* pair_sums(int b) const {
+    return pair_acc_.get() + static_cast<size_t>(b) * std::max(n_pairs_, 1) * kPairStride;
+  }
   DeviceArray<unsigned short> rnbr_, entry_b_;
   // backend.cuda.row_order = "count": the sort's keys and permutation, and the rows being gathered
   DeviceArray<unsigned long long> row_keys_, row_keys_sorted_;
@@ -826,10 +835,11 @@ void CudaBackend::rebuild_rigid() {
   pair_keys_sorted_.reserve(std::max(nP, 1)); pair_vals_sorted_.reserve(std::max(nP, 1));
   pair_ij_.reserve(std::max(nP, 1)); pair_shift_.reserve(std::max(nP, 1));
   pair_ref_q_.reserve(std::max(nP, 1)); pair_ref_t_.reserve(std::max(nP, 1)); pair_pose_.reserve(std::max(nP, 1));
-  pair_acc_.reserve(static_cast<size_t>(std::max(nP, 1)) * kPairStride);
-  // Zero: with the poses in the rows kernel no pose kernel clears them, only the scatter after reading them.
-  CLAYDEM_CUDA(cudaMemsetAsync(pair_acc_.get(), 0, sizeof(long long) * static_cast<size_t>(std::max(nP, 1)) * kPairStride,
-                               stream_));
+  pair_acc_.reserve(2 * static_cast<size_t>(std::max(nP, 1)) * kPairStride);
+  // Zero, both buffers: with the poses in the rows kernel no pose kernel clears them, only the scatter after reading
+  // them, or (scatter in the finish) the step after.
+  CLAYDEM_CUDA(cudaMemsetAsync(pair_acc_.get(), 0,
+                               2 * sizeof(long long) * static_cast<size_t>(std::max(nP, 1)) * kPairStride, stream_));
   const int n_chunks = narrow_chunks(tmpl_view());
   const long long n_pc = static_cast<long long>(nP) * n_chunks;
   pair_rows_.reserve(std::max(nP, 1));
@@ -945,6 +955,7 @@ void CudaBackend::rebuild_rigid() {
     for (int p = 0; p < n_; ++p)
       if (wflag[w * n_ + p]) items.push_back(make_int2(static_cast<int>(w), p)), active[p] = 1;
   set_wall_items(items);
+  if (opt_.scatter_in_finish) build_plate_pairs(pij, prows);
   n_active_plates_ = 0;
   for (unsigned char a : active) n_active_plates_ += a;
   n_active_spheres_ = n_rows_;
@@ -1034,12 +1045,19 @@ void CudaBackend::enqueue_rigid_steps(int m, const Dynamics& dyn) {
   const double radius = setup_.tmpl.bounding_radius;
   const bool overlap = overlap_step();
   const bool overlap_rows = overlap && rows_waves() <= opt_.overlap_rows_waves;  // the rows and the scatter after
+  // backend.cuda.scatter = "finish": step k's rows add into pair-sum buffer k % 2, and its finish gathers them and
+  // clears the other buffer, so buffer 0 is clear again after an even number of steps (and buffer 1 is cleared by
+  // the first step of the next such batch). An odd m (a 1-step graph, a replayed step) keeps the scatter kernel,
+  // which reads and clears buffer 0 (or the pose kernel clears it before the rows).
+  const bool gather = opt_.fused_step && opt_.scatter_in_finish && m % 2 == 0;
   launch_rigid_kick_drift(pv, tv, dyn, 0.5 * rigid_skin_, walls_dev_.get(), av, status_.get(), stream_);
   for (int k = 0; k < m; ++k) {
+    RigidPairsView rp_step = rp;
+    if (gather) rp_step.acc = pair_sums(k % 2);
     if (opt_.fused_step) {
       const bool in_rows = walls_in_rows(), own_poses = poses_in_rows();
       if (!own_poses)
-        launch_rigid_pose_walls(rp, pv, radius, rigid_skin_, status_.get(), wall_items_.get(),
+        launch_rigid_pose_walls(rp_step, pv, radius, rigid_skin_, status_.get(), wall_items_.get(),
                                 in_rows ? 0 : n_wall_items_, tv, walls_dev_.get(), setup_.law, av, fixed(), stream_,
                                 inner_skin(), overlap);
       RowWalls row_walls;
@@ -1047,7 +1065,15 @@ void CudaBackend::enqueue_rigid_steps(int m, const Dynamics& dyn) {
       RowPoses row_poses;
       if (own_poses) row_poses = RowPoses{row_pose_blocks(rp.n), radius, rigid_skin_, inner_skin(), status_.get()};
       // (With own_poses the rows kernel follows the finish + kick + drift, or the first kick + drift, directly.)
-      launch_rows(rp, pv, tv, av, false, overlap_rows, row_walls, row_poses);
+      launch_rows(rp_step, pv, tv, av, false, overlap_rows, row_walls, row_poses);
+      if (gather) {  // the finish gathers the pair sums (and, but after the last step, runs the next kick + drift)
+        const PlatePairsView g{plate_pair_offset_.get(), plate_pair_entry_.get(), pair_sums(k % 2),
+                               pair_sums((k + 1) % 2)};
+        launch_rigid_gather_finish(g, rp_step, pv, tv, av, n_walls, fixed(), k + 1 < m, dyn, 0.5 * rigid_skin_,
+                                   wall_now_.get(), wall_sum_.get(), walls_dev_.get(), status_.get(), stream_,
+                                   overlap_rows);
+        continue;
+      }
       launch_rigid_scatter(rp, pv, av, fixed(), status_.get(), stream_, overlap_rows, own_poses);
     } else {
       launch_rigid_pose(rp, pv, radius, rigid_skin_, status_.get(), stream_, inner_skin());
@@ -1065,6 +1091,27 @@ void CudaBackend::enqueue_rigid_steps(int m, const Dynamics& dyn) {
                   true, status_.get());
     if (k + 1 < m) launch_rigid_kick_drift(pv, tv, dyn, 0.5 * rigid_skin_, walls_dev_.get(), av, status_.get(), stream_);
   }
+}
+
+// Each platelet's pairs with rows (a pair without rows has no sums), in ascending pair index: the gathering finish's
+// lists (PlatePairsView). Built here from the rebuild's downloads, a few thousand entries for a reduced sample.
+void CudaBackend::build_plate_pairs(const std::vector<int2>& pij, const std::vector<int>& prows) {
+  std::vector<int>& offset = plate_pair_offset_host_;
+  std::vector<int>& entry = plate_pair_entry_host_;
+  offset.assign(static_cast<size_t>(n_) + 1, 0);
+  for (size_t k = 0; k < pij.size(); ++k)
+    if (prows[k] > 0) ++offset[pij[k].x + 1], ++offset[pij[k].y + 1];
+  for (int i = 0; i < n_; ++i) offset[i + 1] += offset[i];
+  entry.assign(static_cast<size_t>(offset[n_]), 0);
+  std::vector<int> cursor(offset.begin(), offset.end() - 1);
+  for (size_t k = 0; k < pij.size(); ++k)
+    if (prows[k] > 0) {
+      entry[cursor[pij[k].x]++] = 2 * static_cast<int>(k);
+      entry[cursor[pij[k].y]++] = 2 * static_cast<int>(k) + 1;
+    }
+  plate_pair_offset_.upload(offset.data(), offset.size(), stream_);
+  plate_pair_entry_.reserve(std::max<size_t>(entry.size(), 1));
+  plate_pair_entry_.upload(entry.data(), entry.size(), stream_);
 }
 
 // 2^log2_steps steps as one captured graph (captured again when stale).

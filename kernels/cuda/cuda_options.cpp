@@ -70,6 +70,7 @@ CudaOptions options_from(const BackendOptions& o) {
   c.overlap = pick(o, "overlap", "true", {"true", "false"}) == "true";
   c.walls_in_rows = pick(o, "walls", "rows", {"rows", "pose"}) == "rows";
   c.poses = pose_place(pick(o, "poses", "auto", {"auto", "kernel", "rows"}));
+  c.scatter_in_finish = pick(o, "scatter", "finish", {"finish", "kernel"}) == "finish";
   if (o.law != "auto" && o.law != "general")
     throw std::invalid_argument("backend.law must be auto or general, got '" + o.law + "'");
   c.general_law = o.law == "general";
@@ -101,6 +102,7 @@ CudaOptions options_from_environment() {
   env_choice("CLAYDEM_GPU_OVERLAP", "1", "0", o.overlap);
   env_choice("CLAYDEM_GPU_WALLS", "rows", "pose", o.walls_in_rows);
   if (const char* v = env_one_of("CLAYDEM_GPU_POSES", {"auto", "kernel", "rows"})) o.poses = pose_place(v);
+  env_choice("CLAYDEM_GPU_SCATTER", "finish", "kernel", o.scatter_in_finish);
   if (const char* f = std::getenv("CLAYDEM_GPU_OVERLAP_WAVES")) {
     char* end = nullptr;
     const double v = std::strtod(f, &end);

@@ -31,6 +31,19 @@ struct RigidPairsView {
   Vec3* prune_t = nullptr;
 };
 
+// backend.cuda.scatter = "finish": each platelet's pairs, so that the finish kernel gathers the pair sums instead of
+// a scatter kernel adding them with atomics. Platelet i's entries are entry[offset[i] .. offset[i + 1]), each 2k
+// when i is pair k's first platelet and 2k + 1 when its second, in ascending k (built on the host at a rebuild).
+// The pair sums alternate between two buffers step by step (the rows kernel of step s adds into buffer s % 2): a
+// pair is read by both its platelets' warps, so it cannot be cleared by either in the step that reads it; the first
+// platelet's warp clears it in the other buffer, which the step before read and the next step adds into.
+struct PlatePairsView {
+  const int* offset = nullptr;  // n + 1
+  const int* entry = nullptr;
+  const void* sums = nullptr;   // this step's pair sums (n_pairs x kPairStride)
+  void* clear = nullptr;        // the other buffer, cleared pair by pair
+};
+
 struct RigidRowsView {
   int n;                      // rows (of the pruned list: its capacity, and the partners' column stride)
   int4* row;                  // (pair, template record of a, first record of j's variant, partners)
@@ -105,6 +118,13 @@ void launch_rigid_finish_kick_drift(const PlateletsView& p, const TemplateView& 
                                     bool fixed, const Dynamics& dyn, double half_skin, double* wall_now,
                                     double* wall_sum, WallsView* walls, RigidStatus* st, cudaStream_t s,
                                     bool overlap);
+// The fused step's finish that gathers each platelet's pair sums (PlatePairsView; one warp a platelet, lane 0 runs
+// the finish and, with kick_drift, the next step's kick + drift, as launch_rigid_finish_kick_drift does; without it,
+// the batch's last finish, as launch_finish does). pv: the pairs (their platelets, and poses for the partner torque).
+void launch_rigid_gather_finish(const PlatePairsView& g, const RigidPairsView& pv, const PlateletsView& p,
+                                const TemplateView& t, const AccView& acc, int n_walls, bool fixed, bool kick_drift,
+                                const Dynamics& dyn, double half_skin, double* wall_now, double* wall_sum,
+                                WallsView* walls, RigidStatus* st, cudaStream_t s, bool overlap);
 void launch_rigid_pose_walls(const RigidPairsView& pv, const PlateletsView& p, double radius, double skin,
                              RigidStatus* st, const int2* items, int n_items, const TemplateView& t,
                              const WallsView* walls, const LawTable& law, const AccView& acc, bool fixed,

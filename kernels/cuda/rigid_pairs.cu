@@ -227,6 +227,116 @@ __global__ void k_rigid_finish_kick_drift(PlateletsView p, TemplateView t, AccVi
   record_centre_bound(moved, half_skin, st);
 }
 
+// --- the finish that gathers the pair sums (backend.cuda.scatter = "finish") -------------------------------------
+
+// One warp a platelet: the lanes take its pairs (PlatePairsView), the warp adds their values, lane 0 runs the finish.
+constexpr int kGatherThreads = 128;
+
+// Platelet entry `code` (pair k = code / 2, this platelet its first when code is even): the scatter's world-frame
+// values of the pair for this platelet, from the same expressions, so the same integers in fixed mode; added to sum,
+// with range as the scatter sets out_of_range. The first platelet's lane clears the pair in the other buffer.
+template <bool Fixed>
+__device__ __forceinline__ void gather_pair(int code, const Mat3& Ri, const PlatePairsView& g, const RigidPairsView& pv,
+                                            GatheredWord<Fixed> (&sum)[7], bool& range) {
+  const int k = code >> 1;
+  const bool first = (code & 1) == 0;
+  double s[7];
+  if (Fixed) {
+    const long long* a = static_cast<const long long*>(g.sums) + static_cast<size_t>(k) * kPairStride;
+    for (int c = 0; c < 7; ++c) s[c] = a[c] * kFixedInv;
+  } else {
+    const double* a = static_cast<const double*>(g.sums) + static_cast<size_t>(k) * kPairStride;
+    for (int c = 0; c < 7; ++c) s[c] = a[c];
+  }
+  if (first) {
+    unsigned long long* z = static_cast<unsigned long long*>(g.clear) + static_cast<size_t>(k) * kPairStride;
+#pragma unroll
+    for (int c = 0; c < kPairStride; ++c) z[c] = 0;
+  }
+  if (s[6] == 0.0) return;  // no sphere pair of this platelet pair within the cutoff
+  const Vec3 F{s[0], s[1], s[2]}, tau{s[3], s[4], s[5]};
+  const Vec3 Fw = Ri * F;
+  const Vec3 tq = first ? Ri * tau : Ri * partner_torque(tau, F, pv.pose[k].t);
+  const double v[7] = {first ? Fw.x : -Fw.x, first ? Fw.y : -Fw.y, first ? Fw.z : -Fw.z, tq.x, tq.y, tq.z, s[6]};
+  if (Fixed) {
+    range |= s[6] < 0;
+    for (int c = 0; c < 7; ++c) {
+      range |= !(fabs(v[c]) < kFixedLimit);
+      sum[c] += static_cast<GatheredWord<Fixed>>(static_cast<unsigned long long>(to_fixed(v[c])));
+    }
+  } else {
+    for (int c = 0; c < 7; ++c) sum[c] += static_cast<GatheredWord<Fixed>>(v[c]);
+  }
+}
+
+// The fused step's finish without a scatter kernel: each platelet's warp gathers its pairs' sums and lane 0 finishes
+// the platelet with them (the accumulator holds the wall items' sums), then (KickDrift) runs step n + 1's kick +
+// drift, as k_rigid_finish_kick_drift; without KickDrift it is the batch's last finish, as k_finish. In fixed mode the
+// integers are those the scatter's atomics add, so the trajectory is the scatter's bit for bit; in double mode the
+// order of the additions differs (and no longer depends on scheduling). The warps after the platelets' take the wall
+// values, as the threads after them do in k_rigid_finish_kick_drift.
+template <bool Fixed, bool KickDrift>
+__global__ void __launch_bounds__(kGatherThreads) k_rigid_gather_finish(PlatePairsView g, RigidPairsView pv,
+                                                                         PlateletsView p, TemplateView t, AccView acc,
+                                                                         int n_walls, Dynamics dyn, double half_skin,
+                                                                         double* wall_now, double* wall_sum,
+                                                                         WallsView* walls, RigidStatus* st) {
+  const int warp = static_cast<int>((blockIdx.x * blockDim.x + threadIdx.x) / kWarpSize);
+  const int lane = lane_id();
+  // Before the wait: the first round of entries, their pairs and first platelets' rotations, which no kernel of
+  // this step writes (the rotations are the finish's before the rows kernel, whose blocks let this kernel start only
+  // after their own wait for it: grid_dependency.cuh).
+  int e = 0, end = 0, code = 0;
+  Mat3 R{};
+  if (warp < p.n) {
+    e = g.offset[warp] + lane;
+    end = g.offset[warp + 1];
+  }
+  if (e < end) {
+    code = g.entry[e];
+    R = p.rot[pv.ij[code >> 1].x];
+  }
+  wait_for_prior_kernel();  // the rows' pair sums and poses, the wall items' sums
+  allow_next_kernel();
+  GatheredWord<Fixed> sum[7] = {0, 0, 0, 0, 0, 0, 0};
+  bool range = false;
+  while (e < end) {
+    gather_pair<Fixed>(code, R, g, pv, sum, range);
+    e += kWarpSize;
+    if (e < end) {
+      code = g.entry[e];
+      R = p.rot[pv.ij[code >> 1].x];
+    }
+  }
+#pragma unroll
+  for (int c = 0; c < 7; ++c)
+#pragma unroll
+    for (int o = kWarpSize / 2; o > 0; o >>= 1) sum[c] += warp_shfl_xor(sum[c], o);
+  range = warp_any(range);
+  double moved = 0;
+  if (warp < p.n) {
+    if (lane == 0) {
+      if (Fixed && range) st->out_of_range = 1;
+      finish_platelet<Fixed>(warp, p, t, acc, true, dyn, true, st, sum);
+      if (KickDrift) moved = rigid_kick_drift_platelet(warp, p, t, dyn, st);
+    }
+  } else {
+    const int k = (warp - p.n) * kWarpSize + lane;
+    if (k < n_walls * kWallStride) finish_wall_value<Fixed>(k, acc, wall_now, wall_sum, true, true);
+    if (k == 0) {
+      if (Fixed && acc.counters[3]) st->out_of_range = 1;
+      if (KickDrift) move_platens(walls, dyn, acc);
+    }
+  }
+  if (KickDrift) {  // the block's largest displacement: one atomic a block, not one a platelet
+    constexpr int kWarps = kGatherThreads / kWarpSize;
+    __shared__ double block_moved[kWarps];
+    if (lane == 0) block_moved[threadIdx.x / kWarpSize] = moved;
+    __syncthreads();
+    if (threadIdx.x < kWarpSize) record_centre_bound(threadIdx.x < kWarps ? block_moved[threadIdx.x] : 0.0, half_skin, st);
+  }
+}
+
 __global__ void k_rigid_pose(RigidPairsView pv, PlateletsView p, double radius, double skin, double inner_skin,
                              RigidStatus* st) {
   pose_thread(pv, p, radius, skin, inner_skin, st);
@@ -778,6 +888,18 @@ void launch_rigid_finish_kick_drift(const PlateletsView& p, const TemplateView& 
   launch_maybe_overlapped(overlap, fixed ? k_rigid_finish_kick_drift<true> : k_rigid_finish_kick_drift<false>, nb, 128,
                           s, p, t, acc, n_walls, dyn, half_skin, wall_now, wall_sum, walls, st);
   CLAYDEM_CUDA_LAUNCH("k_rigid_finish_kick_drift");
+}
+
+void launch_rigid_gather_finish(const PlatePairsView& g, const RigidPairsView& pv, const PlateletsView& p,
+                                const TemplateView& t, const AccView& acc, int n_walls, bool fixed, bool kick_drift,
+                                const Dynamics& dyn, double half_skin, double* wall_now, double* wall_sum,
+                                WallsView* walls, RigidStatus* st, cudaStream_t s, bool overlap) {
+  const long long warps = p.n + (std::max(1, n_walls * kWallStride) + kWarpSize - 1) / kWarpSize;
+  auto* kernel = fixed ? (kick_drift ? k_rigid_gather_finish<true, true> : k_rigid_gather_finish<true, false>)
+                       : (kick_drift ? k_rigid_gather_finish<false, true> : k_rigid_gather_finish<false, false>);
+  launch_maybe_overlapped(overlap, kernel, blocks(warps * kWarpSize, kGatherThreads), kGatherThreads, s, g, pv, p, t,
+                          acc, n_walls, dyn, half_skin, wall_now, wall_sum, walls, st);
+  CLAYDEM_CUDA_LAUNCH("k_rigid_gather_finish");
 }
 
 void launch_rigid_pose_walls(const RigidPairsView& pv, const PlateletsView& p, double radius, double skin,

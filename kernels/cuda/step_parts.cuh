@@ -3,6 +3,8 @@
 // same values: a fused trajectory is the split one bit for bit in fixed mode (GPUBackend.FusedStepIsTheSplitStep).
 // Included only by .cu files.
 #pragma once
+#include <type_traits>
+
 #include "claydem/rigid_pairs.hpp"
 #include "kernels.hpp"
 #include "rigid_kernels.hpp"
@@ -12,15 +14,29 @@ namespace claydem::cuda {
 
 // --- finish: accumulators -> forces, torques, wall values; the second half kick ---------------------------------
 
-// Platelet i's accumulated sums as its force, torque and contact sum (cleared when clear), then (do_kick) the
-// kick of dt/2.
+// The sums a platelet's warp gathers from its pairs (backend.cuda.scatter = "finish"): integers in fixed mode,
+// which add to the accumulator's integer as the scatter's atomics would (modulo 2^64), else doubles.
+template <bool Fixed>
+using GatheredWord = typename std::conditional<Fixed, unsigned long long, double>::type;
+
+// Platelet i's accumulated sums (plus `gathered`, the pair sums its warp gathered, when not null) as its force,
+// torque and contact sum (cleared when clear), then (do_kick) the kick of dt/2.
 template <bool Fixed>
 __device__ __forceinline__ void finish_platelet(int i, const PlateletsView& p, const TemplateView& t, const AccView& acc,
-                                                bool do_kick, const Dynamics& dyn, bool clear, RigidStatus* st) {
+                                                bool do_kick, const Dynamics& dyn, bool clear, RigidStatus* st,
+                                                const GatheredWord<Fixed>* gathered = nullptr) {
   double a[7];
   long long* word = static_cast<long long*>(acc.plate) + static_cast<size_t>(i) * kAccStride;
   for (int k = 0; k < 7; ++k) {
-    a[k] = Fixed ? word[k] * kFixedInv : reinterpret_cast<double*>(word)[k];
+    if (Fixed) {
+      unsigned long long w = static_cast<unsigned long long>(word[k]);
+      if (gathered) w += static_cast<unsigned long long>(gathered[k]);
+      a[k] = static_cast<long long>(w) * kFixedInv;
+    } else {
+      double w = reinterpret_cast<double*>(word)[k];
+      if (gathered) w += static_cast<double>(gathered[k]);
+      a[k] = w;
+    }
     if (clear) word[k] = 0;  // the next step's accumulators (0 is 0.0 too), so the step needs no memset
   }
   const Vec3 f{a[0], a[1], a[2]}, tq{a[3], a[4], a[5]};
