@@ -84,8 +84,8 @@ struct CudaOptions {
   // dense bench (18 waves) 11 % slower with rows, where a pose per row costs more than the pose kernel.
   // Rigid path, fused step: where the pair sums become the platelets' forces (backend.cuda.scatter,
   // CLAYDEM_GPU_SCATTER=finish|kernel). Kernel: a scatter kernel, one thread a pair adding both platelets' values with
-  // atomics. Finish: no scatter kernel; the finish kernel's warp of each platelet gathers its pairs' values
-  // (PlatePairsView, rigid_kernels.hpp), the pair sums in two alternating buffers; batches of an odd number of steps
+  // atomics. Finish: no scatter kernel; each block of the finish kernel gathers the pairs' values of its
+  // platelets (PlatePairsView, rigid_kernels.hpp), the pair sums in two alternating buffers; batches of an odd number of steps
   // (a 1-step graph, the replay's single steps) use the scatter kernel. The same integers: bitwise the same
   // trajectory in fixed mode.
   bool scatter_in_finish = true;

@@ -249,6 +249,7 @@ class CudaBackend final : public Backend {
   DeviceArray<long long> pair_acc_;  // the pair sums: two buffers of n_pairs_ x kPairStride (pair_sums)
   // backend.cuda.scatter = "finish": each platelet's pairs with rows (PlatePairsView), built at each rebuild.
   DeviceArray<int> plate_pair_offset_, plate_pair_entry_;
+  DeviceArray<Mat3> rot_step_;  // the step's rotations, copied by the pose blocks for the gathering finish
   std::vector<int> plate_pair_offset_host_, plate_pair_entry_host_;
   void build_plate_pairs(const std::vector<int2>& pij, const std::vector<int>& prows);
   // Buffer b (0, 1) of the pair sums; pairs_view() holds buffer 0, the only one outside a gathering batch.
@@ -1054,21 +1055,23 @@ void CudaBackend::enqueue_rigid_steps(int m, const Dynamics& dyn) {
   for (int k = 0; k < m; ++k) {
     RigidPairsView rp_step = rp;
     if (gather) rp_step.acc = pair_sums(k % 2);
+    Mat3* rot_copy = gather ? rot_step_.get() : nullptr;
     if (opt_.fused_step) {
       const bool in_rows = walls_in_rows(), own_poses = poses_in_rows();
       if (!own_poses)
         launch_rigid_pose_walls(rp_step, pv, radius, rigid_skin_, status_.get(), wall_items_.get(),
                                 in_rows ? 0 : n_wall_items_, tv, walls_dev_.get(), setup_.law, av, fixed(), stream_,
-                                inner_skin(), overlap);
+                                inner_skin(), overlap, rot_copy);
       RowWalls row_walls;
       if (in_rows) row_walls = RowWalls{wall_items_.get(), n_wall_items_, walls_dev_.get()};
       RowPoses row_poses;
-      if (own_poses) row_poses = RowPoses{row_pose_blocks(rp.n), radius, rigid_skin_, inner_skin(), status_.get()};
+      if (own_poses)
+        row_poses = RowPoses{row_pose_blocks(rp.n), radius, rigid_skin_, inner_skin(), status_.get(), rot_copy};
       // (With own_poses the rows kernel follows the finish + kick + drift, or the first kick + drift, directly.)
       launch_rows(rp_step, pv, tv, av, false, overlap_rows, row_walls, row_poses);
       if (gather) {  // the finish gathers the pair sums (and, but after the last step, runs the next kick + drift)
         const PlatePairsView g{plate_pair_offset_.get(), plate_pair_entry_.get(), pair_sums(k % 2),
-                               pair_sums((k + 1) % 2)};
+                               pair_sums((k + 1) % 2), rot_step_.get()};
         launch_rigid_gather_finish(g, rp_step, pv, tv, av, n_walls, fixed(), k + 1 < m, dyn, 0.5 * rigid_skin_,
                                    wall_now_.get(), wall_sum_.get(), walls_dev_.get(), status_.get(), stream_,
                                    overlap_rows);
@@ -1110,6 +1113,7 @@ void CudaBackend::build_plate_pairs(const std::vector<int2>& pij, const std::vec
       entry[cursor[pij[k].y]++] = 2 * static_cast<int>(k) + 1;
     }
   plate_pair_offset_.upload(offset.data(), offset.size(), stream_);
+  rot_step_.reserve(static_cast<size_t>(std::max(n_, 1)));
   plate_pair_entry_.reserve(std::max<size_t>(entry.size(), 1));
   plate_pair_entry_.upload(entry.data(), entry.size(), stream_);
 }

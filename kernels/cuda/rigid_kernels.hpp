@@ -42,6 +42,9 @@ struct PlatePairsView {
   const int* entry = nullptr;
   const void* sums = nullptr;   // this step's pair sums (n_pairs x kPairStride)
   void* clear = nullptr;        // the other buffer, cleared pair by pair
+  // The step's rotations, copied by the pose blocks (copy_rotations): the finish kernel's kick + drift overwrites
+  // p.rot while other blocks still gather with the rotations of the pairs' first platelets.
+  const Mat3* rot = nullptr;
 };
 
 struct RigidRowsView {
@@ -118,9 +121,9 @@ void launch_rigid_finish_kick_drift(const PlateletsView& p, const TemplateView& 
                                     bool fixed, const Dynamics& dyn, double half_skin, double* wall_now,
                                     double* wall_sum, WallsView* walls, RigidStatus* st, cudaStream_t s,
                                     bool overlap);
-// The fused step's finish that gathers each platelet's pair sums (PlatePairsView; one warp a platelet, lane 0 runs
-// the finish and, with kick_drift, the next step's kick + drift, as launch_rigid_finish_kick_drift does; without it,
-// the batch's last finish, as launch_finish does). pv: the pairs (their platelets, and poses for the partner torque).
+// The fused step's finish that gathers each platelet's pair sums (PlatePairsView; a block's threads gather those of
+// kWarpSize platelets, its first warp finishes them and, with kick_drift, runs the next step's kick + drift, as
+// launch_rigid_finish_kick_drift does; without it, the batch's last finish, as launch_finish does). pv: the pairs (their platelets, and poses for the partner torque).
 void launch_rigid_gather_finish(const PlatePairsView& g, const RigidPairsView& pv, const PlateletsView& p,
                                 const TemplateView& t, const AccView& acc, int n_walls, bool fixed, bool kick_drift,
                                 const Dynamics& dyn, double half_skin, double* wall_now, double* wall_sum,
@@ -128,7 +131,7 @@ void launch_rigid_gather_finish(const PlatePairsView& g, const RigidPairsView& p
 void launch_rigid_pose_walls(const RigidPairsView& pv, const PlateletsView& p, double radius, double skin,
                              RigidStatus* st, const int2* items, int n_items, const TemplateView& t,
                              const WallsView* walls, const LawTable& law, const AccView& acc, bool fixed,
-                             cudaStream_t s, double inner_skin, bool overlap);
+                             cudaStream_t s, double inner_skin, bool overlap, Mat3* rot_copy = nullptr);
 void launch_rigid_pose(const RigidPairsView& pv, const PlateletsView& p, double radius, double skin,
                        RigidStatus* st, cudaStream_t s, double inner_skin);
 // Wall items evaluated by the rows kernel, one block each after the rows (backend.cuda.walls = "rows").
@@ -144,6 +147,7 @@ struct RowPoses {
   int blocks = 0;
   double radius = 0, skin = 0, inner_skin = 0;
   RigidStatus* st = nullptr;
+  Mat3* rot_copy = nullptr;  // backend.cuda.scatter = "finish": the pose blocks copy the rotations here (PlatePairsView)
 };
 void launch_rigid_rows(const RigidRowsView& rv, const RigidPairsView& pv, const PlateletsView& p,
                        const TemplateView& t, const LawTable& law, const AccView& acc, bool fixed, bool energy,

@@ -229,15 +229,21 @@ __global__ void k_rigid_finish_kick_drift(PlateletsView p, TemplateView t, AccVi
 
 // --- the finish that gathers the pair sums (backend.cuda.scatter = "finish") -------------------------------------
 
-// One warp a platelet: the lanes take its pairs (PlatePairsView), the warp adds their values, lane 0 runs the finish.
-constexpr int kGatherThreads = 128;
+// A block finishes kGatherPlatelets platelets: its threads take their pairs' entries (one round for up to
+// kGatherThreads of them) and add each entry's values into the platelet's sums in shared memory, then the first warp
+// finishes the platelets, one a lane, as k_rigid_finish_kick_drift's threads do. (One warp a platelet with lane 0
+// finishing, measured first: reduced D's loading 16.5 % less GPU time a batch than the scatter kernel, but the dilute
+// bench 0.0238 -> 0.0329 ms, a lone lane's finish costing a whole warp's issue for each of 3628 platelets; H200.)
+constexpr int kGatherPlatelets = kWarpSize;
+constexpr int kGatherThreads = 512;
 
-// Platelet entry `code` (pair k = code / 2, this platelet its first when code is even): the scatter's world-frame
-// values of the pair for this platelet, from the same expressions, so the same integers in fixed mode; added to sum,
-// with range as the scatter sets out_of_range. The first platelet's lane clears the pair in the other buffer.
+// Platelet entry `code` (pair k = code / 2, the platelet its first when code is even): the scatter's world-frame
+// values of the pair for that platelet, from the same expressions, so the same integers in fixed mode, added into
+// its sums (shared memory: integer sums are order-free); range as the scatter sets out_of_range. The first platelet's
+// thread clears the pair in the other buffer.
 template <bool Fixed>
-__device__ __forceinline__ void gather_pair(int code, const Mat3& Ri, const PlatePairsView& g, const RigidPairsView& pv,
-                                            GatheredWord<Fixed> (&sum)[7], bool& range) {
+__device__ __forceinline__ void gather_pair(int code, const Mat3& Ri, const PlatePairsView& g,
+                                            const RigidPairsView& pv, GatheredWord<Fixed>* slot, bool& range) {
   const int k = code >> 1;
   const bool first = (code & 1) == 0;
   double s[7];
@@ -262,84 +268,83 @@ __device__ __forceinline__ void gather_pair(int code, const Mat3& Ri, const Plat
     range |= s[6] < 0;
     for (int c = 0; c < 7; ++c) {
       range |= !(fabs(v[c]) < kFixedLimit);
-      sum[c] += static_cast<GatheredWord<Fixed>>(static_cast<unsigned long long>(to_fixed(v[c])));
+      atomicAdd(reinterpret_cast<unsigned long long*>(slot + c), static_cast<unsigned long long>(to_fixed(v[c])));
     }
   } else {
-    for (int c = 0; c < 7; ++c) sum[c] += static_cast<GatheredWord<Fixed>>(v[c]);
+    for (int c = 0; c < 7; ++c) atomicAdd(reinterpret_cast<double*>(slot + c), v[c]);
   }
 }
 
-// The fused step's finish without a scatter kernel: each platelet's warp gathers its pairs' sums and lane 0 finishes
-// the platelet with them (the accumulator holds the wall items' sums), then (KickDrift) runs step n + 1's kick +
+// The fused step's finish without a scatter kernel: each block's threads gather its platelets' pair values and its
+// first warp finishes them (the accumulators hold the wall items' sums), then (KickDrift) runs step n + 1's kick +
 // drift, as k_rigid_finish_kick_drift; without KickDrift it is the batch's last finish, as k_finish. In fixed mode the
-// integers are those the scatter's atomics add, so the trajectory is the scatter's bit for bit; in double mode the
-// order of the additions differs (and no longer depends on scheduling). The warps after the platelets' take the wall
-// values, as the threads after them do in k_rigid_finish_kick_drift.
+// integers are those the scatter's atomics add, so the trajectory is the scatter's bit for bit. The block after the
+// platelets' takes the wall values, as the threads after them do in k_rigid_finish_kick_drift.
 template <bool Fixed, bool KickDrift>
 __global__ void __launch_bounds__(kGatherThreads) k_rigid_gather_finish(PlatePairsView g, RigidPairsView pv,
                                                                          PlateletsView p, TemplateView t, AccView acc,
                                                                          int n_walls, Dynamics dyn, double half_skin,
                                                                          double* wall_now, double* wall_sum,
                                                                          WallsView* walls, RigidStatus* st) {
-  const int warp = static_cast<int>((blockIdx.x * blockDim.x + threadIdx.x) / kWarpSize);
-  const int lane = lane_id();
-  // Before the wait: the first round of entries, their pairs and first platelets' rotations, which no kernel of
-  // this step writes (the rotations are the finish's before the rows kernel, whose blocks let this kernel start only
-  // after their own wait for it: grid_dependency.cuh).
-  int e = 0, end = 0, code = 0;
-  Mat3 R{};
-  if (warp < p.n) {
-    e = g.offset[warp] + lane;
-    end = g.offset[warp + 1];
-  }
-  if (e < end) {
-    code = g.entry[e];
-    R = p.rot[pv.ij[code >> 1].x];
-  }
-  wait_for_prior_kernel();  // the rows' pair sums and poses, the wall items' sums
-  allow_next_kernel();
-  GatheredWord<Fixed> sum[7] = {0, 0, 0, 0, 0, 0, 0};
-  bool range = false;
-  while (e < end) {
-    gather_pair<Fixed>(code, R, g, pv, sum, range);
-    e += kWarpSize;
-    if (e < end) {
-      code = g.entry[e];
-      R = p.rot[pv.ij[code >> 1].x];
-    }
-  }
-#pragma unroll
-  for (int c = 0; c < 7; ++c)
-#pragma unroll
-    for (int o = kWarpSize / 2; o > 0; o >>= 1) sum[c] += warp_shfl_xor(sum[c], o);
-  range = warp_any(range);
-  double moved = 0;
-  if (warp < p.n) {
-    if (lane == 0) {
-      if (Fixed && range) st->out_of_range = 1;
-      finish_platelet<Fixed>(warp, p, t, acc, true, dyn, true, st, sum);
-      if (KickDrift) moved = rigid_kick_drift_platelet(warp, p, t, dyn, st);
-    }
-  } else {
-    const int k = (warp - p.n) * kWarpSize + lane;
+  const int first_platelet = static_cast<int>(blockIdx.x) * kGatherPlatelets;
+  if (first_platelet >= p.n) {  // the wall values' block (block-uniform)
+    wait_for_prior_kernel();
+    allow_next_kernel();
+    const int k = static_cast<int>(threadIdx.x);
     if (k < n_walls * kWallStride) finish_wall_value<Fixed>(k, acc, wall_now, wall_sum, true, true);
     if (k == 0) {
       if (Fixed && acc.counters[3]) st->out_of_range = 1;
       if (KickDrift) move_platens(walls, dyn, acc);
     }
+    return;
   }
-  if (KickDrift) {  // the block's largest displacement: one atomic a block, not one a platelet
-    constexpr int kWarps = kGatherThreads / kWarpSize;
-    __shared__ double block_moved[kWarps];
-    if (lane == 0) block_moved[threadIdx.x / kWarpSize] = moved;
-    __syncthreads();
-    if (threadIdx.x < kWarpSize) record_centre_bound(threadIdx.x < kWarps ? block_moved[threadIdx.x] : 0.0, half_skin, st);
+  __shared__ GatheredWord<Fixed> sums[kGatherPlatelets][7];
+  for (int c = static_cast<int>(threadIdx.x); c < kGatherPlatelets * 7; c += kGatherThreads) (&sums[0][0])[c] = 0;
+  // Before the wait: the first round of entries and their pairs, which no kernel of a batch writes. The rotations of
+  // the pairs' first platelets come from the pose blocks' copy (g.rot), not p.rot: this kernel's own kick + drift
+  // overwrites p.rot while other blocks still gather.
+  const int end = g.offset[min(first_platelet + kGatherPlatelets, p.n)];
+  int e = g.offset[first_platelet] + static_cast<int>(threadIdx.x);
+  int code = 0;
+  int2 ij = make_int2(0, 0);
+  if (e < end) {
+    code = g.entry[e];
+    ij = pv.ij[code >> 1];
   }
+  __syncthreads();  // the sums cleared
+  wait_for_prior_kernel();  // the rows' pair sums and poses, the wall items' sums, the rotations' copy
+  allow_next_kernel();
+  bool range = false;
+  while (e < end) {
+    const int platelet = (code & 1) ? ij.y : ij.x;
+    gather_pair<Fixed>(code, g.rot[ij.x], g, pv, sums[platelet - first_platelet], range);
+    e += kGatherThreads;
+    if (e < end) {
+      code = g.entry[e];
+      ij = pv.ij[code >> 1];
+    }
+  }
+  if (Fixed && range) st->out_of_range = 1;
+  __syncthreads();  // the sums complete
+  if (threadIdx.x >= kWarpSize) return;
+  const int i = first_platelet + static_cast<int>(threadIdx.x);
+  double moved = 0;
+  if (i < p.n) {
+    finish_platelet<Fixed>(i, p, t, acc, true, dyn, true, st, sums[threadIdx.x]);
+    if (KickDrift) moved = rigid_kick_drift_platelet(i, p, t, dyn, st);
+  }
+  if (KickDrift) record_centre_bound(moved, half_skin, st);
 }
 
 __global__ void k_rigid_pose(RigidPairsView pv, PlateletsView p, double radius, double skin, double inner_skin,
                              RigidStatus* st) {
   pose_thread(pv, p, radius, skin, inner_skin, st);
+}
+
+// The drifted platelets' rotations copied by the pose blocks' threads (backend.cuda.scatter = "finish": PlatePairsView).
+__device__ __forceinline__ void copy_rotations(const PlateletsView& p, Mat3* to, int pose_blocks) {
+  for (int i = static_cast<int>(blockIdx.x * blockDim.x + threadIdx.x); i < p.n; i += pose_blocks * kWallThreads)
+    to[i] = p.rot[i];
 }
 
 // The fused step's pose kernel: the relative poses (the first pose_blocks blocks) beside the wall items (one
@@ -350,11 +355,13 @@ __global__ void __launch_bounds__(kWallThreads, 3) k_rigid_pose_walls(RigidPairs
                                                                    double skin, double inner_skin, RigidStatus* st,
                                                                    int pose_blocks,
                                                                    const int2* items, TemplateView t,
-                                                                   const WallsView* walls, LawTable law, AccView acc) {
+                                                                   const WallsView* walls, LawTable law, AccView acc,
+                                                                   Mat3* rot_copy) {
   wait_for_prior_kernel();  // the drifted platelets and platens
   allow_next_kernel();
   if (static_cast<int>(blockIdx.x) < pose_blocks) {
     pose_thread(pv, p, radius, skin, inner_skin, st);
+    if (rot_copy) copy_rotations(p, rot_copy, pose_blocks);
     return;
   }
   wall_item_forces<Fixed, false>(static_cast<int>(blockIdx.x) - pose_blocks, items, p, t, walls, law, acc);
@@ -429,6 +436,7 @@ __global__ void __launch_bounds__(256, Loop == kLoopPrefetch ? 2 : 4) k_rigid_ro
     wait_for_prior_kernel();  // the drifted platelets
     allow_next_kernel();
     pose_thread<false>(pv, p, poses.radius, poses.skin, poses.inner_skin, poses.st);
+    if (poses.rot_copy) copy_rotations(p, poses.rot_copy, pose_blocks);
     return;
   }
   const int block = static_cast<int>(blockIdx.x) - pose_blocks;
@@ -894,22 +902,22 @@ void launch_rigid_gather_finish(const PlatePairsView& g, const RigidPairsView& p
                                 const TemplateView& t, const AccView& acc, int n_walls, bool fixed, bool kick_drift,
                                 const Dynamics& dyn, double half_skin, double* wall_now, double* wall_sum,
                                 WallsView* walls, RigidStatus* st, cudaStream_t s, bool overlap) {
-  const long long warps = p.n + (std::max(1, n_walls * kWallStride) + kWarpSize - 1) / kWarpSize;
+  static_assert(kGatherThreads >= kMaxWalls * kWallStride, "the wall values' block has a thread for each");
   auto* kernel = fixed ? (kick_drift ? k_rigid_gather_finish<true, true> : k_rigid_gather_finish<true, false>)
                        : (kick_drift ? k_rigid_gather_finish<false, true> : k_rigid_gather_finish<false, false>);
-  launch_maybe_overlapped(overlap, kernel, blocks(warps * kWarpSize, kGatherThreads), kGatherThreads, s, g, pv, p, t,
-                          acc, n_walls, dyn, half_skin, wall_now, wall_sum, walls, st);
+  launch_maybe_overlapped(overlap, kernel, blocks(p.n, kGatherPlatelets) + 1, kGatherThreads, s, g, pv, p, t, acc,
+                          n_walls, dyn, half_skin, wall_now, wall_sum, walls, st);
   CLAYDEM_CUDA_LAUNCH("k_rigid_gather_finish");
 }
 
 void launch_rigid_pose_walls(const RigidPairsView& pv, const PlateletsView& p, double radius, double skin,
                              RigidStatus* st, const int2* items, int n_items, const TemplateView& t,
                              const WallsView* walls, const LawTable& law, const AccView& acc, bool fixed,
-                             cudaStream_t s, double inner_skin, bool overlap) {
+                             cudaStream_t s, double inner_skin, bool overlap, Mat3* rot_copy) {
   const int pose_blocks = blocks(pv.n, kWallThreads), nb = pose_blocks + n_items;
   if (nb == 0) return;
   launch_maybe_overlapped(overlap, fixed ? k_rigid_pose_walls<true> : k_rigid_pose_walls<false>, nb, kWallThreads, s, pv,
-                          p, radius, skin, inner_skin, st, pose_blocks, items, t, walls, law, acc);
+                          p, radius, skin, inner_skin, st, pose_blocks, items, t, walls, law, acc, rot_copy);
   CLAYDEM_CUDA_LAUNCH("k_rigid_pose_walls");
 }
 
