@@ -230,20 +230,22 @@ __global__ void k_rigid_finish_kick_drift(PlateletsView p, TemplateView t, AccVi
 // --- the finish that gathers the pair sums (backend.cuda.scatter = "finish") -------------------------------------
 
 // A block finishes kGatherPlatelets platelets: its threads take their pairs' entries (one round for up to
-// kGatherThreads of them) and add each entry's values into the platelet's sums in shared memory, then the first warp
-// finishes the platelets, one a lane, as k_rigid_finish_kick_drift's threads do. (One warp a platelet with lane 0
-// finishing, measured first: reduced D's loading 16.5 % less GPU time a batch than the scatter kernel, but the dilute
-// bench 0.0238 -> 0.0329 ms, a lone lane's finish costing a whole warp's issue for each of 3628 platelets; H200.)
+// kGatherThreads of them), the lanes of a warp holding one platelet's entries add them (peer_reduce: a platelet's
+// entries are contiguous, so a warp holds a few platelets) and each group's leader adds them into the platelet's
+// sums in shared memory (integer sums are order-free); then the first warp finishes the platelets, one a lane, as
+// k_rigid_finish_kick_drift's threads do. Measured first on an H200 (session 23): one warp a platelet whose lane 0
+// finished it made the dilute bench 0.0238 -> 0.0329 ms (a lone lane's finish costs a whole warp's issue, for each of
+// 3628 platelets); one shared-memory atomic an entry saved reduced D's loading nothing (0.630 against 0.635 ms of GPU
+// time a batch).
 constexpr int kGatherPlatelets = kWarpSize;
 constexpr int kGatherThreads = 512;
 
 // Platelet entry `code` (pair k = code / 2, the platelet its first when code is even): the scatter's world-frame
-// values of the pair for that platelet, from the same expressions, so the same integers in fixed mode, added into
-// its sums (shared memory: integer sums are order-free); range as the scatter sets out_of_range. The first platelet's
-// thread clears the pair in the other buffer.
+// values of the pair for that platelet, from the same expressions, so the same integers in fixed mode, added to the
+// lane's sums; range as the scatter sets out_of_range. The first platelet's lane clears the pair in the other buffer.
 template <bool Fixed>
-__device__ __forceinline__ void gather_pair(int code, const Mat3& Ri, const PlatePairsView& g,
-                                            const RigidPairsView& pv, GatheredWord<Fixed>* slot, bool& range) {
+__device__ __forceinline__ void gather_pair(int code, const Mat3& Ri, const PlatePairsView& g, const RigidPairsView& pv,
+                                            GatheredWord<Fixed> (&sum)[7], bool& range) {
   const int k = code >> 1;
   const bool first = (code & 1) == 0;
   double s[7];
@@ -268,10 +270,10 @@ __device__ __forceinline__ void gather_pair(int code, const Mat3& Ri, const Plat
     range |= s[6] < 0;
     for (int c = 0; c < 7; ++c) {
       range |= !(fabs(v[c]) < kFixedLimit);
-      atomicAdd(reinterpret_cast<unsigned long long*>(slot + c), static_cast<unsigned long long>(to_fixed(v[c])));
+      sum[c] += static_cast<GatheredWord<Fixed>>(static_cast<unsigned long long>(to_fixed(v[c])));
     }
   } else {
-    for (int c = 0; c < 7; ++c) atomicAdd(reinterpret_cast<double*>(slot + c), v[c]);
+    for (int c = 0; c < 7; ++c) sum[c] += static_cast<GatheredWord<Fixed>>(v[c]);
   }
 }
 
@@ -303,8 +305,8 @@ __global__ void __launch_bounds__(kGatherThreads) k_rigid_gather_finish(PlatePai
   // Before the wait: the first round of entries and their pairs, which no kernel of a batch writes. The rotations of
   // the pairs' first platelets come from the pose blocks' copy (g.rot), not p.rot: this kernel's own kick + drift
   // overwrites p.rot while other blocks still gather.
-  const int end = g.offset[min(first_platelet + kGatherPlatelets, p.n)];
-  int e = g.offset[first_platelet] + static_cast<int>(threadIdx.x);
+  const int begin = g.offset[first_platelet], end = g.offset[min(first_platelet + kGatherPlatelets, p.n)];
+  int e = begin + static_cast<int>(threadIdx.x);
   int code = 0;
   int2 ij = make_int2(0, 0);
   if (e < end) {
@@ -315,9 +317,18 @@ __global__ void __launch_bounds__(kGatherThreads) k_rigid_gather_finish(PlatePai
   wait_for_prior_kernel();  // the rows' pair sums and poses, the wall items' sums, the rotations' copy
   allow_next_kernel();
   bool range = false;
-  while (e < end) {
-    const int platelet = (code & 1) ? ij.y : ij.x;
-    gather_pair<Fixed>(code, g.rot[ij.x], g, pv, sums[platelet - first_platelet], range);
+  for (int round = begin; round < end; round += kGatherThreads) {  // block-uniform: every lane reaches peer_reduce
+    GatheredWord<Fixed> v[7] = {0, 0, 0, 0, 0, 0, 0};
+    int key = -1;
+    if (e < end) {
+      key = ((code & 1) ? ij.y : ij.x) - first_platelet;
+      gather_pair<Fixed>(code, g.rot[ij.x], g, pv, v, range);
+    }
+    bool leader;
+    peer_reduce(key, v, leader);
+    if (leader && key >= 0)
+      for (int c = 0; c < 7; ++c)
+        if (v[c] != 0) atomicAdd(&sums[key][c], v[c]);
     e += kGatherThreads;
     if (e < end) {
       code = g.entry[e];
