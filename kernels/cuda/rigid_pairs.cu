@@ -435,8 +435,9 @@ constexpr int kLoopPlain = 0, kLoopPrefetch = 1, kLoopChunks = 2;
 // or two pairs, so its loads are broadcasts), and the pairs' motion bounds (with the pose stored for the scatter)
 // are the first pose_blocks blocks, beside the rows; the scatter clears the pair accumulators after reading them.
 // Block order: poses, rows, walls. The Walls instances are held to 3 blocks an SM (80 registers) instead of 4 (64):
-// at 64 they spilled 144-272 bytes a thread (ptxas), and at 3 reduced D's loading ran 3.1-3.4 % more steps a second
-// (the scatter kernel's step, session 23: H200 call 3, H100 call 4).
+// at 64 they spilled 144-272 bytes a thread (ptxas; at 80, 36-56). At 3, reduced D's loading ran 3.1-3.4 % more steps a
+// second with the scatter kernel (session 23: H200 call 3, H100 call 4) and 4.9 % more with the gathered finish, and
+// reduced B's settle took 64.1 s against 69.3 (H100, call 5; bench/NOTES.md, session 23).
 template <bool Fixed, bool Energy, int Law, int Loop, bool Walls, bool OwnPose>
 __global__ void __launch_bounds__(256, Loop == kLoopPrefetch ? 2 : (Walls ? 3 : 4)) k_rigid_rows(RigidRowsView rv, RigidPairsView pv,
                                                                    PlateletsView p, TemplateView t, LawTable law,
