@@ -40,8 +40,8 @@ const std::map<std::string, Preset>& presets() {
       // settle) with the reference's tolerances (measured: case B seed 11 settles after 78 us instead of 60,
       // e 10.604 against 10.607). Loading: the previous candidate's values; measured to give the quick loading's e
       // within one sample's spread (session 15), and an e at 12.8 kPa within the reference loading's spread over its
-      // perturbed runs for CI B (two runs) and CI A (three; production's mean of seven 8.5 % above theirs), not within
-      // 2 % of the reference's mean (sessions 16-22; docs/speed-accuracy.md, "The reference loading").
+      // perturbed runs for CI B (two runs) and CI A (four; production's mean of seven 3.9 % above theirs), not within
+      // 2 % of the reference's mean (sessions 16-23; docs/speed-accuracy.md, "The reference loading").
       {"production",
        {{{"gravity_factor", 4000.0}, {"density_scale", 1.0}},
         {{"settle", {{"dt_scale", 8.0}, {"scale_factor", 0.95}, {"scale_interval", 0.04}, {"local_damping", 0.0},
