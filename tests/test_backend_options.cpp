@@ -131,6 +131,25 @@ TEST(BackendOptions, EnvironmentOverridesAreRecordedInTheResolvedCase) {
   EXPECT_THAT(message_of(two_platelet_case("")), AllOf(HasSubstr("CLAYDEM_GPU_PRUNE"), HasSubstr("1, 0"), HasSubstr("'off'")));
 }
 
+// backend.cuda.scatter (the fused step's pair sums gathered by the finish, or a scatter kernel): its variable
+// overrides the case's key and is recorded; a bad value in either names the allowed ones.
+TEST(BackendOptions, ScatterFormIsACaseKeyAndAnOverride) {
+  {
+    EnvVar scatter("CLAYDEM_GPU_SCATTER", "kernel");
+    const Case c = read_case_string(two_platelet_case("[backend.cuda]\nscatter = \"finish\"\n"), "case.toml");
+    EXPECT_EQ(c.backend.mode("cuda", "scatter", "?"), "kernel");
+    EXPECT_THAT(c.resolved_toml, HasSubstr("CLAYDEM_GPU_SCATTER=kernel -> backend.cuda.scatter"));
+  }
+  {
+    EnvVar bad("CLAYDEM_GPU_SCATTER", "gather");
+    EXPECT_THAT(message_of(two_platelet_case("")),
+                AllOf(HasSubstr("CLAYDEM_GPU_SCATTER"), HasSubstr("finish, kernel"), HasSubstr("'gather'")));
+  }
+  EXPECT_THAT(message_of(two_platelet_case("[backend.cuda]\nscatter = \"atomic\"\n")),
+              AllOf(HasSubstr("case.toml"), HasSubstr("backend.cuda.scatter"), HasSubstr("\"finish\", \"kernel\""),
+                    HasSubstr("atomic")));
+}
+
 TEST(BackendOptions, RegistryListsBackendsAndWhatTheySupport) {
   EXPECT_EQ(backend_names(), (std::vector<std::string>{"auto", "cpu", "cuda"}));
   const BackendEntry* cpu = find_backend("cpu");
