@@ -83,10 +83,10 @@ AROUND_QUICK_VARIANTS = {
 CUDA_ENV_VARIANTS = {"mixed precision": {"CLAYDEM_GPU_PRECISION": "mixed"}}
 
 NOT_IN_STUDY = {
-    "platelet template resolution": "needs a coarser template recalibrated to the same platelet-level targets; "
-                                    "no such template exists yet",
-    "energy drift": "a run writes kinetic energy only (series.csv), not the potential energy, so the drift of "
-                    "the total cannot be read from its outputs",
+    "platelet template resolution": "measured apart: coarser templates of 367 and 241 spheres recalibrated to the "
+                                    "platelet-level targets (section \"The template's resolution\", session 15)",
+    "energy drift": "a run writes kinetic energy only (series.csv), not the potential energy; measured apart by "
+                    "bench/bench_energy_drift (section \"The step's energy error\", session 15)",
 }
 
 
