@@ -60,7 +60,7 @@ const std::vector<BackendEntry>& backend_registry() {
         {"skin_limit", {"8", "16", "32"},
          "rigid path: the adapted skin's upper limit, as a multiple of neighbours.skin; forces do not depend on it"},
         {"step", {"fused", "split"},
-         "rigid path: a step as four kernels (fused: poses, rows with the walls, scatter, finish with the next kick + "
+         "rigid path: a step as two to four kernels (fused: poses, rows with the walls, scatter, finish with the next kick + "
          "drift) or six (split); bitwise the same trajectory in fixed mode"},
         {"row_order", {"count", "a"},
          "rigid path: each pair's rows by descending partner count (count: a warp's rows of like length) or in "

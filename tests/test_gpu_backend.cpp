@@ -692,7 +692,7 @@ TEST(GPUBackend, WallsGravityDampingTrajectoryMatchesCpu) {
       EXPECT_NEAR(rg.wall_normal_mean[w], rc.wall_normal_mean[w], 1e-8 * std::fabs(rc.wall_normal_mean[w]) + 1e-9) << w;
   }
 }
-// The fused step (four kernels a step: poses, rows with the wall items, scatter, finish with the next step's kick
+// The fused step (up to four kernels a step: poses, rows with the wall items, scatter, finish with the next step's kick
 // + drift; by default no scatter kernel, its values gathered by the finish) runs the split step's parts on the same
 // values: in fixed mode the trajectory must be the split one bit
 // for bit, through walls, gravity, damping, a moving platen, rebuilds and batches of every length (1 to 32 steps,

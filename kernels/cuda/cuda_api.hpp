@@ -47,8 +47,9 @@ struct CudaOptions {
   bool skin_grows_on_rebuild_share = true;
   // The adapted skin's upper limit as a multiple of the case's (backend.cuda.skin_limit = "8" | "16" | "32").
   double skin_limit_factor = 8;
-  // Rigid path: a step as four kernels (backend.cuda.step = "fused": poses, rows with the wall items, scatter, and
-  // the finish with the next step's kick + drift) or six (split: one per part). The same parts on the same values:
+  // Rigid path: a step as two to four kernels (backend.cuda.step = "fused": poses, rows with the wall items, scatter,
+  // and the finish with the next step's kick + drift; poses_in_rows and scatter_in_finish below take the first and
+  // the third into their neighbours) or six (split: one per part). The same parts on the same values:
   // bitwise the same trajectory in fixed mode.
   bool fused_step = true;
   // Rigid path: within each platelet pair, its rows by descending partner count (backend.cuda.row_order =

@@ -1036,7 +1036,8 @@ void CudaBackend::evaluate_rigid(bool energy) {
 // parts in four kernels a step, poses, rows + walls (walls_in_rows(); else poses + walls, rows), scatter, and
 // finish + the next step's kick + drift (one kick + drift before the first step, one finish after the last): a
 // reduced step is six small kernels in series, each mostly latency. poses_in_rows(): three, the poses' bounds as
-// blocks of the rows kernel, whose rows form their pair's pose.
+// blocks of the rows kernel, whose rows form their pair's pose. scatter_in_finish (an even m): no scatter kernel,
+// the finish gathers the pair sums (below).
 void CudaBackend::enqueue_rigid_steps(int m, const Dynamics& dyn) {
   const PlateletsView pv = plate_view();
   const TemplateView tv = tmpl_view();

@@ -14,6 +14,8 @@
 //   to fixed point (fixed mode) and the lanes of a warp that share a pair reduce before one atomic per value
 //   into the pair's accumulator → scatter: one thread per pair turns the pair sums into world-frame force and
 //   torques on both platelets (torque on j from the exact identity of rigid_pairs.hpp) → walls → finish + kick.
+//   backend.cuda.scatter = "finish" (the fused step's default): no scatter kernel; the finish kernel's blocks form the
+//   same per-pair values for each of their platelets and add them (k_rigid_gather_finish).
 //   Fixed mode: every row sum is an integer, every pair sum an integer sum, every platelet sum an integer sum
 //   of deterministic per-pair values: bitwise independent of row order, pair order and atomic order.
 // validity: the kernels record the largest relative-motion bound over pairs and the largest centre
