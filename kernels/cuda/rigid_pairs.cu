@@ -229,6 +229,19 @@ __global__ void k_rigid_finish_kick_drift(PlateletsView p, TemplateView t, AccVi
   record_centre_bound(moved, half_skin, st);
 }
 
+// Pair k's sums as the rows kernel left them (fixed-point integers or doubles), as doubles: read by the scatter kernel
+// and by the gathering finish alike.
+template <bool Fixed>
+__device__ __forceinline__ void load_pair_sums(const void* acc, int k, double (&s)[7]) {
+  if (Fixed) {
+    const long long* a = static_cast<const long long*>(acc) + static_cast<size_t>(k) * kPairStride;
+    for (int c = 0; c < 7; ++c) s[c] = a[c] * kFixedInv;
+  } else {
+    const double* a = static_cast<const double*>(acc) + static_cast<size_t>(k) * kPairStride;
+    for (int c = 0; c < 7; ++c) s[c] = a[c];
+  }
+}
+
 // --- the finish that gathers the pair sums (backend.cuda.scatter = "finish") -------------------------------------
 
 // A block finishes kGatherPlatelets platelets: its threads take their pairs' entries (one round for up to
@@ -251,13 +264,7 @@ __device__ __forceinline__ void gather_pair(int code, const Mat3& Ri, const Plat
   const int k = code >> 1;
   const bool first = (code & 1) == 0;
   double s[7];
-  if (Fixed) {
-    const long long* a = static_cast<const long long*>(g.sums) + static_cast<size_t>(k) * kPairStride;
-    for (int c = 0; c < 7; ++c) s[c] = a[c] * kFixedInv;
-  } else {
-    const double* a = static_cast<const double*>(g.sums) + static_cast<size_t>(k) * kPairStride;
-    for (int c = 0; c < 7; ++c) s[c] = a[c];
-  }
+  load_pair_sums<Fixed>(g.sums, k, s);
   if (first) {
     unsigned long long* z = static_cast<unsigned long long*>(g.clear) + static_cast<size_t>(k) * kPairStride;
 #pragma unroll
@@ -686,13 +693,7 @@ __global__ void k_rigid_scatter(RigidPairsView pv, PlateletsView p, AccView acc,
   const int k = blockIdx.x * blockDim.x + threadIdx.x;
   if (k >= pv.n) return;
   double s[7];
-  if (Fixed) {
-    const long long* a = static_cast<const long long*>(pv.acc) + static_cast<size_t>(k) * kPairStride;
-    for (int c = 0; c < 7; ++c) s[c] = a[c] * kFixedInv;
-  } else {
-    const double* a = static_cast<const double*>(pv.acc) + static_cast<size_t>(k) * kPairStride;
-    for (int c = 0; c < 7; ++c) s[c] = a[c];
-  }
+  load_pair_sums<Fixed>(pv.acc, k, s);
   if (Clear) {  // the next step's (poses in the rows kernel: no pose kernel clears them)
     unsigned long long* a = static_cast<unsigned long long*>(pv.acc) + static_cast<size_t>(k) * kPairStride;
 #pragma unroll
