@@ -34,9 +34,10 @@ struct RigidPairsView {
 // backend.cuda.scatter = "finish": each platelet's pairs, so that the finish kernel gathers the pair sums instead of
 // a scatter kernel adding them with atomics. Platelet i's entries are entry[offset[i] .. offset[i + 1]), each 2k
 // when i is pair k's first platelet and 2k + 1 when its second, in ascending k (built on the host at a rebuild).
-// The pair sums alternate between two buffers step by step (the rows kernel of step s adds into buffer s % 2): a
-// pair is read by both its platelets' warps, so it cannot be cleared by either in the step that reads it; the first
-// platelet's warp clears it in the other buffer, which the step before read and the next step adds into.
+// Only pairs with rows are listed (a pair without rows has no sums). The pair sums alternate between two buffers
+// step by step within a batch (step s of it adds into buffer s % 2): a pair is read by its two platelets' entries,
+// possibly in two blocks, so neither can clear it in the step that reads it; the first platelet's entry clears it in
+// the other buffer, which the step before read and the next step adds into.
 struct PlatePairsView {
   const int* offset = nullptr;  // n + 1
   const int* entry = nullptr;

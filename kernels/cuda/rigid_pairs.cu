@@ -242,6 +242,21 @@ __device__ __forceinline__ void load_pair_sums(const void* acc, int k, double (&
   }
 }
 
+// Pair sums s (force and torque about i's centre in i's frame, contact sum) as world-frame values for the pair's
+// first platelet i (first) or its second platelet j: minus the force, and the torque about j's centre from the exact
+// identity of rigid_pairs.hpp with the pair's relative translation (pose, read only for j). The scatter kernel forms
+// both platelets' values here, the gathering finish its platelet's.
+__device__ __forceinline__ void platelet_pair_values(const double (&s)[7], const Mat3& Ri, bool first,
+                                                     const RelPose* pose, double (&v)[7]) {
+  const Vec3 F{s[0], s[1], s[2]}, tau{s[3], s[4], s[5]};
+  const Vec3 Fw = Ri * F;
+  const Vec3 tq = first ? Ri * tau : Ri * partner_torque(tau, F, pose->t);
+  v[0] = first ? Fw.x : -Fw.x;
+  v[1] = first ? Fw.y : -Fw.y;
+  v[2] = first ? Fw.z : -Fw.z;
+  v[3] = tq.x; v[4] = tq.y; v[5] = tq.z; v[6] = s[6];
+}
+
 // --- the finish that gathers the pair sums (backend.cuda.scatter = "finish") -------------------------------------
 
 // A block finishes kGatherPlatelets platelets: its threads take their pairs' entries (one round for up to
@@ -271,10 +286,8 @@ __device__ __forceinline__ void gather_pair(int code, const Mat3& Ri, const Plat
     for (int c = 0; c < kPairStride; ++c) z[c] = 0;
   }
   if (s[6] == 0.0) return;  // no sphere pair of this platelet pair within the cutoff
-  const Vec3 F{s[0], s[1], s[2]}, tau{s[3], s[4], s[5]};
-  const Vec3 Fw = Ri * F;
-  const Vec3 tq = first ? Ri * tau : Ri * partner_torque(tau, F, pv.pose[k].t);
-  const double v[7] = {first ? Fw.x : -Fw.x, first ? Fw.y : -Fw.y, first ? Fw.z : -Fw.z, tq.x, tq.y, tq.z, s[6]};
+  double v[7];
+  platelet_pair_values(s, Ri, first, pv.pose + k, v);
   if (Fixed) {
     range |= s[6] < 0;
     for (int c = 0; c < 7; ++c) {
@@ -702,10 +715,9 @@ __global__ void k_rigid_scatter(RigidPairsView pv, PlateletsView p, AccView acc,
   if (s[6] == 0.0) return;  // no sphere pair of this platelet pair within the cutoff
   const int2 ij = pv.ij[k];
   const Mat3 Ri = p.rot[ij.x];
-  const Vec3 F{s[0], s[1], s[2]}, tau{s[3], s[4], s[5]};
-  const Vec3 Fw = Ri * F, ti = Ri * tau, tj = Ri * partner_torque(tau, F, pv.pose[k].t);
-  const double vi[7] = {Fw.x, Fw.y, Fw.z, ti.x, ti.y, ti.z, s[6]};
-  const double vj[7] = {-Fw.x, -Fw.y, -Fw.z, tj.x, tj.y, tj.z, s[6]};
+  double vi[7], vj[7];
+  platelet_pair_values(s, Ri, true, pv.pose + k, vi);
+  platelet_pair_values(s, Ri, false, pv.pose + k, vj);
   if (Fixed) {
     unsigned long long* ai = static_cast<unsigned long long*>(acc.plate) + static_cast<size_t>(ij.x) * kAccStride;
     unsigned long long* aj = static_cast<unsigned long long*>(acc.plate) + static_cast<size_t>(ij.y) * kAccStride;

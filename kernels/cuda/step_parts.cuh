@@ -14,12 +14,12 @@ namespace claydem::cuda {
 
 // --- finish: accumulators -> forces, torques, wall values; the second half kick ---------------------------------
 
-// The sums a platelet's warp gathers from its pairs (backend.cuda.scatter = "finish"): integers in fixed mode,
+// The sums the finish kernel's block gathers for a platelet from its pairs (backend.cuda.scatter = "finish"): integers in fixed mode,
 // which add to the accumulator's integer as the scatter's atomics would (modulo 2^64), else doubles.
 template <bool Fixed>
 using GatheredWord = typename std::conditional<Fixed, unsigned long long, double>::type;
 
-// Platelet i's accumulated sums (plus `gathered`, the pair sums its warp gathered, when not null) as its force,
+// Platelet i's accumulated sums (plus `gathered`, the pair sums its block gathered, when not null) as its force,
 // torque and contact sum (cleared when clear), then (do_kick) the kick of dt/2.
 template <bool Fixed>
 __device__ __forceinline__ void finish_platelet(int i, const PlateletsView& p, const TemplateView& t, const AccView& acc,
