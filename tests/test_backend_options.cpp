@@ -150,6 +150,25 @@ TEST(BackendOptions, ScatterFormIsACaseKeyAndAnOverride) {
                     HasSubstr("atomic")));
 }
 
+// backend.cuda.pair_skin (the platelet-pair list's skin as a multiple of the rows'): a case key with its override;
+// a value outside 1, 2, 4, 8 names the key and the allowed values.
+TEST(BackendOptions, PairSkinIsACaseKeyAndAnOverride) {
+  {
+    EnvVar pair_skin("CLAYDEM_GPU_PAIR_SKIN", "1");
+    const Case c = read_case_string(two_platelet_case("[backend.cuda]\npair_skin = \"4\"\n"), "case.toml");
+    EXPECT_EQ(c.backend.mode("cuda", "pair_skin", "?"), "1");
+    EXPECT_THAT(c.resolved_toml, HasSubstr("CLAYDEM_GPU_PAIR_SKIN=1 -> backend.cuda.pair_skin"));
+  }
+  {
+    EnvVar bad("CLAYDEM_GPU_PAIR_SKIN", "3");
+    EXPECT_THAT(message_of(two_platelet_case("")),
+                AllOf(HasSubstr("CLAYDEM_GPU_PAIR_SKIN"), HasSubstr("1, 2, 4, 8"), HasSubstr("'3'")));
+  }
+  EXPECT_THAT(message_of(two_platelet_case("[backend.cuda]\npair_skin = \"16\"\n")),
+              AllOf(HasSubstr("case.toml"), HasSubstr("backend.cuda.pair_skin"), HasSubstr("\"1\", \"2\", \"4\", \"8\""),
+                    HasSubstr("16")));
+}
+
 TEST(BackendOptions, RegistryListsBackendsAndWhatTheySupport) {
   EXPECT_EQ(backend_names(), (std::vector<std::string>{"auto", "cpu", "cuda"}));
   const BackendEntry* cpu = find_backend("cpu");
@@ -164,6 +183,7 @@ TEST(BackendOptions, RegistryListsBackendsAndWhatTheySupport) {
   EXPECT_EQ(cuda->allowed("walls"), (std::vector<std::string>{"rows", "pose"}));
   EXPECT_EQ(cuda->allowed("poses"), (std::vector<std::string>{"auto", "kernel", "rows"}));
   EXPECT_EQ(cuda->allowed("scatter"), (std::vector<std::string>{"finish", "kernel"}));
+  EXPECT_EQ(cuda->allowed("pair_skin"), (std::vector<std::string>{"1", "2", "4", "8"}));
   EXPECT_TRUE(cuda->allowed("simd").empty());
   EXPECT_EQ(find_backend("opencl"), nullptr);
   BackendOptions o;

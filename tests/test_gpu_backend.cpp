@@ -775,6 +775,63 @@ TEST(GPUBackend, FusedStepIsTheSplitStep) {
   EXPECT_GT(rep[kSplit].wall_pairs, 1000);
 }
 
+// backend.cuda.pair_skin: the platelet-pair list and the wall items at a multiple of the rows' skin. The pair list
+// lasts while the centres move less than half the pair skin, the rows while each pair's relative motion is within
+// the rows' skin. Dense stacks drifting together at 3 um/us (their own velocities 0.1 um/us): at factor 1 the
+// centres force a rebuild every few batches, at 4 the pair list outlasts them. In fixed mode the trajectory must
+// be factor 1's bit for bit, periodic and walled (platens, cylinder, a moving top): a pair or wall item missed by the
+// wider list's bounds, or a row list kept too long, would change it.
+TEST(GPUBackend, PairSkinChangesNoTrajectory) {
+  CLAYDEM_NEED_GPU();
+#ifdef CLAYDEM_HAVE_CUDA
+  Config drifting = make_dense(120, 10, true);
+  for (Vec3& v : drifting.scene.state.vel) v += Vec3{1.8, -1.2, 2.1};  // |drift| 3.0 um/us
+  Dynamics dyn;
+  dyn.dt = estimate_time_step(drifting.c, drifting.t, drifting.law).dt;
+  const WalledSample w = walled_sample();
+  const double factors[3] = {1, 2, 4};
+  for (int sample = 0; sample < 2; ++sample) {
+    const Config& k = sample == 0 ? drifting : w.k;
+    const Dynamics& d = sample == 0 ? dyn : w.dyn;
+    PlateletState out[3];
+    std::vector<Wall> walls[3];
+    StepReport rep[3];
+    cuda::CudaStats st[3];
+    for (int v = 0; v < 3; ++v) {
+      cuda::CudaOptions o;
+      o.adaptive_skin = false;  // the case's skin throughout: the rebuild counts are then the bounds' alone
+      o.pair_skin_factor = factors[v];
+      auto g = cuda::make_cuda_backend(o);
+      g->initialize(setup_of(k), k.scene.state);
+      for (int n : {250, 250, 500}) g->advance(n, d);
+      g->download(out[v]);
+      walls[v] = g->walls();
+      rep[v] = g->report();
+      st[v] = cuda::stats(*g);
+    }
+    for (int v = 1; v < 3; ++v) {
+      const int differ = platelets_differing(out[0], out[v]);
+      std::cout << "[gpu pair skin] " << (sample == 0 ? "drifting periodic stacks" : "walled sample")
+                << ", 1000 steps, pair skin x" << factors[v] << " against x1: platelets differing " << differ
+                << ", rebuilds " << st[0].rebuilds << " / " << st[v].rebuilds << ", platelet pairs "
+                << st[0].platelet_pairs << " / " << st[v].platelet_pairs << ", wall pairs " << rep[0].wall_pairs
+                << " / " << rep[v].wall_pairs << "\n";
+      EXPECT_EQ(differ, 0) << factors[v];
+      EXPECT_EQ(rep[0].interacting_pairs, rep[v].interacting_pairs) << factors[v];
+      EXPECT_EQ(rep[0].wall_pairs, rep[v].wall_pairs) << factors[v];
+      EXPECT_EQ(walls[0][walls[0].size() > 1 ? 1 : 0].point.z, walls[v][walls[v].size() > 1 ? 1 : 0].point.z);
+      EXPECT_GE(st[v].platelet_pairs, st[0].platelet_pairs) << "a wider pair list holds at least the same pairs";
+    }
+    if (sample == 0) {
+      EXPECT_GT(st[0].rebuilds, 8) << "the drift should force rebuilds at factor 1";
+      EXPECT_LT(2 * st[2].rebuilds, st[0].rebuilds) << "at factor 4 the pair list should outlast the common drift";
+    } else {
+      EXPECT_GT(rep[0].wall_pairs, 1000);
+    }
+  }
+#endif
+}
+
 // An advance's last batch packs the host mirror with its status read (advance_rigid): the report and the state read
 // from it are those of a mirror packed afterwards with a round trip of its own, to the bit, also when a look-ahead
 // rebuild or prune ran after that batch (in this sample most advances end with one).

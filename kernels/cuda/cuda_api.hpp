@@ -47,6 +47,13 @@ struct CudaOptions {
   bool skin_grows_on_rebuild_share = true;
   // The adapted skin's upper limit as a multiple of the case's (backend.cuda.skin_limit = "8" | "16" | "32").
   double skin_limit_factor = 8;
+  // Rigid path: the platelet-pair list's (and the wall items') skin as a multiple of the rows' skin
+  // (backend.cuda.pair_skin = "1" | "2" | "4" | "8", CLAYDEM_GPU_PAIR_SKIN). The rows stay valid while each pair's
+  // relative motion is within the rows' skin; the pair list while every platelet's centre has moved less than half
+  // the pair skin. Platelets falling together (the settle's drag is uniform, so lone platelets fall alike) move far
+  // and barely relative to each other: at factor 1 the centre bound forces the rebuilds. A wider pair list adds
+  // pairs without rows (a pose and a bound a step each). The forces do not depend on it (fixed mode: bitwise).
+  double pair_skin_factor = 4;
   // Rigid path: a step as two to four kernels (backend.cuda.step = "fused": poses, rows with the wall items, scatter,
   // and the finish with the next step's kick + drift; poses_in_rows and scatter_in_finish below take the first and
   // the third into their neighbours) or six (split: one per part). The same parts on the same values:
@@ -97,7 +104,7 @@ struct CudaOptions {
   int device = 0;
 };
 
-// The case's [backend] keys (backend.cuda.precision, .reduction, .path, .prune, .rows, .skin, .step, .row_order,
+// The case's [backend] keys (backend.cuda.precision, .reduction, .path, .prune, .rows, .skin, .pair_skin, .step, .row_order,
 // .partners, .overlap, .walls, .poses, .scatter, backend.law;
 // defaults for absent keys) as CudaOptions (kernels/cuda/cuda_options.cpp). Throws std::invalid_argument naming
 // the key.
@@ -105,7 +112,7 @@ CudaOptions options_from(const BackendOptions& options);
 
 // For bench/bench_gpu only (claydem run reads these once as case overrides, host/case.cpp): reads
 // CLAYDEM_GPU_PRECISION (double|mixed), CLAYDEM_GPU_REDUCTION (fixed|atomic), CLAYDEM_GPU_PRUNE (1|0),
-// CLAYDEM_GPU_PATH (rigid|sphere), CLAYDEM_GPU_ROWS (prefetch|plain|entries), CLAYDEM_GPU_SKIN (adapt|cost|case) and
+// CLAYDEM_GPU_PATH (rigid|sphere), CLAYDEM_GPU_ROWS (prefetch|plain|entries), CLAYDEM_GPU_SKIN (adapt|cost|case), CLAYDEM_GPU_PAIR_SKIN (1|2|4|8) and
 // CLAYDEM_GPU_STEP (fused|split), CLAYDEM_GPU_ROW_ORDER (count|a), CLAYDEM_GPU_PARTNERS (columns|chunks),
 // CLAYDEM_GPU_OVERLAP (1|0), CLAYDEM_GPU_WALLS (rows|pose), CLAYDEM_GPU_POSES (auto|kernel|rows), CLAYDEM_GPU_SCATTER (finish|kernel), CLAYDEM_GPU_INNER_SKIN (the rigid path's inner
 // skin as a fraction of the skin, bench_gpu only);

@@ -339,16 +339,22 @@ class CudaBackend final : public Backend {
   void set_rigid_skin(double s);
   double rigid_skin_limit() const;
   double skin() const { return rigid_ ? rigid_skin_ : setup_.neighbours.skin; }
+  // The platelet-pair list's and the wall items' skin (CudaOptions::pair_skin_factor; the rows keep skin()): the
+  // list lasts while every centre has moved less than half of it, within the periodic key's reach.
+  double pair_skin() const {
+    if (!rigid_) return setup_.neighbours.skin;
+    return std::max(rigid_skin_, std::min(opt_.pair_skin_factor * rigid_skin_, max_rigid_skin_));
+  }
   long long replays_ = 0, batches_ = 0;
   // Host wall-time ledger (time_ledger()): seconds and counts per category since creation.
   struct Ledger {
     double advance = 0, batches = 0, replay = 0, rebuild = 0, capture = 0, report = 0, transfer = 0, scale = 0,
-           prune = 0;
+           prune = 0, skin_change = 0;
     double batches_gpu = 0;  // the batches' device time, from events around them (the rest is the host's share)
     long long graph_launches = 0, captures = 0, updates_failed = 0, rebuilds = 0,
               advance_calls = 0, reports = 0, transfers = 0, scales = 0, lookahead_rebuilds = 0,
               wall_rebuilds = 0, replay_rebuilds = 0, skin_changes = 0, prunes = 0, lookahead_prunes = 0,
-              replay_prunes = 0;
+              replay_prunes = 0, lookahead_by_centres = 0;
     long long batched_steps = 0, steps_poses_in_rows = 0;  // backend.cuda.poses: which form the batches ran
     // The rigid rebuild's host time by its synchronisations: the wall flags and platelet pairs up to the pair
     // count, then the pairs' sort and the narrow phase's counts, then the fill, row order, wall items and prune.
@@ -567,7 +573,7 @@ void CudaBackend::set_walls(const std::vector<Wall>& walls) {
 }
 
 bool CudaBackend::walls_need_rebuild() const {
-  const double half_skin = 0.5 * skin();
+  const double half_skin = 0.5 * pair_skin();
   for (size_t w = 0; w < walls_.size(); ++w)
     if (walls_[w].type == WallType::Plane &&
         std::fabs(dot(walls_[w].point, walls_[w].normal) - ref_wall_pos_[w]) > half_skin)
@@ -800,21 +806,23 @@ void CudaBackend::rebuild_rigid() {
     phase_start = now;
   };
   const PlateletTemplate& t = setup_.tmpl;
-  const double skin = rigid_skin_, cut = setup_.law.shape.cutoff;
+  const double skin = rigid_skin_, cut = setup_.law.shape.cutoff, pskin = pair_skin();
   const size_t nW = walls_.size();
   const PlateletsView pv = plate_view();
   const TemplateView tv = tmpl_view();
 
-  // Wall items (the sphere path's broad phase kernel; its platelet flags are not used here).
+  // Wall items (the sphere path's broad phase kernel; its platelet flags are not used here), at the pair skin: valid
+  // while the centres move less than half of it and the platens the other half (steps_before_wall_rebuild).
   active_flag_.reserve(std::max(n_, 1));
   wall_flag_.reserve(std::max<size_t>(nW * n_, 1));
-  launch_broad_phase(pv, box_, walls_view(), 2 * t.bounding_radius + cut + skin, t.bounding_radius + cut + skin,
+  launch_broad_phase(pv, box_, walls_view(), 2 * t.bounding_radius + cut + pskin, t.bounding_radius + cut + pskin,
                      active_flag_.get(), wall_flag_.get(), stream_);
   std::vector<unsigned char> wflag(nW * n_);
   wall_flag_.download(wflag.data(), nW * n_, stream_);
 
-  // Platelet pairs within bounding reach, sorted by stable ids.
-  const double plate_reach = 2 * t.bounding_radius + cut + skin;
+  // Platelet pairs within bounding reach at the pair skin, sorted by stable ids (those farther than the rows' reach get
+  // no rows; their motion bounds keep them so).
+  const double plate_reach = 2 * t.bounding_radius + cut + pskin;
   pair_count_.reserve(1);
   for (int pass = 0; pass < 2; ++pass) {
     const int cap = std::max(pair_cap_, 64);
@@ -1052,7 +1060,7 @@ void CudaBackend::enqueue_rigid_steps(int m, const Dynamics& dyn) {
   // the first step of the next such batch). An odd m (a 1-step graph, a replayed step) keeps the scatter kernel,
   // which reads and clears buffer 0 (or the pose kernel clears it before the rows).
   const bool gather = opt_.fused_step && opt_.scatter_in_finish && m % 2 == 0;
-  launch_rigid_kick_drift(pv, tv, dyn, 0.5 * rigid_skin_, walls_dev_.get(), av, status_.get(), stream_);
+  launch_rigid_kick_drift(pv, tv, dyn, 0.5 * pair_skin(), walls_dev_.get(), av, status_.get(), stream_);
   for (int k = 0; k < m; ++k) {
     RigidPairsView rp_step = rp;
     if (gather) rp_step.acc = pair_sums(k % 2);
@@ -1073,7 +1081,7 @@ void CudaBackend::enqueue_rigid_steps(int m, const Dynamics& dyn) {
       if (gather) {  // the finish gathers the pair sums (and, but after the last step, runs the next kick + drift)
         const PlatePairsView g{plate_pair_offset_.get(), plate_pair_entry_.get(), pair_sums(k % 2),
                                pair_sums((k + 1) % 2), rot_step_.get()};
-        launch_rigid_gather_finish(g, rp_step, pv, tv, av, n_walls, fixed(), k + 1 < m, dyn, 0.5 * rigid_skin_,
+        launch_rigid_gather_finish(g, rp_step, pv, tv, av, n_walls, fixed(), k + 1 < m, dyn, 0.5 * pair_skin(),
                                    wall_now_.get(), wall_sum_.get(), walls_dev_.get(), status_.get(), stream_,
                                    overlap_rows);
         continue;
@@ -1087,13 +1095,13 @@ void CudaBackend::enqueue_rigid_steps(int m, const Dynamics& dyn) {
                          stream_);
     }
     if (opt_.fused_step && k + 1 < m) {
-      launch_rigid_finish_kick_drift(pv, tv, av, n_walls, fixed(), dyn, 0.5 * rigid_skin_, wall_now_.get(),
+      launch_rigid_finish_kick_drift(pv, tv, av, n_walls, fixed(), dyn, 0.5 * pair_skin(), wall_now_.get(),
                                      wall_sum_.get(), walls_dev_.get(), status_.get(), stream_, overlap);
       continue;
     }
     launch_finish(pv, tv, av, n_walls, fixed(), true, dyn, true, wall_now_.get(), wall_sum_.get(), nullptr, stream_,
                   true, status_.get());
-    if (k + 1 < m) launch_rigid_kick_drift(pv, tv, dyn, 0.5 * rigid_skin_, walls_dev_.get(), av, status_.get(), stream_);
+    if (k + 1 < m) launch_rigid_kick_drift(pv, tv, dyn, 0.5 * pair_skin(), walls_dev_.get(), av, status_.get(), stream_);
   }
 }
 
@@ -1169,7 +1177,7 @@ void CudaBackend::run_rigid_batch(int m, const Dynamics& dyn) {
 // Steps the platens may still move before one of them has moved half the skin since the rebuild.
 int CudaBackend::steps_before_wall_rebuild(double dt) const {
   long long best = kBatch;
-  const double half_skin = 0.5 * skin();
+  const double half_skin = 0.5 * pair_skin();  // (the wall items' skin; with the centres' half: the whole)
   for (size_t w = 0; w < walls_.size(); ++w) {
     if (walls_[w].type != WallType::Plane || walls_[w].speed == 0.0) continue;
     const double moved = std::fabs(dot(walls_[w].point, walls_[w].normal) - ref_wall_pos_[w]);
@@ -1188,6 +1196,7 @@ double CudaBackend::rigid_skin_limit() const {
 
 void CudaBackend::set_rigid_skin(double s) {
   if (s == rigid_skin_) return;
+  ScopeTimer timer(ledger_.skin_change);
   rigid_skin_ = s;
   ++ledger_.skin_changes;
   build_template_grid();
@@ -1248,7 +1257,8 @@ void CudaBackend::advance_rigid(int n_steps, const Dynamics& dyn) {
   int done = 0;
   bool mirror_taken = false;
   while (done < n_steps) {
-    const double skin = rigid_skin_, half_skin = 0.5 * skin, inner = inner_skin();  // as the batch's kernels had them
+    // As the batch's kernels had them: the rows' skin, half the pair list's (the centres' limit), the inner skin.
+    const double skin = rigid_skin_, half_skin = 0.5 * pair_skin(), inner = inner_skin();
     int m = std::min({kBatch, n_steps - done, steps_before_wall_rebuild(dyn.dt)});
     if (m <= 0) {
       ++ledger_.wall_rebuilds;
@@ -1313,7 +1323,7 @@ void CudaBackend::advance_rigid(int n_steps, const Dynamics& dyn) {
         }
         bounds(st, pb, cb, ib);
         ++steps_since_rebuild_;
-        if (pb >= 0.5 * rigid_skin_ || cb >= 0.25 * rigid_skin_) ++ledger_.replay_rebuilds, adapt_rigid_skin(), rebuild();
+        if (pb >= 0.5 * rigid_skin_ || cb >= 0.25 * pair_skin()) ++ledger_.replay_rebuilds, adapt_rigid_skin(), rebuild();
         else if (rigid_prune_ && ib >= 0.5 * inner_skin()) ++ledger_.replay_prunes, prune_rigid();
       }
     } else {
@@ -1321,8 +1331,11 @@ void CudaBackend::advance_rigid(int n_steps, const Dynamics& dyn) {
       last_pair_bound_ = pb;
       last_centre_bound_ = cb;
       steps_since_rebuild_ += m;
-      if (pb + 2 * gp >= 0.9 * skin || cb + 2 * gc >= 0.9 * half_skin) {
-        ++ledger_.lookahead_rebuilds, adapt_rigid_skin(), rebuild();
+      const bool by_pairs = pb + 2 * gp >= 0.9 * skin, by_centres = cb + 2 * gc >= 0.9 * half_skin;
+      if (by_pairs || by_centres) {
+        ++ledger_.lookahead_rebuilds;
+        ledger_.lookahead_by_centres += !by_pairs;
+        adapt_rigid_skin(), rebuild();
       } else if (rigid_prune_) {  // the same look-ahead for the pruned rows, against the inner skin
         const double gi = std::max(0.0, ib - last_prune_bound_);
         last_prune_bound_ = ib;
@@ -1474,6 +1487,7 @@ std::string CudaBackend::time_ledger() const {
     line("  replays (step by step)", l.replay, replays_, "replays");
   }
   line("rebuilds (all callers)", l.rebuild, l.rebuilds, "rebuilds");
+  if (rigid_) line("skin changes (template grid)", l.skin_change, l.skin_changes, "changes");
   if (rigid_ && l.rebuilds > 0) {
     char buf[200];
     const double per = 1e3 / static_cast<double>(l.rebuilds);
@@ -1491,10 +1505,10 @@ std::string CudaBackend::time_ledger() const {
   if (rigid_) {
     char buf[200];
     std::snprintf(buf, sizeof buf,
-                  "    look-ahead %lld, platen %lld, in replays %lld; failed graph updates %lld; skin %.4g um "
-                  "(case %.4g, %lld changes)\n",
-                  l.lookahead_rebuilds, l.wall_rebuilds, l.replay_rebuilds, l.updates_failed, rigid_skin_,
-                  setup_.neighbours.skin, l.skin_changes);
+                  "    look-ahead %lld (%lld by the centres alone), platen %lld, in replays %lld; failed graph updates "
+                  "%lld; skin %.4g um (case %.4g, %lld changes), pair list's %.4g um\n",
+                  l.lookahead_rebuilds, l.lookahead_by_centres, l.wall_rebuilds, l.replay_rebuilds, l.updates_failed,
+                  rigid_skin_, setup_.neighbours.skin, l.skin_changes, pair_skin());
     out += buf;
     std::snprintf(buf, sizeof buf, "    poses formed in the rows kernel for %lld of %lld batched steps (backend.cuda.poses)\n",
                   l.steps_poses_in_rows, l.batched_steps);
