@@ -45,6 +45,7 @@ class CudaBackend final : public Backend {
     CLAYDEM_CUDA(cudaMallocHost(&pinned_, 64 * sizeof(unsigned long long)));
     CLAYDEM_CUDA(cudaEventCreate(&batch_start_));
     CLAYDEM_CUDA(cudaEventCreate(&batch_end_));
+    for (cudaEvent_t& e : rebuild_events_) CLAYDEM_CUDA(cudaEventCreate(&e));
     cudaDeviceProp prop;
     CLAYDEM_CUDA(cudaGetDeviceProperties(&prop, o.device));
     device_name_ = prop.name;
@@ -58,6 +59,7 @@ class CudaBackend final : public Backend {
     if (mirror_host_) cudaFreeHost(mirror_host_);
     cudaEventDestroy(batch_start_);
     cudaEventDestroy(batch_end_);
+    for (cudaEvent_t e : rebuild_events_) cudaEventDestroy(e);
     cudaStreamDestroy(stream_);
   }
 
@@ -346,6 +348,7 @@ class CudaBackend final : public Backend {
     return std::max(rigid_skin_, std::min(opt_.pair_skin_factor * rigid_skin_, max_rigid_skin_));
   }
   long long replays_ = 0, batches_ = 0;
+  static constexpr int kRebuildStages = 5;  // (Ledger::rebuild_gpu)
   // Host wall-time ledger (time_ledger()): seconds and counts per category since creation.
   struct Ledger {
     double advance = 0, batches = 0, replay = 0, rebuild = 0, capture = 0, report = 0, transfer = 0, scale = 0,
@@ -359,8 +362,17 @@ class CudaBackend final : public Backend {
     // The rigid rebuild's host time by its synchronisations: the wall flags and platelet pairs up to the pair
     // count, then the pairs' sort and the narrow phase's counts, then the fill, row order, wall items and prune.
     double rebuild_pairs = 0, rebuild_counts = 0, rebuild_rest = 0;
+    // Its device time by stage (events): wall flags and pairs, sort and narrow counts, narrow fill, row order,
+    // the rest (entries, prune, uploads).
+    double rebuild_gpu[kRebuildStages] = {};
   } ledger_;
   cudaEvent_t batch_start_ = nullptr, batch_end_ = nullptr;  // around each batch's kernels (Ledger::batches_gpu)
+  // The rigid rebuild's device time by stage (Ledger::rebuild_gpu): a start and an end event around each stage's
+  // launches, read after the rebuild's last synchronisation (no synchronisation of their own).
+  cudaEvent_t rebuild_events_[2 * kRebuildStages] = {};
+  void mark_rebuild(int stage, bool end) {
+    CLAYDEM_CUDA(cudaEventRecord(rebuild_events_[2 * stage + end], stream_));
+  }
   bool status_nonfinite_ = false, status_range_ = false;
 };
 
@@ -815,6 +827,7 @@ void CudaBackend::rebuild_rigid() {
   // while the centres move less than half of it and the platens the other half (steps_before_wall_rebuild).
   active_flag_.reserve(std::max(n_, 1));
   wall_flag_.reserve(std::max<size_t>(nW * n_, 1));
+  mark_rebuild(0, false);
   launch_broad_phase(pv, box_, walls_view(), 2 * t.bounding_radius + cut + pskin, t.bounding_radius + cut + pskin,
                      active_flag_.get(), wall_flag_.get(), stream_);
   std::vector<unsigned char> wflag(nW * n_);
@@ -838,6 +851,7 @@ void CudaBackend::rebuild_rigid() {
     if (n_pairs_ <= cap) break;
     pair_cap_ = n_pairs_ + n_pairs_ / 4 + 64;
   }
+  mark_rebuild(0, true);
   phase_end(ledger_.rebuild_pairs);
   pair_cap_ = std::max(pair_cap_, n_pairs_);
   const int nP = n_pairs_;
@@ -854,6 +868,7 @@ void CudaBackend::rebuild_rigid() {
   pair_rows_.reserve(std::max(nP, 1));
   chunk_rows_.reserve(static_cast<size_t>(std::max<long long>(n_pc, 1)));
   chunk_offset_.reserve(static_cast<size_t>(std::max<long long>(n_pc, 1)));
+  mark_rebuild(1, false);
   if (nP > 0) {
     size_t temp = 0;
     CLAYDEM_CUDA(gpu::sort_pairs(nullptr, temp, pair_keys_.get(), pair_keys_sorted_.get(),
@@ -881,6 +896,7 @@ void CudaBackend::rebuild_rigid() {
     temp = cub_temp_.capacity();
     CLAYDEM_CUDA(gpu::exclusive_sum(cub_temp_.get(), temp, chunk_rows_.get(), chunk_offset_.get(), n, stream_));
   }
+  mark_rebuild(1, true);
   std::vector<int> prows(nP);
   std::vector<int2> pij(nP);
   int last_chunk[2] = {0, 0};  // the last chunk's offset and rows: their sum is the row count
@@ -910,8 +926,11 @@ void CudaBackend::rebuild_rigid() {
   n_rows_ = n_pc > 0 ? last_chunk[0] + last_chunk[1] : 0;
   rows_.reserve(std::max(n_rows_, 1));
   rnbr_.reserve(static_cast<size_t>(std::max(row_cap_, 1)) * std::max(n_rows_, 1));
+  mark_rebuild(2, false);
   launch_narrow(true, pairs_view(), pv, tv, tgrid_, reach_extra, pair_rows_.get(), chunk_rows_.get(),
                 chunk_offset_.get(), rows_view(), narrow_counters_.get(), stream_);
+  mark_rebuild(2, true);
+  mark_rebuild(3, false);
   if (opt_.rows_by_count && n_rows_ > 1) {  // each pair's rows by descending partner count (CudaOptions)
     const int nr = n_rows_;
     row_keys_.reserve(nr); row_keys_sorted_.reserve(nr); row_order_.reserve(nr); row_order_sorted_.reserve(nr);
@@ -938,6 +957,8 @@ void CudaBackend::rebuild_rigid() {
     rows_.swap(rows_gathered_);
     rnbr_.swap(rnbr_gathered_);
   }
+  mark_rebuild(3, true);
+  mark_rebuild(4, false);
   if (opt_.rows_entries) {  // the same partners flattened, one entry per template pair
     n_entries_ = 0;
     const int nr = std::max(n_rows_, 1);
@@ -974,8 +995,14 @@ void CudaBackend::rebuild_rigid() {
   CLAYDEM_CUDA(cudaMemsetAsync(status_.get(), 0, 2 * sizeof(unsigned long long), stream_));
   last_pair_bound_ = last_centre_bound_ = 0;
   if (rigid_prune_) prune_rigid();
+  mark_rebuild(4, true);
   invalidate_graphs();
   sync();
+  for (int k = 0; k < kRebuildStages; ++k) {
+    float ms = 0;
+    CLAYDEM_CUDA(cudaEventElapsedTime(&ms, rebuild_events_[2 * k], rebuild_events_[2 * k + 1]));
+    ledger_.rebuild_gpu[k] += 1e-3 * ms;
+  }
   phase_end(ledger_.rebuild_rest);
 }
 
@@ -1493,6 +1520,10 @@ std::string CudaBackend::time_ledger() const {
     const double per = 1e3 / static_cast<double>(l.rebuilds);
     std::snprintf(buf, sizeof buf, "    each: %.3f ms to the pair count, %.3f to the row counts, %.3f the rest (fill, "
                   "order, wall items, prune)\n", l.rebuild_pairs * per, l.rebuild_counts * per, l.rebuild_rest * per);
+    out += buf;
+    std::snprintf(buf, sizeof buf, "    on the GPU (events): %.3f ms wall flags and pairs, %.3f sort and narrow counts, "
+                  "%.3f narrow fill, %.3f row order, %.3f the rest\n", l.rebuild_gpu[0] * per, l.rebuild_gpu[1] * per,
+                  l.rebuild_gpu[2] * per, l.rebuild_gpu[3] * per, l.rebuild_gpu[4] * per);
     out += buf;
   }
   if (rigid_prune_) {

@@ -29,5 +29,5 @@ for which in "${runs[@]}"; do
   timeout $(( secs + 120 )) "$bin/claydem" run "$ROOT/cases/reduced/${CASE:-B}.toml" --out "/tmp/settle_$which" --backend cuda \
     --max-hours "$(python3 -c "print($secs/3600)")" "${set_args[@]}" > "$LOGS/settle_$which.log" 2>&1
   echo "settle $which ($bin ${set_args[*]}): exit $?"
-  grep -E "^\[settle\] step|advance \(all\)|batches \(|on the GPU|captures|rebuilds \(|each: |look-ahead|prunes \(" "$LOGS/settle_$which.log" | tail -12
+  grep -E "^\[settle\] (step|settled)|advance \(all\)|batches \(|on the GPU|captures|rebuilds \(|skin changes|each: |look-ahead|prunes \(|stage loops" "$LOGS/settle_$which.log" | tail -16
 done
