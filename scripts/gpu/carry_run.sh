@@ -68,9 +68,13 @@ fold_out() {
   local d=${OUT:-$ROOT/out/gpu} n
   n=$(find "$d" -maxdepth 1 -type f | wc -l)
   (( n <= 8 )) && return 0
+  # A tarball already there keeps its name (a later fold takes the next free one): in session 24 a call's own
+  # `tar -czf logs.tar.gz *.log` after a fold wrote an empty tarball over the folded logs, and they were lost.
+  local pack=logs.tar.gz k=2
+  while [[ -e $d/$pack ]]; do pack=logs$k.tar.gz; k=$((k + 1)); done
   (cd "$d" && shopt -s nullglob && small=(*.log *.csv) && ((${#small[@]})) &&
-    tar -czf logs.tar.gz --remove-files "${small[@]}")
+    tar -czf "$pack" --remove-files "${small[@]}")
   n=$(find "$d" -maxdepth 1 -type f | wc -l)
-  echo "fold_out: folded the logs into logs.tar.gz; $n files in $d"
+  echo "fold_out: folded the logs into $pack; $n files in $d"
   (( n <= 8 )) || echo "fold_out: WARNING: still $n files: the device returns 8; run fewer cases per call"
 }
