@@ -60,8 +60,9 @@ const std::vector<BackendEntry>& backend_registry() {
         {"skin_limit", {"8", "16", "32"},
          "rigid path: the adapted skin's upper limit, as a multiple of neighbours.skin; forces do not depend on it"},
         {"pair_skin", {"1", "2", "4", "8"},
-         "rigid path: the platelet-pair list's and wall items' skin as a multiple of the rows' skin (the pair list then "
-         "outlasts platelets falling together); forces do not depend on it"},
+         "rigid path: the platelet-pair list's and wall items' skin as a multiple of the rows' skin (a wider pair list "
+         "outlasts platelets moving together; measured no faster in reduced B's settle, session 24); forces do not "
+         "depend on it"},
         {"step", {"fused", "split"},
          "rigid path: a step as two to four kernels (fused: poses, rows with the walls, scatter, finish with the next kick + "
          "drift) or six (split); bitwise the same trajectory in fixed mode"},

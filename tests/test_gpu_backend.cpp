@@ -819,7 +819,7 @@ TEST(GPUBackend, PairSkinChangesNoTrajectory) {
       EXPECT_EQ(differ, 0) << factors[v];
       EXPECT_EQ(rep[0].interacting_pairs, rep[v].interacting_pairs) << factors[v];
       EXPECT_EQ(rep[0].wall_pairs, rep[v].wall_pairs) << factors[v];
-      EXPECT_EQ(walls[0][walls[0].size() > 1 ? 1 : 0].point.z, walls[v][walls[v].size() > 1 ? 1 : 0].point.z);
+      if (sample == 1) EXPECT_EQ(walls[0][1].point.z, walls[v][1].point.z) << "the top platen";  // (periodic: none)
       EXPECT_GE(st[v].platelet_pairs, st[0].platelet_pairs) << "a wider pair list holds at least the same pairs";
     }
     if (sample == 0) {

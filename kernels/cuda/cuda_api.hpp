@@ -50,10 +50,13 @@ struct CudaOptions {
   // Rigid path: the platelet-pair list's (and the wall items') skin as a multiple of the rows' skin
   // (backend.cuda.pair_skin = "1" | "2" | "4" | "8", CLAYDEM_GPU_PAIR_SKIN). The rows stay valid while each pair's
   // relative motion is within the rows' skin; the pair list while every platelet's centre has moved less than half
-  // the pair skin. Platelets falling together (the settle's drag is uniform, so lone platelets fall alike) move far
-  // and barely relative to each other: at factor 1 the centre bound forces the rebuilds. A wider pair list adds
+  // the pair skin. Platelets moving together move far and barely relative to each other: at factor 1 the centre
+  // bound would force their rebuilds (the GPU test's drifting stacks). A wider pair list adds
   // pairs without rows (a pose and a bound a step each). The forces do not depend on it (fixed mode: bitwise).
-  double pair_skin_factor = 4;
+  // Measured (H200, session 24, bench/NOTES.md v21): in reduced B's settle the centres alone forced 161 of 13 581
+  // look-ahead rebuilds, so factor 4 changed nothing there (23 374 against 23 423 steps a second), and it listed
+  // 5.5 % more pairs in the dilute bench (0.0349 against 0.0341 ms a step). So 1 stays the default.
+  double pair_skin_factor = 1;
   // Rigid path: a step as two to four kernels (backend.cuda.step = "fused": poses, rows with the wall items, scatter,
   // and the finish with the next step's kick + drift; poses_in_rows and scatter_in_finish below take the first and
   // the third into their neighbours) or six (split: one per part). The same parts on the same values:

@@ -14,6 +14,7 @@
 #include <cstring>
 #include <stdexcept>
 #include <string>
+#include <memory>
 #include <vector>
 
 #include "cuda_api.hpp"
@@ -234,8 +235,16 @@ class CudaBackend final : public Backend {
   // Rigid path.
   bool rigid_ = false;
   DeviceArray<double4_32a> t_off4_;
-  DeviceArray<int> tg_start_, ids_dev_;
-  DeviceArray<unsigned short> tg_idx_;
+  DeviceArray<int> ids_dev_;
+  // The template grids built so far, by cell size (build_template_grid): the adaptive skin moves among a few values
+  // (x1.25 steps between the case's skin and its limit), and a rebuilt grid cost 0.33 ms a skin change with its
+  // upload and synchronisation (H200, session 24: 3.4 s of a 60 s settle).
+  struct TemplateGrid {
+    DeviceArray<int> start;
+    DeviceArray<unsigned short> idx;
+    TemplateGridView view{};
+  };
+  std::vector<std::unique_ptr<TemplateGrid>> template_grids_;
   TemplateGridView tgrid_{};
   int n_pairs_ = 0, pair_cap_ = 0, n_rows_ = 0, row_cap_ = 0;
   long long entries_ = 0;
@@ -452,6 +461,7 @@ void CudaBackend::initialize(const BackendSetup& setup, const PlateletState& sta
   for (int a = 0; a < 3; ++a)
     if (box_.periodic[a])
       max_rigid_skin_ = std::min(max_rigid_skin_, 14 * box_.len[a] - 2 * t.bounding_radius - setup.law.shape.cutoff);
+  template_grids_.clear();  // (a new template)
   if (rigid_) build_template_grid();
   status_.reserve(1);
   CLAYDEM_CUDA(cudaMemsetAsync(status_.get(), 0, sizeof(RigidStatus), stream_));
@@ -765,11 +775,20 @@ void CudaBackend::evaluate(bool energy) {
 // --- rigid path ------------------------------------------------------------------------------------------
 
 // Per template variant, the sphere indices grouped by in-plane cell (body frame), cells of the largest
-// sphere-pair reach (2 r_max + cutoff + skin) so that the narrow phase looks at 3 x 3 cells.
+// sphere-pair reach (2 r_max + cutoff + skin) so that the narrow phase looks at 3 x 3 cells; built once per cell size.
 void CudaBackend::build_template_grid() {
   const PlateletTemplate& t = setup_.tmpl;
   const int n = t.count(), nv = t.variants;
   const double cell = 2 * t.max_radius + setup_.law.shape.cutoff + skin();
+  for (const auto& grid : template_grids_)
+    if (grid->view.cell == cell) {
+      tgrid_ = grid->view;
+      return;
+    }
+  if (template_grids_.size() >= 32) {  // (never in practice: the skin's values are few) start the cache over
+    sync();
+    template_grids_.clear();
+  }
   double lo[2] = {1e300, 1e300}, hi[2] = {-1e300, -1e300}, zc = 0;
   for (const Vec3& o : t.offset) {
     lo[0] = std::min(lo[0], o.x); hi[0] = std::max(hi[0], o.x);
@@ -801,12 +820,15 @@ void CudaBackend::build_template_grid() {
     std::vector<int> fill(count.begin(), count.end() - 1);
     for (int i = 0; i < n; ++i) idx[static_cast<size_t>(v) * n + fill[cell_of[i]]++] = static_cast<unsigned short>(i);
   }
-  tg_start_.upload(start.data(), start.size(), stream_);
-  tg_idx_.upload(idx.data(), idx.size(), stream_);
+  auto grid = std::make_unique<TemplateGrid>();
+  grid->start.upload(start.data(), start.size(), stream_);
+  grid->idx.upload(idx.data(), idx.size(), stream_);
   sync();
-  g.start = tg_start_.get();
-  g.idx = tg_idx_.get();
+  g.start = grid->start.get();
+  g.idx = grid->idx.get();
+  grid->view = g;
   tgrid_ = g;
+  template_grids_.push_back(std::move(grid));
 }
 
 // Called by rebuild() after it has set the reference poses.

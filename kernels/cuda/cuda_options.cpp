@@ -64,7 +64,7 @@ CudaOptions options_from(const BackendOptions& o) {
   c.rows_entries = rows == "entries";
   set_skin(pick(o, "skin", "adapt", {"adapt", "cost", "case"}), c);
   c.skin_limit_factor = std::stod(pick(o, "skin_limit", "8", {"8", "16", "32"}));
-  c.pair_skin_factor = std::stod(pick(o, "pair_skin", "4", {"1", "2", "4", "8"}));
+  c.pair_skin_factor = std::stod(pick(o, "pair_skin", "1", {"1", "2", "4", "8"}));
   c.fused_step = pick(o, "step", "fused", {"fused", "split"}) == "fused";
   c.rows_by_count = pick(o, "row_order", "count", {"count", "a"}) == "count";
   c.partner_chunks = pick(o, "partners", "columns", {"columns", "chunks"}) == "chunks";
