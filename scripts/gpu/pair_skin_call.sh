@@ -5,6 +5,8 @@
 # Carry [".deps/bundle"]; about 350 s of wall time. The logs are folded once at the end (fold_out) and the key lines
 # printed before that.
 #   SETTLE_SETS=';backend.cuda.pair_skin="1"' SETTLE_SECONDS=66 bash scripts/gpu/pair_skin_call.sh
+# PARTS picks the parts (default "tests settle bench"); the session's last call:
+#   PARTS="tests settle" SETTLE_SETS="" SETTLE_SECONDS=60 bash scripts/gpu/pair_skin_call.sh
 set -uo pipefail
 ROOT=$(cd "$(dirname "$0")/../.." && pwd)
 export ROOT
@@ -14,13 +16,14 @@ export OUT=$LOGS
 source "$ROOT/scripts/gpu/carry_run.sh"
 gpu_unbundle
 # (time_to_solution.sh folds the logs itself unless FULL_CALL is set.)
-FULL_CALL=1 STAGES=tests bash "$ROOT/scripts/gpu/time_to_solution.sh" > "$LOGS/part1.log" 2>&1
-grep -E "^\[  (PASSED|FAILED) |^\[gpu pair skin\]|tests? (PASSED|FAILED)" "$LOGS/gpu_tests.log" | head -20
-SETTLE_SETS=${SETTLE_SETS-';backend.cuda.pair_skin="1"'} CASE=${CASE:-B} SETTLE_SECONDS=${SETTLE_SECONDS:-66} \
+PARTS=${PARTS:-tests settle bench}
+[[ $PARTS == *tests* ]] && FULL_CALL=1 STAGES=tests bash "$ROOT/scripts/gpu/time_to_solution.sh" > "$LOGS/part1.log" 2>&1
+grep -E "^\[  (PASSED|FAILED) |^\[gpu pair skin\]|tests? (PASSED|FAILED)|Segmentation|^\[==" "$LOGS/gpu_tests.log" "$LOGS/part1.log" 2>/dev/null | head -20
+[[ $PARTS == *settle* ]] && SETTLE_SETS=${SETTLE_SETS-';backend.cuda.pair_skin="1"'} CASE=${CASE:-B} SETTLE_SECONDS=${SETTLE_SECONDS:-66} \
   bash "$ROOT/scripts/gpu/settle_ab.sh" > "$LOGS/part2.log" 2>&1
 grep -E "^settle |settled after|advance \(all\)|on the GPU|captures|rebuilds \(|skin changes|each: |look-ahead|stage loops" \
-  "$LOGS/part2.log"
-FULL_CALL=1 STAGES=bench BENCH_ENVS=${BENCH_ENVS-CLAYDEM_GPU_PAIR_SKIN=1} CLAYDEM_BENCH_VARIANTS=1 \
+  "$LOGS/part2.log" 2>/dev/null
+[[ $PARTS == *bench* ]] && FULL_CALL=1 STAGES=bench BENCH_ENVS=${BENCH_ENVS-CLAYDEM_GPU_PAIR_SKIN=1} CLAYDEM_BENCH_VARIANTS=1 \
   bash "$ROOT/scripts/gpu/time_to_solution.sh" > "$LOGS/part3.log" 2>&1
-grep -E "^\| (dense|dilute)|platelet pairs" "$LOGS"/bench*.log
+grep -E "^\| (dense|dilute)|platelet pairs" "$LOGS"/bench*.log 2>/dev/null
 fold_out
