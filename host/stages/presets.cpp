@@ -184,8 +184,9 @@ const std::vector<ValidatedRange>& validated_ranges() {
        "CI case B from one settled sample, e at 12.8 kPa with cap 0.2: 1.621, 0.02: 3.415, 0.005: 3.477 ("
        CLAYDEM_LOADING_SPREAD "); with the reference's 1e-3 the platen had not met 0.8 kPa after 2479 us (11 M "
        "steps; the whole programme at 0.02: 1.19 M); the whole reference loading (this cap, dt_scale 1, damping 0.02, "
-       "the reference's tolerances) of the same samples held e 6.322 (B) and 5.615 (A) at 0.2 kPa, above five quick "
-       "(4.24-5.36, 4.91-5.38) and five production loadings (4.22-5.28, 4.16-5.38), after 34.4 M and 24.8 M steps"},
+       "the reference's tolerances) of the same samples held e 5.71-6.32 (B, three runs) and 5.62-6.06 (A, four) at "
+       "0.2 kPa, above five quick (4.24-5.36, 4.91-5.38) and five production loadings (4.22-5.28, 4.16-5.38), after "
+       "34-42 M (B) and 20-25 M (A) steps"},
       {"platelet.face_spacing", 0.032, 0.032, "the default template, for which the paper's laws were calibrated",
        CLAYDEM_TEMPLATE_RESOLUTION, "The template's resolution"},
       {"platelet.edge_spacing", 0.02, 0.02, "the default template, for which the paper's laws were calibrated",
