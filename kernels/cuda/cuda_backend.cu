@@ -1223,10 +1223,11 @@ void CudaBackend::run_rigid_batch(int m, const Dynamics& dyn) {
   if (poses_in_rows()) ledger_.steps_poses_in_rows += m;  // (only with the fused step: walls_in_rows)
 }
 
-// Steps the platens may still move before one of them has moved half the skin since the rebuild.
+// Steps the platens may still move before one of them has moved half the wall items' skin (the pair skin) since the
+// rebuild; the platelets' centres may take the other half.
 int CudaBackend::steps_before_wall_rebuild(double dt) const {
   long long best = kBatch;
-  const double half_skin = 0.5 * pair_skin();  // (the wall items' skin; with the centres' half: the whole)
+  const double half_skin = 0.5 * pair_skin();
   for (size_t w = 0; w < walls_.size(); ++w) {
     if (walls_[w].type != WallType::Plane || walls_[w].speed == 0.0) continue;
     const double moved = std::fabs(dot(walls_[w].point, walls_[w].normal) - ref_wall_pos_[w]);
