@@ -131,42 +131,48 @@ TEST(BackendOptions, EnvironmentOverridesAreRecordedInTheResolvedCase) {
   EXPECT_THAT(message_of(two_platelet_case("")), AllOf(HasSubstr("CLAYDEM_GPU_PRUNE"), HasSubstr("1, 0"), HasSubstr("'off'")));
 }
 
-// backend.cuda.scatter (the fused step's pair sums gathered by the finish, or a scatter kernel): its variable
-// overrides the case's key and is recorded; a bad value in either names the allowed ones.
-TEST(BackendOptions, ScatterFormIsACaseKeyAndAnOverride) {
+namespace {
+// A [backend.cuda] key with its environment variable: the variable overrides the case's value and is recorded; a
+// bad value in either names the variable or the key and the allowed values.
+struct KeyWithOverride {
+  const char* var;
+  const char* key;
+  const char* case_value;   // what the case gives
+  const char* env_value;    // what the variable overrides it with
+  const char* bad_env;      // not allowed, through the variable
+  const char* bad_case;     // not allowed, in the case
+  const char* listed;       // the allowed values as the variable's message lists them
+  const char* quoted;       // and as the key's message quotes them
+};
+void expect_key_with_override(const KeyWithOverride& k) {
+  const std::string key = k.key;
   {
-    EnvVar scatter("CLAYDEM_GPU_SCATTER", "kernel");
-    const Case c = read_case_string(two_platelet_case("[backend.cuda]\nscatter = \"finish\"\n"), "case.toml");
-    EXPECT_EQ(c.backend.mode("cuda", "scatter", "?"), "kernel");
-    EXPECT_THAT(c.resolved_toml, HasSubstr("CLAYDEM_GPU_SCATTER=kernel -> backend.cuda.scatter"));
+    EnvVar v(k.var, k.env_value);
+    const Case c =
+        read_case_string(two_platelet_case("[backend.cuda]\n" + key + " = \"" + k.case_value + "\"\n"), "case.toml");
+    EXPECT_EQ(c.backend.mode("cuda", key, "?"), k.env_value);
+    EXPECT_THAT(c.resolved_toml, HasSubstr(std::string(k.var) + "=" + k.env_value + " -> backend.cuda." + key));
   }
   {
-    EnvVar bad("CLAYDEM_GPU_SCATTER", "gather");
+    EnvVar bad(k.var, k.bad_env);
     EXPECT_THAT(message_of(two_platelet_case("")),
-                AllOf(HasSubstr("CLAYDEM_GPU_SCATTER"), HasSubstr("finish, kernel"), HasSubstr("'gather'")));
+                AllOf(HasSubstr(k.var), HasSubstr(k.listed), HasSubstr(std::string("'") + k.bad_env + "'")));
   }
-  EXPECT_THAT(message_of(two_platelet_case("[backend.cuda]\nscatter = \"atomic\"\n")),
-              AllOf(HasSubstr("case.toml"), HasSubstr("backend.cuda.scatter"), HasSubstr("\"finish\", \"kernel\""),
-                    HasSubstr("atomic")));
+  EXPECT_THAT(message_of(two_platelet_case("[backend.cuda]\n" + key + " = \"" + k.bad_case + "\"\n")),
+              AllOf(HasSubstr("case.toml"), HasSubstr("backend.cuda." + key), HasSubstr(k.quoted), HasSubstr(k.bad_case)));
+}
+}  // namespace
+
+// backend.cuda.scatter (the fused step's pair sums gathered by the finish, or a scatter kernel).
+TEST(BackendOptions, ScatterFormIsACaseKeyAndAnOverride) {
+  expect_key_with_override({"CLAYDEM_GPU_SCATTER", "scatter", "finish", "kernel", "gather", "atomic", "finish, kernel",
+                            "\"finish\", \"kernel\""});
 }
 
-// backend.cuda.pair_skin (the platelet-pair list's skin as a multiple of the rows'): a case key with its override;
-// a value outside 1, 2, 4, 8 names the key and the allowed values.
+// backend.cuda.pair_skin (the platelet-pair list's skin as a multiple of the rows').
 TEST(BackendOptions, PairSkinIsACaseKeyAndAnOverride) {
-  {
-    EnvVar pair_skin("CLAYDEM_GPU_PAIR_SKIN", "1");
-    const Case c = read_case_string(two_platelet_case("[backend.cuda]\npair_skin = \"4\"\n"), "case.toml");
-    EXPECT_EQ(c.backend.mode("cuda", "pair_skin", "?"), "1");
-    EXPECT_THAT(c.resolved_toml, HasSubstr("CLAYDEM_GPU_PAIR_SKIN=1 -> backend.cuda.pair_skin"));
-  }
-  {
-    EnvVar bad("CLAYDEM_GPU_PAIR_SKIN", "3");
-    EXPECT_THAT(message_of(two_platelet_case("")),
-                AllOf(HasSubstr("CLAYDEM_GPU_PAIR_SKIN"), HasSubstr("1, 2, 4, 8"), HasSubstr("'3'")));
-  }
-  EXPECT_THAT(message_of(two_platelet_case("[backend.cuda]\npair_skin = \"16\"\n")),
-              AllOf(HasSubstr("case.toml"), HasSubstr("backend.cuda.pair_skin"), HasSubstr("\"1\", \"2\", \"4\", \"8\""),
-                    HasSubstr("16")));
+  expect_key_with_override({"CLAYDEM_GPU_PAIR_SKIN", "pair_skin", "4", "1", "3", "16", "1, 2, 4, 8",
+                            "\"1\", \"2\", \"4\", \"8\""});
 }
 
 TEST(BackendOptions, RegistryListsBackendsAndWhatTheySupport) {
