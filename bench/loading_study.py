@@ -92,6 +92,8 @@ VARIANTS["reference loading, dt x(1-1e-6)"] = VARIANTS["reference loading"] + ["
 # A fourth (session 22): the third ended 0.97 above the first two, so three runs measure the reference's spread only
 # roughly.
 VARIANTS["reference loading, dt x(1+2e-6)"] = VARIANTS["reference loading"] + ["time.dt=5.0001e-05"]
+# A fifth (session 24, for B): B's three references spread 0.94 in e at 12.8 kPa.
+VARIANTS["reference loading, dt x(1-2e-6)"] = VARIANTS["reference loading"] + ["time.dt=4.9999e-05"]
 BASE = "base (quick loading)"
 
 
