@@ -785,7 +785,7 @@ void CudaBackend::build_template_grid() {
       tgrid_ = grid->view;
       return;
     }
-  if (template_grids_.size() >= 32) {  // (never in practice: the skin's values are few) start the cache over
+  if (template_grids_.size() >= 32) {  // a bound: x1.25 then /1.25 need not give back the same double
     sync();
     template_grids_.clear();
   }
