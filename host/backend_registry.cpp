@@ -63,6 +63,9 @@ const std::vector<BackendEntry>& backend_registry() {
          "rigid path: the platelet-pair list's and wall items' skin as a multiple of the rows' skin (a wider pair list "
          "outlasts platelets moving together; measured no faster in reduced B's settle, session 24); forces do not "
          "depend on it"},
+        {"narrow", {"stash", "search"},
+         "rigid path: a rebuild's narrow phase fills the rows from those its count pass kept (stash) or searches "
+         "again (search: two passes); the same rows in the same places"},
         {"step", {"fused", "split"},
          "rigid path: a step as two to four kernels (fused: poses, rows with the walls, scatter, finish with the next kick + "
          "drift) or six (split); bitwise the same trajectory in fixed mode"},

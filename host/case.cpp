@@ -121,6 +121,7 @@ void apply_backend_environment(toml::table& root, const std::string& file, std::
   str("CLAYDEM_GPU_SKIN", "cuda.skin", {"adapt", "cost", "case"});
   str("CLAYDEM_GPU_SKIN_LIMIT", "cuda.skin_limit", {"8", "16", "32"});
   str("CLAYDEM_GPU_PAIR_SKIN", "cuda.pair_skin", {"1", "2", "4", "8"});
+  str("CLAYDEM_GPU_NARROW", "cuda.narrow", {"stash", "search"});
   str("CLAYDEM_GPU_STEP", "cuda.step", {"fused", "split"});
   str("CLAYDEM_GPU_ROW_ORDER", "cuda.row_order", {"count", "a"});
   str("CLAYDEM_GPU_PARTNERS", "cuda.partners", {"columns", "chunks"});

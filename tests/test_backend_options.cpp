@@ -175,6 +175,12 @@ TEST(BackendOptions, PairSkinIsACaseKeyAndAnOverride) {
                             "\"1\", \"2\", \"4\", \"8\""});
 }
 
+// backend.cuda.narrow (the rebuild's fill from the count pass's stashed rows, or a second search).
+TEST(BackendOptions, NarrowFillIsACaseKeyAndAnOverride) {
+  expect_key_with_override({"CLAYDEM_GPU_NARROW", "narrow", "search", "stash", "twice", "kept", "stash, search",
+                            "\"stash\", \"search\""});
+}
+
 TEST(BackendOptions, RegistryListsBackendsAndWhatTheySupport) {
   EXPECT_EQ(backend_names(), (std::vector<std::string>{"auto", "cpu", "cuda"}));
   const BackendEntry* cpu = find_backend("cpu");
@@ -190,6 +196,7 @@ TEST(BackendOptions, RegistryListsBackendsAndWhatTheySupport) {
   EXPECT_EQ(cuda->allowed("poses"), (std::vector<std::string>{"auto", "kernel", "rows"}));
   EXPECT_EQ(cuda->allowed("scatter"), (std::vector<std::string>{"finish", "kernel"}));
   EXPECT_EQ(cuda->allowed("pair_skin"), (std::vector<std::string>{"1", "2", "4", "8"}));
+  EXPECT_EQ(cuda->allowed("narrow"), (std::vector<std::string>{"stash", "search"}));
   EXPECT_TRUE(cuda->allowed("simd").empty());
   EXPECT_EQ(find_backend("opencl"), nullptr);
   BackendOptions o;

@@ -832,6 +832,54 @@ TEST(GPUBackend, PairSkinChangesNoTrajectory) {
 #endif
 }
 
+// backend.cuda.narrow: the fill places the rows the count pass stashed ("stash", the default) or searches again
+// ("search"). Each row must land where the search writes it with the same partners, so in fixed mode the trajectory
+// is the same bit for bit, periodic (drifting stacks: a rebuild every few batches) and walled. After the first rebuild
+// (nothing stashed yet) the stash must serve the rebuilds but those whose rows outgrew it.
+TEST(GPUBackend, NarrowStashIsTheSearch) {
+  CLAYDEM_NEED_GPU();
+#ifdef CLAYDEM_HAVE_CUDA
+  Config drifting = make_dense(120, 10, true);
+  for (Vec3& v : drifting.scene.state.vel) v += Vec3{1.8, -1.2, 2.1};
+  Dynamics dyn;
+  dyn.dt = estimate_time_step(drifting.c, drifting.t, drifting.law).dt;
+  const WalledSample w = walled_sample();
+  for (int sample = 0; sample < 2; ++sample) {
+    const Config& k = sample == 0 ? drifting : w.k;
+    const Dynamics& d = sample == 0 ? dyn : w.dyn;
+    PlateletState out[2];
+    StepReport rep[2];
+    cuda::CudaStats st[2];
+    for (int v = 0; v < 2; ++v) {
+      cuda::CudaOptions o;
+      o.narrow_stash = v == 0;
+      auto g = cuda::make_cuda_backend(o);
+      g->initialize(setup_of(k), k.scene.state);
+      for (int n : {250, 250, 500}) g->advance(n, d);
+      g->download(out[v]);
+      rep[v] = g->report();
+      st[v] = cuda::stats(*g);
+      EXPECT_EQ(g->name().find("narrow search") != std::string::npos, v == 1) << g->name();
+    }
+    const int differ = platelets_differing(out[0], out[1]);
+    std::cout << "[gpu narrow stash] " << (sample == 0 ? "drifting periodic stacks" : "walled sample")
+              << ", 1000 steps: platelets differing " << differ << ", rebuilds " << st[0].rebuilds << " / "
+              << st[1].rebuilds << ", stash placed " << st[0].narrow_placed << " searched " << st[0].narrow_searched
+              << ", rows " << st[0].rows << " / " << st[1].rows << "\n";
+    EXPECT_EQ(differ, 0);
+    EXPECT_EQ(st[0].rebuilds, st[1].rebuilds);
+    EXPECT_EQ(st[0].rows, st[1].rows);
+    EXPECT_EQ(rep[0].interacting_pairs, rep[1].interacting_pairs);
+    EXPECT_EQ(rep[0].wall_pairs, rep[1].wall_pairs);
+    EXPECT_EQ(st[1].narrow_placed, 0) << "search: every fill searches";
+    EXPECT_EQ(st[0].narrow_placed + st[0].narrow_searched, st[0].rebuilds);
+    EXPECT_GE(st[0].narrow_searched, 1) << "the first rebuild has nothing stashed";
+    EXPECT_GT(st[0].narrow_placed, st[0].narrow_searched) << "the stash should serve most rebuilds";
+    if (sample == 0) EXPECT_GT(st[0].rebuilds, 8) << "the drift should force rebuilds";
+  }
+#endif
+}
+
 // An advance's last batch packs the host mirror with its status read (advance_rigid): the report and the state read
 // from it are those of a mirror packed afterwards with a round trip of its own, to the bit, also when a look-ahead
 // rebuild or prune ran after that batch (in this sample most advances end with one).

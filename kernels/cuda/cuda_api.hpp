@@ -57,6 +57,12 @@ struct CudaOptions {
   // look-ahead rebuilds, so factor 4 changed nothing there (23 374 against 23 423 steps a second), and it listed
   // 5.5 % more pairs in the dilute bench (0.0349 against 0.0341 ms a step). So 1 stays the default.
   double pair_skin_factor = 1;
+  // Rigid path: the narrow phase's fill (backend.cuda.narrow = "stash" | "search", CLAYDEM_GPU_NARROW). The count
+  // pass finds every row; "stash" keeps them in a scratch list sized by the last rebuild's rows, and the fill only
+  // puts them in place (a rebuild whose rows outgrow it searches again, and the list grows); "search" repeats the
+  // count's search to write them (session 24's two passes). The same rows in the same places: bitwise the same
+  // trajectory in fixed mode.
+  bool narrow_stash = true;
   // Rigid path: a step as two to four kernels (backend.cuda.step = "fused": poses, rows with the wall items, scatter,
   // and the finish with the next step's kick + drift; poses_in_rows and scatter_in_finish below take the first and
   // the third into their neighbours) or six (split: one per part). The same parts on the same values:
@@ -146,6 +152,9 @@ struct CudaStats {
   long long mirror_round_trips = 0, mirror_with_batch = 0;
   // Steps run in batches, and of them those whose poses the rows kernel formed (backend.cuda.poses).
   long long batched_steps = 0, steps_poses_in_rows = 0;
+  // Rigid rebuilds whose narrow fill placed the count pass's stashed rows, and those that searched again
+  // (backend.cuda.narrow).
+  long long narrow_placed = 0, narrow_searched = 0;
   double fp64_per_step = 0;        // double-precision operations one step needs (model, see NOTES.md)
 };
 

@@ -12,6 +12,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <limits>
 #include <stdexcept>
 #include <string>
 #include <memory>
@@ -73,6 +74,7 @@ class CudaBackend final : public Backend {
            (rigid_ && walls_in_rows() && opt_.poses == CudaOptions::PosePlace::Rows ? ", poses in rows" : "") +
            (rigid_ && walls_in_rows() && opt_.poses == CudaOptions::PosePlace::Kernel ? ", pose kernel" : "") +
            (rigid_ && opt_.fused_step && !opt_.scatter_in_finish ? ", scatter kernel" : "") +
+           (rigid_ && !opt_.narrow_stash ? ", narrow search" : "") +
            (opt_.general_law ? ", law general" : "") + ")";
   }
   void initialize(const BackendSetup& setup, const PlateletState& state) override;
@@ -191,6 +193,7 @@ class CudaBackend final : public Backend {
   BoxView box_{};
   int n_ = 0, tbits_ = 0;
   std::vector<int> id_;
+  int id_span_ = 1;  // one more than the largest stable id (the pair sort key's range)
 
   DeviceArray<Vec3> pos_, vel_, angmom_, force_, torque_, ref_pos_;
   DeviceArray<Quat> quat_, ref_quat_;
@@ -252,6 +255,12 @@ class CudaBackend final : public Backend {
   DeviceArray<int4> rows_;
   DeviceArray<Vec3> pair_shift_tmp_, pair_shift_, pair_ref_t_;
   DeviceArray<unsigned long long> pair_keys_, pair_keys_sorted_, narrow_counters_;
+  // backend.cuda.narrow = "stash": the count pass's rows (NarrowStash), room for stash_cap_ of them (0 until the
+  // first rebuild has counted the rows; then 1.25 times the most rows a rebuild has had, plus 1024).
+  DeviceArray<int4> stash_row_;
+  DeviceArray<unsigned short> stash_nbr_;
+  DeviceArray<int2> stash_slot_;
+  int stash_cap_ = 0;
   DeviceArray<int> pair_vals_, pair_vals_sorted_, pair_rows_;
   DeviceArray<int> chunk_rows_, chunk_offset_;  // the narrow phase's rows per (pair, chunk of i's spheres), scanned
   DeviceArray<unsigned> pair_count_;
@@ -366,7 +375,7 @@ class CudaBackend final : public Backend {
     long long graph_launches = 0, captures = 0, updates_failed = 0, rebuilds = 0,
               advance_calls = 0, reports = 0, transfers = 0, scales = 0, lookahead_rebuilds = 0,
               wall_rebuilds = 0, replay_rebuilds = 0, skin_changes = 0, prunes = 0, lookahead_prunes = 0,
-              replay_prunes = 0, lookahead_by_centres = 0;
+              replay_prunes = 0, lookahead_by_centres = 0, narrow_placed = 0, narrow_searched = 0;
     long long batched_steps = 0, steps_poses_in_rows = 0;  // backend.cuda.poses: which form the batches ran
     // The rigid rebuild's host time by its synchronisations: the wall flags and platelet pairs up to the pair
     // count, then the pairs' sort and the narrow phase's counts, then the fill, row order, wall items and prune.
@@ -482,6 +491,8 @@ void CudaBackend::upload(const PlateletState& s) {
   for (int p = 0; p < n_; ++p) base[p] = template_variant(id_[p], setup_.tmpl.variants) * setup_.tmpl.count();
   offset_base_.upload(base.data(), n_, stream_);
   ids_dev_.upload(id_.data(), n_, stream_);
+  id_span_ = 1;
+  for (int id : id_) id_span_ = std::max(id_span_, id + 1);
   if (rigid_) {
     snap_pos_.reserve(n_); snap_vel_.reserve(n_); snap_angmom_.reserve(n_); snap_force_.reserve(n_);
     snap_torque_.reserve(n_); snap_quat_.reserve(n_); snap_contact_.reserve(n_);
@@ -863,7 +874,7 @@ void CudaBackend::rebuild_rigid() {
     const int cap = std::max(pair_cap_, 64);
     pair_ij_tmp_.reserve(cap); pair_shift_tmp_.reserve(cap); pair_keys_.reserve(cap); pair_vals_.reserve(cap);
     CLAYDEM_CUDA(cudaMemsetAsync(pair_count_.get(), 0, sizeof(unsigned), stream_));
-    launch_broad_pairs(pv, ids_dev_.get(), box_, plate_reach, cap, pair_ij_tmp_.get(), pair_shift_tmp_.get(),
+    launch_broad_pairs(pv, ids_dev_.get(), id_span_, box_, plate_reach, cap, pair_ij_tmp_.get(), pair_shift_tmp_.get(),
                        pair_keys_.get(), pair_vals_.get(), pair_count_.get(), stream_);
     unsigned count = 0;
     CLAYDEM_CUDA(cudaMemcpyAsync(&pinned_[56], pair_count_.get(), sizeof(unsigned), cudaMemcpyDeviceToHost, stream_));
@@ -894,22 +905,25 @@ void CudaBackend::rebuild_rigid() {
   if (nP > 0) {
     size_t temp = 0;
     CLAYDEM_CUDA(gpu::sort_pairs(nullptr, temp, pair_keys_.get(), pair_keys_sorted_.get(),
-                                                 pair_vals_.get(), pair_vals_sorted_.get(), nP, 0, 64, stream_));
+                                                 pair_vals_.get(), pair_vals_sorted_.get(), nP, 0, pair_key_bits(id_span_), stream_));
     cub_temp_.reserve(std::max<size_t>(temp, 1));
     temp = cub_temp_.capacity();
     CLAYDEM_CUDA(gpu::sort_pairs(cub_temp_.get(), temp, pair_keys_.get(), pair_keys_sorted_.get(),
-                                                 pair_vals_.get(), pair_vals_sorted_.get(), nP, 0, 64, stream_));
+                                                 pair_vals_.get(), pair_vals_sorted_.get(), nP, 0, pair_key_bits(id_span_), stream_));
     launch_gather_pairs(pair_vals_sorted_.get(), nP, pair_ij_tmp_.get(), pair_shift_tmp_.get(), pair_ij_.get(),
                         pair_shift_.get(), stream_);
   }
 
-  // Narrow phase: count, scan, fill.
-  narrow_counters_.reserve(3);
-  CLAYDEM_CUDA(cudaMemsetAsync(narrow_counters_.get(), 0, 3 * sizeof(unsigned long long), stream_));
+  // Narrow phase: count (and stash), scan, fill (or place the stashed rows).
+  narrow_counters_.reserve(kNarrowCounters);
+  CLAYDEM_CUDA(cudaMemsetAsync(narrow_counters_.get(), 0, kNarrowCounters * sizeof(unsigned long long), stream_));
   const double reach_extra = cut + skin;
   CLAYDEM_CUDA(cudaMemsetAsync(pair_rows_.get(), 0, sizeof(int) * std::max(nP, 1), stream_));
+  NarrowStash stash;
+  if (opt_.narrow_stash && stash_cap_ > 0)
+    stash = NarrowStash{stash_cap_, stash_row_.get(), stash_nbr_.get(), stash_slot_.get()};
   launch_narrow(false, pairs_view(), pv, tv, tgrid_, reach_extra, pair_rows_.get(), chunk_rows_.get(), nullptr,
-                rows_view(), narrow_counters_.get(), stream_);
+                rows_view(), narrow_counters_.get(), stream_, stash);
   if (n_pc > 0) {
     const int n = static_cast<int>(n_pc);
     size_t temp = 0;
@@ -930,7 +944,7 @@ void CudaBackend::rebuild_rigid() {
     CLAYDEM_CUDA(cudaMemcpyAsync(&last_chunk[1], chunk_rows_.get() + (n_pc - 1), sizeof(int), cudaMemcpyDeviceToHost,
                                  stream_));
   }
-  narrow_counters_.download(&pinned_[48], 3, stream_);
+  narrow_counters_.download(&pinned_[48], kNarrowCounters, stream_);  // (pinned_[48 .. 51])
   sync();
   phase_end(ledger_.rebuild_counts);
   if (pinned_[50] > 0 && rigid_skin_ > setup_.neighbours.skin) {  // an adapted skin too large for the packing
@@ -949,8 +963,22 @@ void CudaBackend::rebuild_rigid() {
   rows_.reserve(std::max(n_rows_, 1));
   rnbr_.reserve(static_cast<size_t>(std::max(row_cap_, 1)) * std::max(n_rows_, 1));
   mark_rebuild(2, false);
-  launch_narrow(true, pairs_view(), pv, tv, tgrid_, reach_extra, pair_rows_.get(), chunk_rows_.get(),
-                chunk_offset_.get(), rows_view(), narrow_counters_.get(), stream_);
+  // The stash held every row (its demand, pinned_[51], is the row count) unless they outgrew it.
+  const bool place = stash.cap > 0 && pinned_[51] <= static_cast<unsigned long long>(stash.cap) &&
+                     pinned_[51] == static_cast<unsigned long long>(n_rows_);
+  if (place)
+    launch_narrow_place(stash, n_rows_, chunk_offset_.get(), rows_view(), stream_);
+  else
+    launch_narrow(true, pairs_view(), pv, tv, tgrid_, reach_extra, pair_rows_.get(), chunk_rows_.get(),
+                  chunk_offset_.get(), rows_view(), narrow_counters_.get(), stream_);
+  ++(place ? ledger_.narrow_placed : ledger_.narrow_searched);
+  if (opt_.narrow_stash && n_rows_ > stash_cap_) {  // room for the next rebuild's rows (grown, never shrunk)
+    const long long want = static_cast<long long>(n_rows_) + n_rows_ / 4 + 1024;
+    stash_cap_ = static_cast<int>(std::min<long long>(want, std::numeric_limits<int>::max() / kNarrowMaxRow));
+    stash_row_.reserve(stash_cap_);
+    stash_nbr_.reserve(static_cast<size_t>(stash_cap_) * kNarrowMaxRow);
+    stash_slot_.reserve(stash_cap_);
+  }
   mark_rebuild(2, true);
   mark_rebuild(3, false);
   if (opt_.rows_by_count && n_rows_ > 1) {  // each pair's rows by descending partner count (CudaOptions)
@@ -1548,6 +1576,9 @@ std::string CudaBackend::time_ledger() const {
                   "%.3f narrow fill, %.3f row order, %.3f the rest\n", l.rebuild_gpu[0] * per, l.rebuild_gpu[1] * per,
                   l.rebuild_gpu[2] * per, l.rebuild_gpu[3] * per, l.rebuild_gpu[4] * per);
     out += buf;
+    std::snprintf(buf, sizeof buf, "    narrow fill: %lld placed the count pass's stashed rows, %lld searched again "
+                  "(backend.cuda.narrow)\n", l.narrow_placed, l.narrow_searched);
+    out += buf;
   }
   if (rigid_prune_) {
     line("prunes (host, asynchronous)", l.prune, l.prunes, "prunes");
@@ -1603,6 +1634,8 @@ CudaStats CudaBackend::stats() const {
   s.mirror_round_trips = mirror_round_trips_;
   s.mirror_with_batch = mirror_with_batch_;
   s.batched_steps = ledger_.batched_steps;
+  s.narrow_placed = ledger_.narrow_placed;
+  s.narrow_searched = ledger_.narrow_searched;
   s.steps_poses_in_rows = ledger_.steps_poses_in_rows;
   if (rigid_) {
     // Rigid path, per step (bench/NOTES.md v4): rows read their header (16 B), their partners (2 B each) and a's

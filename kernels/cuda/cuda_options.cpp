@@ -65,6 +65,7 @@ CudaOptions options_from(const BackendOptions& o) {
   set_skin(pick(o, "skin", "adapt", {"adapt", "cost", "case"}), c);
   c.skin_limit_factor = std::stod(pick(o, "skin_limit", "8", {"8", "16", "32"}));
   c.pair_skin_factor = std::stod(pick(o, "pair_skin", "1", {"1", "2", "4", "8"}));
+  c.narrow_stash = pick(o, "narrow", "stash", {"stash", "search"}) == "stash";
   c.fused_step = pick(o, "step", "fused", {"fused", "split"}) == "fused";
   c.rows_by_count = pick(o, "row_order", "count", {"count", "a"}) == "count";
   c.partner_chunks = pick(o, "partners", "columns", {"columns", "chunks"}) == "chunks";
@@ -98,6 +99,7 @@ CudaOptions options_from_environment() {
   }
   if (const char* v = env_one_of("CLAYDEM_GPU_SKIN", {"adapt", "cost", "case"})) set_skin(v, o);
   if (const char* v = env_one_of("CLAYDEM_GPU_PAIR_SKIN", {"1", "2", "4", "8"})) o.pair_skin_factor = std::stod(v);
+  if (const char* v = env_one_of("CLAYDEM_GPU_NARROW", {"stash", "search"})) o.narrow_stash = std::string(v) == "stash";
   env_choice("CLAYDEM_GPU_STEP", "fused", "split", o.fused_step);
   env_choice("CLAYDEM_GPU_ROW_ORDER", "count", "a", o.rows_by_count);
   env_choice("CLAYDEM_GPU_PARTNERS", "chunks", "columns", o.partner_chunks);

@@ -102,16 +102,43 @@ struct Snapshot {
   double* wall_sum;
 };
 
-void launch_broad_pairs(const PlateletsView& p, const int* ids, const BoxView& box, double reach, int cap, int2* ij,
-                        Vec3* shift, unsigned long long* keys, int* vals, unsigned* count, cudaStream_t s);
+// Platelet pairs within reach, appended in any order with their sort keys: (id_i * id_span + id_j) << kPairImageBits
+// | the periodic image's code, ids below id_span (at most 2^24), so the keys take pair_key_bits(id_span) bits.
+constexpr int kPairImageBits = 15;
+inline int pair_key_bits(int id_span) {
+  int bits = 0;
+  const unsigned long long top = static_cast<unsigned long long>(id_span) * static_cast<unsigned long long>(id_span);
+  while (bits < 64 && (1ull << bits) < top) ++bits;
+  return kPairImageBits + bits;
+}
+void launch_broad_pairs(const PlateletsView& p, const int* ids, int id_span, const BoxView& box, double reach, int cap,
+                        int2* ij, Vec3* shift, unsigned long long* keys, int* vals, unsigned* count, cudaStream_t s);
 void launch_gather_pairs(const int* order, int n, const int2* ij_in, const Vec3* shift_in, int2* ij, Vec3* shift,
                          cudaStream_t s);
+// backend.cuda.narrow = "stash": the count pass keeps the rows it found, in the order its warps reserve room (one
+// atomic a warp with rows, counters[3]), so that the fill places them instead of searching again. cap rows of
+// kMaxRow partners (column-major at stride cap); slot[s] = (chunk, rank in the chunk) of stashed row s, whose final
+// place is chunk_offset[chunk] + rank: the search's own place, so the rows are the fill pass's to the bit. When the
+// rows outnumber cap, no warp past it writes, and the caller searches again (cap 0: nothing is stashed).
+struct NarrowStash {
+  int cap = 0;
+  int4* row = nullptr;
+  unsigned short* nbr = nullptr;
+  int2* slot = nullptr;
+};
+constexpr int kNarrowMaxRow = 48;  // the narrow phase's partners of one sphere a (rigid_pairs.cu's kMaxRow)
+constexpr int kNarrowCounters = 4;  // longest row, entries, overflowed partners, rows (the stash's demand)
+
 // The narrow phase, one warp per (pair, chunk of narrow_chunks(t)): count (pair_rows zeroed by the caller, chunk_rows
-// written), then, after an exclusive scan of chunk_rows into chunk_offset, fill.
+// written, and with a stash the rows kept), then, after an exclusive scan of chunk_rows into chunk_offset, fill
+// (search again) or place (the stash's rows, launch_narrow_place).
 int narrow_chunks(const TemplateView& t);
 void launch_narrow(bool fill, const RigidPairsView& pv, const PlateletsView& p, const TemplateView& t,
                    const TemplateGridView& g, double reach_extra, int* pair_rows, int* chunk_rows,
-                   const int* chunk_offset, const RigidRowsView& out, unsigned long long* counters, cudaStream_t s);
+                   const int* chunk_offset, const RigidRowsView& out, unsigned long long* counters, cudaStream_t s,
+                   const NarrowStash& stash = {});
+void launch_narrow_place(const NarrowStash& stash, int n_stashed, const int* chunk_offset, const RigidRowsView& out,
+                         cudaStream_t s);
 void launch_rigid_kick_drift(const PlateletsView& p, const TemplateView& t, const Dynamics& dyn, double half_skin,
                              WallsView* walls, const AccView& acc, RigidStatus* st, cudaStream_t s);
 // The fused step (backend.cuda.step = "fused"): step n's finish with step n + 1's kick + drift in one kernel, and

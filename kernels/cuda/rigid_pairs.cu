@@ -48,8 +48,8 @@ __device__ __forceinline__ Vec3 xyz(const double4_32a& a) { return Vec3{a.x, a.y
 // Periodic axes: every image of q within reach is its own pair (short periods — a stack of a few platelets — put
 // several images of one partner, and images of the platelet itself, within reach). Each unordered pair once:
 // (i, q, s) with id_i < id_q, and for q = i only the images with s lexicographically positive.
-__global__ void k_broad_pairs(PlateletsView p, const int* ids, BoxView box, double reach, int cap, int2* ij,
-                              Vec3* shift, unsigned long long* keys, int* vals, unsigned* count) {
+__global__ void k_broad_pairs(PlateletsView p, const int* ids, unsigned long long id_span, BoxView box, double reach,
+                              int cap, int2* ij, Vec3* shift, unsigned long long* keys, int* vals, unsigned* count) {
   const int i = blockIdx.x;
   const Vec3 xi = p.pos[i];
   const int idi = ids[i];
@@ -82,7 +82,9 @@ __global__ void k_broad_pairs(PlateletsView p, const int* ids, BoxView box, doub
           shift[slot] = sh;
           const unsigned code = static_cast<unsigned>((kx + 16) & 31) << 10 | static_cast<unsigned>((ky + 16) & 31) << 5 |
                                 static_cast<unsigned>((kz + 16) & 31);
-          keys[slot] = static_cast<unsigned long long>(idi) << 40 | static_cast<unsigned long long>(ids[q]) << 16 | code;
+          // (idi, idj, image) in 15 + pair_key_bits(id_span) bits: the sort passes only the digits the ids use.
+          keys[slot] = (static_cast<unsigned long long>(idi) * id_span + static_cast<unsigned long long>(ids[q]))
+                           << kPairImageBits | code;
           vals[slot] = static_cast<int>(slot);
         }
   }
@@ -104,11 +106,13 @@ constexpr int kRowCountBits = 6;  // kMaxRow < 2^6: a row's count in the low bit
 // ~0.4-0.5 ms a rebuild pass of reduced B's early settle (ncu, H100). Count: chunk_rows[w] = the chunk's rows with a
 // partner, pair_rows[pair] += the same (zeroed before), counters [0] longest row, [1] entries, [2] rows that
 // overflowed kMaxRow. Fill: writes the chunk's rows and partners at chunk_offset[w] (the exclusive scan of
-// chunk_rows), so a pair's rows stay in ascending a, as in the single-warp form.
+// chunk_rows), so a pair's rows stay in ascending a, as in the single-warp form. With a stash (NarrowStash), the count
+// also keeps the rows, and k_narrow_place puts them where the fill would have written them.
+static_assert(kMaxRow == kNarrowMaxRow, "the stash holds a row's every partner");
 template <bool Fill>
 __global__ void k_narrow(RigidPairsView pv, PlateletsView p, TemplateView t, TemplateGridView g, double reach_extra,
                          int n_chunks, int* pair_rows, int* chunk_rows, const int* chunk_offset, RigidRowsView out,
-                         unsigned long long* counters) {
+                         unsigned long long* counters, NarrowStash stash) {
   const long long w = (static_cast<long long>(blockIdx.x) * blockDim.x + threadIdx.x) / kWarpSize;
   const int lane = lane_id();
   if (w >= static_cast<long long>(pv.n) * n_chunks) return;  // whole warps leave together
@@ -164,10 +168,22 @@ __global__ void k_narrow(RigidPairsView pv, PlateletsView p, TemplateView t, Tem
       }
     }
     const LaneMask has = warp_ballot(cnt > 0);
+    const int rank = lane_popc(has & ((LaneMask(1) << lane) - 1));
     if (Fill && cnt > 0) {
-      const int r = running + lane_popc(has & ((LaneMask(1) << lane) - 1));
+      const int r = running + rank;
       out.row[r] = make_int4(pair, p.offset_base[i] + a, p.offset_base[j], cnt);
       for (int e = 0; e < cnt; ++e) out.nbr[static_cast<size_t>(e) * out.n + r] = list[e];
+    }
+    if (!Fill && has && stash.row) {  // (warp-uniform) room for the chunk's rows, one atomic a warp
+      unsigned long long base = 0;
+      if (lane == 0) base = atomicAdd(&counters[3], static_cast<unsigned long long>(lane_popc(has)));
+      base = warp_shfl(base, 0);
+      if (cnt > 0 && base + lane_popc(has) <= static_cast<unsigned long long>(stash.cap)) {
+        const int st = static_cast<int>(base) + rank;
+        stash.row[st] = make_int4(pair, p.offset_base[i] + a, p.offset_base[j], cnt);
+        for (int e = 0; e < cnt; ++e) stash.nbr[static_cast<size_t>(e) * stash.cap + st] = list[e];
+        stash.slot[st] = make_int2(static_cast<int>(w), rank);
+      }
     }
     running += lane_popc(has);
     longest = max(longest, static_cast<unsigned>(cnt));
@@ -187,6 +203,18 @@ __global__ void k_narrow(RigidPairsView pv, PlateletsView p, TemplateView t, Tem
       if (overflow) atomicAdd(&counters[2], static_cast<unsigned long long>(overflow));
     }
   }
+}
+
+// Stashed row s at chunk_offset[its chunk] + its rank in the chunk: the place and the partners the fill pass gives it.
+__global__ void k_narrow_place(NarrowStash stash, int n, const int* chunk_offset, RigidRowsView out) {
+  const int s = blockIdx.x * blockDim.x + threadIdx.x;
+  if (s >= n) return;
+  const int2 sl = stash.slot[s];
+  const int r = chunk_offset[sl.x] + sl.y;
+  const int4 h = stash.row[s];
+  out.row[r] = h;
+  for (int e = 0; e < h.w; ++e)
+    out.nbr[static_cast<size_t>(e) * out.n + r] = stash.nbr[static_cast<size_t>(e) * stash.cap + s];
 }
 
 // --- step --------------------------------------------------------------------------------------------------
@@ -883,10 +911,11 @@ void entries_dispatch_law(LawForm form, const RigidRowsView& rv, const RigidPair
 
 }  // namespace
 
-void launch_broad_pairs(const PlateletsView& p, const int* ids, const BoxView& box, double reach, int cap, int2* ij,
-                        Vec3* shift, unsigned long long* keys, int* vals, unsigned* count, cudaStream_t s) {
+void launch_broad_pairs(const PlateletsView& p, const int* ids, int id_span, const BoxView& box, double reach, int cap,
+                        int2* ij, Vec3* shift, unsigned long long* keys, int* vals, unsigned* count, cudaStream_t s) {
   if (p.n == 0) return;
-  k_broad_pairs<<<p.n, 128, 0, s>>>(p, ids, box, reach, cap, ij, shift, keys, vals, count);
+  k_broad_pairs<<<p.n, 128, 0, s>>>(p, ids, static_cast<unsigned long long>(id_span), box, reach, cap, ij, shift, keys,
+                                    vals, count);
   CLAYDEM_CUDA_LAUNCH("k_broad_pairs");
 }
 
@@ -901,15 +930,25 @@ int narrow_chunks(const TemplateView& t) { return (t.n + kWarpSize - 1) / kWarpS
 
 void launch_narrow(bool fill, const RigidPairsView& pv, const PlateletsView& p, const TemplateView& t,
                    const TemplateGridView& g, double reach_extra, int* pair_rows, int* chunk_rows,
-                   const int* chunk_offset, const RigidRowsView& out, unsigned long long* counters, cudaStream_t s) {
+                   const int* chunk_offset, const RigidRowsView& out, unsigned long long* counters, cudaStream_t s,
+                   const NarrowStash& stash) {
   if (pv.n == 0) return;
   const int nc = narrow_chunks(t);
   const int nb = blocks(static_cast<long long>(pv.n) * nc * kWarpSize, 128);
   if (fill)
-    k_narrow<true><<<nb, 128, 0, s>>>(pv, p, t, g, reach_extra, nc, pair_rows, chunk_rows, chunk_offset, out, counters);
+    k_narrow<true><<<nb, 128, 0, s>>>(pv, p, t, g, reach_extra, nc, pair_rows, chunk_rows, chunk_offset, out, counters,
+                                      NarrowStash{});
   else
-    k_narrow<false><<<nb, 128, 0, s>>>(pv, p, t, g, reach_extra, nc, pair_rows, chunk_rows, chunk_offset, out, counters);
+    k_narrow<false><<<nb, 128, 0, s>>>(pv, p, t, g, reach_extra, nc, pair_rows, chunk_rows, chunk_offset, out, counters,
+                                       stash);
   CLAYDEM_CUDA_LAUNCH("k_narrow");
+}
+
+void launch_narrow_place(const NarrowStash& stash, int n_stashed, const int* chunk_offset, const RigidRowsView& out,
+                         cudaStream_t s) {
+  if (n_stashed == 0) return;
+  k_narrow_place<<<blocks(n_stashed, 256), 256, 0, s>>>(stash, n_stashed, chunk_offset, out);
+  CLAYDEM_CUDA_LAUNCH("k_narrow_place");
 }
 
 void launch_rigid_kick_drift(const PlateletsView& p, const TemplateView& t, const Dynamics& dyn, double half_skin,
