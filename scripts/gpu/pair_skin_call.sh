@@ -19,7 +19,7 @@ gpu_unbundle
 # (time_to_solution.sh folds the logs itself unless FULL_CALL is set.)
 PARTS=${PARTS:-tests settle bench}
 [[ $PARTS == *tests* ]] && FULL_CALL=1 STAGES=tests bash "$ROOT/scripts/gpu/time_to_solution.sh" > "$LOGS/part1.log" 2>&1
-grep -E "^\[  (PASSED|FAILED) |^\[gpu pair skin\]|tests? (PASSED|FAILED)|Segmentation|^\[==" "$LOGS/gpu_tests.log" "$LOGS/part1.log" 2>/dev/null | head -20
+grep -E "^\[  (PASSED|FAILED) |^\[gpu (pair skin|narrow stash)\]|tests? (PASSED|FAILED)|Segmentation|^\[==" "$LOGS/gpu_tests.log" "$LOGS/part1.log" 2>/dev/null | head -20
 [[ $PARTS == *settle* ]] && SETTLE_SETS=${SETTLE_SETS-';backend.cuda.pair_skin="4"'} CASE=${CASE:-B} SETTLE_SECONDS=${SETTLE_SECONDS:-66} \
   bash "$ROOT/scripts/gpu/settle_ab.sh" > "$LOGS/part2.log" 2>&1
 grep -E "^settle |settled after|advance \(all\)|on the GPU|captures|rebuilds \(|skin changes|each: |look-ahead|stage loops" \
