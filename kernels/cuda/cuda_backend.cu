@@ -1026,13 +1026,6 @@ void CudaBackend::rebuild_rigid() {
     }
   }
 
-  // The bounds restart from the new reference poses. The prune is device work on the new rows alone: queued before
-  // the host forms the active platelets, wall items and plate pairs below, it runs while the host does (with the
-  // stashed narrow fill the device would otherwise wait for the host here: session 25, bench/NOTES.md v22).
-  CLAYDEM_CUDA(cudaMemsetAsync(status_.get(), 0, 2 * sizeof(unsigned long long), stream_));
-  last_pair_bound_ = last_centre_bound_ = 0;
-  if (rigid_prune_) prune_rigid();
-
   // Active platelets (the CPU backend's definition: a listed sphere pair or a sphere near a wall), wall items.
   std::vector<unsigned char> active(n_, 0);
   for (int k = 0; k < nP; ++k)
@@ -1047,6 +1040,11 @@ void CudaBackend::rebuild_rigid() {
   for (unsigned char a : active) n_active_plates_ += a;
   n_active_spheres_ = n_rows_;
   list_entries_ = entries_;
+
+  // The bounds restart from the new reference poses.
+  CLAYDEM_CUDA(cudaMemsetAsync(status_.get(), 0, 2 * sizeof(unsigned long long), stream_));
+  last_pair_bound_ = last_centre_bound_ = 0;
+  if (rigid_prune_) prune_rigid();
   mark_rebuild(4, true);
   invalidate_graphs();
   sync();
