@@ -5,6 +5,10 @@
 # not depend on the list skin, so the runs follow the same trajectory: the steps each reached in the same time, and
 # their run.log ledgers (rebuilds, skin), are the comparison. Carry [".deps/bundle"] (and the fallback's folder).
 #   SETTLE_SETS=';backend.cuda.skin="cost"' CASE=B SETTLE_SECONDS=45 bash scripts/gpu/settle_ab.sh
+# The adaptive skin follows measured host time, so two runs of one trajectory take different skins and their step
+# rates spread by about 5 % (session 25); to compare binaries, fix the skin in both:
+#   FALLBACK_BUNDLE=.deps/bundle_old/claydem_gpu.tar.xz OLD_SET='backend.cuda.skin="case"' \
+#   SETTLE_SETS='backend.cuda.skin="case"' bash scripts/gpu/settle_ab.sh
 set -uo pipefail
 ROOT=$(cd "$(dirname "$0")/../.." && pwd)
 export ROOT
@@ -25,6 +29,7 @@ nvidia-smi -L
 for which in "${runs[@]}"; do
   bin=$ROOT/.deps/bin; [[ $which == old ]] && bin=/tmp/settle_bin_old/bin  # (not /tmp/settle_old: that is the old run's directory)
   set_args=(); [[ $which == new* && -n ${sets[${which#new}]} ]] && set_args=(--set "${sets[${which#new}]}")
+  [[ $which == old && -n ${OLD_SET:-} ]] && set_args=(--set "$OLD_SET")  # e.g. the same fixed skin as the new runs
   rm -rf "/tmp/settle_$which"
   timeout $(( secs + 120 )) "$bin/claydem" run "$ROOT/cases/reduced/${CASE:-B}.toml" --out "/tmp/settle_$which" --backend cuda \
     --max-hours "$(python3 -c "print($secs/3600)")" "${set_args[@]}" > "$LOGS/settle_$which.log" 2>&1
