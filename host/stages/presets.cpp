@@ -179,7 +179,11 @@ const std::vector<ValidatedRange>& validated_ranges() {
       {"compress.tolerance", 0.0, 0.02, "reference tolerance", kLooseEquilibriumMeasured},
       {"compress.unbalanced", 0.0, 0.01, "reference tolerance", kLooseEquilibriumMeasured},
       {"compress.consecutive", 5, 1e9, "reference tolerance (checks in a row)", kLooseEquilibriumMeasured},
-      {"compress.servo.speed_fraction", 0.0, 0.1, "the servo's default speed limit"},
+      {"compress.servo.speed_fraction", 0.0, 0.1, "the servo's default speed limit",
+       "CI cases B and A from one settled sample each, production's loading (inertial cap 0.02) with 0.3: the same e "
+       "at every target in all ten runs (five step perturbations a case; B's series.csv byte for byte), because the "
+       "cap binds before the speed limit; not measured with a looser cap",
+       "The servo's speed limit (session 25)"},
       {"compress.servo.inertial_cap", 0.0, 1e-3, "quasi-static loading (inertial number <= 1e-3)",
        "CI case B from one settled sample, e at 12.8 kPa with cap 0.2: 1.621, 0.02: 3.415, 0.005: 3.477 ("
        CLAYDEM_LOADING_SPREAD "); with the reference's 1e-3 the platen had not met 0.8 kPa after 2479 us (11 M "
