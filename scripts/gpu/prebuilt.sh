@@ -2,6 +2,7 @@
 # Device time is scarce: build the GPU test and benchmark binaries HERE (nvcc needs no GPU; sm_90 + PTX) and
 # carry them, so the device only runs them. Two halves:
 #   scripts/gpu/prebuilt.sh pack          (here)  build-gpu-pack from a HEAD snapshot, binaries -> .deps/bin
+#                                                 (REV=<commit or branch> packs that commit instead of HEAD)
 #   scripts/gpu/prebuilt.sh run           (device, with carry [".deps/bin", ".deps/rt"]) bench + GPU tests
 #   scripts/gpu/prebuilt.sh copy          (here) the binaries of an existing CUDA build dir (BUILD=build) instead
 #   scripts/gpu/prebuilt.sh bundle        (here, after pack or copy) .deps/bin + .deps/rt as one tarball to carry
@@ -17,7 +18,7 @@ case ${1:-} in
     # Refresh the snapshot file by file, so unchanged files keep their times and ninja rebuilds only what changed.
     SNAP=$ROOT/.deps/snap NEW=$ROOT/.deps/snap.new
     rm -rf "$NEW" && mkdir -p "$NEW" "$SNAP"
-    git -C "$ROOT" archive HEAD | tar -x -C "$NEW"
+    git -C "$ROOT" archive "${REV:-HEAD}" | tar -x -C "$NEW"
     (cd "$NEW" && find . -type f) | while read -r f; do
       cmp -s "$NEW/$f" "$SNAP/$f" || { mkdir -p "$(dirname "$SNAP/$f")"; cp "$NEW/$f" "$SNAP/$f"; }
     done

@@ -1,13 +1,12 @@
 #!/usr/bin/env bash
-# One device call for v21 (bench/NOTES.md, session 24): the GPU tests at this head (PairSkinChangesNoTrajectory
-# runs pair skins 1, 2 and 4), reduced B's settle from scratch with the default pair skin (1) and with
-# backend.cuda.pair_skin = "4", and bench_gpu with the default and with CLAYDEM_GPU_PAIR_SKIN=4. (Session 24's first
-# call ran binaries whose default was 4, against "1"; the defaults below are the same comparison now.)
-# Carry [".deps/bundle"]; about 350 s of wall time. The logs are folded once at the end (fold_out) and the key lines
-# printed before that.
-#   SETTLE_SETS=';backend.cuda.pair_skin="4"' SETTLE_SECONDS=66 bash scripts/gpu/pair_skin_call.sh
-# PARTS picks the parts (default "tests settle bench"); the session's last call:
-#   PARTS="tests settle" SETTLE_SETS="" SETTLE_SECONDS=60 bash scripts/gpu/pair_skin_call.sh
+# The general one-call script (it began as session 24's pair-skin call, scripts/gpu/pair_skin_call.sh): the GPU
+# tests, reduced B's settle A/B (settle_ab.sh) and bench_gpu, each part picked by PARTS (default "tests settle
+# bench"). Carry [".deps/bundle"] (and the FALLBACK_BUNDLE's folder for an A/B of two builds); the logs are folded
+# once at the end (fold_out) and the key lines printed before that.
+#   SETTLE_SETS: the settle's --set variants after the default, ';'-separated (default: ';backend.cuda.pair_skin="4"')
+#   SETTLE_SECONDS, CASE (default B), OLD_SET and FALLBACK_BUNDLE (settle_ab.sh), BENCH_ENVS (bench variants' env)
+#   PARTS="tests settle bench" SETTLE_SETS=';backend.cuda.narrow="search"' SETTLE_SECONDS=66 \
+#     BENCH_ENVS="CLAYDEM_GPU_NARROW=search" bash scripts/gpu/device_call.sh
 set -uo pipefail
 ROOT=$(cd "$(dirname "$0")/../.." && pwd)
 export ROOT
