@@ -4,7 +4,8 @@
 # bench"). Carry [".deps/bundle"] (and the FALLBACK_BUNDLE's folder for an A/B of two builds); the logs are folded
 # once at the end (fold_out) and the key lines printed before that.
 #   SETTLE_SETS: the settle's --set variants after the default, ';'-separated (default: ';backend.cuda.pair_skin="4"')
-#   SETTLE_SECONDS, CASE (default B), OLD_SET and FALLBACK_BUNDLE (settle_ab.sh), BENCH_ENVS (bench variants' env)
+#   SETTLE_SECONDS, CASE (default B), OLD_SET and FALLBACK_BUNDLE (settle_ab.sh), BENCH_ENVS (bench variants' env);
+#   PARTS may add "ab" (a kept reduced run resumed by both builds; see below)
 #   PARTS="tests settle bench" SETTLE_SETS=';backend.cuda.narrow="search"' SETTLE_SECONDS=66 \
 #     BENCH_ENVS="CLAYDEM_GPU_NARROW=search" bash scripts/gpu/device_call.sh
 set -uo pipefail
@@ -26,4 +27,8 @@ grep -E "^settle |settled after|advance \(all\)|on the GPU|captures|rebuilds \(|
 [[ $PARTS == *bench* ]] && FULL_CALL=1 STAGES=bench BENCH_ENVS=${BENCH_ENVS-CLAYDEM_GPU_PAIR_SKIN=4} CLAYDEM_BENCH_VARIANTS=1 \
   bash "$ROOT/scripts/gpu/time_to_solution.sh" > "$LOGS/part3.log" 2>&1
 grep -E "^\| (dense|dilute)|platelet pairs" "$LOGS"/bench*.log 2>/dev/null
+# "ab": a kept reduced run resumed by FALLBACK_BUNDLE's binaries and by these (time_to_solution.sh's ab stage; AB_CASE,
+# AB_POINT, AB_SECONDS), e.g. D's 20 kPa target from its 5 kPa stage end: AB_CASE=D AB_POINT=load@5kPa AB_SECONDS=30
+[[ " $PARTS " == *" ab "* ]] && FULL_CALL=1 STAGES=ab bash "$ROOT/scripts/gpu/time_to_solution.sh" > "$LOGS/part4.log" 2>&1
+grep -E "^ab |steps a second|stage loops" "$LOGS/part4.log" 2>/dev/null
 fold_out
