@@ -832,6 +832,60 @@ TEST(GPUBackend, PairSkinChangesNoTrajectory) {
 #endif
 }
 
+#ifdef CLAYDEM_HAVE_CUDA
+// The two samples the list options' trajectory tests run on: dense periodic stacks drifting together at 3 um/us (a
+// rebuild every few batches) and the walled sample (platens, cylinder, a moving top platen, wall items).
+struct ListSample {
+  Config k;
+  Dynamics dyn;
+  const char* name = "";
+};
+std::vector<ListSample> list_samples() {
+  std::vector<ListSample> s(2);
+  s[0].k = make_dense(120, 10, true);
+  for (Vec3& v : s[0].k.scene.state.vel) v += Vec3{1.8, -1.2, 2.1};
+  s[0].dyn.dt = estimate_time_step(s[0].k.c, s[0].k.t, s[0].k.law).dt;
+  s[0].name = "drifting periodic stacks";
+  const WalledSample w = walled_sample();
+  s[1].k = w.k;
+  s[1].dyn = w.dyn;
+  s[1].name = "walled sample";
+  return s;
+}
+// One run of a sample with options o: the advances, then the state, report, walls, stats and backend name.
+struct ListRun {
+  PlateletState out;
+  StepReport rep;
+  std::vector<Wall> walls;
+  cuda::CudaStats st;
+  std::string name;
+};
+ListRun run_list_sample(const ListSample& s, const cuda::CudaOptions& o, std::initializer_list<int> advances) {
+  ListRun r;
+  auto g = cuda::make_cuda_backend(o);
+  g->initialize(setup_of(s.k), s.k.scene.state);
+  for (int n : advances) g->advance(n, s.dyn);
+  g->download(r.out);
+  r.rep = g->report();
+  r.walls = g->walls();
+  r.st = cuda::stats(*g);
+  r.name = g->name();
+  return r;
+}
+// Two runs of one sample that must follow the same trajectory (fixed mode): every platelet bit for bit, the same
+// rebuilds, interacting and wall pairs, and top platen. Returns the platelets that differ.
+int expect_same_trajectory(const ListRun& a, const ListRun& b) {
+  const int differ = platelets_differing(a.out, b.out);
+  EXPECT_EQ(differ, 0);
+  EXPECT_EQ(a.st.rebuilds, b.st.rebuilds);
+  EXPECT_EQ(a.rep.interacting_pairs, b.rep.interacting_pairs);
+  EXPECT_EQ(a.rep.wall_pairs, b.rep.wall_pairs);
+  if (a.walls.size() > 1 && b.walls.size() > 1) EXPECT_EQ(a.walls[1].point.z, b.walls[1].point.z) << "the top platen";
+  return differ;
+}
+
+#endif
+
 // backend.cuda.narrow: the fill places the rows the count pass stashed ("stash", the default) or searches again
 // ("search"). Each row must land where the search writes it with the same partners, so in fixed mode the trajectory
 // is the same bit for bit, periodic (drifting stacks: a rebuild every few batches) and walled. After the first rebuild
@@ -839,42 +893,54 @@ TEST(GPUBackend, PairSkinChangesNoTrajectory) {
 TEST(GPUBackend, NarrowStashIsTheSearch) {
   CLAYDEM_NEED_GPU();
 #ifdef CLAYDEM_HAVE_CUDA
-  Config drifting = make_dense(120, 10, true);
-  for (Vec3& v : drifting.scene.state.vel) v += Vec3{1.8, -1.2, 2.1};
-  Dynamics dyn;
-  dyn.dt = estimate_time_step(drifting.c, drifting.t, drifting.law).dt;
-  const WalledSample w = walled_sample();
-  for (int sample = 0; sample < 2; ++sample) {
-    const Config& k = sample == 0 ? drifting : w.k;
-    const Dynamics& d = sample == 0 ? dyn : w.dyn;
-    PlateletState out[2];
-    StepReport rep[2];
-    cuda::CudaStats st[2];
+  const std::vector<ListSample> samples = list_samples();
+  for (size_t sample = 0; sample < samples.size(); ++sample) {
+    ListRun run[2];
     for (int v = 0; v < 2; ++v) {
       cuda::CudaOptions o;
       o.narrow_stash = v == 0;
-      auto g = cuda::make_cuda_backend(o);
-      g->initialize(setup_of(k), k.scene.state);
-      for (int n : {250, 250, 500}) g->advance(n, d);
-      g->download(out[v]);
-      rep[v] = g->report();
-      st[v] = cuda::stats(*g);
-      EXPECT_EQ(g->name().find("narrow search") != std::string::npos, v == 1) << g->name();
+      run[v] = run_list_sample(samples[sample], o, {250, 250, 500});
+      EXPECT_EQ(run[v].name.find("narrow search") != std::string::npos, v == 1) << run[v].name;
     }
-    const int differ = platelets_differing(out[0], out[1]);
-    std::cout << "[gpu narrow stash] " << (sample == 0 ? "drifting periodic stacks" : "walled sample")
-              << ", 1000 steps: platelets differing " << differ << ", rebuilds " << st[0].rebuilds << " / "
-              << st[1].rebuilds << ", stash placed " << st[0].narrow_placed << " searched " << st[0].narrow_searched
-              << ", rows " << st[0].rows << " / " << st[1].rows << "\n";
-    EXPECT_EQ(differ, 0);
-    EXPECT_EQ(st[0].rebuilds, st[1].rebuilds);
+    const cuda::CudaStats st[2] = {run[0].st, run[1].st};
+    const int differ = expect_same_trajectory(run[0], run[1]);
+    std::cout << "[gpu narrow stash] " << samples[sample].name << ", 1000 steps: platelets differing " << differ
+              << ", rebuilds " << st[0].rebuilds << " / " << st[1].rebuilds << ", stash placed " << st[0].narrow_placed
+              << " searched " << st[0].narrow_searched << ", rows " << st[0].rows << " / " << st[1].rows << "\n";
     EXPECT_EQ(st[0].rows, st[1].rows);
-    EXPECT_EQ(rep[0].interacting_pairs, rep[1].interacting_pairs);
-    EXPECT_EQ(rep[0].wall_pairs, rep[1].wall_pairs);
     EXPECT_EQ(st[1].narrow_placed, 0) << "search: every fill searches";
     EXPECT_EQ(st[0].narrow_placed + st[0].narrow_searched, st[0].rebuilds);
     EXPECT_GE(st[0].narrow_searched, 1) << "the first rebuild has nothing stashed";
     EXPECT_GT(st[0].narrow_placed, st[0].narrow_searched) << "the stash should serve most rebuilds";
+    if (sample == 0) EXPECT_GT(st[0].rebuilds, 8) << "the drift should force rebuilds";
+  }
+#endif
+}
+
+// The step graphs outlive rebuilds (CudaOptions::graphs_across_rebuilds): the kernels read the live list counts and
+// skins from the device, and the launches are sized by slots that grow rarely, so a rebuild whose lists fit needs no
+// new capture. A graph kept with a stale pointer, size or skin would change the trajectory: in fixed mode it must be
+// the one of graphs captured again at every rebuild, bit for bit, for the drifting periodic stacks (a rebuild every
+// few batches, the adaptive skin changing) and the walled sample (a moving platen, wall items).
+TEST(GPUBackend, StepGraphsOutliveRebuilds) {
+  CLAYDEM_NEED_GPU();
+#ifdef CLAYDEM_HAVE_CUDA
+  const std::vector<ListSample> samples = list_samples();
+  for (size_t sample = 0; sample < samples.size(); ++sample) {
+    ListRun run[2];
+    for (int v = 0; v < 2; ++v) {
+      cuda::CudaOptions o;
+      o.graphs_across_rebuilds = v == 0;
+      run[v] = run_list_sample(samples[sample], o, {250, 20, 7, 250, 33, 440});
+    }
+    const cuda::CudaStats st[2] = {run[0].st, run[1].st};
+    const int differ = expect_same_trajectory(run[0], run[1]);
+    std::cout << "[gpu graphs across rebuilds] " << samples[sample].name << ", 1000 steps: platelets differing "
+              << differ << ", rebuilds " << st[0].rebuilds << " / " << st[1].rebuilds << ", captures " << st[0].captures
+              << " / " << st[1].captures << ", rebuilds that changed the graphs " << st[0].graph_key_changes << "\n";
+    EXPECT_GT(st[1].graph_key_changes, st[0].graph_key_changes) << "false: captured again at every rebuild";
+    EXPECT_LT(st[0].graph_key_changes, st[0].rebuilds) << "some rebuild should have fit the slots";
+    EXPECT_LT(st[0].captures, st[1].captures);
     if (sample == 0) EXPECT_GT(st[0].rebuilds, 8) << "the drift should force rebuilds";
   }
 #endif

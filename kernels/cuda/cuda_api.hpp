@@ -63,6 +63,10 @@ struct CudaOptions {
   // count's search to write them (session 24's two passes). The same rows in the same places: bitwise the same
   // trajectory in fixed mode.
   bool narrow_stash = true;
+  // Rigid path, pruned rows: the captured step graphs outlive a rebuild whose lists fit the slots the launches are
+  // sized by (the kernels read the live counts and skins from the device). false: every rebuild captures them again
+  // (session 24's behaviour; for the GPU test that compares the two).
+  bool graphs_across_rebuilds = true;
   // Rigid path: a step as two to four kernels (backend.cuda.step = "fused": poses, rows with the wall items, scatter,
   // and the finish with the next step's kick + drift; poses_in_rows and scatter_in_finish below take the first and
   // the third into their neighbours) or six (split: one per part). The same parts on the same values:
@@ -155,6 +159,8 @@ struct CudaStats {
   // Rigid rebuilds whose narrow fill placed the count pass's stashed rows, and those that searched again
   // (backend.cuda.narrow).
   long long narrow_placed = 0, narrow_searched = 0;
+  // Step graphs captured (or updated in place), and the rebuilds after which they had to be (slots or buffers changed).
+  long long captures = 0, graph_key_changes = 0;
   double fp64_per_step = 0;        // double-precision operations one step needs (model, see NOTES.md)
 };
 

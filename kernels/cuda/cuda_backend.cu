@@ -113,11 +113,52 @@ class CudaBackend final : public Backend {
     RigidPairsView v{n_pairs_, pair_ij_.get(), pair_shift_.get(), pair_ref_q_.get(), pair_ref_t_.get(),
                      pair_pose_.get(), pair_acc_.get()};
     if (rigid_prune_) v.prune_q = pair_prune_q_.get(), v.prune_t = pair_prune_t_.get();
+    v.lists = step_lists_.get();
     return v;
   }
-  // The pruned rows the step reads (rigid_prune_): the outer list's capacity and stride, the live count on the device.
+  // The step's view: n is the pair slots (the pose blocks' and the scatter's grid), which change only when the pairs
+  // outgrow them; the kernels take the live count from StepLists.
+  RigidPairsView step_pairs_view() const {
+    RigidPairsView v = pairs_view();
+    v.n = std::max(pair_slots_, 1);
+    return v;
+  }
+  // The rigid step's list sizes and skins on the device (StepLists), uploaded when they change (at a rebuild, a skin
+  // change, a grown inner skin) and read by the step's kernels, so that the captured graphs stay valid.
+  DeviceArray<StepLists> step_lists_;
+  StepLists lists_uploaded_{};
+  bool lists_uploaded_valid_ = false;
+  void upload_step_lists() {
+    if (!rigid_) return;
+    StepLists l;
+    l.n_pairs = n_pairs_;
+    l.n_wall_items = n_wall_items_;
+    l.skin = rigid_skin_;
+    l.inner_skin = inner_skin();
+    l.half_pair_skin = 0.5 * pair_skin();
+    if (lists_uploaded_valid_ && std::memcmp(&l, &lists_uploaded_, sizeof l) == 0) return;
+    step_lists_.upload(&l, 1, stream_);  // (pageable: staged before the call returns)
+    lists_uploaded_ = l;
+    lists_uploaded_valid_ = true;
+  }
+  // Slots the step's launches are sized by (grow-only: a rebuild whose lists fit them changes no launch): platelet
+  // pairs (pose blocks, the scatter, the pair sums' stride), wall items (the wall blocks), and the pruned rows
+  // (the rows kernel's grid and the partners' column stride) with their width in partners.
+  int pair_slots_ = 0, item_slots_ = 0, inner_slots_ = 0, inner_width_ = 0;
+  // What the captured step graphs were built with besides the device's StepLists: every buffer and size their
+  // launches take. A rebuild recaptures them only when this changed (refresh_graphs_after_rebuild).
+  struct GraphKey {
+    const void* ptr[32];
+    long long size[8];
+  };
+  GraphKey graph_key_{};
+  bool graph_key_valid_ = false;
+  GraphKey current_graph_key() const;
+  void refresh_graphs_after_rebuild();
+  // The pruned rows the step reads (rigid_prune_): the inner slots as their capacity and stride, the live count on the
+  // device.
   RigidRowsView inner_rows_view() const {
-    RigidRowsView v{n_rows_, inner_rows_.get(), opt_.partner_chunks ? nullptr : inner_nbr_rows_.get()};
+    RigidRowsView v{std::max(inner_slots_, 1), inner_rows_.get(), opt_.partner_chunks ? nullptr : inner_nbr_rows_.get()};
     v.live = inner_live_.get();
     if (opt_.partner_chunks) v.chunk = inner_chunks_.get();
     return v;
@@ -274,7 +315,7 @@ class CudaBackend final : public Backend {
   void build_plate_pairs(const std::vector<int2>& pij, const std::vector<int>& prows);
   // Buffer b (0, 1) of the pair sums; pairs_view() holds buffer 0, the only one outside a gathering batch.
   void* pair_sums(int b) const {
-    return pair_acc_.get() + static_cast<size_t>(b) * std::max(n_pairs_, 1) * kPairStride;
+    return pair_acc_.get() + static_cast<size_t>(b) * std::max(pair_slots_, 1) * kPairStride;
   }
   DeviceArray<unsigned short> rnbr_, entry_b_;
   // backend.cuda.row_order = "count": the sort's keys and permutation, and the rows being gathered
@@ -342,7 +383,7 @@ class CudaBackend final : public Backend {
   bool overlap_step() const { return opt_.overlap && opt_.fused_step && !opt_.rows_entries; }
   // Waves of resident blocks the rows kernel's grid is (256 threads; 4 blocks per SM, 2 prefetching).
   double rows_waves() const {
-    const double grid = (static_cast<double>(n_rows_) + 255) / 256;
+    const double grid = (static_cast<double>(rigid_prune_ ? std::max(inner_slots_, 1) : n_rows_) + 255) / 256;
     return grid / (static_cast<double>(sm_count_) * (opt_.rows_prefetch ? 2 : 4));
   }
   int sm_count_ = 1;
@@ -375,7 +416,8 @@ class CudaBackend final : public Backend {
     long long graph_launches = 0, captures = 0, updates_failed = 0, rebuilds = 0,
               advance_calls = 0, reports = 0, transfers = 0, scales = 0, lookahead_rebuilds = 0,
               wall_rebuilds = 0, replay_rebuilds = 0, skin_changes = 0, prunes = 0, lookahead_prunes = 0,
-              replay_prunes = 0, lookahead_by_centres = 0, narrow_placed = 0, narrow_searched = 0;
+              replay_prunes = 0, lookahead_by_centres = 0, narrow_placed = 0, narrow_searched = 0,
+              graph_key_changes = 0;  // rebuilds whose graphs had to be captured again (refresh_graphs_after_rebuild)
     long long batched_steps = 0, steps_poses_in_rows = 0;  // backend.cuda.poses: which form the batches ran
     // The rigid rebuild's host time by its synchronisations: the wall flags and platelet pairs up to the pair
     // count, then the pairs' sort and the narrow phase's counts, then the fill, row order, wall items and prune.
@@ -522,6 +564,8 @@ void CudaBackend::upload(const PlateletState& s) {
 
 void CudaBackend::set_wall_items(const std::vector<int2>& items) {
   n_wall_items_ = static_cast<int>(items.size());
+  if (n_wall_items_ > item_slots_) item_slots_ = n_wall_items_ + n_wall_items_ / 4 + 16;  // (grow-only)
+  wall_items_.reserve(static_cast<size_t>(std::max(item_slots_, 1)));
   wall_items_.upload(items.data(), items.size(), stream_);
   wall_item_first_.assign(walls_.size() + 1, 0);
   for (const int2& it : items) ++wall_item_first_[it.x + 1];
@@ -888,14 +932,16 @@ void CudaBackend::rebuild_rigid() {
   phase_end(ledger_.rebuild_pairs);
   pair_cap_ = std::max(pair_cap_, n_pairs_);
   const int nP = n_pairs_;
+  if (nP > pair_slots_) pair_slots_ = nP + nP / 4 + 64;  // (grow-only: the step's launches follow the slots)
+  const int slots = pair_slots_;
   pair_keys_sorted_.reserve(std::max(nP, 1)); pair_vals_sorted_.reserve(std::max(nP, 1));
-  pair_ij_.reserve(std::max(nP, 1)); pair_shift_.reserve(std::max(nP, 1));
-  pair_ref_q_.reserve(std::max(nP, 1)); pair_ref_t_.reserve(std::max(nP, 1)); pair_pose_.reserve(std::max(nP, 1));
-  pair_acc_.reserve(2 * static_cast<size_t>(std::max(nP, 1)) * kPairStride);
+  pair_ij_.reserve(slots); pair_shift_.reserve(slots);
+  pair_ref_q_.reserve(slots); pair_ref_t_.reserve(slots); pair_pose_.reserve(slots);
+  pair_acc_.reserve(2 * static_cast<size_t>(slots) * kPairStride);
   // Zero, both buffers: with the poses in the rows kernel no pose kernel clears them, only the scatter after reading
   // them, or (scatter in the finish) the step after.
-  CLAYDEM_CUDA(cudaMemsetAsync(pair_acc_.get(), 0,
-                               2 * sizeof(long long) * static_cast<size_t>(std::max(nP, 1)) * kPairStride, stream_));
+  CLAYDEM_CUDA(cudaMemsetAsync(pair_acc_.get(), 0, 2 * sizeof(long long) * static_cast<size_t>(slots) * kPairStride,
+                               stream_));
   const int n_chunks = narrow_chunks(tmpl_view());
   const long long n_pc = static_cast<long long>(nP) * n_chunks;
   pair_rows_.reserve(std::max(nP, 1));
@@ -1045,8 +1091,9 @@ void CudaBackend::rebuild_rigid() {
   CLAYDEM_CUDA(cudaMemsetAsync(status_.get(), 0, 2 * sizeof(unsigned long long), stream_));
   last_pair_bound_ = last_centre_bound_ = 0;
   if (rigid_prune_) prune_rigid();
+  upload_step_lists();
   mark_rebuild(4, true);
-  invalidate_graphs();
+  refresh_graphs_after_rebuild();
   sync();
   for (int k = 0; k < kRebuildStages; ++k) {
     float ms = 0;
@@ -1059,15 +1106,20 @@ void CudaBackend::rebuild_rigid() {
 // The pruned rows' buffers for the current list sizes (grow-only; sized at a rebuild, so a prune between
 // rebuilds moves no buffer the step graphs hold).
 void CudaBackend::reserve_prune_buffers() {
-  const int nr = std::max(n_rows_, 1), nP = std::max(n_pairs_, 1);
+  const int nr = std::max(n_rows_, 1), nP = std::max(pair_slots_, std::max(n_pairs_, 1));
+  // The inner rows at the inner slots' stride, row_cap_ partners wide at most (both grow-only, so that a rebuild whose
+  // rows fit changes neither the rows kernel's grid nor its stride).
+  if (n_rows_ > inner_slots_) inner_slots_ = n_rows_ + n_rows_ / 4 + 1024;
+  if (row_cap_ > inner_width_) inner_width_ = std::min(row_cap_ + 2, kNarrowMaxRow);
+  const size_t ni = static_cast<size_t>(std::max(inner_slots_, 1)), width = std::max(inner_width_, 1);
   inner_live_.reserve(1);
   pair_prune_q_.reserve(nP); pair_prune_t_.reserve(nP);
   prune_mask_.reserve(nr); prune_flag_.reserve(nr); prune_slot_.reserve(nr); prune_counters_.reserve(2);
-  inner_rows_.reserve(nr);
+  inner_rows_.reserve(ni);
   if (opt_.partner_chunks)
-    inner_chunks_.reserve(static_cast<size_t>((std::max(row_cap_, 1) + kChunkPartners - 1) / kChunkPartners) * nr);
+    inner_chunks_.reserve((width + kChunkPartners - 1) / kChunkPartners * ni);
   else
-    inner_nbr_rows_.reserve(static_cast<size_t>(std::max(row_cap_, 1)) * nr);
+    inner_nbr_rows_.reserve(width * ni);
 }
 
 // The pruned rows from the full rows at the current poses (see rigid_prune_). No synchronisation: the kept counts
@@ -1107,7 +1159,8 @@ void CudaBackend::evaluate_rigid(bool energy) {
   const PlateletsView pv = plate_view();
   const TemplateView tv = tmpl_view();
   const AccView av = acc_view();
-  launch_rigid_pose(pairs_view(), pv, setup_.tmpl.bounding_radius, rigid_skin_, status_.get(), stream_, inner_skin());
+  upload_step_lists();
+  launch_rigid_pose(pairs_view(), pv, setup_.tmpl.bounding_radius, status_.get(), stream_);
   launch_rows(pairs_view(), pv, tv, av, energy, false);
   launch_rigid_scatter(pairs_view(), pv, av, fixed(), status_.get(), stream_, false, poses_in_rows());
   launch_wall_forces(wall_items_.get(), n_wall_items_, pv, tv, walls_dev_.get(), setup_.law, av, fixed(), energy,
@@ -1127,7 +1180,7 @@ void CudaBackend::enqueue_rigid_steps(int m, const Dynamics& dyn) {
   const PlateletsView pv = plate_view();
   const TemplateView tv = tmpl_view();
   const AccView av = acc_view();
-  const RigidPairsView rp = pairs_view();
+  const RigidPairsView rp = step_pairs_view();  // (n: the pair slots; the kernels read the live count)
   const int n_walls = static_cast<int>(walls_.size());
   const double radius = setup_.tmpl.bounding_radius;
   const bool overlap = overlap_step();
@@ -1137,7 +1190,7 @@ void CudaBackend::enqueue_rigid_steps(int m, const Dynamics& dyn) {
   // the first step of the next such batch). An odd m (a 1-step graph, a replayed step) keeps the scatter kernel,
   // which reads and clears buffer 0 (or the pose kernel clears it before the rows).
   const bool gather = opt_.fused_step && opt_.scatter_in_finish && m % 2 == 0;
-  launch_rigid_kick_drift(pv, tv, dyn, 0.5 * pair_skin(), walls_dev_.get(), av, status_.get(), stream_);
+  launch_rigid_kick_drift(pv, tv, dyn, step_lists_.get(), walls_dev_.get(), av, status_.get(), stream_);
   for (int k = 0; k < m; ++k) {
     RigidPairsView rp_step = rp;
     if (gather) rp_step.acc = pair_sums(k % 2);
@@ -1145,40 +1198,37 @@ void CudaBackend::enqueue_rigid_steps(int m, const Dynamics& dyn) {
     if (opt_.fused_step) {
       const bool in_rows = walls_in_rows(), own_poses = poses_in_rows();
       if (!own_poses)
-        launch_rigid_pose_walls(rp_step, pv, radius, rigid_skin_, status_.get(), wall_items_.get(),
-                                in_rows ? 0 : n_wall_items_, tv, walls_dev_.get(), setup_.law, av, fixed(), stream_,
-                                inner_skin(), overlap, rot_copy);
+        launch_rigid_pose_walls(rp_step, pv, radius, status_.get(), wall_items_.get(), in_rows ? 0 : item_slots_, tv,
+                                walls_dev_.get(), setup_.law, av, fixed(), stream_, overlap, rot_copy);
       RowWalls row_walls;
-      if (in_rows) row_walls = RowWalls{wall_items_.get(), n_wall_items_, walls_dev_.get()};
+      if (in_rows) row_walls = RowWalls{wall_items_.get(), item_slots_, walls_dev_.get()};
       RowPoses row_poses;
-      if (own_poses)
-        row_poses = RowPoses{row_pose_blocks(rp.n), radius, rigid_skin_, inner_skin(), status_.get(), rot_copy};
+      if (own_poses) row_poses = RowPoses{row_pose_blocks(rp.n), radius, status_.get(), rot_copy};
       // (With own_poses the rows kernel follows the finish + kick + drift, or the first kick + drift, directly.)
       launch_rows(rp_step, pv, tv, av, false, overlap_rows, row_walls, row_poses);
       if (gather) {  // the finish gathers the pair sums (and, but after the last step, runs the next kick + drift)
         const PlatePairsView g{plate_pair_offset_.get(), plate_pair_entry_.get(), pair_sums(k % 2),
                                pair_sums((k + 1) % 2), rot_step_.get()};
-        launch_rigid_gather_finish(g, rp_step, pv, tv, av, n_walls, fixed(), k + 1 < m, dyn, 0.5 * pair_skin(),
-                                   wall_now_.get(), wall_sum_.get(), walls_dev_.get(), status_.get(), stream_,
-                                   overlap_rows);
+        launch_rigid_gather_finish(g, rp_step, pv, tv, av, n_walls, fixed(), k + 1 < m, dyn, wall_now_.get(),
+                                   wall_sum_.get(), walls_dev_.get(), status_.get(), stream_, overlap_rows);
         continue;
       }
       launch_rigid_scatter(rp, pv, av, fixed(), status_.get(), stream_, overlap_rows, own_poses);
     } else {
-      launch_rigid_pose(rp, pv, radius, rigid_skin_, status_.get(), stream_, inner_skin());
+      launch_rigid_pose(rp, pv, radius, status_.get(), stream_);
       launch_rows(rp, pv, tv, av, false, false);
       launch_rigid_scatter(rp, pv, av, fixed(), status_.get(), stream_, false);
       launch_wall_forces(wall_items_.get(), n_wall_items_, pv, tv, walls_dev_.get(), setup_.law, av, fixed(), false,
                          stream_);
     }
     if (opt_.fused_step && k + 1 < m) {
-      launch_rigid_finish_kick_drift(pv, tv, av, n_walls, fixed(), dyn, 0.5 * pair_skin(), wall_now_.get(),
+      launch_rigid_finish_kick_drift(pv, tv, av, n_walls, fixed(), dyn, step_lists_.get(), wall_now_.get(),
                                      wall_sum_.get(), walls_dev_.get(), status_.get(), stream_, overlap);
       continue;
     }
     launch_finish(pv, tv, av, n_walls, fixed(), true, dyn, true, wall_now_.get(), wall_sum_.get(), nullptr, stream_,
                   true, status_.get());
-    if (k + 1 < m) launch_rigid_kick_drift(pv, tv, dyn, 0.5 * pair_skin(), walls_dev_.get(), av, status_.get(), stream_);
+    if (k + 1 < m) launch_rigid_kick_drift(pv, tv, dyn, step_lists_.get(), walls_dev_.get(), av, status_.get(), stream_);
   }
 }
 
@@ -1202,6 +1252,51 @@ void CudaBackend::build_plate_pairs(const std::vector<int2>& pij, const std::vec
   rot_step_.reserve(static_cast<size_t>(std::max(n_, 1)));
   plate_pair_entry_.reserve(std::max<size_t>(entry.size(), 1));
   plate_pair_entry_.upload(entry.data(), entry.size(), stream_);
+}
+
+// Every buffer and size the step's launches take from the host (enqueue_rigid_steps), besides the device's StepLists.
+// Pruned rows: the inner rows and slots, not the full rows, which the row order swaps at each rebuild and the step
+// does not read. Without the prune, or with the entries kernel or the split step, the list sizes go in, and every
+// rebuild recaptures as before.
+CudaBackend::GraphKey CudaBackend::current_graph_key() const {
+  GraphKey k{};
+  int p = 0, q = 0;
+  auto ptr = [&](const void* v) { k.ptr[p++] = v; };
+  ptr(pair_ij_.get()); ptr(pair_shift_.get()); ptr(pair_ref_q_.get()); ptr(pair_ref_t_.get()); ptr(pair_pose_.get());
+  ptr(pair_acc_.get()); ptr(pair_prune_q_.get()); ptr(pair_prune_t_.get());
+  ptr(inner_rows_.get()); ptr(inner_nbr_rows_.get()); ptr(inner_chunks_.get()); ptr(inner_live_.get());
+  ptr(wall_items_.get()); ptr(plate_pair_offset_.get()); ptr(plate_pair_entry_.get()); ptr(rot_step_.get());
+  ptr(step_lists_.get());
+  // (Set at initialisation and by upload(), which invalidates the graphs itself; in the key all the same.)
+  ptr(acc_.get()); ptr(pos_.get()); ptr(status_.get()); ptr(walls_dev_.get()); ptr(wall_now_.get());
+  ptr(wall_sum_.get());
+  const bool sized_by_lists = !rigid_prune_ || opt_.rows_entries || !opt_.fused_step;
+  if (sized_by_lists) {
+    ptr(rows_.get()); ptr(rnbr_.get()); ptr(entry_row_.get()); ptr(entry_b_.get());
+  }
+  k.size[q++] = pair_slots_;
+  k.size[q++] = item_slots_;
+  k.size[q++] = inner_slots_;
+  k.size[q++] = (poses_in_rows() ? 1 : 0) | (walls_in_rows() ? 2 : 0) |
+                (overlap_step() && rows_waves() <= opt_.overlap_rows_waves ? 4 : 0);
+  k.size[q++] = n_;
+  if (sized_by_lists) {
+    k.size[q++] = n_rows_;
+    k.size[q++] = n_entries_;
+    k.size[q++] = n_wall_items_;
+  }
+  return k;
+}
+
+// After a rebuild: the captured graphs stay valid unless a buffer moved or a slot count or form changed.
+void CudaBackend::refresh_graphs_after_rebuild() {
+  const GraphKey k = current_graph_key();
+  if (!opt_.graphs_across_rebuilds || !graph_key_valid_ || std::memcmp(&k, &graph_key_, sizeof k) != 0) {
+    invalidate_graphs();
+    ++ledger_.graph_key_changes;
+  }
+  graph_key_ = k;
+  graph_key_valid_ = true;
 }
 
 // 2^log2_steps steps as one captured graph (captured again when stale).
@@ -1243,6 +1338,7 @@ void CudaBackend::launch_step_graph(int log2_steps, const Dynamics& dyn) {
 // (the same kernels in the same order as m single steps).
 void CudaBackend::run_rigid_batch(int m, const Dynamics& dyn) {
   static_assert(1 << (kStepGraphs - 1) == kBatch, "the step graphs cover every batch length up to kBatch");
+  upload_step_lists();  // (current already after every change: a host comparison)
   launch_batch_begin(plate_view(), snapshot_view(), walls_dev_.get(), wall_sum_.get(), status_.get(), stream_);
   for (int b = kStepGraphs - 1; b >= 0; --b)
     if (m & (1 << b)) launch_step_graph(b, dyn);
@@ -1278,7 +1374,7 @@ void CudaBackend::set_rigid_skin(double s) {
   rigid_skin_ = s;
   ++ledger_.skin_changes;
   build_template_grid();
-  invalidate_graphs();  // the kernels' skin arguments changed
+  upload_step_lists();  // the kernels read the skins from the device (StepLists): no launch changed
 }
 
 // Before a rebuild the motion forced. A larger skin makes lists last longer but steps dearer (more template
@@ -1376,7 +1472,7 @@ void CudaBackend::advance_rigid(int n_steps, const Dynamics& dyn) {
       } else {  // only the pruned rows went stale: the motion outran the look-ahead, so the inner skin grows
         if (inner_fraction_ < 1) {
           inner_fraction_ = std::min(1.0, 1.5 * inner_fraction_);
-          invalidate_graphs();  // the pose kernels' inner skin argument changed
+          upload_step_lists();  // the pose blocks read the inner skin from the device
         }
         ++ledger_.replay_prunes, prune_rigid();
       }
@@ -1577,7 +1673,8 @@ std::string CudaBackend::time_ledger() const {
                   l.rebuild_gpu[2] * per, l.rebuild_gpu[3] * per, l.rebuild_gpu[4] * per);
     out += buf;
     std::snprintf(buf, sizeof buf, "    narrow fill: %lld placed the count pass's stashed rows, %lld searched again "
-                  "(backend.cuda.narrow)\n", l.narrow_placed, l.narrow_searched);
+                  "(backend.cuda.narrow); the step graphs captured again after %lld rebuilds (slots or buffers "
+                  "changed)\n", l.narrow_placed, l.narrow_searched, l.graph_key_changes);
     out += buf;
   }
   if (rigid_prune_) {
@@ -1636,6 +1733,8 @@ CudaStats CudaBackend::stats() const {
   s.batched_steps = ledger_.batched_steps;
   s.narrow_placed = ledger_.narrow_placed;
   s.narrow_searched = ledger_.narrow_searched;
+  s.captures = ledger_.captures;
+  s.graph_key_changes = ledger_.graph_key_changes;
   s.steps_poses_in_rows = ledger_.steps_poses_in_rows;
   if (rigid_) {
     // Rigid path, per step (bench/NOTES.md v4): rows read their header (16 B), their partners (2 B each) and a's

@@ -18,6 +18,17 @@ struct TemplateGridView {
   double zc;                  // largest |z| of a sphere centre
 };
 
+// The rigid step's list sizes and skins on the device (CudaBackend::step_lists_), which the step's kernels read
+// instead of taking them as arguments: a rebuild or a skin change then changes no kernel argument, and the captured
+// step graphs stay valid (bench/NOTES.md v23). The launches size their grids by the lists' slots, which grow rarely.
+struct StepLists {
+  int n_pairs = 0;            // platelet pairs listed (a step's RigidPairsView::n is the pair slots)
+  int n_wall_items = 0;       // wall items listed (a step's wall blocks are the item slots)
+  double skin = 0;            // the rows' skin: a pair bound at or beyond it sets violation bit 0
+  double inner_skin = 0;      // the pruned rows' skin (0: not pruned): bit 2
+  double half_pair_skin = 0;  // the centres' limit, half the pair list's skin: bit 1
+};
+
 struct RigidPairsView {
   int n;
   const int2* ij;    // platelets (i, j), i of the lower stable id: the frame the pair is summed in
@@ -29,6 +40,8 @@ struct RigidPairsView {
   // Pruned rows (backend.cuda.prune): the relative pose at the last prune; nullptr when the rows are not pruned.
   Quat* prune_q = nullptr;
   Vec3* prune_t = nullptr;
+  // The live counts and skins (always set by the backend): kernels take the pair count from here, not from n.
+  const StepLists* lists = nullptr;
 };
 
 // backend.cuda.scatter = "finish": each platelet's pairs, so that the finish kernel gathers the pair sums instead of
@@ -139,14 +152,15 @@ void launch_narrow(bool fill, const RigidPairsView& pv, const PlateletsView& p, 
                    const NarrowStash& stash = {});
 void launch_narrow_place(const NarrowStash& stash, int n_stashed, const int* chunk_offset, const RigidRowsView& out,
                          cudaStream_t s);
-void launch_rigid_kick_drift(const PlateletsView& p, const TemplateView& t, const Dynamics& dyn, double half_skin,
+// lists: the centres' limit (StepLists::half_pair_skin) for the status' bit 1.
+void launch_rigid_kick_drift(const PlateletsView& p, const TemplateView& t, const Dynamics& dyn, const StepLists* lists,
                              WallsView* walls, const AccView& acc, RigidStatus* st, cudaStream_t s);
 // The fused step (backend.cuda.step = "fused"): step n's finish with step n + 1's kick + drift in one kernel, and
 // the relative poses with the wall items in one kernel unless the rows kernel has them (RowWalls, rigid_pairs.cu).
 // overlap (here, and for the rows and the scatter): launched as a programmatic dependent of the kernel before
 // (backend.cuda.overlap, grid_dependency.cuh).
 void launch_rigid_finish_kick_drift(const PlateletsView& p, const TemplateView& t, const AccView& acc, int n_walls,
-                                    bool fixed, const Dynamics& dyn, double half_skin, double* wall_now,
+                                    bool fixed, const Dynamics& dyn, const StepLists* lists, double* wall_now,
                                     double* wall_sum, WallsView* walls, RigidStatus* st, cudaStream_t s,
                                     bool overlap);
 // The fused step's finish that gathers each platelet's pair sums (PlatePairsView; a block's threads gather those of
@@ -154,18 +168,19 @@ void launch_rigid_finish_kick_drift(const PlateletsView& p, const TemplateView& 
 // launch_rigid_finish_kick_drift does; without it, the batch's last finish, as launch_finish does). pv: the pairs (their platelets, and poses for the partner torque).
 void launch_rigid_gather_finish(const PlatePairsView& g, const RigidPairsView& pv, const PlateletsView& p,
                                 const TemplateView& t, const AccView& acc, int n_walls, bool fixed, bool kick_drift,
-                                const Dynamics& dyn, double half_skin, double* wall_now, double* wall_sum,
+                                const Dynamics& dyn, double* wall_now, double* wall_sum,
                                 WallsView* walls, RigidStatus* st, cudaStream_t s, bool overlap);
-void launch_rigid_pose_walls(const RigidPairsView& pv, const PlateletsView& p, double radius, double skin,
+// n_items: the wall blocks (the items' slots; the live count is pv.lists->n_wall_items).
+void launch_rigid_pose_walls(const RigidPairsView& pv, const PlateletsView& p, double radius,
                              RigidStatus* st, const int2* items, int n_items, const TemplateView& t,
                              const WallsView* walls, const LawTable& law, const AccView& acc, bool fixed,
-                             cudaStream_t s, double inner_skin, bool overlap, Mat3* rot_copy = nullptr);
-void launch_rigid_pose(const RigidPairsView& pv, const PlateletsView& p, double radius, double skin,
-                       RigidStatus* st, cudaStream_t s, double inner_skin);
+                             cudaStream_t s, bool overlap, Mat3* rot_copy = nullptr);
+void launch_rigid_pose(const RigidPairsView& pv, const PlateletsView& p, double radius, RigidStatus* st,
+                       cudaStream_t s);
 // Wall items evaluated by the rows kernel, one block each after the rows (backend.cuda.walls = "rows").
 struct RowWalls {
   const int2* items = nullptr;
-  int n_items = 0;
+  int n_items = 0;  // the wall blocks: the items' slots (the live count: RigidPairsView::lists)
   const WallsView* walls = nullptr;
 };
 // The pairs' motion bounds (and stored poses) as the rows kernel's first `blocks` blocks, each row forming its pair's
@@ -173,7 +188,7 @@ struct RowWalls {
 // accumulators). blocks 0: the rows read the pose kernel's poses.
 struct RowPoses {
   int blocks = 0;
-  double radius = 0, skin = 0, inner_skin = 0;
+  double radius = 0;  // (the skins: RigidPairsView::lists)
   RigidStatus* st = nullptr;
   Mat3* rot_copy = nullptr;  // backend.cuda.scatter = "finish": the pose blocks copy the rotations here (PlatePairsView)
 };

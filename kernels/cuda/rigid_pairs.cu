@@ -219,7 +219,7 @@ __global__ void k_narrow_place(NarrowStash stash, int n, const int* chunk_offset
 
 // --- step --------------------------------------------------------------------------------------------------
 
-__global__ void k_rigid_kick_drift(PlateletsView p, TemplateView t, Dynamics dyn, double half_skin,
+__global__ void k_rigid_kick_drift(PlateletsView p, TemplateView t, Dynamics dyn, const StepLists* lists,
                                    WallsView* walls, AccView acc, RigidStatus* st) {
   wait_for_prior_kernel();  // (the first kernel of a batch: launched without overlap, so this returns at once)
   allow_next_kernel();
@@ -228,7 +228,7 @@ __global__ void k_rigid_kick_drift(PlateletsView p, TemplateView t, Dynamics dyn
   // rotations instead of before platelet 0's.
   if (i == p.n) move_platens(walls, dyn, acc);
   const double moved = i < p.n ? rigid_kick_drift_platelet(i, p, t, dyn, st) : 0.0;
-  record_centre_bound(moved, half_skin, st);
+  record_centre_bound(moved, lists->half_pair_skin, st);
 }
 
 // The fused step's per-platelet kernel: step n's finish (accumulators -> forces, second half kick) and step
@@ -237,7 +237,7 @@ __global__ void k_rigid_kick_drift(PlateletsView p, TemplateView t, Dynamics dyn
 // platens move and the counters clear for step n + 1.
 template <bool Fixed>
 __global__ void k_rigid_finish_kick_drift(PlateletsView p, TemplateView t, AccView acc, int n_walls, Dynamics dyn,
-                                          double half_skin, double* wall_now, double* wall_sum, WallsView* walls,
+                                          const StepLists* lists, double* wall_now, double* wall_sum, WallsView* walls,
                                           RigidStatus* st) {
   wait_for_prior_kernel();  // the scatter's sums (overlap: grid_dependency.cuh)
   allow_next_kernel();
@@ -254,7 +254,7 @@ __global__ void k_rigid_finish_kick_drift(PlateletsView p, TemplateView t, AccVi
       move_platens(walls, dyn, acc);
     }
   }
-  record_centre_bound(moved, half_skin, st);
+  record_centre_bound(moved, lists->half_pair_skin, st);
 }
 
 // Pair k's sums as the rows kernel left them (fixed-point integers or doubles), as doubles: read by the scatter kernel
@@ -335,7 +335,7 @@ __device__ __forceinline__ void gather_pair(int code, const Mat3& Ri, const Plat
 template <bool Fixed, bool KickDrift>
 __global__ void __launch_bounds__(kGatherThreads) k_rigid_gather_finish(PlatePairsView g, RigidPairsView pv,
                                                                          PlateletsView p, TemplateView t, AccView acc,
-                                                                         int n_walls, Dynamics dyn, double half_skin,
+                                                                         int n_walls, Dynamics dyn,
                                                                          double* wall_now, double* wall_sum,
                                                                          WallsView* walls, RigidStatus* st) {
   const int first_platelet = static_cast<int>(blockIdx.x) * kGatherPlatelets;
@@ -394,12 +394,11 @@ __global__ void __launch_bounds__(kGatherThreads) k_rigid_gather_finish(PlatePai
     finish_platelet<Fixed>(i, p, t, acc, true, dyn, true, st, sums[threadIdx.x]);
     if (KickDrift) moved = rigid_kick_drift_platelet(i, p, t, dyn, st);
   }
-  if (KickDrift) record_centre_bound(moved, half_skin, st);
+  if (KickDrift) record_centre_bound(moved, pv.lists->half_pair_skin, st);
 }
 
-__global__ void k_rigid_pose(RigidPairsView pv, PlateletsView p, double radius, double skin, double inner_skin,
-                             RigidStatus* st) {
-  pose_thread(pv, p, radius, skin, inner_skin, st);
+__global__ void k_rigid_pose(RigidPairsView pv, PlateletsView p, double radius, RigidStatus* st) {
+  pose_thread(pv, p, radius, st);
 }
 
 // The drifted platelets' rotations copied by the pose blocks' threads (backend.cuda.scatter = "finish": PlatePairsView).
@@ -413,19 +412,19 @@ __device__ __forceinline__ void copy_rotations(const PlateletsView& p, Mat3* to,
 // scatter (on a forked graph branch it cost more than it saved: session 13). Block-uniform branch.
 template <bool Fixed>
 __global__ void __launch_bounds__(kWallThreads, 3) k_rigid_pose_walls(RigidPairsView pv, PlateletsView p, double radius,
-                                                                   double skin, double inner_skin, RigidStatus* st,
-                                                                   int pose_blocks,
+                                                                   RigidStatus* st, int pose_blocks,
                                                                    const int2* items, TemplateView t,
                                                                    const WallsView* walls, LawTable law, AccView acc,
                                                                    Mat3* rot_copy) {
   wait_for_prior_kernel();  // the drifted platelets and platens
   allow_next_kernel();
   if (static_cast<int>(blockIdx.x) < pose_blocks) {
-    pose_thread(pv, p, radius, skin, inner_skin, st);
+    pose_thread(pv, p, radius, st);
     if (rot_copy) copy_rotations(p, rot_copy, pose_blocks);
     return;
   }
-  wall_item_forces<Fixed, false>(static_cast<int>(blockIdx.x) - pose_blocks, items, p, t, walls, law, acc);
+  const int item = static_cast<int>(blockIdx.x) - pose_blocks;  // (block-uniform) the grid covers the items' slots
+  if (item < pv.lists->n_wall_items) wall_item_forces<Fixed, false>(item, items, p, t, walls, law, acc);
 }
 
 // One row's partner contribution (template pair a-b), added to the row sums in the caller's order.
@@ -499,7 +498,7 @@ __global__ void __launch_bounds__(256, Loop == kLoopPrefetch ? 2 : (Walls ? 3 : 
   if (OwnPose && static_cast<int>(blockIdx.x) < pose_blocks) {
     wait_for_prior_kernel();  // the drifted platelets
     allow_next_kernel();
-    pose_thread<false>(pv, p, poses.radius, poses.skin, poses.inner_skin, poses.st);
+    pose_thread<false>(pv, p, poses.radius, poses.st);
     if (poses.rot_copy) copy_rotations(p, poses.rot_copy, pose_blocks);
     return;
   }
@@ -507,7 +506,8 @@ __global__ void __launch_bounds__(256, Loop == kLoopPrefetch ? 2 : (Walls ? 3 : 
   if (Walls && block >= rows_blocks) {
     wait_for_prior_kernel();  // the drifted platelets and platens
     allow_next_kernel();
-    wall_item_forces<Fixed, false, true>(block - rows_blocks, items, p, t, walls, law, acc);
+    const int item = block - rows_blocks;  // (block-uniform) the grid covers the items' slots
+    if (item < pv.lists->n_wall_items) wall_item_forces<Fixed, false, true>(item, items, p, t, walls, law, acc);
     return;
   }
   // Pruned rows: the grid covers the list's capacity and the live count is read here, so a prune changes no
@@ -732,7 +732,7 @@ __global__ void k_rigid_scatter(RigidPairsView pv, PlateletsView p, AccView acc,
   wait_for_prior_kernel();  // the rows' pair sums
   allow_next_kernel();
   const int k = blockIdx.x * blockDim.x + threadIdx.x;
-  if (k >= pv.n) return;
+  if (k >= pv.lists->n_pairs) return;  // (the grid covers the pair slots)
   double s[7];
   load_pair_sums<Fixed>(pv.acc, k, s);
   if (Clear) {  // the next step's (poses in the rows kernel: no pose kernel clears them)
@@ -951,48 +951,48 @@ void launch_narrow_place(const NarrowStash& stash, int n_stashed, const int* chu
   CLAYDEM_CUDA_LAUNCH("k_narrow_place");
 }
 
-void launch_rigid_kick_drift(const PlateletsView& p, const TemplateView& t, const Dynamics& dyn, double half_skin,
+void launch_rigid_kick_drift(const PlateletsView& p, const TemplateView& t, const Dynamics& dyn, const StepLists* lists,
                              WallsView* walls, const AccView& acc, RigidStatus* st, cudaStream_t s) {
-  k_rigid_kick_drift<<<blocks(p.n + 1, 128), 128, 0, s>>>(p, t, dyn, half_skin, walls, acc, st);
+  k_rigid_kick_drift<<<blocks(p.n + 1, 128), 128, 0, s>>>(p, t, dyn, lists, walls, acc, st);
   CLAYDEM_CUDA_LAUNCH("k_rigid_kick_drift");
 }
 
 void launch_rigid_finish_kick_drift(const PlateletsView& p, const TemplateView& t, const AccView& acc, int n_walls,
-                                    bool fixed, const Dynamics& dyn, double half_skin, double* wall_now,
+                                    bool fixed, const Dynamics& dyn, const StepLists* lists, double* wall_now,
                                     double* wall_sum, WallsView* walls, RigidStatus* st, cudaStream_t s, bool overlap) {
   const int nb = blocks(p.n + std::max(1, n_walls * kWallStride), 128);
   launch_maybe_overlapped(overlap, fixed ? k_rigid_finish_kick_drift<true> : k_rigid_finish_kick_drift<false>, nb, 128,
-                          s, p, t, acc, n_walls, dyn, half_skin, wall_now, wall_sum, walls, st);
+                          s, p, t, acc, n_walls, dyn, lists, wall_now, wall_sum, walls, st);
   CLAYDEM_CUDA_LAUNCH("k_rigid_finish_kick_drift");
 }
 
 void launch_rigid_gather_finish(const PlatePairsView& g, const RigidPairsView& pv, const PlateletsView& p,
                                 const TemplateView& t, const AccView& acc, int n_walls, bool fixed, bool kick_drift,
-                                const Dynamics& dyn, double half_skin, double* wall_now, double* wall_sum,
+                                const Dynamics& dyn, double* wall_now, double* wall_sum,
                                 WallsView* walls, RigidStatus* st, cudaStream_t s, bool overlap) {
   static_assert(kGatherThreads >= kMaxWalls * kWallStride, "the wall values' block has a thread for each");
   auto* kernel = fixed ? (kick_drift ? k_rigid_gather_finish<true, true> : k_rigid_gather_finish<true, false>)
                        : (kick_drift ? k_rigid_gather_finish<false, true> : k_rigid_gather_finish<false, false>);
   launch_maybe_overlapped(overlap, kernel, blocks(p.n, kGatherPlatelets) + 1, kGatherThreads, s, g, pv, p, t, acc,
-                          n_walls, dyn, half_skin, wall_now, wall_sum, walls, st);
+                          n_walls, dyn, wall_now, wall_sum, walls, st);
   CLAYDEM_CUDA_LAUNCH("k_rigid_gather_finish");
 }
 
-void launch_rigid_pose_walls(const RigidPairsView& pv, const PlateletsView& p, double radius, double skin,
+void launch_rigid_pose_walls(const RigidPairsView& pv, const PlateletsView& p, double radius,
                              RigidStatus* st, const int2* items, int n_items, const TemplateView& t,
                              const WallsView* walls, const LawTable& law, const AccView& acc, bool fixed,
-                             cudaStream_t s, double inner_skin, bool overlap, Mat3* rot_copy) {
+                             cudaStream_t s, bool overlap, Mat3* rot_copy) {
   const int pose_blocks = blocks(pv.n, kWallThreads), nb = pose_blocks + n_items;
   if (nb == 0) return;
   launch_maybe_overlapped(overlap, fixed ? k_rigid_pose_walls<true> : k_rigid_pose_walls<false>, nb, kWallThreads, s, pv,
-                          p, radius, skin, inner_skin, st, pose_blocks, items, t, walls, law, acc, rot_copy);
+                          p, radius, st, pose_blocks, items, t, walls, law, acc, rot_copy);
   CLAYDEM_CUDA_LAUNCH("k_rigid_pose_walls");
 }
 
-void launch_rigid_pose(const RigidPairsView& pv, const PlateletsView& p, double radius, double skin,
-                       RigidStatus* st, cudaStream_t s, double inner_skin) {
+void launch_rigid_pose(const RigidPairsView& pv, const PlateletsView& p, double radius, RigidStatus* st,
+                       cudaStream_t s) {
   if (pv.n == 0) return;
-  k_rigid_pose<<<blocks(pv.n, 128), 128, 0, s>>>(pv, p, radius, skin, inner_skin, st);
+  k_rigid_pose<<<blocks(pv.n, 128), 128, 0, s>>>(pv, p, radius, st);
   CLAYDEM_CUDA_LAUNCH("k_rigid_pose");
 }
 

@@ -188,13 +188,15 @@ __device__ __forceinline__ void record_pair_bound(double bound, double skin, Rig
 
 // This thread's pair (one a thread of the grid or of its pose blocks): its pose and bounds into the status (every
 // lane calls). The pose kernel, the fused pose + walls kernel and the rows kernel's pose blocks (Clear = false) run it.
+// The live pair count and the skins are the device's (pv.lists), so that a rebuild changes no launch argument.
 template <bool Clear = true>
 __device__ __forceinline__ void pose_thread(const RigidPairsView& pv, const PlateletsView& p, double radius,
-                                            double skin, double inner_skin, RigidStatus* st) {
+                                            RigidStatus* st) {
   const int k = blockIdx.x * blockDim.x + threadIdx.x;
+  const StepLists& lists = *pv.lists;
   double inner = 0;
-  const double bound = k < pv.n ? rigid_pose_pair<Clear>(k, pv, p, radius, inner) : 0.0;
-  record_pair_bound(bound, skin, st, inner, inner_skin);
+  const double bound = k < lists.n_pairs ? rigid_pose_pair<Clear>(k, pv, p, radius, inner) : 0.0;
+  record_pair_bound(bound, lists.skin, st, inner, lists.inner_skin);
 }
 
 // --- walls -------------------------------------------------------------------------------------------------------
