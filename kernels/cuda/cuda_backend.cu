@@ -297,11 +297,13 @@ class CudaBackend final : public Backend {
   DeviceArray<Vec3> pair_shift_tmp_, pair_shift_, pair_ref_t_;
   DeviceArray<unsigned long long> pair_keys_, pair_keys_sorted_, narrow_counters_;
   // backend.cuda.narrow = "stash": the count pass's rows (NarrowStash), room for stash_cap_ of them (0 until the
-  // first rebuild has counted the rows; then 1.25 times the most rows a rebuild has had, plus 1024).
+  // first rebuild has counted the rows; then 1.25 times the most rows a rebuild has had, plus 1024), each
+  // stash_width_ partners wide (the longest row seen, with room to grow: the dense bench's rows hold at most 10 of
+  // the 48 a row may have, and a stash 48 wide took 958 MB of its device memory against 535 without one).
   DeviceArray<int4> stash_row_;
   DeviceArray<unsigned short> stash_nbr_;
   DeviceArray<int2> stash_slot_;
-  int stash_cap_ = 0;
+  int stash_cap_ = 0, stash_width_ = 0;
   DeviceArray<int> pair_vals_, pair_vals_sorted_, pair_rows_;
   DeviceArray<int> chunk_rows_, chunk_offset_;  // the narrow phase's rows per (pair, chunk of i's spheres), scanned
   DeviceArray<unsigned> pair_count_;
@@ -967,7 +969,7 @@ void CudaBackend::rebuild_rigid() {
   CLAYDEM_CUDA(cudaMemsetAsync(pair_rows_.get(), 0, sizeof(int) * std::max(nP, 1), stream_));
   NarrowStash stash;
   if (opt_.narrow_stash && stash_cap_ > 0)
-    stash = NarrowStash{stash_cap_, stash_row_.get(), stash_nbr_.get(), stash_slot_.get()};
+    stash = NarrowStash{stash_cap_, stash_width_, stash_row_.get(), stash_nbr_.get(), stash_slot_.get()};
   launch_narrow(false, pairs_view(), pv, tv, tgrid_, reach_extra, pair_rows_.get(), chunk_rows_.get(), nullptr,
                 rows_view(), narrow_counters_.get(), stream_, stash);
   if (n_pc > 0) {
@@ -990,7 +992,7 @@ void CudaBackend::rebuild_rigid() {
     CLAYDEM_CUDA(cudaMemcpyAsync(&last_chunk[1], chunk_rows_.get() + (n_pc - 1), sizeof(int), cudaMemcpyDeviceToHost,
                                  stream_));
   }
-  narrow_counters_.download(&pinned_[48], kNarrowCounters, stream_);  // (pinned_[48 .. 51])
+  narrow_counters_.download(&pinned_[48], kNarrowCounters, stream_);  // (pinned_[48 .. 52])
   sync();
   phase_end(ledger_.rebuild_counts);
   if (pinned_[50] > 0 && rigid_skin_ > setup_.neighbours.skin) {  // an adapted skin too large for the packing
@@ -1009,20 +1011,24 @@ void CudaBackend::rebuild_rigid() {
   rows_.reserve(std::max(n_rows_, 1));
   rnbr_.reserve(static_cast<size_t>(std::max(row_cap_, 1)) * std::max(n_rows_, 1));
   mark_rebuild(2, false);
-  // The stash held every row (its demand, pinned_[51], is the row count) unless they outgrew it.
-  const bool place = stash.cap > 0 && pinned_[51] <= static_cast<unsigned long long>(stash.cap) &&
-                     pinned_[51] == static_cast<unsigned long long>(n_rows_);
+  // The stash held every row unless there were more rows than its room (its demand, pinned_[51], is the row count)
+  // or a row wider than it (pinned_[52]).
+  const bool place =
+      stash.cap > 0 && pinned_[51] <= static_cast<unsigned long long>(stash.cap) && pinned_[52] == 0;
   if (place)
     launch_narrow_place(stash, n_rows_, chunk_offset_.get(), rows_view(), stream_);
   else
     launch_narrow(true, pairs_view(), pv, tv, tgrid_, reach_extra, pair_rows_.get(), chunk_rows_.get(),
                   chunk_offset_.get(), rows_view(), narrow_counters_.get(), stream_);
   ++(place ? ledger_.narrow_placed : ledger_.narrow_searched);
-  if (opt_.narrow_stash && n_rows_ > stash_cap_) {  // room for the next rebuild's rows (grown, never shrunk)
-    const long long want = static_cast<long long>(n_rows_) + n_rows_ / 4 + 1024;
+  // Room for the next rebuild's rows, grown (never shrunk) when they outgrow it in number or width.
+  if (opt_.narrow_stash && (n_rows_ > stash_cap_ || row_cap_ > stash_width_)) {
+    const long long want =
+        n_rows_ > stash_cap_ ? static_cast<long long>(n_rows_) + n_rows_ / 4 + 1024 : static_cast<long long>(stash_cap_);
     stash_cap_ = static_cast<int>(std::min<long long>(want, std::numeric_limits<int>::max() / kNarrowMaxRow));
+    stash_width_ = std::min(kNarrowMaxRow, std::max(stash_width_, (row_cap_ + row_cap_ / 2 + 4 + 7) / 8 * 8));
     stash_row_.reserve(stash_cap_);
-    stash_nbr_.reserve(static_cast<size_t>(stash_cap_) * kNarrowMaxRow);
+    stash_nbr_.reserve(static_cast<size_t>(stash_cap_) * stash_width_);
     stash_slot_.reserve(stash_cap_);
   }
   mark_rebuild(2, true);
@@ -1663,7 +1669,7 @@ std::string CudaBackend::time_ledger() const {
   line("rebuilds (all callers)", l.rebuild, l.rebuilds, "rebuilds");
   if (rigid_) line("skin changes (template grid)", l.skin_change, l.skin_changes, "changes");
   if (rigid_ && l.rebuilds > 0) {
-    char buf[200];
+    char buf[320];
     const double per = 1e3 / static_cast<double>(l.rebuilds);
     std::snprintf(buf, sizeof buf, "    each: %.3f ms to the pair count, %.3f to the row counts, %.3f the rest (fill, "
                   "order, wall items, prune)\n", l.rebuild_pairs * per, l.rebuild_counts * per, l.rebuild_rest * per);
@@ -1672,9 +1678,10 @@ std::string CudaBackend::time_ledger() const {
                   "%.3f narrow fill, %.3f row order, %.3f the rest\n", l.rebuild_gpu[0] * per, l.rebuild_gpu[1] * per,
                   l.rebuild_gpu[2] * per, l.rebuild_gpu[3] * per, l.rebuild_gpu[4] * per);
     out += buf;
-    std::snprintf(buf, sizeof buf, "    narrow fill: %lld placed the count pass's stashed rows, %lld searched again "
-                  "(backend.cuda.narrow); the step graphs captured again after %lld rebuilds (slots or buffers "
-                  "changed)\n", l.narrow_placed, l.narrow_searched, l.graph_key_changes);
+    std::snprintf(buf, sizeof buf, "    narrow fill: %lld placed the count pass's stashed rows (stash %d partners wide), "
+                  "%lld searched again (backend.cuda.narrow); the step graphs captured again after %lld rebuilds "
+                  "(slots or buffers changed)\n", l.narrow_placed, stash_width_, l.narrow_searched,
+                  l.graph_key_changes);
     out += buf;
   }
   if (rigid_prune_) {

@@ -135,12 +135,14 @@ void launch_gather_pairs(const int* order, int n, const int2* ij_in, const Vec3*
 // rows outnumber cap, no warp past it writes, and the caller searches again (cap 0: nothing is stashed).
 struct NarrowStash {
   int cap = 0;
+  int width = 0;  // partners a stashed row may hold: rows with more are counted (counters[4]) and not stashed
   int4* row = nullptr;
   unsigned short* nbr = nullptr;
   int2* slot = nullptr;
 };
 constexpr int kNarrowMaxRow = 48;  // the narrow phase's partners of one sphere a (rigid_pairs.cu's kMaxRow)
-constexpr int kNarrowCounters = 4;  // longest row, entries, overflowed partners, rows (the stash's demand)
+constexpr int kNarrowCounters = 5;  // longest row, entries, overflowed partners, rows (the stash's demand),
+                                     // rows wider than the stash
 
 // The narrow phase, one warp per (pair, chunk of narrow_chunks(t)): count (pair_rows zeroed by the caller, chunk_rows
 // written, and with a stash the rows kept), then, after an exclusive scan of chunk_rows into chunk_offset, fill

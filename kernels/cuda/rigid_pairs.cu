@@ -108,7 +108,7 @@ constexpr int kRowCountBits = 6;  // kMaxRow < 2^6: a row's count in the low bit
 // overflowed kMaxRow. Fill: writes the chunk's rows and partners at chunk_offset[w] (the exclusive scan of
 // chunk_rows), so a pair's rows stay in ascending a, as in the single-warp form. With a stash (NarrowStash), the count
 // also keeps the rows, and k_narrow_place puts them where the fill would have written them.
-static_assert(kMaxRow == kNarrowMaxRow, "the stash holds a row's every partner");
+static_assert(kMaxRow == kNarrowMaxRow, "a stash is at most a row's every partner wide");
 template <bool Fill>
 __global__ void k_narrow(RigidPairsView pv, PlateletsView p, TemplateView t, TemplateGridView g, double reach_extra,
                          int n_chunks, int* pair_rows, int* chunk_rows, const int* chunk_offset, RigidRowsView out,
@@ -178,7 +178,9 @@ __global__ void k_narrow(RigidPairsView pv, PlateletsView p, TemplateView t, Tem
       unsigned long long base = 0;
       if (lane == 0) base = atomicAdd(&counters[3], static_cast<unsigned long long>(lane_popc(has)));
       base = warp_shfl(base, 0);
-      if (cnt > 0 && base + lane_popc(has) <= static_cast<unsigned long long>(stash.cap)) {
+      if (cnt > stash.width) {
+        atomicAdd(&counters[4], 1ull);  // (rare: the stash is sized by the longest row it has seen)
+      } else if (cnt > 0 && base + lane_popc(has) <= static_cast<unsigned long long>(stash.cap)) {
         const int st = static_cast<int>(base) + rank;
         stash.row[st] = make_int4(pair, p.offset_base[i] + a, p.offset_base[j], cnt);
         for (int e = 0; e < cnt; ++e) stash.nbr[static_cast<size_t>(e) * stash.cap + st] = list[e];
