@@ -873,11 +873,13 @@ ListRun run_list_sample(const ListSample& s, const cuda::CudaOptions& o, std::in
   return r;
 }
 // Two runs of one sample that must follow the same trajectory (fixed mode): every platelet bit for bit, the same
-// rebuilds, interacting and wall pairs, and top platen. Returns the platelets that differ.
-int expect_same_trajectory(const ListRun& a, const ListRun& b) {
+// interacting and wall pairs and top platen, and (same_rebuilds) the same rebuilds. The adaptive skin follows
+// measured host time (adapt_rigid_skin), so two runs with it may rebuild at other steps and still follow one
+// trajectory: the forces do not depend on the list. Returns the platelets that differ.
+int expect_same_trajectory(const ListRun& a, const ListRun& b, bool same_rebuilds = true) {
   const int differ = platelets_differing(a.out, b.out);
   EXPECT_EQ(differ, 0);
-  EXPECT_EQ(a.st.rebuilds, b.st.rebuilds);
+  if (same_rebuilds) EXPECT_EQ(a.st.rebuilds, b.st.rebuilds);
   EXPECT_EQ(a.rep.interacting_pairs, b.rep.interacting_pairs);
   EXPECT_EQ(a.rep.wall_pairs, b.rep.wall_pairs);
   if (a.walls.size() > 1 && b.walls.size() > 1) EXPECT_EQ(a.walls[1].point.z, b.walls[1].point.z) << "the top platen";
@@ -889,31 +891,36 @@ int expect_same_trajectory(const ListRun& a, const ListRun& b) {
 // backend.cuda.narrow: the fill places the rows the count pass stashed ("stash", the default) or searches again
 // ("search"). Each row must land where the search writes it with the same partners, so in fixed mode the trajectory
 // is the same bit for bit, periodic (drifting stacks: a rebuild every few batches) and walled. After the first rebuild
-// (nothing stashed yet) the stash must serve the rebuilds but those whose rows outgrew it.
+// (nothing stashed yet) the stash must serve the rebuilds but those whose rows outgrew it (in number or in width:
+// the stash is as wide as the longest row seen, with room). With the skin fixed the rebuilds and their rows must be
+// the same too; with the adaptive skin (which follows measured host time, so the rebuilds may differ) the trajectory.
 TEST(GPUBackend, NarrowStashIsTheSearch) {
   CLAYDEM_NEED_GPU();
 #ifdef CLAYDEM_HAVE_CUDA
   const std::vector<ListSample> samples = list_samples();
-  for (size_t sample = 0; sample < samples.size(); ++sample) {
-    ListRun run[2];
-    for (int v = 0; v < 2; ++v) {
-      cuda::CudaOptions o;
-      o.narrow_stash = v == 0;
-      run[v] = run_list_sample(samples[sample], o, {250, 250, 500});
-      EXPECT_EQ(run[v].name.find("narrow search") != std::string::npos, v == 1) << run[v].name;
+  for (size_t sample = 0; sample < samples.size(); ++sample)
+    for (const bool adaptive : {false, true}) {
+      ListRun run[2];
+      for (int v = 0; v < 2; ++v) {
+        cuda::CudaOptions o;
+        o.narrow_stash = v == 0;
+        o.adaptive_skin = adaptive;
+        run[v] = run_list_sample(samples[sample], o, {250, 250, 500});
+        EXPECT_EQ(run[v].name.find("narrow search") != std::string::npos, v == 1) << run[v].name;
+      }
+      const cuda::CudaStats st[2] = {run[0].st, run[1].st};
+      const int differ = expect_same_trajectory(run[0], run[1], !adaptive);
+      std::cout << "[gpu narrow stash] " << samples[sample].name << (adaptive ? ", adaptive" : ", fixed")
+                << " skin, 1000 steps: platelets differing " << differ << ", rebuilds " << st[0].rebuilds << " / "
+                << st[1].rebuilds << ", stash placed " << st[0].narrow_placed << " searched " << st[0].narrow_searched
+                << ", rows " << st[0].rows << " / " << st[1].rows << "\n";
+      if (!adaptive) EXPECT_EQ(st[0].rows, st[1].rows);
+      EXPECT_EQ(st[1].narrow_placed, 0) << "search: every fill searches";
+      EXPECT_EQ(st[0].narrow_placed + st[0].narrow_searched, st[0].rebuilds);
+      EXPECT_GE(st[0].narrow_searched, 1) << "the first rebuild has nothing stashed";
+      EXPECT_GT(st[0].narrow_placed, st[0].narrow_searched) << "the stash should serve most rebuilds";
+      if (sample == 0) EXPECT_GT(st[0].rebuilds, 8) << "the drift should force rebuilds";
     }
-    const cuda::CudaStats st[2] = {run[0].st, run[1].st};
-    const int differ = expect_same_trajectory(run[0], run[1]);
-    std::cout << "[gpu narrow stash] " << samples[sample].name << ", 1000 steps: platelets differing " << differ
-              << ", rebuilds " << st[0].rebuilds << " / " << st[1].rebuilds << ", stash placed " << st[0].narrow_placed
-              << " searched " << st[0].narrow_searched << ", rows " << st[0].rows << " / " << st[1].rows << "\n";
-    EXPECT_EQ(st[0].rows, st[1].rows);
-    EXPECT_EQ(st[1].narrow_placed, 0) << "search: every fill searches";
-    EXPECT_EQ(st[0].narrow_placed + st[0].narrow_searched, st[0].rebuilds);
-    EXPECT_GE(st[0].narrow_searched, 1) << "the first rebuild has nothing stashed";
-    EXPECT_GT(st[0].narrow_placed, st[0].narrow_searched) << "the stash should serve most rebuilds";
-    if (sample == 0) EXPECT_GT(st[0].rebuilds, 8) << "the drift should force rebuilds";
-  }
 #endif
 }
 
@@ -921,28 +928,38 @@ TEST(GPUBackend, NarrowStashIsTheSearch) {
 // skins from the device, and the launches are sized by slots that grow rarely, so a rebuild whose lists fit needs no
 // new capture. A graph kept with a stale pointer, size or skin would change the trajectory: in fixed mode it must be
 // the one of graphs captured again at every rebuild, bit for bit, for the drifting periodic stacks (a rebuild every
-// few batches, the adaptive skin changing) and the walled sample (a moving platen, wall items).
+// few batches) and the walled sample (a moving platen, wall items). Twice: with the skin fixed, where the rebuilds
+// must be the same ones too, and with the adaptive skin, whose changes the kept graphs must read from the device
+// (the rebuilds may then differ: the skin follows measured host time, which the captures change; session 26's
+// first GPU run had 8 against 6 in the walled sample, with the same trajectory).
 TEST(GPUBackend, StepGraphsOutliveRebuilds) {
   CLAYDEM_NEED_GPU();
 #ifdef CLAYDEM_HAVE_CUDA
   const std::vector<ListSample> samples = list_samples();
-  for (size_t sample = 0; sample < samples.size(); ++sample) {
-    ListRun run[2];
-    for (int v = 0; v < 2; ++v) {
-      cuda::CudaOptions o;
-      o.graphs_across_rebuilds = v == 0;
-      run[v] = run_list_sample(samples[sample], o, {250, 20, 7, 250, 33, 440});
+  for (size_t sample = 0; sample < samples.size(); ++sample)
+    for (const bool adaptive : {false, true}) {
+      ListRun run[2];
+      for (int v = 0; v < 2; ++v) {
+        cuda::CudaOptions o;
+        o.graphs_across_rebuilds = v == 0;
+        o.adaptive_skin = adaptive;
+        run[v] = run_list_sample(samples[sample], o, {250, 20, 7, 250, 33, 440});
+      }
+      const cuda::CudaStats st[2] = {run[0].st, run[1].st};
+      const int differ = expect_same_trajectory(run[0], run[1], !adaptive);
+      std::cout << "[gpu graphs across rebuilds] " << samples[sample].name << (adaptive ? ", adaptive" : ", fixed")
+                << " skin, 1000 steps: platelets differing " << differ << ", rebuilds " << st[0].rebuilds << " / "
+                << st[1].rebuilds << ", skin changes " << st[0].skin_changes << " / " << st[1].skin_changes
+                << ", captures " << st[0].captures << " / " << st[1].captures << ", rebuilds that changed the graphs "
+                << st[0].graph_key_changes << "\n";
+      EXPECT_GT(st[1].graph_key_changes, st[0].graph_key_changes) << "false: captured again at every rebuild";
+      EXPECT_LT(st[0].graph_key_changes, st[0].rebuilds) << "some rebuild should have fit the slots";
+      EXPECT_LT(st[0].captures, st[1].captures);
+      if (sample == 0) {
+        EXPECT_GT(st[0].rebuilds, 8) << "the drift should force rebuilds";
+        if (adaptive) EXPECT_GT(st[0].skin_changes, 0) << "the kept graphs should have met a skin change";
+      }
     }
-    const cuda::CudaStats st[2] = {run[0].st, run[1].st};
-    const int differ = expect_same_trajectory(run[0], run[1]);
-    std::cout << "[gpu graphs across rebuilds] " << samples[sample].name << ", 1000 steps: platelets differing "
-              << differ << ", rebuilds " << st[0].rebuilds << " / " << st[1].rebuilds << ", captures " << st[0].captures
-              << " / " << st[1].captures << ", rebuilds that changed the graphs " << st[0].graph_key_changes << "\n";
-    EXPECT_GT(st[1].graph_key_changes, st[0].graph_key_changes) << "false: captured again at every rebuild";
-    EXPECT_LT(st[0].graph_key_changes, st[0].rebuilds) << "some rebuild should have fit the slots";
-    EXPECT_LT(st[0].captures, st[1].captures);
-    if (sample == 0) EXPECT_GT(st[0].rebuilds, 8) << "the drift should force rebuilds";
-  }
 #endif
 }
 

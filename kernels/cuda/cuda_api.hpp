@@ -161,6 +161,7 @@ struct CudaStats {
   long long narrow_placed = 0, narrow_searched = 0;
   // Step graphs captured (or updated in place), and the rebuilds after which they had to be (slots or buffers changed).
   long long captures = 0, graph_key_changes = 0;
+  long long skin_changes = 0;      // the rigid rows' skin changed (adaptive skin, replays)
   double fp64_per_step = 0;        // double-precision operations one step needs (model, see NOTES.md)
 };
 

@@ -1742,6 +1742,7 @@ CudaStats CudaBackend::stats() const {
   s.narrow_searched = ledger_.narrow_searched;
   s.captures = ledger_.captures;
   s.graph_key_changes = ledger_.graph_key_changes;
+  s.skin_changes = ledger_.skin_changes;
   s.steps_poses_in_rows = ledger_.steps_poses_in_rows;
   if (rigid_) {
     // Rigid path, per step (bench/NOTES.md v4): rows read their header (16 B), their partners (2 B each) and a's
