@@ -885,6 +885,24 @@ int expect_same_trajectory(const ListRun& a, const ListRun& b, bool same_rebuild
   if (a.walls.size() > 1 && b.walls.size() > 1) EXPECT_EQ(a.walls[1].point.z, b.walls[1].point.z) << "the top platen";
   return differ;
 }
+// Each list sample twice, the skin fixed and then adaptive, each time run with the two option sets v = 0, 1 that
+// set_option makes; check(sample, index, adaptive, runs) asserts on the pair. With the skin fixed the two runs must
+// also rebuild at the same steps; the adaptive skin follows measured host time, so there only the trajectory.
+template <class SetOption, class Check>
+void for_each_list_pair(std::initializer_list<int> advances, SetOption set_option, Check check) {
+  const std::vector<ListSample> samples = list_samples();
+  for (size_t sample = 0; sample < samples.size(); ++sample)
+    for (const bool adaptive : {false, true}) {
+      ListRun run[2];
+      for (int v = 0; v < 2; ++v) {
+        cuda::CudaOptions o;
+        o.adaptive_skin = adaptive;
+        set_option(o, v);
+        run[v] = run_list_sample(samples[sample], o, advances);
+      }
+      check(samples[sample], sample, adaptive, run);
+    }
+}
 
 #endif
 
@@ -897,30 +915,24 @@ int expect_same_trajectory(const ListRun& a, const ListRun& b, bool same_rebuild
 TEST(GPUBackend, NarrowStashIsTheSearch) {
   CLAYDEM_NEED_GPU();
 #ifdef CLAYDEM_HAVE_CUDA
-  const std::vector<ListSample> samples = list_samples();
-  for (size_t sample = 0; sample < samples.size(); ++sample)
-    for (const bool adaptive : {false, true}) {
-      ListRun run[2];
-      for (int v = 0; v < 2; ++v) {
-        cuda::CudaOptions o;
-        o.narrow_stash = v == 0;
-        o.adaptive_skin = adaptive;
-        run[v] = run_list_sample(samples[sample], o, {250, 250, 500});
-        EXPECT_EQ(run[v].name.find("narrow search") != std::string::npos, v == 1) << run[v].name;
-      }
-      const cuda::CudaStats st[2] = {run[0].st, run[1].st};
-      const int differ = expect_same_trajectory(run[0], run[1], !adaptive);
-      std::cout << "[gpu narrow stash] " << samples[sample].name << (adaptive ? ", adaptive" : ", fixed")
-                << " skin, 1000 steps: platelets differing " << differ << ", rebuilds " << st[0].rebuilds << " / "
-                << st[1].rebuilds << ", stash placed " << st[0].narrow_placed << " searched " << st[0].narrow_searched
-                << ", rows " << st[0].rows << " / " << st[1].rows << "\n";
-      if (!adaptive) EXPECT_EQ(st[0].rows, st[1].rows);
-      EXPECT_EQ(st[1].narrow_placed, 0) << "search: every fill searches";
-      EXPECT_EQ(st[0].narrow_placed + st[0].narrow_searched, st[0].rebuilds);
-      EXPECT_GE(st[0].narrow_searched, 1) << "the first rebuild has nothing stashed";
-      EXPECT_GT(st[0].narrow_placed, st[0].narrow_searched) << "the stash should serve most rebuilds";
-      if (sample == 0) EXPECT_GT(st[0].rebuilds, 8) << "the drift should force rebuilds";
-    }
+  for_each_list_pair(
+      {250, 250, 500}, [](cuda::CudaOptions& o, int v) { o.narrow_stash = v == 0; },
+      [](const ListSample& s, size_t sample, bool adaptive, const ListRun (&run)[2]) {
+        for (int v = 0; v < 2; ++v)
+          EXPECT_EQ(run[v].name.find("narrow search") != std::string::npos, v == 1) << run[v].name;
+        const cuda::CudaStats st[2] = {run[0].st, run[1].st};
+        const int differ = expect_same_trajectory(run[0], run[1], !adaptive);
+        std::cout << "[gpu narrow stash] " << s.name << (adaptive ? ", adaptive" : ", fixed")
+                  << " skin, 1000 steps: platelets differing " << differ << ", rebuilds " << st[0].rebuilds << " / "
+                  << st[1].rebuilds << ", stash placed " << st[0].narrow_placed << " searched "
+                  << st[0].narrow_searched << ", rows " << st[0].rows << " / " << st[1].rows << "\n";
+        if (!adaptive) EXPECT_EQ(st[0].rows, st[1].rows);
+        EXPECT_EQ(st[1].narrow_placed, 0) << "search: every fill searches";
+        EXPECT_EQ(st[0].narrow_placed + st[0].narrow_searched, st[0].rebuilds);
+        EXPECT_GE(st[0].narrow_searched, 1) << "the first rebuild has nothing stashed";
+        EXPECT_GT(st[0].narrow_placed, st[0].narrow_searched) << "the stash should serve most rebuilds";
+        if (sample == 0) EXPECT_GT(st[0].rebuilds, 8) << "the drift should force rebuilds";
+      });
 #endif
 }
 
@@ -935,31 +947,24 @@ TEST(GPUBackend, NarrowStashIsTheSearch) {
 TEST(GPUBackend, StepGraphsOutliveRebuilds) {
   CLAYDEM_NEED_GPU();
 #ifdef CLAYDEM_HAVE_CUDA
-  const std::vector<ListSample> samples = list_samples();
-  for (size_t sample = 0; sample < samples.size(); ++sample)
-    for (const bool adaptive : {false, true}) {
-      ListRun run[2];
-      for (int v = 0; v < 2; ++v) {
-        cuda::CudaOptions o;
-        o.graphs_across_rebuilds = v == 0;
-        o.adaptive_skin = adaptive;
-        run[v] = run_list_sample(samples[sample], o, {250, 20, 7, 250, 33, 440});
-      }
-      const cuda::CudaStats st[2] = {run[0].st, run[1].st};
-      const int differ = expect_same_trajectory(run[0], run[1], !adaptive);
-      std::cout << "[gpu graphs across rebuilds] " << samples[sample].name << (adaptive ? ", adaptive" : ", fixed")
-                << " skin, 1000 steps: platelets differing " << differ << ", rebuilds " << st[0].rebuilds << " / "
-                << st[1].rebuilds << ", skin changes " << st[0].skin_changes << " / " << st[1].skin_changes
-                << ", captures " << st[0].captures << " / " << st[1].captures << ", rebuilds that changed the graphs "
-                << st[0].graph_key_changes << "\n";
-      EXPECT_GT(st[1].graph_key_changes, st[0].graph_key_changes) << "false: captured again at every rebuild";
-      EXPECT_LT(st[0].graph_key_changes, st[0].rebuilds) << "some rebuild should have fit the slots";
-      EXPECT_LT(st[0].captures, st[1].captures);
-      if (sample == 0) {
-        EXPECT_GT(st[0].rebuilds, 8) << "the drift should force rebuilds";
-        if (adaptive) EXPECT_GT(st[0].skin_changes, 0) << "the kept graphs should have met a skin change";
-      }
-    }
+  for_each_list_pair(
+      {250, 20, 7, 250, 33, 440}, [](cuda::CudaOptions& o, int v) { o.graphs_across_rebuilds = v == 0; },
+      [](const ListSample& s, size_t sample, bool adaptive, const ListRun (&run)[2]) {
+        const cuda::CudaStats st[2] = {run[0].st, run[1].st};
+        const int differ = expect_same_trajectory(run[0], run[1], !adaptive);
+        std::cout << "[gpu graphs across rebuilds] " << s.name << (adaptive ? ", adaptive" : ", fixed")
+                  << " skin, 1000 steps: platelets differing " << differ << ", rebuilds " << st[0].rebuilds << " / "
+                  << st[1].rebuilds << ", skin changes " << st[0].skin_changes << " / " << st[1].skin_changes
+                  << ", captures " << st[0].captures << " / " << st[1].captures
+                  << ", rebuilds that changed the graphs " << st[0].graph_key_changes << "\n";
+        EXPECT_GT(st[1].graph_key_changes, st[0].graph_key_changes) << "false: captured again at every rebuild";
+        EXPECT_LT(st[0].graph_key_changes, st[0].rebuilds) << "some rebuild should have fit the slots";
+        EXPECT_LT(st[0].captures, st[1].captures);
+        if (sample == 0) {
+          EXPECT_GT(st[0].rebuilds, 8) << "the drift should force rebuilds";
+          if (adaptive) EXPECT_GT(st[0].skin_changes, 0) << "the kept graphs should have met a skin change";
+        }
+      });
 #endif
 }
 
