@@ -40,9 +40,9 @@ const std::map<std::string, Preset>& presets() {
       // settle) with the reference's tolerances (measured: case B seed 11 settles after 78 us instead of 60,
       // e 10.604 against 10.607). Loading: the previous candidate's values; measured to give the quick loading's e
       // within one sample's spread (session 15), and an e at 12.8 kPa within the reference loading's spread over its
-      // perturbed runs for CI B (five runs; production's mean of five 2.8 % above theirs) and CI A (five; production's
-      // mean of seven 1.7 % above theirs, of its first five 11.7 %), within 2 % of the reference's mean only for A's
-      // seven (sessions 16-26; docs/speed-accuracy.md, "The reference loading").
+      // perturbed runs for CI B and CI A (five runs each; production's mean of seven runs 0.7 % and 1.7 % above
+      // theirs, of its first five 2.8 % and 11.7 %: within 2 % with seven runs, the standard errors ~10 % of e;
+      // sessions 16-26; docs/speed-accuracy.md, "The reference loading").
       {"production",
        {{{"gravity_factor", 4000.0}, {"density_scale", 1.0}},
         {{"settle", {{"dt_scale", 8.0}, {"scale_factor", 0.95}, {"scale_interval", 0.04}, {"local_damping", 0.0},
@@ -191,7 +191,7 @@ const std::vector<ValidatedRange>& validated_ranges() {
        "steps; the whole programme at 0.02: 1.19 M); the whole reference loading (this cap, dt_scale 1, damping 0.02, "
        "the reference's tolerances) of the same samples held e 5.46-6.32 (B, five runs) and 5.62-6.06 (A, five) at "
        "0.2 kPa, above five quick (4.24-5.36, 4.91-5.38) and five production loadings (4.22-5.28, 4.16-5.38), after "
-       "34-43 M (B) and 20-25 M (A) steps, and ended at 12.8 kPa at 2.16-3.45 (B, mean 2.68; production's mean 2.76) "
+       "34-43 M (B) and 20-25 M (A) steps, and ended at 12.8 kPa at 2.16-3.45 (B, mean 2.68; production's seven 2.70) "
        "and 1.98-2.97 (A, five, mean 2.47; production's seven 2.51)"},
       {"platelet.face_spacing", 0.032, 0.032, "the default template, for which the paper's laws were calibrated",
        CLAYDEM_TEMPLATE_RESOLUTION, "The template's resolution"},
