@@ -94,6 +94,10 @@ VARIANTS["reference loading, dt x(1-1e-6)"] = VARIANTS["reference loading"] + ["
 VARIANTS["reference loading, dt x(1+2e-6)"] = VARIANTS["reference loading"] + ["time.dt=5.0001e-05"]
 # A fifth (session 24, for B): B's three references spread 0.94 in e at 12.8 kPa.
 VARIANTS["reference loading, dt x(1-2e-6)"] = VARIANTS["reference loading"] + ["time.dt=4.9999e-05"]
+# A sixth and seventh (session 26): the standard errors of five references (~0.2 in e, ~8 % of e at 12.8 kPa) are
+# what keeps a preset's 2 % unresolved.
+VARIANTS["reference loading, dt x(1+3e-6)"] = VARIANTS["reference loading"] + ["time.dt=5.00015e-05"]
+VARIANTS["reference loading, dt x(1-3e-6)"] = VARIANTS["reference loading"] + ["time.dt=4.99985e-05"]
 # Session 25: the servo's speed limit (speed_fraction: 0.1 by default and in every preset; the validated range is
 # <= 0.1) at 0.3 on production's loading, with the same step perturbations, read against production's own five runs.
 SERVO_SPEED_03 = [f"stages.{k}.servo.speed_fraction=0.3" for k in BOTH]
