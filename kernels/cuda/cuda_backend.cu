@@ -14,6 +14,7 @@
 #include <cstring>
 #include <limits>
 #include <stdexcept>
+#include <iterator>
 #include <string>
 #include <memory>
 #include <vector>
@@ -1267,7 +1268,15 @@ void CudaBackend::build_plate_pairs(const std::vector<int2>& pij, const std::vec
 CudaBackend::GraphKey CudaBackend::current_graph_key() const {
   GraphKey k{};
   int p = 0, q = 0;
-  auto ptr = [&](const void* v) { k.ptr[p++] = v; };
+  // (Bounds-checked: an entry added past the key's room would otherwise overwrite the key silently.)
+  auto ptr = [&](const void* v) {
+    if (p == static_cast<int>(std::size(k.ptr))) throw std::logic_error("cuda backend: GraphKey::ptr is full");
+    k.ptr[p++] = v;
+  };
+  auto size = [&](long long v) {
+    if (q == static_cast<int>(std::size(k.size))) throw std::logic_error("cuda backend: GraphKey::size is full");
+    k.size[q++] = v;
+  };
   ptr(pair_ij_.get()); ptr(pair_shift_.get()); ptr(pair_ref_q_.get()); ptr(pair_ref_t_.get()); ptr(pair_pose_.get());
   ptr(pair_acc_.get()); ptr(pair_prune_q_.get()); ptr(pair_prune_t_.get());
   ptr(inner_rows_.get()); ptr(inner_nbr_rows_.get()); ptr(inner_chunks_.get()); ptr(inner_live_.get());
@@ -1280,16 +1289,16 @@ CudaBackend::GraphKey CudaBackend::current_graph_key() const {
   if (sized_by_lists) {
     ptr(rows_.get()); ptr(rnbr_.get()); ptr(entry_row_.get()); ptr(entry_b_.get());
   }
-  k.size[q++] = pair_slots_;
-  k.size[q++] = item_slots_;
-  k.size[q++] = inner_slots_;
-  k.size[q++] = (poses_in_rows() ? 1 : 0) | (walls_in_rows() ? 2 : 0) |
-                (overlap_step() && rows_waves() <= opt_.overlap_rows_waves ? 4 : 0);
-  k.size[q++] = n_;
+  size(pair_slots_);
+  size(item_slots_);
+  size(inner_slots_);
+  size((poses_in_rows() ? 1 : 0) | (walls_in_rows() ? 2 : 0) |
+       (overlap_step() && rows_waves() <= opt_.overlap_rows_waves ? 4 : 0));
+  size(n_);
   if (sized_by_lists) {
-    k.size[q++] = n_rows_;
-    k.size[q++] = n_entries_;
-    k.size[q++] = n_wall_items_;
+    size(n_rows_);
+    size(n_entries_);
+    size(n_wall_items_);
   }
   return k;
 }
