@@ -567,7 +567,7 @@ void CudaBackend::upload(const PlateletState& s) {
 
 void CudaBackend::set_wall_items(const std::vector<int2>& items) {
   n_wall_items_ = static_cast<int>(items.size());
-  if (n_wall_items_ > item_slots_) item_slots_ = n_wall_items_ + n_wall_items_ / 4 + 16;  // (grow-only)
+  if (n_wall_items_ > item_slots_) item_slots_ = n_wall_items_ + n_wall_items_ / 16 + 16;  // (grow-only)
   wall_items_.reserve(static_cast<size_t>(std::max(item_slots_, 1)));
   wall_items_.upload(items.data(), items.size(), stream_);
   wall_item_first_.assign(walls_.size() + 1, 0);
@@ -935,7 +935,7 @@ void CudaBackend::rebuild_rigid() {
   phase_end(ledger_.rebuild_pairs);
   pair_cap_ = std::max(pair_cap_, n_pairs_);
   const int nP = n_pairs_;
-  if (nP > pair_slots_) pair_slots_ = nP + nP / 4 + 64;  // (grow-only: the step's launches follow the slots)
+  if (nP > pair_slots_) pair_slots_ = nP + nP / 16 + 64;  // (grow-only: the step's launches follow the slots)
   const int slots = pair_slots_;
   pair_keys_sorted_.reserve(std::max(nP, 1)); pair_vals_sorted_.reserve(std::max(nP, 1));
   pair_ij_.reserve(slots); pair_shift_.reserve(slots);
@@ -1116,7 +1116,7 @@ void CudaBackend::reserve_prune_buffers() {
   const int nr = std::max(n_rows_, 1), nP = std::max(pair_slots_, std::max(n_pairs_, 1));
   // The inner rows at the inner slots' stride, row_cap_ partners wide at most (both grow-only, so that a rebuild whose
   // rows fit changes neither the rows kernel's grid nor its stride).
-  if (n_rows_ > inner_slots_) inner_slots_ = n_rows_ + n_rows_ / 4 + 1024;
+  if (n_rows_ > inner_slots_) inner_slots_ = n_rows_ + n_rows_ / 16 + 256;
   if (row_cap_ > inner_width_) inner_width_ = std::min(row_cap_ + 2, kNarrowMaxRow);
   const size_t ni = static_cast<size_t>(std::max(inner_slots_, 1)), width = std::max(inner_width_, 1);
   inner_live_.reserve(1);

@@ -517,6 +517,9 @@ __global__ void __launch_bounds__(256, Loop == kLoopPrefetch ? 2 : (Walls ? 3 : 
   // record are the lists' and the template's, which no kernel of a batch writes: with overlap they are loaded
   // while the pose kernel still runs, and only the pose waits for it.
   const int live = rv.live ? *rv.live : rv.n;
+  // Blocks wholly past the live rows (the grid covers the rows' slots, up to 1/16 more than the most rows a rebuild
+  // has had) leave before the wait, so that they free their SM slots at once instead of after the prior kernel.
+  if (block * static_cast<int>(blockDim.x) >= live) return;
   const int r = block * static_cast<int>(blockDim.x) + static_cast<int>(threadIdx.x);
   int4 h = make_int4(0, 0, 0, 0);  // pair, template record of a, first record of j's variant, partners
   double4_32a A{};
@@ -532,7 +535,6 @@ __global__ void __launch_bounds__(256, Loop == kLoopPrefetch ? 2 : (Walls ? 3 : 
   }
   wait_for_prior_kernel();
   allow_next_kernel();
-  if (block * static_cast<int>(blockDim.x) >= live) return;
   using Acc = typename std::conditional<Fixed, long long, double>::type;
   Acc v[7] = {0, 0, 0, 0, 0, 0, 0};
   unsigned hits = 0, clamped = 0;
