@@ -5,7 +5,7 @@
 # once at the end (fold_out) and the key lines printed before that.
 #   SETTLE_SETS: the settle's --set variants after the default, ';'-separated (default: ';backend.cuda.pair_skin="4"')
 #   SETTLE_SECONDS, CASE (default B), OLD_SET and FALLBACK_BUNDLE (settle_ab.sh), BENCH_ENVS (bench variants' env);
-#   PARTS may add "ab" (a kept reduced run resumed by both builds; see below)
+#   PARTS may add "prec" (precision_call.sh) and "ab" (a kept reduced run resumed by both builds; see below)
 #   PARTS="tests settle bench" SETTLE_SETS=';backend.cuda.narrow="search"' SETTLE_SECONDS=66 \
 #     BENCH_ENVS="CLAYDEM_GPU_NARROW=search" bash scripts/gpu/device_call.sh
 set -uo pipefail
@@ -31,4 +31,7 @@ grep -E "^\| (dense|dilute)|platelet pairs" "$LOGS"/bench*.log 2>/dev/null
 # AB_POINT, AB_SECONDS), e.g. D's 20 kPa target from its 5 kPa stage end: AB_CASE=D AB_POINT=load@5kPa AB_SECONDS=30
 [[ " $PARTS " == *" ab "* ]] && FULL_CALL=1 STAGES=ab bash "$ROOT/scripts/gpu/time_to_solution.sh" > "$LOGS/part4.log" 2>&1
 grep -E "^ab |steps a second|stage loops" "$LOGS/part4.log" 2>/dev/null
+# "prec": issue 11's precision runs (precision_call.sh; PREC_SPEED, ACC_SECONDS, SOLO_SECONDS)
+[[ " $PARTS " == *" prec "* ]] && bash "$ROOT/scripts/gpu/precision_call.sh" > "$LOGS/part5.log" 2>&1
+grep -E "^prec |^== |settled after|stage loops" "$LOGS/part5.log" 2>/dev/null
 fold_out

@@ -8,6 +8,8 @@
 #             each to the settle's end or ACC_SECONDS; with the speed half's double (run to the settle's end, or
 #             DOUBLE_SECONDS) their settled e are the comparison.
 #   SPEED_SECONDS=30 DOUBLE_SECONDS=85 ACC_SECONDS=300 CASE=B bash scripts/gpu/precision_call.sh
+# With PREC_SPEED=0 the speed half is skipped (the double baseline is then another run of the same binaries on the
+# same card, e.g. device_call.sh's settle part), and SOLO_SECONDS gives mixed that long alone before the others start.
 set -uo pipefail
 ROOT=$(cd "$(dirname "$0")/../.." && pwd)
 export ROOT
@@ -36,17 +38,21 @@ summary() {
   grep -E "stage loops|path|precision" "$LOGS/prec_$1.log" | tail -3
 }
 
-settle double "${DOUBLE_SECONDS:-85}"
-summary double
-settle sphere "${SPEED_SECONDS:-30}" --set 'backend.cuda.path="sphere"'
-summary sphere
-settle mixed_speed "${SPEED_SECONDS:-30}" --set 'backend.cuda.precision="mixed"'
-summary mixed_speed
+if [[ ${PREC_SPEED:-1} == 1 ]]; then
+  settle double "${DOUBLE_SECONDS:-85}"
+  summary double
+  settle sphere "${SPEED_SECONDS:-30}" --set 'backend.cuda.path="sphere"'
+  summary sphere
+  settle mixed_speed "${SPEED_SECONDS:-30}" --set 'backend.cuda.precision="mixed"'
+  summary mixed_speed
+fi
 
-acc=${ACC_SECONDS:-300}
-settle double_dtplus "$acc" --set "time.dt=$DT_PLUS" &
+# SOLO_SECONDS: mixed runs alone that long first, so that its early progress lines give its own speed.
+acc=${ACC_SECONDS:-300} solo=${SOLO_SECONDS:-0}
 settle mixed "$acc" --set 'backend.cuda.precision="mixed"' &
-settle mixed_dtplus "$acc" --set 'backend.cuda.precision="mixed"' --set "time.dt=$DT_PLUS" &
+sleep "$solo"
+settle double_dtplus $(( acc - solo )) --set "time.dt=$DT_PLUS" &
+settle mixed_dtplus $(( acc - solo )) --set 'backend.cuda.precision="mixed"' --set "time.dt=$DT_PLUS" &
 wait
 for n in double_dtplus mixed mixed_dtplus; do echo "== $n"; summary "$n"; done
 for n in double sphere mixed_speed double_dtplus mixed mixed_dtplus; do
