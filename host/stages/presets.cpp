@@ -40,9 +40,9 @@ const std::map<std::string, Preset>& presets() {
       // settle) with the reference's tolerances (measured: case B seed 11 settles after 78 us instead of 60,
       // e 10.604 against 10.607). Loading: the previous candidate's values; measured to give the quick loading's e
       // within one sample's spread (session 15), and an e at 12.8 kPa within the reference loading's spread over its
-      // perturbed runs for CI B and CI A (five runs each; production's mean of seven runs 0.7 % and 1.7 % above
-      // theirs, of its first five 2.8 % and 11.7 %: within 2 % with seven runs, the standard errors ~10 % of e;
-      // sessions 16-26; docs/speed-accuracy.md, "The reference loading").
+      // perturbed runs for CI B and CI A (six runs each; production's mean of seven runs 3.3 % above B's and 0.3 %
+      // below A's, the standard errors ~10 % of e, so within the spread, not resolved to 2 %; sessions 16-27;
+      // docs/speed-accuracy.md, "The reference loading").
       {"production",
        {{{"gravity_factor", 4000.0}, {"density_scale", 1.0}},
         {{"settle", {{"dt_scale", 8.0}, {"scale_factor", 0.95}, {"scale_interval", 0.04}, {"local_damping", 0.0},
@@ -240,7 +240,10 @@ std::vector<std::string> unvalidated_options(const Case& c) {
   const std::string precision = c.backend.mode("cuda", "precision", "double");
   if (precision != "double" && c.backend.name != "cpu")
     out.push_back(fmt::format("backend.cuda.precision = {} (CUDA backend): only double precision is validated; mixed "
-                              "precision has not been measured against it", precision));
+                              "was measured on one reduced B settle only (settled e 8.883 against double's "
+                              "8.509-9.472 over three perturbed steps, at 0.4 x double's speed: it runs the sphere "
+                              "path), and its loading not at all (docs/speed-accuracy.md, \"Precision\")",
+                              precision));
   return out;
 }
 
