@@ -6,7 +6,7 @@
 # their run.log ledgers (rebuilds, skin), are the comparison. Carry [".deps/bundle"] (and the fallback's folder).
 #   SETTLE_SETS=';backend.cuda.skin="cost"' CASE=B SETTLE_SECONDS=45 bash scripts/gpu/settle_ab.sh
 # The adaptive skin follows measured host time, so two runs of one trajectory take different skins and their step
-# rates spread by about 5 % (session 25); to compare binaries, fix the skin in both:
+# rates spread by about 5 % (session 25) to 10 % (session 27, one card); to compare binaries, fix the skin in both:
 #   FALLBACK_BUNDLE=.deps/bundle_old/claydem_gpu.tar.xz OLD_SET='backend.cuda.skin="case"' \
 #   SETTLE_SETS='backend.cuda.skin="case"' bash scripts/gpu/settle_ab.sh
 set -uo pipefail
