@@ -55,6 +55,15 @@ size_variant() {
 }
 
 # Unpacks .deps/bundle/claydem_gpu.tar.xz (scripts/gpu/prebuilt.sh bundle; or an older .tar.gz) into .deps when it was carried.
+# A device call's start (device_call.sh, precision_call.sh): the logs go to $OUT (or out/gpu here), exported as OUT
+# and LOGS, and the carried bundle is unpacked.
+gpu_call_begin() {
+  LOGS=${OUT:-$ROOT/out/gpu}
+  mkdir -p "$LOGS"
+  export OUT=$LOGS
+  gpu_unbundle
+}
+
 gpu_unbundle() {
   local b
   for b in "$ROOT"/.deps/bundle/claydem_gpu.tar.{xz,gz}; do

@@ -11,11 +11,8 @@
 set -uo pipefail
 ROOT=$(cd "$(dirname "$0")/../.." && pwd)
 export ROOT
-LOGS=${OUT:-$ROOT/out/gpu}
-mkdir -p "$LOGS"
-export OUT=$LOGS
 source "$ROOT/scripts/gpu/carry_run.sh"
-gpu_unbundle
+gpu_call_begin
 # (time_to_solution.sh folds the logs itself unless FULL_CALL is set.)
 PARTS=${PARTS:-tests settle bench}
 [[ $PARTS == *tests* ]] && FULL_CALL=1 STAGES=tests bash "$ROOT/scripts/gpu/time_to_solution.sh" > "$LOGS/part1.log" 2>&1

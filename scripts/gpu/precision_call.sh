@@ -13,11 +13,8 @@
 set -uo pipefail
 ROOT=$(cd "$(dirname "$0")/../.." && pwd)
 export ROOT
-LOGS=${OUT:-$ROOT/out/gpu}
-mkdir -p "$LOGS"
-export OUT=$LOGS
 source "$ROOT/scripts/gpu/carry_run.sh"
-gpu_unbundle
+gpu_call_begin
 export LD_LIBRARY_PATH=$ROOT/.deps/rt:$ROOT/.deps/bin:${LD_LIBRARY_PATH:-}
 nvidia-smi -L | tee "$LOGS/card.log"
 CASE_FILE=$ROOT/cases/reduced/${CASE:-B}.toml
