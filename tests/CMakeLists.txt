@@ -31,6 +31,9 @@ if(CLAYDEM_PYTHON)
   # scripts/weight_impact.py (docs/speed-accuracy.md, "Weight and impact speed") on run directories with known numbers.
   add_test(NAME Scripts.WeightImpact COMMAND ${CLAYDEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/python/check_weight_impact.py)
   set_tests_properties(Scripts.WeightImpact PROPERTIES LABELS cpu)
+  # bench/loading_compare.py (docs/speed-accuracy.md, "The reference loading") on a page with known rows.
+  add_test(NAME Scripts.LoadingCompare COMMAND ${CLAYDEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/python/check_loading_compare.py)
+  set_tests_properties(Scripts.LoadingCompare PROPERTIES LABELS cpu)
   # docs/validation.md's claim and run tables are what issue 12's kept runs (bench/study_runs) give with this
   # build's analysis: the page says only what the runs measured.
   add_test(NAME Scripts.ValidationReportIsCurrent

@@ -40,7 +40,7 @@ const std::map<std::string, Preset>& presets() {
       // settle) with the reference's tolerances (measured: case B seed 11 settles after 78 us instead of 60,
       // e 10.604 against 10.607). Loading: the previous candidate's values; measured to give the quick loading's e
       // within one sample's spread (session 15), and an e at 12.8 kPa within the reference loading's spread over its
-      // perturbed runs for CI B and CI A (six runs each; production's mean of seven runs 3.3 % above B's and 0.3 %
+      // perturbed runs for CI B and CI A (six runs each; production's mean of seven runs 3.2 % above B's and 0.3 %
       // below A's, the standard errors ~10 % of e, so within the spread, not resolved to 2 %; sessions 16-27;
       // docs/speed-accuracy.md, "The reference loading").
       {"production",
