@@ -189,10 +189,10 @@ const std::vector<ValidatedRange>& validated_ranges() {
        "CI case B from one settled sample, e at 12.8 kPa with cap 0.2: 1.621, 0.02: 3.415, 0.005: 3.477 ("
        CLAYDEM_LOADING_SPREAD "); with the reference's 1e-3 the platen had not met 0.8 kPa after 2479 us (11 M "
        "steps; the whole programme at 0.02: 1.19 M); the whole reference loading (this cap, dt_scale 1, damping 0.02, "
-       "the reference's tolerances) of the same samples held e 5.46-6.32 (B, five runs) and 5.62-6.06 (A, five) at "
-       "0.2 kPa, above five quick (4.24-5.36, 4.91-5.38) and five production loadings (4.22-5.28, 4.16-5.38), after "
-       "34-43 M (B) and 20-25 M (A) steps, and ended at 12.8 kPa at 2.16-3.45 (B, mean 2.68; production's seven 2.70) "
-       "and 1.98-2.97 (A, five, mean 2.47; production's seven 2.51)"},
+       "the reference's tolerances) of the same samples held e 5.45-6.32 (B, six runs) at 0.2 kPa, above five quick "
+       "(4.24-5.36) and five production loadings (4.22-5.28), and 4.93-6.06 (A, six; its quick and production "
+       "loadings 4.91-5.38, 4.16-5.38), after 34-44 M (B) and 20-33 M (A) steps, and ended at 12.8 kPa at 2.16-3.45 "
+       "(B, six, mean 2.61; production's seven 2.70) and 1.98-2.97 (A, six, mean 2.52; production's seven 2.51)"},
       {"platelet.face_spacing", 0.032, 0.032, "the default template, for which the paper's laws were calibrated",
        CLAYDEM_TEMPLATE_RESOLUTION, "The template's resolution"},
       {"platelet.edge_spacing", 0.02, 0.02, "the default template, for which the paper's laws were calibrated",
