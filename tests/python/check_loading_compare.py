@@ -11,7 +11,9 @@ import tempfile
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, "..", "..", "bench"))
+sys.path.insert(0, HERE)
 import loading_compare as lc  # noqa: E402
+from checklib import Checks  # noqa: E402
 
 HEAD = "| variant | status | CPU s | steps | e per target | Δe at top target | FF/EF/EE at top | K0 at top |\n" \
        "| --- | --- | --- | --- | --- | --- | --- | --- |\n"
@@ -42,11 +44,7 @@ def near(a, b, tol=1e-9):
 
 
 def main():
-    failures = []
-
-    def check(cond, what):
-        if not cond:
-            failures.append(what)
+    check = Checks("check_loading_compare")
 
     ref, ref_left = lc.group(PAGE, ["refs:reference loading"], "B")
     prod, prod_left = lc.group(PAGE, ["prod:production loading", "prod:production, dt"], "B")
@@ -92,10 +90,7 @@ def main():
         check(ok.returncode == 0 and "<!-- study:out:begin -->" in out and "**e, load 12.8 kPa**" in out,
               f"written block: rc {ok.returncode} {ok.stderr}")
 
-    for f in failures:
-        print("FAILED:", f)
-    print("loading_compare checks:", "all passed" if not failures else f"{len(failures)} failed")
-    return 1 if failures else 0
+    return check.report()
 
 
 if __name__ == "__main__":

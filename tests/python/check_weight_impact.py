@@ -11,6 +11,7 @@ import tempfile
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, "..", "..", "scripts"))
 import weight_impact as wi  # noqa: E402
+from checklib import Checks  # noqa: E402
 
 CASE = """[run]
 name = "{name}"
@@ -49,11 +50,7 @@ def write_run(root, name, seed, g, interval, e, met=1, ratio="16.6", fidelity=Tr
 
 
 def main():
-    failures = []
-
-    def check(cond, what):
-        if not cond:
-            failures.append(what)
+    check = Checks("check_weight_impact")
 
     with tempfile.TemporaryDirectory() as tmp:
         quick = os.path.join(tmp, "quick")
@@ -81,14 +78,11 @@ def main():
             write_run(d, "reduced_B", 13, 400.0, 0.04, 9.0, **args)
             try:
                 wi.facts(d)
-                failures.append(f"{bad}: no error")
+                check.fail(f"{bad}: no error")
             except ValueError as e:
                 check(needle in str(e) and d in str(e), f"{bad}: error does not name {needle}: {e}")
         check(wi.main([quick, os.path.join(tmp, "nosettle")]) == 2, "bad input exits 2")
-    for f in failures:
-        print("FAIL:", f)
-    print("check_weight_impact:", "ok" if not failures else f"{len(failures)} failures")
-    return 1 if failures else 0
+    return check.report()
 
 
 if __name__ == "__main__":
