@@ -77,6 +77,9 @@ for tag, dt in (("1+2e-6", "5.0001e-05"), ("1-2e-6", "4.9999e-05"), ("1+3e-6", "
                                                                      + [f"time.dt={dt}"])
 for tag, dt in (("1+3e-6", "5.00015e-05"), ("1-3e-6", "4.99985e-05")):
     VARIANTS[f"production, dt x({tag})"] = PRODUCTION + [f"time.dt={dt}"]
+# Session 27: an eighth and ninth production run a case, against the references' six (B's mean moved 0.07 with one).
+for tag, dt in (("1+4e-6", "5.0002e-05"), ("1-4e-6", "4.9998e-05")):
+    VARIANTS[f"production, dt x({tag})"] = PRODUCTION + [f"time.dt={dt}"]
 # The two that moved A most, together (the reference less dt_scale 1 and the damping), and the cap again perturbed.
 VARIANTS["production + cap 0.001 + tight equilibrium"] = (PRODUCTION + VARIANTS["cap 0.001 (ref)"]
                                                           + VARIANTS["tight equilibrium (ref)"])

@@ -40,7 +40,7 @@ const std::map<std::string, Preset>& presets() {
       // settle) with the reference's tolerances (measured: case B seed 11 settles after 78 us instead of 60,
       // e 10.604 against 10.607). Loading: the previous candidate's values; measured to give the quick loading's e
       // within one sample's spread (session 15), and an e at 12.8 kPa within the reference loading's spread over its
-      // perturbed runs for CI B and CI A (six runs each; production's mean of seven runs 3.2 % above B's and 0.3 %
+      // perturbed runs for CI B and CI A (six runs each; production's mean of nine runs 4.9 % below B's and 0.5 %
       // below A's, the standard errors ~10 % of e, so within the spread, not resolved to 2 %; sessions 16-27;
       // docs/speed-accuracy.md, "The reference loading").
       {"production",
@@ -192,7 +192,7 @@ const std::vector<ValidatedRange>& validated_ranges() {
        "the reference's tolerances) of the same samples held e 5.45-6.32 (B, six runs) at 0.2 kPa, above five quick "
        "(4.24-5.36) and five production loadings (4.22-5.28), and 4.93-6.06 (A, six; its quick and production "
        "loadings 4.91-5.38, 4.16-5.38), after 34-44 M (B) and 20-33 M (A) steps, and ended at 12.8 kPa at 2.16-3.45 "
-       "(B, six, mean 2.61; production's seven 2.70) and 1.98-2.97 (A, six, mean 2.52; production's seven 2.51)"},
+       "(B, six, mean 2.61; production's nine 2.49) and 1.98-2.97 (A, six, mean 2.52; production's nine 2.51)"},
       {"platelet.face_spacing", 0.032, 0.032, "the default template, for which the paper's laws were calibrated",
        CLAYDEM_TEMPLATE_RESOLUTION, "The template's resolution"},
       {"platelet.edge_spacing", 0.02, 0.02, "the default template, for which the paper's laws were calibrated",
