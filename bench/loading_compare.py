@@ -6,8 +6,8 @@ writes them, from runs that are not all kept in the tree), so a clean checkout g
 
     /usr/bin/python3 bench/loading_compare.py --label loading-compare-ci-cpu --cases B A \\
         --ref "loading-reference-ci-cpu:reference loading" \\
-        --prod "loading-production-ci-cpu:production" "loading-production-b-extra-ci-cpu:production" \\
-               "loading-ablation-ci-cpu:production, dt"
+        --prod "loading-production-ci-cpu:production" "loading-production-b-extra-ci-cpu:production, dt x(1" \\
+               "loading-production-ablation-ci-cpu:production, dt x(1" "loading-production-extra9-ci-cpu:production, dt x(1"
 
 Each group is a list of LABEL:PREFIX: the rows of study block LABEL whose variant name starts with PREFIX. A row
 that is not finished is left out (and counted). The table goes between the `study:<label>` markers of --doc.
