@@ -29,11 +29,11 @@ TOP = 3  # the top load target's index in TARGETS
 
 def study_rows(text, label):
     """{case: [(variant, status, e per target, (FF, EF, EE) or None, K0 or None)]} from study block `label`."""
-    begin, end = f"<!-- study:{label}:begin -->", f"<!-- study:{label}:end -->"
-    if begin not in text or end not in text:
+    block = sa.read_study_block(text, label)
+    if block is None:
         sys.exit(f"loading_compare: no study block `{label}` in the page")
     rows, case = {}, None
-    for line in text[text.index(begin):text.index(end)].splitlines():
+    for line in block.splitlines():  # (the table layout of bench/loading_study.py's table())
         if line.startswith("**Case "):
             case = line.split()[1].strip("*")
             continue

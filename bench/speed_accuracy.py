@@ -283,9 +283,22 @@ def summarize(runs):
     return s
 
 
+def study_markers(label):
+    """The comment lines that enclose study block `label` in a page."""
+    return f"<!-- study:{label}:begin -->", f"<!-- study:{label}:end -->"
+
+
+def read_study_block(text, label):
+    """The text between the `study:<label>` markers of a page's text, or None when the page has no such block."""
+    begin, end = study_markers(label)
+    if begin not in text or end not in text:
+        return None
+    return text[text.index(begin) + len(begin):text.index(end)]
+
+
 def write_study_block(md, label, block):
     """Puts `block` between the `study:<label>` markers of the page `md` (appended with them when absent)."""
-    begin, end = f"<!-- study:{label}:begin -->", f"<!-- study:{label}:end -->"
+    begin, end = study_markers(label)
     text = open(md).read() if os.path.exists(md) else "# Speed and accuracy\n"
     if begin in text and end in text:
         text = text[:text.index(begin) + len(begin)] + "\n" + block + text[text.index(end):]

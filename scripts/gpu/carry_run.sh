@@ -54,7 +54,6 @@ size_variant() {
              --set stages.1.max_time=${TARGET_MAX:-$target} --set stages.2.max_time=${TARGET_MAX:-$target})
 }
 
-# Unpacks .deps/bundle/claydem_gpu.tar.xz (scripts/gpu/prebuilt.sh bundle; or an older .tar.gz) into .deps when it was carried.
 # A device call's start (device_call.sh, precision_call.sh): the logs go to $OUT (or out/gpu here), exported as OUT
 # and LOGS, and the carried bundle is unpacked.
 gpu_call_begin() {
@@ -64,6 +63,7 @@ gpu_call_begin() {
   gpu_unbundle
 }
 
+# Unpacks .deps/bundle/claydem_gpu.tar.xz (scripts/gpu/prebuilt.sh bundle; or an older .tar.gz) into .deps when it was carried.
 gpu_unbundle() {
   local b
   for b in "$ROOT"/.deps/bundle/claydem_gpu.tar.{xz,gz}; do

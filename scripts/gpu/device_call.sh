@@ -28,7 +28,7 @@ grep -E "^\| (dense|dilute)|platelet pairs" "$LOGS"/bench*.log 2>/dev/null
 # AB_POINT, AB_SECONDS), e.g. D's 20 kPa target from its 5 kPa stage end: AB_CASE=D AB_POINT=load@5kPa AB_SECONDS=30
 [[ " $PARTS " == *" ab "* ]] && FULL_CALL=1 STAGES=ab bash "$ROOT/scripts/gpu/time_to_solution.sh" > "$LOGS/part4.log" 2>&1
 grep -E "^ab |steps a second|stage loops" "$LOGS/part4.log" 2>/dev/null
-# "prec": issue 11's precision runs (precision_call.sh; PREC_SPEED, ACC_SECONDS, SOLO_SECONDS)
+# "prec": issue 11's precision runs (precision_call.sh; ACC_SECONDS, SOLO_SECONDS)
 [[ " $PARTS " == *" prec "* ]] && bash "$ROOT/scripts/gpu/precision_call.sh" > "$LOGS/part5.log" 2>&1
 grep -E "^prec |^== |settled after|stage loops" "$LOGS/part5.log" 2>/dev/null
 fold_out

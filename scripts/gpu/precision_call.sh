@@ -2,14 +2,11 @@
 # Issue 11's precision mode on the GPU: reduced B's settle from scratch in double (the rigid path, the default) and
 # in mixed precision (float distance and law; it runs the sphere path), with the step x(1 + 1e-6) of each as the
 # yardstick of the settle's own chaos (the same sample, a perturbed trajectory). Carry [".deps/bundle"].
-# Two halves on the same card:
-#   speed:    double, sphere-path double and mixed, one after the other, SPEED_SECONDS each (steps a second);
-#   accuracy: double x(1 + 1e-6), mixed and mixed x(1 + 1e-6) side by side (sharing the GPU, so no speed figure),
-#             each to the settle's end or ACC_SECONDS; with the speed half's double (run to the settle's end, or
-#             DOUBLE_SECONDS) their settled e are the comparison.
-#   SPEED_SECONDS=30 DOUBLE_SECONDS=85 ACC_SECONDS=300 CASE=B bash scripts/gpu/precision_call.sh
-# With PREC_SPEED=0 the speed half is skipped (the double baseline is then another run of the same binaries on the
-# same card, e.g. device_call.sh's settle part), and SOLO_SECONDS gives mixed that long alone before the others start.
+# The accuracy half (what session 27 ran): mixed, mixed x(1 + 1e-6) and double x(1 + 1e-6) side by side (sharing
+# the GPU, so no speed figure), each to the settle's end or ACC_SECONDS; SOLO_SECONDS gives mixed that long alone
+# first. The double baseline at the case's step and each mode's speed come from settle_ab.sh, one run at a time on
+# the same card (e.g. SETTLE_SETS='backend.cuda.precision="mixed"' SETTLE_SECONDS=225 bash scripts/gpu/settle_ab.sh).
+#   ACC_SECONDS=210 SOLO_SECONDS=40 CASE=B bash scripts/gpu/precision_call.sh    (or PARTS=prec in device_call.sh)
 set -uo pipefail
 ROOT=$(cd "$(dirname "$0")/../.." && pwd)
 export ROOT
@@ -35,15 +32,6 @@ summary() {
   grep -E "stage loops|path|precision" "$LOGS/prec_$1.log" | tail -3
 }
 
-if [[ ${PREC_SPEED:-1} == 1 ]]; then
-  settle double "${DOUBLE_SECONDS:-85}"
-  summary double
-  settle sphere "${SPEED_SECONDS:-30}" --set 'backend.cuda.path="sphere"'
-  summary sphere
-  settle mixed_speed "${SPEED_SECONDS:-30}" --set 'backend.cuda.precision="mixed"'
-  summary mixed_speed
-fi
-
 # SOLO_SECONDS: mixed runs alone that long first, so that its early progress lines give its own speed.
 acc=${ACC_SECONDS:-300} solo=${SOLO_SECONDS:-0}
 settle mixed "$acc" --set 'backend.cuda.precision="mixed"' &
@@ -51,8 +39,8 @@ sleep "$solo"
 settle double_dtplus $(( acc - solo )) --set "time.dt=$DT_PLUS" &
 settle mixed_dtplus $(( acc - solo )) --set 'backend.cuda.precision="mixed"' --set "time.dt=$DT_PLUS" &
 wait
-for n in double_dtplus mixed mixed_dtplus; do echo "== $n"; summary "$n"; done
-for n in double sphere mixed_speed double_dtplus mixed mixed_dtplus; do
+for n in double_dtplus mixed mixed_dtplus; do
+  echo "== $n"; summary "$n"
   [[ -f /tmp/prec_$n/stages.csv ]] && cp "/tmp/prec_$n/stages.csv" "$LOGS/prec_${n}_stages.csv"
   [[ -f /tmp/prec_$n/fidelity.txt ]] && cp "/tmp/prec_$n/fidelity.txt" "$LOGS/prec_${n}_fidelity.log"
 done
